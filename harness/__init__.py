@@ -1,0 +1,38 @@
+"""hillbench: a plugin-based benchmarking harness for control-selection search.
+
+This package is the whole API a plugin author imports::
+
+    from harness import hookimpl, BaseSearcher, ControlSpace, Rollout, Event
+"""
+
+from harness.hookspecs import hookimpl, hookspec
+from harness.plugins import PluginError, Registration, Registry, load_registry
+from harness.protocols import BaseSearcher, Event, Heuristic, Rollout, Searcher, Simulator, World
+from harness.space import ControlSpace
+from harness.specs import CellSpec, Component, Target, TrialSpec
+from harness.trial import TrialResult, run_trial
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "BaseSearcher",
+    "CellSpec",
+    "Component",
+    "ControlSpace",
+    "Event",
+    "Heuristic",
+    "PluginError",
+    "Registration",
+    "Registry",
+    "Rollout",
+    "Searcher",
+    "Simulator",
+    "Target",
+    "TrialResult",
+    "TrialSpec",
+    "World",
+    "hookimpl",
+    "hookspec",
+    "load_registry",
+    "run_trial",
+]

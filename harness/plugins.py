@@ -1,0 +1,217 @@
+"""Plugin discovery and the registry of searchers, heuristics, simulators and worlds.
+
+Plugins are modules that implement the hooks in :mod:`harness.hookspecs`. They come
+from the ``hillbench`` entry-point group (the built-ins are listed there too), from
+module names given with ``--plugin MODULE``, and from the ``HILLBENCH_PLUGINS``
+environment variable (comma-separated module names).
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.metadata
+import inspect
+import os
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from types import ModuleType
+
+import pluggy
+
+from harness import hookspecs
+
+KINDS = ("searcher", "heuristic", "simulator", "world")
+_HOOKS = {kind: f"register_{kind}s" for kind in KINDS}
+ENTRY_POINT_GROUP = "hillbench"
+
+
+class PluginError(Exception):
+    """A plugin could not be loaded, registered, built or run."""
+
+
+@dataclass(frozen=True)
+class Registration:
+    """One registered name: what it is and where it came from."""
+
+    kind: str
+    name: str
+    factory: Callable[..., object]
+    plugin: str
+    distribution: str | None = None
+    version: str | None = None
+
+    @property
+    def description(self) -> str:
+        doc = inspect.getdoc(self.factory) or ""
+        return doc.strip().splitlines()[0] if doc.strip() else ""
+
+    @property
+    def origin(self) -> str:
+        if self.distribution:
+            return f"{self.plugin} (from {self.distribution} {self.version})"
+        return self.plugin
+
+
+@dataclass
+class Registry:
+    """Every registered name, by kind."""
+
+    entries: dict[str, dict[str, Registration]] = field(
+        default_factory=lambda: {kind: {} for kind in KINDS}
+    )
+    modules: dict[str, ModuleType] = field(default_factory=dict)
+
+    def get(self, kind: str, name: str) -> Registration:
+        try:
+            return self.entries[kind][name]
+        except KeyError:
+            raise PluginError(f"unknown {kind} {name!r}; available: {self.available(kind)}") from None
+
+    def names(self, kind: str) -> list[str]:
+        return sorted(self.entries[kind])
+
+    def available(self, kind: str) -> str:
+        return ", ".join(self.names(kind)) or "(none)"
+
+    def all(self) -> Iterable[Registration]:
+        for kind in KINDS:
+            for name in sorted(self.entries[kind]):
+                yield self.entries[kind][name]
+
+    def versions(self) -> dict[str, str]:
+        """Distribution versions of every plugin, for trial identities and provenance."""
+        out = {}
+        for reg in self.all():
+            if reg.distribution:
+                out[reg.distribution] = reg.version or ""
+        return dict(sorted(out.items()))
+
+
+def _plugin_manager() -> pluggy.PluginManager:
+    pm = pluggy.PluginManager(ENTRY_POINT_GROUP)
+    pm.add_hookspecs(hookspecs)
+    return pm
+
+
+def _entry_point_modules() -> list[tuple[str, str, str | None, str | None]]:
+    found = []
+    for ep in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP):
+        dist = ep.dist.metadata["Name"] if ep.dist is not None else None
+        version = ep.dist.version if ep.dist is not None else None
+        found.append((ep.name, ep.value, dist, version))
+    return found
+
+
+def _env_modules() -> list[str]:
+    raw = os.environ.get("HILLBENCH_PLUGINS", "")
+    return [part.strip() for part in raw.split(",") if part.strip()]
+
+
+def load_registry(extra_modules: Iterable[str] = (), entry_points: bool = True) -> Registry:
+    """Import every plugin module and collect its registrations.
+
+    ``extra_modules`` are module names (``--plugin``); ``HILLBENCH_PLUGINS`` adds more.
+    A module that fails to import, a hook that raises, and a name registered twice
+    raise :class:`PluginError` naming the plugin.
+    """
+    pm = _plugin_manager()
+    registry = Registry()
+    sources: list[tuple[str, str, str | None, str | None]] = []
+    if entry_points:
+        sources.extend(_entry_point_modules())
+    for module in [*extra_modules, *_env_modules()]:
+        sources.append((module, module, None, None))
+
+    origins: dict[str, tuple[str, str | None, str | None]] = {}
+    for plugin_name, module_name, dist, version in sources:
+        if module_name in registry.modules:
+            continue  # the same module named twice (entry point and --plugin) loads once
+        where = f" (from {dist} {version})" if dist else ""
+        try:
+            module = importlib.import_module(module_name)
+        except Exception as err:
+            raise PluginError(
+                f"cannot load plugin {plugin_name!r} = {module_name!r}{where}: {err}"
+            ) from err
+        registry.modules[module_name] = module
+        pm.register(module, name=module_name)
+        origins[module_name] = (plugin_name, dist, version)
+
+    for kind in KINDS:
+        hook = getattr(pm.hook, _HOOKS[kind])
+        for impl in hook.get_hookimpls():
+            plugin_name, dist, version = origins[impl.plugin_name]
+
+            def register(name: str, factory: Callable[..., object], *, _k=kind, _p=plugin_name,
+                         _d=dist, _v=version) -> None:
+                _add(registry, Registration(_k, name, factory, _p, _d, _v))
+
+            try:
+                impl.function(register=register)
+            except PluginError:
+                raise
+            except Exception as err:
+                raise PluginError(
+                    f"plugin {plugin_name!r}: {_HOOKS[kind]} raised {type(err).__name__}: {err}"
+                ) from err
+    return registry
+
+
+def _add(registry: Registry, reg: Registration) -> None:
+    if not isinstance(reg.name, str) or not reg.name:
+        raise PluginError(f"plugin {reg.plugin!r} registered a {reg.kind} with an empty or non-str name")
+    if not callable(reg.factory):
+        raise PluginError(f"plugin {reg.plugin!r} registered {reg.kind} {reg.name!r} with a non-callable factory")
+    existing = registry.entries[reg.kind].get(reg.name)
+    if existing is not None:
+        raise PluginError(
+            f"{reg.kind} {reg.name!r} is registered twice: by {existing.origin} and by {reg.origin}"
+        )
+    registry.entries[reg.kind][reg.name] = reg
+
+
+def accepted_options(factory: Callable[..., object], fixed: int) -> tuple[list[str], bool]:
+    """Keyword options a factory accepts after its ``fixed`` positional arguments.
+
+    Returns the names and whether it takes ``**kwargs`` (then any option passes).
+    """
+    target = factory.__init__ if inspect.isclass(factory) else factory
+    params = list(inspect.signature(target).parameters.values())
+    if inspect.isclass(factory):
+        params = params[1:]  # self
+    names, var_kw = [], False
+    for p in params[fixed:]:
+        if p.kind is inspect.Parameter.VAR_KEYWORD:
+            var_kw = True
+        elif p.kind in (inspect.Parameter.KEYWORD_ONLY, inspect.Parameter.POSITIONAL_OR_KEYWORD):
+            names.append(p.name)
+    return names, var_kw
+
+
+_FIXED = {"searcher": 2, "heuristic": 3, "simulator": 2, "world": 1}
+
+
+def check_options(reg: Registration, options: dict) -> None:
+    """Raise :class:`PluginError` if ``options`` holds a key the factory does not accept."""
+    names, var_kw = accepted_options(reg.factory, _FIXED[reg.kind])
+    if var_kw:
+        return
+    unknown = sorted(set(options) - set(names))
+    if unknown:
+        accepted = ", ".join(names) or "(none)"
+        raise PluginError(
+            f"{reg.kind} {reg.name!r} has no option {', '.join(map(repr, unknown))}; accepted: {accepted}"
+        )
+
+
+def build(reg: Registration, *args, **options):
+    """Call a factory, wrapping anything it raises with the plugin's name."""
+    check_options(reg, options)
+    try:
+        return reg.factory(*args, **options)
+    except PluginError:
+        raise
+    except Exception as err:
+        raise PluginError(
+            f"{reg.kind} {reg.name!r} ({reg.origin}) failed to build: {type(err).__name__}: {err}"
+        ) from err

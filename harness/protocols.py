@@ -1,0 +1,112 @@
+"""What a plugin object must provide: the searcher, heuristic, simulator and world protocols."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+#: Event kinds the recorder knows how to draw. Plugins may emit others; they show in the log.
+EVENT_KINDS = ("restart", "sweep", "move", "level", "exhausted")
+
+
+@dataclass(frozen=True)
+class Event:
+    """Something a searcher wants shown: a restart, a neighbour sweep, a move, a level.
+
+    ``data`` holds small, JSON-able values, e.g. ``{"at": [3, 1, 4]}`` for a restart,
+    ``{"src": [..], "dst": [..]}`` for a move, ``{"src": [..], "n": 6}`` for a sweep
+    (the neighbours are the next ``n`` candidates asked), ``{"level": 3, "n": 98}``.
+    The harness stamps each event with the cycle count at which it was collected.
+    """
+
+    kind: str
+    data: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class Rollout:
+    """A simulator's prediction for a batch of controls.
+
+    ``controls`` is always present, shape ``(batch, ndim)``. Simulators that move a
+    vehicle fill ``positions`` ``(batch, n_points, 2)``, ``headings`` ``(batch, n_points)``
+    and ``travel`` ``(n_points,)`` or ``(batch, n_points)``, the distance travelled at each
+    point. ``extras`` carries anything else a heuristic or the recorder may use.
+    """
+
+    controls: np.ndarray
+    positions: np.ndarray | None = None
+    headings: np.ndarray | None = None
+    travel: np.ndarray | None = None
+    extras: dict[str, Any] = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return len(self.controls)
+
+
+@runtime_checkable
+class Searcher(Protocol):
+    """A search algorithm, driven by the harness through batched ask/tell.
+
+    ``ask()`` returns the next batch of configurations to evaluate, an int64 array of
+    shape ``(batch, ndim)`` inside the space; an empty batch (shape ``(0, ndim)``) means
+    the searcher is exhausted. The harness evaluates the batch and calls
+    ``tell(batch, costs)`` with the same batch and a float64 array ``(batch,)`` before the
+    next ``ask()``. The harness may stop at any point (target reached, budget spent) and
+    then calls nothing more. ``pop_events()`` returns and clears the events emitted since
+    the last call; the harness calls it after every ``ask`` and every ``tell``.
+    """
+
+    def ask(self) -> np.ndarray: ...
+
+    def tell(self, batch: np.ndarray, costs: np.ndarray) -> None: ...
+
+    def pop_events(self) -> list[Event]: ...
+
+
+@runtime_checkable
+class Heuristic(Protocol):
+    """A cost function on rollouts; lower is better.
+
+    ``cost(rollout)`` returns a float64 array with one finite cost per rollout row.
+    Optional methods the harness uses when present:
+
+    - ``global_minimum() -> float | None``: the landscape's minimum over the grid, if known
+      without search (Eq. 1 knows it analytically).
+    - ``count_at_most(threshold: float) -> int | None``: how many configurations cost at
+      most ``threshold`` (the ties ``K``), if it can be counted without a full table.
+    - ``instance() -> dict``: the trial's drawn instance (Eq. 1: ``d`` as indices), JSON-able.
+    """
+
+    def cost(self, rollout: Rollout) -> np.ndarray: ...
+
+
+@runtime_checkable
+class Simulator(Protocol):
+    """Predicts the motion for a batch of physical controls ``(batch, ndim)``."""
+
+    def rollout(self, controls: np.ndarray) -> Rollout: ...
+
+
+class World(Protocol):
+    """One environment instance. Any object; ``describe() -> dict`` is used when present."""
+
+
+class BaseSearcher:
+    """Convenience base: keeps the space, the rng and the pending events."""
+
+    def __init__(self, space, rng: np.random.Generator) -> None:
+        self.space = space
+        self.rng = rng
+        self._events: list[Event] = []
+
+    def emit(self, kind: str, **data: Any) -> None:
+        self._events.append(Event(kind, data))
+
+    def pop_events(self) -> list[Event]:
+        events, self._events = self._events, []
+        return events
+
+    def empty(self) -> np.ndarray:
+        return np.empty((0, self.space.ndim), dtype=np.int64)

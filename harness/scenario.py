@@ -1,0 +1,296 @@
+"""Scenario files: TOML suites turned into validated cells and trials.
+
+Every mistake names the file, the line, the key and the fix, e.g.
+``scenarios/wide.toml:12: searchers: unknown searcher 'rrch'; available: grid-refinement, random, rrhc``.
+"""
+
+from __future__ import annotations
+
+import copy
+import itertools
+import re
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from harness.plugins import PluginError, Registry, check_options
+from harness.space import ControlSpace
+from harness.specs import DEFAULT_TOL, CellSpec, Component, Target, TrialSpec
+
+SUITE_KEYS = {"name", "trials", "seed", "description"}
+SCENARIO_KEYS = {
+    "name": "a short name for the scenario",
+    "description": "free text",
+    "space": "{ ndim, ndiv, low, high }",
+    "simulator": 'a name or { name = "...", options... }',
+    "heuristic": 'a name or { name = "...", options... }',
+    "world": 'a name or { name = "...", options... } (optional)',
+    "targets": 'a list of costs or "global"',
+    "tol": "target tolerance (default 1e-9)",
+    "budget": "cycles per trial, or { cycles = N, per_config = x } for min(N, x * n_config)",
+    "stop": '"targets" (default) or "budget"',
+    "evaluation": '"auto" (default), "direct" or "table"',
+    "table_limit": "largest n_config to tabulate (default 2000000)",
+    "searchers": "a list of names or { name = ..., options... }",
+    "sweep": '{ "dotted.key" = [values, ...] }',
+    "trials": "trials per cell (overrides [suite] trials)",
+}
+SPACE_KEYS = {"ndim", "ndiv", "low", "high"}
+
+
+class ScenarioError(Exception):
+    """A scenario file is wrong; the message says where and how to fix it."""
+
+
+@dataclass
+class Suite:
+    path: Path
+    name: str
+    trials: int
+    seed: int
+    cells: list[tuple[CellSpec, list[Component], int]] = field(default_factory=list)
+
+    def trial_specs(self) -> list[TrialSpec]:
+        """Every trial of the suite: cells × searchers × trial indices."""
+        out = []
+        for cell, searchers, trials in self.cells:
+            for searcher in searchers:
+                for k in range(trials):
+                    out.append(TrialSpec(cell, searcher, k, self.seed))
+        return out
+
+
+class _Locator:
+    """Finds the line of a key in the source text (tomllib keeps no positions)."""
+
+    def __init__(self, path: Path, text: str) -> None:
+        self.path = path
+        self.lines = text.splitlines()
+        self.headers = [i for i, ln in enumerate(self.lines) if re.match(r"\s*\[\[\s*scenario\s*\]\]", ln)]
+        self.suite_line = next(
+            (i for i, ln in enumerate(self.lines) if re.match(r"\s*\[\s*suite\s*\]", ln)), None
+        )
+
+    def line(self, scenario: int | None, key: str | None = None, needle: str | None = None) -> int:
+        if scenario is None:
+            start = self.suite_line if self.suite_line is not None else 0
+            end = self.headers[0] if self.headers else len(self.lines)
+        else:
+            start = self.headers[scenario] if scenario < len(self.headers) else 0
+            nxt = [h for h in self.headers if h > start]
+            end = nxt[0] if nxt else len(self.lines)
+        for pattern in filter(None, [needle, key]):
+            last = pattern.split(".")[-1]
+            rx = re.compile(rf"(^|[\s{{,\"']){re.escape(last)}(\s*=|[\"'])") if pattern == key else None
+            for i in range(start, end):
+                ln = self.lines[i].split("#", 1)[0]
+                if (rx.search(ln) if rx else pattern in ln):
+                    return i + 1
+        return start + 1
+
+    def error(self, scenario: int | None, key: str | None, message: str, needle: str | None = None):
+        where = f"{self.path}:{self.line(scenario, key, needle)}"
+        prefix = f"{key}: " if key else ""
+        return ScenarioError(f"{where}: {prefix}{message}")
+
+
+def _component(value: Any, what: str) -> Component:
+    if isinstance(value, str):
+        return Component(value, {})
+    if isinstance(value, dict) and isinstance(value.get("name"), str):
+        opts = {k: v for k, v in value.items() if k != "name"}
+        return Component(value["name"], opts)
+    raise ValueError(f'expected a {what} name or a table with a "name" key, got {value!r}')
+
+
+def _set_dotted(raw: dict, dotted: str, value: Any) -> None:
+    head, *rest = dotted.split(".")
+    if not rest:
+        raw[head] = value
+        return
+    node = raw.get(head)
+    if isinstance(node, str):  # "identity" -> { name = "identity" }
+        node = {"name": node}
+    if node is None:
+        node = {}
+    if not isinstance(node, dict):
+        raise ValueError(f"cannot set {dotted!r}: {head!r} is {node!r}, not a table")
+    node = dict(node)
+    raw[head] = node
+    _set_dotted(node, ".".join(rest), value)
+
+
+def load_suite(path: str | Path, registry: Registry, trials: int | None = None,
+               seed: int | None = None) -> Suite:
+    """Read and validate a scenario file; raise :class:`ScenarioError` naming file and line."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as err:
+        raise ScenarioError(f"{path}: cannot read: {err.strerror}") from err
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise ScenarioError(f"{path}: not valid TOML: {err}") from err
+    loc = _Locator(path, text)
+
+    suite_raw = data.get("suite", {})
+    unknown_top = sorted(set(data) - {"suite", "scenario"})
+    if unknown_top:
+        raise ScenarioError(
+            f"{path}: unknown top-level key {unknown_top[0]!r}; a file has [suite] and [[scenario]] tables"
+        )
+    for key in suite_raw:
+        if key not in SUITE_KEYS:
+            raise loc.error(None, key, f"unknown [suite] key; accepted: {', '.join(sorted(SUITE_KEYS))}")
+    name = suite_raw.get("name", path.stem)
+    n_trials = suite_raw.get("trials", 10) if trials is None else trials
+    suite_seed = suite_raw.get("seed", 0) if seed is None else seed
+    if not isinstance(n_trials, int) or n_trials < 1:
+        raise loc.error(None, "trials", f"must be an integer >= 1, got {n_trials!r}")
+    if not isinstance(suite_seed, int) or suite_seed < 0:
+        raise loc.error(None, "seed", f"must be an integer >= 0, got {suite_seed!r}")
+    scenarios = data.get("scenario")
+    if not scenarios or not isinstance(scenarios, list):
+        raise ScenarioError(f"{path}: no [[scenario]] tables; add at least one")
+
+    suite = Suite(path, str(name), n_trials, suite_seed)
+    names = set()
+    for i, raw in enumerate(scenarios):
+        sname = raw.get("name")
+        if not isinstance(sname, str) or not sname:
+            raise loc.error(i, None, 'every [[scenario]] needs a name = "..."')
+        if sname in names:
+            raise loc.error(i, "name", f"scenario name {sname!r} is used twice; names must be unique")
+        names.add(sname)
+        for key in raw:
+            if key not in SCENARIO_KEYS:
+                raise loc.error(i, key, f"unknown scenario key; accepted: {', '.join(SCENARIO_KEYS)}")
+        cell_trials = raw.get("trials", n_trials) if trials is None else trials
+        if not isinstance(cell_trials, int) or cell_trials < 1:
+            raise loc.error(i, "trials", f"must be an integer >= 1, got {cell_trials!r}")
+        searchers = _searchers(raw, i, loc, registry)
+        sweep = raw.get("sweep", {})
+        if not isinstance(sweep, dict):
+            raise loc.error(i, "sweep", 'must be a table of "dotted.key" = [values]')
+        for key, values in sweep.items():
+            if not isinstance(values, list) or not values:
+                raise loc.error(i, key, "a sweep value must be a non-empty list", needle=f'"{key}"')
+        keys = list(sweep)
+        for combo in itertools.product(*(sweep[k] for k in keys)):
+            cell_raw = copy.deepcopy({k: v for k, v in raw.items() if k not in ("sweep", "searchers")})
+            cellvals = dict(zip(keys, combo, strict=True))
+            for key, value in cellvals.items():
+                try:
+                    _set_dotted(cell_raw, key, value)
+                except ValueError as err:
+                    raise loc.error(i, key, str(err), needle=f'"{key}"') from None
+            cell = _cell(cell_raw, cellvals, suite.name, i, loc, registry)
+            suite.cells.append((cell, searchers, cell_trials))
+    return suite
+
+
+def _searchers(raw: dict, i: int, loc: _Locator, registry: Registry) -> list[Component]:
+    items = raw.get("searchers")
+    if not isinstance(items, list) or not items:
+        raise loc.error(i, "searchers", f"list at least one searcher; available: {registry.available('searcher')}")
+    out = []
+    for item in items:
+        try:
+            comp = _component(item, "searcher")
+        except ValueError as err:
+            raise loc.error(i, "searchers", str(err)) from None
+        try:
+            reg = registry.get("searcher", comp.name)
+            check_options(reg, comp.options)
+        except PluginError as err:
+            raise loc.error(i, "searchers", str(err), needle=f"{comp.name}") from None
+        if comp in out:
+            raise loc.error(i, "searchers", f"{comp.label} is listed twice", needle=comp.name)
+        out.append(comp)
+    return out
+
+
+def _cell(raw: dict, cellvals: dict, suite: str, i: int, loc: _Locator, registry: Registry) -> CellSpec:
+    space = raw.get("space")
+    if not isinstance(space, dict):
+        raise loc.error(i, "space", "required: space = { ndim = 3, ndiv = 6, low = 0.0, high = 1.0 }")
+    for key in space:
+        if key not in SPACE_KEYS:
+            raise loc.error(i, f"space.{key}", f"unknown space key; accepted: {', '.join(sorted(SPACE_KEYS))}")
+    try:
+        cs = ControlSpace(**space)
+    except (TypeError, ValueError) as err:
+        raise loc.error(i, "space", str(err)) from None
+
+    comps = {}
+    for kind in ("simulator", "heuristic", "world"):
+        if kind not in raw:
+            if kind == "world":
+                comps[kind] = None
+                continue
+            raise loc.error(i, kind, f"required; available: {registry.available(kind)}")
+        try:
+            comp = _component(raw[kind], kind)
+            check_options(registry.get(kind, comp.name), comp.options)
+        except (ValueError, PluginError) as err:
+            raise loc.error(i, kind, str(err)) from None
+        comps[kind] = comp
+
+    tol = raw.get("tol", DEFAULT_TOL)
+    if not isinstance(tol, int | float) or tol < 0:
+        raise loc.error(i, "tol", f"must be a number >= 0, got {tol!r}")
+    targets_raw = raw.get("targets")
+    if not isinstance(targets_raw, list) or not targets_raw:
+        raise loc.error(i, "targets", 'required: a list such as [0.0, 0.05] or ["global"]')
+    targets = []
+    for t in targets_raw:
+        if t == "global" or (isinstance(t, int | float) and not isinstance(t, bool)):
+            targets.append(Target(t if t == "global" else float(t), float(tol)))
+        else:
+            raise loc.error(i, "targets", f'{t!r} is not a number or "global"')
+    if len({t.label for t in targets}) != len(targets):
+        raise loc.error(i, "targets", "a target is listed twice")
+
+    budget = _budget(raw.get("budget"), cs.n_config, i, loc)
+    stop = raw.get("stop", "targets")
+    if stop not in ("targets", "budget"):
+        raise loc.error(i, "stop", f'must be "targets" or "budget", got {stop!r}')
+    evaluation = raw.get("evaluation", "auto")
+    if evaluation not in ("auto", "direct", "table"):
+        raise loc.error(i, "evaluation", f'must be "auto", "direct" or "table", got {evaluation!r}')
+    table_limit = raw.get("table_limit", 2_000_000)
+    if not isinstance(table_limit, int) or table_limit < 0:
+        raise loc.error(i, "table_limit", f"must be an integer >= 0, got {table_limit!r}")
+    return CellSpec(
+        suite=suite,
+        scenario=raw["name"],
+        cell=cellvals,
+        space=dict(space),
+        simulator=comps["simulator"],
+        heuristic=comps["heuristic"],
+        world=comps["world"],
+        targets=tuple(targets),
+        budget=budget,
+        stop=stop,
+        evaluation=evaluation,
+        table_limit=table_limit,
+    )
+
+
+def _budget(value: Any, n_config: int, i: int, loc: _Locator) -> int:
+    if isinstance(value, int) and not isinstance(value, bool) and value >= 1:
+        return value
+    if isinstance(value, dict):
+        extra = set(value) - {"cycles", "per_config"}
+        cycles = value.get("cycles")
+        per = value.get("per_config")
+        if not extra and isinstance(cycles, int) and cycles >= 1 and (
+            per is None or (isinstance(per, int | float) and per > 0)
+        ):
+            return cycles if per is None else max(1, min(cycles, int(per * n_config)))
+    raise loc.error(
+        i, "budget",
+        f"must be an integer >= 1 or {{ cycles = N, per_config = x }}, got {value!r}",
+    )

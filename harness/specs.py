@@ -1,0 +1,146 @@
+"""Resolved, hashable descriptions of cells and trials, and the seeds they derive."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+DEFAULT_TOL = 1e-9
+
+
+def canonical(obj: Any) -> str:
+    """A stable JSON text for hashing: sorted keys, no spaces."""
+    return json.dumps(obj, sort_keys=True, separators=(",", ":"), default=_jsonable)
+
+
+def _jsonable(obj: Any):
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, tuple):
+        return list(obj)
+    raise TypeError(f"not JSON-able: {obj!r}")
+
+
+def digest(obj: Any, n: int = 16) -> str:
+    return hashlib.sha256(canonical(obj).encode()).hexdigest()[:n]
+
+
+@dataclass(frozen=True)
+class Component:
+    """A plugin name with its options, as a scenario names it."""
+
+    name: str
+    options: dict[str, Any] = field(default_factory=dict)
+
+    def describe(self) -> dict:
+        return {"name": self.name, "options": dict(self.options)}
+
+    @property
+    def label(self) -> str:
+        if not self.options:
+            return self.name
+        opts = ",".join(f"{k}={v}" for k, v in sorted(self.options.items()))
+        return f"{self.name}[{opts}]"
+
+
+@dataclass(frozen=True)
+class Target:
+    """A benchmark cost: a number, or ``"global"`` (the landscape's grid minimum)."""
+
+    value: float | str
+    tol: float = DEFAULT_TOL
+
+    @property
+    def label(self) -> str:
+        return self.value if isinstance(self.value, str) else f"{self.value:g}"
+
+
+@dataclass(frozen=True)
+class CellSpec:
+    """One point of a scenario's sweep, with everything resolved."""
+
+    suite: str
+    scenario: str
+    cell: dict[str, Any]
+    space: dict[str, Any]
+    simulator: Component
+    heuristic: Component
+    world: Component | None
+    targets: tuple[Target, ...]
+    budget: int
+    stop: str = "targets"
+    evaluation: str = "auto"
+    table_limit: int = 2_000_000
+
+    def describe(self) -> dict:
+        """Everything that determines the cell's numbers (names excluded)."""
+        return {
+            "space": self.space,
+            "simulator": self.simulator.describe(),
+            "heuristic": self.heuristic.describe(),
+            "world": self.world.describe() if self.world else None,
+            "targets": [[t.value, t.tol] for t in self.targets],
+            "budget": self.budget,
+            "stop": self.stop,
+        }
+
+    @property
+    def label(self) -> str:
+        if not self.cell:
+            return "default"
+        return ",".join(f"{k}={v}" for k, v in self.cell.items())
+
+    def instance_describe(self) -> dict:
+        """What determines a trial's world and heuristic instance (not targets or budget)."""
+        return {
+            "space": self.space,
+            "simulator": self.simulator.describe(),
+            "heuristic": self.heuristic.describe(),
+            "world": self.world.describe() if self.world else None,
+        }
+
+
+@dataclass(frozen=True)
+class TrialSpec:
+    """One trial: a cell, a searcher, a trial index and the suite seed."""
+
+    cell: CellSpec
+    searcher: Component
+    trial: int
+    suite_seed: int
+
+    @property
+    def seed(self) -> int:
+        """The trial's instance seed: the same for every searcher, so comparisons are paired."""
+        key = canonical([self.suite_seed, self.cell.instance_describe(), self.trial])
+        return int(hashlib.sha256(key.encode()).hexdigest()[:15], 16)
+
+    def rngs(self) -> tuple[np.random.Generator, np.random.Generator, np.random.Generator]:
+        """Generators for the world, the heuristic instance and the searcher."""
+        world_ss, heuristic_ss = np.random.SeedSequence(self.seed).spawn(2)
+        searcher_key = int(digest(self.searcher.describe(), 15), 16)
+        searcher_ss = np.random.SeedSequence([self.seed, searcher_key])
+        return (
+            np.random.default_rng(world_ss),
+            np.random.default_rng(heuristic_ss),
+            np.random.default_rng(searcher_ss),
+        )
+
+    def identity(self, versions: dict[str, str] | None = None) -> str:
+        """A hash of everything that determines this trial's result."""
+        return digest(
+            {
+                "cell": self.cell.describe(),
+                "searcher": self.searcher.describe(),
+                "trial": self.trial,
+                "suite_seed": self.suite_seed,
+                "versions": versions or {},
+            },
+            24,
+        )

@@ -1,0 +1,301 @@
+"""The trial loop: the harness owns the cycles, the budget, the targets and the trace."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from harness.plugins import PluginError, Registry, build
+from harness.protocols import Event, Rollout
+from harness.space import ControlSpace
+from harness.specs import TrialSpec
+
+_COMPACT_AT = 1 << 22  # distinct-configuration bookkeeping is compacted past this many rows
+
+
+@dataclass
+class TargetResult:
+    label: str
+    value: float
+    tol: float
+    cycles: int | None
+    K: int | None
+
+
+@dataclass
+class TrialResult:
+    """Everything one trial measured. ``targets[label].cycles`` is None when censored."""
+
+    suite: str
+    scenario: str
+    cell: dict[str, Any]
+    searcher: str
+    searcher_options: dict[str, Any]
+    trial: int
+    seed: int
+    n_config: int
+    budget: int
+    instance: dict[str, Any]
+    targets: dict[str, TargetResult]
+    best_cost: float
+    cycles: int
+    distinct: int
+    wall_s: float
+    exhausted: bool = False
+    trace: list[tuple[int, float]] = field(default_factory=list)
+    error: str | None = None
+
+    def cycles_to(self, label: str) -> int | None:
+        return self.targets[label].cycles
+
+    def to_json(self) -> dict[str, Any]:
+        out = asdict(self)
+        out["targets"] = {
+            k: {"value": t.value, "tol": t.tol, "cycles": t.cycles, "K": t.K}
+            for k, t in self.targets.items()
+        }
+        out["trace"] = [[int(c), float(v)] for c, v in self.trace]
+        return out
+
+
+class TrialListener:
+    """What a recorder implements; every method is optional. Called only when attached."""
+
+    def start(self, context: dict[str, Any]) -> None: ...
+
+    def batch(self, cycle: int, batch: np.ndarray, costs: np.ndarray, rollout) -> None: ...
+
+    def events(self, cycle: int, events: list[Event]) -> None: ...
+
+    def target(self, label: str, cycle: int, cost: float) -> None: ...
+
+    def end(self, result: TrialResult) -> None: ...
+
+
+@dataclass
+class TrialParts:
+    """The objects built for one trial (exposed for notebooks and recorders)."""
+
+    space: ControlSpace
+    world: Any
+    heuristic: Any
+    simulator: Any
+    searcher: Any
+    evaluate: Any  # callable(batch) -> (costs, rollout or None)
+    simulate: Any  # callable(batch) -> Rollout
+    table: Any = None  # the cost table, when the space was tabulated
+
+
+def build_parts(spec: TrialSpec, registry: Registry, tables=None) -> TrialParts:
+    cell = spec.cell
+    space = ControlSpace(**cell.space)
+    world_rng, heuristic_rng, searcher_rng = spec.rngs()
+    world = None
+    if cell.world is not None:
+        world = build(registry.get("world", cell.world.name), world_rng, **cell.world.options)
+    heuristic = build(
+        registry.get("heuristic", cell.heuristic.name), space, heuristic_rng, world,
+        **cell.heuristic.options,
+    )
+    simulator = build(
+        registry.get("simulator", cell.simulator.name), space, world, **cell.simulator.options
+    )
+    searcher = build(
+        registry.get("searcher", spec.searcher.name), space, searcher_rng, **spec.searcher.options
+    )
+
+    h_name, s_name = cell.heuristic.name, cell.simulator.name
+
+    def simulate(batch: np.ndarray) -> Rollout:
+        try:
+            return simulator.rollout(space.values(batch))
+        except Exception as err:
+            raise PluginError(f"simulator {s_name!r} raised {type(err).__name__}: {err}") from err
+
+    def evaluate_direct(batch: np.ndarray):
+        rollout = simulate(batch)
+        try:
+            costs = np.asarray(heuristic.cost(rollout), dtype=np.float64)
+        except Exception as err:
+            raise PluginError(f"heuristic {h_name!r} raised {type(err).__name__}: {err}") from err
+        return costs, rollout
+
+    evaluate = evaluate_direct
+    table = None
+    if tables is not None:
+        table = tables.table_for(spec, space, world, heuristic, simulator, evaluate_direct)
+    if table is not None:
+        flat_costs = table.costs
+
+        def evaluate(batch: np.ndarray):  # noqa: F811 - the table replaces direct evaluation
+            return flat_costs[space.flat(batch)], None
+
+    return TrialParts(space, world, heuristic, simulator, searcher, evaluate, simulate, table)
+
+
+def _resolve_targets(spec: TrialSpec, parts: TrialParts) -> list[TargetResult]:
+    heuristic, table = parts.heuristic, parts.table
+    out = []
+    for t in spec.cell.targets:
+        if t.value == "global":
+            if table is not None:
+                value = table.minimum
+            elif callable(getattr(heuristic, "global_minimum", None)):
+                value = heuristic.global_minimum()
+            else:
+                value = None
+            if value is None:
+                raise PluginError(
+                    f"target 'global' needs the landscape's minimum: heuristic "
+                    f"{spec.cell.heuristic.name!r} has no global_minimum() and the space of "
+                    f"{parts.space.n_config} configurations was not tabulated (raise table_limit "
+                    f"or use a numeric target)"
+                )
+        else:
+            value = float(t.value)
+        k = None
+        if table is not None:
+            k = table.count_at_most(value + t.tol)
+        elif callable(getattr(heuristic, "count_at_most", None)):
+            k = heuristic.count_at_most(value + t.tol)
+        out.append(TargetResult(t.label, float(value), t.tol, None, None if k is None else int(k)))
+    return out
+
+
+def run_trial(
+    spec: TrialSpec,
+    registry: Registry,
+    listener: TrialListener | None = None,
+    tables=None,
+) -> TrialResult:
+    """Run one trial to its targets (or its budget) and return what it measured.
+
+    Exceptions raised inside a plugin come out as :class:`PluginError` naming the plugin.
+    """
+    t0 = time.perf_counter()
+    parts = build_parts(spec, registry, tables)
+    space, searcher, evaluate = parts.space, parts.searcher, parts.evaluate
+    targets = _resolve_targets(spec, parts)
+    budget = int(spec.cell.budget)
+    stop_on_targets = spec.cell.stop == "targets"
+    s_name = spec.searcher.name
+
+    if listener is not None:
+        listener.start({"spec": spec, "parts": parts, "targets": targets})
+
+    pending = sorted(range(len(targets)), key=lambda i: -(targets[i].value + targets[i].tol))
+    thresholds = [targets[i].value + targets[i].tol for i in range(len(targets))]
+    best = np.inf
+    trace: list[tuple[int, float]] = []
+    cycles = 0
+    exhausted = False
+    seen_chunks: list[np.ndarray] = []
+    seen_rows = 0
+    use_flat = space.flat_fits
+
+    def drain(at: int) -> None:
+        events = searcher.pop_events()
+        if listener is not None and events:
+            listener.events(at, events)
+
+    while cycles < budget:
+        try:
+            batch = searcher.ask()
+            drain(cycles)
+        except PluginError:
+            raise
+        except Exception as err:
+            raise PluginError(f"searcher {s_name!r} ask() raised {type(err).__name__}: {err}") from err
+        n = len(batch)
+        if n == 0:
+            exhausted = True
+            break
+        if batch.ndim != 2 or batch.shape[1] != space.ndim:
+            raise PluginError(
+                f"searcher {s_name!r} asked a batch of shape {batch.shape}; "
+                f"expected (n, {space.ndim})"
+            )
+        if n > budget - cycles:
+            n = budget - cycles
+            batch = batch[:n]
+        costs, rollout = evaluate(batch)
+        if costs.shape != (n,):
+            raise PluginError(
+                f"heuristic {spec.cell.heuristic.name!r} returned {costs.size} costs "
+                f"for a batch of {n} candidates"
+            )
+        bmin = costs.min()
+        if bmin != bmin:
+            raise PluginError(f"heuristic {spec.cell.heuristic.name!r} returned NaN costs")
+        used = n
+        done = False
+        if pending and bmin <= thresholds[pending[0]]:
+            while pending and bmin <= thresholds[pending[0]]:
+                i = pending.pop(0)
+                first = int(np.argmax(costs <= thresholds[i]))
+                targets[i].cycles = cycles + first + 1
+                if listener is not None:
+                    listener.target(targets[i].label, cycles + first + 1, float(costs[first]))
+            if stop_on_targets and not pending:
+                done = True
+                used = max(t.cycles for t in targets) - cycles
+        if bmin < best:
+            run = np.minimum.accumulate(costs[:used])
+            prev = np.concatenate(([best], run[:-1]))
+            for k in np.flatnonzero(run < prev).tolist():
+                trace.append((cycles + k + 1, float(run[k])))
+            best = min(best, float(run[-1]))
+        taken = batch[:used] if used < n else batch
+        seen_chunks.append(space.flat(taken) if use_flat else taken)
+        seen_rows += used
+        if seen_rows > _COMPACT_AT:
+            seen_chunks = [_unique(seen_chunks, use_flat)]
+            seen_rows = len(seen_chunks[0])
+        if listener is not None:
+            listener.batch(cycles, taken, costs[:used], rollout)
+        cycles += used
+        if done:
+            break
+        try:
+            searcher.tell(batch, costs)
+            drain(cycles)
+        except PluginError:
+            raise
+        except Exception as err:
+            raise PluginError(f"searcher {s_name!r} tell() raised {type(err).__name__}: {err}") from err
+
+    distinct = len(_unique(seen_chunks, use_flat)) if seen_chunks else 0
+    heuristic = parts.heuristic
+    instance = heuristic.instance() if callable(getattr(heuristic, "instance", None)) else {}
+    if parts.world is not None and callable(getattr(parts.world, "describe", None)):
+        instance = {**instance, "world": parts.world.describe()}
+    result = TrialResult(
+        suite=spec.cell.suite,
+        scenario=spec.cell.scenario,
+        cell=dict(spec.cell.cell),
+        searcher=s_name,
+        searcher_options=dict(spec.searcher.options),
+        trial=spec.trial,
+        seed=spec.seed,
+        n_config=space.n_config,
+        budget=budget,
+        instance=instance,
+        targets={t.label: t for t in targets},
+        best_cost=float(best),
+        cycles=cycles,
+        distinct=distinct,
+        wall_s=time.perf_counter() - t0,
+        exhausted=exhausted,
+        trace=trace,
+    )
+    if listener is not None:
+        listener.end(result)
+    return result
+
+
+def _unique(chunks: list[np.ndarray], flat: bool) -> np.ndarray:
+    joined = np.concatenate(chunks)
+    return np.unique(joined) if flat else np.unique(joined, axis=0)

@@ -1,0 +1,94 @@
+"""Progressive grid refinement (the paper's section 2.2)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from harness import BaseSearcher, hookimpl
+
+_SHUFFLE_LIMIT = 2**24
+
+
+class GridRefinement(BaseSearcher):
+    """Progressive grid refinement: ever finer grids of 2**i divisions, i = 1 … ndiv.
+
+    Level i is every 2**(ndiv-i)-th index along each dimension; points already seen at
+    a coarser level are skipped, so every configuration is proposed exactly once and the
+    searcher is exhausted after level ndiv.
+
+    Options:
+      order: "raster" (C order of the index vector: the last dimension varies fastest)
+        or "shuffled" (each level in a random order; levels of more than 2**24 grid
+        points use a random affine permutation of the level instead of a full shuffle).
+      batch: configurations per ask (default 1024).
+    """
+
+    def __init__(self, space, rng, *, order: str = "raster", batch: int = 1024) -> None:
+        super().__init__(space, rng)
+        if order not in ("raster", "shuffled"):
+            raise ValueError(f"order must be 'raster' or 'shuffled', got {order!r}")
+        if int(batch) < 1:
+            raise ValueError(f"batch must be >= 1, got {batch!r}")
+        self.order = order
+        self.batch = int(batch)
+        self._started = False
+        self._level = 0
+        self._pos = 0
+        self._size = 0
+        self._perm = None
+        self._affine = None
+
+    def _start_level(self, level: int) -> None:
+        self._level = level
+        self._pos = 0
+        self._side = 2**level + 1
+        self._size = self._side**self.space.ndim
+        self._step = 2 ** (self.space.ndiv - level)
+        self._perm = self._affine = None
+        if self.order == "shuffled":
+            if self._size <= _SHUFFLE_LIMIT:
+                self._perm = self.rng.permutation(self._size)
+            else:
+                a = int(self.rng.integers(1, self._size))
+                while math.gcd(a, self._size) != 1:
+                    a += 1
+                self._affine = (a, int(self.rng.integers(0, self._size)))
+        self.emit("level", level=level, divisions=2**level, points=self._size)
+
+    def ask(self) -> np.ndarray:
+        while True:
+            if not self._started:
+                self._started = True
+                self._start_level(min(1, self.space.ndiv))  # ndiv 0: the corners alone
+            elif self._pos >= self._size:
+                if self._level >= self.space.ndiv:
+                    self.emit("exhausted")
+                    return self.empty()
+                self._start_level(self._level + 1)
+            stop = min(self._pos + self.batch, self._size)
+            if self._perm is not None:
+                codes = self._perm[self._pos : stop]
+            elif self._affine is not None:
+                a, b = self._affine
+                ks = np.arange(self._pos, stop, dtype=object)
+                codes = np.array([(a * int(k) + b) % self._size for k in ks], dtype=np.int64)
+            else:
+                codes = np.arange(self._pos, stop, dtype=np.int64)
+            self._pos = stop
+            grid = np.stack(np.unravel_index(codes, (self._side,) * self.space.ndim), axis=-1)
+            if self._level > 1:
+                # points where every coordinate is even were seen at the coarser level
+                keep = np.any(grid % 2 == 1, axis=1)
+                grid = grid[keep]
+            if len(grid):
+                return grid.astype(np.int64) * self._step
+
+    def tell(self, batch: np.ndarray, costs: np.ndarray) -> None:
+        pass
+
+
+@hookimpl
+def register_searchers(register):
+    register("grid-refinement", GridRefinement)

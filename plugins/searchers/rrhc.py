@@ -1,0 +1,108 @@
+"""Random-restart hill climbing (the paper's section 2.1)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from harness import BaseSearcher, hookimpl
+
+
+class RandomRestartHillClimbing(BaseSearcher):
+    """Random-restart hill climbing: steepest descent over grid neighbours, restart at minima.
+
+    Start at a uniformly random configuration; evaluate its neighbours; move to the lowest
+    if strictly lower than the current cost (ties go to the first in neighbour order);
+    otherwise restart at a uniformly random configuration.
+
+    Options:
+      neighbourhood: "axis" (±1 along each dimension, up to 2*ndim) or "full"
+        (all 3**ndim - 1 combinations).
+      memory: false re-evaluates every proposal (the paper); true skips configurations
+        already evaluated and reuses their costs (needs a flat index that fits int64).
+
+    Batches: a restart asks for the new point together with its neighbours (the next
+    thing the climb would evaluate anyway, so cycle counts are unchanged); each later
+    step asks for the current point's neighbours.
+    """
+
+    def __init__(self, space, rng, *, neighbourhood: str = "axis", memory: bool = False) -> None:
+        super().__init__(space, rng)
+        if neighbourhood not in ("axis", "full"):
+            raise ValueError(f"neighbourhood must be 'axis' or 'full', got {neighbourhood!r}")
+        if memory and not space.flat_fits:
+            raise ValueError("memory = true needs a space whose flat index fits int64")
+        self._neighbours = (
+            space.axis_neighbours if neighbourhood == "axis" else space.full_neighbours
+        )
+        self.memory = bool(memory)
+        self._seen: dict[int, float] = {}
+        self._current: np.ndarray | None = None
+        self._current_cost = np.inf
+        self._pending_restart = True
+        self._known: np.ndarray | None = None  # (rows, costs) for remembered neighbours
+
+    def _fresh(self, cand: np.ndarray) -> np.ndarray:
+        """With memory, split off neighbours already evaluated (their costs are reused)."""
+        if not self.memory or len(cand) == 0:
+            self._known = None
+            return cand
+        flats = self.space.flat(cand)
+        seen = np.array([f in self._seen for f in flats.tolist()], dtype=bool)
+        if seen.any():
+            costs = np.array([self._seen[f] for f in flats[seen].tolist()])
+            self._known = (cand[seen], costs)
+        else:
+            self._known = None
+        return cand[~seen]
+
+    def ask(self) -> np.ndarray:
+        if self._pending_restart:
+            start = self.space.sample(self.rng, 1)
+            if self.memory:
+                if len(self._seen) >= self.space.n_config:
+                    self.emit("exhausted")
+                    return self.empty()
+                for _ in range(1000):
+                    if int(self.space.flat(start[0])) not in self._seen:
+                        break
+                    start = self.space.sample(self.rng, 1)
+            self._current = start[0]
+            self._current_cost = np.inf
+            self.emit("restart", at=start[0].tolist())
+            nb = self._fresh(self._neighbours(start[0]))
+            self.emit("sweep", src=start[0].tolist(), n=len(nb), offset=1)
+            return np.concatenate([start, nb])
+        nb = self._fresh(self._neighbours(self._current))
+        if len(nb) == 0:  # with memory, every neighbour is known: decide without asking
+            self._decide(nb, np.empty(0))
+            return self.ask()
+        self.emit("sweep", src=self._current.tolist(), n=len(nb), offset=0)
+        return nb
+
+    def tell(self, batch: np.ndarray, costs: np.ndarray) -> None:
+        costs = np.asarray(costs, dtype=float)
+        if self.memory:
+            for f, c in zip(self.space.flat(batch).tolist(), costs.tolist(), strict=True):
+                self._seen[f] = c
+        if self._pending_restart:
+            self._current_cost = float(costs[0])
+            batch, costs = batch[1:], costs[1:]
+            self._pending_restart = False
+        self._decide(batch, costs)
+
+    def _decide(self, batch: np.ndarray, costs: np.ndarray) -> None:
+        if self._known is not None:
+            batch = np.concatenate([batch, self._known[0]])
+            costs = np.concatenate([costs, self._known[1]])
+        if len(costs) and costs.min() < self._current_cost:
+            k = int(np.argmin(costs))
+            self.emit("move", src=self._current.tolist(), dst=batch[k].tolist(), cost=float(costs[k]))
+            self._current = batch[k].copy()
+            self._current_cost = float(costs[k])
+        else:
+            self._pending_restart = True
+
+
+@hookimpl
+def register_searchers(register):
+    register("rrhc", RandomRestartHillClimbing)
