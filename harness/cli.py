@@ -19,7 +19,10 @@ def build_parser() -> argparse.ArgumentParser:
         description="Benchmark control-selection search algorithms (RRHC, grid refinement, ...).",
     )
     parser.add_argument(
-        "--plugin", action="append", default=[], metavar="MODULE",
+        "--plugin",
+        action="append",
+        default=[],
+        metavar="MODULE",
         help="import MODULE as a plugin (repeatable; HILLBENCH_PLUGINS adds more, comma-separated)",
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")

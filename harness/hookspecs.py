@@ -15,7 +15,8 @@ Factory signatures (keyword-only options are the scenario's options; an option t
 factory does not accept is an error listing the accepted ones):
 
 - searcher:  ``factory(space: ControlSpace, rng: numpy.random.Generator, **options) -> Searcher``
-- heuristic: ``factory(space: ControlSpace, rng: numpy.random.Generator, world, **options) -> Heuristic``
+- heuristic: ``factory(space: ControlSpace, rng: numpy.random.Generator, world, **options)
+  -> Heuristic``
 - simulator: ``factory(space: ControlSpace, world, **options) -> Simulator``
 - world:     ``factory(rng: numpy.random.Generator, **options) -> World``
 

@@ -65,7 +65,9 @@ class Registry:
         try:
             return self.entries[kind][name]
         except KeyError:
-            raise PluginError(f"unknown {kind} {name!r}; available: {self.available(kind)}") from None
+            raise PluginError(
+                f"unknown {kind} {name!r}; available: {self.available(kind)}"
+            ) from None
 
     def names(self, kind: str) -> list[str]:
         return sorted(self.entries[kind])
@@ -142,8 +144,15 @@ def load_registry(extra_modules: Iterable[str] = (), entry_points: bool = True) 
         for impl in hook.get_hookimpls():
             plugin_name, dist, version = origins[impl.plugin_name]
 
-            def register(name: str, factory: Callable[..., object], *, _k=kind, _p=plugin_name,
-                         _d=dist, _v=version) -> None:
+            def register(
+                name: str,
+                factory: Callable[..., object],
+                *,
+                _k=kind,
+                _p=plugin_name,
+                _d=dist,
+                _v=version,
+            ) -> None:
                 _add(registry, Registration(_k, name, factory, _p, _d, _v))
 
             try:
@@ -159,9 +168,13 @@ def load_registry(extra_modules: Iterable[str] = (), entry_points: bool = True) 
 
 def _add(registry: Registry, reg: Registration) -> None:
     if not isinstance(reg.name, str) or not reg.name:
-        raise PluginError(f"plugin {reg.plugin!r} registered a {reg.kind} with an empty or non-str name")
+        raise PluginError(
+            f"plugin {reg.plugin!r} registered a {reg.kind} with an empty or non-str name"
+        )
     if not callable(reg.factory):
-        raise PluginError(f"plugin {reg.plugin!r} registered {reg.kind} {reg.name!r} with a non-callable factory")
+        raise PluginError(
+            f"plugin {reg.plugin!r} registered {reg.kind} {reg.name!r} with a non-callable factory"
+        )
     existing = registry.entries[reg.kind].get(reg.name)
     if existing is not None:
         raise PluginError(
@@ -200,7 +213,8 @@ def check_options(reg: Registration, options: dict) -> None:
     if unknown:
         accepted = ", ".join(names) or "(none)"
         raise PluginError(
-            f"{reg.kind} {reg.name!r} has no option {', '.join(map(repr, unknown))}; accepted: {accepted}"
+            f"{reg.kind} {reg.name!r} has no option {', '.join(map(repr, unknown))}; "
+            f"accepted: {accepted}"
         )
 
 

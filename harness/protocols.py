@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Protocol, runtime_checkable
+from typing import Any, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -11,8 +11,7 @@ import numpy as np
 EVENT_KINDS = ("restart", "sweep", "move", "level", "exhausted")
 
 
-@dataclass(frozen=True)
-class Event:
+class Event(NamedTuple):
     """Something a searcher wants shown: a restart, a neighbour sweep, a move, a level.
 
     ``data`` holds small, JSON-able values, e.g. ``{"at": [3, 1, 4]}`` for a restart,
@@ -22,7 +21,7 @@ class Event:
     """
 
     kind: str
-    data: dict[str, Any] = field(default_factory=dict)
+    data: dict[str, Any]
 
 
 @dataclass

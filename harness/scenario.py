@@ -1,7 +1,7 @@
 """Scenario files: TOML suites turned into validated cells and trials.
 
 Every mistake names the file, the line, the key and the fix, e.g.
-``scenarios/wide.toml:12: searchers: unknown searcher 'rrch'; available: grid-refinement, random, rrhc``.
+``scenarios/wide.toml:12: searchers: unknown searcher 'rrch'; available: grid-refinement, …``.
 """
 
 from __future__ import annotations
@@ -67,7 +67,9 @@ class _Locator:
     def __init__(self, path: Path, text: str) -> None:
         self.path = path
         self.lines = text.splitlines()
-        self.headers = [i for i, ln in enumerate(self.lines) if re.match(r"\s*\[\[\s*scenario\s*\]\]", ln)]
+        self.headers = [
+            i for i, ln in enumerate(self.lines) if re.match(r"\s*\[\[\s*scenario\s*\]\]", ln)
+        ]
         self.suite_line = next(
             (i for i, ln in enumerate(self.lines) if re.match(r"\s*\[\s*suite\s*\]", ln)), None
         )
@@ -82,10 +84,14 @@ class _Locator:
             end = nxt[0] if nxt else len(self.lines)
         for pattern in filter(None, [needle, key]):
             last = pattern.split(".")[-1]
-            rx = re.compile(rf"(^|[\s{{,\"']){re.escape(last)}(\s*=|[\"'])") if pattern == key else None
+            rx = (
+                re.compile(rf"(^|[\s{{,\"']){re.escape(last)}(\s*=|[\"'])")
+                if pattern == key
+                else None
+            )
             for i in range(start, end):
                 ln = self.lines[i].split("#", 1)[0]
-                if (rx.search(ln) if rx else pattern in ln):
+                if rx.search(ln) if rx else pattern in ln:
                     return i + 1
         return start + 1
 
@@ -121,8 +127,9 @@ def _set_dotted(raw: dict, dotted: str, value: Any) -> None:
     _set_dotted(node, ".".join(rest), value)
 
 
-def load_suite(path: str | Path, registry: Registry, trials: int | None = None,
-               seed: int | None = None) -> Suite:
+def load_suite(
+    path: str | Path, registry: Registry, trials: int | None = None, seed: int | None = None
+) -> Suite:
     """Read and validate a scenario file; raise :class:`ScenarioError` naming file and line."""
     path = Path(path)
     try:
@@ -139,11 +146,14 @@ def load_suite(path: str | Path, registry: Registry, trials: int | None = None,
     unknown_top = sorted(set(data) - {"suite", "scenario"})
     if unknown_top:
         raise ScenarioError(
-            f"{path}: unknown top-level key {unknown_top[0]!r}; a file has [suite] and [[scenario]] tables"
+            f"{path}: unknown top-level key {unknown_top[0]!r}; "
+            "a file has [suite] and [[scenario]] tables"
         )
     for key in suite_raw:
         if key not in SUITE_KEYS:
-            raise loc.error(None, key, f"unknown [suite] key; accepted: {', '.join(sorted(SUITE_KEYS))}")
+            raise loc.error(
+                None, key, f"unknown [suite] key; accepted: {', '.join(sorted(SUITE_KEYS))}"
+            )
     name = suite_raw.get("name", path.stem)
     n_trials = suite_raw.get("trials", 10) if trials is None else trials
     suite_seed = suite_raw.get("seed", 0) if seed is None else seed
@@ -162,11 +172,15 @@ def load_suite(path: str | Path, registry: Registry, trials: int | None = None,
         if not isinstance(sname, str) or not sname:
             raise loc.error(i, None, 'every [[scenario]] needs a name = "..."')
         if sname in names:
-            raise loc.error(i, "name", f"scenario name {sname!r} is used twice; names must be unique")
+            raise loc.error(
+                i, "name", f"scenario name {sname!r} is used twice; names must be unique"
+            )
         names.add(sname)
         for key in raw:
             if key not in SCENARIO_KEYS:
-                raise loc.error(i, key, f"unknown scenario key; accepted: {', '.join(SCENARIO_KEYS)}")
+                raise loc.error(
+                    i, key, f"unknown scenario key; accepted: {', '.join(SCENARIO_KEYS)}"
+                )
         cell_trials = raw.get("trials", n_trials) if trials is None else trials
         if not isinstance(cell_trials, int) or cell_trials < 1:
             raise loc.error(i, "trials", f"must be an integer >= 1, got {cell_trials!r}")
@@ -179,7 +193,9 @@ def load_suite(path: str | Path, registry: Registry, trials: int | None = None,
                 raise loc.error(i, key, "a sweep value must be a non-empty list", needle=f'"{key}"')
         keys = list(sweep)
         for combo in itertools.product(*(sweep[k] for k in keys)):
-            cell_raw = copy.deepcopy({k: v for k, v in raw.items() if k not in ("sweep", "searchers")})
+            cell_raw = copy.deepcopy(
+                {k: v for k, v in raw.items() if k not in ("sweep", "searchers")}
+            )
             cellvals = dict(zip(keys, combo, strict=True))
             for key, value in cellvals.items():
                 try:
@@ -194,7 +210,11 @@ def load_suite(path: str | Path, registry: Registry, trials: int | None = None,
 def _searchers(raw: dict, i: int, loc: _Locator, registry: Registry) -> list[Component]:
     items = raw.get("searchers")
     if not isinstance(items, list) or not items:
-        raise loc.error(i, "searchers", f"list at least one searcher; available: {registry.available('searcher')}")
+        raise loc.error(
+            i,
+            "searchers",
+            f"list at least one searcher; available: {registry.available('searcher')}",
+        )
     out = []
     for item in items:
         try:
@@ -212,13 +232,19 @@ def _searchers(raw: dict, i: int, loc: _Locator, registry: Registry) -> list[Com
     return out
 
 
-def _cell(raw: dict, cellvals: dict, suite: str, i: int, loc: _Locator, registry: Registry) -> CellSpec:
+def _cell(
+    raw: dict, cellvals: dict, suite: str, i: int, loc: _Locator, registry: Registry
+) -> CellSpec:
     space = raw.get("space")
     if not isinstance(space, dict):
-        raise loc.error(i, "space", "required: space = { ndim = 3, ndiv = 6, low = 0.0, high = 1.0 }")
+        raise loc.error(
+            i, "space", "required: space = { ndim = 3, ndiv = 6, low = 0.0, high = 1.0 }"
+        )
     for key in space:
         if key not in SPACE_KEYS:
-            raise loc.error(i, f"space.{key}", f"unknown space key; accepted: {', '.join(sorted(SPACE_KEYS))}")
+            raise loc.error(
+                i, f"space.{key}", f"unknown space key; accepted: {', '.join(sorted(SPACE_KEYS))}"
+            )
     try:
         cs = ControlSpace(**space)
     except (TypeError, ValueError) as err:
@@ -286,11 +312,15 @@ def _budget(value: Any, n_config: int, i: int, loc: _Locator) -> int:
         extra = set(value) - {"cycles", "per_config"}
         cycles = value.get("cycles")
         per = value.get("per_config")
-        if not extra and isinstance(cycles, int) and cycles >= 1 and (
-            per is None or (isinstance(per, int | float) and per > 0)
+        if (
+            not extra
+            and isinstance(cycles, int)
+            and cycles >= 1
+            and (per is None or (isinstance(per, int | float) and per > 0))
         ):
             return cycles if per is None else max(1, min(cycles, int(per * n_config)))
     raise loc.error(
-        i, "budget",
+        i,
+        "budget",
         f"must be an integer >= 1 or {{ cycles = N, per_config = x }}, got {value!r}",
     )

@@ -27,17 +27,26 @@ class ControlSpace:
     _step: np.ndarray = field(init=False, repr=False, compare=False)
     _strides: np.ndarray | None = field(init=False, repr=False, compare=False)
     _axis: np.ndarray = field(init=False, repr=False, compare=False)
+    _max: int = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if not isinstance(self.ndim, int) or isinstance(self.ndim, bool) or self.ndim < 1:
             raise ValueError(f"ndim must be an integer >= 1, got {self.ndim!r}")
-        if not isinstance(self.ndiv, int) or isinstance(self.ndiv, bool) or not 0 <= self.ndiv <= 30:
+        if (
+            not isinstance(self.ndiv, int)
+            or isinstance(self.ndiv, bool)
+            or not 0 <= self.ndiv <= 30
+        ):
             raise ValueError(f"ndiv must be an integer from 0 to 30, got {self.ndiv!r}")
         lo = np.broadcast_to(np.asarray(self.low, dtype=float), (self.ndim,)).copy()
         hi = np.broadcast_to(np.asarray(self.high, dtype=float), (self.ndim,)).copy()
         if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(hi > lo)):
-            raise ValueError(f"need finite low < high in every dimension, got low={self.low!r} high={self.high!r}")
+            raise ValueError(
+                "need finite low < high in every dimension, "
+                f"got low={self.low!r} high={self.high!r}"
+            )
         object.__setattr__(self, "_lo", lo)
+        object.__setattr__(self, "_max", 2**self.ndiv)
         object.__setattr__(self, "_step", (hi - lo) / 2**self.ndiv)
         strides = None
         if self.flat_fits:
@@ -80,19 +89,26 @@ class ControlSpace:
     def contains(self, indices: np.ndarray) -> np.ndarray:
         """Which rows of ``indices`` lie inside the bounds."""
         indices = np.asarray(indices)
-        return np.all((indices >= 0) & (indices <= self.max_index), axis=-1)
+        return ((indices >= 0) & (indices <= self._max)).all(axis=-1)
 
     def sample(self, rng: np.random.Generator, n: int = 1) -> np.ndarray:
         """``n`` uniformly random configurations, shape ``(n, ndim)``."""
-        return rng.integers(0, self.max_index, size=(n, self.ndim), endpoint=True, dtype=INDEX_DTYPE)
+        return rng.integers(
+            0, self.max_index, size=(n, self.ndim), endpoint=True, dtype=INDEX_DTYPE
+        )
 
     def axis_neighbours(self, index: np.ndarray) -> np.ndarray:
         """The ±1 neighbours along each dimension inside the bounds (up to ``2*ndim``).
 
         Order: dimension 0 down, dimension 0 up, dimension 1 down, ...
         """
-        cand = np.asarray(index, dtype=INDEX_DTYPE) + self._axis
-        return cand[self.contains(cand)]
+        index = np.asarray(index, dtype=INDEX_DTYPE)
+        # only one coordinate moves per row: row 2j leaves the space iff index[j] == 0,
+        # row 2j+1 iff index[j] == max (cheaper than bounds-checking every row)
+        keep = np.empty(2 * self.ndim, dtype=bool)
+        keep[0::2] = index > 0
+        keep[1::2] = index < self._max
+        return (index + self._axis)[keep]
 
     def full_neighbours(self, index: np.ndarray) -> np.ndarray:
         """All ``3**ndim - 1`` neighbours (every combination of -1, 0, +1) inside the bounds."""

@@ -27,7 +27,8 @@ def failed_result(spec: TrialSpec, err: BaseException) -> TrialResult:
         budget=spec.cell.budget,
         instance={},
         targets={
-            t.label: TargetResult(t.label, float("nan"), t.tol, None, None) for t in spec.cell.targets
+            t.label: TargetResult(t.label, float("nan"), t.tol, None, None)
+            for t in spec.cell.targets
         },
         best_cost=float("nan"),
         cycles=0,

@@ -44,7 +44,9 @@ def _cell_label(cell: dict) -> str:
 def _searcher_label(r: TrialResult) -> str:
     if not r.searcher_options:
         return r.searcher
-    return r.searcher + "[" + ",".join(f"{k}={v}" for k, v in sorted(r.searcher_options.items())) + "]"
+    return (
+        r.searcher + "[" + ",".join(f"{k}={v}" for k, v in sorted(r.searcher_options.items())) + "]"
+    )
 
 
 def summarise(results: list[TrialResult]) -> list[Row]:
@@ -62,7 +64,10 @@ def summarise(results: list[TrialResult]) -> list[Row]:
         ok = [r for r in rs if r.error is None]
         label = key[2]
         cyc = np.array(
-            [r.targets[label].cycles if r.targets[label].cycles is not None else r.budget for r in ok],
+            [
+                r.targets[label].cycles if r.targets[label].cycles is not None else r.budget
+                for r in ok
+            ],
             dtype=float,
         )
         hit = np.array([r.targets[label].cycles is not None for r in ok], dtype=bool)
@@ -78,9 +83,18 @@ def summarise(results: list[TrialResult]) -> list[Row]:
             mean = median = float("nan")
         rows.append(
             Row(
-                scenario=key[0], cell=key[1], target=label, searcher=key[3],
-                n_config=rs[0].n_config, K=k_text, trials=len(ok), successes=int(hit.sum()),
-                failed=len(rs) - len(ok), mean=mean, median=median, censored=bool((~hit).any()),
+                scenario=key[0],
+                cell=key[1],
+                target=label,
+                searcher=key[3],
+                n_config=rs[0].n_config,
+                K=k_text,
+                trials=len(ok),
+                successes=int(hit.sum()),
+                failed=len(rs) - len(ok),
+                mean=mean,
+                median=median,
+                censored=bool((~hit).any()),
             )
         )
     return rows
@@ -110,8 +124,19 @@ def format_table(results: list[TrialResult]) -> str:
     rows = summarise(results)
     ups = speedups(rows)
     refs = {(r.scenario, r.cell, r.target): r for r in rows if r.searcher == REFERENCE}
-    head = ["scenario", "cell", "target", "searcher", "n_config", "K", "mean", "median",
-            "mean/n_config", "success", "rrhc speed-up"]
+    head = [
+        "scenario",
+        "cell",
+        "target",
+        "searcher",
+        "n_config",
+        "K",
+        "mean",
+        "median",
+        "mean/n_config",
+        "success",
+        "rrhc speed-up",
+    ]
     lines = [head]
     for r in rows:
         up = ups.get((r.scenario, r.cell, r.target, r.searcher))
@@ -120,11 +145,21 @@ def format_table(results: list[TrialResult]) -> str:
         rough = r.censored or (ref is not None and ref.censored)
         up_text = "-" if up is None else f"{up:.3g}x" + ("*" if rough else "")
         succ = f"{r.successes}/{r.trials}" + (f" ({r.failed} failed)" if r.failed else "")
-        lines.append([
-            r.scenario, r.cell, r.target, r.searcher, f"{r.n_config:.4g}" if r.n_config > 1e6 else str(r.n_config),
-            r.K, _num(r.mean, r.censored), _num(r.median), _num(r.normalised, r.censored)
-            if not math.isnan(r.mean) else "-", succ, up_text,
-        ])
+        lines.append(
+            [
+                r.scenario,
+                r.cell,
+                r.target,
+                r.searcher,
+                f"{r.n_config:.4g}" if r.n_config > 1e6 else str(r.n_config),
+                r.K,
+                _num(r.mean, r.censored),
+                _num(r.median),
+                _num(r.normalised, r.censored) if not math.isnan(r.mean) else "-",
+                succ,
+                up_text,
+            ]
+        )
     widths = [max(len(str(row[i])) for row in lines) for i in range(len(head))]
     out = []
     for n, row in enumerate(lines):

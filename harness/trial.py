@@ -97,7 +97,10 @@ def build_parts(spec: TrialSpec, registry: Registry, tables=None) -> TrialParts:
     if cell.world is not None:
         world = build(registry.get("world", cell.world.name), world_rng, **cell.world.options)
     heuristic = build(
-        registry.get("heuristic", cell.heuristic.name), space, heuristic_rng, world,
+        registry.get("heuristic", cell.heuristic.name),
+        space,
+        heuristic_rng,
+        world,
         **cell.heuristic.options,
     )
     simulator = build(
@@ -194,21 +197,23 @@ def run_trial(
     exhausted = False
     seen_chunks: list[np.ndarray] = []
     seen_rows = 0
-    use_flat = space.flat_fits
 
     def drain(at: int) -> None:
         events = searcher.pop_events()
-        if listener is not None and events:
+        if events:
             listener.events(at, events)
 
     while cycles < budget:
         try:
             batch = searcher.ask()
-            drain(cycles)
+            if listener is not None:  # unrecorded trials drain once per round, after tell
+                drain(cycles)
         except PluginError:
             raise
         except Exception as err:
-            raise PluginError(f"searcher {s_name!r} ask() raised {type(err).__name__}: {err}") from err
+            raise PluginError(
+                f"searcher {s_name!r} ask() raised {type(err).__name__}: {err}"
+            ) from err
         n = len(batch)
         if n == 0:
             exhausted = True
@@ -249,10 +254,10 @@ def run_trial(
                 trace.append((cycles + k + 1, float(run[k])))
             best = min(best, float(run[-1]))
         taken = batch[:used] if used < n else batch
-        seen_chunks.append(space.flat(taken) if use_flat else taken)
+        seen_chunks.append(taken)
         seen_rows += used
         if seen_rows > _COMPACT_AT:
-            seen_chunks = [_unique(seen_chunks, use_flat)]
+            seen_chunks = [_unique(seen_chunks, space)]
             seen_rows = len(seen_chunks[0])
         if listener is not None:
             listener.batch(cycles, taken, costs[:used], rollout)
@@ -261,13 +266,18 @@ def run_trial(
             break
         try:
             searcher.tell(batch, costs)
-            drain(cycles)
+            if listener is not None:
+                drain(cycles)
+            else:
+                searcher.pop_events()
         except PluginError:
             raise
         except Exception as err:
-            raise PluginError(f"searcher {s_name!r} tell() raised {type(err).__name__}: {err}") from err
+            raise PluginError(
+                f"searcher {s_name!r} tell() raised {type(err).__name__}: {err}"
+            ) from err
 
-    distinct = len(_unique(seen_chunks, use_flat)) if seen_chunks else 0
+    distinct = len(_unique(seen_chunks, space)) if seen_chunks else 0
     heuristic = parts.heuristic
     instance = heuristic.instance() if callable(getattr(heuristic, "instance", None)) else {}
     if parts.world is not None and callable(getattr(parts.world, "describe", None)):
@@ -296,6 +306,9 @@ def run_trial(
     return result
 
 
-def _unique(chunks: list[np.ndarray], flat: bool) -> np.ndarray:
+def _unique(chunks: list[np.ndarray], space: ControlSpace) -> np.ndarray:
+    """The distinct configurations among the chunks, as index rows."""
     joined = np.concatenate(chunks)
-    return np.unique(joined) if flat else np.unique(joined, axis=0)
+    if space.flat_fits:
+        return space.unflat(np.unique(space.flat(joined)))
+    return np.unique(joined, axis=0)

@@ -31,7 +31,10 @@ class BowlCosine:
             self.d = space.values(self.d_index)
         else:
             self.d_index = None
-            lo, hi = space.values(np.zeros(space.ndim)), space.values(np.full(space.ndim, space.max_index))
+            lo, hi = (
+                space.values(np.zeros(space.ndim)),
+                space.values(np.full(space.ndim, space.max_index)),
+            )
             self.d = rng.uniform(lo, hi)
         self._a = 0.05 * self.f**2
         self._w = 2 * np.pi * self.f

@@ -80,7 +80,6 @@ class RandomRestartHillClimbing(BaseSearcher):
         return nb
 
     def tell(self, batch: np.ndarray, costs: np.ndarray) -> None:
-        costs = np.asarray(costs, dtype=float)
         if self.memory:
             for f, c in zip(self.space.flat(batch).tolist(), costs.tolist(), strict=True):
                 self._seen[f] = c
@@ -94,9 +93,11 @@ class RandomRestartHillClimbing(BaseSearcher):
         if self._known is not None:
             batch = np.concatenate([batch, self._known[0]])
             costs = np.concatenate([costs, self._known[1]])
-        if len(costs) and costs.min() < self._current_cost:
-            k = int(np.argmin(costs))
-            self.emit("move", src=self._current.tolist(), dst=batch[k].tolist(), cost=float(costs[k]))
+        k = int(costs.argmin()) if len(costs) else -1
+        if k >= 0 and costs[k] < self._current_cost:
+            self.emit(
+                "move", src=self._current.tolist(), dst=batch[k].tolist(), cost=float(costs[k])
+            )
             self._current = batch[k].copy()
             self._current_cost = float(costs[k])
         else:

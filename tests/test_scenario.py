@@ -1,0 +1,149 @@
+from __future__ import annotations
+
+import textwrap
+
+import pytest
+
+from harness.scenario import ScenarioError, load_suite
+from harness.specs import Component
+
+GOOD = """\
+[suite]
+name = "paper-systematic"
+trials = 3
+seed = 2013
+
+[[scenario]]
+name = "dimensionality"
+space = { ndim = 3, ndiv = 6, low = 0.0, high = 1.0 }
+simulator = "identity"
+heuristic = { name = "bowl-cosine", f = 6 }
+targets = [0.0, 0.05]
+budget = 20_000_000
+searchers = ["rrhc", "grid-refinement", { name = "random", replacement = true }]
+sweep = { "space.ndim" = [1, 2, 3, 4, 5, 6] }
+"""
+
+
+def write(tmp_path, text, name="s.toml"):
+    p = tmp_path / name
+    p.write_text(textwrap.dedent(text))
+    return p
+
+
+def test_the_issue_example_expands_into_cells(tmp_path, registry):
+    suite = load_suite(write(tmp_path, GOOD), registry)
+    assert suite.name == "paper-systematic" and suite.seed == 2013
+    assert [c.space["ndim"] for c, _, _ in suite.cells] == [1, 2, 3, 4, 5, 6]
+    cell, searchers, trials = suite.cells[0]
+    assert cell.cell == {"space.ndim": 1} and trials == 3
+    assert searchers[2] == Component("random", {"replacement": True})
+    assert len(suite.trial_specs()) == 6 * 3 * 3
+
+
+def test_sweep_product_and_short_component_form(tmp_path, registry):
+    text = GOOD.replace(
+        'heuristic = { name = "bowl-cosine", f = 6 }', 'heuristic = "bowl-cosine"'
+    ).replace(
+        'sweep = { "space.ndim" = [1, 2, 3, 4, 5, 6] }',
+        'sweep = { "space.ndim" = [2, 3], "heuristic.f" = [1, 12] }',
+    )
+    suite = load_suite(write(tmp_path, text), registry)
+    combos = [(c.space["ndim"], c.heuristic.options["f"]) for c, _, _ in suite.cells]
+    assert combos == [(2, 1), (2, 12), (3, 1), (3, 12)]
+    assert suite.cells[0][0].heuristic.name == "bowl-cosine"
+
+
+def test_budget_per_config_caps(tmp_path, registry):
+    text = GOOD.replace("budget = 20_000_000", "budget = { cycles = 1000, per_config = 2 }")
+    suite = load_suite(write(tmp_path, text), registry)
+    assert [c.budget for c, _, _ in suite.cells][:3] == [130, 1000, 1000]  # 2 * 65, then capped
+
+
+@pytest.mark.parametrize(
+    "old, new, message",
+    [
+        (
+            '"rrhc", "grid',
+            '"rrch", "grid',
+            r"s.toml:13: searchers: unknown searcher 'rrch'; available: .*grid-refinement.*random.*rrhc",
+        ),
+        (
+            "replacement = true",
+            "replace = true",
+            r"s.toml:13: searchers: searcher 'random' has no option 'replace'; accepted: replacement, batch",
+        ),
+        (
+            "f = 6 }",
+            "f = 6, g = 1 }",
+            r"s.toml:10: heuristic: heuristic 'bowl-cosine' has no option 'g'; accepted: f, d",
+        ),
+        (
+            'simulator = "identity"',
+            'simulator = "identiti"',
+            r"s.toml:9: simulator: unknown simulator 'identiti'; available: ",
+        ),
+        ("budget = 20_000_000", "budget = -5", r"s.toml:12: budget: must be an integer >= 1"),
+        (
+            "targets = [0.0, 0.05]",
+            'targets = ["best"]',
+            r"s.toml:11: targets: 'best' is not a number or \"global\"",
+        ),
+        (
+            "ndiv = 6,",
+            "ndiv = 6, ndvi = 2,",
+            r"s.toml:\d+: space.ndvi: unknown space key; accepted: high, low, ndim, ndiv",
+        ),
+        (
+            '"space.ndim" = [1, 2, 3, 4, 5, 6]',
+            '"space.ndim" = []',
+            r"s.toml:14: space.ndim: a sweep value must be a non-empty list",
+        ),
+        ("seed = 2013", "seed = -1", r"s.toml:4: seed: must be an integer >= 0"),
+        (
+            'name = "dimensionality"',
+            'name = "dimensionality"\nbugdet = 3',
+            r"s.toml:\d+: bugdet: unknown scenario key; accepted: name, ",
+        ),
+        (
+            '"space.ndim" = [1, 2, 3, 4, 5, 6]',
+            '"space.ndim" = [0]',
+            r"s.toml:8: space: ndim must be an integer >= 1",
+        ),
+    ],
+)
+def test_mistakes_name_file_line_key_and_fix(tmp_path, registry, old, new, message):
+    assert old in GOOD
+    path = write(tmp_path, GOOD.replace(old, new))
+    with pytest.raises(ScenarioError, match=message):
+        load_suite(path, registry)
+
+
+def test_invalid_toml_and_missing_file(tmp_path, registry):
+    with pytest.raises(ScenarioError, match="s.toml: not valid TOML"):
+        load_suite(write(tmp_path, "[suite\n"), registry)
+    with pytest.raises(ScenarioError, match="cannot read"):
+        load_suite(tmp_path / "nope.toml", registry)
+
+
+def test_second_scenario_errors_point_into_it(tmp_path, registry):
+    second = (
+        GOOD.split("[[scenario]]")[1].replace('"dimensionality"', '"b"').replace("rrhc", "nope")
+    )
+    path = write(tmp_path, GOOD + "\n[[scenario]]" + second)
+    with pytest.raises(ScenarioError, match=r"s.toml:23: searchers: unknown searcher 'nope'"):
+        load_suite(path, registry)
+
+
+def test_shipped_scenarios_validate(registry):
+    from pathlib import Path
+
+    files = sorted((Path(__file__).parents[1] / "scenarios").glob("*.toml"))
+    assert files
+    for f in files:
+        try:
+            load_suite(f, registry)
+        except ScenarioError as err:
+            if "unknown" in str(err) and "available" in str(err):
+                pytest.skip(f"{f.name} names a plugin not installed here: {err}")
+            raise
