@@ -1,0 +1,63 @@
+"""``hillbench report``: tables and figures (the paper's analogues) from the results store."""
+
+from __future__ import annotations
+
+import sys
+
+from harness.store import DEFAULT_DB, DEFAULT_DIR, ResultsStore, StoreError
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("report", help="write report.md, report.html and figures from the store")
+    p.add_argument(
+        "--db",
+        metavar="PATH",
+        default=str(DEFAULT_DB),
+        help=f"results database (default: {DEFAULT_DB})",
+    )
+    p.add_argument(
+        "--out",
+        metavar="DIR",
+        default=None,
+        help=f"where report.md, report.html and figures/ go (default: {DEFAULT_DIR})",
+    )
+    p.add_argument(
+        "--suite",
+        action="append",
+        default=[],
+        metavar="NAME",
+        help="only this suite (repeatable; default: every suite, its latest run)",
+    )
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from harness.report import build_report
+
+    try:
+        with ResultsStore.open(args.db, create=False) as store:
+            latest = store.latest_runs(args.suite or None)
+            if not latest:
+                known = ", ".join(store.latest_runs()) or "none"
+                raise StoreError(
+                    f"{args.db}: no trials to report"
+                    + (
+                        f" for suite(s) {', '.join(args.suite)} (stored suites: {known})"
+                        if args.suite
+                        else "; run `hillbench run` first"
+                    )
+                )
+            paths = build_report(store, args.out or DEFAULT_DIR, suites=args.suite or None)
+    except StoreError as err:
+        print(f"hillbench: error: {err}", file=sys.stderr)
+        return 2
+    except OSError as err:
+        print(
+            f"hillbench: error: {err.filename}: cannot write the report: {err.strerror}; "
+            f"pass --out DIR",
+            file=sys.stderr,
+        )
+        return 2
+    print(f"report:  {paths.html}  and  {paths.md}")
+    print(f"figures: {paths.figures}/ ({len(paths.images)} PNG + SVG)")
+    return 0

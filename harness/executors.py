@@ -1,0 +1,313 @@
+"""Where trials run: in this process, in a local process pool, or on a Dask cluster.
+
+Every executor runs the same function, :func:`run_task`, on the same :class:`Task` objects,
+and every trial takes its seeds from its :class:`~harness.specs.TrialSpec`, never from the
+order or the place it runs in: so the three executors give the same numbers.
+
+Trials are grouped into tasks (:func:`make_tasks`) so that the cost of shipping a task to a
+worker stays small beside the work in it. The trials of one cell and trial index (all its
+searchers) share one world instance, so they go into the same task: the worker's
+precomputed cost table for that instance is then reused instead of rebuilt per searcher.
+
+Each worker process loads the plugin registry once (the ``--plugin`` modules and
+``HILLBENCH_PLUGINS``, passed explicitly so a remote Dask worker sees the same list) and keeps
+it, with its table cache, for every task it runs.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import threading
+from collections.abc import Iterable, Iterator, Sequence
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from dataclasses import dataclass, field
+from typing import Any
+
+from harness.plugins import PluginError, Registry, load_registry
+from harness.specs import TrialSpec
+from harness.suite import failed_result, run_one
+from harness.trial import TrialResult
+
+EXECUTORS = ("serial", "process", "dask")
+
+
+class ExecutorError(Exception):
+    """An executor could not start or a worker could not set up; the message says how to fix it."""
+
+
+@dataclass(frozen=True)
+class WorkItem:
+    spec: TrialSpec
+    identity: str
+
+
+@dataclass(frozen=True)
+class Task:
+    """A group of trials run together by one worker, in order."""
+
+    index: int
+    items: tuple[WorkItem, ...]
+    cost: float = 0.0  # estimated cycles, for ordering (largest first)
+
+
+@dataclass(frozen=True)
+class WorkerConfig:
+    """What every worker needs besides the task: sent with each task (it is small)."""
+
+    plugins: tuple[str, ...] = ()
+    versions: dict[str, str] = field(default_factory=dict)
+    recording: Any = None  # a harness.recording.RecordingPolicy, or None
+    tables: bool = True
+
+
+def default_jobs() -> int:
+    """One worker per core this process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+# -- task sizing ----------------------------------------------------------------------------
+
+
+def estimated_cycles(spec: TrialSpec) -> float:
+    """A rough cost: a trial runs at most its budget and rarely much past n_config."""
+    space = spec.cell.space
+    n_config = (2 ** space["ndiv"] + 1) ** space["ndim"]
+    return float(min(spec.cell.budget, n_config)) + 50.0  # + fixed cost of building a trial
+
+
+def make_tasks(
+    items: Sequence[WorkItem], workers: int, per_worker: int = 8, max_items: int = 64
+) -> list[Task]:
+    """Group trials into tasks: whole (cell, trial) groups, about ``per_worker`` tasks a worker.
+
+    A group's trials stay together (shared world instance and table). Groups are packed in
+    suite order until a task holds ~1/(workers*per_worker) of the estimated work or
+    ``max_items`` trials; tasks are returned largest first so the long ones start early and
+    the short ones fill the gaps at the end.
+    """
+    groups: dict[tuple[int, int], list[WorkItem]] = {}
+    for item in items:
+        groups.setdefault((id(item.spec.cell), item.spec.trial), []).append(item)
+    costs = [sum(estimated_cycles(i.spec) for i in g) for g in groups.values()]
+    total = sum(costs)
+    chunk = total / max(1, workers * per_worker)
+    tasks: list[Task] = []
+    current: list[WorkItem] = []
+    cost = 0.0
+    for group, gcost in zip(groups.values(), costs, strict=True):
+        if current and (cost + gcost > chunk or len(current) + len(group) > max_items):
+            tasks.append(Task(len(tasks), tuple(current), cost))
+            current, cost = [], 0.0
+        current.extend(group)
+        cost += gcost
+    if current:
+        tasks.append(Task(len(tasks), tuple(current), cost))
+    return sorted(tasks, key=lambda t: (-t.cost, t.index))
+
+
+# -- the worker side ------------------------------------------------------------------------
+
+_STATE = threading.local()
+_REGISTRIES: dict[tuple[str, ...], Registry] = {}
+_LOCK = threading.Lock()
+
+
+def _registry(plugins: tuple[str, ...]) -> Registry:
+    with _LOCK:
+        reg = _REGISTRIES.get(plugins)
+        if reg is None:
+            reg = _REGISTRIES[plugins] = load_registry(plugins)
+        return reg
+
+
+def _tables():
+    """This thread's cost-table cache (one per worker process when single-threaded)."""
+    if not hasattr(_STATE, "tables"):
+        try:
+            from harness.tables import Tables
+        except ImportError:
+            _STATE.tables = None
+        else:
+            _STATE.tables = Tables()
+    return _STATE.tables
+
+
+def run_task(task: Task, config: WorkerConfig) -> list[tuple[str, TrialResult]]:
+    """Run a task's trials in order; what a worker executes. Never raises for a plugin's fault."""
+    try:
+        registry = _registry(config.plugins)
+    except PluginError as err:
+        raise ExecutorError(f"worker (pid {os.getpid()}) cannot load the plugins: {err}") from err
+    versions = registry.versions()
+    if config.versions and versions != config.versions:
+        raise ExecutorError(
+            f"worker (pid {os.getpid()}) has plugin versions {versions}, the driver has "
+            f"{config.versions}: install the same versions on every worker"
+        )
+    tables = _tables() if config.tables else None
+    out = []
+    for item in task.items:
+        listener = None
+        if config.recording is not None:
+            try:
+                listener = config.recording.listener_for(item.spec, item.identity)
+            except Exception as err:  # a broken recorder must not sink the suite either
+                out.append(
+                    (
+                        item.identity,
+                        failed_result(
+                            item.spec, RuntimeError(f"recording: {type(err).__name__}: {err}")
+                        ),
+                    )
+                )
+                continue
+        out.append((item.identity, run_one(item.spec, registry, listener, tables)))
+    return out
+
+
+# -- executors ------------------------------------------------------------------------------
+
+
+class Executor:
+    """Runs tasks and yields each task's results as soon as it finishes (any order)."""
+
+    name = "base"
+    jobs = 1
+
+    def run(
+        self, tasks: Iterable[Task], config: WorkerConfig
+    ) -> Iterator[list[tuple[str, TrialResult]]]:
+        raise NotImplementedError
+
+    def close(self) -> None:
+        pass
+
+    def __enter__(self) -> Executor:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def describe(self) -> str:
+        return f"{self.name} ({self.jobs} worker{'s' if self.jobs != 1 else ''})"
+
+
+class SerialExecutor(Executor):
+    """In this process, one task after another: for debugging and for tiny suites."""
+
+    name = "serial"
+
+    def run(self, tasks, config):
+        for task in tasks:
+            yield run_task(task, config)
+
+
+class ProcessExecutor(Executor):
+    """A local process pool. Workers fork from a server that has imported the harness once."""
+
+    name = "process"
+
+    def __init__(self, jobs: int | None = None) -> None:
+        self.jobs = jobs or default_jobs()
+        ctx = multiprocessing.get_context("forkserver")
+        # the driver may run a progress thread: forking it is unsafe, a fork server is not
+        ctx.set_forkserver_preload(["harness.executors", "harness.trial", "numpy"])
+        self._pool = ProcessPoolExecutor(max_workers=self.jobs, mp_context=ctx)
+
+    def run(self, tasks, config):
+        pending = {self._pool.submit(run_task, t, config) for t in tasks}
+        try:
+            while pending:
+                done, pending = wait(pending, return_when=FIRST_COMPLETED)
+                for fut in done:
+                    yield fut.result()
+        finally:
+            for fut in pending:
+                fut.cancel()
+
+    def close(self) -> None:
+        self._pool.shutdown(wait=True, cancel_futures=True)
+
+
+class DaskExecutor(Executor):
+    """A Dask ``distributed`` cluster: an existing scheduler, or ``local`` (a LocalCluster).
+
+    The local cluster listens on 127.0.0.1 only (its dashboard too, on a free port).
+    """
+
+    name = "dask"
+
+    def __init__(self, scheduler: str = "local", jobs: int | None = None) -> None:
+        try:
+            from distributed import Client, LocalCluster
+        except ImportError as err:
+            raise ExecutorError(
+                "--executor dask needs the 'distributed' package: pip install 'hillbench[dask]'"
+            ) from err
+        self._cluster = None
+        if scheduler == "local":
+            self.jobs = jobs or default_jobs()
+            self._cluster = LocalCluster(
+                n_workers=self.jobs,
+                threads_per_worker=1,
+                processes=True,
+                host="127.0.0.1",
+                dashboard_address="127.0.0.1:0",
+                scheduler_port=0,
+                silence_logs=40,
+            )
+            self._client = Client(self._cluster)
+        else:
+            try:
+                self._client = Client(scheduler, timeout=30)
+            except OSError as err:
+                raise ExecutorError(
+                    f"cannot reach the Dask scheduler at {scheduler!r}: {err}; check the address "
+                    f"(tcp://HOST:8786) or use --dask-scheduler local"
+                ) from err
+            self.jobs = jobs or max(1, sum(self._client.nthreads().values()))
+        self.scheduler = scheduler
+
+    def run(self, tasks, config):
+        from distributed import as_completed
+
+        tasks = list(tasks)
+        if not tasks:
+            return
+        cfg = self._client.scatter(config, broadcast=True)
+        # tasks come largest first; a higher priority runs earlier
+        futures = [
+            self._client.submit(run_task, t, cfg, pure=False, priority=len(tasks) - i)
+            for i, t in enumerate(tasks)
+        ]
+        try:
+            for fut in as_completed(futures):
+                yield fut.result()
+        finally:
+            self._client.cancel(futures)
+
+    def close(self) -> None:
+        self._client.close()
+        if self._cluster is not None:
+            self._cluster.close()
+
+    def describe(self) -> str:
+        where = "local cluster on 127.0.0.1" if self.scheduler == "local" else self.scheduler
+        return f"dask ({where}, {self.jobs} workers)"
+
+
+def make_executor(
+    name: str, jobs: int | None = None, dask_scheduler: str | None = None
+) -> Executor:
+    """The executor a ``--executor`` name asks for."""
+    if name == "serial":
+        return SerialExecutor()
+    if name == "process":
+        return ProcessExecutor(jobs)
+    if name == "dask":
+        return DaskExecutor(dask_scheduler or "local", jobs)
+    raise ExecutorError(f"unknown executor {name!r}; choose one of {', '.join(EXECUTORS)}")

@@ -1,0 +1,175 @@
+"""Progress of a suite run: trials done of total, rate and ETA, per suite and per cell.
+
+On a terminal this is a live ``rich`` display (one bar per suite, one per cell being worked
+on); elsewhere (a log file, CI) it prints a plain line every few seconds and one per finished
+cell, since a redrawn bar turns a log into noise. ``quiet`` prints nothing.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections import OrderedDict
+from dataclasses import dataclass
+from typing import IO, Any
+
+MODES = ("auto", "rich", "plain", "quiet")
+MAX_CELL_BARS = 6  # cells shown at once; the rest wait hidden until they advance
+
+
+@dataclass
+class _Count:
+    label: str
+    total: int
+    done: int
+    start_done: int
+    task_id: Any = None
+
+
+def _duration(seconds: float) -> str:
+    if seconds != seconds or seconds == float("inf"):
+        return "?"
+    seconds = int(round(seconds))
+    h, rem = divmod(seconds, 3600)
+    m, s = divmod(rem, 60)
+    return f"{h}h{m:02d}m{s:02d}s" if h else (f"{m}m{s:02d}s" if m else f"{s}s")
+
+
+class SuiteProgress:
+    """Counts finished trials; ``advance`` after each one, ``close`` at the end."""
+
+    def __init__(
+        self, mode: str = "auto", stream: IO[str] | None = None, plain_every: float = 10.0
+    ) -> None:
+        if mode not in MODES:
+            raise ValueError(f"progress mode must be one of {MODES}, got {mode!r}")
+        self.stream = stream or sys.stdout
+        if mode == "auto":
+            mode = "rich" if getattr(self.stream, "isatty", lambda: False)() else "plain"
+        self.mode = mode
+        self.plain_every = plain_every
+        self.t0 = time.monotonic()
+        self._last_line = self.t0
+        self.suites: dict[str, _Count] = {}
+        self.cells: dict[tuple[str, Any], _Count] = {}
+        self._active: OrderedDict[tuple[str, Any], None] = OrderedDict()
+        self._rich = None
+        if mode == "rich":
+            self._start_rich()
+
+    def _start_rich(self) -> None:
+        from rich.console import Console
+        from rich.progress import (
+            BarColumn,
+            MofNCompleteColumn,
+            Progress,
+            ProgressColumn,
+            TextColumn,
+            TimeElapsedColumn,
+            TimeRemainingColumn,
+        )
+        from rich.text import Text
+
+        class RateColumn(ProgressColumn):
+            def render(self, task) -> Text:
+                speed = task.finished_speed or task.speed
+                return Text(
+                    "-/s" if speed is None else f"{speed:.1f}/s", style="progress.data.speed"
+                )
+
+        self._rich = Progress(
+            TextColumn("{task.description}"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            RateColumn(),
+            TimeElapsedColumn(),
+            TextColumn("ETA"),
+            TimeRemainingColumn(),
+            console=Console(file=self.stream),
+            transient=False,
+            speed_estimate_period=60.0,
+        )
+        self._rich.start()
+
+    # -- setup ---------------------------------------------------------------------------------
+
+    def add_suite(
+        self, name: str, total: int, done: int, cells: dict[Any, tuple[str, int, int]]
+    ) -> None:
+        """A suite: ``total`` trials, ``done`` stored; ``cells``: key -> (label, total, done)."""
+        self.suites[name] = s = _Count(name, total, done, done)
+        for key, (label, ctotal, cdone) in cells.items():
+            self.cells[(name, key)] = _Count(label, ctotal, cdone, cdone)
+        if self._rich is not None:
+            s.task_id = self._rich.add_task(f"[bold]{name}[/]", total=total, completed=done)
+        elif self.mode == "plain":
+            self._print(f"{name}: {total} trials, {done} already stored, {total - done} to run")
+
+    # -- updates -------------------------------------------------------------------------------
+
+    def advance(self, suite: str, cell: Any, n: int = 1) -> None:
+        s = self.suites[suite]
+        c = self.cells[(suite, cell)]
+        s.done += n
+        c.done += n
+        if self._rich is not None:
+            self._rich.update(s.task_id, completed=s.done)
+            self._rich_cell(suite, cell, c)
+        elif self.mode == "plain":
+            if c.done >= c.total:
+                self._print(f"{suite}: cell {c.label} done ({c.total} trials)")
+            now = time.monotonic()
+            if s.done >= s.total or now - self._last_line >= self.plain_every:
+                self._print(self.line(suite))
+                self._last_line = now
+
+    def _rich_cell(self, suite: str, cell: Any, c: _Count) -> None:
+        key = (suite, cell)
+        if c.task_id is None:
+            c.task_id = self._rich.add_task(f"  {c.label}", total=c.total, completed=c.start_done)
+        self._rich.update(c.task_id, completed=c.done, visible=True)
+        self._active.pop(key, None)
+        if c.done >= c.total:
+            self._rich.update(c.task_id, visible=False)
+            self._rich.console.print(f"  {suite}: cell {c.label} done ({c.total} trials)")
+            return
+        self._active[key] = None
+        while len(self._active) > MAX_CELL_BARS:
+            old, _ = self._active.popitem(last=False)
+            self._rich.update(self.cells[old].task_id, visible=False)
+
+    def line(self, suite: str) -> str:
+        """``quick: 120/540 trials (22%), 4.1 trials/s, ETA 1m42s``."""
+        s = self.suites[suite]
+        elapsed = max(time.monotonic() - self.t0, 1e-9)
+        new = s.done - s.start_done
+        rate = new / elapsed
+        left = s.total - s.done
+        eta = left / rate if rate > 0 else float("inf")
+        pct = 100.0 * s.done / s.total if s.total else 100.0
+        tail = "done" if left == 0 else f"ETA {_duration(eta)}"
+        return (
+            f"{suite}: {s.done}/{s.total} trials ({pct:.0f}%), {rate:.1f} trials/s, "
+            f"elapsed {_duration(elapsed)}, {tail}"
+        )
+
+    def log(self, message: str) -> None:
+        """A line above the bars (or a plain line); nothing when quiet."""
+        if self._rich is not None:
+            self._rich.console.print(message, markup=False, highlight=False)
+        elif self.mode == "plain":
+            self._print(message)
+
+    def _print(self, text: str) -> None:
+        print(text, file=self.stream, flush=True)
+
+    def close(self) -> None:
+        if self._rich is not None:
+            self._rich.stop()
+            self._rich = None
+
+    def __enter__(self) -> SuiteProgress:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

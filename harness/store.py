@@ -1,0 +1,594 @@
+"""The results store: one SQLite file, written only by the driver, one commit per arrival.
+
+Why SQLite: it is embedded (no server to start), survives a killed process (a commit is on
+disk or it is not), and anyone can query it with ``sqlite3`` or pandas. The schema is
+documented in ``docs/results.md``; :data:`SCHEMA_VERSION` changes whenever it does.
+
+A trial's key is its identity (:meth:`harness.specs.TrialSpec.identity`): a hash of the
+resolved cell configuration, the searcher and its options, the plugin versions, the trial
+index and the suite seed. Rerunning a suite asks :meth:`ResultsStore.finished` which keys are
+already there and runs only the rest, so an interrupted run resumes and an edited scenario
+gets new keys instead of the old numbers. A failed trial (a plugin raised) is stored with
+``status = 'failed'`` and is run again on the next run.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime as _dt
+import json
+import math
+import sqlite3
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from harness.specs import TrialSpec
+from harness.suite import jsonl_record
+from harness.trial import TargetResult, TrialResult
+
+SCHEMA_VERSION = 1
+DEFAULT_DIR = Path("hillbench-results")
+DEFAULT_DB = DEFAULT_DIR / "results.sqlite"
+_SQLITE_MAGIC = b"SQLite format 3\x00"
+_INT64 = 2**63 - 1
+
+_SCHEMA = """
+CREATE TABLE IF NOT EXISTS meta (
+    key   TEXT PRIMARY KEY,
+    value TEXT NOT NULL
+);
+CREATE TABLE IF NOT EXISTS runs (
+    run_id            INTEGER PRIMARY KEY AUTOINCREMENT,
+    started_at        TEXT NOT NULL,
+    finished_at       TEXT,
+    status            TEXT NOT NULL,
+    argv              TEXT NOT NULL,
+    executor          TEXT,
+    jobs              INTEGER,
+    hillbench_version TEXT,
+    versions          TEXT NOT NULL,
+    recordings        TEXT
+);
+CREATE TABLE IF NOT EXISTS run_trials (
+    run_id   INTEGER NOT NULL REFERENCES runs(run_id),
+    position INTEGER NOT NULL,
+    suite    TEXT NOT NULL,
+    scenario TEXT NOT NULL,
+    cell     TEXT NOT NULL,
+    identity TEXT NOT NULL,
+    PRIMARY KEY (run_id, position)
+);
+CREATE INDEX IF NOT EXISTS run_trials_by_suite ON run_trials (suite, run_id);
+CREATE TABLE IF NOT EXISTS trials (
+    identity         TEXT PRIMARY KEY,
+    suite            TEXT NOT NULL,
+    scenario         TEXT NOT NULL,
+    cell             TEXT NOT NULL,
+    cell_label       TEXT NOT NULL,
+    config           TEXT NOT NULL,
+    searcher         TEXT NOT NULL,
+    searcher_options TEXT NOT NULL,
+    searcher_label   TEXT NOT NULL,
+    trial            INTEGER NOT NULL,
+    suite_seed       INTEGER NOT NULL,
+    seed             INTEGER NOT NULL,
+    n_config         INTEGER NOT NULL,
+    budget           INTEGER NOT NULL,
+    cycles           INTEGER NOT NULL,
+    distinct_configs INTEGER NOT NULL,
+    best_cost        REAL,
+    wall_s           REAL NOT NULL,
+    exhausted        INTEGER NOT NULL,
+    status           TEXT NOT NULL CHECK (status IN ('ok', 'failed')),
+    error            TEXT,
+    instance         TEXT NOT NULL,
+    trace            TEXT NOT NULL,
+    attempts         INTEGER NOT NULL DEFAULT 1,
+    run_id           INTEGER,
+    finished_at      TEXT NOT NULL
+);
+CREATE INDEX IF NOT EXISTS trials_by_cell ON trials (suite, scenario, cell_label, searcher_label);
+CREATE TABLE IF NOT EXISTS targets (
+    identity TEXT NOT NULL,
+    position INTEGER NOT NULL,
+    label    TEXT NOT NULL,
+    value    REAL,
+    tol      REAL NOT NULL,
+    cycles   INTEGER,
+    K        INTEGER,
+    PRIMARY KEY (identity, label)
+);
+"""
+
+
+class StoreError(Exception):
+    """The results database cannot be opened or written; the message names the file and the fix."""
+
+
+@dataclass(frozen=True)
+class PlanEntry:
+    """One trial as a run's suite lists it: its names, and the identity its numbers are under."""
+
+    suite: str
+    scenario: str
+    cell: dict[str, Any]
+    identity: str
+
+
+@dataclass
+class StoredTrial:
+    """One row of ``trials`` with its targets, as the statistics and the report read it."""
+
+    identity: str
+    result: TrialResult
+    config: dict[str, Any]
+    cell_label: str
+    searcher_label: str
+    suite_seed: int
+    status: str
+    attempts: int
+    run_id: int | None
+    finished_at: str
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+
+def searcher_label(name: str, options: dict[str, Any]) -> str:
+    """``rrhc`` or ``rrhc[memory=True]``: the same text the printed table uses."""
+    if not options:
+        return name
+    return name + "[" + ",".join(f"{k}={v}" for k, v in sorted(options.items())) + "]"
+
+
+def cell_label(cell: dict[str, Any]) -> str:
+    return ",".join(f"{k}={v}" for k, v in cell.items()) or "-"
+
+
+def export_record(trial: StoredTrial) -> dict[str, Any]:
+    """The per-trial object of ``run --jsonl`` and ``hillbench export`` (same fields in both)."""
+    return {
+        "identity": trial.identity,
+        "status": trial.status,
+        **jsonl_record(trial.result, "full"),
+    }
+
+
+def _now() -> str:
+    return _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
+
+
+def _big(n: int | None):
+    """SQLite integers are 64-bit; a larger n_config (or K) is stored as its decimal text."""
+    if n is None:
+        return None
+    n = int(n)
+    return n if -_INT64 <= n <= _INT64 else str(n)
+
+
+def _unbig(v) -> int | None:
+    return None if v is None else int(v)
+
+
+def _real(x: float | None):
+    if x is None:
+        return None
+    x = float(x)
+    return None if math.isnan(x) else x
+
+
+def _unreal(x) -> float:
+    return float("nan") if x is None else float(x)
+
+
+def _dumps(obj: Any) -> str:
+    from harness.specs import canonical
+
+    return canonical(obj)
+
+
+class ResultsStore:
+    """The SQLite results database. Open with :meth:`open`; one instance per driver process."""
+
+    def __init__(self, path: Path, conn: sqlite3.Connection) -> None:
+        self.path = path
+        self._conn = conn
+
+    # -- opening ---------------------------------------------------------------------------
+
+    @classmethod
+    def open(cls, path: str | Path = DEFAULT_DB, *, create: bool = True) -> ResultsStore:
+        """Open (and with ``create``, make) the database; raise :class:`StoreError` if unusable.
+
+        Nothing is ever deleted or rewritten here: a file that is not a hillbench database is
+        left exactly as it was, and the error says how to get going again.
+        """
+        path = Path(path)
+        fresh = f"pass --db NEW_PATH to use another file, or move {path} aside"
+        if path.is_dir():
+            raise StoreError(
+                f"{path}: is a directory, not a results database; pass --db {path}/results.sqlite"
+            )
+        if not path.exists():
+            if not create:
+                raise StoreError(
+                    f"{path}: no results database here; run `hillbench run` first or pass --db PATH"
+                )
+            try:
+                path.parent.mkdir(parents=True, exist_ok=True)
+            except OSError as err:
+                raise StoreError(
+                    f"{path}: cannot create the directory {path.parent}: {err.strerror}; "
+                    f"pass --db PATH in a writable directory"
+                ) from err
+        else:
+            try:
+                with path.open("rb") as fh:
+                    head = fh.read(len(_SQLITE_MAGIC))
+            except OSError as err:
+                raise StoreError(
+                    f"{path}: cannot read the results database: {err.strerror}"
+                ) from err
+            if head and head != _SQLITE_MAGIC:
+                raise StoreError(
+                    f"{path}: not a SQLite database (another file, or damaged beyond its header); "
+                    f"it was left untouched: {fresh}"
+                )
+        try:
+            conn = sqlite3.connect(path, timeout=30.0, isolation_level=None)
+        except sqlite3.Error as err:
+            raise StoreError(
+                f"{path}: cannot open the results database: {err}; "
+                f"pass --db PATH in a writable directory"
+            ) from err
+        store = cls(path, conn)
+        try:
+            store._prepare(create)
+        except sqlite3.DatabaseError as err:
+            conn.close()
+            text = str(err)
+            if "readonly" in text or "unable to open" in text or "disk I/O" in text:
+                raise StoreError(
+                    f"{path}: cannot write the results database ({text}); "
+                    f"pass --db PATH in a writable directory"
+                ) from err
+            raise StoreError(
+                f"{path}: the results database is damaged (sqlite: {text}); it was left untouched: "
+                f"salvage it with `sqlite3 {path} .recover | sqlite3 recovered.sqlite`, or {fresh}"
+            ) from err
+        return store
+
+    def _prepare(self, create: bool) -> None:
+        c = self._conn
+        c.execute("PRAGMA busy_timeout = 30000")
+        check = c.execute("PRAGMA quick_check").fetchone()[0]
+        if check != "ok":
+            raise sqlite3.DatabaseError(f"integrity check failed: {check}")
+        tables = {r[0] for r in c.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+        if tables and "meta" not in tables:
+            raise StoreError(
+                f"{self.path}: a SQLite database, but not a hillbench results database "
+                f"(tables: {', '.join(sorted(tables))}); it was left untouched: pass --db NEW_PATH"
+            )
+        if "meta" in tables:
+            row = c.execute("SELECT value FROM meta WHERE key = 'schema_version'").fetchone()
+            version = int(row[0]) if row else 0
+            if version != SCHEMA_VERSION:
+                raise StoreError(
+                    f"{self.path}: results schema version {version}, this hillbench reads version "
+                    f"{SCHEMA_VERSION}; use the hillbench that wrote it, or pass --db NEW_PATH"
+                )
+        if not create:
+            return
+        # WAL keeps readers (hillbench report) working while a run writes; a killed process
+        # loses at most the transaction it was in.
+        c.execute("PRAGMA journal_mode = WAL")
+        c.execute("PRAGMA synchronous = NORMAL")
+        c.execute("BEGIN IMMEDIATE")
+        try:
+            for statement in _SCHEMA.split(";"):  # executescript would commit half-way
+                if statement.strip():
+                    c.execute(statement)
+            c.execute(
+                "INSERT OR IGNORE INTO meta (key, value) "
+                "VALUES ('schema_version', ?), ('created_at', ?)",
+                (str(SCHEMA_VERSION), _now()),
+            )
+            c.execute("COMMIT")
+        except BaseException:
+            if c.in_transaction:
+                c.execute("ROLLBACK")
+            raise
+
+    def close(self) -> None:
+        self._conn.close()
+
+    def __enter__(self) -> ResultsStore:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def _write(self, fn, *args):
+        """Run ``fn`` in one transaction; a failing disk becomes a StoreError naming the file."""
+        c = self._conn
+        try:
+            c.execute("BEGIN IMMEDIATE")
+            try:
+                out = fn(c, *args)
+                c.execute("COMMIT")
+            except BaseException:
+                if c.in_transaction:
+                    c.execute("ROLLBACK")
+                raise
+        except sqlite3.Error as err:
+            raise StoreError(
+                f"{self.path}: cannot write the results database: {err}; the trials committed so "
+                f"far are kept: fix the cause (disk space, permissions) and rerun to resume"
+            ) from err
+        return out
+
+    # -- runs ------------------------------------------------------------------------------
+
+    def begin_run(
+        self,
+        argv: Sequence[str],
+        executor: str,
+        jobs: int,
+        versions: dict[str, str],
+        recordings: str | None,
+        hillbench_version: str,
+    ) -> int:
+        def go(c):
+            cur = c.execute(
+                "INSERT INTO runs (started_at, status, argv, executor, jobs, hillbench_version, "
+                "versions, recordings) VALUES (?, 'running', ?, ?, ?, ?, ?, ?)",
+                (
+                    _now(),
+                    json.dumps(list(argv)),
+                    executor,
+                    jobs,
+                    hillbench_version,
+                    _dumps(versions),
+                    recordings,
+                ),
+            )
+            return int(cur.lastrowid)
+
+        return self._write(go)
+
+    def plan(self, run_id: int, entries: Iterable[PlanEntry]) -> None:
+        """Record which trials the run's suites list, in suite order, with their names.
+
+        Names live here, not in the identity: two scenarios may hold the very same cell (the
+        paper's three sweeps share their centre point), which is then run and stored once and
+        listed under both names.
+        """
+        rows = [
+            (run_id, pos, e.suite, e.scenario, _dumps(e.cell), e.identity)
+            for pos, e in enumerate(entries)
+        ]
+        self._write(
+            lambda c: c.executemany("INSERT INTO run_trials VALUES (?, ?, ?, ?, ?, ?)", rows)
+        )
+
+    def end_run(self, run_id: int, status: str) -> None:
+        self._write(
+            lambda c: c.execute(
+                "UPDATE runs SET finished_at = ?, status = ? WHERE run_id = ?",
+                (_now(), status, run_id),
+            )
+        )
+
+    def runs(self) -> list[dict[str, Any]]:
+        cur = self._conn.execute("SELECT * FROM runs ORDER BY run_id")
+        names = [d[0] for d in cur.description]
+        return [dict(zip(names, row, strict=True)) for row in cur]
+
+    # -- trials ----------------------------------------------------------------------------
+
+    def finished(self, identities: Iterable[str]) -> set[str]:
+        """The identities among ``identities`` stored with status ``ok`` (not to be rerun)."""
+        return self._status_in(identities, "ok")
+
+    def failed(self, identities: Iterable[str]) -> set[str]:
+        return self._status_in(identities, "failed")
+
+    def _status_in(self, identities: Iterable[str], status: str) -> set[str]:
+        ids = list(identities)
+        out: set[str] = set()
+        for i in range(0, len(ids), 500):
+            chunk = ids[i : i + 500]
+            marks = ",".join("?" * len(chunk))
+            q = f"SELECT identity FROM trials WHERE status = ? AND identity IN ({marks})"
+            out.update(r[0] for r in self._conn.execute(q, (status, *chunk)))
+        return out
+
+    def put(
+        self, items: Iterable[tuple[str, TrialSpec, TrialResult]], run_id: int | None = None
+    ) -> int:
+        """Store finished trials in one transaction; a rerun trial replaces its old row."""
+        items = list(items)
+
+        def go(c):
+            for identity, spec, result in items:
+                self._put_one(c, identity, spec, result, run_id)
+            return len(items)
+
+        return self._write(go)
+
+    @staticmethod
+    def _put_one(c, identity: str, spec: TrialSpec, r: TrialResult, run_id: int | None) -> None:
+        row = c.execute("SELECT attempts FROM trials WHERE identity = ?", (identity,)).fetchone()
+        attempts = 1 + (row[0] if row else 0)
+        c.execute("DELETE FROM targets WHERE identity = ?", (identity,))
+        config = {
+            **spec.cell.describe(),
+            "evaluation": spec.cell.evaluation,
+            "table_limit": spec.cell.table_limit,
+        }
+        c.execute(
+            "INSERT OR REPLACE INTO trials VALUES "
+            "(?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+            (
+                identity,
+                r.suite,
+                r.scenario,
+                _dumps(r.cell),
+                cell_label(r.cell),
+                _dumps(config),
+                r.searcher,
+                _dumps(r.searcher_options),
+                searcher_label(r.searcher, r.searcher_options),
+                r.trial,
+                spec.suite_seed,
+                _big(r.seed),
+                _big(r.n_config),
+                r.budget,
+                r.cycles,
+                r.distinct,
+                _real(r.best_cost),
+                float(r.wall_s),
+                int(bool(r.exhausted)),
+                "failed" if r.error else "ok",
+                r.error,
+                _dumps(r.instance),
+                _dumps([[int(a), float(b)] for a, b in r.trace]),
+                attempts,
+                run_id,
+                _now(),
+            ),
+        )
+        c.executemany(
+            "INSERT INTO targets VALUES (?, ?, ?, ?, ?, ?, ?)",
+            [
+                (identity, pos, t.label, _real(t.value), float(t.tol), t.cycles, _big(t.K))
+                for pos, t in enumerate(r.targets.values())
+            ],
+        )
+
+    def load(
+        self,
+        identities: Sequence[str] | None = None,
+        suites: Sequence[str] | None = None,
+    ) -> list[StoredTrial]:
+        """Stored trials: these identities in this order, or all (of ``suites``) as inserted."""
+        if identities is not None:
+            found: dict[str, StoredTrial] = {}
+            ids = list(identities)
+            for i in range(0, len(ids), 500):
+                chunk = ids[i : i + 500]
+                where = f"identity IN ({','.join('?' * len(chunk))})"
+                for t in self._select(where, chunk):
+                    found[t.identity] = t
+            return [found[i] for i in ids if i in found]
+        if suites:
+            return self._select(f"suite IN ({','.join('?' * len(suites))})", list(suites))
+        return self._select("1", [])
+
+    def _select(self, where: str, params: list) -> list[StoredTrial]:
+        c = self._conn
+        cur = c.execute(f"SELECT * FROM trials WHERE {where} ORDER BY rowid", params)
+        names = [d[0] for d in cur.description]
+        rows = [dict(zip(names, row, strict=True)) for row in cur]
+        if not rows:
+            return []
+        targets: dict[str, list[TargetResult]] = {r["identity"]: [] for r in rows}
+        ids = list(targets)
+        for i in range(0, len(ids), 500):
+            chunk = ids[i : i + 500]
+            q = (
+                f"SELECT identity, label, value, tol, cycles, K FROM targets WHERE identity IN "
+                f"({','.join('?' * len(chunk))}) ORDER BY identity, position"
+            )
+            for ident, label, value, tol, cycles, k in c.execute(q, chunk):
+                targets[ident].append(TargetResult(label, _unreal(value), tol, cycles, _unbig(k)))
+        out = []
+        for r in rows:
+            result = TrialResult(
+                suite=r["suite"],
+                scenario=r["scenario"],
+                cell=json.loads(r["cell"]),
+                searcher=r["searcher"],
+                searcher_options=json.loads(r["searcher_options"]),
+                trial=r["trial"],
+                seed=int(r["seed"]),
+                n_config=int(r["n_config"]),
+                budget=r["budget"],
+                instance=json.loads(r["instance"]),
+                targets={t.label: t for t in targets[r["identity"]]},
+                best_cost=_unreal(r["best_cost"]),
+                cycles=r["cycles"],
+                distinct=r["distinct_configs"],
+                wall_s=r["wall_s"],
+                exhausted=bool(r["exhausted"]),
+                trace=[(int(a), float(b)) for a, b in json.loads(r["trace"])],
+                error=r["error"],
+            )
+            out.append(
+                StoredTrial(
+                    identity=r["identity"],
+                    result=result,
+                    config=json.loads(r["config"]),
+                    cell_label=r["cell_label"],
+                    searcher_label=r["searcher_label"],
+                    suite_seed=r["suite_seed"],
+                    status=r["status"],
+                    attempts=r["attempts"],
+                    run_id=r["run_id"],
+                    finished_at=r["finished_at"],
+                )
+            )
+        return out
+
+    def latest_runs(self, suites: Sequence[str] | None = None) -> dict[str, int]:
+        """For each suite, the most recent run that listed it (what report and export show).
+
+        Older trials of an edited scenario stay in the database (``export --all`` lists them)
+        but would mix two versions of a cell in one table, so a report takes the latest plan.
+        """
+        rows = self._conn.execute(
+            "SELECT suite, MAX(run_id) FROM run_trials GROUP BY suite ORDER BY MIN(run_id)"
+        ).fetchall()
+        return {suite: run_id for suite, run_id in rows if not suites or suite in suites}
+
+    def load_plan(self, run_id: int, suite: str) -> list[StoredTrial]:
+        """The trials a run listed for a suite, in suite order, named as that run named them.
+
+        Trials not (yet) stored, e.g. after a kill, are left out.
+        """
+        entries = self._conn.execute(
+            "SELECT scenario, cell, identity FROM run_trials WHERE run_id = ? AND suite = ? "
+            "ORDER BY position",
+            (run_id, suite),
+        ).fetchall()
+        stored = {t.identity: t for t in self.load([e[2] for e in entries])}
+        out = []
+        for scenario, cell, identity in entries:
+            t = stored.get(identity)
+            if t is None:
+                continue
+            cell_d = json.loads(cell)
+            result = dataclasses.replace(
+                t.result,
+                suite=suite,
+                scenario=scenario,
+                cell=cell_d,
+                targets=dict(t.result.targets),
+            )
+            out.append(dataclasses.replace(t, result=result, cell_label=cell_label(cell_d)))
+        return out
+
+    def load_latest(self, suites: Sequence[str] | None = None) -> list[StoredTrial]:
+        """Every suite's latest plan, suite after suite."""
+        out = []
+        for suite, run_id in self.latest_runs(suites).items():
+            out.extend(self.load_plan(run_id, suite))
+        return out
+
+    def count(self) -> dict[str, int]:
+        rows = self._conn.execute("SELECT status, COUNT(*) FROM trials GROUP BY status").fetchall()
+        return {status: n for status, n in rows}
