@@ -4,10 +4,19 @@ Plugins are modules that implement the hooks in :mod:`harness.hookspecs`. They c
 from the ``hillbench`` entry-point group (the built-ins are listed there too), from
 module names given with ``--plugin MODULE``, and from the ``HILLBENCH_PLUGINS``
 environment variable (comma-separated module names).
+
+A name ending in ``:*`` registers a *family*: ``register("nevergrad:*", factory)``
+makes every ``nevergrad:<member>`` a valid name. :meth:`Registry.get` resolves
+``nevergrad:NGOpt`` to that factory, and :func:`build` calls it with the keyword
+``member="NGOpt"``. A family factory that has a ``members()`` callable (returning the
+accepted member names) gets unknown members refused with a list of close and
+available ones.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import difflib
 import importlib
 import importlib.metadata
 import inspect
@@ -23,6 +32,9 @@ from harness import hookspecs
 KINDS = ("searcher", "heuristic", "simulator", "world")
 _HOOKS = {kind: f"register_{kind}s" for kind in KINDS}
 ENTRY_POINT_GROUP = "hillbench"
+FAMILY_SUFFIX = ":*"
+#: the keyword through which a family factory receives its member name
+MEMBER_KEYWORD = "member"
 
 
 class PluginError(Exception):
@@ -39,6 +51,12 @@ class Registration:
     plugin: str
     distribution: str | None = None
     version: str | None = None
+    member: str | None = None  # for a name resolved through a family: the part after ":"
+
+    @property
+    def is_family(self) -> bool:
+        """Whether this registers a family of names (``prefix:*``)."""
+        return self.name.endswith(FAMILY_SUFFIX)
 
     @property
     def description(self) -> str:
@@ -65,9 +83,31 @@ class Registry:
         try:
             return self.entries[kind][name]
         except KeyError:
+            family = self._family(kind, name)
+            if family is not None:
+                return family
             raise PluginError(
                 f"unknown {kind} {name!r}; available: {self.available(kind)}"
             ) from None
+
+    def _family(self, kind: str, name: str) -> Registration | None:
+        """Resolve ``prefix:member`` through a registered ``prefix:*`` family, if any."""
+        prefix, sep, member = name.partition(":")
+        fam = self.entries.get(kind, {}).get(prefix + FAMILY_SUFFIX) if sep else None
+        if fam is None:
+            return None
+        members = family_members(fam)
+        if not member or (members is not None and member not in members):
+            what = "an empty member" if not member else f"no member {member!r}"
+            hint = ""
+            if members is not None:
+                close = difflib.get_close_matches(member, members, n=3, cutoff=0.6)
+                shown = close + [m for m in members if m not in close][: max(0, 8 - len(close))]
+                more = len(members) - len(shown)
+                hint = "; available: " + ", ".join(f"{prefix}:{m}" for m in shown)
+                hint += f" (and {more} more)" if more > 0 else ""
+            raise PluginError(f"unknown {kind} {name!r}: family {fam.name!r} has {what}{hint}")
+        return dataclasses.replace(fam, name=name, member=member)
 
     def names(self, kind: str) -> list[str]:
         return sorted(self.entries[kind])
@@ -175,6 +215,19 @@ def _add(registry: Registry, reg: Registration) -> None:
         raise PluginError(
             f"plugin {reg.plugin!r} registered {reg.kind} {reg.name!r} with a non-callable factory"
         )
+    if reg.is_family:
+        prefix = reg.name[: -len(FAMILY_SUFFIX)]
+        if not prefix or ":" in prefix or "*" in prefix:
+            raise PluginError(
+                f"plugin {reg.plugin!r} registered {reg.kind} family {reg.name!r}; a family "
+                f"name is 'prefix:*' with a prefix free of ':' and '*'"
+            )
+        names, var_kw = accepted_options(reg.factory, _FIXED[reg.kind])
+        if MEMBER_KEYWORD not in names and not var_kw:
+            raise PluginError(
+                f"plugin {reg.plugin!r} registered {reg.kind} family {reg.name!r} whose factory "
+                f"takes no keyword {MEMBER_KEYWORD!r}; add it: the member name arrives there"
+            )
     existing = registry.entries[reg.kind].get(reg.name)
     if existing is not None:
         raise PluginError(
@@ -207,6 +260,14 @@ _FIXED = {"searcher": 2, "heuristic": 3, "simulator": 2, "world": 1}
 def check_options(reg: Registration, options: dict) -> None:
     """Raise :class:`PluginError` if ``options`` holds a key the factory does not accept."""
     names, var_kw = accepted_options(reg.factory, _FIXED[reg.kind])
+    if reg.is_family or reg.member is not None:
+        names = [n for n in names if n != MEMBER_KEYWORD]  # set by the name, not an option
+        if MEMBER_KEYWORD in options:
+            raise PluginError(
+                f"{reg.kind} {reg.name!r}: {MEMBER_KEYWORD!r} comes from the name "
+                f"({reg.name.partition(':')[0]}:<member>), not an option; "
+                f"accepted: {', '.join(names) or '(none)'}"
+            )
     if var_kw:
         return
     unknown = sorted(set(options) - set(names))
@@ -221,6 +282,13 @@ def check_options(reg: Registration, options: dict) -> None:
 def build(reg: Registration, *args, **options):
     """Call a factory, wrapping anything it raises with the plugin's name."""
     check_options(reg, options)
+    if reg.member is not None:
+        options = {**options, MEMBER_KEYWORD: reg.member}
+    elif reg.is_family:
+        raise PluginError(
+            f"{reg.kind} {reg.name!r} is a family; name a member, e.g. "
+            f"{reg.name[: -len(FAMILY_SUFFIX)]}:<member>"
+        )
     try:
         return reg.factory(*args, **options)
     except PluginError:
@@ -228,4 +296,20 @@ def build(reg: Registration, *args, **options):
     except Exception as err:
         raise PluginError(
             f"{reg.kind} {reg.name!r} ({reg.origin}) failed to build: {type(err).__name__}: {err}"
+        ) from err
+
+
+def family_members(reg: Registration) -> list[str] | None:
+    """The member names a family accepts, or None when its factory does not say."""
+    lister = getattr(reg.factory, "members", None)
+    if not callable(lister):
+        return None
+    try:
+        return [str(m) for m in lister()]
+    except PluginError:
+        raise
+    except Exception as err:
+        raise PluginError(
+            f"{reg.kind} family {reg.name!r} ({reg.origin}) cannot list its members: "
+            f"{type(err).__name__}: {err}"
         ) from err
