@@ -1,0 +1,1 @@
+"""An example hillbench plugin package (see docs/plugins.md in hillbench)."""
