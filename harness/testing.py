@@ -555,7 +555,9 @@ def _costs(h: Any, rollout: Rollout, n: int, where: str) -> np.ndarray:
         raise _fail(where, f"cost() returned dtype {arr.dtype}; expected float64")
     if not np.all(np.isfinite(arr)):
         bad = int(np.flatnonzero(~np.isfinite(arr))[0])
-        raise _fail(where, f"cost() returned {arr[bad]!r} for row {bad}; costs must be finite")
+        raise _fail(
+            where, f"cost() returned {float(arr[bad])!r} for row {bad}; costs must be finite"
+        )
     return arr
 
 
