@@ -163,6 +163,9 @@ class _Figures:
         import matplotlib.pyplot as plt
 
         self.plt = plt
+        # plain tick labels (log axes default to mathtext, which costs a second a figure) and
+        # SVG text kept as text: a report of many figures stays quick to write
+        plt.rcParams["svg.fonttype"] = "none"
         self.out = out
         out.mkdir(parents=True, exist_ok=True)
         self.png: list[Path] = []
@@ -180,11 +183,27 @@ class _Figures:
             self.colours[searcher] = cycle[idx % len(cycle)]
         return self.colours[searcher]
 
+    @staticmethod
+    def plain_log_ticks(ax, axis: str = "y") -> None:
+        from matplotlib.ticker import FuncFormatter, NullFormatter
+
+        target = ax.yaxis if axis == "y" else ax.xaxis
+        target.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+        lo, hi = ax.get_ylim() if axis == "y" else ax.get_xlim()
+        if lo > 0 and hi / lo < 30:  # under ~1.5 decades: label the 2s and 5s as well
+
+            def minor(v, _):
+                return f"{v:g}" if f"{v:.0e}"[0] in "25" else ""
+
+            target.set_minor_formatter(FuncFormatter(minor))
+        else:
+            target.set_minor_formatter(NullFormatter())
+
     def save(self, fig, name: str) -> Path:
         png = self.out / f"{name}.png"
         svg = self.out / f"{name}.svg"
-        fig.savefig(png, dpi=110, bbox_inches="tight")
-        fig.savefig(svg, bbox_inches="tight")
+        fig.savefig(png, dpi=110)
+        fig.savefig(svg)
         self.plt.close(fig)
         self.png.append(png)
         self.svg.append(svg)
@@ -239,6 +258,7 @@ def _sweep_figure(
             if cen.any():
                 ax.plot(x[cen], y[cen], "o", color=c, mfc="white", ms=7, zorder=5)
         ax.set_yscale("log")
+        figs.plain_log_ticks(ax, "y")
         ax.set_xticks(xs)
         ax.set_xlabel(short)
         ax.set_ylabel("mean cycles / n_config")
@@ -261,12 +281,19 @@ def _ecdf_figure(figs: _Figures, suite: str, scenario: str, rows: list[TargetSta
         x = np.concatenate(([e.x[0] if len(e.x) else 1e-9], e.x))
         y = np.concatenate(([0.0], e.y))
         if len(e.x):
-            ax.step(x, y, where="post", color=figs.colour(s), label=f"{s} ({e.pairs} runs)")
+            ax.step(
+                x,
+                y,
+                where="post",
+                color=figs.colour(s),
+                label=f"{s} ({e.pairs} trial-target pairs)",
+            )
             drawn = True
     if not drawn:
         figs.plt.close(fig)
         return None
     ax.set_xscale("log")
+    figs.plain_log_ticks(ax, "x")
     ax.set_ylim(0, 1.02)
     ax.set_xlabel("cycles / n_config")
     ax.set_ylabel("fraction of (trial, target) pairs solved")
@@ -330,8 +357,10 @@ def _anytime_figure(
     lo, hi = (min(lows), max(highs)) if lows else (0, 1)
     for ax in (ax_mean, ax_med):
         ax.set_xscale("log")
+        figs.plain_log_ticks(ax, "x")
         if lo > 0 and hi / lo > 50:
             ax.set_yscale("log")
+            figs.plain_log_ticks(ax, "y")
         ax.set_xlabel("search cycles")
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=7)
@@ -472,6 +501,10 @@ def _stats_table(
         "recordings",
     ]
     body: list[list[Cell]] = []
+    cells = list(dict.fromkeys(r.cell_label for r in rows))
+    targets = list(dict.fromkeys(r.target for r in rows))
+    # searchers side by side for each cell and target: the comparison the table is for
+    rows = sorted(rows, key=lambda r: (cells.index(r.cell_label), targets.index(r.target)))
     for r in rows:
         up = ups.get((r.suite, r.scenario, r.cell_label, r.target, r.searcher))
         up_text = "-"

@@ -74,7 +74,7 @@ CREATE TABLE IF NOT EXISTS trials (
     trial            INTEGER NOT NULL,
     suite_seed       INTEGER NOT NULL,
     seed             INTEGER NOT NULL,
-    n_config         INTEGER NOT NULL,
+    n_config         NOT NULL,  -- no type: an integer, or its decimal text past 64 bits
     budget           INTEGER NOT NULL,
     cycles           INTEGER NOT NULL,
     distinct_configs INTEGER NOT NULL,
@@ -97,7 +97,7 @@ CREATE TABLE IF NOT EXISTS targets (
     value    REAL,
     tol      REAL NOT NULL,
     cycles   INTEGER,
-    K        INTEGER,
+    K,              -- no type, like trials.n_config
     PRIMARY KEY (identity, label)
 );
 """
@@ -264,9 +264,13 @@ class ResultsStore:
     def _prepare(self, create: bool) -> None:
         c = self._conn
         c.execute("PRAGMA busy_timeout = 30000")
-        check = c.execute("PRAGMA quick_check").fetchone()[0]
-        if check != "ok":
-            raise sqlite3.DatabaseError(f"integrity check failed: {check}")
+        problems = [r[0] for r in c.execute("PRAGMA quick_check(20)")]
+        if problems != ["ok"]:
+            lines = [ln for p in problems for ln in str(p).splitlines() if "***" not in ln]
+            more = f" and {len(lines) - 1} more problems" if len(lines) > 1 else ""
+            raise sqlite3.DatabaseError(
+                f"integrity check failed: {lines[0] if lines else '?'}{more}"
+            )
         tables = {r[0] for r in c.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
         if tables and "meta" not in tables:
             raise StoreError(

@@ -101,7 +101,7 @@ def add_parser(sub) -> None:
         type=int,
         default=20000,
         metavar="MAX",
-        help="record at most MAX cycles of a trial (default: 20000)",
+        help="record the per-cycle data of at most MAX cycles a trial (0: no cap; default 20000)",
     )
     p.add_argument("--live", action="store_true", help="stream recordings to a Rerun viewer")
     p.add_argument("--connect", metavar="URL", help="stream recordings to the Rerun viewer at URL")
@@ -124,10 +124,6 @@ def _recording_policy(args):
         if args.live or args.connect:
             raise RunError("--live/--connect stream recordings: drop --record none")
         return None
-    if not (mode in ("first", "all") or (mode.isdigit() and int(mode) > 0)):
-        raise RunError(f"--record {mode!r}: choose none, first, all or a number of trials N >= 1")
-    if args.record_cycles < 1:
-        raise RunError(f"--record-cycles {args.record_cycles}: must be >= 1")
     try:
         from harness.recording import RecordingPolicy
     except ImportError as err:
@@ -137,13 +133,17 @@ def _recording_policy(args):
                 f"imported: {err}; reinstall hillbench (pip install -e .) or pass --record none"
             ) from err
         return "unavailable"
-    return RecordingPolicy(
-        mode=int(mode) if mode.isdigit() else mode,
-        max_cycles=args.record_cycles,
-        root=str(DEFAULT_RECORDINGS),
-        live=bool(args.live),
-        connect=args.connect,
-    )
+    try:
+        policy = RecordingPolicy(
+            mode=mode,
+            max_cycles=args.record_cycles,
+            root=str(DEFAULT_RECORDINGS),
+            live=bool(args.live),
+            connect=args.connect,
+        )
+    except ValueError as err:
+        raise RunError(str(err)) from err
+    return policy if policy.enabled else None
 
 
 def _run(args) -> int:

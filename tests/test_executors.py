@@ -1,0 +1,195 @@
+"""Executors: the same trials give the same numbers in-process, in a pool and on Dask."""
+
+from __future__ import annotations
+
+import textwrap
+
+import pytest
+
+from harness import executors
+from harness.cli import main
+from harness.executors import (
+    ExecutorError,
+    ProcessExecutor,
+    SerialExecutor,
+    WorkerConfig,
+    WorkItem,
+    make_tasks,
+    run_task,
+)
+from harness.scenario import load_suite
+from harness.store import ResultsStore
+
+SUITE = """
+[suite]
+name = "ex"
+trials = 4
+seed = 3
+
+[[scenario]]
+name = "bowl"
+space = { ndim = 2, ndiv = 4, low = 0.0, high = 1.0 }
+simulator = "identity"
+heuristic = { name = "bowl-cosine", f = 4 }
+targets = [0.0, 0.05]
+budget = 3000
+searchers = ["rrhc", "grid-refinement", "random"]
+sweep = { "space.ndim" = [2, 3] }
+
+[[scenario]]
+name = "budget"
+space = { ndim = 2, ndiv = 3, low = 0.0, high = 1.0 }
+simulator = "identity"
+heuristic = { name = "bowl-cosine", f = 2 }
+targets = ["global"]
+budget = 200
+stop = "budget"
+searchers = ["rrhc", "random"]
+"""
+
+EXTRA_PLUGIN = '''
+from harness import hookimpl
+from plugins.searchers.random_search import RandomSearch
+
+
+class ExtraRandom(RandomSearch):
+    """Random search under another name, only known where this module is imported."""
+
+
+@hookimpl
+def register_searchers(register):
+    register("extra-random", ExtraRandom)
+'''
+
+
+@pytest.fixture
+def suite_file(tmp_path):
+    path = tmp_path / "ex.toml"
+    path.write_text(SUITE)
+    return path
+
+
+def _items(suite, registry):
+    versions = registry.versions()
+    return [WorkItem(s, s.identity(versions)) for s in suite.trial_specs()]
+
+
+def _numbers(results):
+    """Everything a trial measured except its wall time."""
+    out = {}
+    for ident, r in results:
+        out[ident] = (
+            r.cycles,
+            r.distinct,
+            r.best_cost,
+            r.error,
+            tuple(r.trace),
+            tuple((k, t.cycles, t.K) for k, t in r.targets.items()),
+        )
+    return out
+
+
+def _run_all(executor, tasks, config):
+    with executor:
+        return [pair for batch in executor.run(tasks, config) for pair in batch]
+
+
+def test_make_tasks_keeps_each_cell_and_trial_together(suite_file, registry):
+    suite = load_suite(suite_file, registry)
+    items = _items(suite, registry)
+    tasks = make_tasks(items, workers=2)
+    flat = [i for t in tasks for i in t.items]
+    assert sorted(i.identity for i in flat) == sorted(i.identity for i in items)  # each once
+    home = {}
+    for t in tasks:
+        for i in t.items:
+            key = (id(i.spec.cell), i.spec.trial)
+            assert home.setdefault(key, t.index) == t.index  # a group never splits
+    assert 1 < len(tasks) <= 2 * 8 + 1
+    assert [t.cost for t in tasks] == sorted((t.cost for t in tasks), reverse=True)
+    assert len(make_tasks(items, workers=1, max_items=3)) >= len(items) // 3
+
+
+def test_serial_process_and_dask_give_identical_trials(suite_file, registry):
+    suite = load_suite(suite_file, registry)
+    items = _items(suite, registry)
+    config = WorkerConfig(versions=registry.versions())
+    serial = _numbers(_run_all(SerialExecutor(), make_tasks(items, 1), config))
+    assert len(serial) == len(items)
+    pool = _numbers(_run_all(ProcessExecutor(2), make_tasks(items, 2), config))
+    assert pool == serial
+    pytest.importorskip("distributed")
+    from harness.executors import DaskExecutor
+
+    dask = _numbers(_run_all(DaskExecutor("local", 2), make_tasks(items, 2, per_worker=3), config))
+    assert dask == serial
+
+
+def test_worker_loads_the_registry_once(monkeypatch, suite_file, registry):
+    calls = []
+    real = executors.load_registry
+    monkeypatch.setattr(executors, "load_registry", lambda mods: calls.append(mods) or real(mods))
+    monkeypatch.setattr(executors, "_REGISTRIES", {})
+    suite = load_suite(suite_file, registry)
+    tasks = make_tasks(_items(suite, registry), 2)
+    for t in tasks:
+        run_task(t, WorkerConfig())
+    assert calls == [()]
+
+
+def test_worker_with_other_plugin_versions_refuses(suite_file, registry):
+    suite = load_suite(suite_file, registry)
+    (task, *_) = make_tasks(_items(suite, registry), 1)
+    with pytest.raises(ExecutorError, match="plugin versions.*install the same versions"):
+        run_task(task, WorkerConfig(versions={"hillbench": "0.0.0-other"}))
+
+
+@pytest.mark.parametrize("how", ["--plugin", "HILLBENCH_PLUGINS"])
+def test_process_workers_see_the_drivers_plugins(how, tmp_path, monkeypatch, capsys):
+    (tmp_path / "hb_extra_plugin.py").write_text(EXTRA_PLUGIN)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    scen = tmp_path / "extra.toml"
+    scen.write_text(
+        textwrap.dedent("""
+        [suite]
+        name = "extra"
+        trials = 3
+        [[scenario]]
+        name = "bowl"
+        space = { ndim = 2, ndiv = 3, low = 0.0, high = 1.0 }
+        simulator = "identity"
+        heuristic = "bowl-cosine"
+        targets = [0.0]
+        budget = 500
+        searchers = ["extra-random", "random"]
+    """)
+    )
+    pre = []
+    if how == "--plugin":
+        pre = ["--plugin", "hb_extra_plugin"]
+    else:
+        monkeypatch.setenv("HILLBENCH_PLUGINS", "hb_extra_plugin")
+    db = tmp_path / "r.sqlite"
+    code = main(
+        [
+            *pre,
+            "run",
+            str(scen),
+            "--executor",
+            "process",
+            "--jobs",
+            "2",
+            "--db",
+            str(db),
+            "--record",
+            "none",
+            "--no-report",
+            "--quiet",
+        ]
+    )
+    assert code == 0, capsys.readouterr().err
+    with ResultsStore.open(db, create=False) as store:
+        trials = store.load()
+    assert len(trials) == 6 and all(t.ok for t in trials)
+    # same searcher stream name aside, extra-random is random search: same instances, own seeds
+    assert {t.result.searcher for t in trials} == {"extra-random", "random"}

@@ -1,0 +1,261 @@
+"""Resume: a killed suite loses nothing and repeats nothing; an edited one gets new trials."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import re
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from harness.cli import main
+from harness.plugins import load_registry
+from harness.scenario import load_suite
+from harness.store import ResultsStore
+
+SLOW_PLUGIN = '''
+import os
+import time
+
+from harness import hookimpl
+from plugins.heuristics.bowl_cosine import BowlCosine
+from plugins.searchers.random_search import RandomSearch
+
+
+class SlowBowl(BowlCosine):
+    """Eq. 1 that takes 30 ms a batch, so a suite lasts long enough to be killed part-way."""
+
+    def cost(self, rollout):
+        time.sleep(0.03)
+        return super().cost(rollout)
+
+
+class Flaky(RandomSearch):
+    """Random search that raises while the file named by ``flag`` exists."""
+
+    def __init__(self, space, rng, *, flag="", batch=4):
+        super().__init__(space, rng, batch=batch)
+        self.flag = flag
+
+    def ask(self):
+        if self.flag and os.path.exists(self.flag):
+            raise RuntimeError("flaky searcher: flag file present")
+        return super().ask()
+
+
+@hookimpl
+def register_heuristics(register):
+    register("slow-bowl", SlowBowl)
+
+
+@hookimpl
+def register_searchers(register):
+    register("flaky", Flaky)
+'''
+
+SLOW_SUITE = """
+[suite]
+name = "slow"
+trials = 10
+seed = 1
+
+[[scenario]]
+name = "slow"
+space = { ndim = 2, ndiv = 3, low = 0.0, high = 1.0 }
+simulator = "identity"
+heuristic = "slow-bowl"
+targets = [0.0]
+budget = 8
+stop = "budget"
+searchers = [{ name = "random", batch = 4 }, { name = "rrhc" }]
+sweep = { "heuristic.f" = [2, 3, 4] }
+"""
+
+SMALL_SUITE = """
+[suite]
+name = "small"
+trials = 3
+seed = 2
+
+[[scenario]]
+name = "bowl"
+space = { ndim = 2, ndiv = 3, low = 0.0, high = 1.0 }
+simulator = "identity"
+heuristic = { name = "bowl-cosine", f = F }
+targets = [0.0]
+budget = 500
+searchers = ["rrhc", "random"]
+sweep = { "space.ndim" = [1, 2] }
+"""
+
+
+@pytest.fixture
+def plugin_dir(tmp_path, monkeypatch):
+    (tmp_path / "hb_slow_plugin.py").write_text(SLOW_PLUGIN)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    return tmp_path
+
+
+def _count(db: Path) -> int:
+    if not db.exists():
+        return 0
+    try:
+        con = sqlite3.connect(db, timeout=5)
+        try:
+            return con.execute("SELECT COUNT(*) FROM trials").fetchone()[0]
+        finally:
+            con.close()
+    except sqlite3.OperationalError:  # not created yet
+        return 0
+
+
+def _cli(*args: str) -> list[str]:
+    return [sys.executable, "-m", "harness.cli", "--plugin", "hb_slow_plugin", "run", *args]
+
+
+def test_a_killed_suite_resumes_with_every_trial_exactly_once(plugin_dir):
+    scen = plugin_dir / "slow.toml"
+    scen.write_text(SLOW_SUITE)
+    db = plugin_dir / "results.sqlite"
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(plugin_dir), *sys.path])}
+    args = _cli(str(scen), "--db", str(db), "--jobs", "2", "--record", "none", "--no-report")
+    proc = subprocess.Popen(
+        args, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True
+    )
+    try:
+        deadline = time.monotonic() + 60
+        while _count(db) < 6 and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert proc.poll() is None, "the suite finished before it could be killed"
+        os.kill(proc.pid, signal.SIGKILL)  # the driver only, as a crash would
+        proc.wait(10)
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)  # then its orphaned workers
+    stored = _count(db)
+    total = 3 * 2 * 10
+    assert 0 < stored < total
+
+    done = subprocess.run(args, env=env, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    m = re.search(r"(\d+) trials; (\d+) already stored .* (\d+) to run", done.stdout)
+    assert m and m.groups() == (str(total), str(stored), str(total - stored)), done.stdout
+
+    registry = load_registry(["hb_slow_plugin"])
+    suite = load_suite(scen, registry)
+    expected = {s.identity(registry.versions()) for s in suite.trial_specs()}
+    con = sqlite3.connect(db)
+    rows = con.execute("SELECT identity, attempts, status FROM trials").fetchall()
+    runs = con.execute("SELECT status FROM runs ORDER BY run_id").fetchall()
+    con.close()
+    assert len(rows) == total and {r[0] for r in rows} == expected  # none lost, none extra
+    assert all(r[1] == 1 and r[2] == "ok" for r in rows)  # none run twice
+    assert runs == [("running",), ("done",)]  # the killed run never closed
+
+
+def test_an_edited_scenario_gets_new_trials_not_the_old_ones(tmp_path, capsys):
+    scen = tmp_path / "small.toml"
+    db = tmp_path / "r.sqlite"
+    base = [
+        "run",
+        str(scen),
+        "--db",
+        str(db),
+        "--executor",
+        "serial",
+        "--record",
+        "none",
+        "--no-report",
+    ]
+    scen.write_text(SMALL_SUITE.replace("F", "2"))
+    assert main(base) == 0
+    assert "12 trials; 0 already stored" in capsys.readouterr().out
+    assert main(base) == 0
+    assert "12 trials; 12 already stored" in capsys.readouterr().out  # plain rerun: all resumed
+
+    scen.write_text(SMALL_SUITE.replace("F", "3"))  # a changed heuristic: nothing carries over
+    assert main(base) == 0
+    assert "12 trials; 0 already stored" in capsys.readouterr().out
+    with ResultsStore.open(db, create=False) as store:
+        assert len(store.load()) == 24  # the old version is kept, not overwritten
+        latest = store.load_latest()
+        assert len(latest) == 12
+        assert {t.config["heuristic"]["options"]["f"] for t in latest} == {3}
+
+    scen.write_text(SMALL_SUITE.replace("F", "2"))  # and back: the old trials are found again
+    assert main(base) == 0
+    assert "12 trials; 12 already stored" in capsys.readouterr().out
+
+
+def test_failed_trials_are_stored_reported_and_retried(plugin_dir, capsys):
+    flag = plugin_dir / "flag"
+    flag.write_text("fail")
+    scen = plugin_dir / "flaky.toml"
+    scen.write_text(
+        SMALL_SUITE.replace("F", "2").replace(
+            '["rrhc", "random"]', f'["rrhc", {{ name = "flaky", flag = "{flag}" }}]'
+        )
+    )
+    db = plugin_dir / "r.sqlite"
+    base = [
+        "--plugin",
+        "hb_slow_plugin",
+        "run",
+        str(scen),
+        "--db",
+        str(db),
+        "--executor",
+        "serial",
+        "--record",
+        "none",
+        "--no-report",
+    ]
+    assert main(base) == 0  # a plugin that raises does not sink the suite
+    out, err = capsys.readouterr()
+    assert "6 failed trial(s) in suite small are stored as failed" in err
+    assert "retried when you run it again" in err and "flaky searcher: flag file present" in err
+    with ResultsStore.open(db, create=False) as store:
+        assert store.count() == {"ok": 6, "failed": 6}
+
+    flag.unlink()
+    assert main(base) == 0
+    out, err = capsys.readouterr()
+    assert "6 already stored" in out and "6 failed before and are retried" in out
+    with ResultsStore.open(db, create=False) as store:
+        trials = store.load()
+        assert store.count() == {"ok": 12}
+        assert sorted(t.attempts for t in trials) == [1] * 6 + [2] * 6
+
+
+def test_jsonl_lists_every_trial_of_the_suite_resumed_ones_included(tmp_path, capsys):
+    scen = tmp_path / "small.toml"
+    scen.write_text(SMALL_SUITE.replace("F", "2"))
+    db = tmp_path / "r.sqlite"
+    base = [
+        "run",
+        str(scen),
+        "--db",
+        str(db),
+        "--executor",
+        "serial",
+        "--record",
+        "none",
+        "--no-report",
+        "--quiet",
+    ]
+    assert main([*base, "--trials", "2"]) == 0
+    out = tmp_path / "all.jsonl"
+    assert main([*base, "--trials", "3", "--jsonl", str(out)]) == 0
+    records = [json.loads(line) for line in out.read_text().splitlines()]
+    assert len(records) == 12 and len({r["identity"] for r in records}) == 12
+    assert sorted({r["trial"] for r in records}) == [0, 1, 2]
+    exported = tmp_path / "export.jsonl"
+    assert main(["export", "--db", str(db), "--out", str(exported)]) == 0
+    assert [json.loads(x) for x in exported.read_text().splitlines()] == records

@@ -1,0 +1,215 @@
+"""The SQLite results store: round trips, resume bookkeeping, and bad files that must survive."""
+
+from __future__ import annotations
+
+import math
+import sqlite3
+
+import pytest
+
+from harness.cli import main
+from harness.specs import CellSpec, Component, Target, TrialSpec
+from harness.store import PlanEntry, ResultsStore, StoreError, export_record
+from harness.trial import TargetResult, TrialResult
+
+SUITE = """
+[suite]
+name = "st"
+trials = 2
+seed = 5
+
+[[scenario]]
+name = "bowl"
+space = { ndim = 2, ndiv = 3, low = 0.0, high = 1.0 }
+simulator = "identity"
+heuristic = { name = "bowl-cosine", f = 2 }
+targets = [0.0]
+budget = 400
+searchers = ["rrhc", "random"]
+"""
+
+
+def _spec(ndim=2, ndiv=3, trial=0, searcher="rrhc") -> TrialSpec:
+    cell = CellSpec(
+        suite="s",
+        scenario="sc",
+        cell={"space.ndim": ndim},
+        space={"ndim": ndim, "ndiv": ndiv, "low": 0.0, "high": 1.0},
+        simulator=Component("identity"),
+        heuristic=Component("bowl-cosine", {"f": 2}),
+        world=None,
+        targets=(Target(0.0), Target("global")),
+        budget=1000,
+    )
+    return TrialSpec(
+        cell, Component(searcher, {"memory": True} if searcher == "rrhc" else {}), trial, 7
+    )
+
+
+def _result(spec: TrialSpec, error: str | None = None) -> TrialResult:
+    n_config = (2 ** spec.cell.space["ndiv"] + 1) ** spec.cell.space["ndim"]
+    return TrialResult(
+        suite="s",
+        scenario="sc",
+        cell=dict(spec.cell.cell),
+        searcher=spec.searcher.name,
+        searcher_options=dict(spec.searcher.options),
+        trial=spec.trial,
+        seed=spec.seed,
+        n_config=n_config,
+        budget=1000,
+        instance={"d_index": [1, 2]},
+        targets={
+            "0": TargetResult("0", 0.0, 1e-9, None if error else 17, 1),
+            "global": TargetResult("global", 0.0, 1e-9, 17, 10**30),
+        },
+        best_cost=float("nan") if error else 0.0,
+        cycles=17,
+        distinct=15,
+        wall_s=0.25,
+        exhausted=False,
+        trace=[(1, 3.5), (9, 0.25), (17, 0.0)],
+        error=error,
+    )
+
+
+def test_round_trip_keeps_every_field(tmp_path):
+    spec = _spec(ndim=8, ndiv=10)  # n_config = 1025**8 > 2**63: stored exactly as text
+    r = _result(spec)
+    with ResultsStore.open(tmp_path / "r.sqlite") as store:
+        store.put([("id1", spec, r)])
+        (t,) = store.load(["id1"])
+    assert t.result == r
+    assert t.result.n_config == 1025**8
+    assert t.result.targets["global"].K == 10**30
+    assert t.config["space"]["ndim"] == 8 and t.config["stop"] == "targets"
+    assert t.searcher_label == "rrhc[memory=True]" and t.cell_label == "space.ndim=8"
+    assert t.ok and t.attempts == 1
+    rec = export_record(t)
+    assert rec["identity"] == "id1" and rec["status"] == "ok" and rec["trace"][1] == [9, 0.25]
+
+
+def test_finished_failed_and_retry_attempts(tmp_path):
+    a, b = _spec(trial=0), _spec(trial=1)
+    with ResultsStore.open(tmp_path / "r.sqlite") as store:
+        store.put([("a", a, _result(a)), ("b", b, _result(b, error="PluginError: boom"))])
+        assert store.finished(["a", "b", "c"]) == {"a"}
+        assert store.failed(["a", "b", "c"]) == {"b"}
+        (fb,) = store.load(["b"])
+        assert not fb.ok and math.isnan(fb.result.best_cost) and fb.result.error.endswith("boom")
+        store.put([("b", b, _result(b))])  # the retry replaces the failed row
+        (rb,) = store.load(["b"])
+        assert rb.ok and rb.attempts == 2
+        assert store.count() == {"ok": 2}
+        rows = store._conn.execute("SELECT COUNT(*) FROM targets WHERE identity = 'b'").fetchone()
+        assert rows[0] == 2  # the old row's targets went with it
+
+
+def test_plan_names_override_stored_names(tmp_path):
+    # one identity listed by two scenarios: stored once, shown under each name
+    spec = _spec()
+    with ResultsStore.open(tmp_path / "r.sqlite") as store:
+        store.put([("x", spec, _result(spec))])
+        run = store.begin_run(["t"], "serial", 1, {}, None, "0")
+        store.plan(
+            run,
+            [
+                PlanEntry("s", "ndim-sweep", {"space.ndim": 2}, "x"),
+                PlanEntry("s", "f-sweep", {"heuristic.f": 2}, "x"),
+                PlanEntry("s", "f-sweep", {"heuristic.f": 3}, "missing"),
+            ],
+        )
+        trials = store.load_plan(run, "s")
+        assert [(t.result.scenario, t.cell_label) for t in trials] == [
+            ("ndim-sweep", "space.ndim=2"),
+            ("f-sweep", "heuristic.f=2"),
+        ]
+        run2 = store.begin_run(["t"], "serial", 1, {}, None, "0")
+        store.plan(run2, [PlanEntry("s", "only", {}, "x")])
+        assert store.latest_runs() == {"s": run2}
+        assert [t.result.scenario for t in store.load_latest()] == ["only"]
+
+
+def test_a_directory_or_a_file_in_the_way_is_a_clear_error(tmp_path):
+    (tmp_path / "dir.sqlite").mkdir()
+    with pytest.raises(StoreError, match=r"dir\.sqlite: is a directory.*--db"):
+        ResultsStore.open(tmp_path / "dir.sqlite")
+    (tmp_path / "afile").write_text("x")
+    with pytest.raises(StoreError, match=r"afile.*cannot create the directory.*--db PATH"):
+        ResultsStore.open(tmp_path / "afile" / "r.sqlite")
+    with pytest.raises(StoreError, match=r"no results database here.*hillbench run"):
+        ResultsStore.open(tmp_path / "none.sqlite", create=False)
+
+
+def test_a_file_that_is_not_a_database_is_left_untouched(tmp_path):
+    path = tmp_path / "results.sqlite"
+    payload = b"my thesis, chapter 3\n" * 50
+    path.write_bytes(payload)
+    with pytest.raises(
+        StoreError, match=r"results\.sqlite: not a SQLite database.*untouched.*--db"
+    ):
+        ResultsStore.open(path)
+    assert path.read_bytes() == payload
+
+
+def test_another_programs_database_is_left_untouched(tmp_path):
+    path = tmp_path / "other.sqlite"
+    con = sqlite3.connect(path)
+    con.execute("CREATE TABLE customers (name TEXT)")
+    con.execute("INSERT INTO customers VALUES ('ada')")
+    con.commit()
+    con.close()
+    before = path.read_bytes()
+    with pytest.raises(StoreError, match=r"not a hillbench results database.*customers"):
+        ResultsStore.open(path)
+    assert path.read_bytes() == before
+
+
+def test_a_damaged_results_database_is_reported_and_kept(tmp_path):
+    path = tmp_path / "results.sqlite"
+    spec = _spec()
+    with ResultsStore.open(path) as store:
+        store.put([(f"id{i}", spec, _result(spec)) for i in range(200)])
+    con = sqlite3.connect(path)
+    con.execute("PRAGMA wal_checkpoint(TRUNCATE)")
+    con.close()
+    data = bytearray(path.read_bytes())
+    page = 4096
+    for off in range(2 * page, len(data), page):  # scribble over every page past the first two
+        data[off + 8 : off + 40] = b"\xff" * 32
+    path.write_bytes(bytes(data))
+    damaged = path.read_bytes()
+    with pytest.raises(
+        StoreError,
+        match=r"results\.sqlite: the results database is damaged.*"
+        r"untouched.*\.recover.*--db NEW_PATH",
+    ):
+        ResultsStore.open(path)
+    assert path.read_bytes() == damaged
+
+
+def test_run_refuses_a_bad_db_before_running_anything(tmp_path, capsys):
+    scen = tmp_path / "st.toml"
+    scen.write_text(SUITE)
+    bad = tmp_path / "results.sqlite"
+    bad.write_text("not a database")
+    code = main(
+        [
+            "run",
+            str(scen),
+            "--db",
+            str(bad),
+            "--executor",
+            "serial",
+            "--record",
+            "none",
+            "--no-report",
+            "--quiet",
+        ]
+    )
+    err = capsys.readouterr().err
+    assert code == 2
+    assert f"{bad}: not a SQLite database" in err and "--db NEW_PATH" in err
+    assert bad.read_text() == "not a database"
+    code = main(["report", "--db", str(tmp_path / "nothing.sqlite"), "--out", str(tmp_path)])
+    assert code == 2 and "no results database here" in capsys.readouterr().err
