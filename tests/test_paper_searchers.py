@@ -173,7 +173,10 @@ def test_random_without_replacement_never_repeats_on_a_space_too_large_to_permut
     assert len(flat) >= 20_000 and len(np.unique(flat)) == len(flat)
 
 
-def _cell(budget, stop="budget", targets=(Target(-1.0),), f=6.0, ndim=3, ndiv=3):
+NO_TARGET = (Target(-1.0),)
+
+
+def _cell(budget, stop="budget", targets=NO_TARGET, f=6.0, ndim=3, ndiv=3):
     return CellSpec(
         "t",
         "paper",
