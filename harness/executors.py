@@ -124,16 +124,23 @@ def _registry(plugins: tuple[str, ...]) -> Registry:
         return reg
 
 
-def _tables():
-    """This thread's cost-table cache (one per worker process when single-threaded)."""
-    if not hasattr(_STATE, "tables"):
+def _tables(versions: dict[str, str]):
+    """This thread's cost-table cache (one per worker process when single-threaded).
+
+    The searchers of one cell and trial index share an instance, and so a table: they run in
+    the same task, so the in-memory cache serves all but the first. The disk cache
+    (``hillbench-cache/``) is shared by every worker.
+    """
+    cache = getattr(_STATE, "tables", None)
+    if cache is None:
         try:
             from harness.tables import Tables
-        except ImportError:
-            _STATE.tables = None
+        except ImportError:  # an older tree without exact tables: evaluate directly
+            cache = False
         else:
-            _STATE.tables = Tables()
-    return _STATE.tables
+            cache = Tables(versions=versions)
+        _STATE.tables = cache
+    return cache or None
 
 
 def run_task(task: Task, config: WorkerConfig) -> list[tuple[str, TrialResult]]:
@@ -148,7 +155,7 @@ def run_task(task: Task, config: WorkerConfig) -> list[tuple[str, TrialResult]]:
             f"worker (pid {os.getpid()}) has plugin versions {versions}, the driver has "
             f"{config.versions}: install the same versions on every worker"
         )
-    tables = _tables() if config.tables else None
+    tables = _tables(versions) if config.tables else None
     out = []
     for item in task.items:
         listener = None
