@@ -1,0 +1,163 @@
+"""Robot evaluator speed and accuracy, side by side in one run.
+
+    python benchmarks/bench_rollouts.py [--preset wide|thin] [--seed N] [--seconds S]
+
+Prints, for one Perlin corridor and the paper's fine space (ndim 4, ndiv 5, ±2.1 rad/m):
+  * rollouts per second (diff-drive rollout + path-clearance cost) at batch sizes 1, 8, 1024
+    and 100000, for the evaluator the harness uses and for a naive reference written here
+    (one configuration at a time, closed-form arcs in numpy, exact shapely distance per
+    sample point), and the largest cost difference between the two;
+  * the time to tabulate the fine 33**4 space (distance field build shown separately);
+  * the distance field's error against shapely on random points near the walls.
+Aims (issue 3): >= 400000 rollouts/s at batch 1024 on one core; the fine table in < 3 s;
+max distance error < 1 mm. numba runs single-threaded here (no parallel loops), so every
+number is one core.
+"""
+
+from __future__ import annotations
+
+import argparse
+import io
+import time
+
+import numpy as np
+import shapely
+
+from harness import ControlSpace
+from plugins.heuristics.path_clearance import PathClearance
+from plugins.simulators.diff_drive import DiffDrive
+from plugins.worlds.perlin_corridor import PerlinCorridor
+
+
+def naive_costs(world, controls: np.ndarray, seg: float = 0.3, spacing: float = 0.005):
+    """One configuration at a time, exact shapely distances: the slow, obvious reference."""
+    out = np.empty(len(controls))
+    steps = int(np.ceil(seg / spacing - 1e-9))
+    s = np.linspace(0.0, seg, steps + 1)[1:]
+    for r, ks in enumerate(controls):
+        x, y, th = world.start
+        pts, travel = [(x, y)], [0.0]
+        for j, k in enumerate(ks):
+            if k == 0.0:
+                px, py = x + s * np.cos(th), y + s * np.sin(th)
+            else:
+                px = x + (np.sin(th + k * s) - np.sin(th)) / k
+                py = y - (np.cos(th + k * s) - np.cos(th)) / k
+            pts += list(zip(px, py, strict=True))
+            travel += list(j * seg + s)
+            x, y, th = px[-1], py[-1], th + k * seg
+        d = shapely.distance(world.walls, shapely.points(np.array(pts)))
+        dmin = np.maximum(np.minimum.accumulate(d), 1e-4)
+        out[r] = np.min((len(ks) * seg - np.array(travel)) + 0.1 * (0.01 / dmin) ** 2)
+    return out
+
+
+def rate(fn, batch: np.ndarray, seconds: float) -> float:
+    fn(batch[:1])  # warm (compiled kernels, caches)
+    n, t0 = 0, time.perf_counter()
+    while True:
+        fn(batch)
+        n += len(batch)
+        dt = time.perf_counter() - t0
+        if dt >= seconds:
+            return n / dt
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--preset", default="wide", choices=["wide", "thin"])
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--seconds", type=float, default=1.0, help="time per measurement")
+    args = ap.parse_args()
+
+    space = ControlSpace(4, 5, -2.1, 2.1)
+    t0 = time.perf_counter()
+    world = PerlinCorridor(np.random.default_rng(args.seed), preset=args.preset)
+    t_world = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    world.field  # noqa: B018
+    t_field = time.perf_counter() - t0
+    sim = DiffDrive(space, world)
+    heur = PathClearance(space, None, world)
+    print(
+        f"corridor: preset {args.preset}, seed {args.seed}; {sim.n_points} points per path "
+        f"({sim.spacing * 1000:.1f} mm apart); field {world.field.values.shape} at "
+        f"{world.field.res * 1000:.2f} mm"
+    )
+    print(f"world geometry {t_world * 1000:.0f} ms, distance field {t_field * 1000:.0f} ms\n")
+
+    def fast(batch):
+        return heur.cost(sim.rollout(space.values(batch)))
+
+    def naive(batch):
+        return naive_costs(world, space.values(batch))
+
+    rng = np.random.default_rng(1)
+    print(f"{'batch':>8} {'evaluator/s':>14} {'naive/s':>10} {'ratio':>8}")
+    naive_rate = None
+    for b in (1, 8, 1024, 100000):
+        batch = space.sample(rng, b)
+        r_fast = rate(fast, batch, args.seconds)
+        if naive_rate is None or b <= 8:  # it is one configuration at a time: same at any b
+            naive_rate = rate(naive, batch[: min(b, 64)], args.seconds)
+        print(f"{b:>8} {r_fast:>14,.0f} {naive_rate:>10,.0f} {r_fast / naive_rate:>7,.0f}x")
+    sample = space.sample(rng, 300)
+    diff = np.abs(fast(sample) - naive(sample))
+    print(
+        f"cost difference evaluator vs naive on 300 configurations: max {diff.max():.2e}, "
+        f"median {np.median(diff):.2e} (from the field's sub-mm distance error)\n"
+    )
+
+    # tabulation of the whole fine space: the fast path, then the generic chunked route
+    t0 = time.perf_counter()
+    table = heur.tabulate(space, sim)
+    t_tab = time.perf_counter() - t0
+    idx = space.sample(rng, 5000)
+    same = np.array_equal(table[space.flat(idx)], fast(idx))
+    print(
+        f"fine table ({space.n_config:,} configurations): {t_tab:.3f} s "
+        f"(+ {t_field:.2f} s distance field when not cached; "
+        f"{space.n_config / t_tab:,.0f} configurations/s); "
+        f"lookups == direct on 5000: {same}"
+    )
+    chunk = 1 << 15
+    t0 = time.perf_counter()
+    for lo in range(0, 8 * chunk, chunk):
+        fast(space.unflat(np.arange(lo, lo + chunk)))
+    t_chunk = (time.perf_counter() - t0) / (8 * chunk) * space.n_config
+    print(
+        f"the same by chunked direct evaluation (no prefix sharing): ~{t_chunk:.1f} s "
+        f"(extrapolated from {8 * chunk:,})"
+    )
+    print(f"minimum {table.min():.6f}, K = {int(np.sum(table <= table.min() + 1e-9))}")
+    t0 = time.perf_counter()
+    np.save(io.BytesIO(), table)
+    print(
+        f"(a cached table is one {table.nbytes / 1e6:.1f} MB .npy file; serialising it "
+        f"takes {time.perf_counter() - t0:.3f} s)\n"
+    )
+
+    # distance error against shapely
+    x0, y0, x1, y1 = world.bounds
+    pts = rng.uniform([x0, y0], [x1, y1], size=(100000, 2))
+    exact = world.exact_distance(pts)
+    for lo, hi, label in (
+        (0, 0.01, "within 1 cm of a wall"),
+        (0, 0.05, "within 5 cm"),
+        (0, np.inf, "anywhere in the corridor"),
+    ):
+        sel = (exact > lo) & (exact < hi)
+        err = world.distance(pts[sel]) - exact[sel]
+        print(
+            f"distance error vs shapely, {label:<26} n={sel.sum():>6}: max |e| "
+            f"{np.abs(err).max() * 1000:.3f} mm, mean |e| {np.abs(err).mean() * 1000:.3f} mm"
+        )
+    walls = exact == 0
+    print(
+        f"inside the walls (n={walls.sum()}): max field value "
+        f"{world.distance(pts[walls]).max() * 1000:.3f} mm (0 = collision)"
+    )
+
+
+if __name__ == "__main__":
+    main()
