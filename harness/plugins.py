@@ -96,7 +96,12 @@ class Registry:
         fam = self.entries.get(kind, {}).get(prefix + FAMILY_SUFFIX) if sep else None
         if fam is None:
             return None
-        members = family_members(fam)
+        try:
+            members = family_members(fam)
+        except PluginError as err:
+            if not isinstance(err.__cause__, ImportError):
+                raise
+            members = None  # an optional dependency is missing: building will say which
         if not member or (members is not None and member not in members):
             what = "an empty member" if not member else f"no member {member!r}"
             hint = ""

@@ -291,3 +291,26 @@ def test_scenarios_and_the_listing_know_families(family, tmp_path, capsys, monke
     assert main(["plugins"]) == 0
     out = capsys.readouterr().out
     assert re.search(r"^searcher +fam:\* +fam +fam-dist +2\.0 +A test family", out, re.M)
+
+
+def test_a_family_whose_dependency_is_missing_accepts_names_and_fails_at_build(site):
+    from harness.space import ControlSpace
+
+    mod = _unique("hb_optional")
+    source = FAMILY + (
+        "\nclass Optional(Walk):\n"
+        "    '''Needs a package that is not installed.'''\n"
+        "    @classmethod\n"
+        "    def members(cls):\n"
+        "        import not_installed_pkg  # noqa: F401\n"
+        "    def __init__(self, space, rng, *, member):\n"
+        "        raise ImportError('not_installed_pkg is missing; pip install it')\n"
+        "\n@hookimpl\ndef register_searchers(register):\n    register('opt:*', Optional)\n"
+    )
+    make_dist(site, "optional", "0.1", {"optional": mod}, {mod: source})
+    registry = load_registry()
+    reg = registry.get("searcher", "opt:Anything")
+    with pytest.raises(
+        PluginError, match="failed to build: ImportError: not_installed_pkg is missing"
+    ):
+        build(reg, ControlSpace(1, 1), None)
