@@ -19,7 +19,7 @@ from __future__ import annotations
 import multiprocessing
 import os
 import threading
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
 from typing import Any
@@ -30,6 +30,7 @@ from harness.suite import failed_result, run_one
 from harness.trial import TrialResult
 
 EXECUTORS = ("serial", "process", "dask")
+IDLE_S = 5.0  # an executor with nothing finished for this long yields an empty batch
 
 
 class ExecutorError(Exception):
@@ -79,31 +80,50 @@ def estimated_cycles(spec: TrialSpec) -> float:
     return float(min(spec.cell.budget, n_config)) + 50.0  # + fixed cost of building a trial
 
 
-def make_tasks(
-    items: Sequence[WorkItem], workers: int, per_worker: int = 8, max_items: int = 64
-) -> list[Task]:
-    """Group trials into tasks: whole (cell, trial) groups, about ``per_worker`` tasks a worker.
+def may_share_table(spec: TrialSpec) -> bool:
+    """Whether the trial's cell may be tabulated (then its searchers share the table).
 
-    A group's trials stay together (shared world instance and table). Groups are packed in
-    suite order until a task holds ~1/(workers*per_worker) of the estimated work or
-    ``max_items`` trials; tasks are returned largest first so the long ones start early and
+    The driver cannot build the heuristic to ask it, so this errs on the side of "yes": a
+    cell evaluated directly, or too large to tabulate, certainly shares nothing.
+    """
+    cell = spec.cell
+    space = cell.space
+    n_config = (2 ** space["ndiv"] + 1) ** space["ndim"]
+    return cell.evaluation != "direct" and n_config <= cell.table_limit
+
+
+def make_tasks(
+    items: Sequence[WorkItem],
+    workers: int,
+    per_worker: int = 8,
+    max_items: int = 64,
+    shares_table: Callable[[TrialSpec], bool] = may_share_table,
+) -> list[Task]:
+    """Group trials into tasks of about 1/(workers*per_worker) of the estimated work.
+
+    The searchers of one cell and trial index stay in one task when they may share a cost
+    table (``shares_table``); other trials are independent units. Units are packed in suite
+    order until a task holds its share of the work or ``max_items`` trials, so a heavy trial
+    is a task of its own (its result is stored, and the progress moves, as soon as it is done)
+    and light ones travel in bulk. Tasks come largest first: the long ones start early and
     the short ones fill the gaps at the end.
     """
-    groups: dict[tuple[int, int], list[WorkItem]] = {}
-    for item in items:
-        groups.setdefault((id(item.spec.cell), item.spec.trial), []).append(item)
-    costs = [sum(estimated_cycles(i.spec) for i in g) for g in groups.values()]
+    units: dict[tuple, list[WorkItem]] = {}
+    for n, item in enumerate(items):
+        key = (id(item.spec.cell), item.spec.trial) if shares_table(item.spec) else (n,)
+        units.setdefault(key, []).append(item)
+    costs = [sum(estimated_cycles(i.spec) for i in g) for g in units.values()]
     total = sum(costs)
     chunk = total / max(1, workers * per_worker)
     tasks: list[Task] = []
     current: list[WorkItem] = []
     cost = 0.0
-    for group, gcost in zip(groups.values(), costs, strict=True):
-        if current and (cost + gcost > chunk or len(current) + len(group) > max_items):
+    for unit, ucost in zip(units.values(), costs, strict=True):
+        if current and (cost + ucost > chunk or len(current) + len(unit) > max_items):
             tasks.append(Task(len(tasks), tuple(current), cost))
             current, cost = [], 0.0
-        current.extend(group)
-        cost += gcost
+        current.extend(unit)
+        cost += ucost
     if current:
         tasks.append(Task(len(tasks), tuple(current), cost))
     return sorted(tasks, key=lambda t: (-t.cost, t.index))
@@ -180,7 +200,10 @@ def run_task(task: Task, config: WorkerConfig) -> list[tuple[str, TrialResult]]:
 
 
 class Executor:
-    """Runs tasks and yields each task's results as soon as it finishes (any order)."""
+    """Runs tasks and yields each task's results as soon as it finishes (any order).
+
+    An empty list now and then means "still working" (nothing finished for ``IDLE_S``).
+    """
 
     name = "base"
     jobs = 1
@@ -229,7 +252,9 @@ class ProcessExecutor(Executor):
         pending = {self._pool.submit(run_task, t, config) for t in tasks}
         try:
             while pending:
-                done, pending = wait(pending, return_when=FIRST_COMPLETED)
+                done, pending = wait(pending, timeout=IDLE_S, return_when=FIRST_COMPLETED)
+                if not done:
+                    yield []  # nothing finished for a while: let the driver show it is alive
                 for fut in done:
                     yield fut.result()
         finally:
@@ -280,7 +305,7 @@ class DaskExecutor(Executor):
         self.scheduler = scheduler
 
     def run(self, tasks, config):
-        from distributed import as_completed
+        from distributed import wait
 
         tasks = list(tasks)
         if not tasks:
@@ -291,9 +316,16 @@ class DaskExecutor(Executor):
             self._client.submit(run_task, t, cfg, pure=False, priority=len(tasks) - i)
             for i, t in enumerate(tasks)
         ]
+        pending = set(futures)
         try:
-            for fut in as_completed(futures):
-                yield fut.result()
+            while pending:
+                try:
+                    done, pending = wait(pending, timeout=IDLE_S, return_when="FIRST_COMPLETED")
+                except TimeoutError:
+                    yield []
+                    continue
+                for fut in done:
+                    yield fut.result()
         finally:
             self._client.cancel(futures)
 

@@ -123,6 +123,14 @@ class SuiteProgress:
                 self._print(self.line(suite))
                 self._last_line = now
 
+    def tick(self) -> None:
+        """Nothing finished for a while: a plain line says the run is alive (rich redraws)."""
+        if self.mode == "plain" and time.monotonic() - self._last_line >= self.plain_every:
+            for suite, s in self.suites.items():
+                if s.done < s.total:
+                    self._print(self.line(suite))
+            self._last_line = time.monotonic()
+
     def _rich_cell(self, suite: str, cell: Any, c: _Count) -> None:
         key = (suite, cell)
         if c.task_id is None:

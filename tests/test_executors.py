@@ -110,6 +110,16 @@ def test_make_tasks_keeps_each_cell_and_trial_together(suite_file, registry):
     assert len(make_tasks(items, workers=1, max_items=3)) >= len(items) // 3
 
 
+def test_make_tasks_splits_heavy_trials_that_share_nothing(suite_file, registry):
+    suite = load_suite(suite_file, registry)
+    items = _items(suite, registry)
+    tasks = make_tasks(items, workers=2, shares_table=lambda spec: False)
+    assert sorted(i.identity for t in tasks for i in t.items) == sorted(i.identity for i in items)
+    heavy = max(tasks, key=lambda t: t.cost)
+    assert len(heavy.items) == 1  # a trial worth more than a task's share travels alone
+    assert any(len(t.items) > 3 for t in tasks)  # light ones in bulk
+
+
 def test_serial_process_and_dask_give_identical_trials(suite_file, registry):
     suite = load_suite(suite_file, registry)
     items = _items(suite, registry)

@@ -22,6 +22,7 @@ from harness.executors import (
     WorkItem,
     make_executor,
     make_tasks,
+    may_share_table,
 )
 from harness.plugins import load_registry
 from harness.progress import SuiteProgress
@@ -146,6 +147,23 @@ def _recording_policy(args):
     return policy if policy.enabled else None
 
 
+def _table_predicate(registry):
+    """A cell's searchers share a cost table only if its heuristic cannot give its minimum."""
+
+    def shares(spec) -> bool:
+        if not may_share_table(spec):
+            return False
+        try:
+            factory = registry.get("heuristic", spec.cell.heuristic.name).factory
+        except Exception:
+            return True
+        return spec.cell.evaluation == "table" or not callable(
+            getattr(factory, "global_minimum", None)
+        )
+
+    return shares
+
+
 def _run(args) -> int:
     if args.jobs is not None and args.jobs < 1:
         raise RunError(f"--jobs {args.jobs}: must be >= 1")
@@ -246,9 +264,12 @@ def _run_with_store(args, registry, versions, suites, store, out_dir) -> int:
     try:
         if policy is not None:
             policy.start()
-        tasks = make_tasks(pending, executor.jobs)
+        tasks = make_tasks(pending, executor.jobs, shares_table=_table_predicate(registry))
         with executor:
             for results in executor.run(tasks, config):
+                if not results:
+                    progress.tick()
+                    continue
                 store.put(((ident, unique[ident], r) for ident, r in results), run_id)
                 for ident, r in results:
                     ran += 1
