@@ -10,7 +10,7 @@ from harness.plugins import PluginError
 from harness.scenario import ScenarioError
 
 #: Subcommand modules, each with ``add_parser(subparsers)`` that sets ``func`` on its parser.
-COMMANDS = ["run", "validate", "plugins", "export", "report"]
+COMMANDS = ["run", "validate", "plugins", "export", "report", "view"]
 
 
 def build_parser() -> argparse.ArgumentParser:

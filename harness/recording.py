@@ -79,7 +79,10 @@ ON_SURFACE = np.array([235, 235, 235, 255], dtype=np.uint8)
 WALL_HEIGHT = 0.02
 PATH_HEIGHT = 0.024
 
-#: For the world camera: how far a control segment takes the robot (diff-drive's default).
+#: Wall outlines are simplified within this many metres before they are meshed.
+WALL_TOLERANCE = 5e-4
+
+#: For the world camera, when the simulator has no ``segment_length``: metres per segment.
 PATH_REACH_PER_SEGMENT = 0.3
 
 #: The best path is drawn a little above the candidates' paths.
@@ -870,7 +873,8 @@ class TrialRecorder(TrialListener):
         if self.world is not None:
             # look at the stretch of corridor the robot can reach: half a horizon ahead
             x, y, heading = (float(v) for v in self.world.start)
-            reach = PATH_REACH_PER_SEGMENT * nd
+            segment = getattr(self.parts.simulator, "segment_length", PATH_REACH_PER_SEGMENT)
+            reach = float(segment) * nd
             fx, fy = x + 0.5 * reach * math.cos(heading), y + 0.5 * reach * math.sin(heading)
             world_name = f"World: predicted paths of the last {TRAIL} candidates, best in red"
             eye = rrb.EyeControls3D(
@@ -1237,11 +1241,13 @@ class TrialRecorder(TrialListener):
         send("text", "events", lambda p: rr.TextLog.columns(text=p["text"], level=p["level"]))
 
 
-def wall_mesh(walls, height: float):
+def wall_mesh(walls, height: float, tolerance: float = WALL_TOLERANCE):
     """A trimesh of the wall polygons extruded to ``height`` (None when there are no walls).
 
-    shapely triangulates (constrained Delaunay, so holes and concave outlines are respected)
-    and trimesh extrudes the triangulation, with side walls along its boundary edges.
+    The outlines are first simplified within ``tolerance`` metres (invisible at any sensible
+    zoom, and it shrinks the mesh some twenty times); shapely then triangulates them
+    (constrained Delaunay, so holes and concave outlines are respected) and trimesh extrudes
+    the triangulation, with side walls along its boundary edges.
     """
     import shapely
     import trimesh
@@ -1251,6 +1257,8 @@ def wall_mesh(walls, height: float):
     for poly in polys:
         if poly.is_empty or poly.area <= 0:
             continue
+        if tolerance > 0:
+            poly = poly.simplify(tolerance, preserve_topology=True)
         tris = shapely.constrained_delaunay_triangles(poly)
         coords = []
         for tri in getattr(tris, "geoms", []):
@@ -1272,3 +1280,43 @@ def wall_mesh(walls, height: float):
     if not meshes:
         return None
     return trimesh.util.concatenate(meshes) if len(meshes) > 1 else meshes[0]
+
+
+# --- reading recordings back (hillbench recordings / view) ------------------------------------
+
+
+def read_properties(path: str | Path) -> dict[str, dict[str, Any]]:
+    """The recording properties of an ``.rrd`` file: ``{"hillbench": {...}, "result": {...}}``.
+
+    Values come back as plain Python scalars. A file without a footer (a trial that died while
+    recording) is streamed instead of read through its manifest.
+    """
+    import rerun as rr
+
+    reader = rr.chunk.RrdReader(str(path))
+    try:
+        stream = reader.store().stream()
+    except Exception:  # no manifest: stream the file
+        stream = rr.chunk.RrdReader(str(path)).stream()
+    out: dict[str, dict[str, Any]] = {}
+    for chunk in stream.filter(content="/__properties/**").to_chunks():
+        name = chunk.entity_path.removeprefix("/__properties").strip("/") or "recording"
+        batch = chunk.to_record_batch()
+        props = out.setdefault(name, {})
+        for i, field in enumerate(batch.schema):
+            if field.name.startswith("rerun."):
+                continue
+            value = batch.column(i).to_pylist()[-1]
+            if isinstance(value, list) and len(value) == 1:
+                value = value[0]
+            props[field.name.split(":")[-1]] = value
+    return out
+
+
+def find_recordings(root: str | Path) -> list[Path]:
+    """Every ``.rrd`` below ``root``, newest first."""
+    root = Path(root)
+    if root.is_file():
+        return [root]
+    files = [p for p in root.rglob("*.rrd") if p.is_file()]
+    return sorted(files, key=lambda p: (p.stat().st_mtime, str(p)), reverse=True)

@@ -1,0 +1,478 @@
+"""Recordings read back with rerun's own reader: what the recorder promises is in the file."""
+
+from __future__ import annotations
+
+import os
+import pickle
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+import warnings
+from collections import Counter, defaultdict
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from harness.recording import (
+    WALL_HEIGHT,
+    RecordingPolicy,
+    TrialRecorder,
+    free_port,
+    parse_mode,
+    read_properties,
+    rerun_executable,
+    safe_name,
+    wait_for_port,
+)
+from harness.scenario import load_suite
+from harness.trial import run_trial
+
+rr = pytest.importorskip("rerun")
+
+ROBOT = """
+[suite]
+name = "rec test"
+trials = 2
+seed = 11
+
+[[scenario]]
+name = "robot"
+space = { ndim = 4, ndiv = 3, low = -2.1, high = 2.1 }
+simulator = "diff-drive"
+heuristic = "path-clearance"
+world = { name = "perlin-corridor", preset = "wide" }
+targets = [0.5]
+budget = 700
+stop = "budget"
+evaluation = "direct"
+searchers = ["rrhc", "grid-refinement", { name = "rrhc", memory = true }]
+"""
+
+BOWL = """
+[suite]
+name = "bowl"
+trials = 1
+seed = 5
+
+[[scenario]]
+name = "eq1"
+space = { ndim = 2, ndiv = 5, low = 0.0, high = 1.0 }
+simulator = "identity"
+heuristic = { name = "bowl-cosine", f = 6 }
+targets = [0.0, 0.05]
+budget = 5000
+searchers = ["rrhc", "grid-refinement"]
+sweep = { "space.ndim" = [2, 3, 5] }
+"""
+
+
+class Tee(TrialRecorder):
+    """The recorder, also keeping every event the searcher reported and every target."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.seen: Counter = Counter()
+        self.reached: dict[str, int] = {}
+
+    def events(self, cycle, events) -> None:
+        self.seen.update(e.kind for e in events)
+        super().events(cycle, events)
+
+    def target(self, label, cycle, cost) -> None:
+        self.reached[label] = cycle
+        super().target(label, cycle, cost)
+
+
+def suite_from(text: str, tmp_path: Path, registry, name: str = "suite.toml"):
+    path = tmp_path / name
+    path.write_text(textwrap.dedent(text))
+    return load_suite(path, registry)
+
+
+def record(spec, registry, tmp_path: Path, max_cycles: int = 20_000, url: str | None = None):
+    policy = RecordingPolicy("first", max_cycles=max_cycles, root=tmp_path / "recordings")
+    path = policy.path_for(spec)
+    tee = Tee(path, spec.identity(), max_cycles=max_cycles, url=url)
+    result = run_trial(spec, registry, listener=tee)
+    assert tee.error is None, tee.error
+    return result, tee, path
+
+
+class Recording:
+    """Everything in one .rrd file, by entity: static components and temporal rows."""
+
+    def __init__(self, path: Path) -> None:
+        with warnings.catch_warnings():  # a file still being written has no footer yet
+            warnings.filterwarnings("ignore", message="RRD file has no footer")
+            reader = rr.chunk.RrdReader(str(path))
+        (entry,) = reader.recordings()
+        self.application_id = entry.application_id
+        self.recording_id = entry.recording_id
+        self.static: dict[str, dict[str, list]] = defaultdict(dict)
+        self.cycles: dict[str, list[int]] = defaultdict(list)
+        self.columns: dict[str, dict[str, list]] = defaultdict(lambda: defaultdict(list))
+        for chunk in reader.stream().to_chunks():
+            batch = chunk.to_record_batch()
+            names = batch.schema.names
+            data = {
+                n: batch.column(i).to_pylist()
+                for i, n in enumerate(names)
+                if not n.startswith("rerun.")
+            }
+            entity = chunk.entity_path.lstrip("/")
+            if chunk.is_static:
+                self.static[entity].update({k: v[-1] for k, v in data.items()})
+                continue
+            cycles = data.pop("cycle")
+            self.cycles[entity].extend(cycles)
+            for key, values in data.items():
+                self.columns[entity][key].extend(values)
+        for entity, cycles in self.cycles.items():  # chunks may come in any order
+            order = np.argsort(cycles, kind="stable")
+            self.cycles[entity] = [cycles[i] for i in order]
+            for key, values in self.columns[entity].items():
+                self.columns[entity][key] = [values[i] for i in order]
+
+    def scalars(self, entity: str) -> list[float]:
+        return [v[0] for v in self.columns[entity]["Scalars:scalars"]]
+
+    def texts(self) -> list[str]:
+        return [v[0] for v in self.columns["events"]["TextLog:text"]]
+
+
+def dedupe(cycles: list[int], values: list[float]) -> list[tuple[int, float]]:
+    out: list[tuple[int, float]] = []
+    for c, v in zip(cycles, values, strict=True):
+        if not out or v < out[-1][1]:
+            out.append((c, v))
+    return out
+
+
+def improvements(trace: list[tuple[int, float]]) -> list[tuple[int, float]]:
+    """The strict improvements of a trace (what a best-so-far trace must consist of)."""
+    return dedupe([c for c, _ in trace], [v for _, v in trace])
+
+
+def verify(path: Path) -> None:
+    proc = subprocess.run(
+        [rerun_executable(), "rrd", "verify", str(path)], capture_output=True, text=True, timeout=60
+    )
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+
+
+# --------------------------------------------------------------------------- policy
+
+
+def test_modes_and_paths(registry, tmp_path):
+    assert parse_mode("none") == 0 and parse_mode("first") == 1 and parse_mode("all") is None
+    assert parse_mode(3) == 3 and parse_mode("4") == 4
+    for bad in ("some", -1, "1.5", True):
+        with pytest.raises(ValueError, match="--record"):
+            parse_mode(bad)
+    with pytest.raises(ValueError, match="--record-cycles"):
+        RecordingPolicy(max_cycles=-5)
+    with pytest.raises(ValueError, match="--connect"):
+        RecordingPolicy(connect="http://example.org")
+    suite = suite_from(ROBOT, tmp_path, registry)
+    specs = suite.trial_specs()
+    assert len(specs) == 6
+    first = RecordingPolicy("first", root=tmp_path)
+    assert [first.records(s) for s in specs] == [s.trial == 0 for s in specs]
+    assert all(not RecordingPolicy("none").records(s) for s in specs)
+    assert RecordingPolicy("none").listener_for(specs[0], "x") is None
+    assert all(RecordingPolicy("all").records(s) for s in specs)
+    assert [RecordingPolicy(2).records(s) for s in specs] == [True] * 6
+    paths = {first.path_for(s) for s in specs}
+    assert len(paths) == 6  # searcher options and trials never collide
+    memo = next(s for s in specs if s.searcher.options)
+    rel = first.path_for(memo).relative_to(tmp_path)
+    assert rel.parts == (
+        "rec_test",
+        "robot",
+        "default",
+        "rrhc_memory=True",
+        f"trial-{memo.trial}.rrd",
+    )
+    assert safe_name("a/b\\c d:e*?") == "a_b_c_d_e"
+    long = safe_name("x" * 200)
+    assert len(long) <= 80 and long != safe_name("x" * 199)
+    # picklable, for process pools and Dask workers
+    clone = pickle.loads(
+        pickle.dumps(RecordingPolicy("all", 50, tmp_path, connect="rerun+http://127.0.0.1:1/proxy"))
+    )
+    assert clone.max_cycles == 50 and clone.url == "rerun+http://127.0.0.1:1/proxy" and clone.live
+
+
+def test_importing_the_harness_does_not_import_rerun():
+    code = (
+        "import sys, harness.trial, harness.suite, harness.recording\n"
+        "from harness.recording import RecordingPolicy\n"
+        "p = RecordingPolicy('none')\n"
+        "assert 'rerun' not in sys.modules, 'rerun imported'\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=60)
+
+
+# --------------------------------------------------------------------------- the robot
+
+
+@pytest.fixture(scope="module")
+def robot(registry, tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("robot")
+    suite = suite_from(ROBOT, tmp, registry)
+    out = {}
+    for spec in suite.trial_specs():
+        if spec.trial == 0 and spec.searcher.label in ("rrhc", "grid-refinement"):
+            out[spec.searcher.label] = (spec, *record(spec, registry, tmp))
+    return out
+
+
+ROBOT_ENTITIES = [
+    "world/walls",
+    "world/ground",
+    "world/start",
+    "world/centreline",
+    "world/candidates",
+    "world/best",
+    "control/candidates",
+    "control/best",
+    "cost/candidate",
+    "cost/best",
+    "events",
+]
+
+
+@pytest.mark.parametrize("searcher", ["rrhc", "grid-refinement"])
+def test_robot_recording(robot, searcher):
+    spec, result, tee, path = robot[searcher]
+    rec = Recording(path)
+    assert rec.application_id == "hillbench"
+    assert rec.recording_id == spec.identity()
+    present = set(rec.static) | set(rec.cycles)
+    missing = [e for e in ROBOT_ENTITIES if e not in present]
+    assert not missing, f"missing entities {missing}"
+    # one row per cycle, cycles 1..N, for every per-cycle entity
+    n = result.cycles
+    assert n == 700
+    for entity in ("world/candidates", "control/candidates", "cost/candidate", "cost/best"):
+        assert rec.cycles[entity] == list(range(1, n + 1)), entity
+    # paths: decimated to 4 points per segment plus the start
+    strips = rec.columns["world/candidates"]["LineStrips3D:strips"]
+    assert all(len(row) == 1 and len(row[0]) == 4 * 4 + 1 for row in strips)
+    # the best-cost series is the trial's trace
+    trace = improvements(result.trace)
+    assert dedupe(rec.cycles["cost/best"], rec.scalars("cost/best")) == trace
+    assert rec.scalars("cost/best")[-1] == result.best_cost
+    assert rec.cycles["world/best"] == [c for c, _ in trace]
+    # searcher events: one marker per restart and per move, one sweep drawing per sweep
+    assert len(rec.cycles.get("control/restarts", [])) == tee.seen["restart"]
+    assert len(rec.cycles.get("control/moves", [])) == tee.seen["move"]
+    assert len(rec.cycles.get("control/sweep", [])) == tee.seen["sweep"]
+    restart_lines = [t for t in rec.texts() if t.startswith("restart #")]
+    assert len(restart_lines) == tee.seen["restart"]
+    if searcher.startswith("rrhc"):
+        assert tee.seen["restart"] > 0 and tee.seen["move"] > 0
+    else:
+        levels = [t for t in rec.texts() if t.startswith("grid refinement level")]
+        assert len(levels) == tee.seen["level"] > 0
+    # targets reached, at the cycle the trial says
+    reached = dict(
+        zip(rec.cycles.get("cost/reached", []), rec.scalars("cost/reached"), strict=True)
+    )
+    for label, target in result.targets.items():
+        if target.cycles is None:
+            assert not any(f"target {label} reached" in t for t in rec.texts())
+        else:
+            assert target.cycles in reached and reached[target.cycles] <= target.value + target.tol
+    # the static world: walls extruded from the world's polygons, inside its bounds
+    walls = rec.static["world/walls"]
+    verts = np.array(walls["Mesh3D:vertex_positions"])
+    tris = np.array(walls["Mesh3D:triangle_indices"])
+    assert len(verts) > 8 and len(tris) > 8 and tris.max() < len(verts)
+    assert set(np.round(verts[:, 2], 6)) == {0.0, round(WALL_HEIGHT, 6)}
+    xmin, ymin, xmax, ymax = tee.parts.world.bounds
+    assert verts[:, 0].min() >= xmin - 1e-6 and verts[:, 0].max() <= xmax + 1e-6
+    assert verts[:, 1].min() >= ymin - 1e-6 and verts[:, 1].max() <= ymax + 1e-6
+    # properties: scenario, seed, plugin versions; the result
+    props = read_properties(path)
+    meta, res = props["hillbench"], props["result"]
+    assert meta["scenario"] == "robot" and meta["searcher"] == searcher
+    assert int(meta["seed"]) == spec.seed and meta["identity"] == spec.identity()
+    assert '"hillbench"' in meta["versions"] and '"rerun-sdk"' in meta["versions"]
+    assert res["cycles"] == n and res["recorded_cycles"] == n and res["capped"] is False
+    verify(path)
+
+
+def test_best_cost_series_is_the_trial_trace(robot):
+    """The recorded best-cost series equals ``TrialResult.trace`` exactly.
+
+    Fails while harness/trial.py appends in-batch improvements that are not below the best
+    so far (``run = np.minimum.accumulate(costs[:used])`` must start from ``best``).
+    """
+    for _spec, result, _tee, path in robot.values():
+        rec = Recording(path)
+        assert dedupe(rec.cycles["cost/best"], rec.scalars("cost/best")) == result.trace
+
+
+def test_same_trial_same_recording_content(registry, tmp_path):
+    suite = suite_from(BOWL, tmp_path, registry)
+    spec = next(s for s in suite.trial_specs() if s.searcher.name == "rrhc")
+    first, _, path = record(spec, registry, tmp_path / "a")
+    again, _, path2 = record(spec, registry, tmp_path / "b")
+    a, b = Recording(path), Recording(path2)
+    assert again.trace == first.trace
+    for entity in ("control/candidates", "control/moves", "control/sweep", "events"):
+        assert a.cycles[entity] == b.cycles[entity]
+        assert a.columns[entity] == b.columns[entity]
+
+
+def test_cap_keeps_best_and_targets_exact(registry, tmp_path):
+    suite = suite_from(BOWL, tmp_path, registry)
+    spec = next(
+        s
+        for s in suite.trial_specs()
+        if s.searcher.name == "grid-refinement" and s.cell.space["ndim"] == 2
+    )
+    result, tee, path = record(spec, registry, tmp_path, max_cycles=100)
+    assert result.cycles > 200 and tee.capped
+    rec = Recording(path)
+    for entity in ("control/candidates", "cost/candidate"):
+        assert rec.cycles[entity] == list(range(1, 101))
+    # the best-cost series stays exact past the cap, up to the last cycle
+    assert dedupe(rec.cycles["cost/best"], rec.scalars("cost/best")) == improvements(result.trace)
+    assert rec.cycles["cost/best"][-1] == result.cycles
+    reached = rec.cycles["cost/reached"]
+    assert sorted(reached) == sorted(t.cycles for t in result.targets.values())
+    assert min(reached) > 100  # reached after the cap, and still marked
+    assert any("recording capped at 100 cycles" in t for t in rec.texts())
+    props = read_properties(path)["result"]
+    assert props["capped"] is True and props["recorded_cycles"] == 100
+    assert props["cycles"] == result.cycles
+    verify(path)
+
+
+@pytest.mark.parametrize("ndim", [2, 3, 5])
+def test_bowl_landscape(registry, tmp_path, ndim):
+    suite = suite_from(BOWL, tmp_path, registry)
+    spec = next(
+        s for s in suite.trial_specs() if s.searcher.name == "rrhc" and s.cell.space["ndim"] == ndim
+    )
+    result, tee, path = record(spec, registry, tmp_path)
+    rec = Recording(path)
+    surface = "world/landscape" if ndim <= 2 else "world/slice"
+    mesh = rec.static[surface]
+    verts = np.array(mesh["Mesh3D:vertex_positions"])
+    assert len(verts) == 33 * 33 and len(mesh["Mesh3D:vertex_colors"]) == len(verts)
+    # the lowest vertex is the minimum d (a grid point), and it is at height 0
+    d_u = np.asarray(tee.parts.heuristic.d_index) / 32
+    low = verts[np.argmin(verts[:, 2])]
+    assert np.allclose(low[:2], d_u[:2], atol=1e-6) and abs(low[2]) < 1e-6
+    assert "world/minimum" in rec.static and "control/minimum" in rec.static
+    assert ("control/bounds" in rec.static) == (ndim >= 3)
+    # candidates lie on or above the slice: the slice is the lower envelope of Eq. 1
+    pts = np.array([p[0] for p in rec.columns["control/candidates"]["Points3D:positions"]])
+    assert len(pts) == result.cycles
+    assert pts.min() >= -1e-6 and pts.max() <= 1 + 1e-6
+    assert dedupe(rec.cycles["cost/best"], rec.scalars("cost/best")) == improvements(result.trace)
+    assert len(rec.cycles.get("control/moves", [])) == tee.seen["move"] > 0
+
+
+def test_a_broken_recorder_does_not_fail_the_trial(registry, tmp_path):
+    suite = suite_from(BOWL, tmp_path, registry)
+    spec = suite.trial_specs()[0]
+    blocker = tmp_path / "file"
+    blocker.write_text("not a directory")
+    recorder = TrialRecorder(blocker / "x" / "trial-0.rrd", spec.identity())
+    with pytest.warns(RuntimeWarning, match="recording .* stopped"):
+        result = run_trial(spec, registry, listener=recorder)
+    plain = run_trial(spec, registry)
+    assert recorder.error and result.trace == plain.trace and result.cycles == plain.cycles
+
+
+# --------------------------------------------------------------------------- live
+
+
+def _listening_addresses(pid: int) -> set[str]:
+    import psutil
+
+    out = set()
+    for proc in [psutil.Process(pid), *psutil.Process(pid).children(recursive=True)]:
+        try:
+            conns = proc.net_connections(kind="tcp")
+        except psutil.Error:
+            continue
+        out.update(c.laddr.ip for c in conns if c.status == psutil.CONN_LISTEN)
+    return out
+
+
+def test_live_stream_to_a_local_server(registry, tmp_path):
+    """Stream a recorded trial to a rerun server on 127.0.0.1 that saves what it receives."""
+    port = free_port()
+    received = tmp_path / "received.rrd"
+    server = subprocess.Popen(
+        [rerun_executable(), "--bind", "127.0.0.1", "--port", str(port), "--save", str(received)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.STDOUT,
+        start_new_session=True,
+        env={**os.environ, "RERUN_APP_ONLY": "true"},
+    )
+    try:
+        wait_for_port(port, process=server)
+        assert _listening_addresses(server.pid) <= {"127.0.0.1"}
+        url = f"rerun+http://127.0.0.1:{port}/proxy"
+        policy = RecordingPolicy("first", root=tmp_path / "rec", connect=url)
+        policy.start()
+        assert policy.live and policy.url == url
+        suite = suite_from(BOWL, tmp_path, registry)
+        spec = suite.trial_specs()[0]
+        listener = pickle.loads(pickle.dumps(policy)).listener_for(spec, spec.identity())
+        assert listener.url == url
+        result = run_trial(spec, registry, listener=listener)
+        assert listener.error is None, listener.error
+        # the server writes what it receives as it arrives; wait for the last rows
+        deadline = time.monotonic() + 20
+        while True:
+            streamed = Recording(received) if received.exists() else None
+            if streamed and streamed.cycles["cost/candidate"][-1:] == [result.cycles]:
+                break
+            assert time.monotonic() < deadline, "the streamed rows did not all arrive"
+            time.sleep(0.2)
+    finally:
+        os.killpg(server.pid, signal.SIGINT)
+        try:
+            server.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            os.killpg(server.pid, signal.SIGKILL)
+            server.wait()
+    saved = Recording(policy.path_for(spec))
+    assert streamed.recording_id == spec.identity()
+    assert streamed.cycles["cost/candidate"] == list(range(1, result.cycles + 1))
+    assert streamed.columns["cost/candidate"] == saved.columns["cost/candidate"]
+    assert streamed.cycles["control/moves"] == saved.cycles["control/moves"]
+
+
+# --------------------------------------------------------------------------- commands
+
+
+def test_recordings_and_view_commands(robot, capsys):
+    from harness.cli import main
+
+    _spec, result, _tee, path = robot["rrhc"]
+    root = path.parents[3]
+    assert main(["recordings", str(root)]) == 0
+    out = capsys.readouterr().out
+    lines = [ln for ln in out.splitlines() if ln.startswith("robot")]
+    assert len(lines) == 2
+    assert any("rrhc " in ln and f" {result.cycles} " in ln for ln in lines)
+    assert "2 recordings" in out
+    os.utime(path, None)  # the newest
+    assert main(["view", "--print", "--root", str(root)]) == 0
+    cmd = capsys.readouterr().out.strip().split()
+    assert cmd[1:3] == ["--bind", "127.0.0.1"] and cmd[-1] == str(path)
+    assert main(["view", "--print", str(path)]) == 0
+    assert capsys.readouterr().out.strip().endswith(str(path))
+    with pytest.raises(SystemExit, match="no such file"):
+        main(["view", "--print", str(root / "missing.rrd")])
