@@ -248,7 +248,7 @@ def run_trial(
                 done = True
                 used = max(t.cycles for t in targets) - cycles
         if bmin < best:
-            run = np.minimum.accumulate(costs[:used])
+            run = np.minimum(np.minimum.accumulate(costs[:used]), best)
             prev = np.concatenate(([best], run[:-1]))
             for k in np.flatnonzero(run < prev).tolist():
                 trace.append((cycles + k + 1, float(run[k])))

@@ -227,12 +227,6 @@ def test_the_same_seed_gives_the_same_result(name, options):
     assert other.instance != a.instance or other.trace != a.trace
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="harness/trial.py (lead): the trace's within-batch running minimum does not start "
-    "from the best so far, so a batch whose first rows are worse than the best appends a "
-    "rising entry; fix: run = np.minimum(np.minimum.accumulate(costs[:used]), best)",
-)
 def test_the_best_so_far_trace_never_rises():
     spec = TrialSpec(_cell(1000), Component("rrhc"), 2, 11)
     trace = run_trial(spec, REGISTRY).trace
