@@ -53,6 +53,7 @@ SWEEP_FIGURES = {
     "heuristic.f": ("fig5", "f"),
 }
 PAPER_SEARCHERS = ("rrhc", "grid-refinement", "random")
+FIGURE_PREFIXES = ("fig3-", "fig4-", "fig5-", "fig7-", "fig8-", "anytime-", "ecdf-")
 
 #: The paper's section 4 (real-world verification): mean cycles to the global minimum per
 #: searcher, and the mean minimum cost, for each corridor and control resolution.
@@ -603,8 +604,10 @@ def build_report(
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     figdir = out / "figures"
-    for old in list(figdir.glob("*.png")) + list(figdir.glob("*.svg")) if figdir.is_dir() else []:
-        old.unlink()  # figures are derived data: a stale one would mislead
+    if figdir.is_dir():  # a stale figure of ours would mislead; anything else is left alone
+        for old in figdir.iterdir():
+            if old.suffix in (".png", ".svg") and old.name.startswith(FIGURE_PREFIXES):
+                old.unlink()
     figs = _Figures(figdir)
     trials = store.load_latest(suites)
     stats = target_stats(trials)

@@ -12,6 +12,7 @@ import os
 import sys
 import time
 from collections import defaultdict
+from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 
 from harness import __version__
@@ -277,6 +278,11 @@ def _run_with_store(args, registry, versions, suites, store, out_dir) -> int:
                     for suite_name, key in where[ident]:
                         progress.advance(suite_name, key)
         status = "done"
+    except BrokenProcessPool as err:
+        raise RunError(
+            f"a worker process died ({err}); perhaps out of memory: try fewer --jobs. The "
+            f"{ran} trials finished this run are stored in {store.path}: rerun to resume"
+        ) from err
     except KeyboardInterrupt:
         status = "interrupted"
         progress.close()
@@ -345,6 +351,10 @@ def _run_with_store(args, registry, versions, suites, store, out_dir) -> int:
         say(f"report:     {report_paths.html}  and  {report_paths.md}")
         say(f"figures:    {report_paths.figures}/ ({len(report_paths.images)} PNG + SVG)")
     if policy is not None:
-        rrds = sorted(DEFAULT_RECORDINGS.glob("**/*.rrd"))
-        say(f"recordings: {DEFAULT_RECORDINGS}/  ({len(rrds)} .rrd files; open with `rerun FILE`)")
+        from harness.recording import safe_name
+
+        dirs = [policy.root / safe_name(s.name) for s in suites]
+        rrds = [f for d in dirs for f in d.glob("**/*.rrd")]
+        where_txt = dirs[0] if len(dirs) == 1 else policy.root
+        say(f"recordings: {where_txt}/  ({len(rrds)} .rrd files; open one with `rerun FILE`)")
     return 0
