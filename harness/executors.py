@@ -144,6 +144,12 @@ def _registry(plugins: tuple[str, ...]) -> Registry:
         return reg
 
 
+def prime(plugins: Sequence[str], registry: Registry) -> None:
+    """Hand this process's already loaded registry to in-process workers (serial executor)."""
+    with _LOCK:
+        _REGISTRIES.setdefault(tuple(plugins), registry)
+
+
 def _tables(versions: dict[str, str]):
     """This thread's cost-table cache (one per worker process when single-threaded).
 

@@ -24,6 +24,7 @@ from harness.executors import (
     make_executor,
     make_tasks,
     may_share_table,
+    prime,
 )
 from harness.plugins import load_registry
 from harness.progress import SuiteProgress
@@ -256,9 +257,9 @@ def _run_with_store(args, registry, versions, suites, store, out_dir) -> int:
             sum(v[1] for v in sc.values()),
             {key: (f"{key[0]} {key[1]}", v[0], v[1]) for key, v in sc.items()},
         )
-    config = WorkerConfig(
-        plugins=tuple([*args.plugin, *_env_plugins()]), versions=versions, recording=policy
-    )
+    plugins = tuple([*args.plugin, *_env_plugins()])
+    prime(plugins, registry)  # the serial executor runs here: no second registry load
+    config = WorkerConfig(plugins=plugins, versions=versions, recording=policy)
     t0 = time.perf_counter()
     ran = failed_now = 0
     status = "error"
