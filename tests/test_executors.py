@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import textwrap
 
 import pytest
@@ -203,3 +204,30 @@ def test_process_workers_see_the_drivers_plugins(how, tmp_path, monkeypatch, cap
     assert len(trials) == 6 and all(t.ok for t in trials)
     # same searcher stream name aside, extra-random is random search: same instances, own seeds
     assert {t.result.searcher for t in trials} == {"extra-random", "random"}
+
+
+def test_plain_progress_lines_when_not_on_a_terminal():
+    import io
+
+    from harness.progress import SuiteProgress
+
+    out = io.StringIO()  # not a terminal: plain lines, never a redrawn bar
+    p = SuiteProgress("auto", stream=out, plain_every=3600)
+    assert p.mode == "plain"
+    p.add_suite("quick", 4, 1, {"a": ("bowl ndim=2", 2, 1), "b": ("bowl ndim=3", 2, 0)})
+    p.advance("quick", "a")
+    p.advance("quick", "b")
+    p.tick()  # within plain_every: silent
+    p.advance("quick", "b")
+    p.close()
+    lines = out.getvalue().splitlines()
+    assert lines[0] == "quick: 4 trials, 1 already stored, 3 to run"
+    assert lines[1] == "quick: cell bowl ndim=2 done (2 trials)"
+    assert lines[2] == "quick: cell bowl ndim=3 done (2 trials)"
+    assert re.match(r"quick: 4/4 trials \(100%\), [\d.]+ trials/s, elapsed \d+s, done$", lines[3])
+    assert len(lines) == 4
+    quiet = io.StringIO()
+    q = SuiteProgress("quiet", stream=quiet)
+    q.add_suite("quick", 1, 0, {"a": ("x", 1, 0)})
+    q.advance("quick", "a")
+    assert quiet.getvalue() == ""
