@@ -1,0 +1,40 @@
+"""The README's examples run: its searcher keeps the contract, its commands exist."""
+
+from __future__ import annotations
+
+import re
+import sys
+from pathlib import Path
+
+from harness.cli import build_parser
+from harness.plugins import load_registry
+from harness.testing import check_searcher
+
+README = Path(__file__).parents[1] / "README.md"
+
+
+def python_blocks() -> list[str]:
+    return re.findall(r"```python\n(.*?)```", README.read_text(), flags=re.S)
+
+
+def test_readme_searcher_registers_and_keeps_the_contract(tmp_path, monkeypatch):
+    (block,) = [b for b in python_blocks() if "register_searchers" in b]
+    (tmp_path / "my_searchers.py").write_text(block)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    sys.modules.pop("my_searchers", None)
+    registry = load_registry(["my_searchers"])
+    reg = registry.get("searcher", "coin-flip")
+    assert reg.description.startswith("Random neighbour walk")
+    check_searcher(reg.factory, {"steps": 3})
+
+
+def test_readme_commands_are_real_subcommands():
+    text = README.read_text()
+    shell = "\n".join(re.findall(r"```bash\n(.*?)```", text, flags=re.S))
+    used = set(re.findall(r"(?:^|&& )hillbench (?:--plugin \S+ )?([a-z]+)", shell, flags=re.M))
+    used |= set(re.findall(r"`hillbench (?:--plugin \S+ )?([a-z]+)", text))
+    parser = build_parser()
+    sub = next(a for a in parser._actions if a.dest == "command")
+    assert used, "no hillbench commands found in README"
+    missing = used - set(sub.choices)
+    assert not missing, f"README mentions hillbench subcommands that do not exist: {missing}"
