@@ -222,6 +222,10 @@ class Executor:
     def close(self) -> None:
         pass
 
+    def abort(self) -> None:
+        """Stop now: cancel what has not started and end the workers (Ctrl-C)."""
+        self.close()
+
     def __enter__(self) -> Executor:
         return self
 
@@ -269,6 +273,13 @@ class ProcessExecutor(Executor):
 
     def close(self) -> None:
         self._pool.shutdown(wait=True, cancel_futures=True)
+
+    def abort(self) -> None:
+        procs = list(getattr(self._pool, "_processes", {}).values())  # no public handle
+        self._pool.shutdown(wait=False, cancel_futures=True)
+        for proc in procs:
+            if proc.is_alive():
+                proc.terminate()
 
 
 class DaskExecutor(Executor):

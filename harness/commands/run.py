@@ -13,6 +13,7 @@ import sys
 import time
 from collections import defaultdict
 from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from harness import __version__
@@ -29,6 +30,7 @@ from harness.executors import (
 from harness.plugins import load_registry
 from harness.progress import SuiteProgress
 from harness.scenario import ScenarioError, load_suite
+from harness.specs import TrialSpec
 from harness.store import (
     DEFAULT_DIR,
     PlanEntry,
@@ -166,6 +168,41 @@ def _table_predicate(registry):
     return shares
 
 
+@dataclass
+class _Plan:
+    """Every trial of the suites, by identity: a cell two scenarios share is one identity."""
+
+    entries: list[PlanEntry] = field(default_factory=list)  # in suite order, with names
+    where: dict[str, list[tuple[str, tuple]]] = field(default_factory=lambda: defaultdict(list))
+    unique: dict[str, TrialSpec] = field(default_factory=dict)  # identity -> first spec
+    cells: dict[str, dict[tuple, list[int]]] = field(default_factory=dict)  # [total, stored]
+    done: set[str] = field(default_factory=set)  # stored ok: resumed
+    retry: set[str] = field(default_factory=set)  # stored failed: run again
+    pending: list[WorkItem] = field(default_factory=list)
+
+
+def _plan(suites, versions: dict[str, str], store: ResultsStore) -> _Plan:
+    plan = _Plan()
+    for suite in suites:
+        plan.cells[suite.name] = {}
+        for spec in suite.trial_specs():
+            ident = spec.identity(versions)
+            plan.entries.append(
+                PlanEntry(suite.name, spec.cell.scenario, dict(spec.cell.cell), ident)
+            )
+            key = (spec.cell.scenario, spec.cell.label)
+            plan.where[ident].append((suite.name, key))
+            plan.cells[suite.name].setdefault(key, [0, 0])[0] += 1
+            plan.unique.setdefault(ident, spec)
+    plan.done = store.finished(plan.unique)
+    plan.retry = store.failed(plan.unique)
+    plan.pending = [WorkItem(s, i) for i, s in plan.unique.items() if i not in plan.done]
+    for ident in plan.done:
+        for suite_name, key in plan.where[ident]:
+            plan.cells[suite_name][key][1] += 1
+    return plan
+
+
 def _run(args) -> int:
     if args.jobs is not None and args.jobs < 1:
         raise RunError(f"--jobs {args.jobs}: must be >= 1")
@@ -204,29 +241,21 @@ def _run_with_store(args, registry, versions, suites, store, out_dir) -> int:
         )
         policy = None
 
-    # the plan: every trial of every suite, with its identity; a cell listed by two scenarios
-    # (the same configuration) is one identity, run once
-    entries: list[PlanEntry] = []
-    where: dict[str, list[tuple[str, tuple]]] = defaultdict(list)
-    unique: dict[str, object] = {}
-    cells: dict[str, dict[tuple, list[int]]] = {}
-    for suite in suites:
-        cells[suite.name] = {}
-        for spec in suite.trial_specs():
-            ident = spec.identity(versions)
-            entries.append(PlanEntry(suite.name, spec.cell.scenario, dict(spec.cell.cell), ident))
-            key = (spec.cell.scenario, spec.cell.label)
-            where[ident].append((suite.name, key))
-            cells[suite.name].setdefault(key, [0, 0])[0] += 1
-            unique.setdefault(ident, spec)
-    done = store.finished(unique)
-    retry = store.failed(unique)
-    pending = [WorkItem(spec, ident) for ident, spec in unique.items() if ident not in done]
-
+    plan = _plan(suites, versions, store)
     executor_name = args.executor
-    if not pending:
+    if not plan.pending:
         executor_name = "serial"  # nothing to run: do not start a pool for it
     executor = make_executor(executor_name, args.jobs, args.dask_scheduler)
+    try:
+        return _drive(args, registry, versions, suites, store, out_dir, policy, say, executor, plan)
+    finally:
+        executor.close()
+
+
+def _drive(args, registry, versions, suites, store, out_dir, policy, say, executor, plan) -> int:
+    quiet = args.quiet
+    entries, where, unique, cells = plan.entries, plan.where, plan.unique, plan.cells
+    done, retry, pending = plan.done, plan.retry, plan.pending
     run_id = store.begin_run(
         sys.argv,
         executor.name,
@@ -236,9 +265,6 @@ def _run_with_store(args, registry, versions, suites, store, out_dir) -> int:
         __version__,
     )
     store.plan(run_id, entries)
-    for ident in done:
-        for suite_name, key in where[ident]:
-            cells[suite_name][key][1] += 1
 
     n_total = len(entries)
     n_stored = sum(len(where[i]) for i in done)
@@ -267,17 +293,16 @@ def _run_with_store(args, registry, versions, suites, store, out_dir) -> int:
         if policy is not None:
             policy.start()
         tasks = make_tasks(pending, executor.jobs, shares_table=_table_predicate(registry))
-        with executor:
-            for results in executor.run(tasks, config):
-                if not results:
-                    progress.tick()
-                    continue
-                store.put(((ident, unique[ident], r) for ident, r in results), run_id)
-                for ident, r in results:
-                    ran += 1
-                    failed_now += r.error is not None
-                    for suite_name, key in where[ident]:
-                        progress.advance(suite_name, key)
+        for results in executor.run(tasks, config):
+            if not results:
+                progress.tick()
+                continue
+            store.put(((ident, unique[ident], r) for ident, r in results), run_id)
+            for ident, r in results:
+                ran += 1
+                failed_now += r.error is not None
+                for suite_name, key in where[ident]:
+                    progress.advance(suite_name, key)
         status = "done"
     except BrokenProcessPool as err:
         raise RunError(
@@ -286,6 +311,7 @@ def _run_with_store(args, registry, versions, suites, store, out_dir) -> int:
         ) from err
     except KeyboardInterrupt:
         status = "interrupted"
+        executor.abort()  # workers stop now, not after their current task
         progress.close()
         print(
             f"hillbench: interrupted: {ran} trials finished this run and are stored in "
