@@ -89,6 +89,15 @@ class GridRefinement(BaseSearcher):
         pass
 
 
+# how harness.testing (and `hillbench plugins --check`) exercises the options
+GridRefinement.contract = {
+    "cases": [
+        {"options": {}, "exhaustive": True},
+        {"options": {"order": "shuffled", "batch": 5}, "exhaustive": True},
+    ]
+}
+
+
 @hookimpl
 def register_searchers(register):
     register("grid-refinement", GridRefinement)

@@ -64,6 +64,15 @@ class RandomSearch(BaseSearcher):
         pass
 
 
+# how harness.testing (and `hillbench plugins --check`) exercises the options
+RandomSearch.contract = {
+    "cases": [
+        {"options": {}},
+        {"options": {"replacement": False, "batch": 3}, "exhaustive": True},
+    ]
+}
+
+
 @hookimpl
 def register_searchers(register):
     register("random", RandomSearch)

@@ -104,6 +104,16 @@ class RandomRestartHillClimbing(BaseSearcher):
             self._pending_restart = True
 
 
+# how harness.testing (and `hillbench plugins --check`) exercises the options
+RandomRestartHillClimbing.contract = {
+    "cases": [
+        {"options": {}},
+        {"options": {"neighbourhood": "full"}},
+        {"options": {"memory": True}},
+    ]
+}
+
+
 @hookimpl
 def register_searchers(register):
     register("rrhc", RandomRestartHillClimbing)
