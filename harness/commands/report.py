@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import sys
+from pathlib import Path
 
-from harness.store import DEFAULT_DB, DEFAULT_DIR, ResultsStore, StoreError
+from harness.store import DEFAULT_DB, ResultsStore, StoreError
 
 
 def add_parser(sub) -> None:
@@ -19,7 +20,7 @@ def add_parser(sub) -> None:
         "--out",
         metavar="DIR",
         default=None,
-        help=f"where report.md, report.html and figures/ go (default: {DEFAULT_DIR})",
+        help="where report.md, report.html and figures/ go (default: the database's directory)",
     )
     p.add_argument(
         "--suite",
@@ -47,7 +48,8 @@ def run(args) -> int:
                         else "; run `hillbench run` first"
                     )
                 )
-            paths = build_report(store, args.out or DEFAULT_DIR, suites=args.suite or None)
+            out = args.out or Path(args.db).parent
+            paths = build_report(store, out, suites=args.suite or None)
     except StoreError as err:
         print(f"hillbench: error: {err}", file=sys.stderr)
         return 2
