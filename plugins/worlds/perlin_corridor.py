@@ -29,7 +29,7 @@ try:  # numba makes the lookups ~10x faster; without it the numpy reference is u
 except ImportError:  # pragma: no cover - exercised only where numba is missing
     numba = None
 
-VERSION = "1"
+VERSION = "2"
 
 #: The two corridors of the paper's Fig. 6; every other parameter has one default.
 PRESETS = {
@@ -183,8 +183,14 @@ class PerlinCorridor:
       constriction_length, constriction_width: mean length and gap width (m); preset values.
       length_jitter (0.5), width_jitter (0.2), spacing_jitter (0.5): each constriction's
         length / width / the distance to the next one is the mean times U[1 - j, 1 + j].
-      constriction_spacing (0.4): mean distance (m) between constriction starts; the first
-        starts U[clear_start, clear_start + spacing] after the start.
+      constriction_spacing (1.2): mean distance (m) between constriction starts; the first
+        starts U[clear_start, clear_start + spacing] after the start. The paper gives no
+        spacing; 1.2 m (about one constriction per 1.2 m control horizon) is calibrated on
+        its mean minimum costs. With 0.4 m (three per horizon) the thin-path optimum is
+        nearly always to stop before the first gap: mean grid minimum 0.97 on 16 corridors
+        against the paper's 0.45, and K up to 33**3 ties. With 1.2 m the means are wide
+        0.033 / 0.020 and thin 0.54 / 0.51 (coarse / fine) against the paper's 0.041 /
+        0.0285 and 0.85 / 0.45.
       clear_start (0.05): no constriction begins within this distance of the start.
       gap_offset (0.5): the gap centre moves sideways by U[-1, 1] * gap_offset * width / 2.
       half_width (0.1): base half-width of the corridor (m).
@@ -215,7 +221,7 @@ class PerlinCorridor:
         length_jitter: float = 0.5,
         width_jitter: float = 0.2,
         spacing_jitter: float = 0.5,
-        constriction_spacing: float = 0.4,
+        constriction_spacing: float = 1.2,
         clear_start: float = 0.05,
         gap_offset: float = 0.5,
         half_width: float = 0.1,
