@@ -361,19 +361,24 @@ class CostScale:
         return np.clip(z, 0.0, 1.2) * 0.35
 
 
+@functools.lru_cache(maxsize=64)
+def projection_matrix(ndim: int) -> np.ndarray:
+    """(ndim, 3): column ``a`` averages the dimensions ``j = a, a + 3, a + 6, ...``."""
+    m = np.zeros((ndim, 3))
+    for j in range(ndim):
+        m[j, j % 3] = 1.0
+    return m / np.maximum(m.sum(axis=0), 1.0)
+
+
 def project(u: np.ndarray, z: np.ndarray | None = None) -> np.ndarray:
     """Control-space points in 3D from normalised indices ``u`` (m, ndim); see the module doc."""
     m, ndim = u.shape
+    if ndim >= 3:
+        return (u @ projection_matrix(ndim)).astype(np.float32)
     out = np.zeros((m, 3), dtype=np.float32)
-    if ndim <= 2:
-        out[:, :ndim] = u
-        if z is not None:
-            out[:, 2] = z
-    elif ndim == 3:
-        out[:] = u
-    else:
-        for a in range(3):
-            out[:, a] = u[:, a::3].mean(axis=1)
+    out[:, :ndim] = u
+    if z is not None:
+        out[:, 2] = z
     return out
 
 
@@ -404,23 +409,26 @@ def plugin_versions(objects: list[Any]) -> dict[str, str]:
 class _Columns:
     """Rows buffered for one entity until the next flush."""
 
-    __slots__ = ("cycles", "parts")
+    __slots__ = ("cycles", "parts", "rows")
 
     def __init__(self) -> None:
         self.cycles: list[np.ndarray] = []
         self.parts: dict[str, list] = {}
+        self.rows = 0
 
     def add(self, cycles, **parts) -> None:
-        self.cycles.append(np.asarray(cycles, dtype=np.int64).reshape(-1))
+        cycles = np.asarray(cycles, dtype=np.int64).reshape(-1)
+        self.cycles.append(cycles)
+        self.rows += len(cycles)
         for key, value in parts.items():
             self.parts.setdefault(key, []).append(value)
 
     def __len__(self) -> int:
-        return sum(len(c) for c in self.cycles)
+        return self.rows
 
     def take(self) -> tuple[np.ndarray, dict[str, list]]:
         cycles, parts = np.concatenate(self.cycles), self.parts
-        self.cycles, self.parts = [], {}
+        self.cycles, self.parts, self.rows = [], {}, 0
         return cycles, parts
 
 
@@ -535,6 +543,10 @@ class TrialRecorder(TrialListener):
         self._best_logged_cycle = 0
         self._current: tuple[tuple[int, ...], float] | None = None
         self._pending: list[tuple[int, Any]] = []
+        self._keep: dict[int, np.ndarray] = {}
+        self._raw: list[tuple] = []  # (first cycle, rows, costs, decimated points or None)
+        self._raw_rows = 0
+        self._series_best = math.inf  # the best so far, as far as the cost/best rows go
         self._batch_end = -1
         self._last_flush = time.perf_counter()
         self._buf = {
@@ -731,7 +743,10 @@ class TrialRecorder(TrialListener):
         )
         centre = getattr(world, "centreline", None)
         if centre is not None and len(centre) > 1:
-            c = np.asarray(centre, dtype=np.float32)[:, :2]
+            import shapely
+
+            line = shapely.LineString(np.asarray(centre, dtype=np.float64)[:, :2])
+            c = np.asarray(line.simplify(WALL_TOLERANCE).coords, dtype=np.float32)
             line = np.concatenate([c, np.full((len(c), 1), 0.001, np.float32)], axis=1)
             rec.log(
                 "world/centreline",
@@ -822,7 +837,9 @@ class TrialRecorder(TrialListener):
                 rr.Points3D(project(du[None, :]), colors=[TARGET], radii=0.016, labels=label),
                 static=True,
             )
-        rec.log("world/best", rr.Points3D.from_fields(colors=[BEST], radii=[0.018]), static=True)
+        rec.log(
+            "world/best", rr.LineStrips3D.from_fields(colors=[BEST], radii=[0.005]), static=True
+        )
 
     def _blueprint(self):
         """The layout: World, Control space, Cost, Events; the same views for every scenario.
@@ -846,7 +863,7 @@ class TrialRecorder(TrialListener):
         )
         # cameras on the unit square (with a cost height) and on the unit cube
         eye_low = rrb.EyeControls3D(
-            position=(0.95, -0.5, 1.25), look_target=(0.5, 0.48, 0.05), eye_up=(0, 0, 1)
+            position=(0.62, -0.5, 1.35), look_target=(0.5, 0.45, 0.05), eye_up=(0, 0, 1)
         )
         eye_cube = rrb.EyeControls3D(
             position=(1.95, -1.15, 1.6), look_target=(0.5, 0.5, 0.45), eye_up=(0, 0, 1)
@@ -935,13 +952,19 @@ class TrialRecorder(TrialListener):
             z = self.scale.height(costs) + 0.004 if costs is not None else 0.0
         return project(self._u(rows), z)
 
-    def _paths(self, positions: np.ndarray) -> np.ndarray:
-        """Decimated, quantised 3D paths (m, P, 3) float32 from (m, n, 2) positions."""
+    def _decimate(self, positions: np.ndarray) -> np.ndarray:
+        """Keep PATH_POINTS_PER_SEGMENT points per control segment (plus the start)."""
         n = positions.shape[1]
-        p = min(n, PATH_POINTS_PER_SEGMENT * self._ndim + 1)
-        keep = np.unique(np.round(np.linspace(0, n - 1, p)).astype(np.intp))
-        out = np.empty((len(positions), len(keep), 3), dtype=np.float32)
-        out[..., :2] = np.round(positions[:, keep, :2] / PATH_QUANTUM) * PATH_QUANTUM
+        keep = self._keep.get(n)
+        if keep is None:
+            p = min(n, PATH_POINTS_PER_SEGMENT * self._ndim + 1)
+            keep = self._keep[n] = np.unique(np.round(np.linspace(0, n - 1, p)).astype(np.intp))
+        return positions[:, keep, :2]
+
+    def _paths(self, points: np.ndarray) -> np.ndarray:
+        """3D paths (m, P, 3) float32 from decimated (m, P, 2) points, quantised."""
+        out = np.empty((len(points), points.shape[1], 3), dtype=np.float32)
+        out[..., :2] = np.round(points / PATH_QUANTUM) * PATH_QUANTUM
         out[..., 2] = PATH_HEIGHT
         return out
 
@@ -952,6 +975,8 @@ class TrialRecorder(TrialListener):
         return np.asarray(pos[start:stop])
 
     def _batch(self, cycle: int, batch: np.ndarray, costs: np.ndarray, rollout) -> None:
+        # Per batch only the raw rows are kept (and the path points decimated); colours,
+        # projections, the best-so-far series and table paths are computed per chunk.
         n = len(costs)
         costs = np.asarray(costs, dtype=np.float64)
         room = n if self.max_cycles <= 0 else max(0, min(n, self.max_cycles - self.recorded))
@@ -960,36 +985,20 @@ class TrialRecorder(TrialListener):
             for at, ev in pending:
                 self._draw_event(at, ev, cycle, batch, costs, room)
         if room:
-            rows, c = batch[:room], costs[:room]
-            cyc = np.arange(cycle + 1, cycle + room + 1, dtype=np.int64)
-            run = np.minimum.accumulate(np.concatenate(([self.best], c)))
-            best_col = run[1:]
-            colours = self.scale.colours(c)
-            pts = self._points(rows, c)
-            self._buf["candidates"].add(
-                cyc,
-                positions=pts,
-                colors=np.broadcast_to(ON_SURFACE, colours.shape) if self._on_surface else colours,
-            )
-            self._buf["cost"].add(cyc, scalars=c)
-            self._buf["best"].add(cyc, scalars=best_col)
-            paths = None
-            if self.has_paths:
-                paths = self._paths(self._positions(batch, rollout, 0, room))
-                self._buf["paths"].add(cyc, strips=paths, colors=colours)
-            better = np.flatnonzero(best_col < run[:-1])
-            if len(better):
-                self._buf["best_point"].add(cyc[better], positions=pts[better])
-                self._best_on_slice(cyc[better], rows[better], best_col[better])
-                if paths is not None:
-                    self._buf["best_path"].add(cyc[better], strips=paths[better] + _LIFT)
-                self._best_logged_cycle = int(cyc[better[-1]])
-                self.best = float(best_col[-1])
+            c = costs[:room]
+            pos = getattr(rollout, "positions", None) if self.has_paths else None
+            if pos is not None:
+                pos = self._decimate(pos[:room])
+            self._raw.append((cycle + 1, np.array(batch[:room]), c, pos))
+            self._raw_rows += room
+            bmin = float(c.min())
+            if bmin < self.best:
+                self.best = bmin
             self.recorded += room
             if self.max_cycles > 0 and self.recorded >= self.max_cycles and not self.capped:
                 self.capped = True
                 self._text(
-                    int(cyc[-1]),
+                    cycle + room,
                     f"recording capped at {self.max_cycles} cycles: "
                     "candidates and search events stop here; the best cost, best path "
                     "and targets continue to the end",
@@ -1000,6 +1009,7 @@ class TrialRecorder(TrialListener):
             run = np.minimum.accumulate(np.concatenate(([self.best], rest)))
             better = np.flatnonzero(run[1:] < run[:-1])
             if len(better):
+                self._process_raw()  # keep every entity's rows in cycle order
                 k = room + int(better[-1])  # only the last improvement of the batch gets a path
                 cyc = cycle + 1 + room + better
                 self._buf["best"].add(cyc, scalars=run[1:][better])
@@ -1008,28 +1018,77 @@ class TrialRecorder(TrialListener):
                 )
                 self._best_on_slice([cycle + 1 + k], batch[k : k + 1], costs[k : k + 1])
                 if self.has_paths:
+                    pos = self._positions(batch, rollout, k, k + 1)
                     self._buf["best_path"].add(
-                        [cycle + 1 + k],
-                        strips=self._paths(self._positions(batch, rollout, k, k + 1)) + _LIFT,
+                        [cycle + 1 + k], strips=self._paths(self._decimate(pos)) + _LIFT
                     )
                 self.best = float(run[-1])
+                self._series_best = self.best
                 self._best_logged_cycle = int(cyc[-1])
         self._batch_end = cycle + n
-        if len(self._buf["cost"]) >= CHUNK_ROWS or (
+        if self._raw_rows >= CHUNK_ROWS or (
             self.url and time.perf_counter() - self._last_flush > LIVE_FLUSH_S
         ):
             self._flush()
 
+    def _process_raw(self) -> None:
+        """Turn the buffered raw rows into entity columns, vectorised over the whole chunk."""
+        if not self._raw:
+            return
+        raw, self._raw, self._raw_rows = self._raw, [], 0
+        lens = np.array([len(r[2]) for r in raw])
+        starts = np.array([r[0] for r in raw])
+        cyc = np.repeat(starts - np.cumsum(lens) + lens, lens) + np.arange(int(lens.sum()))
+        rows = np.concatenate([r[1] for r in raw])
+        c = np.concatenate([r[2] for r in raw])
+        run = np.minimum.accumulate(np.concatenate(([self._series_best], c)))
+        best_col = run[1:]
+        better = np.flatnonzero(best_col < run[:-1])
+        self._series_best = float(run[-1])
+        colours = self.scale.colours(c)
+        pts = self._points(rows, c)
+        shown = np.broadcast_to(ON_SURFACE, colours.shape) if self._on_surface else colours
+        self._buf["candidates"].add(cyc, positions=pts, colors=shown)
+        self._buf["cost"].add(cyc, scalars=c)
+        self._buf["best"].add(cyc, scalars=best_col)
+        if self.has_paths:
+            missing = [i for i, r in enumerate(raw) if r[3] is None]
+            if missing:  # costs from a table: simulate the paths in one batch per chunk
+                sim = self._decimate(
+                    np.asarray(
+                        self.parts.simulate(np.concatenate([raw[i][1] for i in missing])).positions
+                    )
+                )
+                start = 0
+                filled = list(raw)
+                for i in missing:
+                    m = len(raw[i][2])
+                    filled[i] = (*raw[i][:3], sim[start : start + m])
+                    start += m
+                raw = filled
+            paths = self._paths(np.concatenate([r[3] for r in raw]))
+            self._buf["paths"].add(cyc, strips=paths, colors=colours)
+            if len(better):
+                self._buf["best_path"].add(cyc[better], strips=paths[better] + _LIFT)
+        if len(better):
+            self._buf["best_point"].add(cyc[better], positions=pts[better])
+            self._best_on_slice(cyc[better], rows[better], best_col[better])
+            self._best_logged_cycle = int(cyc[better[-1]])
+
     def _best_on_slice(self, cycles, rows: np.ndarray, costs: np.ndarray) -> None:
-        """Eq. 1: the best configuration on the landscape (above 2 dims: over (c1, c2))."""
+        """Eq. 1: a red pin at the best configuration on the landscape (over (c1, c2) above 2
+        dims), tall enough to show above the hills around it."""
         if self.landscape is None:
             return
         if self._ndim <= 2:
-            pos = self._points(rows, costs)
+            foot = self._points(rows, costs)
         else:
             u = self._u(rows)
-            pos = np.stack([u[:, 0], u[:, 1], self.scale.height(costs) + 0.004], axis=1)
-        self._buf["land_best"].add(cycles, positions=np.asarray(pos, dtype=np.float32))
+            foot = np.stack([u[:, 0], u[:, 1], self.scale.height(costs) + 0.004], axis=1)
+        top = foot.copy()
+        top[:, 2] = np.maximum(foot[:, 2] + 0.08, 0.3)
+        pins = np.stack([foot, top], axis=1).astype(np.float32)
+        self._buf["land_best"].add(cycles, strips=pins)
 
     # -- events --
 
@@ -1126,6 +1185,7 @@ class TrialRecorder(TrialListener):
     # -- the end --
 
     def _end(self, result: TrialResult) -> None:
+        self._process_raw()
         if self._pending:
             pending, self._pending = self._pending, []
             for at, ev in pending:
@@ -1188,6 +1248,7 @@ class TrialRecorder(TrialListener):
     def _flush(self) -> None:
         rr, rec = self._rr, self._rec
         self._last_flush = time.perf_counter()
+        self._process_raw()
 
         def send(name: str, entity: str, make) -> None:
             buf = self._buf[name]
@@ -1218,8 +1279,8 @@ class TrialRecorder(TrialListener):
         )
         send(
             "land_best",
-            "landscape/best",
-            lambda p: rr.Points3D.columns(positions=cat(p["positions"])),
+            "world/best",
+            lambda p: rr.LineStrips3D.columns(strips=cat(p["strips"])),
         )
         send(
             "restarts",

@@ -151,11 +151,6 @@ def dedupe(cycles: list[int], values: list[float]) -> list[tuple[int, float]]:
     return out
 
 
-def improvements(trace: list[tuple[int, float]]) -> list[tuple[int, float]]:
-    """The strict improvements of a trace (what a best-so-far trace must consist of)."""
-    return dedupe([c for c, _ in trace], [v for _, v in trace])
-
-
 def verify(path: Path) -> None:
     proc = subprocess.run(
         [rerun_executable(), "rrd", "verify", str(path)], capture_output=True, text=True, timeout=60
@@ -263,7 +258,7 @@ def test_robot_recording(robot, searcher):
     strips = rec.columns["world/candidates"]["LineStrips3D:strips"]
     assert all(len(row) == 1 and len(row[0]) == 4 * 4 + 1 for row in strips)
     # the best-cost series is the trial's trace
-    trace = improvements(result.trace)
+    trace = result.trace
     assert dedupe(rec.cycles["cost/best"], rec.scalars("cost/best")) == trace
     assert rec.scalars("cost/best")[-1] == result.best_cost
     assert rec.cycles["world/best"] == [c for c, _ in trace]
@@ -306,17 +301,6 @@ def test_robot_recording(robot, searcher):
     verify(path)
 
 
-def test_best_cost_series_is_the_trial_trace(robot):
-    """The recorded best-cost series equals ``TrialResult.trace`` exactly.
-
-    Fails while harness/trial.py appends in-batch improvements that are not below the best
-    so far (``run = np.minimum.accumulate(costs[:used])`` must start from ``best``).
-    """
-    for _spec, result, _tee, path in robot.values():
-        rec = Recording(path)
-        assert dedupe(rec.cycles["cost/best"], rec.scalars("cost/best")) == result.trace
-
-
 def test_same_trial_same_recording_content(registry, tmp_path):
     suite = suite_from(BOWL, tmp_path, registry)
     spec = next(s for s in suite.trial_specs() if s.searcher.name == "rrhc")
@@ -342,7 +326,7 @@ def test_cap_keeps_best_and_targets_exact(registry, tmp_path):
     for entity in ("control/candidates", "cost/candidate"):
         assert rec.cycles[entity] == list(range(1, 101))
     # the best-cost series stays exact past the cap, up to the last cycle
-    assert dedupe(rec.cycles["cost/best"], rec.scalars("cost/best")) == improvements(result.trace)
+    assert dedupe(rec.cycles["cost/best"], rec.scalars("cost/best")) == result.trace
     assert rec.cycles["cost/best"][-1] == result.cycles
     reached = rec.cycles["cost/reached"]
     assert sorted(reached) == sorted(t.cycles for t in result.targets.values())
@@ -376,7 +360,9 @@ def test_bowl_landscape(registry, tmp_path, ndim):
     pts = np.array([p[0] for p in rec.columns["control/candidates"]["Points3D:positions"]])
     assert len(pts) == result.cycles
     assert pts.min() >= -1e-6 and pts.max() <= 1 + 1e-6
-    assert dedupe(rec.cycles["cost/best"], rec.scalars("cost/best")) == improvements(result.trace)
+    trace = result.trace
+    assert dedupe(rec.cycles["cost/best"], rec.scalars("cost/best")) == trace
+    assert rec.cycles["world/best"] == rec.cycles["control/best"] == [c for c, _ in trace]
     assert len(rec.cycles.get("control/moves", [])) == tee.seen["move"] > 0
 
 
@@ -435,7 +421,10 @@ def test_live_stream_to_a_local_server(registry, tmp_path):
         # the server writes what it receives as it arrives; wait for the last rows
         deadline = time.monotonic() + 20
         while True:
-            streamed = Recording(received) if received.exists() else None
+            try:
+                streamed = Recording(received) if received.exists() else None
+            except RuntimeError:  # caught mid-write: the last frame is incomplete
+                streamed = None
             if streamed and streamed.cycles["cost/candidate"][-1:] == [result.cycles]:
                 break
             assert time.monotonic() < deadline, "the streamed rows did not all arrive"

@@ -1,0 +1,203 @@
+"""How fast and how small recordings are, measured side by side in one run.
+
+    python benchmarks/bench_recording.py [--cycles 200000] [--trial-budget 20000]
+
+Prints:
+  1. cycles per second logged for robot rollouts (the paper's 4-D diff-drive, 241 path points
+     each) by hillbench's recorder (buffered, ``send_columns`` in chunks, paths decimated to
+     17 points and quantised to 1/1024 m), at searcher batch sizes 8 (a hill-climbing step)
+     and 1024 (grid refinement), against a naive recorder that calls ``rr.log`` per cycle for
+     the same entities;
+  2. bytes per cycle in the .rrd file (total, and without the static scene);
+  3. the wall time of one recorded trial against the same trial unrecorded (direct
+     evaluation, and with the cost table, where the recorder must simulate the paths the
+     table skips).
+Aims (issue 5): >= 100000 cycles/s, < 600 bytes per cycle, recorded trial <= 2x unrecorded.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from harness import load_registry  # noqa: E402
+from harness.recording import TrialRecorder  # noqa: E402
+from harness.scenario import load_suite  # noqa: E402
+from harness.trial import build_parts, run_trial  # noqa: E402
+
+SUITE = """
+[suite]
+name = "bench"
+trials = 1
+seed = 2013
+
+[[scenario]]
+name = "robot"
+space = {{ ndim = 4, ndiv = {ndiv}, low = -2.1, high = 2.1 }}
+simulator = "diff-drive"
+heuristic = "path-clearance"
+world = {{ name = "perlin-corridor", preset = "wide" }}
+targets = [0.0]
+budget = {budget}
+stop = "budget"
+evaluation = "{evaluation}"
+searchers = ["rrhc"]
+"""
+
+
+def robot_spec(registry, tmp: Path, budget: int, evaluation: str, ndiv: int = 5):
+    path = tmp / f"bench-{evaluation}-{ndiv}.toml"
+    path.write_text(textwrap.dedent(SUITE.format(budget=budget, evaluation=evaluation, ndiv=ndiv)))
+    return load_suite(path, registry).trial_specs()[0]
+
+
+def feed(recorder: TrialRecorder, batches, cycles: int) -> float:
+    """Seconds to log ``cycles`` cycles through the recorder (flush and close included)."""
+    t0 = time.perf_counter()
+    done = 0
+    k = 0
+    while done < cycles:
+        rows, costs, rollout = batches[k % len(batches)]
+        n = min(len(costs), cycles - done)
+        recorder.batch(done, rows[:n], costs[:n], rollout if n == len(costs) else None)
+        done += n
+        k += 1
+    recorder._flush()
+    recorder._close()
+    return time.perf_counter() - t0
+
+
+def make_batches(parts, size: int, total: int, rng) -> list:
+    out = []
+    for _ in range(max(1, total // size)):
+        rows = parts.space.sample(rng, size)
+        costs, rollout = parts.evaluate(rows)
+        out.append((rows, costs, rollout))
+    return out
+
+
+def naive(path: Path, batches, cycles: int, parts) -> float:
+    """The same entities, one ``rr.log`` call per entity per cycle."""
+    import rerun as rr
+
+    from harness.recording import CostScale, project
+
+    rec = rr.RecordingStream("hillbench", recording_id="naive")
+    rec.save(str(path))
+    scale = CostScale(np.concatenate([b[1] for b in batches]), 0.0, 1.0)
+    keep = np.unique(np.round(np.linspace(0, 240, 17)).astype(int))
+    best = np.inf
+    t0 = time.perf_counter()
+    done = 0
+    k = 0
+    while done < cycles:
+        rows, costs, rollout = batches[k % len(batches)]
+        pts = project(rows / parts.space.max_index)
+        colours = scale.colours(costs)
+        for i in range(len(costs)):
+            if done >= cycles:
+                break
+            done += 1
+            best = min(best, costs[i])
+            rec.set_time("cycle", sequence=done)
+            path3 = np.zeros((len(keep), 3), np.float32)
+            path3[:, :2] = rollout.positions[i, keep]
+            rec.log("world/candidates", rr.LineStrips3D([path3], colors=[colours[i]]))
+            rec.log("control/candidates", rr.Points3D([pts[i]], colors=[colours[i]]))
+            rec.log("cost/candidate", rr.Scalars(costs[i]))
+            rec.log("cost/best", rr.Scalars(best))
+        k += 1
+    rec.flush()
+    rec.disconnect()
+    return time.perf_counter() - t0
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--cycles", type=int, default=200_000)
+    ap.add_argument("--naive-cycles", type=int, default=10_000)
+    ap.add_argument("--trial-budget", type=int, default=20_000)
+    args = ap.parse_args()
+    registry = load_registry()
+    rng = np.random.default_rng(0)
+    with tempfile.TemporaryDirectory() as tmpdir:
+        tmp = Path(tmpdir)
+        spec = robot_spec(registry, tmp, budget=args.cycles, evaluation="direct")
+        parts = build_parts(spec, registry)
+        print(
+            f"robot: 4-D diff-drive, ndiv 5, {parts.simulate(parts.space.sample(rng, 1)).positions.shape[1]} path points per rollout"
+        )
+        print()
+        print("1-2. logging robot rollouts")
+        print(
+            f"{'recorder':<34} {'batch':>6} {'cycles':>8} {'cycles/s':>10} {'B/cycle':>8} {'B/cycle (no static)':>20}"
+        )
+        static = None
+        for size in (8, 1024):
+            batches = make_batches(parts, size, 16384, rng)
+            # the static part alone (world mesh, properties, blueprint): a recording of 0 cycles
+            if static is None:
+                empty = TrialRecorder(tmp / "empty.rrd", "empty", max_cycles=0)
+                empty.start({"spec": spec, "parts": parts, "targets": []})
+                empty._close()
+                static = (tmp / "empty.rrd").stat().st_size
+            rec = TrialRecorder(tmp / f"rec-{size}.rrd", f"rec-{size}", max_cycles=0)
+            rec.start({"spec": spec, "parts": parts, "targets": []})
+            seconds = feed(rec, batches, args.cycles)
+            size_b = (tmp / f"rec-{size}.rrd").stat().st_size
+            print(
+                f"{'hillbench (send_columns, chunks)':<34} {size:>6} {args.cycles:>8} "
+                f"{args.cycles / seconds:>10.0f} {size_b / args.cycles:>8.0f} "
+                f"{(size_b - static) / args.cycles:>20.0f}"
+            )
+            seconds = naive(tmp / f"naive-{size}.rrd", batches, args.naive_cycles, parts)
+            size_b = (tmp / f"naive-{size}.rrd").stat().st_size
+            print(
+                f"{'naive (rr.log per cycle)':<34} {size:>6} {args.naive_cycles:>8} "
+                f"{args.naive_cycles / seconds:>10.0f} {size_b / args.naive_cycles:>8.0f} "
+                f"{'':>20}"
+            )
+        print(f"static scene (world mesh, properties, blueprint): {static} bytes")
+        print()
+        print(
+            f"3. one rrhc trial of {args.trial_budget} cycles (stop = budget), recorded "
+            f"(cap {args.trial_budget}) vs unrecorded"
+        )
+        print(
+            f"{'evaluation':<12} {'unrecorded s':>13} {'recorded s':>11} {'ratio':>6} {'file':>10}"
+        )
+        from harness.tables import Tables
+
+        for evaluation in ("direct", "table"):
+            tables = Tables(cache_dir=tmp / "tables") if evaluation == "table" else None
+            spec = robot_spec(registry, tmp, args.trial_budget, "auto" if tables else "direct")
+            if tables is not None:
+                run_trial(spec, registry, tables=tables)  # build the table outside the timing
+            # the world's distance field is built once per trial in both runs (it is part of
+            # a trial); warm the JIT caches first so neither run pays for compilation
+            run_trial(spec, registry, tables=tables)
+            t0 = time.perf_counter()
+            plain = run_trial(spec, registry, tables=tables)
+            t1 = time.perf_counter()
+            out = tmp / f"trial-{evaluation}.rrd"
+            recorder = TrialRecorder(out, spec.identity(), max_cycles=args.trial_budget)
+            recorded = run_trial(spec, registry, listener=recorder, tables=tables)
+            t2 = time.perf_counter()
+            assert recorded.trace == plain.trace and recorder.error is None
+            print(
+                f"{evaluation:<12} {t1 - t0:>13.3f} {t2 - t1:>11.3f} "
+                f"{(t2 - t1) / (t1 - t0):>6.2f} {out.stat().st_size / 1e6:>8.2f} MB"
+            )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
