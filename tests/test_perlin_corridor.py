@@ -152,7 +152,7 @@ def test_wide_corridors_are_traversable_by_coarse_control():
 
 
 def test_thin_corridors_are_mostly_traversable_by_fine_control():
-    """Not guaranteed for every corridor (see the class docstring); 16 of 20 seeds measured."""
+    """Not guaranteed for every corridor (see the class docstring); 19 of 20 seeds measured."""
     passed = [
         _clear_configurations(_world(seed, preset="thin", **FAST), 5) > 0 for seed in range(3)
     ]

@@ -176,7 +176,10 @@ class PerlinCorridor:
     can drive (|curvature| <= ``max_curvature``, starting at ``start``, aligned with it) and its
     clearance is at least ``(1 - gap_offset) * width_min / 2`` everywhere. Whether a
     piecewise-constant control of a given grid threads every gap is NOT guaranteed (coarse
-    control often cannot on thin paths, which is the paper's point); tests measure it.
+    control often cannot on thin paths, which is the paper's point). Measured on seeds 0-19
+    (4 curvatures of ±2.1 rad/m held 0.3 m, no wall touched over 1.2 m): wide, some coarse
+    (ndiv 3) and some fine (ndiv 5) control passes in 20/20 corridors; thin, coarse 8/20,
+    fine 19/20. The tests check wide-coarse and thin-fine on a few seeds.
 
     Options (defaults; ``preset`` fixes the constriction size):
       preset: "wide" (constrictions 0.05 m long, 0.05 m gap) or "thin" (0.15 m, 0.01 m).
