@@ -1,4 +1,4 @@
-"""Rerun recordings of trials: the only module that imports ``rerun``.
+"""Rerun recordings of trials: the only module that imports ``rerun`` (lazily, on first use).
 
 A :class:`RecordingPolicy` decides which trials are recorded (``--record none | first | all | N``)
 and where the files go; it is small and picklable, so the suite runner sends it to process-pool
@@ -7,27 +7,29 @@ not recorded gets ``None`` and pays nothing: the trial loop skips every listener
 
 What a recording holds (timeline ``cycle``; the user guide is ``docs/recordings.md``):
 
-- ``world/**`` (robot scenarios): the corridor walls extruded from the world's shapely polygons
-  with trimesh, the ground, the centreline and the start pose (static); the predicted path of
-  every candidate, coloured by cost (one row per cycle), and the best path so far.
+- ``world/**``: for robot scenarios the corridor walls extruded from the world's shapely polygons
+  with trimesh, the ground, the centreline and the start pose (static), the predicted path of
+  every candidate coloured by cost (one row per cycle) and the best path so far (one row per
+  improvement). For Eq. 1 the "world" is the cost landscape: ``world/landscape`` (2 dimensions
+  or fewer) or ``world/slice`` (the slice over c1, c2 with every other dimension at the global
+  minimum ``d``; Eq. 1 is a sum of non-negative terms that vanish at ``d``, so the slice is also
+  the lowest cost reachable at those two coordinates), a pin at ``d`` and a pin at the best.
 - ``control/**``: the control space. Index vectors are normalised to ``u = index / 2**ndiv`` in
   ``[0, 1]``. With 3 dimensions the view is the unit cube; above 3, axis ``a`` shows the mean of
-  ``u_j`` over the dimensions ``j ≡ a (mod 3)`` (a linear projection that keeps every grid step
-  visible); with 1 or 2 dimensions the free axis is the cost (height). Candidates (one row per
-  cycle), restarts, moves (kept for the whole history), the current neighbour sweep, the best
-  configuration, and for Eq. 1 in two dimensions the cost landscape as a coloured surface.
-- ``landscape/**`` (Eq. 1 with more than 2 dimensions): the slice of the landscape over the first
-  two dimensions with every other dimension at the global minimum ``d``. Eq. 1 is a sum of
-  non-negative terms that vanish at ``d``, so the slice is also the lowest cost reachable at
-  those two coordinates: every candidate lies on or above it.
-- ``cost/**``: the candidate cost and the best cost so far per cycle, the targets, and the
-  cycle at which each target was reached.
+  ``u_j`` over the dimensions ``j = a, a+3, a+6, ...`` (a linear projection that keeps every
+  grid step visible); with 1 or 2 dimensions the free axis is the cost (height). Candidates (one
+  row per cycle), restarts and moves (shown for the whole history), the current neighbour
+  sweep, the best configuration, the global minimum when it is known.
+- ``cost/**``: the candidate cost and the best cost so far per cycle, one line per target, and
+  a marker at the cycle each target was reached.
 - ``events``: restarts, refinement levels, targets, exhaustion, the recording cap, the summary.
+- properties ``hillbench`` (suite, scenario, cell, searcher, trial, seed, identity, plugin
+  versions, ...) and ``result`` (cycles, recorded cycles, capped, best cost, targets, events).
 
-Per-cycle data is buffered and sent in chunks with ``send_columns`` (never one call per cycle).
-After ``max_cycles`` recorded cycles the per-cycle data and the search events stop; the best
-cost, the best path and the target markers stay exact to the end, and the recording says it was
-capped (an ``events`` line and the ``result`` property).
+Per-cycle data is buffered raw and turned into columns per chunk of CHUNK_ROWS cycles, sent with
+``send_columns`` (never one call per cycle). After ``max_cycles`` recorded cycles the per-cycle
+data and the search events stop; the best cost, the best path and the target markers stay exact
+to the end, and the recording says it was capped (an ``events`` line and ``result.capped``).
 """
 
 from __future__ import annotations
@@ -258,14 +260,18 @@ def spawn_viewer(
     """Start ``rerun`` listening on 127.0.0.1 only; return its URL and process.
 
     ``rr.spawn`` binds 0.0.0.0, so the viewer is started here with ``--bind 127.0.0.1``.
+    Its output goes to ``log`` (default: ``rerun-viewer-<port>.log`` in the temp directory),
+    whose tail is quoted if the viewer does not come up.
     """
+    import tempfile
+
     port = port or free_port()
     cmd = [rerun_executable(), "--bind", "127.0.0.1", "--port", str(port), "--expect-data-soon"]
     if headless:
         cmd.append("--headless")
     cmd.extend(extra or [])
-    out = open(log, "ab") if log is not None else subprocess.DEVNULL  # noqa: SIM115
-    try:
+    log = Path(log) if log is not None else Path(tempfile.gettempdir()) / f"rerun-viewer-{port}.log"
+    with open(log, "ab") as out:
         proc = subprocess.Popen(
             cmd,
             stdin=subprocess.DEVNULL,
@@ -274,14 +280,23 @@ def spawn_viewer(
             start_new_session=detach,
             env={**os.environ, "RERUN_APP_ONLY": "true"},
         )
-    finally:
-        if log is not None:
-            out.close()
     try:
         wait_for_port(port, process=proc)
     except RuntimeError as err:
         proc.kill()
-        raise RuntimeError(f"cannot start the viewer ({' '.join(cmd)}): {err}") from err
+        proc.wait()
+        text = re.sub(r"\x1b\[[0-9;]*m", "", log.read_text(errors="replace"))
+        lines = [ln for ln in text.splitlines() if ln.strip()]
+        tail = "\n  ".join(lines[-6:])
+        hint = (
+            ""
+            if headless
+            else "; without a display, start a viewer where you can see it "
+            "(rerun --bind 127.0.0.1) and pass --connect rerun+http://127.0.0.1:9876/proxy"
+        )
+        raise RuntimeError(
+            f"cannot start the viewer ({' '.join(cmd)}): {err}{hint}\n  {tail}"
+        ) from err
     return f"rerun+http://127.0.0.1:{port}/proxy", proc
 
 
