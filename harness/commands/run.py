@@ -9,6 +9,7 @@ retries the failed ones.
 from __future__ import annotations
 
 import os
+import signal
 import sys
 import time
 from collections import defaultdict
@@ -151,6 +152,21 @@ def _recording_policy(args):
     return policy if policy.enabled else None
 
 
+def _terminate_as_interrupt():
+    """``kill PID`` (SIGTERM) stops a run like Ctrl-C: workers ended, the run marked interrupted.
+
+    Returns the previous handler (None when this is not the main thread).
+    """
+
+    def handler(signum, frame):
+        raise KeyboardInterrupt
+
+    try:
+        return signal.signal(signal.SIGTERM, handler)
+    except ValueError:  # not the main thread
+        return None
+
+
 def _table_predicate(registry):
     """A cell's searchers share a cost table only if its heuristic cannot give its minimum."""
 
@@ -289,6 +305,7 @@ def _drive(args, registry, versions, suites, store, out_dir, policy, say, execut
     t0 = time.perf_counter()
     ran = failed_now = 0
     status = "error"
+    previous = _terminate_as_interrupt()
     try:
         if policy is not None:
             policy.start()
@@ -320,6 +337,8 @@ def _drive(args, registry, versions, suites, store, out_dir, policy, say, execut
         )
         raise
     finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
         progress.close()
         if policy is not None:
             try:
