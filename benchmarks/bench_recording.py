@@ -132,13 +132,13 @@ def main() -> int:
         tmp = Path(tmpdir)
         spec = robot_spec(registry, tmp, budget=args.cycles, evaluation="direct")
         parts = build_parts(spec, registry)
-        print(
-            f"robot: 4-D diff-drive, ndiv 5, {parts.simulate(parts.space.sample(rng, 1)).positions.shape[1]} path points per rollout"
-        )
+        points = parts.simulate(parts.space.sample(rng, 1)).positions.shape[1]
+        print(f"robot: 4-D diff-drive, ndiv 5, {points} path points per rollout")
         print()
         print("1-2. logging robot rollouts")
         print(
-            f"{'recorder':<34} {'batch':>6} {'cycles':>8} {'cycles/s':>10} {'B/cycle':>8} {'B/cycle (no static)':>20}"
+            f"{'recorder':<34} {'batch':>6} {'cycles':>8} {'cycles/s':>10} {'B/cycle':>8} "
+            f"{'B/cycle (no static)':>20}"
         )
         static = None
         for size in (8, 1024):
