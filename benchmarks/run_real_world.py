@@ -12,6 +12,7 @@ next to the paper's numbers. Serial, one process; tables are cached under
 from __future__ import annotations
 
 import argparse
+import json
 import time
 from collections import defaultdict
 from pathlib import Path
@@ -23,6 +24,7 @@ from harness.scenario import load_suite
 from harness.suite import run_suite, write_jsonl
 from harness.summary import format_table
 from harness.tables import Tables
+from harness.trial import TargetResult, TrialResult
 
 SCENARIO = Path(__file__).resolve().parent.parent / "scenarios" / "paper-real-world.toml"
 
@@ -58,22 +60,39 @@ def curve(trace: list[tuple[int, float]], n: int) -> np.ndarray:
     return np.where(k >= 0, val[np.maximum(k, 0)], np.inf)
 
 
+def _result(d: dict) -> TrialResult:
+    d = dict(d)
+    d["targets"] = {
+        k: TargetResult(k, t["value"], t["tol"], t["cycles"], t["K"])
+        for k, t in d["targets"].items()
+    }
+    d["trace"] = [tuple(x) for x in d.get("trace", [])]
+    return TrialResult(**d)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--trials", type=int, default=None)
-    ap.add_argument("--jsonl", type=Path, default=None)
+    ap.add_argument("--jsonl", type=Path, default=None, help="write every result here")
+    ap.add_argument("--from-jsonl", type=Path, default=None, help="summarise saved results")
     args = ap.parse_args()
-    registry = load_registry()
-    suite = load_suite(SCENARIO, registry, trials=args.trials)
-    tables = Tables(versions=registry.versions())
-    t0 = time.perf_counter()
-    cpu0 = time.process_time()
-    results = run_suite(suite, registry, tables=tables)
-    wall, cpu = time.perf_counter() - t0, time.process_time() - cpu0
-    if args.jsonl:
-        write_jsonl(args.jsonl, results)
-    print(format_table(results))
-    print(f"\n{len(results)} trials in {wall:.0f} s wall, {cpu:.0f} s CPU; tables {tables.stats}")
+    if args.from_jsonl:
+        results = [_result(json.loads(line)) for line in args.from_jsonl.open()]
+        print(format_table(results))
+    else:
+        registry = load_registry()
+        suite = load_suite(SCENARIO, registry, trials=args.trials)
+        tables = Tables(versions=registry.versions())
+        t0 = time.perf_counter()
+        cpu0 = time.process_time()
+        results = run_suite(suite, registry, tables=tables)
+        wall, cpu = time.perf_counter() - t0, time.process_time() - cpu0
+        if args.jsonl:
+            write_jsonl(args.jsonl, results)
+        print(format_table(results))
+        print(
+            f"\n{len(results)} trials in {wall:.0f} s wall, {cpu:.0f} s CPU; tables {tables.stats}"
+        )
     failed = [r for r in results if r.error]
     if failed:
         print(f"{len(failed)} failed, first: {failed[0].error}")
@@ -135,14 +154,19 @@ def main() -> None:
     for preset in ("wide", "thin"):
         coarse, fine = by[("curves", preset, 3, "rrhc")], by[("curves", preset, 5, "rrhc")]
         if coarse and fine:
-            below = np.flatnonzero(
-                np.mean([curve(r.trace, 5000) for r in fine], axis=0)
-                < np.mean([curve(r.trace, 5000) for r in coarse], axis=0)
-            )
-            cross = int(below[0]) + 1 if len(below) else None
+            f = np.mean([curve(r.trace, 5000) for r in fine], axis=0)
+            c = np.mean([curve(r.trace, 5000) for r in coarse], axis=0)
+            not_below = np.flatnonzero(f >= c)
+            if len(not_below) == 0:
+                text = "from cycle 1"
+            elif not_below[-1] == len(f) - 1:
+                text = "never for good within 5000 cycles"
+            else:
+                text = f"from cycle {int(not_below[-1]) + 2} on"
             print(
-                f"{preset}: fine rrhc's mean best-so-far first below coarse rrhc's at cycle "
-                f"{cross} (paper: {'~1700' if preset == 'wide' else '~100'})"
+                f"{preset}: fine rrhc's mean best-so-far stays below coarse rrhc's {text} "
+                f"(paper: {'~1700' if preset == 'wide' else '~100'}; not the same corridors: "
+                f"the instance seed includes the space)"
             )
 
 
