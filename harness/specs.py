@@ -31,6 +31,11 @@ def digest(obj: Any, n: int = 16) -> str:
     return hashlib.sha256(canonical(obj).encode()).hexdigest()[:n]
 
 
+def _seed(obj: Any) -> int:
+    """A 60-bit seed from a stable hash: independent of run order, process and machine."""
+    return int(digest(obj, 15), 16)
+
+
 @dataclass(frozen=True)
 class Component:
     """A plugin name with its options, as a scenario names it."""
@@ -117,19 +122,29 @@ class TrialSpec:
 
     @property
     def seed(self) -> int:
-        """The trial's instance seed: the same for every searcher, so comparisons are paired."""
-        key = canonical([self.suite_seed, self.cell.instance_describe(), self.trial])
-        return int(hashlib.sha256(key.encode()).hexdigest()[:15], 16)
+        """The trial's instance seed: the same for every searcher, so comparisons are paired.
+
+        It draws the heuristic's instance (Eq. 1's ``d``) and keys cost tables.
+        """
+        return _seed([self.suite_seed, self.cell.instance_describe(), self.trial])
+
+    @property
+    def world_seed(self) -> int:
+        """The world's seed: the suite seed, the world (name and options) and the trial index.
+
+        It leaves out the space, the simulator and the heuristic, so cells that differ only in
+        control resolution (the paper's coarse and fine control) meet the same corridors.
+        """
+        world = self.cell.world.describe() if self.cell.world else None
+        return _seed([self.suite_seed, world, self.trial])
 
     def rngs(self) -> tuple[np.random.Generator, np.random.Generator, np.random.Generator]:
         """Generators for the world, the heuristic instance and the searcher."""
-        world_ss, heuristic_ss = np.random.SeedSequence(self.seed).spawn(2)
         searcher_key = int(digest(self.searcher.describe(), 15), 16)
-        searcher_ss = np.random.SeedSequence([self.seed, searcher_key])
         return (
-            np.random.default_rng(world_ss),
-            np.random.default_rng(heuristic_ss),
-            np.random.default_rng(searcher_ss),
+            np.random.default_rng(np.random.SeedSequence(self.world_seed)),
+            np.random.default_rng(np.random.SeedSequence([self.seed, 0])),
+            np.random.default_rng(np.random.SeedSequence([self.seed, 1, searcher_key])),
         )
 
     def identity(self, versions: dict[str, str] | None = None) -> str:

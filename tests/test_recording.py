@@ -314,11 +314,17 @@ def test_same_trial_same_recording_content(registry, tmp_path):
 
 
 def test_cap_keeps_best_and_targets_exact(registry, tmp_path):
-    suite = suite_from(BOWL, tmp_path, registry)
+    suite = suite_from(BOWL.replace("trials = 1", "trials = 8"), tmp_path, registry)
+
+    def long_and_successful(s) -> bool:
+        r = run_trial(s, registry)
+        return r.cycles > 200 and all(t.cycles for t in r.targets.values())
+
+    # a trial that reaches its targets well past the cap (found by running it unrecorded)
     spec = next(
         s
         for s in suite.trial_specs()
-        if s.searcher.name == "grid-refinement" and s.cell.space["ndim"] == 2
+        if s.searcher.name == "grid-refinement" and long_and_successful(s)
     )
     result, tee, path = record(spec, registry, tmp_path, max_cycles=100)
     assert result.cycles > 200 and tee.capped

@@ -164,3 +164,13 @@ def test_global_target_uses_analytic_minimum(reg):
     assert result.targets["global"].value == 0.0
     assert result.targets["global"].K == 1
     assert result.best_cost == 0.0
+
+
+def test_world_seed_ignores_the_control_resolution():
+    a = TrialSpec(cell(ndiv=3), Component("rrhc"), 2, 7)
+    b = TrialSpec(cell(ndiv=5), Component("random"), 2, 7)
+    c = TrialSpec(cell(ndiv=3), Component("rrhc"), 3, 7)
+    assert a.world_seed == b.world_seed != c.world_seed
+    assert a.seed != b.seed  # the heuristic instance lives on the grid, so it may not be shared
+    wa, ha, sa = (g.integers(2**62) for g in a.rngs())
+    assert len({wa, ha, sa}) == 3  # three independent streams
