@@ -38,3 +38,15 @@ def test_readme_commands_are_real_subcommands():
     assert used, "no hillbench commands found in README"
     missing = used - set(sub.choices)
     assert not missing, f"README mentions hillbench subcommands that do not exist: {missing}"
+
+
+def test_readme_notebook_example_runs(monkeypatch, tmp_path):
+    (block,) = [b for b in python_blocks() if "from harness.api import Session" in b]
+    monkeypatch.chdir(Path(__file__).parents[1])
+    monkeypatch.setenv("HILLBENCH_CACHE", str(tmp_path / "cache"))
+    scope: dict = {}
+    exec(compile(block, "README.md", "exec"), scope)
+    result, parts = scope["result"], scope["parts"]
+    assert result.targets["global"].cycles is not None
+    assert result.best_cost == parts.table.minimum
+    assert scope["paths"].shape[0] == 8 and scope["costs"].shape == (8,)
