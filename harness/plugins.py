@@ -181,7 +181,15 @@ def load_registry(extra_modules: Iterable[str] = (), entry_points: bool = True) 
                 f"cannot load plugin {plugin_name!r} = {module_name!r}{where}: {err}"
             ) from err
         registry.modules[module_name] = module
-        pm.register(module, name=module_name)
+        try:
+            pm.register(module, name=module_name)
+            # a hook spelled wrong (register_searcher) would otherwise register nothing, silently
+            pm.check_pending()
+        except pluggy.PluginValidationError as err:
+            raise PluginError(
+                f"plugin {plugin_name!r} = {module_name!r}{where} has a bad hook: {err}; "
+                f"the hooks are {', '.join(_HOOKS.values())}, each taking (register)"
+            ) from err
         origins[module_name] = (plugin_name, dist, version)
 
     for kind in KINDS:

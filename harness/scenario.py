@@ -8,9 +8,11 @@ from __future__ import annotations
 
 import copy
 import itertools
+import math
 import re
 import tomllib
 from dataclasses import dataclass, field
+from fractions import Fraction
 from pathlib import Path
 from typing import Any
 
@@ -74,29 +76,62 @@ class _Locator:
             (i for i, ln in enumerate(self.lines) if re.match(r"\s*\[\s*suite\s*\]", ln)), None
         )
 
-    def line(self, scenario: int | None, key: str | None = None, needle: str | None = None) -> int:
+    def _block(self, scenario: int | None) -> tuple[int, int]:
         if scenario is None:
             start = self.suite_line if self.suite_line is not None else 0
             end = self.headers[0] if self.headers else len(self.lines)
-        else:
-            start = self.headers[scenario] if scenario < len(self.headers) else 0
-            nxt = [h for h in self.headers if h > start]
-            end = nxt[0] if nxt else len(self.lines)
-        for pattern in filter(None, [needle, key]):
-            last = pattern.split(".")[-1]
-            rx = (
-                re.compile(rf"(^|[\s{{,\"']){re.escape(last)}(\s*=|[\"'])")
-                if pattern == key
-                else None
-            )
+            return start, end
+        start = self.headers[scenario] if scenario < len(self.headers) else 0
+        nxt = [h for h in self.headers if h > start]
+        return start, nxt[0] if nxt else len(self.lines)
+
+    def _code(self, i: int) -> str:
+        return self.lines[i].split("#", 1)[0]
+
+    def line(self, scenario: int | None, key: str | None = None, needle: str | None = None) -> int:
+        """The 1-based line of ``key`` (its first dotted part is a key of the block), or of
+        ``needle`` inside that key's value; the block's header when neither is found."""
+        start, end = self._block(scenario)
+        if key:
+            head = key.split(".")[0]
+            at = re.compile(rf"^\s*[\"']?{re.escape(head)}[\"']?\s*=")
             for i in range(start, end):
-                ln = self.lines[i].split("#", 1)[0]
-                if rx.search(ln) if rx else pattern in ln:
+                if at.search(self._code(i)):
+                    # the key's value runs to the next top-level key of the block
+                    stop = next(
+                        (
+                            j
+                            for j in range(i + 1, end)
+                            if re.match(r"^\s*[\w\"'-]+\s*=", self._code(j))
+                        ),
+                        end,
+                    )
+                    inner = key.split(".")[-1] if "." in key else None
+                    for pattern in filter(None, [needle, inner]):
+                        for j in range(i, stop):
+                            if pattern in self._code(j).split("=", 1)[-1] or (
+                                pattern == inner
+                                and re.search(rf"\b{re.escape(inner)}\s*=", self._code(j))
+                            ):
+                                return j + 1
+                    return i + 1
+        if needle:
+            for i in range(start, end):
+                code = self._code(i)
+                if needle in code and not re.match(r"^\s*description\s*=", code):
                     return i + 1
         return start + 1
 
-    def error(self, scenario: int | None, key: str | None, message: str, needle: str | None = None):
-        where = f"{self.path}:{self.line(scenario, key, needle)}"
+    def error(
+        self,
+        scenario: int | None,
+        key: str | None,
+        message: str,
+        needle: str | None = None,
+        at: str | None = None,
+    ) -> ScenarioError:
+        """``at`` locates the line by another key than the one named (a sweep entry)."""
+        where = f"{self.path}:{self.line(scenario, at or key, needle)}"
         prefix = f"{key}: " if key else ""
         return ScenarioError(f"{where}: {prefix}{message}")
 
@@ -145,10 +180,20 @@ def load_suite(
     suite_raw = data.get("suite", {})
     unknown_top = sorted(set(data) - {"suite", "scenario"})
     if unknown_top:
-        raise ScenarioError(
-            f"{path}: unknown top-level key {unknown_top[0]!r}; "
-            "a file has [suite] and [[scenario]] tables"
+        line = next(
+            (
+                n + 1
+                for n, ln in enumerate(loc.lines)
+                if re.match(rf"^\s*\[*\s*[\"']?{re.escape(unknown_top[0])}[\"']?\s*[\]=]", ln)
+            ),
+            1,
         )
+        raise ScenarioError(
+            f"{path}:{line}: unknown top-level key {unknown_top[0]!r}; "
+            "a file has a [suite] table and [[scenario]] tables"
+        )
+    if not isinstance(suite_raw, dict):
+        raise loc.error(None, "suite", "must be a table: [suite] with name, trials, seed")
     for key in suite_raw:
         if key not in SUITE_KEYS:
             raise loc.error(
@@ -157,13 +202,17 @@ def load_suite(
     name = suite_raw.get("name", path.stem)
     n_trials = suite_raw.get("trials", 10) if trials is None else trials
     suite_seed = suite_raw.get("seed", 0) if seed is None else seed
-    if not isinstance(n_trials, int) or n_trials < 1:
+    if not _is_int(n_trials) or n_trials < 1:
         raise loc.error(None, "trials", f"must be an integer >= 1, got {n_trials!r}")
-    if not isinstance(suite_seed, int) or suite_seed < 0:
+    if not _is_int(suite_seed) or suite_seed < 0:
         raise loc.error(None, "seed", f"must be an integer >= 0, got {suite_seed!r}")
     scenarios = data.get("scenario")
-    if not scenarios or not isinstance(scenarios, list):
-        raise ScenarioError(f"{path}: no [[scenario]] tables; add at least one")
+    if (
+        not scenarios
+        or not isinstance(scenarios, list)
+        or not all(isinstance(sc, dict) for sc in scenarios)
+    ):
+        raise ScenarioError(f"{path}: no [[scenario]] tables; add at least one [[scenario]]")
 
     suite = Suite(path, str(name), n_trials, suite_seed)
     names = set()
@@ -182,15 +231,18 @@ def load_suite(
                     i, key, f"unknown scenario key; accepted: {', '.join(SCENARIO_KEYS)}"
                 )
         cell_trials = raw.get("trials", n_trials) if trials is None else trials
-        if not isinstance(cell_trials, int) or cell_trials < 1:
+        if not _is_int(cell_trials) or cell_trials < 1:
             raise loc.error(i, "trials", f"must be an integer >= 1, got {cell_trials!r}")
         searchers = _searchers(raw, i, loc, registry)
         sweep = raw.get("sweep", {})
         if not isinstance(sweep, dict):
             raise loc.error(i, "sweep", 'must be a table of "dotted.key" = [values]')
         for key, values in sweep.items():
+            _check_sweep_key(key, i, loc)
             if not isinstance(values, list) or not values:
-                raise loc.error(i, key, "a sweep value must be a non-empty list", needle=f'"{key}"')
+                raise loc.error(
+                    i, key, "a sweep value must be a non-empty list", needle=key, at="sweep"
+                )
         keys = list(sweep)
         for combo in itertools.product(*(sweep[k] for k in keys)):
             cell_raw = copy.deepcopy(
@@ -201,10 +253,82 @@ def load_suite(
                 try:
                     _set_dotted(cell_raw, key, value)
                 except ValueError as err:
-                    raise loc.error(i, key, str(err), needle=f'"{key}"') from None
-            cell = _cell(cell_raw, cellvals, suite.name, i, loc, registry)
+                    raise loc.error(i, key, str(err), needle=key, at="sweep") from None
+            cell = _cell(cell_raw, cellvals, suite.name, i, _SweptLocator(loc, cellvals), registry)
+            _check_builds(cell, searchers, i, loc, registry)
             suite.cells.append((cell, searchers, cell_trials))
     return suite
+
+
+_NOT_SWEPT = {"name", "description", "searchers", "trials", "sweep"}
+
+
+class _SweptLocator:
+    """Points a cell's errors about a swept key at the sweep line, naming the cell."""
+
+    def __init__(self, loc: _Locator, cellvals: dict) -> None:
+        self.loc, self.cellvals = loc, cellvals
+
+    def error(self, scenario, key, message, needle=None, at=None) -> ScenarioError:
+        swept = next(
+            (
+                k
+                for k in self.cellvals
+                if key and (k == key or k.startswith(key + ".") or key.startswith(k + "."))
+            ),
+            None,
+        )
+        if swept is None:
+            return self.loc.error(scenario, key, message, needle, at)
+        label = ",".join(f"{k}={v}" for k, v in self.cellvals.items())
+        return self.loc.error(
+            scenario, key, f"{message} (in the cell {label})", needle=swept, at="sweep"
+        )
+
+
+def _check_sweep_key(key: str, i: int, loc: _Locator) -> None:
+    head, *rest = key.split(".")
+    fix = None
+    if head not in SCENARIO_KEYS:
+        fix = f"{head!r} is not a scenario key; sweepable: " + ", ".join(
+            k for k in SCENARIO_KEYS if k not in _NOT_SWEPT
+        )
+    elif head in _NOT_SWEPT:
+        fix = f"{head!r} cannot be swept: make another [[scenario]] instead"
+    elif head == "space" and (len(rest) != 1 or rest[0] not in SPACE_KEYS):
+        fix = f"sweep space.<key> with a key of: {', '.join(sorted(SPACE_KEYS))}"
+    if fix:
+        raise loc.error(i, key, f"unknown sweep key; {fix}", needle=key, at="sweep")
+
+
+def _check_builds(
+    cell: CellSpec, searchers: list[Component], i: int, loc: _Locator, registry: Registry
+) -> None:
+    """Build every part of the cell once, so a bad option value fails here, with its line.
+
+    The parts are built on the cell's space with a throwaway seed and dropped. A part whose
+    optional dependency is missing is left to fail its trials, with the install hint.
+    """
+    from harness.trial import build_parts  # the trial loop imports this module's specs
+
+    for searcher in searchers:
+        try:
+            build_parts(TrialSpec(cell, searcher, 0, 0), registry)
+        except PluginError as err:
+            if isinstance(err.__cause__, ImportError):
+                continue
+            text = str(err)
+            kind = next(
+                (k for k in ("searcher", "heuristic", "simulator", "world") if text.startswith(k)),
+                "searchers",
+            )
+            key = "searchers" if kind == "searcher" else kind
+            raise loc.error(
+                i,
+                key,
+                f"{text} (in the cell {cell.label})",
+                needle=searcher.name if kind == "searcher" else None,
+            ) from None
 
 
 def _searchers(raw: dict, i: int, loc: _Locator, registry: Registry) -> list[Component]:
@@ -265,14 +389,14 @@ def _cell(
         comps[kind] = comp
 
     tol = raw.get("tol", DEFAULT_TOL)
-    if not isinstance(tol, int | float) or tol < 0:
+    if not _is_number(tol) or tol < 0:
         raise loc.error(i, "tol", f"must be a number >= 0, got {tol!r}")
     targets_raw = raw.get("targets")
     if not isinstance(targets_raw, list) or not targets_raw:
         raise loc.error(i, "targets", 'required: a list such as [0.0, 0.05] or ["global"]')
     targets = []
     for t in targets_raw:
-        if t == "global" or (isinstance(t, int | float) and not isinstance(t, bool)):
+        if t == "global" or _is_number(t):
             targets.append(Target(t if t == "global" else float(t), float(tol)))
         else:
             raise loc.error(i, "targets", f'{t!r} is not a number or "global"')
@@ -287,7 +411,7 @@ def _cell(
     if evaluation not in ("auto", "direct", "table"):
         raise loc.error(i, "evaluation", f'must be "auto", "direct" or "table", got {evaluation!r}')
     table_limit = raw.get("table_limit", 2_000_000)
-    if not isinstance(table_limit, int) or table_limit < 0:
+    if not _is_int(table_limit) or table_limit < 0:
         raise loc.error(i, "table_limit", f"must be an integer >= 0, got {table_limit!r}")
     return CellSpec(
         suite=suite,
@@ -305,8 +429,16 @@ def _cell(
     )
 
 
+def _is_int(x: Any) -> bool:
+    return isinstance(x, int) and not isinstance(x, bool)
+
+
+def _is_number(x: Any) -> bool:
+    return (_is_int(x) or isinstance(x, float)) and math.isfinite(x)
+
+
 def _budget(value: Any, n_config: int, i: int, loc: _Locator) -> int:
-    if isinstance(value, int) and not isinstance(value, bool) and value >= 1:
+    if _is_int(value) and value >= 1:
         return value
     if isinstance(value, dict):
         extra = set(value) - {"cycles", "per_config"}
@@ -314,11 +446,14 @@ def _budget(value: Any, n_config: int, i: int, loc: _Locator) -> int:
         per = value.get("per_config")
         if (
             not extra
-            and isinstance(cycles, int)
+            and _is_int(cycles)
             and cycles >= 1
-            and (per is None or (isinstance(per, int | float) and per > 0))
+            and (per is None or (_is_number(per) and per > 0))
         ):
-            return cycles if per is None else max(1, min(cycles, int(per * n_config)))
+            if per is None:
+                return cycles
+            # exact: n_config may be far beyond float range
+            return max(1, min(cycles, math.floor(Fraction(per) * n_config)))
     raise loc.error(
         i,
         "budget",

@@ -38,6 +38,13 @@ class ControlSpace:
             or not 0 <= self.ndiv <= 30
         ):
             raise ValueError(f"ndiv must be an integer from 0 to 30, got {self.ndiv!r}")
+        for name in ("low", "high"):
+            size = np.size(getattr(self, name))
+            if size not in (1, self.ndim):
+                raise ValueError(
+                    f"{name} has {size} values but ndim is {self.ndim}: "
+                    f"give one number or one per dimension"
+                )
         lo = np.broadcast_to(np.asarray(self.low, dtype=float), (self.ndim,)).copy()
         hi = np.broadcast_to(np.asarray(self.high, dtype=float), (self.ndim,)).copy()
         if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(hi > lo)):
@@ -75,7 +82,7 @@ class ControlSpace:
 
     @property
     def flat_fits(self) -> bool:
-        """Whether every configuration has a flat index that fits in int64."""
+        """Whether every configuration has a flat int64 index (kept below 2**62 for headroom)."""
         return self.n_config <= 2**62
 
     def values(self, indices: np.ndarray) -> np.ndarray:
@@ -112,6 +119,11 @@ class ControlSpace:
 
     def full_neighbours(self, index: np.ndarray) -> np.ndarray:
         """All ``3**ndim - 1`` neighbours (every combination of -1, 0, +1) inside the bounds."""
+        if self.ndim > 12:
+            raise ValueError(
+                f"the full neighbourhood of {self.ndim} dimensions has 3**{self.ndim} - 1 "
+                f"configurations; use the axis neighbourhood above 12 dimensions"
+            )
         offsets = _full_offsets(self.ndim)
         cand = np.asarray(index, dtype=INDEX_DTYPE) + offsets
         return cand[self.contains(cand)]

@@ -63,7 +63,11 @@ class Target:
 
     @property
     def label(self) -> str:
-        return self.value if isinstance(self.value, str) else f"{self.value:g}"
+        """``"0.05"``, ``"global"``: short, but never equal for different values."""
+        if isinstance(self.value, str):
+            return self.value
+        short = f"{self.value:g}"
+        return short if float(short) == self.value else repr(float(self.value))
 
 
 @dataclass(frozen=True)

@@ -58,6 +58,12 @@ class TrialResult:
             for k, t in self.targets.items()
         }
         out["trace"] = [[int(c), float(v)] for c, v in self.trace]
+        # strict JSON has no Infinity or NaN: a trial that evaluated nothing has no best cost
+        if not np.isfinite(out["best_cost"]):
+            out["best_cost"] = None
+        for t in out["targets"].values():
+            if not np.isfinite(t["value"]):
+                t["value"] = None
         return out
 
 
@@ -126,17 +132,18 @@ def build_parts(spec: TrialSpec, registry: Registry, tables=None) -> TrialParts:
             raise PluginError(f"heuristic {h_name!r} raised {type(err).__name__}: {err}") from err
         return costs, rollout
 
-    evaluate = evaluate_direct
     table = None
     if tables is not None:
         table = tables.table_for(spec, space, world, heuristic, simulator, evaluate_direct)
-    if table is not None:
-        flat_costs = table.costs
-
-        def evaluate(batch: np.ndarray):  # noqa: F811 - the table replaces direct evaluation
-            return flat_costs[space.flat(batch)], None
-
+    evaluate = evaluate_direct if table is None else _table_lookup(space, table.costs)
     return TrialParts(space, world, heuristic, simulator, searcher, evaluate, simulate, table)
+
+
+def _table_lookup(space: ControlSpace, flat_costs: np.ndarray):
+    def evaluate(batch: np.ndarray):
+        return flat_costs[space.flat(batch)], None
+
+    return evaluate
 
 
 def _resolve_targets(spec: TrialSpec, parts: TrialParts) -> list[TargetResult]:
@@ -195,33 +202,50 @@ def run_trial(
     trace: list[tuple[int, float]] = []
     cycles = 0
     exhausted = False
-    seen_chunks: list[np.ndarray] = []
-    seen_rows = 0
+    seen = _Distinct(space)
+    top = space.max_index
 
-    def drain(at: int) -> None:
-        events = searcher.pop_events()
-        if events:
-            listener.events(at, events)
+    def pop_events() -> list[Event]:
+        try:
+            return searcher.pop_events()
+        except Exception as err:
+            raise PluginError(
+                f"searcher {s_name!r} pop_events() raised {type(err).__name__}: {err}"
+            ) from err
 
     while cycles < budget:
         try:
             batch = searcher.ask()
-            if listener is not None:  # unrecorded trials drain once per round, after tell
-                drain(cycles)
-        except PluginError:
-            raise
         except Exception as err:
             raise PluginError(
                 f"searcher {s_name!r} ask() raised {type(err).__name__}: {err}"
             ) from err
+        if listener is not None:  # unrecorded trials drain once per round, after tell
+            events = pop_events()
+            if events:
+                listener.events(cycles, events)
+        if not isinstance(batch, np.ndarray) or batch.dtype.kind not in "iu" or batch.ndim != 2:
+            raise PluginError(
+                f"searcher {s_name!r} asked {_describe_batch(batch)}; "
+                f"expected an integer ndarray of shape (n, {space.ndim})"
+            )
         n = len(batch)
         if n == 0:
             exhausted = True
             break
-        if batch.ndim != 2 or batch.shape[1] != space.ndim:
+        if batch.shape[1] != space.ndim:
             raise PluginError(
                 f"searcher {s_name!r} asked a batch of shape {batch.shape}; "
                 f"expected (n, {space.ndim})"
+            )
+        if batch.dtype != np.int64:
+            batch = batch.astype(np.int64)
+        # one comparison finds rows below 0 too: as unsigned they are huge
+        if (batch.view(np.uint64) > top).any():
+            row = batch[~space.contains(batch)][0]
+            raise PluginError(
+                f"searcher {s_name!r} asked {row.tolist()}, outside the space "
+                f"(indices 0..{top} in each of {space.ndim} dimensions)"
             )
         if n > budget - cycles:
             n = budget - cycles
@@ -233,8 +257,10 @@ def run_trial(
                 f"for a batch of {n} candidates"
             )
         bmin = costs.min()
-        if bmin != bmin:
-            raise PluginError(f"heuristic {spec.cell.heuristic.name!r} returned NaN costs")
+        if not -np.inf < bmin:  # NaN or -inf: no target could be judged honestly
+            raise PluginError(
+                f"heuristic {spec.cell.heuristic.name!r} returned {bmin} among its costs"
+            )
         used = n
         done = False
         if pending and bmin <= thresholds[pending[0]]:
@@ -254,30 +280,23 @@ def run_trial(
                 trace.append((cycles + k + 1, float(run[k])))
             best = min(best, float(run[-1]))
         taken = batch[:used] if used < n else batch
-        seen_chunks.append(taken)
-        seen_rows += used
-        if seen_rows > _COMPACT_AT:
-            seen_chunks = [_unique(seen_chunks, space)]
-            seen_rows = len(seen_chunks[0])
+        seen.add(taken)
         if listener is not None:
             listener.batch(cycles, taken, costs[:used], rollout)
         cycles += used
-        if done:
+        if done or cycles >= budget:  # nothing more will be asked: no tell
             break
         try:
             searcher.tell(batch, costs)
-            if listener is not None:
-                drain(cycles)
-            else:
-                searcher.pop_events()
-        except PluginError:
-            raise
         except Exception as err:
             raise PluginError(
                 f"searcher {s_name!r} tell() raised {type(err).__name__}: {err}"
             ) from err
+        events = pop_events()
+        if listener is not None and events:
+            listener.events(cycles, events)
 
-    distinct = len(_unique(seen_chunks, space)) if seen_chunks else 0
+    distinct = seen.count()
     heuristic = parts.heuristic
     instance = heuristic.instance() if callable(getattr(heuristic, "instance", None)) else {}
     if parts.world is not None and callable(getattr(parts.world, "describe", None)):
@@ -306,9 +325,46 @@ def run_trial(
     return result
 
 
-def _unique(chunks: list[np.ndarray], space: ControlSpace) -> np.ndarray:
-    """The distinct configurations among the chunks, as index rows."""
-    joined = np.concatenate(chunks)
-    if space.flat_fits:
-        return space.unflat(np.unique(space.flat(joined)))
-    return np.unique(joined, axis=0)
+def _describe_batch(batch) -> str:
+    if isinstance(batch, np.ndarray):
+        return f"an array of dtype {batch.dtype} and shape {batch.shape}"
+    return f"a {type(batch).__name__}"
+
+
+class _Distinct:
+    """Counts the distinct configurations a trial proposed, in O(n log n) overall.
+
+    Batches wait in a list until they outnumber the sorted set of distinct configurations
+    seen so far (and at least ``_COMPACT_AT`` rows), then merge into it: the set at least
+    doubles between merges, so no row is sorted more than a logarithmic number of times.
+    """
+
+    def __init__(self, space: ControlSpace) -> None:
+        self.space = space
+        self.unique: np.ndarray | None = None  # flat codes, or rows when they do not fit
+        self.pending: list[np.ndarray] = []
+        self.pending_rows = 0
+
+    def add(self, rows: np.ndarray) -> None:
+        self.pending.append(rows)
+        self.pending_rows += len(rows)
+        if self.pending_rows > _COMPACT_AT and self.pending_rows > len(self):
+            self._merge()
+
+    def __len__(self) -> int:
+        return 0 if self.unique is None else len(self.unique)
+
+    def _merge(self) -> None:
+        if not self.pending:
+            return
+        new = np.concatenate(self.pending)
+        if self.space.flat_fits:
+            new = self.space.flat(new)
+        if self.unique is not None:
+            new = np.concatenate([self.unique, new])
+        self.unique = np.unique(new) if new.ndim == 1 else np.unique(new, axis=0)
+        self.pending, self.pending_rows = [], 0
+
+    def count(self) -> int:
+        self._merge()
+        return len(self)

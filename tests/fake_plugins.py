@@ -58,13 +58,41 @@ class Explodes(BaseSearcher):
         raise RuntimeError("boom")
 
 
+class Misbehaves(BaseSearcher):
+    """Asks whatever ``batch`` says (a list, floats, out-of-bounds rows), to test the checks."""
+
+    def __init__(self, space, rng, *, batch=None, as_list=False, dtype="int64"):
+        super().__init__(space, rng)
+        self.batch = batch
+        self.as_list = as_list
+        self.dtype = dtype
+
+    def ask(self):
+        return self.batch if self.as_list else np.array(self.batch, dtype=self.dtype)
+
+    def tell(self, batch, costs):
+        pass
+
+
+class MinusInfinity:
+    """Costs -inf for every configuration."""
+
+    def __init__(self, space, rng, world=None):
+        pass
+
+    def cost(self, rollout):
+        return np.full(len(rollout), -np.inf)
+
+
 @hookimpl
 def register_heuristics(register):
     register("counting-bowl", CountingBowl)
     register("wrong-shape", WrongShape)
+    register("minus-infinity", MinusInfinity)
 
 
 @hookimpl
 def register_searchers(register):
     register("scripted", Scripted)
     register("explodes", Explodes)
+    register("misbehaves", Misbehaves)

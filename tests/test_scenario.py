@@ -108,7 +108,7 @@ def test_budget_per_config_caps(tmp_path, registry):
         (
             '"space.ndim" = [1, 2, 3, 4, 5, 6]',
             '"space.ndim" = [0]',
-            r"s.toml:8: space: ndim must be an integer >= 1",
+            r"s.toml:14: space: ndim must be an integer >= 1, got 0 \(in the cell space.ndim=0\)",
         ),
     ],
 )
@@ -147,3 +147,75 @@ def test_shipped_scenarios_validate(registry):
             if "unknown" in str(err) and "available" in str(err):
                 pytest.skip(f"{f.name} names a plugin not installed here: {err}")
             raise
+
+
+@pytest.mark.parametrize(
+    "old, new, message",
+    [
+        (
+            '"space.ndim" = [1',
+            '"spcae.ndim" = [1',
+            r"s.toml:14: spcae.ndim: unknown sweep key; 'spcae' is not a scenario key",
+        ),
+        (
+            '"space.ndim" = [1',
+            '"space.ndimm" = [1',
+            r"s.toml:14: space.ndimm: unknown sweep key; sweep space.<key> with",
+        ),
+        (
+            '"space.ndim" = [1, 2, 3, 4, 5, 6]',
+            '"searchers" = [["rrhc"]]',
+            r"s.toml:14: searchers: unknown sweep key; 'searchers' cannot be swept",
+        ),
+        (
+            '{ name = "random", replacement = true }',
+            '{ name = "random", replacement = "no" }',
+            r"s.toml:13: searchers: searcher 'random' .*replacement must be true or false, got 'no' \(in the cell space.ndim=1\)",
+        ),
+        (
+            "f = 6 }",
+            'f = 6, d = "cont" }',
+            r"s.toml:10: heuristic: heuristic 'bowl-cosine' .*d must be 'grid' or 'continuous'",
+        ),
+        ("seed = 2013", "seed = true", r"s.toml:4: seed: must be an integer >= 0, got True"),
+        ("targets = [0.0, 0.05]", "targets = [nan]", r"s.toml:11: targets: nan is not a number"),
+        ("[suite]", "suite = 3\n[other]", r"s.toml:\d+: unknown top-level key 'other'"),
+        ("targets = [0.0, 0.05]", "targets = [1234567, 1234568]", None),
+        ("budget = 20_000_000", "budget = { cycles = 5, per_config = 1e-300 }", None),
+        (
+            "ndim = 3, ndiv = 6, low = 0.0",
+            "ndim = 3, ndiv = 6, low = [0.0, 0.5]",
+            r"s.toml:14: space: low has 2 values but ndim is 1: give one number or one per dimension \(in the cell space.ndim=1\)",
+        ),
+    ],
+)
+def test_more_mistakes(tmp_path, registry, old, new, message):
+    assert old in GOOD
+    path = write(tmp_path, GOOD.replace(old, new))
+    if message is None:  # accepted: distinct labels, exact budget arithmetic on huge spaces
+        suite = load_suite(path, registry)
+        cell = suite.cells[-1][0]
+        assert len({t.label for t in cell.targets}) == len(cell.targets)
+        assert cell.budget >= 1
+        return
+    with pytest.raises(ScenarioError, match=message):
+        load_suite(path, registry)
+
+
+def test_suite_and_scenario_of_the_wrong_type(tmp_path, registry):
+    with pytest.raises(ScenarioError, match="s.toml:1: suite: must be a table"):
+        load_suite(
+            write(tmp_path, "suite = 3\n[[scenario]]\n" + GOOD.split("[[scenario]]")[1]), registry
+        )
+    with pytest.raises(ScenarioError, match=r"no \[\[scenario\]\] tables"):
+        load_suite(write(tmp_path, "scenario = [1, 2]\n"), registry)
+
+
+def test_huge_space_budget_is_exact(tmp_path, registry):
+    text = GOOD.replace(
+        "budget = 20_000_000", "budget = { cycles = 1000, per_config = 0.5 }"
+    ).replace('"space.ndim" = [1, 2, 3, 4, 5, 6]', '"space.ndim" = [200]')
+    suite = load_suite(
+        write(tmp_path, text.replace('"rrhc", "grid-refinement", ', '"rrhc", ')), registry
+    )
+    assert suite.cells[0][0].budget == 1000

@@ -24,7 +24,7 @@ def cell(
         cell={},
         space={"ndim": ndim, "ndiv": ndiv},
         simulator=Component("identity"),
-        heuristic=Component(heuristic, {"f": f} if heuristic != "wrong-shape" else {}),
+        heuristic=Component(heuristic, {"f": f} if "bowl" in heuristic else {}),
         world=None,
         targets=tuple(Target(t) for t in targets),
         budget=budget,
@@ -174,3 +174,174 @@ def test_world_seed_ignores_the_control_resolution():
     assert a.seed != b.seed  # the heuristic instance lives on the grid, so it may not be shared
     wa, ha, sa = (g.integers(2**62) for g in a.rngs())
     assert len({wa, ha, sa}) == 3  # three independent streams
+
+
+@pytest.mark.parametrize(
+    "options, message",
+    [
+        ({"batch": [[17, 0]]}, r"asked \[17, 0\], outside the space \(indices 0..16"),
+        ({"batch": [[0, -1]]}, r"asked \[0, -1\], outside the space"),
+        ({"batch": [[0.5, 1.0]], "dtype": "float64"}, "an array of dtype float64"),
+        ({"batch": [[1, 1]], "as_list": True}, "asked a list; expected an integer ndarray"),
+        ({"batch": [1, 1]}, r"shape \(2,\)"),
+    ],
+)
+def test_batches_outside_the_protocol_are_refused_by_name(reg, options, message):
+    spec = TrialSpec(cell(), Component("misbehaves", options), 0, 1)
+    with pytest.raises(
+        PluginError, match="searcher 'misbehaves' " + message if "asked" in message[:6] else message
+    ):
+        run_trial(spec, reg)
+
+
+def test_minus_infinity_costs_are_refused(reg):
+    spec = TrialSpec(cell(heuristic="minus-infinity"), Component("random"), 0, 1)
+    with pytest.raises(PluginError, match="'minus-infinity' returned -inf among its costs"):
+        run_trial(spec, reg)
+
+
+def test_budget_of_one_and_no_tell_after_the_last_batch(reg):
+    script = [[[1, 1], [2, 2]], [[3, 3]]]
+    spec = TrialSpec(
+        cell(budget=1, targets=(-1.0,)), Component("scripted", {"script": script}), 0, 1
+    )
+    parts = build_parts(spec, reg)
+    result = run_trial(spec, reg)
+    assert result.cycles == 1 and result.distinct == 1 and len(result.trace) == 1
+    # the harness stopped at the budget: the searcher is never told about a batch after it
+    searcher = parts.searcher
+    assert searcher.told == []
+
+
+def test_a_searcher_exhausted_at_once(reg):
+    spec = TrialSpec(cell(), Component("scripted", {"script": []}), 0, 1)
+    result = run_trial(spec, reg)
+    assert result.exhausted and result.cycles == 0 and result.distinct == 0
+    assert result.targets["0"].cycles is None
+    assert result.to_json()["best_cost"] is None  # strict JSON: no Infinity
+
+
+def test_distinct_count_survives_many_merges(reg, monkeypatch):
+    import harness.trial as trial_module
+
+    monkeypatch.setattr(trial_module, "_COMPACT_AT", 50)
+    fake_plugins.EVALUATED.clear()
+    spec = TrialSpec(
+        cell(ndim=2, ndiv=4, budget=3000, stop="budget", targets=(-1.0,)),
+        Component("random", {"batch": 7}),
+        0,
+        4,
+    )
+    result = run_trial(spec, reg)
+    rows = np.rint(evaluated_rows() * 16).astype(np.int64)
+    assert result.distinct == len({tuple(r) for r in rows.tolist()}) <= 289
+
+
+def test_trace_entries_are_the_evaluations_at_those_cycles(reg):
+    fake_plugins.EVALUATED.clear()
+    spec = TrialSpec(
+        cell(ndim=3, budget=4000, stop="budget", targets=(-1.0,)), Component("rrhc"), 0, 8
+    )
+    result = run_trial(spec, reg)
+    rows = evaluated_rows()
+    costs = build_parts(spec, reg).heuristic.cost(Rollout(controls=rows))
+    running = np.minimum.accumulate(costs)
+    expected = [
+        (k + 1, float(running[k]))
+        for k in range(len(costs))
+        if k == 0 or running[k] < running[k - 1]
+    ]
+    assert result.trace == expected
+
+
+class Watch:
+    """A listener that keeps every batch, its costs and the events, in order."""
+
+    def __init__(self):
+        self.log = []
+
+    def start(self, context):
+        pass
+
+    def batch(self, cycle, batch, costs, rollout):
+        self.log.append(("batch", batch.copy(), costs.copy()))
+
+    def events(self, cycle, events):
+        self.log.extend(("event", e.kind, e.data) for e in events)
+
+    def target(self, label, cycle, cost):
+        pass
+
+    def end(self, result):
+        pass
+
+
+@pytest.mark.parametrize("neighbourhood", ["axis", "full"])
+def test_rrhc_takes_the_steepest_step_and_restarts_only_at_minima(reg, neighbourhood):
+    """Rebuilt from the batches asked and their costs, not from rrhc's own account."""
+    spec = TrialSpec(
+        cell(ndim=2, ndiv=5, budget=3000, stop="budget", targets=(-1.0,)),
+        Component("rrhc", {"neighbourhood": neighbourhood}),
+        0,
+        6,
+    )
+    watch = Watch()
+    run_trial(spec, reg, listener=watch)
+    space = ControlSpace(2, 5)
+    neighbours = space.axis_neighbours if neighbourhood == "axis" else space.full_neighbours
+    at_minimum, restarts, moves = True, 0, 0
+    current = current_cost = None
+    restart_next = False
+    batches = [x for x in watch.log if x[0] == "batch"]
+    last = batches[-1]
+    for entry in watch.log:
+        if entry[0] == "event":
+            restart_next = restart_next or entry[1] == "restart"
+            continue
+        if entry is last:
+            break  # the last batch may be cut short by the budget
+        _, b, c = entry
+        if restart_next:
+            assert at_minimum, "restarted although a neighbour was strictly lower"
+            np.testing.assert_array_equal(b[1:], neighbours(b[0]))
+            current, current_cost, b, c = b[0], c[0], b[1:], c[1:]
+            restarts += 1
+            restart_next = False
+        else:
+            assert not at_minimum, "kept climbing from a local minimum"
+            np.testing.assert_array_equal(b, neighbours(current))
+        k = int(np.argmin(c))
+        at_minimum = not c[k] < current_cost
+        if not at_minimum:  # steepest: the lowest neighbour, the first of equals
+            current, current_cost = b[k], c[k]
+            moves += 1
+    kinds = [x[1] for x in watch.log if x[0] == "event"]
+    assert restarts > 3 and moves > 3
+    assert kinds.count("restart") >= restarts and kinds.count("move") >= moves
+
+
+def test_rrhc_memory_walks_long_known_paths_without_recursion(reg):
+    # ndim 1, ndiv 11, f 1: long descents through known points recursed once per step before
+    spec = TrialSpec(
+        cell(ndim=1, ndiv=11, budget=20_000, stop="budget", targets=(-1.0,), f=1.0),
+        Component("rrhc", {"memory": True}),
+        0,
+        2,
+    )
+    result = run_trial(spec, reg)
+    assert result.distinct == result.cycles
+
+
+@pytest.mark.parametrize(
+    "name, options, message",
+    [
+        ("rrhc", {"memory": "false"}, "memory must be true or false, got 'false'"),
+        ("random", {"replacement": "no"}, "replacement must be true or false"),
+        ("random", {"batch": 2.7}, "batch must be an integer >= 1, got 2.7"),
+        ("grid-refinement", {"batch": 0}, "batch must be an integer >= 1, got 0"),
+        ("rrhc", {"neighbourhood": "diag"}, "neighbourhood must be 'axis' or 'full'"),
+    ],
+)
+def test_bad_option_values_are_named(reg, name, options, message):
+    with pytest.raises(PluginError, match=f"searcher '{name}'.*{message}"):
+        build_parts(TrialSpec(cell(), Component(name, options), 0, 1), reg)

@@ -69,9 +69,13 @@ def count_sums_at_most(sorted_terms: list[np.ndarray], threshold: float) -> int:
     under the threshold are expanded, and the last dimension is counted by bisection.
     """
     floors = np.cumsum([t[0] for t in sorted_terms][::-1])[::-1].tolist() + [0.0]
+    ceilings = np.cumsum([t[-1] for t in sorted_terms][::-1])[::-1].tolist() + [0.0]
+    sizes = np.cumprod([len(t) for t in sorted_terms][::-1], dtype=object)[::-1].tolist()
 
     def count(j: int, remaining: float) -> int:
         terms = sorted_terms[j]
+        if remaining >= ceilings[j]:  # every completion fits: count them without expanding
+            return int(sizes[j])
         if j == len(sorted_terms) - 1:
             return int(np.searchsorted(terms, remaining, side="right"))
         limit = remaining - floors[j + 1]

@@ -29,10 +29,15 @@ class GridRefinement(BaseSearcher):
         super().__init__(space, rng)
         if order not in ("raster", "shuffled"):
             raise ValueError(f"order must be 'raster' or 'shuffled', got {order!r}")
-        if int(batch) < 1:
-            raise ValueError(f"batch must be >= 1, got {batch!r}")
+        if not isinstance(batch, int) or isinstance(batch, bool) or batch < 1:
+            raise ValueError(f"batch must be an integer >= 1, got {batch!r}")
+        if space.n_config >= 2**63:
+            raise ValueError(
+                f"grid-refinement enumerates levels by int64 codes; this space has "
+                f"{space.n_config:.3e} configurations (the limit is 2**63)"
+            )
         self.order = order
-        self.batch = int(batch)
+        self.batch = batch
         self._started = False
         self._level = 0
         self._pos = 0

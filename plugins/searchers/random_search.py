@@ -20,10 +20,12 @@ class RandomSearch(BaseSearcher):
 
     def __init__(self, space, rng, *, replacement: bool = True, batch: int = 256) -> None:
         super().__init__(space, rng)
-        if int(batch) < 1:
-            raise ValueError(f"batch must be >= 1, got {batch!r}")
-        self.batch = int(batch)
-        self.replacement = bool(replacement)
+        if not isinstance(batch, int) or isinstance(batch, bool) or batch < 1:
+            raise ValueError(f"batch must be an integer >= 1, got {batch!r}")
+        if not isinstance(replacement, bool):
+            raise ValueError(f"replacement must be true or false, got {replacement!r}")
+        self.batch = batch
+        self.replacement = replacement
         self._order: np.ndarray | None = None
         self._pos = 0
         self._seen: set | None = None
@@ -45,16 +47,22 @@ class RandomSearch(BaseSearcher):
         return self._ask_rejecting()
 
     def _ask_rejecting(self) -> np.ndarray:
-        # The space is too large to permute, so collisions are rare: reject repeats.
-        rows = []
-        while len(rows) < self.batch:
-            if len(self._seen) >= self.space.n_config:
-                break
-            cand = self.space.sample(self.rng, 1)[0]
-            key = tuple(cand.tolist())
-            if key not in self._seen:
-                self._seen.add(key)
-                rows.append(cand)
+        # The space is too large to permute (over 2**24 configurations), so repeats are
+        # rare: draw a batch at once and reject the configurations already proposed.
+        rows: list[np.ndarray] = []
+        wanted = min(self.batch, self.space.n_config - len(self._seen))
+        while wanted > 0:
+            cand = self.space.sample(self.rng, wanted)
+            keys = (
+                self.space.flat(cand).tolist()
+                if self.space.flat_fits
+                else [tuple(r) for r in cand.tolist()]
+            )
+            for row, key in zip(cand, keys, strict=True):
+                if key not in self._seen:
+                    self._seen.add(key)
+                    rows.append(row)
+            wanted = min(self.batch - len(rows), self.space.n_config - len(self._seen))
         if not rows:
             self.emit("exhausted")
             return self.empty()

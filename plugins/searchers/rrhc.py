@@ -29,12 +29,14 @@ class RandomRestartHillClimbing(BaseSearcher):
         super().__init__(space, rng)
         if neighbourhood not in ("axis", "full"):
             raise ValueError(f"neighbourhood must be 'axis' or 'full', got {neighbourhood!r}")
+        if not isinstance(memory, bool):
+            raise ValueError(f"memory must be true or false, got {memory!r}")
         if memory and not space.flat_fits:
             raise ValueError("memory = true needs a space whose flat index fits int64")
         self._neighbours = (
             space.axis_neighbours if neighbourhood == "axis" else space.full_neighbours
         )
-        self.memory = bool(memory)
+        self.memory = memory
         self._seen: dict[int, float] = {}
         self._current: np.ndarray | None = None
         self._current_cost = np.inf
@@ -55,29 +57,42 @@ class RandomRestartHillClimbing(BaseSearcher):
             self._known = None
         return cand[~seen]
 
-    def ask(self) -> np.ndarray:
-        if self._pending_restart:
+    def _restart_point(self) -> np.ndarray | None:
+        """A uniformly random configuration; with memory, a fresh one (None: none left)."""
+        start = self.space.sample(self.rng, 1)
+        if not self.memory:
+            return start
+        if len(self._seen) >= self.space.n_config:
+            return None
+        for _ in range(64):
+            if int(self.space.flat(start[0])) not in self._seen:
+                return start
             start = self.space.sample(self.rng, 1)
-            if self.memory:
-                if len(self._seen) >= self.space.n_config:
+        # the space is mostly seen: draw from what is left (it is small, or we would not be here)
+        seen = np.fromiter(self._seen, dtype=np.int64, count=len(self._seen))
+        left = np.setdiff1d(np.arange(self.space.n_config, dtype=np.int64), seen)
+        return self.space.unflat(left[self.rng.integers(len(left))])[None]
+
+    def ask(self) -> np.ndarray:
+        # a loop, not recursion: with memory, a climb may pass many points whose
+        # neighbours are all known, and each of those is decided without asking
+        while True:
+            if self._pending_restart:
+                start = self._restart_point()
+                if start is None:
                     self.emit("exhausted")
                     return self.empty()
-                for _ in range(1000):
-                    if int(self.space.flat(start[0])) not in self._seen:
-                        break
-                    start = self.space.sample(self.rng, 1)
-            self._current = start[0]
-            self._current_cost = np.inf
-            self.emit("restart", at=start[0].tolist())
-            nb = self._fresh(self._neighbours(start[0]))
-            self.emit("sweep", src=start[0].tolist(), n=len(nb), offset=1)
-            return np.concatenate([start, nb])
-        nb = self._fresh(self._neighbours(self._current))
-        if len(nb) == 0:  # with memory, every neighbour is known: decide without asking
-            self._decide(nb, np.empty(0))
-            return self.ask()
-        self.emit("sweep", src=self._current.tolist(), n=len(nb), offset=0)
-        return nb
+                self._current = start[0]
+                self._current_cost = np.inf
+                self.emit("restart", at=start[0].tolist())
+                nb = self._fresh(self._neighbours(start[0]))
+                self.emit("sweep", src=start[0].tolist(), n=len(nb), offset=1)
+                return np.concatenate([start, nb])
+            nb = self._fresh(self._neighbours(self._current))
+            if len(nb):
+                self.emit("sweep", src=self._current.tolist(), n=len(nb), offset=0)
+                return nb
+            self._decide(nb, np.empty(0))  # with memory, every neighbour is known
 
     def tell(self, batch: np.ndarray, costs: np.ndarray) -> None:
         if self.memory:
