@@ -203,7 +203,7 @@ def run_trial(
     cycles = 0
     exhausted = False
     seen = _Distinct(space)
-    top = space.max_index
+    top = np.uint64(space.max_index)
 
     def pop_events() -> list[Event]:
         try:
@@ -241,7 +241,7 @@ def run_trial(
         if batch.dtype != np.int64:
             batch = batch.astype(np.int64)
         # one comparison finds rows below 0 too: as unsigned they are huge
-        if (batch.view(np.uint64) > top).any():
+        if batch.view(np.uint64).max() > top:
             row = batch[~space.contains(batch)][0]
             raise PluginError(
                 f"searcher {s_name!r} asked {row.tolist()}, outside the space "
@@ -292,9 +292,12 @@ def run_trial(
             raise PluginError(
                 f"searcher {s_name!r} tell() raised {type(err).__name__}: {err}"
             ) from err
-        events = pop_events()
-        if listener is not None and events:
-            listener.events(cycles, events)
+        if listener is None:
+            pop_events()  # unheard, but drained so they do not pile up
+        else:
+            events = pop_events()
+            if events:
+                listener.events(cycles, events)
 
     distinct = seen.count()
     heuristic = parts.heuristic
