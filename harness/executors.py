@@ -95,7 +95,7 @@ def may_share_table(spec: TrialSpec) -> bool:
 def make_tasks(
     items: Sequence[WorkItem],
     workers: int,
-    per_worker: int = 8,
+    per_worker: int = 32,
     max_items: int = 64,
     shares_table: Callable[[TrialSpec], bool] = may_share_table,
 ) -> list[Task]:
