@@ -236,6 +236,19 @@ class Executor:
         return f"{self.name} ({self.jobs} worker{'s' if self.jobs != 1 else ''})"
 
 
+def _plugin_modules() -> list[str]:
+    import importlib.metadata
+
+    from harness.plugins import ENTRY_POINT_GROUP
+
+    try:
+        return sorted(
+            {ep.module for ep in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP)}
+        )
+    except Exception:  # a broken distribution: the workers will say so when they load it
+        return []
+
+
 class SerialExecutor(Executor):
     """In this process, one task after another: for debugging and for tiny suites."""
 
@@ -254,8 +267,10 @@ class ProcessExecutor(Executor):
     def __init__(self, jobs: int | None = None) -> None:
         self.jobs = jobs or default_jobs()
         ctx = multiprocessing.get_context("forkserver")
-        # the driver may run a progress thread: forking it is unsafe, a fork server is not
-        ctx.set_forkserver_preload(["harness.executors", "harness.trial", "numpy"])
+        # the driver may run a progress thread: forking it is unsafe, a fork server is not.
+        # The server imports the harness and the installed plugins once; every worker forks
+        # from it with them loaded (a module that fails here is simply imported later).
+        ctx.set_forkserver_preload(["harness.executors", "harness.trial", *_plugin_modules()])
         self._pool = ProcessPoolExecutor(max_workers=self.jobs, mp_context=ctx)
 
     def run(self, tasks, config):
