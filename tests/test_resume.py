@@ -217,7 +217,9 @@ def test_failed_trials_are_stored_reported_and_retried(plugin_dir, capsys):
         "none",
         "--no-report",
     ]
-    assert main(base) == 0  # a plugin that raises does not sink the suite
+    # a plugin that raises does not sink the suite: every trial ran and is stored, and
+    # the exit status says some failed
+    assert main(base) == 1
     out, err = capsys.readouterr()
     assert "6 failed trial(s) in suite small are stored as failed" in err
     assert "retried when you run it again" in err and "flaky searcher: flag file present" in err

@@ -349,6 +349,7 @@ def _drive(args, registry, versions, suites, store, out_dir, policy, say, execut
     wall = time.perf_counter() - t0
 
     all_trials = []
+    n_failed = 0
     for suite in suites:
         trials = store.load_plan(run_id, suite.name)
         all_trials.extend(trials)
@@ -356,6 +357,7 @@ def _drive(args, registry, versions, suites, store, out_dir, policy, say, execut
             print(f"\n# suite {suite.name} ({suite.path})")
             print(format_table([t.result for t in trials]))
         bad = [t for t in trials if not t.ok]
+        n_failed += len(bad)
         for t in bad[:10]:
             r = t.result
             print(
@@ -402,5 +404,9 @@ def _drive(args, registry, versions, suites, store, out_dir, policy, say, execut
         dirs = [policy.root / safe_name(s.name) for s in suites]
         rrds = [f for d in dirs for f in d.glob("**/*.rrd")]
         where_txt = dirs[0] if len(dirs) == 1 else policy.root
-        say(f"recordings: {where_txt}/  ({len(rrds)} .rrd files; open one with `rerun FILE`)")
-    return 0
+        say(
+            f"recordings: {where_txt}/  ({len(rrds)} .rrd files; "
+            f"`hillbench recordings` lists them, `hillbench view --latest` opens the newest)"
+        )
+    # every trial that could run is stored, but a script must still see that some failed
+    return 1 if n_failed else 0
