@@ -77,3 +77,16 @@ def test_count_sums_small_case():
 def test_bad_option_value():
     with pytest.raises(ValueError, match="'grid' or 'continuous'"):
         BowlCosine(ControlSpace(1, 2), np.random.default_rng(0), d="uniform")
+
+
+def test_depth_first_and_meet_in_the_middle_agree():
+    rng = np.random.default_rng(3)
+    small = [np.sort(rng.random(40)) for _ in range(4)]
+    # brute force on the small case (meet in the middle)
+    sums = np.add.outer(np.add.outer(small[0], small[1]), np.add.outer(small[2], small[3]))
+    for tau in (0.3, 1.0, 2.5):
+        assert count_sums_at_most(small, tau) == int((sums <= tau).sum())
+    # halves too large to tabulate force the depth-first count; a tight threshold keeps it quick
+    big = [np.sort(rng.random(2**21 + 1)), np.sort(rng.random(3)) + 0.5]
+    expected = int((np.add.outer(big[0][:2000], big[1]) <= 0.5005).sum())
+    assert count_sums_at_most(big, 0.5005) == expected

@@ -65,9 +65,19 @@ class BowlCosine:
 def count_sums_at_most(sorted_terms: list[np.ndarray], threshold: float) -> int:
     """How many tuples (one value from each sorted array) sum to at most ``threshold``.
 
-    Depth-first over the dimensions with pruning: only partial sums that can still stay
-    under the threshold are expanded, and the last dimension is counted by bisection.
+    Meet in the middle when both halves of the dimensions have at most 2**21 combinations:
+    every sum of the first half against the sorted sums of the second, by bisection.
+    Otherwise depth-first over the dimensions with pruning: only partial sums that can
+    still stay under the threshold are expanded, and the last dimension is bisected.
     """
+    half = len(sorted_terms) // 2
+    if half and all(
+        np.prod([len(t) for t in part], dtype=float) <= 2**21
+        for part in (sorted_terms[:half], sorted_terms[half:])
+    ):
+        left = _all_sums(sorted_terms[:half])
+        right = np.sort(_all_sums(sorted_terms[half:]))
+        return int(np.searchsorted(right, threshold - left, side="right").sum())
     floors = np.cumsum([t[0] for t in sorted_terms][::-1])[::-1].tolist() + [0.0]
     ceilings = np.cumsum([t[-1] for t in sorted_terms][::-1])[::-1].tolist() + [0.0]
     sizes = np.cumprod([len(t) for t in sorted_terms][::-1], dtype=object)[::-1].tolist()
@@ -85,6 +95,13 @@ def count_sums_at_most(sorted_terms: list[np.ndarray], threshold: float) -> int:
         return total
 
     return count(0, threshold)
+
+
+def _all_sums(terms: list[np.ndarray]) -> np.ndarray:
+    total = np.zeros(1)
+    for t in terms:
+        total = (total[:, None] + t[None, :]).ravel()
+    return total
 
 
 @hookimpl
