@@ -34,7 +34,8 @@ class Row:
 
     @property
     def normalised(self) -> float:
-        return self.mean / self.n_config
+        # true division of a float by an int never overflows, however large n_config is
+        return self.mean / self.n_config if self.n_config < 2**1000 else 0.0
 
 
 def _cell_label(cell: dict) -> str:
@@ -111,6 +112,14 @@ def speedups(rows: list[Row], reference: str = REFERENCE) -> dict[tuple, float]:
     return out
 
 
+def _count(n: int) -> str:
+    """An exact integer, short (first four digits): 274625, 1.785e+07, even beyond floats."""
+    if n <= 10**6:
+        return str(n)
+    digits = str(n)
+    return f"{digits[0]}.{digits[1:4]}e+{len(digits) - 1:02d}"
+
+
 def _num(x: float, censored: bool = False) -> str:
     if math.isinf(x):
         return "censored"
@@ -151,7 +160,7 @@ def format_table(results: list[TrialResult]) -> str:
                 r.cell,
                 r.target,
                 r.searcher,
-                f"{r.n_config:.4g}" if r.n_config > 1e6 else str(r.n_config),
+                _count(r.n_config),
                 r.K,
                 _num(r.mean, r.censored),
                 _num(r.median),
