@@ -9,6 +9,7 @@ from pathlib import Path
 
 from harness.plugins import PluginError, Registry
 from harness.scenario import Suite
+from harness.space import ControlSpace
 from harness.specs import TrialSpec
 from harness.trial import TargetResult, TrialResult, run_trial
 
@@ -23,7 +24,7 @@ def failed_result(spec: TrialSpec, err: BaseException) -> TrialResult:
         searcher_options=dict(spec.searcher.options),
         trial=spec.trial,
         seed=spec.seed,
-        n_config=_n_config(spec),
+        n_config=ControlSpace(**spec.cell.space).n_config,
         budget=spec.cell.budget,
         instance={},
         targets={
@@ -36,11 +37,6 @@ def failed_result(spec: TrialSpec, err: BaseException) -> TrialResult:
         wall_s=0.0,
         error=f"{type(err).__name__}: {err}",
     )
-
-
-def _n_config(spec: TrialSpec) -> int:
-    s = spec.cell.space
-    return (2 ** s["ndiv"] + 1) ** s["ndim"]
 
 
 def run_one(spec: TrialSpec, registry: Registry, listener=None, tables=None) -> TrialResult:
