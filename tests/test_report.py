@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from cli_args import serial_run
 
 from harness.cli import main
 from harness.commands import run as run_command
@@ -121,23 +122,7 @@ def filled(tmp_path, monkeypatch):
     scen = tmp_path / "rep.toml"
     scen.write_text(SUITE)
     db = tmp_path / "results.sqlite"
-    assert (
-        main(
-            [
-                "run",
-                str(scen),
-                "--db",
-                str(db),
-                "--executor",
-                "serial",
-                "--record",
-                "none",
-                "--no-report",
-                "--quiet",
-            ]
-        )
-        == 0
-    )
+    assert main(serial_run(scen, db, "--quiet")) == 0
     with ResultsStore.open(db) as store:
         _robot_trials(store)
     # a recording where the recorder puts it: recordings/<suite>/<scenario>/<cell>/<searcher>/

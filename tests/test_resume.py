@@ -14,6 +14,7 @@ import time
 from pathlib import Path
 
 import pytest
+from cli_args import serial_run
 
 from harness.cli import main
 from harness.plugins import load_registry
@@ -163,17 +164,7 @@ def test_a_killed_suite_resumes_with_every_trial_exactly_once(plugin_dir):
 def test_an_edited_scenario_gets_new_trials_not_the_old_ones(tmp_path, capsys):
     scen = tmp_path / "small.toml"
     db = tmp_path / "r.sqlite"
-    base = [
-        "run",
-        str(scen),
-        "--db",
-        str(db),
-        "--executor",
-        "serial",
-        "--record",
-        "none",
-        "--no-report",
-    ]
+    base = serial_run(scen, db)
     scen.write_text(SMALL_SUITE.replace("F", "2"))
     assert main(base) == 0
     assert "12 trials; 0 already stored" in capsys.readouterr().out
@@ -204,19 +195,7 @@ def test_failed_trials_are_stored_reported_and_retried(plugin_dir, capsys):
         )
     )
     db = plugin_dir / "r.sqlite"
-    base = [
-        "--plugin",
-        "hb_slow_plugin",
-        "run",
-        str(scen),
-        "--db",
-        str(db),
-        "--executor",
-        "serial",
-        "--record",
-        "none",
-        "--no-report",
-    ]
+    base = ["--plugin", "hb_slow_plugin", *serial_run(scen, db)]
     # a plugin that raises does not sink the suite: every trial ran and is stored, and
     # the exit status says some failed
     assert main(base) == 1
@@ -240,18 +219,7 @@ def test_jsonl_lists_every_trial_of_the_suite_resumed_ones_included(tmp_path, ca
     scen = tmp_path / "small.toml"
     scen.write_text(SMALL_SUITE.replace("F", "2"))
     db = tmp_path / "r.sqlite"
-    base = [
-        "run",
-        str(scen),
-        "--db",
-        str(db),
-        "--executor",
-        "serial",
-        "--record",
-        "none",
-        "--no-report",
-        "--quiet",
-    ]
+    base = serial_run(scen, db, "--quiet")
     assert main([*base, "--trials", "2"]) == 0
     out = tmp_path / "all.jsonl"
     assert main([*base, "--trials", "3", "--jsonl", str(out)]) == 0

@@ -6,6 +6,7 @@ import math
 import sqlite3
 
 import pytest
+from cli_args import serial_run
 
 from harness.cli import main
 from harness.specs import CellSpec, Component, Target, TrialSpec
@@ -193,20 +194,7 @@ def test_run_refuses_a_bad_db_before_running_anything(tmp_path, capsys):
     scen.write_text(SUITE)
     bad = tmp_path / "results.sqlite"
     bad.write_text("not a database")
-    code = main(
-        [
-            "run",
-            str(scen),
-            "--db",
-            str(bad),
-            "--executor",
-            "serial",
-            "--record",
-            "none",
-            "--no-report",
-            "--quiet",
-        ]
-    )
+    code = main(serial_run(scen, bad, "--quiet"))
     err = capsys.readouterr().err
     assert code == 2
     assert f"{bad}: not a SQLite database" in err and "--db NEW_PATH" in err
