@@ -16,7 +16,9 @@ from fractions import Fraction
 from pathlib import Path
 from typing import Any
 
-from harness.plugins import PluginError, Registry, check_options
+import numpy as np
+
+from harness.plugins import PluginError, Registry, build, check_options
 from harness.space import ControlSpace
 from harness.specs import DEFAULT_TOL, CellSpec, Component, Target, TrialSpec
 
@@ -311,9 +313,14 @@ def _check_builds(
     """
     from harness.trial import build_parts  # the trial loop imports this module's specs
 
+    space = None  # set once the world, heuristic and simulator have been built
     for searcher in searchers:
         try:
-            build_parts(TrialSpec(cell, searcher, 0, 0), registry)
+            if space is None:
+                space = build_parts(TrialSpec(cell, searcher, 0, 0), registry).space
+            else:  # the rest of the cell is built already: only the searcher is new
+                reg = registry.get("searcher", searcher.name)
+                build(reg, space, np.random.default_rng(0), **searcher.options)
         except PluginError as err:
             if isinstance(err.__cause__, ImportError):
                 continue
