@@ -99,9 +99,8 @@ def main() -> None:
 
     registry = load_registry()
     suite = _suite(args.trials)
-    versions = registry.versions()
-    items = [WorkItem(s, s.identity(versions)) for s in suite.trial_specs()]
-    config = WorkerConfig(versions=versions)
+    items = [WorkItem(s, registry.trial_identity(s)) for s in suite.trial_specs()]
+    config = WorkerConfig()
     load0 = os.getloadavg()
     print(
         f"suite: {len(items)} trials (Eq. 1, ndim 3, ndiv 6, f 6 and 8; "

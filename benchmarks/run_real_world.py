@@ -82,7 +82,7 @@ def main() -> None:
     else:
         registry = load_registry()
         suite = load_suite(SCENARIO, registry, trials=args.trials)
-        tables = Tables(versions=registry.versions())
+        tables = Tables()
         t0 = time.perf_counter()
         cpu0 = time.process_time()
         results = run_suite(suite, registry, tables=tables)

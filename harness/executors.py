@@ -147,10 +147,10 @@ def _registry(plugins: tuple[str, ...]) -> Registry:
 def prime(plugins: Sequence[str], registry: Registry) -> None:
     """Hand this process's already loaded registry to in-process workers (serial executor)."""
     with _LOCK:
-        _REGISTRIES.setdefault(tuple(plugins), registry)
+        _REGISTRIES[tuple(plugins)] = registry  # the latest: a registry loaded before may be stale
 
 
-def _tables(versions: dict[str, str]):
+def _tables():
     """This thread's cost-table cache (one per worker process when single-threaded).
 
     The searchers of one cell and trial index share an instance, and so a table: they run in
@@ -164,7 +164,7 @@ def _tables(versions: dict[str, str]):
         except ImportError:  # an older tree without exact tables: evaluate directly
             cache = False
         else:
-            cache = Tables(versions=versions)
+            cache = Tables()
         _STATE.tables = cache
     return cache or None
 
@@ -175,15 +175,19 @@ def run_task(task: Task, config: WorkerConfig) -> list[tuple[str, TrialResult]]:
         registry = _registry(config.plugins)
     except PluginError as err:
         raise ExecutorError(f"worker (pid {os.getpid()}) cannot load the plugins: {err}") from err
-    versions = registry.versions()
-    if config.versions and versions != config.versions:
-        raise ExecutorError(
-            f"worker (pid {os.getpid()}) has plugin versions {versions}, the driver has "
-            f"{config.versions}: install the same versions on every worker"
-        )
-    tables = _tables(versions) if config.tables else None
+    tables = _tables() if config.tables else None
     out = []
     for item in task.items:
+        mine = registry.trial_identity(item.spec)
+        if mine != item.identity:  # other code here than where the trial was planned
+            code = registry.trial_code(item.spec)
+            err = PluginError(
+                f"worker (pid {os.getpid()}) has other code for this trial than the driver "
+                f"(here {code}); install the same plugins and versions on every worker, and do "
+                f"not edit plugin sources during a run"
+            )
+            out.append((item.identity, failed_result(item.spec, err)))
+            continue
         listener = None
         if config.recording is not None:
             try:

@@ -3,7 +3,13 @@
 Plugins are modules that implement the hooks in :mod:`harness.hookspecs`. They come
 from the ``hillbench`` entry-point group (the built-ins are listed there too), from
 module names given with ``--plugin MODULE``, and from the ``HILLBENCH_PLUGINS``
-environment variable (comma-separated module names).
+environment variable (comma-separated module names). A ``--plugin`` name is found on
+``sys.path`` and, failing that, in the current folder; a path to a ``.py`` file imports that
+file (its folder is put on ``sys.path``, so it may import its siblings).
+
+Every registration knows the module that registered it and its distribution, so that
+:meth:`Registry.fingerprint` can key results by the code that produced them (see
+:mod:`harness.fingerprints`).
 
 A name ending in ``:*`` registers a *family*: ``register("nevergrad:*", factory)``
 makes every ``nevergrad:<member>`` a valid name. :meth:`Registry.get` resolves
@@ -19,15 +25,18 @@ import dataclasses
 import difflib
 import importlib
 import importlib.metadata
+import importlib.util
 import inspect
 import os
+import sys
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
+from pathlib import Path
 from types import ModuleType
 
 import pluggy
 
-from harness import hookspecs
+from harness import fingerprints, hookspecs
 
 KINDS = ("searcher", "heuristic", "simulator", "world")
 _HOOKS = {kind: f"register_{kind}s" for kind in KINDS}
@@ -52,6 +61,7 @@ class Registration:
     distribution: str | None = None
     version: str | None = None
     member: str | None = None  # for a name resolved through a family: the part after ":"
+    module: str | None = None  # the module whose hook registered it
 
     @property
     def is_family(self) -> bool:
@@ -78,6 +88,8 @@ class Registry:
         default_factory=lambda: {kind: {} for kind in KINDS}
     )
     modules: dict[str, ModuleType] = field(default_factory=dict)
+    dists: dict[str, importlib.metadata.Distribution | None] = field(default_factory=dict)
+    _fingerprints: dict[tuple, str] = field(default_factory=dict, repr=False)
 
     def get(self, kind: str, name: str) -> Registration:
         try:
@@ -125,8 +137,46 @@ class Registry:
             for name in sorted(self.entries[kind]):
                 yield self.entries[kind][name]
 
+    def fingerprint(self, kind: str, name: str) -> str:
+        """The code behind one registered name (see :mod:`harness.fingerprints`)."""
+        reg = self.get(kind, name)
+        roots = [m for m in (reg.module, fingerprints.module_of(reg.factory)) if m]
+        key = (reg.module, *roots)
+        fp = self._fingerprints.get(key)
+        if fp is None:
+            dist = self.dists.get(reg.module) if reg.module else None
+            fp = self._fingerprints[key] = fingerprints.code_fingerprint(
+                list(dict.fromkeys(roots)), dist
+            )
+        return fp
+
+    def trial_code(self, spec) -> dict[str, str | None]:
+        """The code a trial's numbers depend on: the harness and its four plugins' fingerprints.
+
+        What :meth:`harness.specs.TrialSpec.identity` and the table cache are keyed by; no
+        other plugin counts, so installing an unrelated one changes nothing.
+        """
+        cell = spec.cell
+        return {
+            "harness": fingerprints.harness_fingerprint(),
+            "searcher": self.fingerprint("searcher", spec.searcher.name),
+            **self.cell_code(cell),
+        }
+
+    def trial_identity(self, spec) -> str:
+        """The key a trial's result is stored under: its description and the code behind it."""
+        return spec.identity(self.trial_code(spec))
+
+    def cell_code(self, cell) -> dict[str, str | None]:
+        """The fingerprints of a cell's world, simulator and heuristic (what a table depends on)."""
+        return {
+            "world": self.fingerprint("world", cell.world.name) if cell.world else None,
+            "simulator": self.fingerprint("simulator", cell.simulator.name),
+            "heuristic": self.fingerprint("heuristic", cell.heuristic.name),
+        }
+
     def versions(self) -> dict[str, str]:
-        """Distribution versions of every plugin, for trial identities and provenance."""
+        """Distribution versions of every plugin, for provenance (not identities)."""
         out = {}
         for reg in self.all():
             if reg.distribution:
@@ -140,13 +190,11 @@ def _plugin_manager() -> pluggy.PluginManager:
     return pm
 
 
-def _entry_point_modules() -> list[tuple[str, str, str | None, str | None]]:
-    found = []
-    for ep in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP):
-        dist = ep.dist.metadata["Name"] if ep.dist is not None else None
-        version = ep.dist.version if ep.dist is not None else None
-        found.append((ep.name, ep.value, dist, version))
-    return found
+def _entry_point_modules() -> list[tuple[str, str, importlib.metadata.Distribution | None]]:
+    return [
+        (ep.name, ep.value, ep.dist)
+        for ep in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP)
+    ]
 
 
 def _env_modules() -> list[str]:
@@ -163,24 +211,36 @@ def load_registry(extra_modules: Iterable[str] = (), entry_points: bool = True) 
     """
     pm = _plugin_manager()
     registry = Registry()
-    sources: list[tuple[str, str, str | None, str | None]] = []
+    sources: list[tuple[str, str, importlib.metadata.Distribution | None]] = []
     if entry_points:
         sources.extend(_entry_point_modules())
     for module in [*extra_modules, *_env_modules()]:
-        sources.append((module, module, None, None))
+        sources.append((module, module, None))
 
     origins: dict[str, tuple[str, str | None, str | None]] = {}
-    for plugin_name, module_name, dist, version in sources:
+    for plugin_name, given, distribution in sources:
+        dist = distribution.metadata["Name"] if distribution is not None else None
+        version = distribution.version if distribution is not None else None
+        where = f" (from {dist} {version})" if dist else ""
+        try:
+            module_name = _resolve_module(given)
+        except PluginError as err:
+            raise PluginError(f"cannot load plugin {plugin_name!r}: {err}") from None
         if module_name in registry.modules:
             continue  # the same module named twice (entry point and --plugin) loads once
-        where = f" (from {dist} {version})" if dist else ""
         try:
             module = importlib.import_module(module_name)
         except Exception as err:
             raise PluginError(
                 f"cannot load plugin {plugin_name!r} = {module_name!r}{where}: {err}"
             ) from err
+        if given.endswith(".py") and Path(module.__file__ or "").resolve() != Path(given).resolve():
+            raise PluginError(
+                f"cannot load plugin {given!r}: a module {module_name!r} is already importable "
+                f"from {module.__file__}; rename the file"
+            )
         registry.modules[module_name] = module
+        registry.dists[module_name] = distribution
         try:
             pm.register(module, name=module_name)
             # a hook spelled wrong (register_searcher) would otherwise register nothing, silently
@@ -205,8 +265,9 @@ def load_registry(extra_modules: Iterable[str] = (), entry_points: bool = True) 
                 _p=plugin_name,
                 _d=dist,
                 _v=version,
+                _m=impl.plugin_name,
             ) -> None:
-                _add(registry, Registration(_k, name, factory, _p, _d, _v))
+                _add(registry, Registration(_k, name, factory, _p, _d, _v, module=_m))
 
             try:
                 impl.function(register=register)
@@ -217,6 +278,33 @@ def load_registry(extra_modules: Iterable[str] = (), entry_points: bool = True) 
                     f"plugin {plugin_name!r}: {_HOOKS[kind]} raised {type(err).__name__}: {err}"
                 ) from err
     return registry
+
+
+def _resolve_module(given: str) -> str:
+    """The module name to import for a ``--plugin`` value: a name, or a path to a ``.py`` file.
+
+    A name not found on ``sys.path`` is looked up in the current folder (the console script
+    does not put it on ``sys.path``, ``python -m`` does). A file's folder goes on ``sys.path``.
+    """
+    if given.endswith(".py") or os.sep in given:
+        path = Path(given).expanduser()
+        if path.suffix != ".py" or not path.is_file():
+            raise PluginError(f"{given!r} is not a .py file; give a module name or a file path")
+        folder = str(path.resolve().parent)
+        if folder not in sys.path:
+            sys.path.insert(0, folder)
+        return path.stem
+    if not given.replace(".", "").replace("_", "").isalnum():
+        raise PluginError(f"{given!r} is not a module name or a path to a .py file")
+    top = given.split(".")[0]
+    try:
+        found = importlib.util.find_spec(top) is not None
+    except (ImportError, ValueError):
+        found = False
+    cwd = Path.cwd()
+    if not found and ((cwd / f"{top}.py").is_file() or (cwd / top / "__init__.py").is_file()):
+        sys.path.append(str(cwd))
+    return given
 
 
 def _add(registry: Registry, reg: Registration) -> None:

@@ -151,15 +151,20 @@ class TrialSpec:
             np.random.default_rng(np.random.SeedSequence([self.seed, 1, searcher_key])),
         )
 
-    def identity(self, versions: dict[str, str] | None = None) -> str:
-        """A hash of everything that determines this trial's result."""
+    def identity(self, code: dict[str, str | None] | None = None) -> str:
+        """A hash of everything that determines this trial's result.
+
+        ``code`` is :meth:`harness.plugins.Registry.trial_code`: the fingerprints of the
+        harness and of this trial's searcher, heuristic, simulator and world (DESIGN.md,
+        Identity). Without it the hash covers the trial's description only.
+        """
         return digest(
             {
                 "cell": self.cell.describe(),
                 "searcher": self.searcher.describe(),
                 "trial": self.trial,
                 "suite_seed": self.suite_seed,
-                "versions": versions or {},
+                "code": code or {},
             },
             24,
         )

@@ -22,11 +22,18 @@ Caching: on disk under ``$HILLBENCH_CACHE/tables/`` (default ``hillbench-cache/t
 one ``<key>.npy`` (float64 costs) and ``<key>.json`` (what the key stands for, minimum,
 build time) per instance. The key hashes everything that determines the table: the space,
 the world's name and options, the trial's instance seed, the simulator's and heuristic's
-names and options, their plugin classes and ``version`` attributes, the registry's
-distribution versions when given, and this module's format version. Files are written to a
+names and options, their plugin classes and ``version`` attributes, the fingerprints of the
+code of the world, simulator and heuristic plugins and of the harness (``code``, see
+:mod:`harness.fingerprints`), and this module's format version. Files are written to a
 temporary name and moved into place with ``os.replace``, so worker processes racing on the
 same table each see either nothing or a whole file. A small in-process LRU cache (bounded in
 bytes) serves the searchers of one cell and trial, which share the instance seed.
+
+A cached table is never trusted blindly: on load its costs must match the SHA-256 in its
+``.json`` and the key it was written under, and a few configurations (the minimum among them)
+are evaluated directly and must agree as when the table was built. A file that fails either is
+ignored and rebuilt (``stats["rejected"]``). A cache write that fails (a full disk, a read-only
+folder) costs only the cache: the trial uses the table it computed (``stats["write_failed"]``).
 
 Worker processes: a :class:`Tables` object pickles without its in-memory cache, so pass one
 to each worker (or call :func:`default_tables` in the worker); they share the disk cache.
@@ -35,6 +42,7 @@ to each worker (or call :func:`default_tables` in the worker); they share the di
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import io
 import json
 import os
@@ -47,13 +55,17 @@ from typing import Any
 
 import numpy as np
 
+from harness.fingerprints import harness_fingerprint
 from harness.plugins import PluginError
 from harness.specs import digest
 
-FORMAT = "1"
+FORMAT = "2"  # 2: the .json holds the costs' sha256
 DEFAULT_DIR = "hillbench-cache"
 ENV_DIR = "HILLBENCH_CACHE"
 _CHECK_SAMPLE = 64
+_LOAD_SAMPLE = 16  # configurations re-evaluated directly when a table is read from disk
+#: computed, read from disk, served from memory, cache files rejected, cache writes that failed
+_STATS = ("computed", "disk", "memory", "rejected", "write_failed")
 _CHECK_RTOL = 1e-9
 
 
@@ -103,7 +115,6 @@ class Tables:
         tables in memory only.
       memory_bytes: bound on the in-process cache (least recently used tables go first).
       chunk: configurations per direct-evaluation chunk when there is no fast path.
-      versions: distribution versions (``registry.versions()``), folded into the key.
     """
 
     def __init__(
@@ -111,19 +122,18 @@ class Tables:
         cache_dir: str | Path | None | bool = None,
         memory_bytes: int = 256 << 20,
         chunk: int = 1 << 15,
-        versions: dict[str, str] | None = None,
     ) -> None:
         self.cache_dir = cache_dir
         self.memory_bytes = int(memory_bytes)
         self.chunk = int(chunk)
-        self.versions = dict(versions or {})
         self._memory: OrderedDict[str, Table] = OrderedDict()
-        self.stats = {"computed": 0, "disk": 0, "memory": 0}
+        self.last_write_error: str | None = None
+        self.stats = dict.fromkeys(_STATS, 0)
 
     def __getstate__(self) -> dict:
         state = dict(self.__dict__)
         state["_memory"] = OrderedDict()  # each process keeps its own; the disk is shared
-        state["stats"] = {"computed": 0, "disk": 0, "memory": 0}
+        state["stats"] = dict.fromkeys(_STATS, 0)
         return state
 
     # ---- policy
@@ -147,14 +157,17 @@ class Tables:
             raise TableError(f"scenario {cell.scenario!r}: unknown evaluation {mode!r}")
         return n <= cell.table_limit and not callable(getattr(heuristic, "global_minimum", None))
 
-    def key(self, spec, space, world, heuristic, simulator) -> tuple[str, dict]:
-        """The cache key (a hash) and the description it hashes."""
-        from harness import __version__
+    def key(self, spec, space, world, heuristic, simulator, code=None) -> tuple[str, dict]:
+        """The cache key (a hash) and the description it hashes.
 
+        ``code`` is :meth:`harness.plugins.Registry.cell_code`, the fingerprints of the world,
+        simulator and heuristic plugins: edit one, and its tables are rebuilt.
+        """
         cell = spec.cell
         what = {
             "format": FORMAT,
-            "hillbench": __version__,
+            "harness": harness_fingerprint(),
+            "code": code or {},
             "space": space.describe(),
             "world": cell.world.describe() if cell.world is not None else None,
             "simulator": cell.simulator.describe(),
@@ -165,23 +178,27 @@ class Tables:
                 "simulator": _plugin_id(simulator),
                 "heuristic": _plugin_id(heuristic),
             },
-            "versions": self.versions,
         }
         return digest(what, 32), what
 
     # ---- the hook build_parts calls
 
-    def table_for(self, spec, space, world, heuristic, simulator, evaluate_direct) -> Table | None:
+    def table_for(
+        self, spec, space, world, heuristic, simulator, evaluate_direct, code=None
+    ) -> Table | None:
         """The table for this trial's instance, or None when the cell is evaluated directly."""
         if not self.wants_table(spec, space, heuristic):
             return None
-        key, what = self.key(spec, space, world, heuristic, simulator)
+        key, what = self.key(spec, space, world, heuristic, simulator, code)
         table = self._memory.get(key)
         if table is not None:
             self._memory.move_to_end(key)
             self.stats["memory"] += 1
             return Table(table.costs, table.minimum, key, "memory", table.seconds, table.fast_path)
         table = self._load(key, space)
+        if table is not None and not self._agrees(space, table, evaluate_direct):
+            table = None  # a damaged or tampered cache file: never trusted, rebuilt
+            self.stats["rejected"] += 1
         if table is None:
             table = self.compute(spec, space, heuristic, simulator, evaluate_direct, key)
             self._store(table, what)
@@ -234,6 +251,22 @@ class Tables:
             self._check(spec, space, costs, evaluate_direct, key)
         return Table(costs, float(costs.min()), key, "computed", seconds, fast)
 
+    def _agrees(self, space, table: Table, evaluate_direct) -> bool:
+        """Spot-check a table read from disk against direct evaluation, as when it was built.
+
+        The checksum on load catches a damaged file; this catches a consistent file with
+        wrong values (or one written by other code under a colliding key). The sample
+        includes the table's minimum, which every "global" target depends on.
+        """
+        rng = np.random.default_rng()
+        flat = rng.integers(0, space.n_config, size=min(_LOAD_SAMPLE, space.n_config))
+        flat = np.append(flat, table.argmin)
+        try:
+            direct, _ = evaluate_direct(space.unflat(flat))
+        except PluginError:
+            return True  # the plugin fails directly too: the trial will say so when it runs
+        return bool(np.allclose(table.costs[flat], direct, rtol=_CHECK_RTOL, atol=0.0))
+
     def _check(self, spec, space, costs, evaluate_direct, key: str) -> None:
         rng = np.random.default_rng(int(key[:15], 16) if key else 0)
         flat = rng.integers(0, space.n_config, size=min(_CHECK_SAMPLE, space.n_config))
@@ -265,8 +298,14 @@ class Tables:
             meta = json.loads((d / f"{key}.json").read_text())
         except (OSError, ValueError):
             return None
-        if costs.shape != (space.n_config,) or costs.dtype != np.float64:
-            return None  # not ours or damaged: recompute and overwrite
+        if (
+            costs.shape != (space.n_config,)
+            or costs.dtype != np.float64
+            or meta.get("sha256") != _checksum(costs)
+            or meta.get("key") != key
+        ):
+            self.stats["rejected"] += 1
+            return None  # not ours, damaged or tampered with: recompute and overwrite
         return Table(
             costs,
             float(costs.min()),
@@ -277,10 +316,10 @@ class Tables:
         )
 
     def _store(self, table: Table, what: dict) -> None:
+        """Write the table to the disk cache; a failed write (full disk) only costs the cache."""
         d = self._dir()
         if d is None:
             return
-        d.mkdir(parents=True, exist_ok=True)
         meta = {
             "key": table.key,
             "what": what,
@@ -288,11 +327,16 @@ class Tables:
             "seconds": table.seconds,
             "fast_path": table.fast_path,
             "n_config": int(len(table.costs)),
+            "sha256": _checksum(table.costs),
         }
-        # the .json first: a reader that finds the .npy then always finds its metadata
-        _atomic_write(d / f"{table.key}.json", json.dumps(meta, indent=1, default=str).encode())
-        buf = _npy_bytes(table.costs)
-        _atomic_write(d / f"{table.key}.npy", buf)
+        try:
+            d.mkdir(parents=True, exist_ok=True)
+            # the .json first: a reader that finds the .npy then always finds its metadata
+            _atomic_write(d / f"{table.key}.json", json.dumps(meta, indent=1, default=str).encode())
+            _atomic_write(d / f"{table.key}.npy", _npy_bytes(table.costs))
+        except OSError as err:
+            self.stats["write_failed"] += 1
+            self.last_write_error = f"cannot cache table {table.key} in {d}: {err}"
 
     def _remember(self, table: Table) -> None:
         self._memory[table.key] = table
@@ -301,6 +345,10 @@ class Tables:
         while total > self.memory_bytes and len(self._memory) > 1:
             _, old = self._memory.popitem(last=False)
             total -= old.costs.nbytes
+
+
+def _checksum(costs: np.ndarray) -> str:
+    return hashlib.sha256(np.ascontiguousarray(costs, dtype=np.float64).tobytes()).hexdigest()
 
 
 def _npy_bytes(arr: np.ndarray) -> bytes:

@@ -134,7 +134,8 @@ def build_parts(spec: TrialSpec, registry: Registry, tables=None) -> TrialParts:
 
     table = None
     if tables is not None:
-        table = tables.table_for(spec, space, world, heuristic, simulator, evaluate_direct)
+        code = registry.cell_code(cell)  # the table is keyed by the code that computes it
+        table = tables.table_for(spec, space, world, heuristic, simulator, evaluate_direct, code)
     evaluate = evaluate_direct if table is None else _table_lookup(space, table.costs)
     return TrialParts(space, world, heuristic, simulator, searcher, evaluate, simulate, table)
 

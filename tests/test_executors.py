@@ -10,7 +10,6 @@ import pytest
 from harness import executors
 from harness.cli import main
 from harness.executors import (
-    ExecutorError,
     ProcessExecutor,
     SerialExecutor,
     WorkerConfig,
@@ -71,8 +70,7 @@ def suite_file(tmp_path):
 
 
 def _items(suite, registry):
-    versions = registry.versions()
-    return [WorkItem(s, s.identity(versions)) for s in suite.trial_specs()]
+    return [WorkItem(s, registry.trial_identity(s)) for s in suite.trial_specs()]
 
 
 def _numbers(results):
@@ -124,7 +122,7 @@ def test_make_tasks_splits_heavy_trials_that_share_nothing(suite_file, registry)
 def test_serial_process_and_dask_give_identical_trials(suite_file, registry):
     suite = load_suite(suite_file, registry)
     items = _items(suite, registry)
-    config = WorkerConfig(versions=registry.versions())
+    config = WorkerConfig()
     serial = _numbers(_run_all(SerialExecutor(), make_tasks(items, 1), config))
     assert len(serial) == len(items)
     pool = _numbers(_run_all(ProcessExecutor(2), make_tasks(items, 2), config))
@@ -148,11 +146,19 @@ def test_worker_loads_the_registry_once(monkeypatch, suite_file, registry):
     assert calls == [()]
 
 
-def test_worker_with_other_plugin_versions_refuses(suite_file, registry):
+def test_worker_with_other_code_fails_those_trials(suite_file, registry):
+    """A trial planned under other code (another version, an edited plugin) is not run here."""
     suite = load_suite(suite_file, registry)
-    (task, *_) = make_tasks(_items(suite, registry), 1)
-    with pytest.raises(ExecutorError, match="plugin versions.*install the same versions"):
-        run_task(task, WorkerConfig(versions={"hillbench": "0.0.0-other"}))
+    specs = suite.trial_specs()[:2]
+    other = {**registry.trial_code(specs[0]), "searcher": "src:elsewhere"}
+    items = (
+        WorkItem(specs[0], specs[0].identity(other)),
+        WorkItem(specs[1], registry.trial_identity(specs[1])),
+    )
+    (bad, bad_r), (good, good_r) = run_task(executors.Task(0, items), WorkerConfig())
+    assert bad == items[0].identity and good == items[1].identity
+    assert "other code for this trial" in bad_r.error and "same plugins" in bad_r.error
+    assert good_r.error is None
 
 
 @pytest.mark.parametrize("how", ["--plugin", "HILLBENCH_PLUGINS"])

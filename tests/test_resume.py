@@ -151,7 +151,7 @@ def test_a_killed_suite_resumes_with_every_trial_exactly_once(plugin_dir):
 
     registry = load_registry(["hb_slow_plugin"])
     suite = load_suite(scen, registry)
-    expected = {s.identity(registry.versions()) for s in suite.trial_specs()}
+    expected = {registry.trial_identity(s) for s in suite.trial_specs()}
     con = sqlite3.connect(db)
     rows = con.execute("SELECT identity, attempts, status FROM trials").fetchall()
     runs = con.execute("SELECT status FROM runs ORDER BY run_id").fetchall()

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import hashlib
+import json
 import pickle
 
 import numpy as np
@@ -151,6 +153,44 @@ def test_disk_cache_is_keyed_atomic_and_shared(tmp_path, registry, monkeypatch):
     np.testing.assert_array_equal(e.costs, a.costs)
 
 
+def test_a_tampered_cache_file_is_detected_and_rebuilt(tmp_path, registry, monkeypatch):
+    """A file of the right shape with wrong values, checksum fixed up or not, is not used."""
+    monkeypatch.setenv("HILLBENCH_CACHE", str(tmp_path / "cache"))
+    spec = _specs(tmp_path, registry)[0]
+    _, good = _table(Tables(), spec, registry)
+    npy, meta_path = (cache_root() / f"{good.key}{ext}" for ext in (".npy", ".json"))
+    fake = np.full_like(good.costs, 5.0)
+
+    np.save(npy, fake)  # the values changed, the checksum not: the checksum catches it
+    t = Tables()
+    _, seen = _table(t, spec, registry)
+    assert seen.source == "computed" and t.stats["rejected"] == 1
+    np.testing.assert_array_equal(seen.costs, good.costs)
+
+    np.save(npy, fake)  # values and checksum changed together: the spot check catches it
+    meta = json.loads(meta_path.read_text())
+    meta["sha256"] = hashlib.sha256(fake.tobytes()).hexdigest()
+    meta_path.write_text(json.dumps(meta))
+    t = Tables()
+    _, seen = _table(t, spec, registry)
+    assert seen.source == "computed" and t.stats["rejected"] == 1
+    assert seen.minimum == good.minimum != 5.0
+    _, again = _table(Tables(), spec, registry)  # and the rebuilt file is trusted again
+    assert again.source == "disk"
+
+
+def test_a_failed_cache_write_does_not_fail_the_trial(tmp_path, registry, monkeypatch):
+    spec = _specs(tmp_path, registry)[0]
+    blocker = tmp_path / "not-a-dir"
+    blocker.write_text("a file where the cache folder should be")
+    t = Tables(cache_dir=blocker / "tables")
+    _, table = _table(t, spec, registry)
+    assert table.source == "computed" and t.stats["write_failed"] == 1
+    assert "cannot cache table" in t.last_write_error
+    result = run_one(spec, registry, tables=t)
+    assert result.error is None and result.targets["global"].value == table.minimum
+
+
 def test_key_covers_options(tmp_path, registry):
     t = Tables(cache_dir=False)
     a = _specs(tmp_path, registry)[0]
@@ -159,10 +199,11 @@ def test_key_covers_options(tmp_path, registry):
     ka = t.key(a, pa.space, pa.world, pa.heuristic, pa.simulator)[0]
     kb = t.key(b, pb.space, pb.world, pb.heuristic, pb.simulator)[0]
     assert ka != kb
-    kv = Tables(cache_dir=False, versions={"hillbench": "9"}).key(
-        a, pa.space, pa.world, pa.heuristic, pa.simulator
-    )[0]
-    assert kv != ka
+    code = registry.cell_code(a.cell)
+    kc = t.key(a, pa.space, pa.world, pa.heuristic, pa.simulator, code)[0]
+    edited = {**code, "heuristic": "src:edited"}
+    ke = t.key(a, pa.space, pa.world, pa.heuristic, pa.simulator, edited)[0]
+    assert len({ka, kc, ke}) == 3
 
 
 def test_pickles_without_its_memory(tmp_path, registry):

@@ -197,12 +197,12 @@ class _Plan:
     pending: list[WorkItem] = field(default_factory=list)
 
 
-def _plan(suites, versions: dict[str, str], store: ResultsStore) -> _Plan:
+def _plan(suites, code, store: ResultsStore) -> _Plan:
     plan = _Plan()
     for suite in suites:
         plan.cells[suite.name] = {}
         for spec in suite.trial_specs():
-            ident = spec.identity(versions)
+            ident = code(spec)
             plan.entries.append(
                 PlanEntry(suite.name, spec.cell.scenario, dict(spec.cell.cell), ident)
             )
@@ -257,7 +257,7 @@ def _run_with_store(args, registry, versions, suites, store, out_dir) -> int:
         )
         policy = None
 
-    plan = _plan(suites, versions, store)
+    plan = _plan(suites, registry.trial_identity, store)
     executor_name = args.executor
     if not plan.pending:
         executor_name = "serial"  # nothing to run: do not start a pool for it
