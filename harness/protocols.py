@@ -55,6 +55,11 @@ class Searcher(Protocol):
     next ``ask()``. The harness may stop at any point (target reached, budget spent) and
     then calls nothing more. ``pop_events()`` returns and clears the events emitted since
     the last call; the harness calls it after every ``ask`` and every ``tell``.
+
+    Optional warm start (closed-loop drives, harness/closed_loop.py): ``warm(plan)`` is called
+    before the first ``ask`` of every control step but the first, with the previous step's
+    best configuration shifted by the segments the robot executed (int64 ``(ndim,)``; the
+    freed last entries repeat the old last one). A searcher may start from it or ignore it.
     """
 
     def ask(self) -> np.ndarray: ...
@@ -83,13 +88,25 @@ class Heuristic(Protocol):
 
 @runtime_checkable
 class Simulator(Protocol):
-    """Predicts the motion for a batch of physical controls ``(batch, ndim)``."""
+    """Predicts the motion for a batch of physical controls ``(batch, ndim)``.
+
+    Closed-loop drives (harness/closed_loop.py) also need ``start``, the pose every rollout
+    begins from (a tuple of floats the harness stores but never reads inside), and
+    ``advance(control, segments) -> Rollout``: drive the first ``segments`` entries of one
+    physical control ``(ndim,)`` from ``start``, make the pose reached the new ``start``, and
+    return the driven path as a one-row Rollout with ``positions``.
+    """
 
     def rollout(self, controls: np.ndarray) -> Rollout: ...
 
 
 class World(Protocol):
-    """One environment instance. Any object; ``describe() -> dict`` is used when present."""
+    """One environment instance. Any object; ``describe() -> dict`` is used when present.
+
+    Closed-loop drives also need ``end`` (the finish line, metres along the course from the
+    start), ``progress(points) -> ndarray`` (metres along the course of each point ``(..., 2)``)
+    and ``distance(points) -> ndarray`` (clearance to the nearest wall, 0 inside one).
+    """
 
 
 class BaseSearcher:

@@ -39,6 +39,7 @@ SCENARIO_KEYS = {
     "searchers": "a list of names or { name = ..., options... }",
     "sweep": '{ "dotted.key" = [values, ...] }',
     "trials": "trials per cell (overrides [suite] trials)",
+    "closed_loop": "{ cycles_per_step = N, execute_segments = 1, max_steps = 200 }: drives",
 }
 SPACE_KEYS = {"ndim", "ndiv", "low", "high"}
 
@@ -317,7 +318,10 @@ def _check_builds(
     for searcher in searchers:
         try:
             if space is None:
-                space = build_parts(TrialSpec(cell, searcher, 0, 0), registry).space
+                parts = build_parts(TrialSpec(cell, searcher, 0, 0), registry)
+                space = parts.space
+                if cell.closed_loop is not None:
+                    _check_closed_loop(cell, parts, i, loc)
             else:  # the rest of the cell is built already: only the searcher is new
                 reg = registry.get("searcher", searcher.name)
                 build(reg, space, np.random.default_rng(0), **searcher.options)
@@ -336,6 +340,20 @@ def _check_builds(
                 f"{text} (in the cell {cell.label})",
                 needle=searcher.name if kind == "searcher" else None,
             ) from None
+
+
+def _check_closed_loop(cell: CellSpec, parts, i: int, loc: _Locator) -> None:
+    from harness.closed_loop import ClosedLoopError, check_parts
+
+    try:
+        check_parts(
+            parts.world,
+            parts.simulator,
+            cell.world.name if cell.world else None,
+            cell.simulator.name,
+        )
+    except ClosedLoopError as err:
+        raise loc.error(i, err.key, f"{err} (in the cell {cell.label})") from None
 
 
 def _searchers(raw: dict, i: int, loc: _Locator, registry: Registry) -> list[Component]:
@@ -395,6 +413,31 @@ def _cell(
             raise loc.error(i, kind, str(err)) from None
         comps[kind] = comp
 
+    loop = None
+    if "closed_loop" in raw:
+        from harness.closed_loop import ClosedLoopError, parse_closed_loop
+
+        try:
+            loop = parse_closed_loop(raw["closed_loop"], cs.ndim)
+        except ClosedLoopError as err:
+            raise loc.error(i, err.key, str(err)) from None
+        for key in ("budget", "stop"):
+            if key in raw:
+                raise loc.error(
+                    i,
+                    key,
+                    "a closed_loop cell spends closed_loop.cycles_per_step cycles on every "
+                    f"control step; remove {key}",
+                )
+        if raw.get("targets", ["global"]) != ["global"]:
+            raise loc.error(
+                i,
+                "targets",
+                "a closed_loop cell scores every step against its exact optimum (target "
+                '"global"); remove targets',
+            )
+        raw = {**raw, "targets": ["global"], "budget": loop.budget}
+
     tol = raw.get("tol", DEFAULT_TOL)
     if not _is_number(tol) or tol < 0:
         raise loc.error(i, "tol", f"must be a number >= 0, got {tol!r}")
@@ -433,6 +476,7 @@ def _cell(
         stop=stop,
         evaluation=evaluation,
         table_limit=table_limit,
+        closed_loop=None if loop is None else loop.describe(),
     )
 
 

@@ -86,10 +86,11 @@ class CellSpec:
     stop: str = "targets"
     evaluation: str = "auto"
     table_limit: int = 2_000_000
+    closed_loop: dict[str, Any] | None = None  # receding-horizon drives (harness/closed_loop.py)
 
     def describe(self) -> dict:
         """Everything that determines the cell's numbers (names excluded)."""
-        return {
+        out = {
             "space": self.space,
             "simulator": self.simulator.describe(),
             "heuristic": self.heuristic.describe(),
@@ -98,6 +99,9 @@ class CellSpec:
             "budget": self.budget,
             "stop": self.stop,
         }
+        if self.closed_loop is not None:  # absent otherwise: open-loop identities unchanged
+            out["closed_loop"] = dict(self.closed_loop)
+        return out
 
     @property
     def label(self) -> str:

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from harness import drive_store
 from harness.specs import TrialSpec
 from harness.suite import jsonl_record
 from harness.trial import TargetResult, TrialResult
@@ -296,6 +297,7 @@ class ResultsStore:
             for statement in _SCHEMA.split(";"):  # executescript would commit half-way
                 if statement.strip():
                     c.execute(statement)
+            drive_store.create(c)
             c.execute(
                 "INSERT OR IGNORE INTO meta (key, value) "
                 "VALUES ('schema_version', ?), ('created_at', ?)",
@@ -473,6 +475,7 @@ class ResultsStore:
                 for pos, t in enumerate(r.targets.values())
             ],
         )
+        drive_store.put(c, identity, r.drive)
 
     def load(
         self,
@@ -510,6 +513,7 @@ class ResultsStore:
             )
             for ident, label, value, tol, cycles, k in c.execute(q, chunk):
                 targets[ident].append(TargetResult(label, _unreal(value), tol, cycles, _unbig(k)))
+        drives = drive_store.load(c, ids)
         out = []
         for r in rows:
             result = TrialResult(
@@ -531,6 +535,7 @@ class ResultsStore:
                 exhausted=bool(r["exhausted"]),
                 trace=[(int(a), float(b)) for a, b in json.loads(r["trace"])],
                 error=r["error"],
+                drive=drives.get(r["identity"]),
             )
             out.append(
                 StoredTrial(

@@ -47,6 +47,7 @@ class TrialResult:
     exhausted: bool = False
     trace: list[tuple[int, float]] = field(default_factory=list)
     error: str | None = None
+    drive: dict[str, Any] | None = None  # a closed-loop drive's metrics and steps
 
     def cycles_to(self, label: str) -> int | None:
         return self.targets[label].cycles
@@ -185,6 +186,10 @@ def run_trial(
 
     Exceptions raised inside a plugin come out as :class:`PluginError` naming the plugin.
     """
+    if spec.cell.closed_loop is not None:  # a receding-horizon drive, not one selection
+        from harness.closed_loop import run_drive
+
+        return run_drive(spec, registry, listener, tables)
     t0 = time.perf_counter()
     parts = build_parts(spec, registry, tables)
     space, searcher, evaluate = parts.space, parts.searcher, parts.evaluate

@@ -168,7 +168,7 @@ def test_unknown_options_list_the_accepted_ones(registry, tmp_path):
     with pytest.raises(PluginError) as info:
         check_options(reg, {"neighborhood": "full"})
     assert str(info.value) == (
-        "searcher 'rrhc' has no option 'neighborhood'; accepted: neighbourhood, memory"
+        "searcher 'rrhc' has no option 'neighborhood'; accepted: neighbourhood, memory, warm_start"
     )
     with pytest.raises(
         PluginError, match="has no option 'neighborhood'; accepted: neighbourhood, memory"

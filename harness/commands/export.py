@@ -40,8 +40,9 @@ FIELDS = (
     "exhausted",
     "trace",
     "error",
+    "drive",
 )
-NESTED = ("cell", "searcher_options", "instance", "targets", "trace")
+NESTED = ("cell", "searcher_options", "instance", "targets", "trace", "drive")
 _INT64 = 2**63 - 1
 
 

@@ -19,14 +19,29 @@ class RandomRestartHillClimbing(BaseSearcher):
         (all 3**ndim - 1 combinations).
       memory: false re-evaluates every proposal (the paper); true skips configurations
         already evaluated and reuses their costs (needs a flat index that fits int64).
+      warm_start: false (the paper: every climb starts at random); true makes the first
+        climb of a closed-loop control step start at the plan given by ``warm(plan)``
+        (the previous step's best plan, shifted; see harness/closed_loop.py) instead.
 
     Batches: a restart asks for the new point together with its neighbours (the next
     thing the climb would evaluate anyway, so cycle counts are unchanged); each later
     step asks for the current point's neighbours.
     """
 
-    def __init__(self, space, rng, *, neighbourhood: str = "axis", memory: bool = False) -> None:
+    def __init__(
+        self,
+        space,
+        rng,
+        *,
+        neighbourhood: str = "axis",
+        memory: bool = False,
+        warm_start: bool = False,
+    ) -> None:
         super().__init__(space, rng)
+        if not isinstance(warm_start, bool):
+            raise ValueError(f"warm_start must be true or false, got {warm_start!r}")
+        self.warm_start = warm_start
+        self._warm: np.ndarray | None = None
         if neighbourhood not in ("axis", "full"):
             raise ValueError(f"neighbourhood must be 'axis' or 'full', got {neighbourhood!r}")
         if not isinstance(memory, bool):
@@ -57,8 +72,18 @@ class RandomRestartHillClimbing(BaseSearcher):
             self._known = None
         return cand[~seen]
 
+    def warm(self, plan: np.ndarray) -> None:
+        """The closed loop's shifted previous plan: the first climb starts there (warm_start)."""
+        if self.warm_start:
+            self._warm = np.asarray(plan, dtype=np.int64).reshape(1, self.space.ndim).copy()
+
     def _restart_point(self) -> np.ndarray | None:
-        """A uniformly random configuration; with memory, a fresh one (None: none left)."""
+        """A uniformly random configuration; with memory, a fresh one (None: none left).
+
+        The first climb after ``warm(plan)`` starts at the plan instead."""
+        if self._warm is not None:
+            start, self._warm = self._warm, None
+            return start
         start = self.space.sample(self.rng, 1)
         if not self.memory:
             return start
@@ -125,6 +150,7 @@ RandomRestartHillClimbing.contract = {
         {"options": {}},
         {"options": {"neighbourhood": "full"}},
         {"options": {"memory": True}},
+        {"options": {"warm_start": True}},
     ]
 }
 

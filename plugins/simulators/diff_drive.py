@@ -60,7 +60,9 @@ class DiffDrive:
       spacing (0.005): largest distance (m) between sample points along the path; see the
         module docstring for why 5 mm (no 1 cm stretch is skipped).
 
-    The start pose is ``world.start`` (x, y, heading), or (0, 0, 0) with no world.
+    The start pose is ``world.start`` (x, y, heading), or (0, 0, 0) with no world; the
+    closed loop (harness/closed_loop.py) moves it with :meth:`advance`, so every rollout
+    after that starts from the robot's current pose.
     Rollout: ``positions`` (b, m, 2), ``headings`` (b, m), ``travel`` (m,) with
     m = 1 + ndim * ceil(segment_length / spacing); point 0 is the start.
     """
@@ -114,6 +116,21 @@ class DiffDrive:
                 x0, y0, th0, controls, inverse, dx, dy, self.s_local, self.segment_length, pos, head
             )
         return Rollout(controls=controls, positions=pos, headings=head, travel=self.travel)
+
+    def advance(self, control: np.ndarray, segments: int) -> Rollout:
+        """Drive the first ``segments`` curvatures of ``control`` (ndim,) from ``start`` and
+        make the pose reached the new ``start``. Returns the driven path as a one-row
+        Rollout (point 0 is the old start, the last point the new one), exact like
+        :meth:`rollout`."""
+        if not 1 <= segments <= self.ndim:
+            raise ValueError(f"segments must be in 1..{self.ndim}, got {segments!r}")
+        full = self.rollout(np.asarray(control, dtype=np.float64).reshape(1, self.ndim))
+        stop = 1 + segments * self.steps
+        pos, head = full.positions[:, :stop], full.headings[:, :stop]
+        self.start = (float(pos[0, -1, 0]), float(pos[0, -1, 1]), float(head[0, -1]))
+        return Rollout(
+            controls=full.controls, positions=pos, headings=head, travel=self.travel[:stop]
+        )
 
     def describe(self) -> dict:
         return {

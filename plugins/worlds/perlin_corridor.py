@@ -203,13 +203,19 @@ class PerlinCorridor:
       octaves (2), persistence (0.5): fractal noise octaves and their amplitude ratio.
       length (2.2): centreline length (m) in all, of which ``lead_in`` lies behind the start.
       lead_in (0.2): corridor behind the start, so the start is not on a wall.
+      run_out (1.3): corridor beyond the finish line (m), so that a closed-loop drive's
+        last plans (ndim * 0.3 m of look-ahead: 1.2 m for the paper's 4 segments) stay in
+        the corridor; the finish ``end`` lies ``length - lead_in - run_out`` along the
+        centreline from the start. Changes no geometry.
       centreline_spacing (0.002): sample spacing (m) of the centreline and wall outlines.
       resolution (0.0005): distance-field raster spacing (m); the lookup error is below it.
       margin (0.02): wall thickness (m) kept around the corridor in ``walls`` and the raster.
 
     Attributes: ``free`` (corridor Polygon), ``walls`` (bounding box minus ``free``: a Polygon
     with one hole), ``centreline`` (n, 2), ``start`` (x, y, heading) = (0, 0, 0), ``bounds``,
-    ``constrictions`` (list of dicts), ``field`` (the :class:`DistanceField`, built on use).
+    ``constrictions`` (list of dicts), ``field`` (the :class:`DistanceField`, built on use),
+    ``end`` (the closed loop's finish, m along the centreline from the start; None when
+    ``run_out`` leaves no corridor). :meth:`progress` measures distance along the centreline.
     """
 
     version = VERSION
@@ -238,6 +244,7 @@ class PerlinCorridor:
         centreline_spacing: float = 0.002,
         resolution: float = 0.0005,
         margin: float = 0.02,
+        run_out: float = 1.3,
     ) -> None:
         if preset not in PRESETS:
             raise ValueError(f"preset must be one of {', '.join(PRESETS)}, got {preset!r}")
@@ -266,6 +273,7 @@ class PerlinCorridor:
             "centreline_spacing": float(centreline_spacing),
             "resolution": float(resolution),
             "margin": float(margin),
+            "run_out": float(run_out),
         }
         self._check()
         # a rare draw bends the corridor back onto itself; draw again (still one seed, one world)
@@ -279,6 +287,11 @@ class PerlinCorridor:
                 "lower amplitude or length, or raise wavelength"
             )
         self._field: DistanceField | None = None
+        self._tree = None
+        # the closed loop's finish line (harness/closed_loop.py): None when no corridor is left
+        q = self.params
+        finish = q["length"] - q["lead_in"] - q["run_out"]
+        self.end: float | None = finish if finish > 0 else None
 
     def _check(self) -> None:
         p = self.params
@@ -314,6 +327,8 @@ class PerlinCorridor:
             )
         if p["octaves"] < 1:
             raise ValueError(f"octaves must be >= 1, got {p['octaves']!r}")
+        if not p["run_out"] >= 0:
+            raise ValueError(f"run_out must be >= 0, got {p['run_out']!r}")
         if p["lead_in"] >= p["length"]:
             raise ValueError("lead_in must be shorter than length")
 
@@ -453,6 +468,17 @@ class PerlinCorridor:
         """Distance (m) from each point ``(..., 2)`` to the nearest wall; 0 in a wall."""
         return self.field.lookup(points)
 
+    def progress(self, points: np.ndarray) -> np.ndarray:
+        """Distance (m) along the centreline from the start to the centreline sample nearest
+        each point ``(..., 2)`` (2 mm samples: within 1 mm); negative behind the start."""
+        if self._tree is None:
+            from scipy.spatial import cKDTree
+
+            self._tree = cKDTree(self.centreline)
+        pts = np.asarray(points, dtype=float)
+        _, idx = self._tree.query(pts.reshape(-1, 2))
+        return (self._s[idx] - self._s_start).reshape(pts.shape[:-1])
+
     def exact_distance(self, points: np.ndarray) -> np.ndarray:
         """The same from shapely (exact, slow): the reference the field is validated against."""
         pts = np.asarray(points, dtype=float)
@@ -469,6 +495,7 @@ class PerlinCorridor:
                 {k: round(float(v), 6) for k, v in c.items()} for c in self.constrictions
             ],
             "attempts": self.attempts,
+            "end": self.end,
         }
 
 

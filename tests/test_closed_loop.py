@@ -1,0 +1,375 @@
+"""Closed-loop MPC drives: the robot drives the corridor step by step, each step scored
+against its exact optimum (harness/closed_loop.py)."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import re
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from cli_args import serial_run
+
+from harness.cli import main
+from harness.closed_loop import run_drive, shifted_plan
+from harness.executors import (
+    ProcessExecutor,
+    SerialExecutor,
+    WorkerConfig,
+    WorkItem,
+    make_tasks,
+)
+from harness.plugins import load_registry
+from harness.scenario import ScenarioError, load_suite
+from harness.space import ControlSpace
+from harness.store import ResultsStore
+from plugins.heuristics.path_clearance import PathClearance
+from plugins.searchers.rrhc import RandomRestartHillClimbing
+from plugins.simulators.diff_drive import DiffDrive
+
+SUITE = """
+[suite]
+name = "cl"
+trials = TRIALS
+seed = 5
+
+[[scenario]]
+name = "drive"
+space = { ndim = 4, ndiv = 3, low = -2.1, high = 2.1 }
+simulator = "diff-drive"
+heuristic = "path-clearance"
+world = { name = "perlin-corridor", preset = "PRESET", length = LENGTH, resolution = 0.001 WORLD }
+closed_loop = { cycles_per_step = CPS, max_steps = 40 }
+searchers = SEARCHERS
+"""
+
+
+def write_suite(path: Path, **kw) -> Path:
+    text = SUITE
+    defaults = {
+        "TRIALS": "2",
+        "PRESET": "wide",
+        "LENGTH": "3.5",
+        "WORLD": "",
+        "CPS": "200",
+        "SEARCHERS": '["rrhc", { name = "rrhc", warm_start = true }, "random"]',
+    }
+    for key, value in {**defaults, **kw}.items():
+        text = text.replace(key, value)
+    path.write_text(text)
+    return path
+
+
+@pytest.fixture(scope="module")
+def registry():
+    return load_registry()
+
+
+def _drives(suite, registry):
+    return [(spec, run_drive(spec, registry)) for spec in suite.trial_specs()]
+
+
+def _same(drive: dict) -> dict:
+    """A drive without its wall times (the only part that may differ between runs)."""
+    out = {k: v for k, v in drive.items() if k not in ("wall_s_per_step", "table_s")}
+    out["step_records"] = [
+        {k: v for k, v in s.items() if k not in ("wall_s", "table_s")}
+        for s in drive["step_records"]
+    ]
+    return out
+
+
+def test_every_searcher_with_a_generous_budget_drives_a_straight_wide_corridor(tmp_path, registry):
+    names = [n for n in registry.names("searcher") if not n.startswith("nevergrad")]
+    assert {"rrhc", "grid-refinement", "random", "tabu", "hooke-jeeves"} <= set(names)
+    searchers = "[" + ", ".join(f'"{n}"' for n in names) + "]"
+    # amplitude 0: a straight centreline; the wide preset's 5 cm gaps remain
+    path = write_suite(
+        tmp_path / "s.toml",
+        TRIALS="1",
+        WORLD=", amplitude = 0.0",
+        CPS="3000",
+        SEARCHERS=searchers,
+        LENGTH="4.0",
+    )
+    suite = load_suite(path, registry)
+    for spec, r in _drives(suite, registry):
+        d = r.drive
+        assert r.error is None
+        assert d["reached"] and d["stop"] == "end", (spec.searcher.name, d["stop"], d["progress"])
+        assert d["progress"] >= d["end"] == pytest.approx(2.5)
+        assert r.targets["end"].cycles == d["cycles"] == 3000 * d["steps"]
+
+
+def test_one_cycle_per_step_fails_measurably_more_often_than_a_thousand(tmp_path, registry):
+    reached = {}
+    for cps in (1, 1000):
+        path = write_suite(
+            tmp_path / f"s{cps}.toml", TRIALS="8", CPS=str(cps), SEARCHERS='["random"]'
+        )
+        suite = load_suite(path, registry)
+        reached[cps] = sum(r.drive["reached"] for _, r in _drives(suite, registry))
+    # measured (seed 5): 1 cycle per step 0/8, 1000 cycles 8/8
+    assert reached[1000] >= reached[1] + 4, reached
+
+
+def test_each_step_is_scored_against_its_own_exact_optimum(tmp_path, registry):
+    path = write_suite(tmp_path / "s.toml", TRIALS="1", CPS="30")
+    suite = load_suite(path, registry)
+    (spec, r), *_ = _drives(suite, registry)
+    steps = r.drive["step_records"]
+    assert len(steps) >= 4
+    space = ControlSpace(**spec.cell.space)
+    world = r and _world_of(spec, registry)
+    heuristic = PathClearance(space, None, world)
+    for s in steps:
+        sim = DiffDrive(space, world)
+        sim.start = tuple(s["pose"])
+        table = heuristic.tabulate(space, sim)  # the whole landscape at this step's pose
+        assert s["optimum"] == table.min()
+        assert s["best_cost"] == table[space.flat(np.array(s["plan"]))]
+        assert s["regret"] == s["best_cost"] - s["optimum"] >= 0
+        assert s["found"] == (s["regret"] <= 1e-9)
+        assert (s["cycles_to_optimum"] is not None) == s["found"]
+    # with 30 cycles of 6561 some steps miss their optimum, and the record says so
+    assert any(not s["found"] for s in steps)
+    assert r.drive["mean_regret"] == pytest.approx(np.mean([s["regret"] for s in steps]))
+
+
+def _world_of(spec, registry):
+    from harness.plugins import build
+
+    world_rng, _, _ = spec.rngs()
+    return build(registry.get("world", spec.cell.world.name), world_rng, **spec.cell.world.options)
+
+
+def test_step_and_drive_metrics_agree_with_the_driven_trajectory(tmp_path, registry):
+    path = write_suite(tmp_path / "s.toml", TRIALS="2", CPS="10", PRESET="thin")
+    suite = load_suite(path, registry)
+    drives = _drives(suite, registry)
+    stops = set()
+    for spec, r in drives:
+        d = r.drive
+        stops.add(d["stop"])
+        space = ControlSpace(**spec.cell.space)
+        world = _world_of(spec, registry)
+        sim = DiffDrive(space, world)  # replay the stored controls from the world's start
+        clear = []
+        for k, s in enumerate(d["step_records"]):
+            assert s["step"] == k
+            assert s["pose"] == list(sim.start)
+            assert s["control"] == space.values(np.array([s["plan"]]))[0].tolist()
+            driven = sim.advance(np.array(s["control"]), 1)
+            assert s["end_pose"] == list(sim.start)
+            c = world.distance(driven.positions[0])
+            hit = np.flatnonzero(c <= 0)
+            upto = hit[0] if len(hit) else len(c) - 1
+            assert s["collided"] == bool(len(hit))
+            assert s["clearance"] == c[: upto + 1].min()
+            assert s["progress"] == world.progress(driven.positions[0][upto])
+            clear.append(s["clearance"])
+        steps = d["step_records"]
+        assert d["steps"] == len(steps) and d["cycles"] == sum(s["cycles"] for s in steps)
+        assert r.cycles == d["cycles"] and d["min_clearance"] == min(clear)
+        assert d["progress"] == steps[-1]["progress"]
+        assert d["collisions"] == sum(s["collided"] for s in steps)
+        assert d["reached"] == (d["stop"] == "end") == (steps[-1]["progress"] >= d["end"])
+        assert (d["stop"] == "collision") == steps[-1]["collided"]
+        assert not any(s["collided"] for s in steps[:-1])  # a collision ends the drive
+    assert "collision" in stops  # 10 cycles per step on a thin corridor does collide
+
+
+def test_a_drive_is_the_same_per_seed_and_on_serial_and_process_executors(tmp_path, registry):
+    path = write_suite(tmp_path / "s.toml", TRIALS="2", CPS="50")
+    suite = load_suite(path, registry)
+    versions = registry.versions()
+    items = [WorkItem(s, s.identity(versions)) for s in suite.trial_specs()]
+    config = WorkerConfig(versions=versions)
+
+    def run(executor, workers):
+        with executor:
+            pairs = [p for b in executor.run(make_tasks(items, workers), config) for p in b]
+        return {ident: _same(r.drive) for ident, r in pairs}
+
+    serial = run(SerialExecutor(), 1)
+    again = {i.identity: _same(run_drive(i.spec, registry).drive) for i in items}
+    assert serial == again
+    assert run(ProcessExecutor(2), 2) == serial
+    # and the searchers' streams differ between trials and between cold and warm rrhc
+    plans = {json.dumps([s["plan"] for s in d["step_records"]]) for d in serial.values()}
+    assert len(plans) == len(serial)
+
+
+def test_warm_start_shifts_the_plan_and_rrhc_starts_from_it():
+    assert shifted_plan(np.array([1, 2, 3, 4]), 1).tolist() == [2, 3, 4, 4]
+    assert shifted_plan(np.array([1, 2, 3, 4]), 2).tolist() == [3, 4, 4, 4]
+    space = ControlSpace(ndim=4, ndiv=3, low=-2.1, high=2.1)
+    warm = RandomRestartHillClimbing(space, np.random.default_rng(0), warm_start=True)
+    warm.warm(np.array([2, 3, 4, 4]))
+    assert warm.ask()[0].tolist() == [2, 3, 4, 4]
+    cold = RandomRestartHillClimbing(space, np.random.default_rng(0))
+    cold.warm(np.array([2, 3, 4, 4]))  # the paper's cold start ignores it
+    first = cold.ask()[0].tolist()
+    assert first == RandomRestartHillClimbing(space, np.random.default_rng(0)).ask()[0].tolist()
+
+
+def test_warm_rrhc_regrets_less_than_cold_with_a_small_budget(tmp_path, registry):
+    path = write_suite(tmp_path / "s.toml", TRIALS="3", CPS="30", LENGTH="4.0")
+    suite = load_suite(path, registry)
+    regret: dict[str, list[float]] = {}
+    for spec, r in _drives(suite, registry):
+        regret.setdefault(spec.searcher.label, []).extend(
+            s["regret"] for s in r.drive["step_records"]
+        )
+    # measured (seed 5): mean regret cold 0.285, warm 0.103
+    assert np.mean(regret["rrhc[warm_start=True]"]) < 0.7 * np.mean(regret["rrhc"])
+
+
+def test_drives_are_stored_exported_and_loaded_whole(tmp_path, registry, capsys):
+    path = write_suite(tmp_path / "s.toml", TRIALS="1", CPS="20")
+    db = tmp_path / "r.sqlite"
+    assert main(serial_run(path, db, "--quiet")) == 0
+    suite = load_suite(path, registry)
+    fresh = {s.identity(registry.versions()): run_drive(s, registry) for s in suite.trial_specs()}
+    with ResultsStore.open(db, create=False) as store:
+        stored = store.load()
+        assert len(stored) == 3
+        for t in stored:
+            assert _same(t.result.drive) == _same(fresh[t.identity].drive)
+            assert t.result.targets["end"].cycles == (
+                t.result.drive["cycles"] if t.result.drive["reached"] else None
+            )
+    con = sqlite3.connect(db)
+    n_steps = con.execute("SELECT COUNT(*) FROM drive_steps").fetchone()[0]
+    con.close()
+    assert n_steps == sum(r.drive["steps"] for r in fresh.values())
+    out = tmp_path / "e.jsonl"
+    assert main(["export", "--db", str(db), "--format", "jsonl", "--out", str(out)]) == 0
+    recs = [json.loads(x) for x in out.read_text().splitlines()]
+    assert {r["identity"]: _same(r["drive"]) for r in recs} == {
+        i: _same(json.loads(json.dumps(r.drive))) for i, r in fresh.items()
+    }
+
+
+SLOW_PLUGIN = '''
+import time
+
+from harness import hookimpl
+from plugins.searchers.random_search import RandomSearch
+
+
+class SlowRandom(RandomSearch):
+    """Random search taking 20 ms an ask, so a closed-loop suite can be killed part-way."""
+
+    def ask(self):
+        time.sleep(0.02)
+        return super().ask()
+
+
+@hookimpl
+def register_searchers(register):
+    register("slow-random", SlowRandom)
+'''
+
+
+def _count(db: Path) -> int:
+    try:
+        con = sqlite3.connect(db, timeout=5)
+        try:
+            return con.execute("SELECT COUNT(*) FROM trials").fetchone()[0]
+        finally:
+            con.close()
+    except sqlite3.OperationalError:
+        return 0
+
+
+def test_a_killed_closed_loop_suite_resumes_to_exactly_the_expected_drives(tmp_path):
+    (tmp_path / "hb_slow_cl.py").write_text(SLOW_PLUGIN)
+    scen = write_suite(
+        tmp_path / "s.toml",
+        TRIALS="6",
+        CPS="8",
+        SEARCHERS='[{ name = "slow-random", batch = 4 }, "rrhc"]',
+    )
+    db = tmp_path / "r.sqlite"
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), *sys.path])}
+    args = [
+        sys.executable, "-m", "harness.cli", "--plugin", "hb_slow_cl", "run", str(scen),
+        "--db", str(db), "--jobs", "2", "--record", "none", "--no-report",
+    ]  # fmt: skip
+    proc = subprocess.Popen(
+        args, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True
+    )
+    try:
+        deadline = time.monotonic() + 120
+        while _count(db) < 3 and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert proc.poll() is None, "the suite finished before it could be killed"
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(10)
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)
+    stored = _count(db)
+    assert 0 < stored < 12
+    done = subprocess.run(args, env=env, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    m = re.search(r"(\d+) trials; (\d+) already stored .* (\d+) to run", done.stdout)
+    assert m and m.groups() == ("12", str(stored), str(12 - stored)), done.stdout
+    sys.path.insert(0, str(tmp_path))
+    try:
+        registry = load_registry(["hb_slow_cl"])
+    finally:
+        sys.path.remove(str(tmp_path))
+    expected = {s.identity(registry.versions()) for s in load_suite(scen, registry).trial_specs()}
+    con = sqlite3.connect(db)
+    rows = con.execute("SELECT identity, attempts, status FROM trials").fetchall()
+    drives = {r[0] for r in con.execute("SELECT identity FROM drives")}
+    step_ids = {r[0] for r in con.execute("SELECT DISTINCT identity FROM drive_steps")}
+    con.close()
+    assert {r[0] for r in rows} == expected == drives == step_ids
+    assert all(r[1] == 1 and r[2] == "ok" for r in rows)
+
+
+@pytest.mark.parametrize(
+    "change, line, words",
+    [
+        ({"LENGTH": "1.2"}, 12, ["world 'perlin-corridor' has no end", "raise length"]),
+        ({"CPS": "0"}, 13, ["closed_loop.cycles_per_step: must be an integer >= 1"]),
+    ],
+)
+def test_bad_closed_loop_input_names_file_line_and_fix(tmp_path, registry, change, line, words):
+    path = write_suite(tmp_path / "s.toml", **change)
+    with pytest.raises(ScenarioError) as err:
+        load_suite(path, registry)
+    text = str(err.value)
+    assert text.startswith(f"{path}:{line}: ") and "\n" not in text, text
+    for w in words:
+        assert w in text
+
+
+def test_a_simulator_without_a_start_pose_is_refused_with_its_line(tmp_path, registry):
+    path = write_suite(tmp_path / "s.toml")
+    text = path.read_text().replace('simulator = "diff-drive"', 'simulator = "identity"')
+    text = text.replace('heuristic = "path-clearance"', 'heuristic = "bowl-cosine"')
+    path.write_text(text)
+    with pytest.raises(ScenarioError) as err:
+        load_suite(path, registry)
+    msg = str(err.value)
+    assert msg.startswith(f"{path}:10: simulator: simulator 'identity' has no start pose"), msg
+    assert "diff-drive" in msg and "\n" not in msg
+
+
+def test_a_closed_loop_cell_takes_no_budget(tmp_path, registry):
+    path = write_suite(tmp_path / "s.toml")
+    path.write_text(path.read_text() + "budget = 100\n")
+    with pytest.raises(ScenarioError, match=r"s.toml:\d+: budget: a closed_loop cell spends"):
+        load_suite(path, registry)
