@@ -190,9 +190,8 @@ def test_step_and_drive_metrics_agree_with_the_driven_trajectory(tmp_path, regis
 def test_a_drive_is_the_same_per_seed_and_on_serial_and_process_executors(tmp_path, registry):
     path = write_suite(tmp_path / "s.toml", TRIALS="2", CPS="50")
     suite = load_suite(path, registry)
-    versions = registry.versions()
-    items = [WorkItem(s, s.identity(versions)) for s in suite.trial_specs()]
-    config = WorkerConfig(versions=versions)
+    items = [WorkItem(s, registry.trial_identity(s)) for s in suite.trial_specs()]
+    config = WorkerConfig()
 
     def run(executor, workers):
         with executor:
@@ -238,7 +237,7 @@ def test_drives_are_stored_exported_and_loaded_whole(tmp_path, registry, capsys)
     db = tmp_path / "r.sqlite"
     assert main(serial_run(path, db, "--quiet")) == 0
     suite = load_suite(path, registry)
-    fresh = {s.identity(registry.versions()): run_drive(s, registry) for s in suite.trial_specs()}
+    fresh = {registry.trial_identity(s): run_drive(s, registry) for s in suite.trial_specs()}
     with ResultsStore.open(db, create=False) as store:
         stored = store.load()
         assert len(stored) == 3
@@ -329,7 +328,7 @@ def test_a_killed_closed_loop_suite_resumes_to_exactly_the_expected_drives(tmp_p
         registry = load_registry(["hb_slow_cl"])
     finally:
         sys.path.remove(str(tmp_path))
-    expected = {s.identity(registry.versions()) for s in load_suite(scen, registry).trial_specs()}
+    expected = {registry.trial_identity(s) for s in load_suite(scen, registry).trial_specs()}
     con = sqlite3.connect(db)
     rows = con.execute("SELECT identity, attempts, status FROM trials").fetchall()
     drives = {r[0] for r in con.execute("SELECT identity FROM drives")}
