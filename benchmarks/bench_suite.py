@@ -21,8 +21,8 @@ import time
 
 from harness.executors import DaskExecutor, ProcessExecutor, WorkerConfig, WorkItem, make_tasks
 from harness.plugins import load_registry
-from harness.scenario import Suite
 from harness.specs import CellSpec, Component, Target
+from harness.suite import Suite
 
 
 def _suite(trials: int) -> Suite:

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import tempfile
 import time
 from collections import defaultdict
 from pathlib import Path
@@ -20,11 +21,11 @@ from pathlib import Path
 import numpy as np
 
 from harness import load_registry
+from harness.records import record, write_records
+from harness.results import TargetResult, TrialResult
 from harness.scenario import load_suite
-from harness.suite import run_suite, write_jsonl
+from harness.suite import run_suite
 from harness.summary import format_table
-from harness.tables import Tables
-from harness.trial import TargetResult, TrialResult
 
 SCENARIO = Path(__file__).resolve().parent.parent / "scenarios" / "paper-real-world.toml"
 
@@ -61,7 +62,7 @@ def curve(trace: list[tuple[int, float]], n: int) -> np.ndarray:
 
 
 def _result(d: dict) -> TrialResult:
-    d = dict(d)
+    d = {k: v for k, v in d.items() if k not in ("identity", "status")}
     d["targets"] = {
         k: TargetResult(k, t["value"], t["tol"], t["cycles"], t["K"])
         for k, t in d["targets"].items()
@@ -82,17 +83,16 @@ def main() -> None:
     else:
         registry = load_registry()
         suite = load_suite(SCENARIO, registry, trials=args.trials)
-        tables = Tables(versions=registry.versions())
         t0 = time.perf_counter()
         cpu0 = time.process_time()
-        results = run_suite(suite, registry, tables=tables)
+        with tempfile.TemporaryDirectory() as tmp:  # a fresh store: every trial runs
+            done = run_suite(suite, registry, Path(tmp) / "results.sqlite", executor="serial")
         wall, cpu = time.perf_counter() - t0, time.process_time() - cpu0
+        results = done.results
         if args.jsonl:
-            write_jsonl(args.jsonl, results)
+            write_records(args.jsonl, [record(t) for t in done.trials[suite.name]], "jsonl")
         print(format_table(results))
-        print(
-            f"\n{len(results)} trials in {wall:.0f} s wall, {cpu:.0f} s CPU; tables {tables.stats}"
-        )
+        print(f"\n{len(results)} trials in {wall:.0f} s wall, {cpu:.0f} s CPU")
     failed = [r for r in results if r.error]
     if failed:
         print(f"{len(failed)} failed, first: {failed[0].error}")

@@ -21,17 +21,12 @@ from pathlib import Path
 import numpy as np
 
 from harness.plugins import Registry, load_registry
-from harness.scenario import Suite, load_suite
+from harness.results import TrialResult
+from harness.scenario import load_suite
 from harness.specs import CellSpec, Component, TrialSpec
-from harness.trial import TrialListener, TrialParts, TrialResult, build_parts, run_trial
-
-
-def _tables():
-    try:
-        from harness.tables import Tables
-    except ImportError:
-        return None
-    return Tables()
+from harness.suite import Suite
+from harness.tables import Tables
+from harness.trial import TrialListener, TrialParts, build_parts, run_trial
 
 
 class Session:
@@ -50,7 +45,7 @@ class Session:
     ) -> None:
         self.registry: Registry = load_registry(plugins)
         self.suite: Suite = load_suite(path, self.registry, trials=trials, seed=seed)
-        self.tables = _tables()
+        self.tables = Tables(versions=self.registry.versions())  # the workers' key
 
     @property
     def cells(self) -> list[CellSpec]:

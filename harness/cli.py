@@ -6,8 +6,7 @@ import argparse
 import importlib
 import sys
 
-from harness.plugins import PluginError
-from harness.scenario import ScenarioError
+from harness.errors import BAD_INPUT, INTERRUPTED, HillbenchError
 
 #: Subcommand modules, each with ``add_parser(subparsers)`` that sets ``func`` on its parser.
 COMMANDS = ["run", "validate", "plugins", "export", "report", "view"]
@@ -32,19 +31,26 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run a command; every :class:`~harness.errors.HillbenchError` ends here, as one line.
+
+    The exit statuses are those of :mod:`harness.errors`: 0 ok, 1 a trial failed, 2 bad
+    input, 130 interrupted.
+    """
+    argv = sys.argv[1:] if argv is None else list(argv)
     parser = build_parser()
     args = parser.parse_args(argv)
+    args.argv = argv  # what this command was given (stored with a run)
     if not getattr(args, "func", None):
         parser.print_help()
-        return 2
+        return BAD_INPUT
     try:
         return int(args.func(args) or 0)
-    except (ScenarioError, PluginError) as err:
-        print(f"hillbench: error: {err}", file=sys.stderr)
-        return 2
+    except HillbenchError as err:
+        print(f"hillbench: {err.kind}: {err}", file=sys.stderr)
+        return err.exit_status
     except KeyboardInterrupt:
         print("hillbench: interrupted", file=sys.stderr)
-        return 130
+        return INTERRUPTED
 
 
 if __name__ == "__main__":

@@ -19,21 +19,25 @@ from __future__ import annotations
 import multiprocessing
 import os
 import threading
+import traceback
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
 from typing import Any
 
+from harness.errors import HillbenchError
 from harness.plugins import PluginError, Registry, load_registry
+from harness.results import TrialResult, failed_result
+from harness.space import ControlSpace
 from harness.specs import TrialSpec
-from harness.suite import failed_result, run_one
-from harness.trial import TrialResult
+from harness.tables import Tables, uses_table
+from harness.trial import run_trial
 
 EXECUTORS = ("serial", "process", "dask")
 IDLE_S = 5.0  # an executor with nothing finished for this long yields an empty batch
 
 
-class ExecutorError(Exception):
+class ExecutorError(HillbenchError):
     """An executor could not start or a worker could not set up; the message says how to fix it."""
 
 
@@ -75,21 +79,13 @@ def default_jobs() -> int:
 
 def estimated_cycles(spec: TrialSpec) -> float:
     """A rough cost: a trial runs at most its budget and rarely much past n_config."""
-    space = spec.cell.space
-    n_config = (2 ** space["ndiv"] + 1) ** space["ndim"]
+    n_config = ControlSpace(**spec.cell.space).n_config
     return float(min(spec.cell.budget, n_config)) + 50.0  # + fixed cost of building a trial
 
 
-def may_share_table(spec: TrialSpec) -> bool:
-    """Whether the trial's cell may be tabulated (then its searchers share the table).
-
-    The driver cannot build the heuristic to ask it, so this errs on the side of "yes": a
-    cell evaluated directly, or too large to tabulate, certainly shares nothing.
-    """
-    cell = spec.cell
-    space = cell.space
-    n_config = (2 ** space["ndiv"] + 1) ** space["ndim"]
-    return cell.evaluation != "direct" and n_config <= cell.table_limit
+def _shares_table(spec: TrialSpec) -> bool:
+    """:func:`harness.tables.uses_table` without the heuristic's class (errs towards yes)."""
+    return uses_table(spec.cell)
 
 
 def make_tasks(
@@ -97,16 +93,16 @@ def make_tasks(
     workers: int,
     per_worker: int = 32,
     max_items: int = 64,
-    shares_table: Callable[[TrialSpec], bool] = may_share_table,
+    shares_table: Callable[[TrialSpec], bool] = _shares_table,
 ) -> list[Task]:
     """Group trials into tasks of about 1/(workers*per_worker) of the estimated work.
 
     The searchers of one cell and trial index stay in one task when they may share a cost
-    table (``shares_table``); other trials are independent units. Units are packed in suite
-    order until a task holds its share of the work or ``max_items`` trials, so a heavy trial
-    is a task of its own (its result is stored, and the progress moves, as soon as it is done)
-    and light ones travel in bulk. Tasks come largest first: the long ones start early and
-    the short ones fill the gaps at the end.
+    table (``shares_table``, e.g. :func:`harness.tables.table_predicate`); other trials are
+    independent units. Units are packed in suite order until a task holds its share of the
+    work or ``max_items`` trials, so a heavy trial is a task of its own (its result is stored,
+    and the progress moves, as soon as it is done) and light ones travel in bulk. Tasks come
+    largest first: the long ones start early and the short ones fill the gaps at the end.
     """
     units: dict[tuple, list[WorkItem]] = {}
     for n, item in enumerate(items):
@@ -159,14 +155,21 @@ def _tables(versions: dict[str, str]):
     """
     cache = getattr(_STATE, "tables", None)
     if cache is None:
-        try:
-            from harness.tables import Tables
-        except ImportError:  # an older tree without exact tables: evaluate directly
-            cache = False
-        else:
-            cache = Tables(versions=versions)
-        _STATE.tables = cache
-    return cache or None
+        cache = _STATE.tables = Tables(versions=versions)
+    return cache
+
+
+def run_one(
+    spec: TrialSpec, registry: Registry, listener=None, tables: Tables | None = None
+) -> TrialResult:
+    """Run a trial; a plugin that raises gives a failed result instead of an exception."""
+    try:
+        return run_trial(spec, registry, listener=listener, tables=tables)
+    except HillbenchError as err:  # a plugin that raised (PluginError), or a cell it cannot run
+        return failed_result(spec, err)
+    except Exception as err:  # a bug outside any plugin still must not sink the suite
+        tb = traceback.format_exception_only(type(err), err)[-1].strip()
+        return failed_result(spec, RuntimeError(f"harness error: {tb}"))
 
 
 def run_task(task: Task, config: WorkerConfig) -> list[tuple[str, TrialResult]]:

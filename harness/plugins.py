@@ -28,6 +28,7 @@ from types import ModuleType
 import pluggy
 
 from harness import hookspecs
+from harness.errors import HillbenchError
 
 KINDS = ("searcher", "heuristic", "simulator", "world")
 _HOOKS = {kind: f"register_{kind}s" for kind in KINDS}
@@ -37,8 +38,15 @@ FAMILY_SUFFIX = ":*"
 MEMBER_KEYWORD = "member"
 
 
-class PluginError(Exception):
-    """A plugin could not be loaded, registered, built or run."""
+class PluginError(HillbenchError):
+    """A plugin could not be loaded, registered, built or run.
+
+    ``kind`` is the kind of plugin at fault (``"searcher"``, ...) when known.
+    """
+
+    def __init__(self, message: str, kind: str | None = None) -> None:
+        super().__init__(message)
+        self.kind = kind
 
 
 @dataclass(frozen=True)
@@ -279,7 +287,8 @@ def check_options(reg: Registration, options: dict) -> None:
             raise PluginError(
                 f"{reg.kind} {reg.name!r}: {MEMBER_KEYWORD!r} comes from the name "
                 f"({reg.name.partition(':')[0]}:<member>), not an option; "
-                f"accepted: {', '.join(names) or '(none)'}"
+                f"accepted: {', '.join(names) or '(none)'}",
+                reg.kind,
             )
     if var_kw:
         return
@@ -288,7 +297,8 @@ def check_options(reg: Registration, options: dict) -> None:
         accepted = ", ".join(names) or "(none)"
         raise PluginError(
             f"{reg.kind} {reg.name!r} has no option {', '.join(map(repr, unknown))}; "
-            f"accepted: {accepted}"
+            f"accepted: {accepted}",
+            reg.kind,
         )
 
 
@@ -300,7 +310,8 @@ def build(reg: Registration, *args, **options):
     elif reg.is_family:
         raise PluginError(
             f"{reg.kind} {reg.name!r} is a family; name a member, e.g. "
-            f"{reg.name[: -len(FAMILY_SUFFIX)]}:<member>"
+            f"{reg.name[: -len(FAMILY_SUFFIX)]}:<member>",
+            reg.kind,
         )
     try:
         return reg.factory(*args, **options)
@@ -308,7 +319,8 @@ def build(reg: Registration, *args, **options):
         raise
     except Exception as err:
         raise PluginError(
-            f"{reg.kind} {reg.name!r} ({reg.origin}) failed to build: {type(err).__name__}: {err}"
+            f"{reg.kind} {reg.name!r} ({reg.origin}) failed to build: {type(err).__name__}: {err}",
+            reg.kind,
         ) from err
 
 

@@ -11,16 +11,18 @@ import itertools
 import math
 import re
 import tomllib
-from dataclasses import dataclass, field
 from fractions import Fraction
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from harness.errors import HillbenchError
 from harness.plugins import PluginError, Registry, build, check_options
 from harness.space import ControlSpace
 from harness.specs import DEFAULT_TOL, CellSpec, Component, Target, TrialSpec
+from harness.suite import Suite
+from harness.tables import EVALUATIONS, TableError, uses_table
 
 SUITE_KEYS = {"name", "trials", "seed", "description"}
 SCENARIO_KEYS = {
@@ -43,26 +45,8 @@ SCENARIO_KEYS = {
 SPACE_KEYS = {"ndim", "ndiv", "low", "high"}
 
 
-class ScenarioError(Exception):
+class ScenarioError(HillbenchError):
     """A scenario file is wrong; the message says where and how to fix it."""
-
-
-@dataclass
-class Suite:
-    path: Path
-    name: str
-    trials: int
-    seed: int
-    cells: list[tuple[CellSpec, list[Component], int]] = field(default_factory=list)
-
-    def trial_specs(self) -> list[TrialSpec]:
-        """Every trial of the suite: cells × searchers × trial indices."""
-        out = []
-        for cell, searchers, trials in self.cells:
-            for searcher in searchers:
-                for k in range(trials):
-                    out.append(TrialSpec(cell, searcher, k, self.seed))
-        return out
 
 
 class _Locator:
@@ -169,6 +153,12 @@ def load_suite(
 ) -> Suite:
     """Read and validate a scenario file; raise :class:`ScenarioError` naming file and line."""
     path = Path(path)
+    for what, value, least in (("trials", trials, 1), ("seed", seed, 0)):
+        if value is not None and (not _is_int(value) or value < least):
+            # the caller's override, not the file's line (e.g. ``run --trials -2``)
+            raise ScenarioError(
+                f"{what} = {value!r} (overriding {path}): must be an integer >= {least}"
+            )
     try:
         text = path.read_text()
     except OSError as err:
@@ -324,16 +314,12 @@ def _check_builds(
         except PluginError as err:
             if isinstance(err.__cause__, ImportError):
                 continue
-            text = str(err)
-            kind = next(
-                (k for k in ("searcher", "heuristic", "simulator", "world") if text.startswith(k)),
-                "searchers",
-            )
+            kind = err.kind or "searcher"  # not said: point at the searchers line
             key = "searchers" if kind == "searcher" else kind
             raise loc.error(
                 i,
                 key,
-                f"{text} (in the cell {cell.label})",
+                f"{err} (in the cell {cell.label})",
                 needle=searcher.name if kind == "searcher" else None,
             ) from None
 
@@ -415,12 +401,13 @@ def _cell(
     if stop not in ("targets", "budget"):
         raise loc.error(i, "stop", f'must be "targets" or "budget", got {stop!r}')
     evaluation = raw.get("evaluation", "auto")
-    if evaluation not in ("auto", "direct", "table"):
-        raise loc.error(i, "evaluation", f'must be "auto", "direct" or "table", got {evaluation!r}')
+    if evaluation not in EVALUATIONS:
+        choices = ", ".join(f'"{e}"' for e in EVALUATIONS)
+        raise loc.error(i, "evaluation", f"must be one of {choices}, got {evaluation!r}")
     table_limit = raw.get("table_limit", 2_000_000)
     if not _is_int(table_limit) or table_limit < 0:
         raise loc.error(i, "table_limit", f"must be an integer >= 0, got {table_limit!r}")
-    return CellSpec(
+    cell = CellSpec(
         suite=suite,
         scenario=raw["name"],
         cell=cellvals,
@@ -434,6 +421,11 @@ def _cell(
         evaluation=evaluation,
         table_limit=table_limit,
     )
+    try:
+        uses_table(cell, n_config=cs.n_config)  # the policy's own check, with file and line
+    except TableError as err:
+        raise loc.error(i, "evaluation", err.problem) from None
+    return cell
 
 
 def _is_int(x: Any) -> bool:

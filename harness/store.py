@@ -24,9 +24,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from harness.errors import HillbenchError
+from harness.results import TargetResult, TrialResult
 from harness.specs import TrialSpec
-from harness.suite import jsonl_record
-from harness.trial import TargetResult, TrialResult
 
 SCHEMA_VERSION = 1
 DEFAULT_DIR = Path("hillbench-results")
@@ -103,7 +103,7 @@ CREATE TABLE IF NOT EXISTS targets (
 """
 
 
-class StoreError(Exception):
+class StoreError(HillbenchError):
     """The results database cannot be opened or written; the message names the file and the fix."""
 
 
@@ -146,15 +146,6 @@ def searcher_label(name: str, options: dict[str, Any]) -> str:
 
 def cell_label(cell: dict[str, Any]) -> str:
     return ",".join(f"{k}={v}" for k, v in cell.items()) or "-"
-
-
-def export_record(trial: StoredTrial) -> dict[str, Any]:
-    """The per-trial object of ``run --jsonl`` and ``hillbench export`` (same fields in both)."""
-    return {
-        "identity": trial.identity,
-        "status": trial.status,
-        **jsonl_record(trial.result, "full"),
-    }
 
 
 def _now() -> str:

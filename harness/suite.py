@@ -1,85 +1,262 @@
-"""Running a suite: every trial of every cell, each isolated from the others' failures."""
+"""A suite, and running it: every trial of every cell, on an executor, into the results store.
+
+:func:`run_suites` is the one way a suite runs, from the command line (``hillbench run`` is a
+thin layer over it) or from Python::
+
+    from harness import load_registry
+    from harness.scenario import load_suite
+    from harness.suite import run_suite
+
+    registry = load_registry()
+    suite = load_suite("scenarios/quick.toml", registry)
+    done = run_suite(suite, registry, "hillbench-results/results.sqlite", executor="serial")
+    done.results                  # one TrialResult per trial, in suite order
+
+Trials already stored are resumed, failed ones retried; exact cost tables are built and
+cached as the scenario asks (so a ``"global"`` target works); every trial's result is
+committed as it arrives.
+"""
 
 from __future__ import annotations
 
-import json
-import traceback
-from collections.abc import Callable, Iterable
+import sys
+import time
+from collections import defaultdict
+from collections.abc import Callable, Sequence
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
-from harness.plugins import PluginError, Registry
-from harness.scenario import Suite
-from harness.space import ControlSpace
-from harness.specs import TrialSpec
-from harness.trial import TargetResult, TrialResult, run_trial
-
-
-def failed_result(spec: TrialSpec, err: BaseException) -> TrialResult:
-    """The record of a trial whose plugin raised: kept, marked, and left out of statistics."""
-    return TrialResult(
-        suite=spec.cell.suite,
-        scenario=spec.cell.scenario,
-        cell=dict(spec.cell.cell),
-        searcher=spec.searcher.name,
-        searcher_options=dict(spec.searcher.options),
-        trial=spec.trial,
-        seed=spec.seed,
-        n_config=ControlSpace(**spec.cell.space).n_config,
-        budget=spec.cell.budget,
-        instance={},
-        targets={
-            t.label: TargetResult(t.label, float("nan"), t.tol, None, None)
-            for t in spec.cell.targets
-        },
-        best_cost=float("nan"),
-        cycles=0,
-        distinct=0,
-        wall_s=0.0,
-        error=f"{type(err).__name__}: {err}",
-    )
+from harness import __version__
+from harness.errors import Interrupted
+from harness.executors import (
+    Executor,
+    ExecutorError,
+    WorkerConfig,
+    WorkItem,
+    make_executor,
+    make_tasks,
+    prime,
+)
+from harness.plugins import Registry
+from harness.progress import SuiteProgress
+from harness.results import TrialResult
+from harness.specs import CellSpec, Component, TrialSpec
+from harness.store import DEFAULT_DB, PlanEntry, ResultsStore, StoredTrial
+from harness.tables import table_predicate
 
 
-def run_one(spec: TrialSpec, registry: Registry, listener=None, tables=None) -> TrialResult:
-    """Run a trial; a plugin that raises gives a failed result instead of an exception."""
-    try:
-        return run_trial(spec, registry, listener=listener, tables=tables)
-    except PluginError as err:
-        return failed_result(spec, err)
-    except Exception as err:  # a bug outside any plugin still must not sink the suite
-        tb = traceback.format_exception_only(type(err), err)[-1].strip()
-        return failed_result(spec, RuntimeError(f"harness error: {tb}"))
+@dataclass
+class Suite:
+    """A scenario file, validated: its cells, each with its searchers and number of trials."""
+
+    path: Path
+    name: str
+    trials: int
+    seed: int
+    cells: list[tuple[CellSpec, list[Component], int]] = field(default_factory=list)
+
+    def trial_specs(self) -> list[TrialSpec]:
+        """Every trial of the suite: cells × searchers × trial indices."""
+        out = []
+        for cell, searchers, trials in self.cells:
+            for searcher in searchers:
+                for k in range(trials):
+                    out.append(TrialSpec(cell, searcher, k, self.seed))
+        return out
 
 
-def run_suite(
-    suite: Suite,
+@dataclass
+class SuitePlan:
+    """Every trial of the suites, by identity: a cell two scenarios share is one identity."""
+
+    entries: list[PlanEntry] = field(default_factory=list)  # in suite order, with names
+    where: dict[str, list[tuple[str, tuple]]] = field(default_factory=lambda: defaultdict(list))
+    unique: dict[str, TrialSpec] = field(default_factory=dict)  # identity -> first spec
+    cells: dict[str, dict[tuple, list[int]]] = field(default_factory=dict)  # [total, stored]
+    done: set[str] = field(default_factory=set)  # stored ok: resumed
+    retry: set[str] = field(default_factory=set)  # stored failed: run again
+    pending: list[WorkItem] = field(default_factory=list)
+
+    @property
+    def listed(self) -> int:
+        """Trials the suites list (a trial two scenarios share counts in both)."""
+        return len(self.entries)
+
+    @property
+    def resumed(self) -> int:
+        """Listed trials already stored: the run skips them."""
+        return sum(len(self.where[i]) for i in self.done)
+
+    @property
+    def to_run(self) -> int:
+        """Listed trials still to run: ``listed - resumed`` (the progress counts these)."""
+        return self.listed - self.resumed
+
+
+def plan_suites(
+    suites: Sequence[Suite], versions: dict[str, str], store: ResultsStore
+) -> SuitePlan:
+    """What a run of ``suites`` lists, what the store already has, and what is left to run."""
+    plan = SuitePlan()
+    for suite in suites:
+        plan.cells[suite.name] = {}
+        for spec in suite.trial_specs():
+            ident = spec.identity(versions)
+            plan.entries.append(
+                PlanEntry(suite.name, spec.cell.scenario, dict(spec.cell.cell), ident)
+            )
+            key = (spec.cell.scenario, spec.cell.label)
+            plan.where[ident].append((suite.name, key))
+            plan.cells[suite.name].setdefault(key, [0, 0])[0] += 1
+            plan.unique.setdefault(ident, spec)
+    plan.done = store.finished(plan.unique)
+    plan.retry = store.failed(plan.unique)
+    plan.pending = [WorkItem(s, i) for i, s in plan.unique.items() if i not in plan.done]
+    for ident in plan.done:
+        for suite_name, key in plan.where[ident]:
+            plan.cells[suite_name][key][1] += 1
+    return plan
+
+
+@dataclass
+class SuiteRun:
+    """What a run did: its trials as stored, suite by suite, and its counts."""
+
+    run_id: int
+    store_path: Path
+    plan: SuitePlan
+    trials: dict[str, list[StoredTrial]]  # suite name -> its trials, in suite order
+    ran: int  # trials run this time (each identity once)
+    failed_now: int  # of those, failed
+    wall_s: float
+
+    @property
+    def results(self) -> list[TrialResult]:
+        """Every listed trial's result, suite after suite, resumed ones included."""
+        return [t.result for trials in self.trials.values() for t in trials]
+
+    @property
+    def failed(self) -> list[StoredTrial]:
+        """The listed trials stored as failed (left out of the statistics)."""
+        return [t for trials in self.trials.values() for t in trials if not t.ok]
+
+
+def run_suite(suite: Suite, registry: Registry, store: ResultsStore | str | Path = DEFAULT_DB,
+              **options: Any) -> SuiteRun:  # fmt: skip
+    """Run one suite; the options are those of :func:`run_suites`."""
+    return run_suites([suite], registry, store, **options)
+
+
+def run_suites(
+    suites: Sequence[Suite],
     registry: Registry,
-    specs: Iterable[TrialSpec] | None = None,
-    on_result: Callable[[TrialSpec, TrialResult], None] | None = None,
-    listener_for: Callable[[TrialSpec], object] | None = None,
-    tables=None,
-) -> list[TrialResult]:
-    """Run trials one after another in this process, in suite order."""
-    results = []
-    for spec in suite.trial_specs() if specs is None else specs:
-        listener = listener_for(spec) if listener_for is not None else None
-        result = run_one(spec, registry, listener, tables)
-        results.append(result)
-        if on_result is not None:
-            on_result(spec, result)
-    return results
+    store: ResultsStore | str | Path = DEFAULT_DB,
+    *,
+    executor: str = "process",
+    jobs: int | None = None,
+    dask_scheduler: str | None = None,
+    recording: Any = None,
+    argv: Sequence[str] = (),
+    progress: SuiteProgress | None = None,
+    on_start: Callable[[SuitePlan, Executor], None] | None = None,
+) -> SuiteRun:
+    """Run every trial of ``suites`` not yet in ``store`` and return what the store then holds.
+
+    Args:
+      suites: from :func:`harness.scenario.load_suite`, loaded with ``registry``.
+      store: an open :class:`~harness.store.ResultsStore`, or the path of one (created).
+      executor: ``"serial"``, ``"process"`` (a local pool, ``jobs`` workers, default one per
+        core) or ``"dask"`` (``dask_scheduler``: an address, or ``"local"``).
+      recording: a :class:`harness.recording.RecordingPolicy`, or None to record nothing.
+      argv: the command line, kept with the run in the store.
+      progress: shows the counts (default: none shown).
+      on_start: called with the plan and the executor once the run is begun, before any trial.
+
+    Raises :class:`~harness.errors.Interrupted` on Ctrl-C (the run is marked interrupted; what
+    finished is stored) and :class:`~harness.executors.ExecutorError` when the executor fails.
+    A trial whose plugin raises does not raise: it is stored as failed (see ``SuiteRun.failed``).
+    """
+    if not isinstance(store, ResultsStore):
+        with ResultsStore.open(store) as opened:
+            return run_suites(
+                suites, registry, opened, executor=executor, jobs=jobs,
+                dask_scheduler=dask_scheduler, recording=recording, argv=argv,
+                progress=progress, on_start=on_start,
+            )  # fmt: skip
+    versions = registry.versions()
+    plan = plan_suites(suites, versions, store)
+    if not plan.pending:
+        executor = "serial"  # nothing to run: do not start a pool for it
+    with make_executor(executor, jobs, dask_scheduler) as ex:
+        run_id = store.begin_run(
+            argv,
+            ex.name,
+            ex.jobs,
+            versions,
+            str(recording.root) if recording is not None else None,
+            __version__,
+        )
+        store.plan(run_id, plan.entries)
+        if on_start is not None:
+            on_start(plan, ex)
+        progress = progress or SuiteProgress("quiet")
+        for suite in suites:
+            sc = plan.cells[suite.name]
+            progress.add_suite(
+                suite.name,
+                sum(v[0] for v in sc.values()),
+                sum(v[1] for v in sc.values()),
+                {key: (f"{key[0]} {key[1]}", v[0], v[1]) for key, v in sc.items()},
+            )
+        plugins = tuple(registry.modules)
+        prime(plugins, registry)  # the serial executor runs here: no second registry load
+        config = WorkerConfig(plugins=plugins, versions=versions, recording=recording)
+        tasks = make_tasks(plan.pending, ex.jobs, shares_table=table_predicate(registry))
+        t0 = time.perf_counter()
+        ran, failed_now = _execute(ex, tasks, config, plan, store, run_id, progress, recording)
+        wall = time.perf_counter() - t0
+    trials = {suite.name: store.load_plan(run_id, suite.name) for suite in suites}
+    return SuiteRun(run_id, store.path, plan, trials, ran, failed_now, wall)
 
 
-def jsonl_record(result: TrialResult, fields: str = "summary") -> dict:
-    """The documented per-trial JSON object (``run --jsonl``)."""
-    out = result.to_json()
-    if fields == "summary":
-        out.pop("trace", None)
-    return out
-
-
-def write_jsonl(path: str | Path, results: Iterable[TrialResult]) -> None:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with path.open("w") as fh:
-        for r in results:
-            fh.write(json.dumps(jsonl_record(r, "full")) + "\n")
+def _execute(ex, tasks, config, plan, store, run_id, progress, recording) -> tuple[int, int]:
+    """Run the tasks, storing each result as it arrives; mark the run done or why not."""
+    ran = failed_now = 0
+    status = "error"
+    try:
+        if recording is not None:
+            recording.start()
+        for results in ex.run(tasks, config):
+            if not results:
+                progress.tick()
+                continue
+            store.put(((ident, plan.unique[ident], r) for ident, r in results), run_id)
+            for ident, r in results:
+                ran += 1
+                failed_now += r.error is not None
+                for suite_name, key in plan.where[ident]:
+                    progress.advance(suite_name, key)
+        status = "done"
+    except BrokenProcessPool as err:
+        raise ExecutorError(
+            f"a worker process died ({err}); perhaps out of memory: try fewer --jobs. The "
+            f"{ran} trials finished this run are stored in {store.path}: rerun to resume"
+        ) from err
+    except KeyboardInterrupt:
+        status = "interrupted"
+        ex.abort()  # workers stop now, not after their current task
+        raise Interrupted(
+            f"{ran} trials finished this run and are stored in {store.path}; "
+            f"run the same command again to resume"
+        ) from None
+    finally:
+        progress.close()
+        if recording is not None:
+            try:
+                recording.close()
+            except Exception as err:  # the results are safe; say what went wrong with the files
+                print(f"hillbench: warning: closing the recordings failed: {err}", file=sys.stderr)
+        store.end_run(run_id, status)
+    return ran, failed_now

@@ -5,9 +5,10 @@ evaluated once per world/heuristic instance. The table then gives the exact glob
 ``K`` (how many configurations meet a target) and lets every searcher of that trial look
 costs up instead of re-simulating. Lookups change no count: every proposal is still a cycle.
 
-Policy, from the cell's ``evaluation``:
+Policy, from the cell's ``evaluation``, decided by :func:`uses_table` alone (the loader, the
+task grouping and the trial all ask it):
   * ``"direct"``: never tabulate.
-  * ``"table"``: always; an error if ``n_config > table_limit``.
+  * ``"table"``: always; ``n_config > table_limit`` is an error (``validate`` refuses it).
   * ``"auto"`` (default): tabulate when ``n_config <= table_limit`` and the heuristic has no
     ``global_minimum()`` (one that knows its minimum analytically, like Eq. 1, needs no table).
 
@@ -28,8 +29,8 @@ temporary name and moved into place with ``os.replace``, so worker processes rac
 same table each see either nothing or a whole file. A small in-process LRU cache (bounded in
 bytes) serves the searchers of one cell and trial, which share the instance seed.
 
-Worker processes: a :class:`Tables` object pickles without its in-memory cache, so pass one
-to each worker (or call :func:`default_tables` in the worker); they share the disk cache.
+Worker processes: a :class:`Tables` object pickles without its in-memory cache; each worker
+keeps one (see :mod:`harness.executors`) and they share the disk cache.
 """
 
 from __future__ import annotations
@@ -41,14 +42,17 @@ import os
 import tempfile
 import time
 from collections import OrderedDict
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from harness.plugins import PluginError
-from harness.specs import digest
+from harness.errors import HillbenchError
+from harness.plugins import PluginError, Registry
+from harness.space import ControlSpace
+from harness.specs import CellSpec, TrialSpec, digest
 
 FORMAT = "1"
 DEFAULT_DIR = "hillbench-cache"
@@ -57,8 +61,63 @@ _CHECK_SAMPLE = 64
 _CHECK_RTOL = 1e-9
 
 
-class TableError(ValueError):
-    """A cell asked for a table it cannot have (e.g. the space is over ``table_limit``)."""
+class TableError(HillbenchError):
+    """A cell asked for a table it cannot have (the space is over ``table_limit``).
+
+    ``problem`` is the message without the scenario and cell, for the loader to place.
+    """
+
+    def __init__(self, message: str, problem: str = "") -> None:
+        super().__init__(message)
+        self.problem = problem or message
+
+
+EVALUATIONS = ("auto", "direct", "table")
+
+
+def uses_table(cell: CellSpec, heuristic: object = None, n_config: int | None = None) -> bool:
+    """Whether the trials of ``cell`` get an exact cost table: the one place this is decided.
+
+    ``heuristic`` is the built heuristic, or its class (the driver groups trials before any
+    is built), or None when unknown (then ``"auto"`` assumes no analytic minimum: it errs
+    towards a table). ``n_config`` saves recomputing it when the caller has the space.
+    Raises :class:`TableError` for ``evaluation = "table"`` over ``table_limit``.
+    """
+    mode = cell.evaluation
+    if mode not in EVALUATIONS:
+        raise TableError(
+            f"scenario {cell.scenario!r}: evaluation = {mode!r}; use one of {EVALUATIONS}"
+        )
+    if mode == "direct":
+        return False
+    n = ControlSpace(**cell.space).n_config if n_config is None else n_config
+    if mode == "table":
+        if n > cell.table_limit:
+            problem = (
+                f'n_config = {n} exceeds table_limit = {cell.table_limit} with evaluation = "table"'
+                f'; raise table_limit to {n} or more, or use evaluation = "auto" or "direct"'
+            )
+            raise TableError(f"scenario {cell.scenario!r} cell {cell.label}: {problem}", problem)
+        return True
+    return n <= cell.table_limit and not callable(getattr(heuristic, "global_minimum", None))
+
+
+def table_predicate(registry: Registry) -> Callable[[TrialSpec], bool]:
+    """:func:`uses_table` for a trial, from the registered heuristic class (once per cell)."""
+    memo: dict[int, tuple[CellSpec, bool]] = {}
+
+    def shares(spec: TrialSpec) -> bool:
+        cell = spec.cell
+        hit = memo.get(id(cell))
+        if hit is None or hit[0] is not cell:
+            try:
+                factory = registry.get("heuristic", cell.heuristic.name).factory
+            except PluginError:  # the trial will fail and say so; grouping does not matter
+                factory = None
+            hit = memo[id(cell)] = (cell, uses_table(cell, factory))
+        return hit[1]
+
+    return shares
 
 
 @dataclass
@@ -126,27 +185,6 @@ class Tables:
         state["stats"] = {"computed": 0, "disk": 0, "memory": 0}
         return state
 
-    # ---- policy
-
-    def wants_table(self, spec, space, heuristic) -> bool:
-        """Whether this cell's trials get a table (raises :class:`TableError` if impossible)."""
-        cell = spec.cell
-        mode = cell.evaluation
-        n = space.n_config
-        if mode == "direct":
-            return False
-        if mode == "table":
-            if n > cell.table_limit:
-                raise TableError(
-                    f'scenario {cell.scenario!r} cell {cell.label}: evaluation = "table" but '
-                    f"n_config = {n} exceeds table_limit = {cell.table_limit}; raise "
-                    f'table_limit or use evaluation = "auto" or "direct"'
-                )
-            return True
-        if mode != "auto":
-            raise TableError(f"scenario {cell.scenario!r}: unknown evaluation {mode!r}")
-        return n <= cell.table_limit and not callable(getattr(heuristic, "global_minimum", None))
-
     def key(self, spec, space, world, heuristic, simulator) -> tuple[str, dict]:
         """The cache key (a hash) and the description it hashes."""
         from harness import __version__
@@ -173,7 +211,7 @@ class Tables:
 
     def table_for(self, spec, space, world, heuristic, simulator, evaluate_direct) -> Table | None:
         """The table for this trial's instance, or None when the cell is evaluated directly."""
-        if not self.wants_table(spec, space, heuristic):
+        if not uses_table(spec.cell, heuristic, space.n_config):
             return None
         key, what = self.key(spec, space, world, heuristic, simulator)
         table = self._memory.get(key)
@@ -319,15 +357,3 @@ def _atomic_write(path: Path, data: bytes) -> None:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         raise
-
-
-_DEFAULT: Tables | None = None
-
-
-def default_tables() -> Tables:
-    """One :class:`Tables` per process (so its in-memory cache is shared by that process's
-    trials), using the default disk cache."""
-    global _DEFAULT
-    if _DEFAULT is None:
-        _DEFAULT = Tables()
-    return _DEFAULT

@@ -3,68 +3,18 @@
 from __future__ import annotations
 
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from harness.plugins import PluginError, Registry, build
 from harness.protocols import Event, Rollout
+from harness.results import TargetResult, TrialResult
 from harness.space import ControlSpace
 from harness.specs import TrialSpec
 
 _COMPACT_AT = 1 << 22  # distinct-configuration bookkeeping is compacted past this many rows
-
-
-@dataclass
-class TargetResult:
-    label: str
-    value: float
-    tol: float
-    cycles: int | None
-    K: int | None
-
-
-@dataclass
-class TrialResult:
-    """Everything one trial measured. ``targets[label].cycles`` is None when censored."""
-
-    suite: str
-    scenario: str
-    cell: dict[str, Any]
-    searcher: str
-    searcher_options: dict[str, Any]
-    trial: int
-    seed: int
-    n_config: int
-    budget: int
-    instance: dict[str, Any]
-    targets: dict[str, TargetResult]
-    best_cost: float
-    cycles: int
-    distinct: int
-    wall_s: float
-    exhausted: bool = False
-    trace: list[tuple[int, float]] = field(default_factory=list)
-    error: str | None = None
-
-    def cycles_to(self, label: str) -> int | None:
-        return self.targets[label].cycles
-
-    def to_json(self) -> dict[str, Any]:
-        out = asdict(self)
-        out["targets"] = {
-            k: {"value": t.value, "tol": t.tol, "cycles": t.cycles, "K": t.K}
-            for k, t in self.targets.items()
-        }
-        out["trace"] = [[int(c), float(v)] for c, v in self.trace]
-        # strict JSON has no Infinity or NaN: a trial that evaluated nothing has no best cost
-        if not np.isfinite(out["best_cost"]):
-            out["best_cost"] = None
-        for t in out["targets"].values():
-            if not np.isfinite(t["value"]):
-                t["value"] = None
-        return out
 
 
 class TrialListener:

@@ -469,5 +469,5 @@ def test_recordings_and_view_commands(robot, capsys):
     assert cmd[1:3] == ["--bind", "127.0.0.1"] and cmd[-1] == str(path)
     assert main(["view", "--print", str(path)]) == 0
     assert capsys.readouterr().out.strip().endswith(str(path))
-    with pytest.raises(SystemExit, match="no such file"):
-        main(["view", "--print", str(root / "missing.rrd")])
+    assert main(["view", "--print", str(root / "missing.rrd")]) == 2  # bad input, one line
+    assert "no such file" in capsys.readouterr().err

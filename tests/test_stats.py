@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from harness.scenario import Suite
+from harness.executors import run_one
 from harness.specs import CellSpec, Component, Target, TrialSpec
 from harness.stats import (
     anytime,
@@ -21,7 +21,7 @@ from harness.stats import (
     success_rate,
     target_stats,
 )
-from harness.suite import run_one
+from harness.suite import Suite
 from harness.trial import TargetResult, TrialResult
 
 

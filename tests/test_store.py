@@ -9,8 +9,9 @@ import pytest
 from cli_args import serial_run
 
 from harness.cli import main
+from harness.records import record
 from harness.specs import CellSpec, Component, Target, TrialSpec
-from harness.store import PlanEntry, ResultsStore, StoreError, export_record
+from harness.store import PlanEntry, ResultsStore, StoreError
 from harness.trial import TargetResult, TrialResult
 
 SUITE = """
@@ -86,7 +87,7 @@ def test_round_trip_keeps_every_field(tmp_path):
     assert t.config["space"]["ndim"] == 8 and t.config["stop"] == "targets"
     assert t.searcher_label == "rrhc[memory=True]" and t.cell_label == "space.ndim=8"
     assert t.ok and t.attempts == 1
-    rec = export_record(t)
+    rec = record(t)
     assert rec["identity"] == "id1" and rec["status"] == "ok" and rec["trace"][1] == [9, 0.25]
 
 

@@ -2,15 +2,16 @@
 
 from __future__ import annotations
 
+import dataclasses
 import pickle
 
 import numpy as np
 import pytest
 
 from harness import load_registry
+from harness.executors import run_one
 from harness.plugins import PluginError
-from harness.scenario import load_suite
-from harness.suite import run_one
+from harness.scenario import ScenarioError, load_suite
 from harness.tables import Table, TableError, Tables, cache_root
 from harness.trial import build_parts, run_trial
 
@@ -111,7 +112,12 @@ def test_policy(tmp_path, registry):
     t = Tables(cache_dir=False)
     direct = _specs(tmp_path, registry, evaluation="direct", targets="[0.5]")[0]
     assert _table(t, direct, registry)[1] is None
-    over = _specs(tmp_path, registry, evaluation="table", limit=100)[0]
+    # validation refuses a table over the limit, at the evaluation line, with the fix
+    with pytest.raises(ScenarioError, match=r"s\.toml:\d+: evaluation: n_config = 6561 exceeds "):
+        _specs(tmp_path, registry, evaluation="table", limit=100)
+    # a cell made in Python is not validated: the trial refuses it, naming the limit
+    ok = _specs(tmp_path, registry, evaluation="table", limit=10**6)[0]
+    over = dataclasses.replace(ok, cell=dataclasses.replace(ok.cell, table_limit=100))
     with pytest.raises(TableError, match="table_limit"):
         _table(t, over, registry)
     auto_over = _specs(tmp_path, registry, evaluation="auto", limit=100, targets="[0.5]")[0]

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from harness import Component, ControlSpace, PluginError, Rollout, load_registry
+from harness.executors import run_one
 from harness.specs import CellSpec, Target, TrialSpec
-from harness.suite import run_one
 from harness.trial import build_parts, run_trial
 
 

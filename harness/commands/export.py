@@ -7,42 +7,12 @@ CSV and Parquet are flat: the nested fields (``cell``, ``searcher_options``, ``i
 
 from __future__ import annotations
 
-import csv
-import json
-import math
 import sys
-from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
 
-from harness.store import DEFAULT_DB, ResultsStore, StoreError, export_record
-
-FORMATS = ("csv", "jsonl", "parquet")
-#: the columns, in order (the keys of one ``run --jsonl`` object)
-FIELDS = (
-    "identity",
-    "status",
-    "suite",
-    "scenario",
-    "cell",
-    "searcher",
-    "searcher_options",
-    "trial",
-    "seed",
-    "n_config",
-    "budget",
-    "instance",
-    "targets",
-    "best_cost",
-    "cycles",
-    "distinct",
-    "wall_s",
-    "exhausted",
-    "trace",
-    "error",
-)
-NESTED = ("cell", "searcher_options", "instance", "targets", "trace")
-_INT64 = 2**63 - 1
+from harness.errors import HillbenchError
+from harness.records import FORMATS, record, write_records
+from harness.store import DEFAULT_DB, ResultsStore
 
 
 def add_parser(sub) -> None:
@@ -77,112 +47,21 @@ def add_parser(sub) -> None:
     p.set_defaults(func=run)
 
 
-def _clean(obj: Any) -> Any:
-    """NaN and infinities are not JSON: NaN becomes null, infinities stay as strings."""
-    if isinstance(obj, float):
-        if math.isnan(obj):
-            return None
-        if math.isinf(obj):
-            return "inf" if obj > 0 else "-inf"
-        return obj
-    if isinstance(obj, dict):
-        return {k: _clean(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_clean(v) for v in obj]
-    return obj
-
-
-def _flat(value: Any, key: str) -> Any:
-    if key in NESTED:
-        return json.dumps(value, separators=(",", ":"))
-    return value
-
-
-def write_records(out: str | Path, records: Sequence[dict], fmt: str) -> None:
-    """Write export records (from :func:`harness.store.export_record`) in ``fmt``."""
-    records = [_clean(r) for r in records]
-    if fmt == "parquet":
-        _write_parquet(out, records)
-        return
-    if str(out) == "-":
-        _write_text(sys.stdout, records, fmt)
-        return
-    path = Path(out)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with path.open("w", newline="") as fh:
-        _write_text(fh, records, fmt)
-
-
-def _write_text(fh, records: Sequence[dict], fmt: str) -> None:
-    if fmt == "jsonl":
-        for r in records:
-            fh.write(json.dumps(r) + "\n")
-        return
-    w = csv.writer(fh)
-    w.writerow(FIELDS)
-    for r in records:
-        w.writerow(["" if r.get(k) is None else _flat(r.get(k), k) for k in FIELDS])
-
-
-def _write_parquet(out: str | Path, records: Sequence[dict]) -> None:
-    try:
-        import pyarrow as pa
-        import pyarrow.parquet as pq
-    except ImportError as err:
-        raise StoreError("--format parquet needs pyarrow: pip install pyarrow") from err
-    if str(out) == "-":
-        raise StoreError("--format parquet cannot go to stdout: pass --out FILE.parquet")
-    columns: dict[str, list] = {k: [] for k in FIELDS}
-    for r in records:
-        for k in FIELDS:
-            columns[k].append(_flat(r.get(k), k))
-    # n_config can pass 64 bits (e.g. 1025**8): then the whole column is exact decimal text
-    if any(abs(v) > _INT64 for v in columns["n_config"] if v is not None):
-        columns["n_config"] = [str(v) for v in columns["n_config"]]
-    types = {
-        "trial": pa.int64(),
-        "seed": pa.int64(),
-        "budget": pa.int64(),
-        "cycles": pa.int64(),
-        "distinct": pa.int64(),
-        "best_cost": pa.float64(),
-        "wall_s": pa.float64(),
-        "exhausted": pa.bool_(),
-    }
-    if not isinstance(columns["n_config"][0] if columns["n_config"] else 0, str):
-        types["n_config"] = pa.int64()
-    arrays = {k: pa.array(v, type=types.get(k, pa.string())) for k, v in columns.items()}
-    path = Path(out)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    pq.write_table(pa.table(arrays), path)
-
-
 def run(args) -> int:
-    try:
-        with ResultsStore.open(args.db, create=False) as store:
-            if args.all:
-                trials = store.load(suites=args.suite or None)
-            else:
-                trials = store.load_latest(args.suite or None)
-    except StoreError as err:
-        print(f"hillbench: error: {err}", file=sys.stderr)
-        return 2
+    with ResultsStore.open(args.db, create=False) as store:
+        if args.all:
+            trials = store.load(suites=args.suite or None)
+        else:
+            trials = store.load_latest(args.suite or None)
     fmt = args.format
     if fmt is None:
         suffix = Path(args.out).suffix.lstrip(".") if args.out and args.out != "-" else ""
         fmt = suffix if suffix in FORMATS else "csv"
     out = args.out or str(Path(args.db).parent / f"trials.{fmt}")
     try:
-        write_records(out, [export_record(t) for t in trials], fmt)
+        write_records(out, [record(t) for t in trials], fmt)
     except OSError as err:
-        print(
-            f"hillbench: error: {out}: cannot write: {err.strerror}; pass --out PATH",
-            file=sys.stderr,
-        )
-        return 2
-    except StoreError as err:
-        print(f"hillbench: error: {err}", file=sys.stderr)
-        return 2
+        raise HillbenchError(f"{out}: cannot write: {err.strerror}; pass --out PATH") from err
     if out != "-":
         print(f"wrote {len(trials)} trials to {out} ({fmt})", file=sys.stderr)
     return 0

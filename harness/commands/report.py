@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
+from harness.errors import HillbenchError
 from harness.store import DEFAULT_DB, ResultsStore, StoreError
 
 
@@ -35,31 +35,25 @@ def add_parser(sub) -> None:
 def run(args) -> int:
     from harness.report import build_report
 
-    try:
-        with ResultsStore.open(args.db, create=False) as store:
-            latest = store.latest_runs(args.suite or None)
-            if not latest:
-                known = ", ".join(store.latest_runs()) or "none"
-                raise StoreError(
-                    f"{args.db}: no trials to report"
-                    + (
-                        f" for suite(s) {', '.join(args.suite)} (stored suites: {known})"
-                        if args.suite
-                        else "; run `hillbench run` first"
-                    )
+    with ResultsStore.open(args.db, create=False) as store:
+        latest = store.latest_runs(args.suite or None)
+        if not latest:
+            known = ", ".join(store.latest_runs()) or "none"
+            raise StoreError(
+                f"{args.db}: no trials to report"
+                + (
+                    f" for suite(s) {', '.join(args.suite)} (stored suites: {known})"
+                    if args.suite
+                    else "; run `hillbench run` first"
                 )
-            out = args.out or Path(args.db).parent
+            )
+        out = args.out or Path(args.db).parent
+        try:
             paths = build_report(store, out, suites=args.suite or None)
-    except StoreError as err:
-        print(f"hillbench: error: {err}", file=sys.stderr)
-        return 2
-    except OSError as err:
-        print(
-            f"hillbench: error: {err.filename}: cannot write the report: {err.strerror}; "
-            f"pass --out DIR",
-            file=sys.stderr,
-        )
-        return 2
+        except OSError as err:
+            raise HillbenchError(
+                f"{err.filename}: cannot write the report: {err.strerror}; pass --out DIR"
+            ) from err
     print(f"report:  {paths.html}  and  {paths.md}")
     print(f"figures: {paths.figures}/ ({len(paths.images)} PNG + SVG)")
     return 0

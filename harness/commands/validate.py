@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import sys
 
+from harness.errors import BAD_INPUT, OK
 from harness.plugins import load_registry
 from harness.scenario import ScenarioError, load_suite
 
@@ -26,4 +27,4 @@ def run(args) -> int:
             continue
         n_trials = len(suite.trial_specs())
         print(f"{path}: ok: suite {suite.name!r}, {len(suite.cells)} cells, {n_trials} trials")
-    return 1 if bad else 0
+    return BAD_INPUT if bad else OK

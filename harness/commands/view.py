@@ -6,6 +6,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from harness.errors import HillbenchError
+
 DEFAULT_ROOT = Path("recordings")
 
 
@@ -37,12 +39,12 @@ def _resolve(args) -> list[Path]:
     from harness.recording import find_recordings
 
     if args.paths and args.latest:
-        raise SystemExit("hillbench view: give PATH or --latest, not both")
+        raise HillbenchError("view: give PATH or --latest, not both")
     if not args.paths:
         found = find_recordings(args.root) if Path(args.root).exists() else []
         if not found:
-            raise SystemExit(
-                f"hillbench view: no recordings under {args.root}/; run a suite first "
+            raise HillbenchError(
+                f"view: no recordings under {args.root}/; run a suite first "
                 f"(hillbench run records the first trial of every cell and searcher)"
             )
         return found[:1]
@@ -52,12 +54,12 @@ def _resolve(args) -> list[Path]:
         if path.is_dir():
             found = find_recordings(path)
             if not found:
-                raise SystemExit(f"hillbench view: no .rrd files under {path}")
+                raise HillbenchError(f"view: no .rrd files under {path}")
             out.append(found[0])  # the newest in that directory
         elif path.is_file():
             out.append(path)
         else:
-            raise SystemExit(f"hillbench view: {path}: no such file or directory")
+            raise HillbenchError(f"view: {path}: no such file or directory")
     return out
 
 

@@ -33,10 +33,13 @@ def test_discovered_through_the_entry_point():
         assert reg.factory in (ExampleWalk, ExampleSphere)
 
 
-def test_runs_in_a_scenario():
+def test_runs_in_a_scenario(tmp_path):
     registry = load_registry()
     suite = load_suite(SCENARIO, registry, trials=2)
-    results = run_suite(suite, registry)
+    # as `hillbench run` does: the process pool, exact tables, the store
+    done = run_suite(suite, registry, tmp_path / "results.sqlite", executor="process", jobs=2)
+    results = done.results
+    assert done.ran == len(results) == len(suite.trial_specs()) and not done.failed
     walks = [r for r in results if r.searcher == "example-walk"]
     assert len(walks) == 2 and all(r.error is None for r in walks)
     # the sphere's minimum is a grid point, so a descent reaches it well within the budget

@@ -1,0 +1,42 @@
+"""The one family of errors hillbench reports to a user, and the exit status of each kind.
+
+Every error the harness raises on purpose is a :class:`HillbenchError`: its message is one
+line naming the file (or flag), the field and the fix. ``hillbench`` catches the family once,
+in :func:`harness.cli.main`, prints ``hillbench: error: <message>`` and exits with the
+error's :attr:`~HillbenchError.exit_status`. The statuses, in every command:
+
+====  ==========================================================================
+0     every trial ran (or the command did what it was asked)
+1     some trial failed: a plugin raised; the other trials ran and are stored
+2     bad input: a scenario, an option, a flag, a plugin that cannot load, a store
+      or an executor that cannot be used
+130   interrupted (Ctrl-C, or SIGTERM during a run)
+====  ==========================================================================
+
+A failed trial is not an exception: it is stored with its error and the command returns 1.
+"""
+
+from __future__ import annotations
+
+#: exit status when every trial ran
+OK = 0
+#: exit status when some trial failed (a plugin raised)
+TRIAL_FAILED = 1
+#: exit status of bad input
+BAD_INPUT = 2
+#: exit status of an interrupted command
+INTERRUPTED = 130
+
+
+class HillbenchError(Exception):
+    """Bad input, said in one line: what, where, and the fix. Exit status 2."""
+
+    exit_status = BAD_INPUT
+    kind = "error"
+
+
+class Interrupted(HillbenchError):
+    """The user stopped the command; the message says what was kept. Exit status 130."""
+
+    exit_status = INTERRUPTED
+    kind = "interrupted"
