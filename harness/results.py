@@ -48,6 +48,7 @@ class TrialResult:
     exhausted: bool = False
     trace: list[tuple[int, float]] = field(default_factory=list)
     error: str | None = None
+    drive: dict[str, Any] | None = None  # a closed-loop drive's metrics and steps
 
     def cycles_to(self, label: str) -> int | None:
         return self.targets[label].cycles

@@ -135,6 +135,10 @@ def run_trial(
 
     Exceptions raised inside a plugin come out as :class:`PluginError` naming the plugin.
     """
+    if spec.cell.closed_loop is not None:  # a receding-horizon drive, not one selection
+        from harness.closed_loop import run_drive
+
+        return run_drive(spec, registry, listener, tables)
     t0 = time.perf_counter()
     parts = build_parts(spec, registry, tables)
     space, searcher, evaluate = parts.space, parts.searcher, parts.evaluate

@@ -15,9 +15,9 @@ from cli_args import serial_run
 
 from harness.cli import main
 from harness.commands import run as run_command
+from harness.results import TargetResult, TrialResult
 from harness.specs import CellSpec, Component, Target, TrialSpec
 from harness.store import PlanEntry, ResultsStore
-from harness.trial import TargetResult, TrialResult
 
 SUITE = """
 [suite]

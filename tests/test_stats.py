@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from harness.executors import run_one
+from harness.results import TargetResult, TrialResult
 from harness.specs import CellSpec, Component, Target, TrialSpec
 from harness.stats import (
     anytime,
@@ -22,7 +23,6 @@ from harness.stats import (
     target_stats,
 )
 from harness.suite import Suite
-from harness.trial import TargetResult, TrialResult
 
 
 def _result(

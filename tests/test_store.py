@@ -10,9 +10,9 @@ from cli_args import serial_run
 
 from harness.cli import main
 from harness.records import record
+from harness.results import TargetResult, TrialResult
 from harness.specs import CellSpec, Component, Target, TrialSpec
 from harness.store import PlanEntry, ResultsStore, StoreError
-from harness.trial import TargetResult, TrialResult
 
 SUITE = """
 [suite]
