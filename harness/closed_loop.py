@@ -363,7 +363,7 @@ def run_drive(
 
     ``listener`` is a :class:`DriveListener` (anything without ``drive_start`` is ignored).
     Exceptions raised inside a plugin come out as :class:`PluginError` naming the plugin."""
-    from harness.tables import Tables
+    from harness.tables import Tables, uses_table
 
     t0 = time.perf_counter()
     cell = spec.cell
@@ -389,7 +389,7 @@ def run_drive(
     h_name, sim_name, s_name = cell.heuristic.name, cell.simulator.name, spec.searcher.name
     tol = next((t.tol for t in cell.targets if t.value == "global"), 1e-9)
     tables = tables if tables is not None else Tables(cache_dir=False)
-    tabulate = tables.wants_table(spec, space, heuristic)
+    tabulate = uses_table(cell, heuristic, space.n_config)
     seeds = searcher_rng.bit_generator.seed_seq
     end = float(world.end)
 

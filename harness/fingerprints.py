@@ -26,15 +26,16 @@ import sysconfig
 from pathlib import Path
 
 #: The harness modules whose code determines a result: the trial loop, the control space, the
-#: seeds and targets (specs), the protocols' defaults, the exact tables, and the failure
-#: isolation around a trial. Editing any of them, in a development install, re-runs trials.
+#: seeds and targets (specs), the protocols' defaults, the exact tables and the closed-loop
+#: drive. Editing any of them, in a development install, re-runs trials. (Running, storing and
+#: reporting code is left out: it moves numbers, it does not make them.)
 RESULT_MODULES = (
     "harness.trial",
     "harness.space",
     "harness.specs",
     "harness.protocols",
     "harness.tables",
-    "harness.suite",
+    "harness.closed_loop",
 )
 
 _LIB_DIRS = tuple(

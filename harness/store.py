@@ -25,9 +25,9 @@ from pathlib import Path
 from typing import Any
 
 from harness import drive_store
+from harness.errors import HillbenchError
+from harness.results import TargetResult, TrialResult
 from harness.specs import TrialSpec
-from harness.suite import jsonl_record
-from harness.trial import TargetResult, TrialResult
 
 SCHEMA_VERSION = 1
 DEFAULT_DIR = Path("hillbench-results")
@@ -104,7 +104,7 @@ CREATE TABLE IF NOT EXISTS targets (
 """
 
 
-class StoreError(Exception):
+class StoreError(HillbenchError):
     """The results database cannot be opened or written; the message names the file and the fix."""
 
 
@@ -147,15 +147,6 @@ def searcher_label(name: str, options: dict[str, Any]) -> str:
 
 def cell_label(cell: dict[str, Any]) -> str:
     return ",".join(f"{k}={v}" for k, v in cell.items()) or "-"
-
-
-def export_record(trial: StoredTrial) -> dict[str, Any]:
-    """The per-trial object of ``run --jsonl`` and ``hillbench export`` (same fields in both)."""
-    return {
-        "identity": trial.identity,
-        "status": trial.status,
-        **jsonl_record(trial.result, "full"),
-    }
 
 
 def _now() -> str:
