@@ -76,6 +76,11 @@ class Heuristic(Protocol):
     - ``count_at_most(threshold: float) -> int | None``: how many configurations cost at
       most ``threshold`` (the ties ``K``), if it can be counted without a full table.
     - ``instance() -> dict``: the trial's drawn instance (Eq. 1: ``d`` as indices), JSON-able.
+    - ``separable_terms() -> ndarray (ndim, 2**ndiv + 1)``: for a cost that depends only on
+      the controls and is a sum of per-dimension terms, the term of every grid value along
+      every dimension. The harness then costs batches by gathering terms and adding them
+      left to right (dimension 0 first) without simulating, so ``cost`` must add them in
+      that order too: the two agree to the bit (the contract kit checks it).
     """
 
     def cost(self, rollout: Rollout) -> np.ndarray: ...

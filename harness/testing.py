@@ -31,7 +31,9 @@ What is checked (see ``docs/plugins.md`` for the protocols themselves):
 - heuristic: ``cost`` returns a finite float64 array of shape ``(n,)`` for batches of
   several sizes; row ``k`` of a batch costs what it costs alone; the same seed gives the
   same instance and costs; ``global_minimum``, ``count_at_most`` and ``instance``, when
-  present, agree with a full enumeration of a small space and are JSON-able.
+  present, agree with a full enumeration of a small space and are JSON-able; a heuristic
+  that declares ``separable_terms()`` returns a ``(ndim, 2**ndiv + 1)`` array whose sums,
+  added left to right as the harness adds them, equal ``cost`` to the bit.
 - simulator: ``rollout`` returns a ``Rollout`` with ``controls`` ``(n, ndim)`` and, when
   present, ``positions`` ``(n, p, 2)``, ``headings`` ``(n, p)``, ``travel`` ``(p,)`` or
   ``(n, p)``, all finite; rows are independent; it is deterministic.
@@ -59,6 +61,7 @@ from typing import Any
 
 import numpy as np
 
+from harness.evaluation import Evaluation
 from harness.plugins import (
     FAMILY_SUFFIX,
     KINDS,
@@ -619,6 +622,8 @@ def check_heuristic(
                     )
     if callable(getattr(h1, "instance", None)):
         _jsonable(_call(where, "instance()", h1.instance), "instance()", where)
+    if callable(getattr(h1, "separable_terms", None)):
+        _check_separable(h1, space, rollout, probe, enumerate_limit, where)
     has_min = callable(getattr(h1, "global_minimum", None))
     has_count = callable(getattr(h1, "count_at_most", None))
     if (has_min or has_count) and space.n_config <= enumerate_limit:
@@ -644,6 +649,32 @@ def check_heuristic(
                         f"count_at_most({t!r}) = {k!r}, but {true} configurations cost "
                         f"at most that",
                     )
+
+
+def _check_separable(h, space, rollout, probe, enumerate_limit: int, where: str) -> None:
+    """The harness's gather-and-add over ``separable_terms()`` equals ``cost`` to the bit
+    (checked through :class:`harness.evaluation.Evaluation` itself, not a copy of it)."""
+    try:
+        evaluation = Evaluation(space, h, None, ("heuristic", "simulator"))
+    except PluginError as err:
+        raise _fail(where, str(err)) from None
+    batches = [probe]
+    if space.n_config <= enumerate_limit:
+        batches.append(space.unflat(np.arange(space.n_config)))
+    for batch in batches:
+        gathered, _ = evaluation(batch)
+        small, _ = evaluation.small(batch.tolist(), None, batch)
+        cost = _costs(h, rollout(batch), len(batch), where)
+        for name, got in (("gathered", gathered), ("per-row", np.array(small))):
+            differs = got.view(np.uint64) != cost.view(np.uint64)
+            if differs.any():
+                k = int(np.flatnonzero(differs)[0])
+                raise _fail(
+                    where,
+                    f"separable_terms() summed left to right ({name}) gives {got[k]!r} for "
+                    f"{batch[k].tolist()}, cost() gives {cost[k]!r}; the costs must agree to "
+                    f"the bit: add the terms in cost() in dimension order, as the harness does",
+                )
 
 
 def _as_space(space: ControlSpace | dict | None) -> ControlSpace:

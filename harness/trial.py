@@ -1,19 +1,37 @@
-"""The trial loop: the harness owns the cycles, the budget, the targets and the trace."""
+"""The trial loop: the harness owns the cycles, the budget, the targets and the trace.
+
+One round: ``ask`` a batch, check it (an integer array inside the space), cost it
+(:mod:`harness.evaluation`), note the targets it reached and the best-so-far trace, count its
+distinct configurations (:mod:`harness.distinct`), then ``tell``. Every step of a round is a
+vector operation over the batch; batches of at most :data:`SMALL_BATCH` rows take the same
+steps with per-row Python arithmetic instead, which gives the same numbers (tested) without
+numpy's fixed cost per call.
+"""
 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
 
+from harness.distinct import DistinctCounter
+from harness.evaluation import Evaluation
 from harness.plugins import PluginError, Registry, build
 from harness.protocols import Event, Rollout
 from harness.space import ControlSpace
 from harness.specs import TrialSpec
 
-_COMPACT_AT = 1 << 22  # distinct-configuration bookkeeping is compacted past this many rows
+#: Batches of at most this many rows take the loop's per-row Python path: below it, numpy's
+#: fixed cost per call (about 1 us, a dozen calls per round) outweighs the arithmetic.
+SMALL_BATCH = 16
+
+#: ``evaluate(batch) -> (costs, rollout or None)``: None when costs came without simulating
+Evaluate = Callable[[np.ndarray], tuple[np.ndarray, Rollout | None]]
+#: ``simulate(batch) -> Rollout``: the simulator's prediction for a batch of index rows
+Simulate = Callable[[np.ndarray], Rollout]
 
 
 @dataclass
@@ -90,9 +108,10 @@ class TrialParts:
     heuristic: Any
     simulator: Any
     searcher: Any
-    evaluate: Any  # callable(batch) -> (costs, rollout or None)
-    simulate: Any  # callable(batch) -> Rollout
-    table: Any = None  # the cost table, when the space was tabulated
+    evaluate: Evaluate  # costs from the table, the separable terms, or simulating
+    simulate: Simulate
+    table: Any = None  # the harness.tables.Table, when the space was tabulated
+    evaluation: Evaluation | None = None  # what ``evaluate`` calls (its ``mode`` says which)
 
 
 def build_parts(spec: TrialSpec, registry: Registry, tables=None) -> TrialParts:
@@ -115,35 +134,25 @@ def build_parts(spec: TrialSpec, registry: Registry, tables=None) -> TrialParts:
     searcher = build(
         registry.get("searcher", spec.searcher.name), space, searcher_rng, **spec.searcher.options
     )
-
-    h_name, s_name = cell.heuristic.name, cell.simulator.name
-
-    def simulate(batch: np.ndarray) -> Rollout:
-        try:
-            return simulator.rollout(space.values(batch))
-        except Exception as err:
-            raise PluginError(f"simulator {s_name!r} raised {type(err).__name__}: {err}") from err
-
-    def evaluate_direct(batch: np.ndarray):
-        rollout = simulate(batch)
-        try:
-            costs = np.asarray(heuristic.cost(rollout), dtype=np.float64)
-        except Exception as err:
-            raise PluginError(f"heuristic {h_name!r} raised {type(err).__name__}: {err}") from err
-        return costs, rollout
-
+    names = (cell.heuristic.name, cell.simulator.name)
+    direct = Evaluation(space, heuristic, simulator, names)
     table = None
     if tables is not None:
-        table = tables.table_for(spec, space, world, heuristic, simulator, evaluate_direct)
-    evaluate = evaluate_direct if table is None else _table_lookup(space, table.costs)
-    return TrialParts(space, world, heuristic, simulator, searcher, evaluate, simulate, table)
-
-
-def _table_lookup(space: ControlSpace, flat_costs: np.ndarray):
-    def evaluate(batch: np.ndarray):
-        return flat_costs[space.flat(batch)], None
-
-    return evaluate
+        table = tables.table_for(spec, space, world, heuristic, simulator, direct.direct)
+    evaluation = (
+        direct if table is None else Evaluation(space, heuristic, simulator, names, table.costs)
+    )
+    return TrialParts(
+        space,
+        world,
+        heuristic,
+        simulator,
+        searcher,
+        evaluation,
+        evaluation.simulate,
+        table,
+        evaluation,
+    )
 
 
 def _resolve_targets(spec: TrialSpec, parts: TrialParts) -> list[TargetResult]:
@@ -187,187 +196,253 @@ def run_trial(
     """
     t0 = time.perf_counter()
     parts = build_parts(spec, registry, tables)
-    space, searcher, evaluate = parts.space, parts.searcher, parts.evaluate
     targets = _resolve_targets(spec, parts)
-    budget = int(spec.cell.budget)
-    stop_on_targets = spec.cell.stop == "targets"
-    s_name = spec.searcher.name
-
     if listener is not None:
         listener.start({"spec": spec, "parts": parts, "targets": targets})
+    loop = _Loop(spec, parts, targets, listener)
+    loop.run()
+    result = _result(spec, parts, targets, loop, time.perf_counter() - t0)
+    if listener is not None:
+        listener.end(result)
+    return result
 
-    pending = sorted(range(len(targets)), key=lambda i: -(targets[i].value + targets[i].tol))
-    thresholds = [targets[i].value + targets[i].tol for i in range(len(targets))]
-    best = np.inf
-    trace: list[tuple[int, float]] = []
-    cycles = 0
-    exhausted = False
-    seen = _Distinct(space)
-    top = np.uint64(space.max_index)
 
-    def pop_events() -> list[Event]:
-        try:
-            return searcher.pop_events()
-        except Exception as err:
-            raise PluginError(
-                f"searcher {s_name!r} pop_events() raised {type(err).__name__}: {err}"
-            ) from err
-
-    while cycles < budget:
-        try:
-            batch = searcher.ask()
-        except Exception as err:
-            raise PluginError(
-                f"searcher {s_name!r} ask() raised {type(err).__name__}: {err}"
-            ) from err
-        if listener is not None:  # unrecorded trials drain once per round, after tell
-            events = pop_events()
-            if events:
-                listener.events(cycles, events)
-        if not isinstance(batch, np.ndarray) or batch.dtype.kind not in "iu" or batch.ndim != 2:
-            raise PluginError(
-                f"searcher {s_name!r} asked {_describe_batch(batch)}; "
-                f"expected an integer ndarray of shape (n, {space.ndim})"
-            )
-        n = len(batch)
-        if n == 0:
-            exhausted = True
-            break
-        if batch.shape[1] != space.ndim:
-            raise PluginError(
-                f"searcher {s_name!r} asked a batch of shape {batch.shape}; "
-                f"expected (n, {space.ndim})"
-            )
-        if batch.dtype != np.int64:
-            batch = batch.astype(np.int64)
-        # one comparison finds rows below 0 too: as unsigned they are huge
-        if batch.view(np.uint64).max() > top:
-            row = batch[~space.contains(batch)][0]
-            raise PluginError(
-                f"searcher {s_name!r} asked {row.tolist()}, outside the space "
-                f"(indices 0..{top} in each of {space.ndim} dimensions)"
-            )
-        if n > budget - cycles:
-            n = budget - cycles
-            batch = batch[:n]
-        costs, rollout = evaluate(batch)
-        if costs.shape != (n,):
-            raise PluginError(
-                f"heuristic {spec.cell.heuristic.name!r} returned {costs.size} costs "
-                f"for a batch of {n} candidates"
-            )
-        bmin = costs.min()
-        if not -np.inf < bmin:  # NaN or -inf: no target could be judged honestly
-            raise PluginError(
-                f"heuristic {spec.cell.heuristic.name!r} returned {bmin} among its costs"
-            )
-        used = n
-        done = False
-        if pending and bmin <= thresholds[pending[0]]:
-            while pending and bmin <= thresholds[pending[0]]:
-                i = pending.pop(0)
-                first = int(np.argmax(costs <= thresholds[i]))
-                targets[i].cycles = cycles + first + 1
-                if listener is not None:
-                    listener.target(targets[i].label, cycles + first + 1, float(costs[first]))
-            if stop_on_targets and not pending:
-                done = True
-                used = max(t.cycles for t in targets) - cycles
-        if bmin < best:
-            run = np.minimum(np.minimum.accumulate(costs[:used]), best)
-            prev = np.concatenate(([best], run[:-1]))
-            for k in np.flatnonzero(run < prev).tolist():
-                trace.append((cycles + k + 1, float(run[k])))
-            best = min(best, float(run[-1]))
-        taken = batch[:used] if used < n else batch
-        seen.add(taken)
-        if listener is not None:
-            listener.batch(cycles, taken, costs[:used], rollout)
-        cycles += used
-        if done or cycles >= budget:  # nothing more will be asked: no tell
-            break
-        try:
-            searcher.tell(batch, costs)
-        except Exception as err:
-            raise PluginError(
-                f"searcher {s_name!r} tell() raised {type(err).__name__}: {err}"
-            ) from err
-        if listener is None:
-            pop_events()  # unheard, but drained so they do not pile up
-        else:
-            events = pop_events()
-            if events:
-                listener.events(cycles, events)
-
-    distinct = seen.count()
+def _result(spec: TrialSpec, parts: TrialParts, targets, loop: _Loop, wall: float) -> TrialResult:
     heuristic = parts.heuristic
     instance = heuristic.instance() if callable(getattr(heuristic, "instance", None)) else {}
     if parts.world is not None and callable(getattr(parts.world, "describe", None)):
         instance = {**instance, "world": parts.world.describe()}
-    result = TrialResult(
+    return TrialResult(
         suite=spec.cell.suite,
         scenario=spec.cell.scenario,
         cell=dict(spec.cell.cell),
-        searcher=s_name,
+        searcher=spec.searcher.name,
         searcher_options=dict(spec.searcher.options),
         trial=spec.trial,
         seed=spec.seed,
-        n_config=space.n_config,
-        budget=budget,
+        n_config=parts.space.n_config,
+        budget=loop.budget,
         instance=instance,
         targets={t.label: t for t in targets},
-        best_cost=float(best),
-        cycles=cycles,
-        distinct=distinct,
-        wall_s=time.perf_counter() - t0,
-        exhausted=exhausted,
-        trace=trace,
+        best_cost=float(loop.best),
+        cycles=loop.cycles,
+        distinct=loop.seen.count(),
+        wall_s=wall,
+        exhausted=loop.exhausted,
+        trace=loop.trace,
     )
-    if listener is not None:
-        listener.end(result)
-    return result
+
+
+class _Loop:
+    """The rounds of one trial: the state they share, and one method per step."""
+
+    def __init__(self, spec: TrialSpec, parts: TrialParts, targets, listener) -> None:
+        self.space = space = parts.space
+        self.searcher = parts.searcher
+        self.evaluation = parts.evaluation
+        self.listener = listener
+        self.s_name = spec.searcher.name
+        self.h_name = spec.cell.heuristic.name
+        self.budget = int(spec.cell.budget)
+        self.stop_on_targets = spec.cell.stop == "targets"
+        self.targets = targets
+        # the loosest target first: a batch that misses it misses every other
+        self.pending = sorted(
+            range(len(targets)), key=lambda i: -(targets[i].value + targets[i].tol)
+        )
+        self.thresholds = [t.value + t.tol for t in targets]
+        self.best = np.inf
+        self.trace: list[tuple[int, float]] = []
+        self.cycles = 0
+        self.exhausted = False
+        self.seen = DistinctCounter(space)
+        self.flat = space.flat_fits
+        self.top = space.max_index
+        self.npd = space.n_per_dim
+        self.ndim = space.ndim
+
+    # ---- the rounds
+
+    def run(self) -> None:
+        while self.cycles < self.budget:
+            batch = self._ask()
+            if batch is None:
+                self.exhausted = True
+                return
+            n = min(len(batch), self.budget - self.cycles)
+            if n <= SMALL_BATCH:
+                costs, done = self._take_small(batch[:n] if n < len(batch) else batch)
+            else:
+                costs, done = self._take(batch[:n] if n < len(batch) else batch)
+            if done or self.cycles >= self.budget:  # nothing more will be asked: no tell
+                return
+            self._tell(batch, costs)
+
+    def _ask(self) -> np.ndarray | None:
+        """The searcher's next batch as int64 ``(n, ndim)``, or None when it is exhausted."""
+        try:
+            batch = self.searcher.ask()
+        except Exception as err:
+            raise PluginError(
+                f"searcher {self.s_name!r} ask() raised {type(err).__name__}: {err}"
+            ) from err
+        if self.listener is not None:  # unrecorded trials drain once per round, after tell
+            self._events()
+        if not isinstance(batch, np.ndarray) or batch.dtype.kind not in "iu" or batch.ndim != 2:
+            raise PluginError(
+                f"searcher {self.s_name!r} asked {_describe_batch(batch)}; "
+                f"expected an integer ndarray of shape (n, {self.ndim})"
+            )
+        if len(batch) == 0:
+            return None
+        if batch.shape[1] != self.ndim:
+            raise PluginError(
+                f"searcher {self.s_name!r} asked a batch of shape {batch.shape}; "
+                f"expected (n, {self.ndim})"
+            )
+        return batch if batch.dtype == np.int64 else batch.astype(np.int64)
+
+    def _tell(self, batch: np.ndarray, costs: np.ndarray) -> None:
+        try:
+            self.searcher.tell(batch, costs)
+        except Exception as err:
+            raise PluginError(
+                f"searcher {self.s_name!r} tell() raised {type(err).__name__}: {err}"
+            ) from err
+        self._events()
+
+    def _events(self) -> None:
+        try:
+            events = self.searcher.pop_events()
+        except Exception as err:
+            raise PluginError(
+                f"searcher {self.s_name!r} pop_events() raised {type(err).__name__}: {err}"
+            ) from err
+        if events and self.listener is not None:
+            self.listener.events(self.cycles, events)
+
+    def _outside(self, row: list[int]) -> PluginError:
+        return PluginError(
+            f"searcher {self.s_name!r} asked {row}, outside the space "
+            f"(indices 0..{self.top} in each of {self.ndim} dimensions)"
+        )
+
+    def _wrong_count(self, got: int, n: int) -> PluginError:
+        return PluginError(
+            f"heuristic {self.h_name!r} returned {got} costs for a batch of {n} candidates"
+        )
+
+    def _bad_cost(self, value) -> PluginError:
+        return PluginError(f"heuristic {self.h_name!r} returned {value} among its costs")
+
+    # ---- one batch, as vector operations
+
+    def _take(self, batch: np.ndarray) -> tuple[np.ndarray, bool]:
+        """Cost one batch and account for it; returns its costs and whether the trial is done."""
+        n = len(batch)
+        # one comparison finds rows below 0 too: as unsigned they are huge
+        if batch.view(np.uint64).max() > self.top:
+            raise self._outside(batch[~self.space.contains(batch)][0].tolist())
+        codes = None
+        if self.flat:
+            cols = batch.T
+            codes = cols[0].copy()
+            for j in range(1, self.ndim):
+                codes *= self.npd
+                codes += cols[j]
+        costs, rollout = self.evaluation(batch, codes)
+        if costs.shape != (n,):
+            raise self._wrong_count(costs.size, n)
+        bmin = costs.min()
+        if not -np.inf < bmin:  # NaN or -inf: no target could be judged honestly
+            raise self._bad_cost(bmin)
+        used, done = n, False
+        if self.pending and bmin <= self.thresholds[self.pending[0]]:
+            used, done = self._reached(lambda t: int(np.argmax(costs <= t)), bmin, costs, n)
+        if bmin < self.best:
+            run = np.minimum(np.minimum.accumulate(costs[:used]), self.best)
+            prev = np.concatenate(([self.best], run[:-1]))
+            start = self.cycles + 1
+            self.trace.extend(
+                (start + k, float(run[k])) for k in np.flatnonzero(run < prev).tolist()
+            )
+            self.best = min(self.best, float(run[-1]))
+        if used < n:
+            batch = batch[:used]
+            codes = None if codes is None else codes[:used]
+        self.seen.add(batch if codes is None else codes)
+        if self.listener is not None:
+            self.listener.batch(self.cycles, batch, costs[:used], rollout)
+        self.cycles += used
+        return costs, done
+
+    def _reached(self, first_at, bmin: float, costs, n: int) -> tuple[int, bool]:
+        """Mark the targets this batch reached (``first_at(threshold)`` is the index of the
+        first cost meeting it); returns the cycles of the batch used and whether it is done."""
+        while self.pending and bmin <= self.thresholds[self.pending[0]]:
+            i = self.pending.pop(0)
+            first = first_at(self.thresholds[i])
+            target = self.targets[i]
+            target.cycles = self.cycles + first + 1
+            if self.listener is not None:
+                self.listener.target(target.label, target.cycles, float(costs[first]))
+        if self.stop_on_targets and not self.pending:
+            return max(t.cycles for t in self.targets) - self.cycles, True
+        return n, False
+
+    # ---- one small batch, as per-row Python arithmetic (the same numbers)
+
+    def _take_small(self, batch: np.ndarray) -> tuple[np.ndarray, bool]:
+        rows = batch.tolist()
+        n = len(rows)
+        top = self.top
+        for row in rows:
+            if min(row) < 0 or max(row) > top:
+                raise self._outside(row)
+        codes = None
+        if self.flat:
+            npd = self.npd
+            codes = []
+            for row in rows:
+                c = row[0]
+                for v in row[1:]:
+                    c = c * npd + v
+                codes.append(c)
+        costs, rollout = self.evaluation.small(rows, codes, batch)
+        if isinstance(costs, np.ndarray) or len(costs) != n:  # a wrong count, left as numpy
+            raise self._wrong_count(np.size(costs), n)
+        for c in costs:
+            if not -np.inf < c:
+                raise self._bad_cost(c)
+        bmin = min(costs)
+        used, done = n, False
+        if self.pending and bmin <= self.thresholds[self.pending[0]]:
+            used, done = self._reached(
+                lambda t: next(k for k, c in enumerate(costs) if c <= t), bmin, costs, n
+            )
+        best = self.best
+        if bmin < best:
+            start = self.cycles + 1
+            for k in range(used):
+                if costs[k] < best:
+                    best = costs[k]
+                    self.trace.append((start + k, float(best)))
+            self.best = float(best)
+        if used < n:
+            batch, rows = batch[:used], rows[:used]
+            codes = None if codes is None else codes[:used]
+        if codes is None:
+            self.seen.add(batch)
+        else:
+            self.seen.add_codes(codes)
+        costs = np.array(costs, dtype=np.float64)
+        if self.listener is not None:
+            self.listener.batch(self.cycles, batch, costs[:used], rollout)
+        self.cycles += used
+        return costs, done
 
 
 def _describe_batch(batch) -> str:
     if isinstance(batch, np.ndarray):
         return f"an array of dtype {batch.dtype} and shape {batch.shape}"
     return f"a {type(batch).__name__}"
-
-
-class _Distinct:
-    """Counts the distinct configurations a trial proposed, in O(n log n) overall.
-
-    Batches wait in a list until they outnumber the sorted set of distinct configurations
-    seen so far (and at least ``_COMPACT_AT`` rows), then merge into it: the set at least
-    doubles between merges, so no row is sorted more than a logarithmic number of times.
-    """
-
-    def __init__(self, space: ControlSpace) -> None:
-        self.space = space
-        self.unique: np.ndarray | None = None  # flat codes, or rows when they do not fit
-        self.pending: list[np.ndarray] = []
-        self.pending_rows = 0
-
-    def add(self, rows: np.ndarray) -> None:
-        self.pending.append(rows)
-        self.pending_rows += len(rows)
-        if self.pending_rows > _COMPACT_AT and self.pending_rows > len(self):
-            self._merge()
-
-    def __len__(self) -> int:
-        return 0 if self.unique is None else len(self.unique)
-
-    def _merge(self) -> None:
-        if not self.pending:
-            return
-        new = np.concatenate(self.pending)
-        if self.space.flat_fits:
-            new = self.space.flat(new)
-        if self.unique is not None:
-            new = np.concatenate([self.unique, new])
-        self.unique = np.unique(new) if new.ndim == 1 else np.unique(new, axis=0)
-        self.pending, self.pending_rows = [], 0
-
-    def count(self) -> int:
-        self._merge()
-        return len(self)

@@ -12,7 +12,10 @@ EVALUATED: dict[int, list[np.ndarray]] = {}
 
 
 class CountingBowl(BowlCosine):
-    """Eq. 1 that logs every row it scores (for cycle-count tests)."""
+    """Eq. 1 that logs every row it scores (for cycle-count tests): no separable terms, so
+    every batch goes through ``cost``."""
+
+    separable_terms = None
 
     def __init__(self, space, rng, world=None, **options):
         super().__init__(space, rng, world, **options)

@@ -221,10 +221,13 @@ def test_a_searcher_exhausted_at_once(reg):
     assert result.to_json()["best_cost"] is None  # strict JSON: no Infinity
 
 
-def test_distinct_count_survives_many_merges(reg, monkeypatch):
-    import harness.trial as trial_module
+@pytest.mark.parametrize("bytemap_limit", [0, 10**6])  # sorted codes, then one byte each
+def test_distinct_count_survives_many_merges(reg, monkeypatch, bytemap_limit):
+    import harness.distinct as distinct
 
-    monkeypatch.setattr(trial_module, "_COMPACT_AT", 50)
+    monkeypatch.setattr(distinct, "MERGE_AT", 50)
+    monkeypatch.setattr(distinct, "BYTEMAP_FLUSH", 50)
+    monkeypatch.setattr(distinct, "BYTEMAP_LIMIT", bytemap_limit)
     fake_plugins.EVALUATED.clear()
     spec = TrialSpec(
         cell(ndim=2, ndiv=4, budget=3000, stop="budget", targets=(-1.0,)),

@@ -17,8 +17,10 @@ class BowlCosine:
         grid's minimum is the sum of the per-dimension minima (still exact).
 
     The rollout's controls are the physical control values (pair with simulator
-    ``identity``). The cost is separable, so the grid minimum and the number of
-    configurations at or below any threshold are counted exactly per dimension.
+    ``identity``). The cost is separable: it declares ``separable_terms()``, so the harness
+    costs a batch by gathering per-dimension terms, and the grid minimum and the number of
+    configurations at or below any threshold are counted exactly from the sorted terms.
+    The terms are added left to right, dimension 0 first, in ``cost`` as in the harness.
     """
 
     def __init__(self, space, rng, world=None, *, f: float = 6.0, d: str = "grid") -> None:
@@ -38,22 +40,33 @@ class BowlCosine:
             self.d = rng.uniform(lo, hi)
         self._a = 0.05 * self.f**2
         self._w = 2 * np.pi * self.f
-        # per-dimension cost of every grid value, sorted: the exact global minimum and K
-        self._terms = [
-            np.sort(self._term(space.grid_values(j) - self.d[j])) for j in range(space.ndim)
-        ]
+        # per-dimension cost of every grid value; sorted, they give the exact minimum and K
+        self._grid_terms = np.stack(
+            [self._term(space.grid_values(j) - self.d[j]) for j in range(space.ndim)]
+        )
+        self._terms = [np.sort(t) for t in self._grid_terms]
 
     def _term(self, x: np.ndarray) -> np.ndarray:
         return self._a * x * x - np.cos(self._w * x) + 1.0
 
     def cost(self, rollout) -> np.ndarray:
-        # the same operations as _term, so costs and the exact counts agree to the bit
-        return self._term(rollout.controls - self.d).sum(axis=-1)
+        # the same operations as the grid terms, added left to right: costs, the harness's
+        # gathered sums and the exact counts agree to the bit
+        terms = self._term(rollout.controls - self.d)
+        total = terms[..., 0].copy()
+        for j in range(1, terms.shape[-1]):
+            total += terms[..., j]
+        return total
+
+    def separable_terms(self) -> np.ndarray:
+        """``(ndim, 2**ndiv + 1)``: the term of every grid value along every dimension."""
+        return self._grid_terms
 
     def global_minimum(self) -> float:
         return float(sum(t[0] for t in self._terms))
 
-    def count_at_most(self, threshold: float) -> int:
+    def count_at_most(self, threshold: float) -> int | None:
+        """The exact K, or None when counting it would take more than ``COUNT_WORK`` steps."""
         return count_sums_at_most(self._terms, threshold)
 
     def instance(self) -> dict:
@@ -62,13 +75,25 @@ class BowlCosine:
         return {"d": self.d.tolist()}
 
 
-def count_sums_at_most(sorted_terms: list[np.ndarray], threshold: float) -> int:
+#: the most partial sums the depth-first count expands before it gives up (K unknown)
+COUNT_WORK = 2_000_000
+
+
+class _TooMuchWork(Exception):
+    pass
+
+
+def count_sums_at_most(
+    sorted_terms: list[np.ndarray], threshold: float, work: int = COUNT_WORK
+) -> int | None:
     """How many tuples (one value from each sorted array) sum to at most ``threshold``.
 
     Meet in the middle when both halves of the dimensions have at most 2**21 combinations:
     every sum of the first half against the sorted sums of the second, by bisection.
     Otherwise depth-first over the dimensions with pruning: only partial sums that can
-    still stay under the threshold are expanded, and the last dimension is bisected.
+    still stay under the threshold are expanded, and the last dimension is bisected. That
+    count is exponential for loose thresholds in many dimensions, so it stops after
+    ``work`` expansions and returns None: K is then unknown, never a hang.
     """
     half = len(sorted_terms) // 2
     if half and all(
@@ -82,6 +107,8 @@ def count_sums_at_most(sorted_terms: list[np.ndarray], threshold: float) -> int:
     ceilings = np.cumsum([t[-1] for t in sorted_terms][::-1])[::-1].tolist() + [0.0]
     sizes = np.cumprod([len(t) for t in sorted_terms][::-1], dtype=object)[::-1].tolist()
 
+    budget = [work]
+
     def count(j: int, remaining: float) -> int:
         terms = sorted_terms[j]
         if remaining >= ceilings[j]:  # every completion fits: count them without expanding
@@ -89,12 +116,19 @@ def count_sums_at_most(sorted_terms: list[np.ndarray], threshold: float) -> int:
         if j == len(sorted_terms) - 1:
             return int(np.searchsorted(terms, remaining, side="right"))
         limit = remaining - floors[j + 1]
+        expand = terms[: np.searchsorted(terms, limit, side="right")].tolist()
+        budget[0] -= len(expand)
+        if budget[0] < 0:
+            raise _TooMuchWork
         total = 0
-        for v in terms[: np.searchsorted(terms, limit, side="right")].tolist():
+        for v in expand:
             total += count(j + 1, remaining - v)
         return total
 
-    return count(0, threshold)
+    try:
+        return count(0, threshold)
+    except _TooMuchWork:
+        return None
 
 
 def _all_sums(terms: list[np.ndarray]) -> np.ndarray:

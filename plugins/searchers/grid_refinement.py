@@ -22,10 +22,11 @@ class GridRefinement(BaseSearcher):
       order: "raster" (C order of the index vector: the last dimension varies fastest)
         or "shuffled" (each level in a random order; levels of more than 2**24 grid
         points use a random affine permutation of the level instead of a full shuffle).
-      batch: configurations per ask (default 1024).
+      batch: configurations per ask (default 16384: numpy's cost per call is then
+        under 2% of a batch).
     """
 
-    def __init__(self, space, rng, *, order: str = "raster", batch: int = 1024) -> None:
+    def __init__(self, space, rng, *, order: str = "raster", batch: int = 16384) -> None:
         super().__init__(space, rng)
         if order not in ("raster", "shuffled"):
             raise ValueError(f"order must be 'raster' or 'shuffled', got {order!r}")
@@ -82,13 +83,26 @@ class GridRefinement(BaseSearcher):
             else:
                 codes = np.arange(self._pos, stop, dtype=np.int64)
             self._pos = stop
-            grid = np.stack(np.unravel_index(codes, (self._side,) * self.space.ndim), axis=-1)
+            grid = self._unravel(codes)
             if self._level > 1:
                 # points where every coordinate is even were seen at the coarser level
-                keep = np.any(grid % 2 == 1, axis=1)
-                grid = grid[keep]
+                odd = grid[:, 0].copy()
+                for j in range(1, self.space.ndim):
+                    odd |= grid[:, j]
+                grid = grid[(odd & 1).astype(bool)]
             if len(grid):
-                return grid.astype(np.int64) * self._step
+                grid *= self._step
+                return grid
+
+    def _unravel(self, codes: np.ndarray) -> np.ndarray:
+        """Level coordinates of raster codes: C order, the last dimension fastest."""
+        ndim, side = self.space.ndim, self._side
+        grid = np.empty((len(codes), ndim), dtype=np.int64)
+        rest = codes
+        for j in range(ndim - 1, 0, -1):
+            rest, grid[:, j] = np.divmod(rest, side)
+        grid[:, 0] = rest
+        return grid
 
     def tell(self, batch: np.ndarray, costs: np.ndarray) -> None:
         pass

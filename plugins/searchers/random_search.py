@@ -7,6 +7,7 @@ import numpy as np
 from harness import BaseSearcher, hookimpl
 
 _PERMUTE_LIMIT = 2**24
+_DRAW_AT_LEAST = 1024  # small batches are cut from draws of this many rows
 
 
 class RandomSearch(BaseSearcher):
@@ -15,10 +16,12 @@ class RandomSearch(BaseSearcher):
     Options:
       replacement: true (the paper) draws with replacement; false never proposes a
         configuration twice and is exhausted after n_config proposals.
-      batch: configurations per ask (default 256); counting is per configuration.
+      batch: configurations per ask (default 16384: numpy's cost per call is then under
+        2% of a batch); counting is per configuration, so a hit inside a batch counts the
+        cycles up to it.
     """
 
-    def __init__(self, space, rng, *, replacement: bool = True, batch: int = 256) -> None:
+    def __init__(self, space, rng, *, replacement: bool = True, batch: int = 16384) -> None:
         super().__init__(space, rng)
         if not isinstance(batch, int) or isinstance(batch, bool) or batch < 1:
             raise ValueError(f"batch must be an integer >= 1, got {batch!r}")
@@ -29,6 +32,8 @@ class RandomSearch(BaseSearcher):
         self._order: np.ndarray | None = None
         self._pos = 0
         self._seen: set | None = None
+        self._drawn: np.ndarray | None = None  # rows drawn ahead for small batches
+        self._drawn_pos = 0
         if not self.replacement:
             if space.flat_fits and space.n_config <= _PERMUTE_LIMIT:
                 self._order = rng.permutation(space.n_config)
@@ -37,7 +42,15 @@ class RandomSearch(BaseSearcher):
 
     def ask(self) -> np.ndarray:
         if self.replacement:
-            return self.space.sample(self.rng, self.batch)
+            if self.batch >= _DRAW_AT_LEAST:
+                return self.space.sample(self.rng, self.batch)
+            # one numpy call per row would cost more than the rest of the round: draw rows
+            # ahead (the same uniform, independent draws) and hand them out a batch at a time
+            if self._drawn is None or self._drawn_pos + self.batch > len(self._drawn):
+                self._drawn = self.space.sample(self.rng, _DRAW_AT_LEAST // self.batch * self.batch)
+                self._drawn_pos = 0
+            start, self._drawn_pos = self._drawn_pos, self._drawn_pos + self.batch
+            return self._drawn[start : self._drawn_pos]
         if self._order is not None:
             chunk = self._order[self._pos : self._pos + self.batch]
             self._pos += len(chunk)
