@@ -2,8 +2,8 @@ from __future__ import annotations
 
 import math
 
+from harness.results import TargetResult, TrialResult
 from harness.summary import _count, format_table, speedups, summarise
-from harness.trial import TargetResult, TrialResult
 
 
 def result(searcher: str, trial: int, cycles: int | None, budget: int = 100, n_config: int = 1000):
