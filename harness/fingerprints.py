@@ -7,7 +7,7 @@ module on ``HILLBENCH_PLUGINS``, a source checkout) is fingerprinted by a hash o
 the module that registered it, the module its factory is defined in, and every module those
 import, transitively, from the same source tree (not the harness, not the standard library, not
 site-packages). The harness is fingerprinted the same way: its version when installed from a
-wheel, else a hash of :data:`RESULT_MODULES`, the harness code that computes a result.
+wheel, else a hash of :func:`result_modules`, the harness code that computes a result.
 
 Only the plugins a trial uses count, so installing an unrelated plugin changes no identity. A
 fingerprint depends on file contents only (no paths, times or process state): every process
@@ -25,17 +25,14 @@ import sys
 import sysconfig
 from pathlib import Path
 
-#: The harness modules whose code determines a result: the trial loop, the control space, the
-#: seeds and targets (specs), the protocols' defaults, the exact tables and the closed-loop
-#: drive. Editing any of them, in a development install, re-runs trials. (Running, storing and
-#: reporting code is left out: it moves numbers, it does not make them.)
-RESULT_MODULES = (
-    "harness.trial",
-    "harness.space",
-    "harness.specs",
-    "harness.protocols",
-    "harness.tables",
-    "harness.closed_loop",
+#: Where the harness code that computes a result starts: the trial loop, the exact tables and
+#: the closed-loop drive. With every harness module they import (transitively, except
+#: :data:`NOT_RESULT_MODULES`) they make the harness's fingerprint in a development install:
+#: edit one, and trials run again.
+RESULT_ROOTS = ("harness.trial", "harness.tables", "harness.closed_loop")
+#: Imported by that code but making no number: plugin loading, errors, this module.
+NOT_RESULT_MODULES = frozenset(
+    {"harness", "harness.plugins", "harness.hookspecs", "harness.errors", "harness.fingerprints"}
 )
 
 _LIB_DIRS = tuple(
@@ -175,7 +172,7 @@ _HARNESS: str | None = None
 
 def harness_fingerprint() -> str:
     """The harness's fingerprint: its version when installed from a wheel, else a hash of
-    :data:`RESULT_MODULES` (a development install)."""
+    :func:`result_modules` (a development install)."""
     global _HARNESS
     if _HARNESS is None:
         try:
@@ -187,9 +184,24 @@ def harness_fingerprint() -> str:
         if is_fixed_install(dist):
             _HARNESS = f"hillbench=={dist.version}"
         else:
-            files = {m: p for m in RESULT_MODULES if (p := _module_file(m)) is not None}
-            _HARNESS = "src:" + hash_sources(files)
+            _HARNESS = "src:" + hash_sources(result_modules())
     return _HARNESS
+
+
+def result_modules() -> dict[str, Path]:
+    """The harness modules that compute a result: :data:`RESULT_ROOTS` and what they import."""
+    found: dict[str, Path] = {}
+    todo = list(RESULT_ROOTS)
+    while todo:
+        name = todo.pop()
+        if name in found or name in NOT_RESULT_MODULES or not name.startswith("harness."):
+            continue
+        path = _module_file(name)
+        if path is None or _HARNESS_DIR not in path.parents:
+            continue
+        found[name] = path
+        todo.extend(_imported_names(path, name, path.name == "__init__.py") - set(found))
+    return found
 
 
 def module_of(obj: object) -> str | None:

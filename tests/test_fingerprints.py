@@ -216,16 +216,21 @@ def test_fixed_installs_use_their_version_editable_ones_their_source(tmp_path, m
 
 
 def test_the_harness_fingerprint_follows_its_result_code(tmp_path, monkeypatch):
-    copy = tmp_path / "trial.py"
-    real = Path(fingerprints.__file__).with_name("trial.py")
-    copy.write_bytes(real.read_bytes())
-    files = {m: fingerprints._module_file(m) for m in fingerprints.RESULT_MODULES}
+    modules = fingerprints.result_modules()
+    # the trial loop and what it imports; not the plugin loader, not the runner or the store
+    assert {"harness.trial", "harness.space", "harness.tables", "harness.specs"} <= set(modules)
+    assert not {"harness.plugins", "harness.suite", "harness.store"} & set(modules)
+    copy = tmp_path / "space.py"
+    copy.write_bytes(modules["harness.space"].read_bytes())
+    real = fingerprints._module_file
     monkeypatch.setattr(fingerprints, "_HARNESS", None)
     first = fingerprints.harness_fingerprint()
     assert first.startswith("src:")  # the tests run on a development install
     monkeypatch.setattr(
-        fingerprints, "_module_file", lambda m: copy if m == "harness.trial" else files[m]
+        fingerprints, "_module_file", lambda m: copy if m == "harness.space" else real(m)
     )
+    monkeypatch.setattr(fingerprints, "_HARNESS_DIR", copy.parent)  # the copy counts as harness
+    monkeypatch.setattr(fingerprints, "result_modules", lambda: {**modules, "harness.space": copy})
     monkeypatch.setattr(fingerprints, "_HARNESS", None)
     assert fingerprints.harness_fingerprint() == first  # same bytes, other path: same
     copy.write_text(copy.read_text() + "\n# an edit\n")
