@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from cli_args import serial_run
+from helpers import serial_run
 
 from harness.cli import main
 from harness.closed_loop import run_drive, shifted_plan

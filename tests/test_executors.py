@@ -6,6 +6,7 @@ import re
 import textwrap
 
 import pytest
+from helpers import NDIM_2_3, THREE, bowl, suite
 
 from harness import executors
 from harness.cli import main
@@ -21,32 +22,13 @@ from harness.executors import (
 from harness.scenario import load_suite
 from harness.store import ResultsStore
 
-SUITE = """
-[suite]
-name = "ex"
-trials = 4
-seed = 3
-
-[[scenario]]
-name = "bowl"
-space = { ndim = 2, ndiv = 4, low = 0.0, high = 1.0 }
-simulator = "identity"
-heuristic = { name = "bowl-cosine", f = 4 }
-targets = [0.0, 0.05]
-budget = 3000
-searchers = ["rrhc", "grid-refinement", "random"]
-sweep = { "space.ndim" = [2, 3] }
-
-[[scenario]]
-name = "budget"
-space = { ndim = 2, ndiv = 3, low = 0.0, high = 1.0 }
-simulator = "identity"
-heuristic = { name = "bowl-cosine", f = 2 }
-targets = ["global"]
-budget = 200
-stop = "budget"
-searchers = ["rrhc", "random"]
-"""
+SUITE = suite(
+    "ex",
+    4,
+    3,
+    bowl(ndiv=4, f=4, targets="[0.0, 0.05]", budget=3000, searchers=THREE, sweep=NDIM_2_3),
+    bowl("budget", targets='["global"]', budget=200, stop='"budget"'),
+)
 
 EXTRA_PLUGIN = '''
 from harness import hookimpl

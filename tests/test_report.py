@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import base64
-import importlib.util
 import io
 import re
 import xml.etree.ElementTree as ET
@@ -11,61 +10,33 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from cli_args import serial_run
+from helpers import THREE, bowl, result, serial_run, suite
 
 from harness.cli import main
 from harness.commands import run as run_command
-from harness.results import TargetResult, TrialResult
+from harness.results import TargetResult
 from harness.specs import CellSpec, Component, Target, TrialSpec
 from harness.store import PlanEntry, ResultsStore
 
-SUITE = """
-[suite]
-name = "rep"
-trials = 3
-seed = 4
-
-[[scenario]]
-name = "dims"
-space = { ndim = 2, ndiv = 3, low = 0.0, high = 1.0 }
-simulator = "identity"
-heuristic = { name = "bowl-cosine", f = 2 }
-targets = [0.0, 0.05]
-budget = 800
-searchers = ["rrhc", "grid-refinement", "random"]
-sweep = { "space.ndim" = [1, 2] }
-
-[[scenario]]
-name = "divs"
-space = { ndim = 1, ndiv = 3, low = 0.0, high = 1.0 }
-simulator = "identity"
-heuristic = { name = "bowl-cosine", f = 2 }
-targets = [0.0]
-budget = 800
-searchers = ["rrhc", "random"]
-sweep = { "space.ndiv" = [2, 3, 4] }
-
-[[scenario]]
-name = "freq"
-space = { ndim = 2, ndiv = 3, low = 0.0, high = 1.0 }
-simulator = "identity"
-heuristic = "bowl-cosine"
-targets = [0.0]
-budget = 800
-searchers = ["rrhc", "random"]
-sweep = { "heuristic.f" = [1, 3] }
-
-[[scenario]]
-name = "anytime"
-space = { ndim = 2, ndiv = 3, low = 0.0, high = 1.0 }
-simulator = "identity"
-heuristic = { name = "bowl-cosine", f = 3 }
-targets = ["global"]
-budget = 300
-stop = "budget"
-searchers = ["rrhc", "random"]
-sweep = { "space.ndiv" = [2, 3] }
-"""
+DIMS = bowl(
+    "dims", targets="[0.0, 0.05]", budget=800, searchers=THREE, sweep='{ "space.ndim" = [1, 2] }'
+)
+SUITE = suite(
+    "rep",
+    3,
+    4,
+    DIMS,
+    bowl("divs", ndim=1, budget=800, sweep='{ "space.ndiv" = [2, 3, 4] }'),
+    bowl("freq", f=None, budget=800, sweep='{ "heuristic.f" = [1, 3] }'),
+    bowl(
+        "anytime",
+        f=3,
+        targets='["global"]',
+        budget=300,
+        stop='"budget"',
+        sweep='{ "space.ndiv" = [2, 3] }',
+    ),
+)
 
 
 def _robot_trials(store: ResultsStore) -> None:
@@ -90,22 +61,11 @@ def _robot_trials(store: ResultsStore) -> None:
             spec = TrialSpec(cell, Component(name), k, 0)
             hit = int(rng.integers(scale // 2, scale * 3 // 2))
             trace = [(1, 5.0), (hit // 2, 0.5), (hit, 0.04)]
-            r = TrialResult(
-                suite="paper-rw",
-                scenario="wide-coarse",
-                cell={},
-                searcher=name,
-                searcher_options={},
-                trial=k,
-                seed=spec.seed,
-                n_config=6561,
-                budget=5000,
-                instance={},
+            r = result(
+                spec,
                 targets={"global": TargetResult("global", 0.04, 1e-9, hit, 2)},
                 best_cost=0.04,
-                cycles=5000,
                 distinct=4000,
-                wall_s=0.1,
                 trace=trace,
             )
             ident = spec.identity({"x": "1"})
@@ -211,12 +171,8 @@ def test_export_formats_have_the_same_fields(filled):
 
 
 def test_main_job_writes_results_report_and_recordings(tmp_path, monkeypatch, capsys):
-    if importlib.util.find_spec("harness.recording") is None:
-        pytest.skip("harness.recording (the recorder, another issue) is not in this tree yet")
     tiny = tmp_path / "quick.toml"
-    tiny.write_text(
-        SUITE.split('[[scenario]]\nname = "divs"')[0].replace("trials = 3", "trials = 2")
-    )
+    tiny.write_text(suite("rep", 2, 4, DIMS))
     monkeypatch.setattr(run_command, "DEFAULT_SCENARIO", Path(tiny))
     monkeypatch.chdir(tmp_path)
     assert main(["run", "--executor", "serial"]) == 0  # no file: the quick suite, default outputs

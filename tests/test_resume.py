@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 
 import pytest
-from cli_args import serial_run
+from helpers import NDIM_1_2, bowl, serial_run, suite
 
 from harness.cli import main
 from harness.plugins import load_registry
@@ -61,40 +61,23 @@ def register_searchers(register):
     register("flaky", Flaky)
 '''
 
-SLOW_SUITE = """
-[suite]
-name = "slow"
-trials = 10
-seed = 1
+SLOW_SUITE = suite(
+    "slow",
+    10,
+    1,
+    bowl(
+        "slow",
+        f=None,
+        budget=8,
+        stop='"budget"',
+        searchers='[{ name = "random", batch = 4 }, { name = "rrhc" }]',
+        sweep='{ "heuristic.f" = [2, 3, 4] }',
+    ).replace('"bowl-cosine"', '"slow-bowl"'),
+)
 
-[[scenario]]
-name = "slow"
-space = { ndim = 2, ndiv = 3, low = 0.0, high = 1.0 }
-simulator = "identity"
-heuristic = "slow-bowl"
-targets = [0.0]
-budget = 8
-stop = "budget"
-searchers = [{ name = "random", batch = 4 }, { name = "rrhc" }]
-sweep = { "heuristic.f" = [2, 3, 4] }
-"""
 
-SMALL_SUITE = """
-[suite]
-name = "small"
-trials = 3
-seed = 2
-
-[[scenario]]
-name = "bowl"
-space = { ndim = 2, ndiv = 3, low = 0.0, high = 1.0 }
-simulator = "identity"
-heuristic = { name = "bowl-cosine", f = F }
-targets = [0.0]
-budget = 500
-searchers = ["rrhc", "random"]
-sweep = { "space.ndim" = [1, 2] }
-"""
+def small_suite(f: int, searchers: str = '["rrhc", "random"]') -> str:
+    return suite("small", 3, 2, bowl(f=f, budget=500, searchers=searchers, sweep=NDIM_1_2))
 
 
 @pytest.fixture
@@ -165,13 +148,13 @@ def test_an_edited_scenario_gets_new_trials_not_the_old_ones(tmp_path, capsys):
     scen = tmp_path / "small.toml"
     db = tmp_path / "r.sqlite"
     base = serial_run(scen, db)
-    scen.write_text(SMALL_SUITE.replace("F", "2"))
+    scen.write_text(small_suite(2))
     assert main(base) == 0
     assert "12 trials; 0 already stored" in capsys.readouterr().out
     assert main(base) == 0
     assert "12 trials; 12 already stored" in capsys.readouterr().out  # plain rerun: all resumed
 
-    scen.write_text(SMALL_SUITE.replace("F", "3"))  # a changed heuristic: nothing carries over
+    scen.write_text(small_suite(3))  # a changed heuristic: nothing carries over
     assert main(base) == 0
     assert "12 trials; 0 already stored" in capsys.readouterr().out
     with ResultsStore.open(db, create=False) as store:
@@ -180,7 +163,7 @@ def test_an_edited_scenario_gets_new_trials_not_the_old_ones(tmp_path, capsys):
         assert len(latest) == 12
         assert {t.config["heuristic"]["options"]["f"] for t in latest} == {3}
 
-    scen.write_text(SMALL_SUITE.replace("F", "2"))  # and back: the old trials are found again
+    scen.write_text(small_suite(2))  # and back: the old trials are found again
     assert main(base) == 0
     assert "12 trials; 12 already stored" in capsys.readouterr().out
 
@@ -189,11 +172,7 @@ def test_failed_trials_are_stored_reported_and_retried(plugin_dir, capsys):
     flag = plugin_dir / "flag"
     flag.write_text("fail")
     scen = plugin_dir / "flaky.toml"
-    scen.write_text(
-        SMALL_SUITE.replace("F", "2").replace(
-            '["rrhc", "random"]', f'["rrhc", {{ name = "flaky", flag = "{flag}" }}]'
-        )
-    )
+    scen.write_text(small_suite(2, f'["rrhc", {{ name = "flaky", flag = "{flag}" }}]'))
     db = plugin_dir / "r.sqlite"
     base = ["--plugin", "hb_slow_plugin", *serial_run(scen, db)]
     # a plugin that raises does not sink the suite: every trial ran and is stored, and
@@ -217,7 +196,7 @@ def test_failed_trials_are_stored_reported_and_retried(plugin_dir, capsys):
 
 def test_jsonl_lists_every_trial_of_the_suite_resumed_ones_included(tmp_path, capsys):
     scen = tmp_path / "small.toml"
-    scen.write_text(SMALL_SUITE.replace("F", "2"))
+    scen.write_text(small_suite(2))
     db = tmp_path / "r.sqlite"
     base = serial_run(scen, db, "--quiet")
     assert main([*base, "--trials", "2"]) == 0

@@ -1,6 +1,7 @@
 from __future__ import annotations
 
 import textwrap
+from pathlib import Path
 
 import pytest
 
@@ -135,18 +136,19 @@ def test_second_scenario_errors_point_into_it(tmp_path, registry):
         load_suite(path, registry)
 
 
-def test_shipped_scenarios_validate(registry):
-    from pathlib import Path
+SHIPPED = sorted((Path(__file__).parents[1] / "scenarios").glob("*.toml"))
 
-    files = sorted((Path(__file__).parents[1] / "scenarios").glob("*.toml"))
-    assert files
-    for f in files:
-        try:
-            load_suite(f, registry)
-        except ScenarioError as err:
-            if "unknown" in str(err) and "available" in str(err):
-                pytest.skip(f"{f.name} names a plugin not installed here: {err}")
-            raise
+
+def test_the_scenarios_are_there():
+    assert {f.name for f in SHIPPED} >= {"quick.toml", "paper-systematic.toml"}
+
+
+@pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.name)
+def test_shipped_scenarios_validate(path, registry):
+    """Every shipped file loads with the built-in plugins, and no error is excused: a
+    misspelt searcher fails here (a part whose optional dependency is missing still loads)."""
+    suite = load_suite(path, registry)
+    assert suite.cells and suite.trial_specs()
 
 
 @pytest.mark.parametrize(

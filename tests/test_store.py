@@ -6,7 +6,7 @@ import math
 import sqlite3
 
 import pytest
-from cli_args import serial_run
+from helpers import bowl, result, serial_run, suite
 
 from harness.cli import main
 from harness.records import record
@@ -14,21 +14,7 @@ from harness.results import TargetResult, TrialResult
 from harness.specs import CellSpec, Component, Target, TrialSpec
 from harness.store import PlanEntry, ResultsStore, StoreError
 
-SUITE = """
-[suite]
-name = "st"
-trials = 2
-seed = 5
-
-[[scenario]]
-name = "bowl"
-space = { ndim = 2, ndiv = 3, low = 0.0, high = 1.0 }
-simulator = "identity"
-heuristic = { name = "bowl-cosine", f = 2 }
-targets = [0.0]
-budget = 400
-searchers = ["rrhc", "random"]
-"""
+SUITE = suite("st", 2, 5, bowl())
 
 
 def _spec(ndim=2, ndiv=3, trial=0, searcher="rrhc") -> TrialSpec:
@@ -49,17 +35,8 @@ def _spec(ndim=2, ndiv=3, trial=0, searcher="rrhc") -> TrialSpec:
 
 
 def _result(spec: TrialSpec, error: str | None = None) -> TrialResult:
-    n_config = (2 ** spec.cell.space["ndiv"] + 1) ** spec.cell.space["ndim"]
-    return TrialResult(
-        suite="s",
-        scenario="sc",
-        cell=dict(spec.cell.cell),
-        searcher=spec.searcher.name,
-        searcher_options=dict(spec.searcher.options),
-        trial=spec.trial,
-        seed=spec.seed,
-        n_config=n_config,
-        budget=1000,
+    return result(
+        spec,
         instance={"d_index": [1, 2]},
         targets={
             "0": TargetResult("0", 0.0, 1e-9, None if error else 17, 1),
@@ -69,7 +46,6 @@ def _result(spec: TrialSpec, error: str | None = None) -> TrialResult:
         cycles=17,
         distinct=15,
         wall_s=0.25,
-        exhausted=False,
         trace=[(1, 3.5), (9, 0.25), (17, 0.0)],
         error=error,
     )

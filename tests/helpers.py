@@ -1,0 +1,92 @@
+"""What the suite-runner, store and report tests share: scenario text, command lines, results."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from harness.results import TargetResult, TrialResult
+from harness.space import ControlSpace
+from harness.specs import TrialSpec
+
+
+def serial_run(scenario: Path, db: Path, *extra: str) -> list[str]:
+    """``hillbench run`` in this process, nothing recorded, no report: a store-only run."""
+    return [
+        "run", str(scenario), "--db", str(db), "--executor", "serial",
+        "--record", "none", "--no-report", *extra,
+    ]  # fmt: skip
+
+
+def bowl(
+    name: str = "bowl",
+    *,
+    ndim: int = 2,
+    ndiv: int = 3,
+    f: int | str | None = 2,
+    targets: str = "[0.0]",
+    budget: int | str = 400,
+    searchers: str = '["rrhc", "random"]',
+    sweep: str | None = None,
+    **more: str,
+) -> str:
+    """A ``[[scenario]]`` of Eq. 1 on the identity simulator; ``more`` adds ``key = value``
+    lines (values as TOML text), ``f=None`` leaves the heuristic's default frequency."""
+    heuristic = '"bowl-cosine"' if f is None else f'{{ name = "bowl-cosine", f = {f} }}'
+    lines = [
+        "[[scenario]]",
+        f'name = "{name}"',
+        f"space = {{ ndim = {ndim}, ndiv = {ndiv}, low = 0.0, high = 1.0 }}",
+        'simulator = "identity"',
+        f"heuristic = {heuristic}",
+        f"targets = {targets}",
+        f"budget = {budget}",
+        *(f"{k} = {v}" for k, v in more.items()),
+        f"searchers = {searchers}",
+    ]
+    if sweep is not None:
+        lines.append(f"sweep = {sweep}")
+    return "\n".join(lines) + "\n"
+
+
+def suite(name: str, trials: int, seed: int, *scenarios: str) -> str:
+    """A scenario file: the ``[suite]`` table, then the scenarios."""
+    head = f'[suite]\nname = "{name}"\ntrials = {trials}\nseed = {seed}\n'
+    return "\n".join([head, *scenarios])
+
+
+def write(directory: Path, text: str, filename: str = "suite.toml") -> Path:
+    path = directory / filename
+    path.write_text(text)
+    return path
+
+
+def result(spec: TrialSpec, **fields) -> TrialResult:
+    """A made-up result for ``spec`` (the store and report tests need no real trial);
+    ``fields`` override the defaults."""
+    out = {
+        "suite": spec.cell.suite,
+        "scenario": spec.cell.scenario,
+        "cell": dict(spec.cell.cell),
+        "searcher": spec.searcher.name,
+        "searcher_options": dict(spec.searcher.options),
+        "trial": spec.trial,
+        "seed": spec.seed,
+        "n_config": ControlSpace(**spec.cell.space).n_config,
+        "budget": spec.cell.budget,
+        "instance": {},
+        "targets": {
+            t.label: TargetResult(t.label, 0.0, t.tol, None, None) for t in spec.cell.targets
+        },
+        "best_cost": 0.0,
+        "cycles": spec.cell.budget,
+        "distinct": spec.cell.budget,
+        "wall_s": 0.1,
+    }
+    out.update(fields)
+    return TrialResult(**out)
+
+
+#: the paper's three searchers, and the sweeps the runner tests use
+THREE = '["rrhc", "grid-refinement", "random"]'
+NDIM_1_2 = '{ "space.ndim" = [1, 2] }'
+NDIM_2_3 = '{ "space.ndim" = [2, 3] }'
