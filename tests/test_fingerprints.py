@@ -11,7 +11,7 @@ import textwrap
 from pathlib import Path
 
 import pytest
-from cli_args import serial_run
+from helpers import serial_run
 
 from harness import fingerprints
 from harness.cli import main
