@@ -102,7 +102,9 @@ def make_tasks(
     """Group trials into tasks of about 1/(workers*per_worker) of the estimated work.
 
     The searchers of one cell and trial index stay in one task when they may share a cost
-    table (``shares_table``); other trials are independent units. Units are packed in suite
+    table (``shares_table``); closed-loop drives on the same world instance (every searcher
+    and cell of a trial index) stay in one task, so the worker builds the corridor once
+    (harness/closed_loop.py keeps it); other trials are independent units. Units are packed in suite
     order until a task holds its share of the work or ``max_items`` trials, so a heavy trial
     is a task of its own (its result is stored, and the progress moves, as soon as it is done)
     and light ones travel in bulk. Tasks come largest first: the long ones start early and
@@ -110,7 +112,10 @@ def make_tasks(
     """
     units: dict[tuple, list[WorkItem]] = {}
     for n, item in enumerate(items):
-        key = (id(item.spec.cell), item.spec.trial) if shares_table(item.spec) else (n,)
+        if item.spec.cell.closed_loop is not None:  # every drive on one corridor builds it once
+            key = ("drives", item.spec.world_seed)
+        else:
+            key = (id(item.spec.cell), item.spec.trial) if shares_table(item.spec) else (n,)
         units.setdefault(key, []).append(item)
     costs = [sum(estimated_cycles(i.spec) for i in g) for g in units.values()]
     total = sum(costs)

@@ -35,6 +35,7 @@ from typing import Any
 
 import numpy as np
 
+from harness import drive_report
 from harness.stats import (
     REFERENCE,
     Speedup,
@@ -53,7 +54,9 @@ SWEEP_FIGURES = {
     "heuristic.f": ("fig5", "f"),
 }
 PAPER_SEARCHERS = ("rrhc", "grid-refinement", "random")
-FIGURE_PREFIXES = ("fig3-", "fig4-", "fig5-", "fig7-", "fig8-", "anytime-", "ecdf-")
+FIGURE_PREFIXES = (
+    "fig3-", "fig4-", "fig5-", "fig7-", "fig8-", "anytime-", "ecdf-", drive_report.FIGURE_PREFIX,
+)  # fmt: skip
 
 #: The paper's section 4 (real-world verification): mean cycles to the global minimum per
 #: searcher, and the mean minimum cost, for each corridor and control resolution.
@@ -610,7 +613,8 @@ def build_report(
                 old.unlink()
     figs = _Figures(figdir)
     trials = store.load_latest(suites)
-    stats = target_stats(trials)
+    drives = [t for t in trials if t.result.drive is not None]  # closed loop: their own section
+    stats = target_stats([t for t in trials if t.result.drive is None])
     ups = {(u.suite, u.scenario, u.cell_label, u.target, u.searcher): u for u in speedups(stats)}
     recs = _Recordings(recordings or _recording_roots(store))
 
@@ -727,6 +731,8 @@ def build_report(
                 ],
                 rows,
             )
+
+    drive_report.add_section(doc, figs, drives)
 
     if paper_rows:
         doc.h(2, "The paper's real-world numbers beside the measured ones")

@@ -373,3 +373,48 @@ def test_a_closed_loop_cell_takes_no_budget(tmp_path, registry):
     path.write_text(path.read_text() + "budget = 100\n")
     with pytest.raises(ScenarioError, match=r"s.toml:\d+: budget: a closed_loop cell spends"):
         load_suite(path, registry)
+
+
+def test_wilson_interval_matches_scipy():
+    from scipy.stats import binomtest
+
+    from harness.drive_report import wilson
+
+    for k, n in [(0, 4), (3, 4), (4, 4), (5, 10), (17, 40)]:
+        ref = binomtest(k, n).proportion_ci(confidence_level=0.95, method="wilson")
+        assert wilson(k, n) == pytest.approx((ref.low, ref.high), abs=1e-12)
+
+
+def test_the_report_has_the_closed_loop_trade_off(tmp_path, registry):
+    from harness.drive_report import wilson
+    from harness.report import build_report
+
+    path = write_suite(tmp_path / "s.toml", TRIALS="3", CPS="20", SEARCHERS='["rrhc", "random"]')
+    text = path.read_text().replace(
+        "closed_loop = { cycles_per_step = 20, max_steps = 40 }",
+        "closed_loop = { cycles_per_step = 20, max_steps = 40 }\n"
+        'sweep = { "closed_loop.cycles_per_step" = [2, 200] }',
+    )
+    path.write_text(text)
+    db = tmp_path / "r.sqlite"
+    assert main(serial_run(path, db, "--quiet")) == 0
+    with ResultsStore.open(db, create=False) as store:
+        drives = store.load()
+        paths = build_report(store, tmp_path / "rep")
+    md = paths.md.read_text()
+    assert "## Closed loop: the robot drives the corridor" in md
+    assert any(p.name.startswith("closed-loop-tradeoff-") for p in paths.images)
+    for searcher in ("rrhc", "random"):
+        for cps in (2, 200):
+            ds = [
+                t.result.drive
+                for t in drives
+                if t.searcher_label == searcher
+                and t.result.drive["closed_loop"]["cycles_per_step"] == cps
+            ]
+            k = sum(d["reached"] for d in ds)
+            lo, hi = wilson(k, len(ds))
+            row = f"| wide | coarse (ndiv=3) | {searcher} | {cps} | 3 | {k}/3 = {k / 3:.2f} "
+            assert f"{row}[{lo:.2f}, {hi:.2f}]" in md, row
+    # drives are not mixed into the open-loop statistics table
+    assert "| end |" not in md
