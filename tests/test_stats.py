@@ -7,7 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from harness.scenario import Suite
+from harness.executors import run_one
+from harness.results import TargetResult, TrialResult
 from harness.specs import CellSpec, Component, Target, TrialSpec
 from harness.stats import (
     anytime,
@@ -21,8 +22,7 @@ from harness.stats import (
     success_rate,
     target_stats,
 )
-from harness.suite import run_one
-from harness.trial import TargetResult, TrialResult
+from harness.suite import Suite
 
 
 def _result(
