@@ -16,17 +16,18 @@ it, with its table cache, for every task it runs.
 
 from __future__ import annotations
 
-import multiprocessing
+import contextlib
 import os
+import signal
 import threading
 import traceback
 from collections.abc import Callable, Iterable, Iterator, Sequence
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
 from typing import Any
 
 from harness.errors import HillbenchError
 from harness.plugins import PluginError, Registry, load_registry
+from harness.pool import STOP, TrialTimedOut, WorkerDied, WorkerPool
 from harness.results import TrialResult, failed_result
 from harness.space import ControlSpace
 from harness.specs import TrialSpec
@@ -168,51 +169,84 @@ def _tables():
 def run_one(
     spec: TrialSpec, registry: Registry, listener=None, tables: Tables | None = None
 ) -> TrialResult:
-    """Run a trial; a plugin that raises gives a failed result instead of an exception."""
+    """Run a trial; a plugin that raises gives a failed result instead of an exception.
+
+    Anything a plugin raises counts, ``SystemExit`` and other ``BaseException`` included (a
+    plugin must not end the process); only Ctrl-C (``KeyboardInterrupt``) goes through.
+    """
     try:
         return run_trial(spec, registry, listener=listener, tables=tables)
     except HillbenchError as err:  # a plugin that raised (PluginError), or a cell it cannot run
         return failed_result(spec, err)
+    except KeyboardInterrupt:
+        raise
+    except TrialTimedOut as err:
+        return failed_result(spec, err)
     except Exception as err:  # a bug outside any plugin still must not sink the suite
         tb = traceback.format_exception_only(type(err), err)[-1].strip()
         return failed_result(spec, RuntimeError(f"harness error: {tb}"))
+    except BaseException as err:  # SystemExit, GeneratorExit, a plugin's own BaseException
+        return failed_result(spec, PluginError(f"a plugin raised {type(err).__name__}: {err}"))
 
 
-def run_task(task: Task, config: WorkerConfig) -> list[tuple[str, TrialResult]]:
-    """Run a task's trials in order; what a worker executes. Never raises for a plugin's fault."""
+def _worker_setup(config: WorkerConfig) -> tuple[Registry, Tables | None]:
     try:
         registry = _registry(config.plugins)
     except PluginError as err:
         raise ExecutorError(f"worker (pid {os.getpid()}) cannot load the plugins: {err}") from err
-    tables = _tables() if config.tables else None
-    out = []
-    for item in task.items:
-        mine = registry.trial_identity(item.spec)
-        if mine != item.identity:  # other code here than where the trial was planned
-            code = registry.trial_code(item.spec)
-            err = PluginError(
-                f"worker (pid {os.getpid()}) has other code for this trial than the driver "
-                f"(here {code}); install the same plugins and versions on every worker, and do "
-                f"not edit plugin sources during a run"
-            )
-            out.append((item.identity, failed_result(item.spec, err)))
-            continue
-        listener = None
-        if config.recording is not None:
-            try:
-                listener = config.recording.listener_for(item.spec, item.identity)
-            except Exception as err:  # a broken recorder must not sink the suite either
-                out.append(
-                    (
-                        item.identity,
-                        failed_result(
-                            item.spec, RuntimeError(f"recording: {type(err).__name__}: {err}")
-                        ),
-                    )
-                )
-                continue
-        out.append((item.identity, run_one(item.spec, registry, listener, tables)))
-    return out
+    return registry, (_tables() if config.tables else None)
+
+
+def run_item(
+    item: WorkItem, config: WorkerConfig, registry: Registry, tables: Tables | None
+) -> tuple[str, TrialResult]:
+    """Run one trial in a worker: check its identity against this worker's code, attach its
+    recorder, run it. Never raises for a plugin's fault."""
+    mine = registry.trial_identity(item.spec)
+    if mine != item.identity:  # other code here than where the trial was planned
+        code = registry.trial_code(item.spec)
+        err = PluginError(
+            f"worker (pid {os.getpid()}) has other code for this trial than the driver "
+            f"(here {code}); install the same plugins and versions on every worker, and do "
+            f"not edit plugin sources during a run"
+        )
+        return item.identity, failed_result(item.spec, err)
+    listener = None
+    if config.recording is not None:
+        try:
+            listener = config.recording.listener_for(item.spec, item.identity)
+        except Exception as err:  # a broken recorder must not sink the suite either
+            err = RuntimeError(f"recording: {type(err).__name__}: {err}")
+            return item.identity, failed_result(item.spec, err)
+    return item.identity, run_one(item.spec, registry, listener, tables)
+
+
+def run_task(task: Task, config: WorkerConfig) -> list[tuple[str, TrialResult]]:
+    """Run a task's trials in order; what a worker executes. Never raises for a plugin's fault."""
+    registry, tables = _worker_setup(config)
+    return [run_item(item, config, registry, tables) for item in task.items]
+
+
+def _pool_entry(task: Task, config: WorkerConfig, started) -> Iterator[tuple[str, TrialResult]]:
+    """What a :class:`~harness.pool.WorkerPool` worker runs: one result per trial, each
+    announced (``started(i)``) so that a crash or a timeout is pinned on its trial."""
+    registry, tables = _worker_setup(config)
+    for i, item in enumerate(task.items):
+        started(i)
+        yield run_item(item, config, registry, tables)
+
+
+def _timeout_of(task: Task, i: int) -> float | None:
+    return task.items[i].spec.cell.trial_timeout
+
+
+def _failed_item(task: Task, i: int, err: Exception) -> tuple[str, TrialResult]:
+    item = task.items[i]
+    return item.identity, failed_result(item.spec, err)
+
+
+def _split(task: Task, positions: list[int]) -> Task:
+    return Task(task.index, tuple(task.items[i] for i in positions), task.cost)
 
 
 # -- executors ------------------------------------------------------------------------------
@@ -263,51 +297,72 @@ def _plugin_modules() -> list[str]:
 
 
 class SerialExecutor(Executor):
-    """In this process, one task after another: for debugging and for tiny suites."""
+    """In this process, one trial after another: for debugging and for tiny suites.
+
+    A trial timeout is enforced with ``SIGALRM`` (main thread only): it stops Python code that
+    loops or sleeps, not a hang inside native code. A crash of the process cannot be isolated
+    here; use the process pool for plugins that may crash.
+    """
 
     name = "serial"
 
     def run(self, tasks, config):
         for task in tasks:
-            yield run_task(task, config)
+            registry, tables = _worker_setup(config)
+            for item in task.items:
+                if STOP.is_set():
+                    return
+                with _alarm(item.spec.cell.trial_timeout):
+                    out = run_item(item, config, registry, tables)
+                yield [out]
+
+
+@contextlib.contextmanager
+def _alarm(seconds: float | None):
+    """Raise :class:`TrialTimedOut` in this (main) thread after ``seconds``."""
+    if not seconds or threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def ring(signum, frame):
+        raise TrialTimedOut(f"timed out after {seconds:g} s")
+
+    previous = signal.signal(signal.SIGALRM, ring)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
 
 
 class ProcessExecutor(Executor):
-    """A local process pool. Workers fork from a server that has imported the harness once."""
+    """A local process pool (:class:`harness.pool.WorkerPool`): a worker that crashes or hangs
+    fails the trial it was running, and is replaced; the other trials go on."""
 
     name = "process"
 
     def __init__(self, jobs: int | None = None) -> None:
         self.jobs = jobs or default_jobs()
-        ctx = multiprocessing.get_context("forkserver")
-        # the driver may run a progress thread: forking it is unsafe, a fork server is not.
-        # The server imports the harness and the installed plugins once; every worker forks
-        # from it with them loaded (a module that fails here is simply imported later).
-        ctx.set_forkserver_preload(["harness.executors", "harness.trial", *_plugin_modules()])
-        self._pool = ProcessPoolExecutor(max_workers=self.jobs, mp_context=ctx)
+        # the fork server imports the harness and the installed plugins once; every worker
+        # forks from it with them loaded (a module that fails here is simply imported later)
+        self._pool = WorkerPool(
+            self.jobs,
+            _pool_entry,
+            _timeout_of,
+            _failed_item,
+            _split,
+            preload=["harness.executors", "harness.trial", *_plugin_modules()],
+        )
 
     def run(self, tasks, config):
-        pending = {self._pool.submit(run_task, t, config) for t in tasks}
-        try:
-            while pending:
-                done, pending = wait(pending, timeout=IDLE_S, return_when=FIRST_COMPLETED)
-                if not done:
-                    yield []  # nothing finished for a while: let the driver show it is alive
-                for fut in done:
-                    yield fut.result()
-        finally:
-            for fut in pending:
-                fut.cancel()
+        yield from self._pool.run(tasks, config, IDLE_S)
 
     def close(self) -> None:
-        self._pool.shutdown(wait=True, cancel_futures=True)
+        self._pool.close()
 
     def abort(self) -> None:
-        procs = list(getattr(self._pool, "_processes", {}).values())  # no public handle
-        self._pool.shutdown(wait=False, cancel_futures=True)
-        for proc in procs:
-            if proc.is_alive():
-                proc.terminate()
+        self._pool.abort()
 
 
 class DaskExecutor(Executor):
@@ -361,16 +416,42 @@ class DaskExecutor(Executor):
             self._client.submit(run_task, t, cfg, pure=False, priority=len(tasks) - i)
             for i, t in enumerate(tasks)
         ]
+        of = dict(zip(futures, tasks, strict=True))
         pending = set(futures)
+        idle = 0.0
         try:
             while pending:
+                if STOP.is_set():
+                    return
                 try:
-                    done, pending = wait(pending, timeout=IDLE_S, return_when="FIRST_COMPLETED")
+                    done, pending = wait(pending, timeout=1.0, return_when="FIRST_COMPLETED")
                 except TimeoutError:
-                    yield []
+                    idle += 1.0
+                    if idle >= IDLE_S:
+                        idle = 0.0
+                        yield []
                     continue
+                idle = 0.0
                 for fut in done:
-                    yield fut.result()
+                    task = of.pop(fut)
+                    try:
+                        yield fut.result()
+                    except KeyboardInterrupt:
+                        raise
+                    except BaseException as err:  # a worker lost (KilledWorker, cancelled)
+                        if len(task.items) == 1:  # this trial is the one: fail it alone
+                            lost = WorkerDied(
+                                f"the Dask worker running this trial was lost: "
+                                f"{type(err).__name__}: {err}"
+                            )
+                            yield [_failed_item(task, 0, lost)]
+                            continue
+                        for i in range(len(task.items)):  # one by one, to find the culprit
+                            one = _split(task, [i])
+                            f = self._client.submit(run_task, one, cfg, pure=False)
+                            of[f] = one
+                            pending.add(f)
+                            futures.append(f)
         finally:
             self._client.cancel(futures)
 

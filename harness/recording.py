@@ -53,7 +53,7 @@ from typing import Any
 import numpy as np
 
 from harness.protocols import Rollout
-from harness.specs import TrialSpec, canonical, digest
+from harness.specs import TrialSpec, canonical, path_stem
 from harness.trial import TrialListener, TrialResult
 
 APPLICATION_ID = "hillbench"
@@ -90,15 +90,10 @@ PATH_REACH_PER_SEGMENT = 0.3
 #: The best path is drawn a little above the candidates' paths.
 _LIFT = np.array([0.0, 0.0, 0.008], dtype=np.float32)
 
-_SAFE = re.compile(r"[^A-Za-z0-9._,=+-]+")
-
 
 def safe_name(text: str, limit: int = 80) -> str:
-    """A file-system-safe version of a name (``rrhc[memory=True]`` -> ``rrhc_memory=True``)."""
-    out = _SAFE.sub("_", str(text)).strip("._") or "_"
-    if len(out) > limit:
-        out = f"{out[: limit - 9]}-{digest(text, 8)}"
-    return out
+    """A file-system-safe, collision-free stem for a name (:func:`harness.specs.path_stem`)."""
+    return path_stem(text, limit)
 
 
 def parse_mode(mode: str | int) -> int | None:

@@ -94,8 +94,9 @@ class ReportPaths:
 
 
 def _slug(*parts: Any) -> str:
-    text = "-".join(str(p) for p in parts if p not in (None, ""))
-    return re.sub(r"[^A-Za-z0-9.=_-]+", "_", text).strip("_")[:120] or "x"
+    from harness.specs import path_stem  # distinct names never share a figure file
+
+    return path_stem("-".join(str(p) for p in parts if p not in (None, "")) or "x", 120)
 
 
 def _num(x: float, lower: bool = False) -> str:

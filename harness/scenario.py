@@ -7,6 +7,7 @@ Every mistake names the file, the line, the key and the fix, e.g.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import itertools
 import math
 import re
@@ -38,12 +39,17 @@ SCENARIO_KEYS = {
     "stop": '"targets" (default) or "budget"',
     "evaluation": '"auto" (default), "direct" or "table"',
     "table_limit": "largest n_config to tabulate (default 2000000)",
+    "trial_timeout": "seconds a trial may run before it is stopped and failed (default: none)",
     "searchers": "a list of names or { name = ..., options... }",
     "sweep": '{ "dotted.key" = [values, ...] }',
     "trials": "trials per cell (overrides [suite] trials)",
     "closed_loop": "{ cycles_per_step = N, execute_segments = 1, max_steps = 200 }: drives",
 }
 SPACE_KEYS = {"ndim", "ndiv", "low", "high"}
+#: the store keeps seeds as 64-bit integers
+MAX_SEED = 2**63 - 1
+#: trials per cell: the plan of a suite holds every trial in memory
+MAX_TRIALS = 1_000_000
 
 
 class ScenarioError(HillbenchError):
@@ -150,16 +156,31 @@ def _set_dotted(raw: dict, dotted: str, value: Any) -> None:
 
 
 def load_suite(
-    path: str | Path, registry: Registry, trials: int | None = None, seed: int | None = None
+    path: str | Path,
+    registry: Registry,
+    trials: int | None = None,
+    seed: int | None = None,
+    trial_timeout: float | None = None,
 ) -> Suite:
-    """Read and validate a scenario file; raise :class:`ScenarioError` naming file and line."""
+    """Read and validate a scenario file; raise :class:`ScenarioError` naming file and line.
+
+    ``trials``, ``seed`` and ``trial_timeout`` override the file's (``run --trials`` ...).
+    """
     path = Path(path)
-    for what, value, least in (("trials", trials, 1), ("seed", seed, 0)):
-        if value is not None and (not _is_int(value) or value < least):
+    for what, value, least, most in (
+        ("trials", trials, 1, MAX_TRIALS),
+        ("seed", seed, 0, MAX_SEED),
+    ):
+        if value is not None and (not _is_int(value) or not least <= value <= most):
             # the caller's override, not the file's line (e.g. ``run --trials -2``)
             raise ScenarioError(
-                f"{what} = {value!r} (overriding {path}): must be an integer >= {least}"
+                f"{what} = {value!r} (overriding {path}): must be an integer from {least} to {most}"
             )
+    if trial_timeout is not None and not (_is_number(trial_timeout) and trial_timeout > 0):
+        raise ScenarioError(
+            f"trial timeout = {trial_timeout!r} (overriding {path}): must be a number of "
+            f"seconds > 0"
+        )
     try:
         text = path.read_text()
     except OSError as err:
@@ -197,8 +218,14 @@ def load_suite(
     suite_seed = suite_raw.get("seed", 0) if seed is None else seed
     if not _is_int(n_trials) or n_trials < 1:
         raise loc.error(None, "trials", f"must be an integer >= 1, got {n_trials!r}")
+    if n_trials > MAX_TRIALS:
+        raise loc.error(None, "trials", f"at most {MAX_TRIALS} trials per cell, got {n_trials}")
     if not _is_int(suite_seed) or suite_seed < 0:
         raise loc.error(None, "seed", f"must be an integer >= 0, got {suite_seed!r}")
+    if suite_seed > MAX_SEED:
+        raise loc.error(
+            None, "seed", f"at most 2**63 - 1 (stored as a 64-bit integer), got {suite_seed}"
+        )
     scenarios = data.get("scenario")
     if (
         not scenarios
@@ -226,6 +253,8 @@ def load_suite(
         cell_trials = raw.get("trials", n_trials) if trials is None else trials
         if not _is_int(cell_trials) or cell_trials < 1:
             raise loc.error(i, "trials", f"must be an integer >= 1, got {cell_trials!r}")
+        if cell_trials > MAX_TRIALS:
+            raise loc.error(i, "trials", f"at most {MAX_TRIALS} per cell, got {cell_trials}")
         searchers = _searchers(raw, i, loc, registry)
         sweep = raw.get("sweep", {})
         if not isinstance(sweep, dict):
@@ -248,6 +277,8 @@ def load_suite(
                 except ValueError as err:
                     raise loc.error(i, key, str(err), needle=key, at="sweep") from None
             cell = _cell(cell_raw, cellvals, suite.name, i, _SweptLocator(loc, cellvals), registry)
+            if trial_timeout is not None:
+                cell = dataclasses.replace(cell, trial_timeout=float(trial_timeout))
             _check_builds(cell, searchers, i, loc, registry)
             suite.cells.append((cell, searchers, cell_trials))
     return suite
@@ -450,6 +481,11 @@ def _cell(
     table_limit = raw.get("table_limit", 2_000_000)
     if not _is_int(table_limit) or table_limit < 0:
         raise loc.error(i, "table_limit", f"must be an integer >= 0, got {table_limit!r}")
+    trial_timeout = raw.get("trial_timeout")
+    if trial_timeout is not None and not (_is_number(trial_timeout) and trial_timeout > 0):
+        raise loc.error(
+            i, "trial_timeout", f"must be a number of seconds > 0, got {trial_timeout!r}"
+        )
     cell = CellSpec(
         suite=suite,
         scenario=raw["name"],
@@ -464,6 +500,7 @@ def _cell(
         evaluation=evaluation,
         table_limit=table_limit,
         closed_loop=None if loop is None else loop.describe(),
+        trial_timeout=None if trial_timeout is None else float(trial_timeout),
     )
     try:
         uses_table(cell, n_config=cs.n_config)  # the policy's own check, with file and line

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import re
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -29,6 +30,25 @@ def _jsonable(obj: Any):
 
 def digest(obj: Any, n: int = 16) -> str:
     return hashlib.sha256(canonical(obj).encode()).hexdigest()[:n]
+
+
+_UNSAFE = re.compile(r"[^A-Za-z0-9._,=+-]+")
+
+
+def path_stem(text: Any, limit: int = 80) -> str:
+    """A file-name-safe stem for a name, distinct for distinct names.
+
+    A name that is already safe (letters, digits, ``._,=+-``) is kept as it is; any other is
+    cleaned and gets a short hash of the exact name, so ``x/y`` and ``x_y`` (or ``<a>`` and
+    ``_a_``) never share a file: ``x_y`` and ``x_y-1f2e3d4c``. Long names are cut and hashed.
+    Every output path made from a scenario, cell, searcher or suite name goes through here.
+    """
+    text = str(text)
+    clean = _UNSAFE.sub("_", text).strip("._")
+    if clean == text and 0 < len(text) <= limit:
+        return text
+    keep = max(1, limit - 9)
+    return f"{(clean or '_')[:keep]}-{digest(text, 8)}"
 
 
 def _seed(obj: Any) -> int:
@@ -87,6 +107,9 @@ class CellSpec:
     evaluation: str = "auto"
     table_limit: int = 2_000_000
     closed_loop: dict[str, Any] | None = None  # receding-horizon drives (harness/closed_loop.py)
+    # seconds a trial may run before its worker is stopped (not in the identity: it decides
+    # whether a trial fails, not its numbers)
+    trial_timeout: float | None = None
 
     def describe(self) -> dict:
         """Everything that determines the cell's numbers (names excluded)."""

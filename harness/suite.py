@@ -23,7 +23,6 @@ import sys
 import time
 from collections import defaultdict
 from collections.abc import Callable, Sequence
-from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -32,7 +31,6 @@ from harness import __version__
 from harness.errors import Interrupted
 from harness.executors import (
     Executor,
-    ExecutorError,
     WorkerConfig,
     WorkItem,
     make_executor,
@@ -40,6 +38,7 @@ from harness.executors import (
     prime,
 )
 from harness.plugins import Registry
+from harness.pool import STOP
 from harness.progress import SuiteProgress
 from harness.results import TrialResult
 from harness.specs import CellSpec, Component, TrialSpec
@@ -239,12 +238,9 @@ def _execute(ex, tasks, config, plan, store, run_id, progress, recording) -> tup
                 failed_now += r.error is not None
                 for suite_name, key in plan.where[ident]:
                     progress.advance(suite_name, key)
+        if STOP.is_set():  # SIGTERM: the executor returned early
+            raise KeyboardInterrupt
         status = "done"
-    except BrokenProcessPool as err:
-        raise ExecutorError(
-            f"a worker process died ({err}); perhaps out of memory: try fewer --jobs. The "
-            f"{ran} trials finished this run are stored in {store.path}: rerun to resume"
-        ) from err
     except KeyboardInterrupt:
         status = "interrupted"
         ex.abort()  # workers stop now, not after their current task

@@ -23,7 +23,7 @@ from harness.plugins import PluginError, Registry, build
 from harness.protocols import Event, Rollout
 from harness.results import TargetResult, TrialResult
 from harness.space import ControlSpace
-from harness.specs import TrialSpec
+from harness.specs import TrialSpec, canonical
 
 #: Batches of at most this many rows take the loop's per-row Python path: below it, numpy's
 #: fixed cost per call (about 1 us, a dozen calls per round) outweighs the arithmetic.
@@ -162,11 +162,43 @@ def run_trial(
     return result
 
 
+def _instance(spec: TrialSpec, parts: TrialParts) -> dict:
+    """The heuristic's ``instance()`` and the world's ``describe()``: checked to be JSON here,
+    in the worker, so that a plugin returning something else fails its trial, not the store."""
+    out: dict = {}
+    for kind, obj, method in (
+        ("heuristic", parts.heuristic, "instance"),
+        ("world", parts.world, "describe"),
+    ):
+        call = getattr(obj, method, None) if obj is not None else None
+        if not callable(call):
+            continue
+        name = getattr(spec.cell, kind).name
+        try:
+            value = call()
+            canonical(value)
+        except (TypeError, ValueError) as err:
+            raise PluginError(
+                f"{kind} {name!r} {method}() returned something that is not JSON "
+                f"(numbers, strings, lists, dicts): {err}"
+            ) from err
+        except Exception as err:
+            raise PluginError(
+                f"{kind} {name!r} {method}() raised {type(err).__name__}: {err}"
+            ) from err
+        if kind == "heuristic":
+            if not isinstance(value, dict):
+                raise PluginError(
+                    f"heuristic {name!r} instance() returned a {type(value).__name__}, not a dict"
+                )
+            out.update(value)
+        else:
+            out["world"] = value
+    return out
+
+
 def _result(spec: TrialSpec, parts: TrialParts, targets, loop: _Loop, wall: float) -> TrialResult:
-    heuristic = parts.heuristic
-    instance = heuristic.instance() if callable(getattr(heuristic, "instance", None)) else {}
-    if parts.world is not None and callable(getattr(parts.world, "describe", None)):
-        instance = {**instance, "world": parts.world.describe()}
+    instance = _instance(spec, parts)
     return TrialResult(
         suite=spec.cell.suite,
         scenario=spec.cell.scenario,

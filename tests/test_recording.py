@@ -184,14 +184,11 @@ def test_modes_and_paths(registry, tmp_path):
     assert len(paths) == 6  # searcher options and trials never collide
     memo = next(s for s in specs if s.searcher.options)
     rel = first.path_for(memo).relative_to(tmp_path)
-    assert rel.parts == (
-        "rec_test",
-        "robot",
-        "default",
-        "rrhc_memory=True",
-        f"trial-{memo.trial}.rrd",
-    )
-    assert safe_name("a/b\\c d:e*?") == "a_b_c_d_e"
+    assert rel.parts[0].startswith("rec_test") and rel.parts[1:3] == ("robot", "default")
+    assert rel.parts[3].startswith("rrhc_memory=True-")  # cleaned, so hashed: never shared
+    assert rel.parts[4] == f"trial-{memo.trial}.rrd"
+    assert safe_name("a/b\\c d:e*?").startswith("a_b_c_d_e-")
+    assert safe_name("a/b") != safe_name("a_b") == "a_b"
     long = safe_name("x" * 200)
     assert len(long) <= 80 and long != safe_name("x" * 199)
     # picklable, for process pools and Dask workers

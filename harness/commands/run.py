@@ -16,6 +16,7 @@ from harness import __version__
 from harness.errors import OK, TRIAL_FAILED, HillbenchError
 from harness.executors import EXECUTORS
 from harness.plugins import load_registry
+from harness.pool import STOP, request_stop
 from harness.progress import SuiteProgress
 from harness.records import record, write_records
 from harness.scenario import ScenarioError, load_suite
@@ -59,6 +60,12 @@ def add_parser(sub) -> None:
         "--trials", type=_at_least(1), metavar="N", help="trials per cell (overrides the file)"
     )
     p.add_argument("--seed", type=_at_least(0), metavar="S", help="suite seed (overrides the file)")
+    p.add_argument(
+        "--trial-timeout",
+        type=float,
+        metavar="SECONDS",
+        help="stop and fail a trial that runs longer (overrides the scenarios' trial_timeout)",
+    )
     p.add_argument(
         "--jsonl",
         metavar="PATH",
@@ -162,7 +169,12 @@ def run(args) -> int:
 
 def _load_suites(args, registry):
     files = args.files or [str(DEFAULT_SCENARIO)]
-    suites = [load_suite(f, registry, trials=args.trials, seed=args.seed) for f in files]
+    suites = [
+        load_suite(
+            f, registry, trials=args.trials, seed=args.seed, trial_timeout=args.trial_timeout
+        )
+        for f in files
+    ]
     seen: dict[str, Path] = {}
     for suite in suites:
         if suite.name in seen:
@@ -196,13 +208,18 @@ def _recording_policy(args):
 
 
 def _terminate_as_interrupt():
-    """``kill PID`` (SIGTERM) stops a run like Ctrl-C: workers ended, the run marked interrupted.
+    """``kill PID`` (SIGTERM) stops a run in order: a flag the executors watch (they end their
+    workers and return), the run marked interrupted, what finished kept. A second SIGTERM
+    stops at once (as Ctrl-C does).
 
     Returns the previous handler (None when this is not the main thread).
     """
+    STOP.clear()
 
     def handler(signum, frame):
-        raise KeyboardInterrupt
+        if STOP.is_set():
+            raise KeyboardInterrupt
+        request_stop()
 
     try:
         return signal.signal(signal.SIGTERM, handler)

@@ -1,0 +1,321 @@
+"""A plugin that crashes, exits, hangs or raises BaseException fails its own trials, never the suite."""
+
+from __future__ import annotations
+
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import pytest
+from helpers import serial_run
+
+from harness.cli import main
+from harness.pool import death_reason
+
+FAULTS = '''
+import ctypes
+import os
+import time
+
+from harness import hookimpl
+from plugins.searchers.random_search import RandomSearch
+
+
+class Fault(RandomSearch):
+    """Random search whose ask() does something no plugin should, on trial 1 only
+    (the trial index is not known to a searcher: the instance's rng decides, so use a flag)."""
+
+    how = "none"
+
+    def ask(self):
+        how = self.how
+        if how == "segfault":
+            ctypes.string_at(0)
+        elif how == "exit":
+            os._exit(3)
+        elif how == "sysexit":
+            raise SystemExit(4)
+        elif how == "base":
+            raise Weird("a BaseException of the plugin's own")
+        elif how == "hang":
+            time.sleep(600)
+        elif how == "slow":
+            time.sleep(0.05)
+        return super().ask()
+
+
+class Weird(BaseException):
+    pass
+
+
+def _kind(how):
+    return type(f"Fault_{how}", (Fault,), {"how": how})
+
+
+@hookimpl
+def register_searchers(register):
+    for how in ("segfault", "exit", "sysexit", "base", "hang", "slow"):
+        register(f"fault-{how}", _kind(how))
+'''
+
+SUITE = """
+[suite]
+name = "faults"
+trials = 2
+seed = 3
+
+[[scenario]]
+name = "bowl"
+space = { ndim = 2, ndiv = 3, low = 0.0, high = 1.0 }
+simulator = "identity"
+heuristic = "bowl-cosine"
+targets = [0.0]
+budget = 50
+trial_timeout = TIMEOUT
+searchers = SEARCHERS
+"""
+
+
+@pytest.fixture
+def faults(tmp_path, monkeypatch):
+    (tmp_path / "hb_faults.py").write_text(FAULTS)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.setenv("PYTHONPATH", str(tmp_path))  # the fork server imports it too
+    return tmp_path
+
+
+def _suite(path: Path, searchers: list[str], timeout: float = 3.0) -> Path:
+    text = SUITE.replace("TIMEOUT", str(timeout)).replace("SEARCHERS", repr(searchers))
+    path.write_text(text.replace("'", '"'))
+    return path
+
+
+def _rows(db: Path) -> dict[tuple[str, int], tuple[str, str | None]]:
+    con = sqlite3.connect(db)
+    rows = con.execute("SELECT searcher, trial, status, error FROM trials").fetchall()
+    con.close()
+    return {(s, t): (st, err) for s, t, st, err in rows}
+
+
+def _process_run(scen: Path, db: Path, *extra: str) -> list[str]:
+    args = serial_run(scen, db, *extra)
+    args[args.index("serial")] = "process"
+    return ["--plugin", "hb_faults", *args, "--jobs", "2"]
+
+
+def test_crashing_exiting_and_hanging_plugins_fail_only_their_trials(faults, capsys):
+    kinds = ["segfault", "exit", "sysexit", "base", "hang"]
+    scen = _suite(faults / "s.toml", ["random", *(f"fault-{k}" for k in kinds)], timeout=2.0)
+    db = faults / "r.sqlite"
+    t0 = time.monotonic()
+    assert main(_process_run(scen, db)) == 1  # some trials failed; the suite completed
+    took = time.monotonic() - t0
+    rows = _rows(db)
+    assert len(rows) == 12, rows  # every trial is stored: none lost with a dead worker
+    assert all(rows[("random", k)] == ("ok", None) for k in range(2))
+    expect = {
+        "segfault": "killed by SIGSEGV",
+        "exit": "exited with status 3",
+        "sysexit": "SystemExit: 4",
+        "base": "Weird: a BaseException of the plugin's own",
+        "hang": "timed out after 2 s",
+    }
+    for kind, text in expect.items():
+        for k in range(2):
+            status, err = rows[(f"fault-{kind}", k)]
+            assert status == "failed" and text in err, (kind, err)
+    assert took < 60  # two hung trials cost their timeout, not the test's patience
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+
+
+def test_the_serial_executor_fails_systemexit_and_timeouts_too(faults):
+    scen = _suite(faults / "s.toml", ["random", "fault-sysexit", "fault-base", "fault-hang"], 1.0)
+    db = faults / "r.sqlite"
+    assert main(["--plugin", "hb_faults", *serial_run(scen, db)]) == 1
+    rows = _rows(db)
+    assert rows[("random", 0)] == ("ok", None)
+    assert "SystemExit: 4" in rows[("fault-sysexit", 1)][1]
+    assert "Weird" in rows[("fault-base", 0)][1]
+    assert "timed out after 1 s" in rows[("fault-hang", 0)][1]
+
+
+def test_trial_timeout_flag_overrides_the_scenario(faults):
+    scen = _suite(faults / "s.toml", ["fault-hang"], timeout=100.0)
+    db = faults / "r.sqlite"
+    t0 = time.monotonic()
+    assert main(_process_run(scen, db, "--trial-timeout", "1")) == 1
+    assert time.monotonic() - t0 < 30
+    assert all("timed out after 1 s" in err for _, err in _rows(db).values())
+
+
+def test_death_reasons_name_the_signal_or_status():
+    assert "SIGSEGV" in death_reason(-11) and "native code" in death_reason(-11)
+    assert "SIGKILL" in death_reason(-9) and "out-of-memory" in death_reason(-9)
+    assert "status 3" in death_reason(3)
+
+
+def _descendants(pid: int) -> set[int]:
+    """Every live process whose parent chain leads to ``pid`` (from /proc)."""
+    parent = {}
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                stat = (d / "stat").read_text()
+            except OSError:
+                continue
+            parent[int(d.name)] = int(stat.rsplit(")", 1)[1].split()[1])
+    out, todo = set(), [pid]
+    while todo:
+        p = todo.pop()
+        kids = [c for c, pp in parent.items() if pp == p]
+        out.update(kids)
+        todo.extend(kids)
+    return out
+
+
+def _alive(pids: set[int]) -> set[int]:
+    alive = set()
+    for p in pids:
+        try:
+            state = Path(f"/proc/{p}/stat").read_text().rsplit(")", 1)[1].split()[0]
+        except OSError:
+            continue
+        if state != "Z":
+            alive.add(p)
+    return alive
+
+
+def _start_driver(faults: Path, db: Path, trials: int = 40) -> subprocess.Popen:
+    scen = _suite(faults / "s.toml", ["fault-slow"], timeout=100.0)
+    text = scen.read_text().replace("trials = 2", f"trials = {trials}")
+    scen.write_text(text.replace("budget = 50", "budget = 400"))
+    cmd = [sys.executable, "-m", "harness.cli", *_process_run(scen, db)]
+    env = {**os.environ, "PYTHONPATH": str(faults)}
+    return subprocess.Popen(
+        cmd, cwd=faults, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+
+
+def _wait_for_workers(driver: subprocess.Popen, n: int, limit: float = 60.0) -> set[int]:
+    deadline = time.monotonic() + limit
+    while time.monotonic() < deadline:
+        kids = _alive(_descendants(driver.pid))
+        if len(kids) >= n:
+            time.sleep(1.0)  # let them start their trials
+            return _alive(_descendants(driver.pid))
+        time.sleep(0.2)
+    raise AssertionError(f"workers did not start: {driver.communicate(timeout=5)}")
+
+
+def test_a_killed_driver_leaves_no_worker_behind(faults):
+    driver = _start_driver(faults, faults / "r.sqlite")
+    kids = _wait_for_workers(driver, 3)  # the fork server and two workers at least
+    driver.send_signal(signal.SIGKILL)
+    driver.wait(10)
+    deadline = time.monotonic() + 10
+    while _alive(kids) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not _alive(kids), f"left running: {_alive(kids)}"
+
+
+def test_sigterm_stops_the_run_in_order(faults):
+    db = faults / "r.sqlite"
+    driver = _start_driver(faults, db)
+    kids = _wait_for_workers(driver, 3)
+    t0 = time.monotonic()
+    driver.send_signal(signal.SIGTERM)
+    out, err = driver.communicate(timeout=30)
+    assert time.monotonic() - t0 < 10, "SIGTERM took too long"
+    assert driver.returncode == 130, (out, err)
+    assert "interrupted" in err and "Traceback" not in err, err
+    con = sqlite3.connect(db)
+    (status,) = con.execute("SELECT status FROM runs ORDER BY run_id DESC").fetchone()
+    con.close()
+    assert status == "interrupted"
+    time.sleep(1.0)
+    assert not _alive(kids)
+
+
+def test_a_plugin_killing_every_worker_at_import_is_one_error(tmp_path, monkeypatch, capsys):
+    (tmp_path / "hb_killer.py").write_text(
+        textwrap.dedent("""
+        import os
+        import multiprocessing
+
+        from harness import hookimpl
+        from plugins.searchers.random_search import RandomSearch
+
+        if multiprocessing.parent_process() is not None:
+            os._exit(9)  # only in workers: the driver loads it fine
+
+
+        @hookimpl
+        def register_searchers(register):
+            register("killer", RandomSearch)
+        """)
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.setenv("PYTHONPATH", str(tmp_path))
+    scen = _suite(tmp_path / "s.toml", ["killer"])
+    args = _process_run(scen, tmp_path / "r.sqlite")
+    args[args.index("hb_faults")] = "hb_killer"
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "before running any trial" in err[0], err
+
+
+BAD_INSTANCE = """
+from harness import hookimpl
+from plugins.heuristics.bowl_cosine import BowlCosine
+
+
+class OpaqueInstance(BowlCosine):
+    def instance(self):
+        return {"d": object()}
+
+
+@hookimpl
+def register_heuristics(register):
+    register("opaque-instance", OpaqueInstance)
+"""
+
+
+def test_a_heuristic_instance_that_is_not_json_fails_only_its_trials(tmp_path, monkeypatch):
+    (tmp_path / "hb_opaque.py").write_text(BAD_INSTANCE)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    scen = _suite(tmp_path / "s.toml", ["random", "rrhc"])
+    text = scen.read_text()
+    scen.write_text(
+        text
+        + text.split("[[scenario]]")[1]
+        .replace('"bowl"', '"opaque"', 1)
+        .replace('"bowl-cosine"', '"opaque-instance"')
+        .join(["[[scenario]]", ""])
+    )
+    db = tmp_path / "r.sqlite"
+    assert main(["--plugin", "hb_opaque", *serial_run(scen, db)]) == 1
+    con = sqlite3.connect(db)
+    rows = con.execute("SELECT scenario, status, error FROM trials").fetchall()
+    con.close()
+    assert len(rows) == 8
+    assert {s for sc, s, _ in rows if sc == "bowl"} == {"ok"}
+    bad = [e for sc, s, e in rows if sc == "opaque"]
+    assert len(bad) == 4 and all("instance() returned something that is not JSON" in e for e in bad)
+
+
+@pytest.mark.parametrize("seed", ["10**30", "-1"])
+def test_a_seed_the_store_cannot_hold_is_refused_at_validation(tmp_path, capsys, seed):
+    scen = _suite(tmp_path / "s.toml", ["random"])
+    value = str(10**30) if seed == "10**30" else seed
+    scen.write_text(scen.read_text().replace("seed = 3", f"seed = {value}"))
+    assert main(["validate", str(scen)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "s.toml:5: seed:" in err[0], err
+    assert main(["run", str(scen), "--seed", str(2**63), "--record", "none"]) == 2
+    assert "must be an integer from 0 to 9223372036854775807" in capsys.readouterr().err
