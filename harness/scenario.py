@@ -50,6 +50,9 @@ SPACE_KEYS = {"ndim", "ndiv", "low", "high"}
 MAX_SEED = 2**63 - 1
 #: trials per cell: the plan of a suite holds every trial in memory
 MAX_TRIALS = 1_000_000
+#: cells one scenario's sweep may expand to, and trials one suite may hold
+MAX_CELLS = 10_000
+MAX_SUITE_TRIALS = 2_000_000
 
 
 class ScenarioError(HillbenchError):
@@ -182,13 +185,23 @@ def load_suite(
             f"seconds > 0"
         )
     try:
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8")
     except OSError as err:
         raise ScenarioError(f"{path}: cannot read: {err.strerror}") from err
+    except UnicodeDecodeError as err:
+        line = path.read_bytes()[: err.start].count(b"\n") + 1
+        raise ScenarioError(
+            f"{path}:{line}: not UTF-8 text (byte {err.start}); a scenario file is UTF-8 TOML"
+        ) from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise ScenarioError(f"{path}: not valid TOML: {err}") from err
+    except RecursionError:
+        raise ScenarioError(
+            f"{path}: nested too deeply to read; a scenario needs a few levels of tables"
+        ) from None
+    _check_finite(data, path, text)
     loc = _Locator(path, text)
 
     suite_raw = data.get("suite", {})
@@ -236,6 +249,7 @@ def load_suite(
 
     suite = Suite(path, str(name), n_trials, suite_seed)
     names = set()
+    total_trials = 0
     for i, raw in enumerate(scenarios):
         sname = raw.get("name")
         if not isinstance(sname, str) or not sname:
@@ -266,6 +280,22 @@ def load_suite(
                     i, key, "a sweep value must be a non-empty list", needle=key, at="sweep"
                 )
         keys = list(sweep)
+        n_cells = math.prod(len(sweep[k]) for k in keys)
+        if n_cells > MAX_CELLS:
+            raise loc.error(
+                i,
+                "sweep",
+                f"{n_cells} cells (the product of the sweep's lists) is more than {MAX_CELLS}; "
+                f"split the scenario or sweep fewer values",
+            )
+        total_trials += n_cells * len(searchers) * cell_trials
+        if total_trials > MAX_SUITE_TRIALS:
+            raise loc.error(
+                i,
+                "trials",
+                f"the suite would hold {total_trials} trials (cells x searchers x trials), more "
+                f"than {MAX_SUITE_TRIALS}; use fewer trials, searchers or sweep values",
+            )
         for combo in itertools.product(*(sweep[k] for k in keys)):
             cell_raw = copy.deepcopy(
                 {k: v for k, v in raw.items() if k not in ("sweep", "searchers")}
@@ -325,6 +355,27 @@ def _check_sweep_key(key: str, i: int, loc: _Locator) -> None:
         raise loc.error(i, key, f"unknown sweep key; {fix}", needle=key, at="sweep")
 
 
+def _check_global_target(cell: CellSpec, parts, i: int, loc: _Locator) -> None:
+    """A target "global" needs a minimum: the heuristic's analytic one, or a table."""
+    from harness.tables import uses_table
+
+    if not any(t.value == "global" for t in cell.targets) or cell.closed_loop is not None:
+        return
+    if callable(getattr(parts.heuristic, "global_minimum", None)):
+        return
+    if uses_table(cell, parts.heuristic, parts.space.n_config):
+        return
+    raise loc.error(
+        i,
+        "targets",
+        f'"global" needs the landscape\'s minimum, but heuristic {cell.heuristic.name!r} has '
+        f"no global_minimum() and the cell is not tabulated (n_config = "
+        f"{parts.space.n_config}, table_limit = {cell.table_limit}, evaluation = "
+        f'"{cell.evaluation}"); raise table_limit, or use numeric targets (in the cell '
+        f"{cell.label})",
+    )
+
+
 def _check_builds(
     cell: CellSpec, searchers: list[Component], i: int, loc: _Locator, registry: Registry
 ) -> None:
@@ -343,6 +394,7 @@ def _check_builds(
                 space = parts.space
                 if cell.closed_loop is not None:
                     _check_closed_loop(cell, parts, i, loc)
+                _check_global_target(cell, parts, i, loc)
             else:  # the rest of the cell is built already: only the searcher is new
                 reg = registry.get("searcher", searcher.name)
                 build(reg, space, np.random.default_rng(0), **searcher.options)
@@ -507,6 +559,26 @@ def _cell(
     except TableError as err:
         raise loc.error(i, "evaluation", err.problem) from None
     return cell
+
+
+def _check_finite(data: Any, path: Path, text: str) -> None:
+    """Refuse ``nan`` anywhere: no option, bound or target means anything with it."""
+
+    def walk(node: Any, where: str) -> None:
+        if isinstance(node, float) and math.isnan(node):
+            line = next(
+                (n + 1 for n, ln in enumerate(text.splitlines()) if re.search(r"\bnan\b", ln)), 1
+            )
+            key = where.split(".", 1)[1] if where.startswith(("scenario.", "suite.")) else where
+            raise ScenarioError(f"{path}:{line}: {key}: nan is not a number a scenario may use")
+        if isinstance(node, dict):
+            for k, v in node.items():
+                walk(v, f"{where}.{k}" if where else str(k))
+        elif isinstance(node, list):
+            for v in node:
+                walk(v, where)
+
+    walk(data, "")
 
 
 def _is_int(x: Any) -> bool:

@@ -13,6 +13,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 INDEX_DTYPE = np.int64
+#: the finest grid: 2**20 + 1 values per dimension (a plugin's per-dimension arrays stay small)
+MAX_NDIV = 20
+#: the most dimensions (the neighbour table is (2 ndim, ndim) integers)
+MAX_NDIM = 256
 
 
 @dataclass(frozen=True)
@@ -35,9 +39,14 @@ class ControlSpace:
         if (
             not isinstance(self.ndiv, int)
             or isinstance(self.ndiv, bool)
-            or not 0 <= self.ndiv <= 30
+            or not 0 <= self.ndiv <= MAX_NDIV
         ):
-            raise ValueError(f"ndiv must be an integer from 0 to 30, got {self.ndiv!r}")
+            raise ValueError(
+                f"ndiv must be an integer from 0 to {MAX_NDIV} ({2**MAX_NDIV + 1} values per "
+                f"dimension), got {self.ndiv!r}"
+            )
+        if self.ndim > MAX_NDIM:
+            raise ValueError(f"ndim must be at most {MAX_NDIM}, got {self.ndim}")
         for name in ("low", "high"):
             size = np.size(getattr(self, name))
             if size not in (1, self.ndim):
@@ -47,7 +56,9 @@ class ControlSpace:
                 )
         lo = np.broadcast_to(np.asarray(self.low, dtype=float), (self.ndim,)).copy()
         hi = np.broadcast_to(np.asarray(self.high, dtype=float), (self.ndim,)).copy()
-        if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(hi > lo)):
+        with np.errstate(over="ignore", invalid="ignore"):
+            width = hi - lo
+        if not (np.all(np.isfinite(width)) and np.all(hi > lo)):
             raise ValueError(
                 "need finite low < high in every dimension, "
                 f"got low={self.low!r} high={self.high!r}"
