@@ -408,7 +408,15 @@ def run_drive(
         listener = None  # a trial recorder that cannot draw drives: the drive runs unrecorded
     if listener is not None:
         listener.drive_start(
-            {"spec": spec, "world": world, "space": space, "closed_loop": loop, "end": end}
+            {
+                "spec": spec,
+                "world": world,
+                "space": space,
+                "closed_loop": loop,
+                "end": end,
+                # predictions from the current pose, for a recorder that draws candidates
+                "simulate": lambda batch: simulator.rollout(space.values(batch)),
+            }
         )
     steps: list[StepResult] = []
     table_total = 0.0

@@ -196,6 +196,15 @@ class RecordingPolicy:
                 "RecordingPolicy(live=True): call start() in the driver before the trials, "
                 "so the workers know the viewer's URL"
             )
+        if spec.cell.closed_loop is not None:  # a receding-horizon drive has its own layout
+            from harness.drive_recording import DriveRecorder
+
+            return DriveRecorder(
+                self.path_for(spec),
+                identity,
+                max_cycles=self.max_cycles,
+                url=self.url if self.live else None,
+            )
         return TrialRecorder(
             self.path_for(spec),
             identity,

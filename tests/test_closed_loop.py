@@ -418,3 +418,57 @@ def test_the_report_has_the_closed_loop_trade_off(tmp_path, registry):
             assert f"{row}[{lo:.2f}, {hi:.2f}]" in md, row
     # drives are not mixed into the open-loop statistics table
     assert "| end |" not in md
+
+
+def test_a_drive_recording_has_the_trajectory_by_step_and_candidates_by_cycle(tmp_path, registry):
+    import warnings
+    from collections import defaultdict
+
+    import rerun as rr
+
+    from harness.drive_recording import DriveRecorder
+    from harness.recording import RecordingPolicy, read_properties
+    from harness.trial import run_trial
+
+    path = write_suite(tmp_path / "s.toml", TRIALS="1", CPS="40", SEARCHERS='["rrhc"]')
+    (spec,) = load_suite(path, registry).trial_specs()
+    policy = RecordingPolicy("first", max_cycles=150, root=tmp_path / "recordings")
+    recorder = policy.listener_for(spec, spec.identity())
+    assert isinstance(recorder, DriveRecorder)
+    result = run_trial(spec, registry, listener=recorder)
+    assert recorder.error is None
+    d = result.drive
+    rrd = policy.path_for(spec)
+    steps: dict[str, list[int]] = defaultdict(list)
+    cycles: dict[str, list[int]] = defaultdict(list)
+    costs: list[tuple[int, float]] = []
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="RRD file has no footer")
+        reader = rr.chunk.RrdReader(str(rrd))
+    static = set()
+    for chunk in reader.stream().to_chunks():
+        entity = chunk.entity_path.lstrip("/")
+        if chunk.is_static:
+            static.add(entity)
+            continue
+        batch = chunk.to_record_batch()
+        cols = {
+            n: batch.column(i).to_pylist()
+            for i, n in enumerate(batch.schema.names)
+            if n in ("step", "cycle", "Scalars:scalars")
+        }
+        steps[entity].extend(cols["step"])
+        cycles[entity].extend(cols["cycle"])
+        if entity == "cost/candidate":
+            costs.extend(zip(cols["step"], (v[0] for v in cols["Scalars:scalars"]), strict=True))
+    assert {"world/walls", "world/centreline", "world/finish"} <= static
+    assert sorted(steps["drive/trajectory"]) == list(range(d["steps"]))  # grows every step
+    assert len(steps["drive/plan"]) == d["steps"]
+    # candidates on the cycle timeline, capped at max_cycles over the whole drive
+    assert sorted(cycles["world/candidates"]) == list(range(1, 151))
+    assert len(costs) == 150
+    for k in range(150 // 40):  # every whole step recorded: its best is its cheapest candidate
+        assert min(c for s, c in costs if s == k) == d["step_records"][k]["best_cost"]
+    props = read_properties(rrd)["result"]
+    assert props["steps"] == d["steps"] and props["stop"] == d["stop"]
+    assert props["recorded_cycles"] == 150
