@@ -88,7 +88,8 @@ def build_parts(spec: TrialSpec, registry: Registry, tables=None) -> TrialParts:
     direct = Evaluation(space, heuristic, simulator, names)
     table = None
     if tables is not None:
-        table = tables.table_for(spec, space, world, heuristic, simulator, direct.direct)
+        code = registry.cell_code(cell)  # the table is keyed by the code that computes it
+        table = tables.table_for(spec, space, world, heuristic, simulator, direct.direct, code)
     evaluation = (
         direct if table is None else Evaluation(space, heuristic, simulator, names, table.costs)
     )
