@@ -23,6 +23,7 @@ from harness.space import ControlSpace
 from harness.specs import DEFAULT_TOL, CellSpec, Component, Target, TrialSpec
 from harness.suite import Suite
 from harness.tables import EVALUATIONS, TableError, uses_table
+from harness.trial import build_parts
 
 SUITE_KEYS = {"name", "trials", "seed", "description"}
 SCENARIO_KEYS = {
@@ -302,8 +303,6 @@ def _check_builds(
     The parts are built on the cell's space with a throwaway seed and dropped. A part whose
     optional dependency is missing is left to fail its trials, with the install hint.
     """
-    from harness.trial import build_parts  # the trial loop imports this module's specs
-
     space = None  # set once the world, heuristic and simulator have been built
     for searcher in searchers:
         try:

@@ -20,7 +20,7 @@ What is checked (see ``docs/plugins.md`` for the protocols themselves):
 
 - searcher: every ``ask()`` returns an int64 ``ndarray`` of shape ``(n, ndim)`` inside the
   space; ``tell`` accepts every batch it asked (on landscapes with random costs, a single
-  bowl and a flat plateau) and a batch the harness cut short at its budget; events are
+  bowl and a flat plateau); events are
   ``Event``-like with a ``str`` kind and JSON-able data, and the standard kinds carry
   their fields (``move`` costs agree with the costs told); the same seed gives the same
   batches and events even when numpy's and Python's global generators differ; an empty
@@ -511,35 +511,8 @@ def check_searcher(
             second = _drive(label, factory, options, space, land, seed, n, global_seed=2)
             _compare_drives(first, second, where)
             _check_exhaustion(first, space, exhaustive, where)
-            if kind == "random":
-                _check_cut_batch(label, factory, options, space, land, seed)
         if through_loop:
             _check_through_loop(label, factory, options, space, seed)
-
-
-def _check_cut_batch(
-    label: str, factory: Callable, options: dict, space: ControlSpace, land: Landscape, seed: int
-) -> None:
-    """At its budget the trial loop tells a prefix of the batch; that must not raise."""
-    where = f"{label} on {_space_label(space)}, a batch cut short at the budget"
-    searcher = _call(where, "the factory", factory, space, np.random.default_rng(seed), **options)
-    for _ in range(5):
-        batch = _call(where, "ask()", searcher.ask)
-        searcher.pop_events()
-        if len(batch) == 0:
-            return
-        if len(batch) > 1:
-            cut = batch[: len(batch) // 2]
-            _call(
-                where,
-                f"tell() of the first {len(cut)} of {len(batch)} rows",
-                searcher.tell,
-                cut,
-                land(cut),
-            )
-            return
-        _call(where, "tell()", searcher.tell, batch, land(batch))
-        searcher.pop_events()
 
 
 # --------------------------------------------------------------------------- heuristics

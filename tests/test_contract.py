@@ -31,8 +31,8 @@ def test_every_registered_plugin_keeps_the_contract(reg):
     assert not failures, "\n".join(failures)
 
 
-# The paper's searchers carry no ``contract`` dict (their module is the core's), so their
-# exhaustive variants are named here.
+# Exhaustive variants beyond the cases the searchers' own ``contract`` dicts name (other
+# batch sizes), so exhaustion is checked across batch boundaries too.
 EXHAUSTIVE = [
     ("grid-refinement", {}),
     ("grid-refinement", {"order": "shuffled", "batch": 3}),
@@ -166,12 +166,6 @@ class Repeats(BaseSearcher):
         pass
 
 
-class CutBatchFails(Good):
-    def tell(self, batch, costs):
-        if len(batch) != 3:
-            raise IndexError("expected 3 rows")
-
-
 class Hangs(Good):
     def tell(self, batch, costs):
         if np.all(costs == costs[0]):  # the plateau
@@ -199,10 +193,6 @@ BROKEN = [
         r"after an empty batch, ask\(\) returned shape \(3, \d\); exhaustion is final",
     ),
     (QuitsEarly, r"exhausted \(empty batch\) after 3 proposals without ever proposing"),
-    (
-        CutBatchFails,
-        r"a batch cut short at the budget: tell\(\) of the first 1 of 3 rows raised IndexError",
-    ),
 ]
 
 

@@ -8,7 +8,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from harness import ControlSpace
-from plugins.simulators.diff_drive import DiffDrive, arcs_numpy, local_arcs
+from harness.arcs import local_arcs
+from plugins.simulators.diff_drive import DiffDrive, arcs_numpy
 
 SPACE = ControlSpace(4, 5, -2.1, 2.1)
 

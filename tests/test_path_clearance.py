@@ -136,11 +136,14 @@ def test_tabulate_declines_what_it_cannot_do(corridor):
     h = PathClearance(SPACE, None, StraightCorridor(0.1))
     assert h.tabulate(SPACE, DiffDrive(SPACE, StraightCorridor(0.1))) is None  # no field
 
-    class OtherSim(DiffDrive):
-        pass
+    class NoArcs(DiffDrive):
+        arcs = None  # a simulator that does not say its paths are arcs (harness.arcs)
 
     h = PathClearance(SPACE, None, corridor)
-    assert h.tabulate(SPACE, OtherSim(SPACE, corridor)) is None
+    assert h.tabulate(SPACE, NoArcs(SPACE, corridor)) is None
+    assert h.tabulate(SPACE, DiffDrive(SPACE, corridor)) is not None  # says so: fast path
+    other = ControlSpace(ndim=3, ndiv=SPACE.ndiv, low=SPACE.low, high=SPACE.high)
+    assert h.tabulate(other, DiffDrive(SPACE, corridor)) is None  # arcs of another ndim
 
 
 def test_options_and_requirements():

@@ -8,9 +8,10 @@ import pytest
 import shapely
 
 from harness import ControlSpace
+from harness.distance_field import bilinear_numpy
 from plugins.heuristics.path_clearance import PathClearance
 from plugins.simulators.diff_drive import DiffDrive
-from plugins.worlds.perlin_corridor import PRESETS, PerlinCorridor, bilinear_numpy, perlin_1d
+from plugins.worlds.perlin_corridor import PRESETS, PerlinCorridor, perlin_1d
 
 FAST = {"resolution": 0.001}  # where the field's accuracy is not under test
 

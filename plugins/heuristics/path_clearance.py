@@ -24,16 +24,15 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 
 from harness import hookimpl
+from harness.arcs import ArcPaths, local_arcs
 
-try:
-    import numba
-except ImportError:  # pragma: no cover - exercised only where numba is missing
-    numba = None
-else:  # the very lookup world.distance uses, so tables and direct costs agree to the bit
-    from plugins.worlds.perlin_corridor import bilinear_at as _bilinear
+# the very lookup a DistanceField's lookup() runs, so tables and direct costs agree to the bit
+from harness.distance_field import DistanceField
+from harness.distance_field import bilinear_at as _bilinear
 
 VERSION = "1"
 
@@ -48,7 +47,8 @@ class PathClearance:
 
     Needs a world with ``distance(points)`` and a simulator whose rollout has ``positions``
     and ``travel``. Fast path: :meth:`tabulate` evaluates a whole grid sharing common path
-    prefixes when the simulator is ``diff-drive`` and the world exposes a distance ``field``.
+    prefixes when the simulator makes arcs (``simulator.arcs``, :mod:`harness.arcs`; e.g.
+    ``diff-drive``) and the world offers a distance ``field`` (:mod:`harness.distance_field`).
     """
 
     version = VERSION
@@ -111,21 +111,13 @@ class PathClearance:
             )
             return out
         d = np.ascontiguousarray(self.world.distance(rollout.positions), dtype=np.float64)
-        if numba is not None:
-            out = np.empty(len(d))
-            rows = np.ascontiguousarray(travel if travel.ndim == 2 else travel[None, :])
-            _cost_nb(d, rows, L, self.weight, self.clearance, self.floor, out)
-            return out
-        return eq3_numpy(
-            d, np.broadcast_to(travel, d.shape), L, self.weight, self.clearance, self.floor
-        )
+        out = np.empty(len(d))
+        rows = np.ascontiguousarray(travel if travel.ndim == 2 else travel[None, :])
+        _cost_nb(d, rows, L, self.weight, self.clearance, self.floor, out)
+        return out
 
-    def _field(self):
-        """The world's distance field when the compiled fast path can read it, else None."""
-        if numba is None:
-            return None
-        from plugins.worlds.perlin_corridor import DistanceField
-
+    def _field(self) -> DistanceField | None:
+        """The world's distance field (:mod:`harness.distance_field`) when it offers one."""
         field = getattr(self.world, "field", None)
         return field if isinstance(field, DistanceField) else None
 
@@ -143,29 +135,26 @@ class PathClearance:
         the simulator's and the world's, operation for operation, so a table entry equals
         the direct evaluation of that configuration to the bit.
         """
-        from plugins.simulators.diff_drive import DiffDrive, local_arcs
-
         field = self._field()
-        if field is None or type(simulator) is not DiffDrive or space.ndim != simulator.ndim:
+        arcs = getattr(simulator, "arcs", None)  # the documented protocol of harness.arcs
+        if field is None or not isinstance(arcs, ArcPaths) or space.ndim != arcs.ndim:
             return None
         n = space.n_per_dim
-        seg, s_local = simulator.segment_length, simulator.s_local
+        seg, s_local = arcs.segment_length, arcs.s_local
         m = len(s_local)
-        L = self._length(simulator.travel)
-        x0, y0, th0 = simulator.start
+        L = self._length(arcs.travel)
+        x0, y0, th0 = arcs.start
         vals, fx0, fy0, inv = field.values, field.x0, field.y0, 1.0 / field.res
         d0 = float(field.lookup(np.array([[x0, y0]]))[0])
         xs, ys, ths = np.array([x0]), np.array([y0]), np.array([th0])
         dmin = np.array([np.inf])
         best = np.array([np.inf])
         pen = np.array([np.inf])
-        _start_nb(
-            d0, simulator.travel[0], L, self.weight, self.clearance, self.floor, dmin, pen, best
-        )
+        _start_nb(d0, arcs.travel[0], L, self.weight, self.clearance, self.floor, dmin, pen, best)
         for j in range(space.ndim):
             kap = np.ascontiguousarray(space.grid_values(j), dtype=np.float64)
             dx, dy = local_arcs(kap, s_local)
-            travel = np.ascontiguousarray(simulator.travel[1 + j * m : 1 + (j + 1) * m])
+            travel = np.ascontiguousarray(arcs.travel[1 + j * m : 1 + (j + 1) * m])
             last = j == space.ndim - 1
             size = len(xs) * n
             nbest = np.empty(size)
@@ -214,129 +203,127 @@ def eq3_numpy(
     return np.min((L - travel) + weight * (q * q), axis=1)
 
 
-if numba is not None:
+@numba.njit(cache=True)
+def _cost_nb(d, travel, L, weight, clearance, floor, out):
+    b, m = d.shape
+    pen_floor = weight * ((clearance / floor) * (clearance / floor))
+    shared = travel.shape[0] == 1  # one travel row for the whole batch
+    for r in range(b):
+        t = 0 if shared else r
+        dmin = np.inf
+        best = np.inf
+        for i in range(m):
+            di = d[r, i]
+            if di < dmin:
+                dmin = di
+            dm = dmin if dmin > floor else floor
+            q = clearance / dm
+            c = (L - travel[t, i]) + weight * (q * q)
+            if c < best:
+                best = c
+            if dmin <= floor and pen_floor >= best:
+                break  # every later point costs at least pen_floor
+        out[r] = best
 
-    @numba.njit(cache=True)
-    def _cost_nb(d, travel, L, weight, clearance, floor, out):
-        b, m = d.shape
-        pen_floor = weight * ((clearance / floor) * (clearance / floor))
-        shared = travel.shape[0] == 1  # one travel row for the whole batch
-        for r in range(b):
-            t = 0 if shared else r
-            dmin = np.inf
-            best = np.inf
-            for i in range(m):
-                di = d[r, i]
-                if di < dmin:
-                    dmin = di
-                dm = dmin if dmin > floor else floor
-                q = clearance / dm
-                c = (L - travel[t, i]) + weight * (q * q)
-                if c < best:
-                    best = c
-                if dmin <= floor and pen_floor >= best:
-                    break  # every later point costs at least pen_floor
-            out[r] = best
 
-    @numba.njit(cache=True)
-    def _cost_field_nb(pos, travel, L, weight, clearance, floor, vals, fx0, fy0, inv, out):
-        b, m = pos.shape[0], pos.shape[1]
-        pen_floor = weight * ((clearance / floor) * (clearance / floor))
-        shared = travel.shape[0] == 1
-        for r in range(b):
-            t = 0 if shared else r
-            dmin = np.inf
-            best = np.inf
-            for i in range(m):
-                di = _bilinear(vals, fx0, fy0, inv, pos[r, i, 0], pos[r, i, 1])
-                if di < dmin:
-                    dmin = di
-                dm = dmin if dmin > floor else floor
-                q = clearance / dm
-                c = (L - travel[t, i]) + weight * (q * q)
-                if c < best:
-                    best = c
-                if dmin <= floor and pen_floor >= best:
-                    break
-            out[r] = best
+@numba.njit(cache=True)
+def _cost_field_nb(pos, travel, L, weight, clearance, floor, vals, fx0, fy0, inv, out):
+    b, m = pos.shape[0], pos.shape[1]
+    pen_floor = weight * ((clearance / floor) * (clearance / floor))
+    shared = travel.shape[0] == 1
+    for r in range(b):
+        t = 0 if shared else r
+        dmin = np.inf
+        best = np.inf
+        for i in range(m):
+            di = _bilinear(vals, fx0, fy0, inv, pos[r, i, 0], pos[r, i, 1])
+            if di < dmin:
+                dmin = di
+            dm = dmin if dmin > floor else floor
+            q = clearance / dm
+            c = (L - travel[t, i]) + weight * (q * q)
+            if c < best:
+                best = c
+            if dmin <= floor and pen_floor >= best:
+                break
+        out[r] = best
 
-    @numba.njit(cache=True)
-    def _start_nb(d0, t0, L, weight, clearance, floor, dmin, pen, best):
-        dmin[0] = d0
-        dm = d0 if d0 > floor else floor
-        q = clearance / dm
-        pen[0] = weight * (q * q)
-        best[0] = (L - t0) + pen[0]
 
-    @numba.njit(cache=True)
-    def _expand_nb(
-        xs,
-        ys,
-        ths,
-        dmin,
-        pen,
-        best,
-        kap,
-        dx,
-        dy,
-        travel,
-        seg,
-        L,
-        weight,
-        clearance,
-        floor,
-        vals,
-        fx0,
-        fy0,
-        inv,
-        last,
-        nx,
-        ny,
-        nth,
-        ndm,
-        npen,
-        nbest,
-    ):
-        n = kap.shape[0]
-        m = travel.shape[0]
-        q = clearance / floor
-        pen_floor = weight * (q * q)
-        for p in range(xs.shape[0]):
-            x, y, th = xs[p], ys[p], ths[p]
-            c = math.cos(th)
-            s = math.sin(th)
-            dead = dmin[p] <= floor and pen_floor >= best[p]
-            for k in range(n):
-                out = p * n + k
-                dm0 = dmin[p]
-                pn = pen[p]
-                bst = best[p]
-                px, py = x, y
-                if not dead:
-                    for i in range(m):
-                        px = x + (c * dx[k, i] - s * dy[k, i])
-                        py = y + (s * dx[k, i] + c * dy[k, i])
-                        di = _bilinear(vals, fx0, fy0, inv, px, py)
-                        if di < dm0:
-                            dm0 = di
-                            dmc = dm0 if dm0 > floor else floor
-                            qq = clearance / dmc
-                            pn = weight * (qq * qq)
-                        cst = (L - travel[i]) + pn
-                        if cst < bst:
-                            bst = cst
-                        if dm0 <= floor and pen_floor >= bst:
-                            break
-                nbest[out] = bst
-                if not last:
-                    nx[out] = px
-                    ny[out] = py
-                    nth[out] = th + kap[k] * seg
-                    ndm[out] = dm0
-                    npen[out] = pn
+@numba.njit(cache=True)
+def _start_nb(d0, t0, L, weight, clearance, floor, dmin, pen, best):
+    dmin[0] = d0
+    dm = d0 if d0 > floor else floor
+    q = clearance / dm
+    pen[0] = weight * (q * q)
+    best[0] = (L - t0) + pen[0]
 
-else:  # pragma: no cover
-    _cost_nb = _cost_field_nb = _start_nb = _expand_nb = None
+
+@numba.njit(cache=True)
+def _expand_nb(
+    xs,
+    ys,
+    ths,
+    dmin,
+    pen,
+    best,
+    kap,
+    dx,
+    dy,
+    travel,
+    seg,
+    L,
+    weight,
+    clearance,
+    floor,
+    vals,
+    fx0,
+    fy0,
+    inv,
+    last,
+    nx,
+    ny,
+    nth,
+    ndm,
+    npen,
+    nbest,
+):
+    n = kap.shape[0]
+    m = travel.shape[0]
+    q = clearance / floor
+    pen_floor = weight * (q * q)
+    for p in range(xs.shape[0]):
+        x, y, th = xs[p], ys[p], ths[p]
+        c = math.cos(th)
+        s = math.sin(th)
+        dead = dmin[p] <= floor and pen_floor >= best[p]
+        for k in range(n):
+            out = p * n + k
+            dm0 = dmin[p]
+            pn = pen[p]
+            bst = best[p]
+            px, py = x, y
+            if not dead:
+                for i in range(m):
+                    px = x + (c * dx[k, i] - s * dy[k, i])
+                    py = y + (s * dx[k, i] + c * dy[k, i])
+                    di = _bilinear(vals, fx0, fy0, inv, px, py)
+                    if di < dm0:
+                        dm0 = di
+                        dmc = dm0 if dm0 > floor else floor
+                        qq = clearance / dmc
+                        pn = weight * (qq * qq)
+                    cst = (L - travel[i]) + pn
+                    if cst < bst:
+                        bst = cst
+                    if dm0 <= floor and pen_floor >= bst:
+                        break
+            nbest[out] = bst
+            if not last:
+                nx[out] = px
+                ny[out] = py
+                nth[out] = th + kap[k] * seg
+                ndm[out] = dm0
+                npen[out] = pn
 
 
 @hookimpl

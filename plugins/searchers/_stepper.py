@@ -26,8 +26,6 @@ class SteppedSearcher(BaseSearcher):
         super().__init__(space, rng)
         self._gen: Search | None = None
         self._asked: np.ndarray | None = None  # the batch the generator is waiting on
-        self._costs: list[np.ndarray] = []  # costs told so far for that batch
-        self._told = 0
         self._done = False
 
     def search(self) -> Search:
@@ -39,20 +37,15 @@ class SteppedSearcher(BaseSearcher):
             self._advance(None)
         if self._done:
             return self.empty()
-        # a batch the harness cut short (at its budget) is asked again from where it stopped
-        return self._asked[self._told :]
+        return self._asked  # until told, the same batch again
 
     def tell(self, batch: np.ndarray, costs: np.ndarray) -> None:
+        """The costs of the whole batch asked (the harness never tells part of one)."""
         if self._done or self._asked is None:
             return
-        costs = np.asarray(costs, dtype=np.float64).reshape(-1)
-        self._costs.append(costs[: len(self._asked) - self._told])
-        self._told += len(self._costs[-1])
-        if self._told >= len(self._asked):
-            self._advance(np.concatenate(self._costs))
+        self._advance(np.asarray(costs, dtype=np.float64).reshape(-1))
 
     def _advance(self, costs: np.ndarray | None) -> None:
-        self._costs, self._told = [], 0
         try:
             batch = next(self._gen) if costs is None else self._gen.send(costs)
             while len(batch) == 0:  # nothing to evaluate: answer at once

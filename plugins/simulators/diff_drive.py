@@ -28,28 +28,13 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 
 from harness import Rollout, hookimpl
-
-try:
-    import numba
-except ImportError:  # pragma: no cover - exercised only where numba is missing
-    numba = None
+from harness.arcs import ArcPaths, local_arcs
 
 VERSION = "1"
-
-
-def local_arcs(kappa: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Exact displacement (dx, dy) in the arc's own frame after travel ``s``, for each
-    curvature: arrays of shape ``(len(kappa), len(s))``."""
-    k = np.asarray(kappa, dtype=np.float64)[:, None]
-    s = np.asarray(s, dtype=np.float64)[None, :]
-    ks = k * s
-    dx = s * np.sinc(ks / np.pi)
-    half = np.sinc(ks / (2.0 * np.pi))
-    dy = 0.5 * ks * s * half * half
-    return dx, dy
 
 
 class DiffDrive:
@@ -92,6 +77,11 @@ class DiffDrive:
             raise ValueError(f"world.start must be (x, y, heading), got {start!r}")
 
     @property
+    def arcs(self) -> ArcPaths:
+        """These rollouts are exact arcs (see :mod:`harness.arcs`), from the current start."""
+        return ArcPaths(self.ndim, self.start, self.segment_length, self.s_local, self.travel)
+
+    @property
     def length(self) -> float:
         """Total path length: ndim * segment_length."""
         return self.ndim * self.segment_length
@@ -107,14 +97,8 @@ class DiffDrive:
         pos = np.empty((b, self.n_points, 2))
         head = np.empty((b, self.n_points))
         x0, y0, th0 = self.start
-        if numba is not None:
-            _arcs_nb(
-                x0, y0, th0, controls, inverse, dx, dy, self.s_local, self.segment_length, pos, head
-            )
-        else:
-            arcs_numpy(
-                x0, y0, th0, controls, inverse, dx, dy, self.s_local, self.segment_length, pos, head
-            )
+        seg = self.segment_length
+        _arcs_nb(x0, y0, th0, controls, inverse, dx, dy, self.s_local, seg, pos, head)
         return Rollout(controls=controls, positions=pos, headings=head, travel=self.travel)
 
     def advance(self, control: np.ndarray, segments: int) -> Rollout:
@@ -142,7 +126,8 @@ class DiffDrive:
 
 
 def arcs_numpy(x0, y0, th0, controls, inverse, dx, dy, s_local, seg, pos, head) -> None:
-    """Reference implementation of the kernel (vectorised over the batch)."""
+    """Reference implementation of the kernel (vectorised over the batch); the tests hold
+    the compiled kernel to it."""
     b, ndim = controls.shape
     m = len(s_local)
     x = np.full(b, x0)
@@ -160,36 +145,31 @@ def arcs_numpy(x0, y0, th0, controls, inverse, dx, dy, s_local, seg, pos, head) 
         th = th + controls[:, j] * seg
 
 
-if numba is not None:
-
-    @numba.njit(cache=True)
-    def _arcs_nb(x0, y0, th0, controls, inverse, dx, dy, s_local, seg, pos, head):
-        b, ndim = controls.shape
-        m = s_local.shape[0]
-        for r in range(b):
-            x, y, th = x0, y0, th0
-            pos[r, 0, 0] = x
-            pos[r, 0, 1] = y
-            head[r, 0] = th
-            p = 1
-            for j in range(ndim):
-                k = controls[r, j]
-                u = inverse[r, j]
-                c = math.cos(th)
-                s = math.sin(th)
-                px, py = x, y
-                for i in range(m):
-                    px = x + (c * dx[u, i] - s * dy[u, i])
-                    py = y + (s * dx[u, i] + c * dy[u, i])
-                    pos[r, p, 0] = px
-                    pos[r, p, 1] = py
-                    head[r, p] = th + k * s_local[i]
-                    p += 1
-                x, y = px, py
-                th = th + k * seg
-
-else:  # pragma: no cover
-    _arcs_nb = None
+@numba.njit(cache=True)
+def _arcs_nb(x0, y0, th0, controls, inverse, dx, dy, s_local, seg, pos, head):
+    b, ndim = controls.shape
+    m = s_local.shape[0]
+    for r in range(b):
+        x, y, th = x0, y0, th0
+        pos[r, 0, 0] = x
+        pos[r, 0, 1] = y
+        head[r, 0] = th
+        p = 1
+        for j in range(ndim):
+            k = controls[r, j]
+            u = inverse[r, j]
+            c = math.cos(th)
+            s = math.sin(th)
+            px, py = x, y
+            for i in range(m):
+                px = x + (c * dx[u, i] - s * dy[u, i])
+                py = y + (s * dx[u, i] + c * dy[u, i])
+                pos[r, p, 0] = px
+                pos[r, p, 1] = py
+                head[r, p] = th + k * s_local[i]
+                p += 1
+            x, y = px, py
+            th = th + k * seg
 
 
 @hookimpl
