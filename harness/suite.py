@@ -95,15 +95,16 @@ class SuitePlan:
         return self.listed - self.resumed
 
 
-def plan_suites(
-    suites: Sequence[Suite], versions: dict[str, str], store: ResultsStore
-) -> SuitePlan:
-    """What a run of ``suites`` lists, what the store already has, and what is left to run."""
+def plan_suites(suites: Sequence[Suite], registry: Registry, store: ResultsStore) -> SuitePlan:
+    """What a run of ``suites`` lists, what the store already has, and what is left to run.
+
+    Trials are keyed by :meth:`Registry.trial_identity` (their description and code).
+    """
     plan = SuitePlan()
     for suite in suites:
         plan.cells[suite.name] = {}
         for spec in suite.trial_specs():
-            ident = spec.identity(versions)
+            ident = registry.trial_identity(spec)
             plan.entries.append(
                 PlanEntry(suite.name, spec.cell.scenario, dict(spec.cell.cell), ident)
             )
@@ -186,7 +187,7 @@ def run_suites(
                 progress=progress, on_start=on_start,
             )  # fmt: skip
     versions = registry.versions()
-    plan = plan_suites(suites, versions, store)
+    plan = plan_suites(suites, registry, store)
     if not plan.pending:
         executor = "serial"  # nothing to run: do not start a pool for it
     with make_executor(executor, jobs, dask_scheduler) as ex:
