@@ -251,7 +251,7 @@ def test_drives_are_stored_exported_and_loaded_whole(tmp_path, registry, capsys)
     con.close()
     assert n_steps == sum(r.drive["steps"] for r in fresh.values())
     out = tmp_path / "e.jsonl"
-    assert main(["export", "--db", str(db), "--format", "jsonl", "--out", str(out)]) == 0
+    assert main(["export", "--db", str(db), "--format", "jsonl", "--file", str(out)]) == 0
     recs = [json.loads(x) for x in out.read_text().splitlines()]
     assert {r["identity"]: _same(r["drive"]) for r in recs} == {
         i: _same(json.loads(json.dumps(r.drive))) for i, r in fresh.items()

@@ -157,9 +157,11 @@ def test_export_formats_have_the_same_fields(filled):
 
     import pyarrow.parquet as pq
 
-    assert main(["export", "--db", str(db), "--out", str(tmp / "t.jsonl")]) == 0
-    assert main(["export", "--db", str(db), "--out", str(tmp / "t.csv")]) == 0
-    assert main(["export", "--db", str(db), "--format", "parquet", "--out", str(tmp / "t.pq")]) == 0
+    assert main(["export", "--db", str(db), "--file", str(tmp / "t.jsonl")]) == 0
+    assert main(["export", "--db", str(db), "--file", str(tmp / "t.csv")]) == 0
+    assert (
+        main(["export", "--db", str(db), "--format", "parquet", "--file", str(tmp / "t.pq")]) == 0
+    )
     rows = [json.loads(x) for x in (tmp / "t.jsonl").read_text().splitlines()]
     with (tmp / "t.csv").open() as fh:
         table = list(csv.DictReader(fh))
@@ -183,3 +185,15 @@ def test_main_job_writes_results_report_and_recordings(tmp_path, monkeypatch, ca
     rrds = sorted((tmp_path / "recordings").glob("**/*.rrd"))
     assert len(rrds) == 2 * 3  # --record first: trial 0 of each of 2 cells x 3 searchers
     assert (tmp_path / "hillbench-results" / "report.md").read_text().count("trial-0.rrd") == 12
+
+
+def test_export_out_is_a_directory_as_for_run_and_report(filled, capsys):
+    tmp, db = filled
+    assert main(["export", "--db", str(db), "--out", str(tmp / "x"), "--format", "jsonl"]) == 0
+    rows = (tmp / "x" / "trials.jsonl").read_text().splitlines()
+    assert main(["export", "--db", str(db)]) == 0  # default: beside the database
+    assert len((db.parent / "trials.csv").read_text().splitlines()) == len(rows) + 1  # + header
+    capsys.readouterr()
+    assert main(["export", "--db", str(db), "--out", str(tmp / "t.csv")]) == 2  # a file name
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--out is a directory" in err and "--file" in err

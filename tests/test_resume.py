@@ -18,7 +18,7 @@ from helpers import NDIM_1_2, bowl, serial_run, suite
 
 from harness.cli import main
 from harness.plugins import load_registry
-from harness.scenario import load_suite
+from harness.scenario import ScenarioError, load_suite
 from harness.store import ResultsStore
 
 SLOW_PLUGIN = '''
@@ -206,5 +206,65 @@ def test_jsonl_lists_every_trial_of_the_suite_resumed_ones_included(tmp_path, ca
     assert len(records) == 12 and len({r["identity"] for r in records}) == 12
     assert sorted({r["trial"] for r in records}) == [0, 1, 2]
     exported = tmp_path / "export.jsonl"
-    assert main(["export", "--db", str(db), "--out", str(exported)]) == 0
+    assert main(["export", "--db", str(db), "--file", str(exported)]) == 0
     assert [json.loads(x) for x in exported.read_text().splitlines()] == records
+
+
+def test_ctrl_c_stops_the_run_says_interrupted_once_and_keeps_what_finished(plugin_dir):
+    scen = plugin_dir / "slow.toml"
+    scen.write_text(SLOW_SUITE)
+    db = plugin_dir / "results.sqlite"
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(plugin_dir), *sys.path])}
+    args = _cli(str(scen), "--db", str(db), "--jobs", "2", "--record", "none", "--no-report")
+    proc = subprocess.Popen(
+        args, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True
+    )
+    try:
+        deadline = time.monotonic() + 60
+        while _count(db) < 4 and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert proc.poll() is None, "the suite finished before it could be interrupted"
+        os.killpg(proc.pid, signal.SIGINT)  # what Ctrl-C sends: the driver and its workers
+        out, err = proc.communicate(timeout=60)
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 130, err
+    lines = [ln for ln in err.decode().splitlines() if "interrupted" in ln]
+    assert len(lines) == 1, err.decode()
+    stored = _count(db)
+    assert f"{stored} trials finished this run and are stored" in lines[0]
+    con = sqlite3.connect(db)
+    assert con.execute("SELECT status FROM runs").fetchall() == [("interrupted",)]
+    con.close()
+
+
+def test_the_header_counts_what_the_progress_lines_count(tmp_path, capsys):
+    shared = (
+        small_suite(2).replace('name = "small"', 'name = "twice"')
+        + "\n"
+        + bowl("again", f=2, budget=500, sweep=NDIM_1_2)
+    )  # a second scenario with the very same cells: the trials run once, listed twice
+    scen = tmp_path / "twice.toml"
+    scen.write_text(shared)
+    db = tmp_path / "r.sqlite"
+    assert main([*serial_run(scen, db), "--trials", "1"]) == 0
+    capsys.readouterr()
+    assert main(serial_run(scen, db)) == 0  # 3 trials a cell now: 2 more of each to run
+    out = capsys.readouterr().out.splitlines()
+    head = re.search(r"(\d+) trials; (\d+) already stored .*, (\d+) to run", out[0])
+    line = re.search(r"(\d+) trials, (\d+) already stored, (\d+) to run", out[1])
+    assert head and line and head.groups() == line.groups() == ("24", "8", "16"), out[:2]
+    assert "(8 distinct: scenarios share cells)" in out[0]
+
+
+def test_a_bad_flag_is_blamed_on_the_flag(tmp_path, capsys):
+    scen = tmp_path / "s.toml"
+    scen.write_text(small_suite(2))
+    with pytest.raises(SystemExit) as info:
+        main([*serial_run(scen, tmp_path / "r.sqlite"), "--trials", "-2"])
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert "argument --trials: must be an integer >= 1, got -2" in err and "s.toml:" not in err
+    with pytest.raises(ScenarioError, match=r"^trials = -2 \(overriding .*s\.toml\): must be"):
+        load_suite(scen, load_registry(), trials=-2)  # the Python API says the same

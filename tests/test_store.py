@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 import sqlite3
 
@@ -178,3 +179,15 @@ def test_run_refuses_a_bad_db_before_running_anything(tmp_path, capsys):
     assert bad.read_text() == "not a database"
     code = main(["report", "--db", str(tmp_path / "nothing.sqlite"), "--out", str(tmp_path)])
     assert code == 2 and "no results database here" in capsys.readouterr().err
+
+
+def test_a_run_keeps_the_command_line_it_was_given(tmp_path):
+    scen = tmp_path / "st.toml"
+    scen.write_text(SUITE)
+    db = tmp_path / "r.sqlite"
+    args = serial_run(scen, db, "--quiet")
+    assert main(args) == 0
+    with ResultsStore.open(db) as store:
+        (run,) = store.runs()
+    assert json.loads(run["argv"]) == ["hillbench", *args]  # not this process's sys.argv
+    assert run["status"] == "done" and run["executor"] == "serial"

@@ -1,5 +1,9 @@
 """``hillbench export``: the per-trial table from the results store, as CSV, JSON lines or Parquet.
 
+``--out DIR`` is a directory, as for ``run`` and ``report``: the table goes to
+``DIR/trials.FORMAT`` (default: beside the database). ``--file PATH`` (or ``-``) names the
+file itself.
+
 The fields are those of ``hillbench run --jsonl`` (one object per trial, see docs/results.md).
 CSV and Parquet are flat: the nested fields (``cell``, ``searcher_options``, ``instance``,
 ``targets``, ``trace``) are written as JSON text in their column.
@@ -27,13 +31,19 @@ def add_parser(sub) -> None:
         "--format",
         choices=FORMATS,
         default=None,
-        help="csv, jsonl or parquet (default: from --out's suffix, else csv)",
+        help="csv, jsonl or parquet (default: from --file's suffix, else csv)",
     )
     p.add_argument(
         "--out",
+        metavar="DIR",
+        default=None,
+        help="directory for trials.FORMAT, as for run and report (default: the database's)",
+    )
+    p.add_argument(
+        "--file",
         metavar="PATH",
         default=None,
-        help="output file, '-' for stdout (default: next to the database, trials.FORMAT)",
+        help="write this file instead, '-' for stdout (the format from its suffix)",
     )
     p.add_argument(
         "--suite", action="append", default=[], metavar="NAME", help="only this suite (repeatable)"
@@ -53,15 +63,33 @@ def run(args) -> int:
             trials = store.load(suites=args.suite or None)
         else:
             trials = store.load_latest(args.suite or None)
+    out = _destination(args)
     fmt = args.format
     if fmt is None:
-        suffix = Path(args.out).suffix.lstrip(".") if args.out and args.out != "-" else ""
+        suffix = Path(out).suffix.lstrip(".") if out != "-" else ""
         fmt = suffix if suffix in FORMATS else "csv"
-    out = args.out or str(Path(args.db).parent / f"trials.{fmt}")
+    if args.file is None:
+        out = str(Path(out) / f"trials.{fmt}")
     try:
         write_records(out, [record(t) for t in trials], fmt)
     except OSError as err:
-        raise HillbenchError(f"{out}: cannot write: {err.strerror}; pass --out PATH") from err
+        fix = "pass --file PATH" if args.file is not None else "pass --out DIR"
+        raise HillbenchError(f"{out}: cannot write: {err.strerror}; {fix}") from err
     if out != "-":
         print(f"wrote {len(trials)} trials to {out} ({fmt})", file=sys.stderr)
     return 0
+
+
+def _destination(args) -> str:
+    """``--file PATH`` itself, else the ``--out`` directory (default: the database's)."""
+    if args.file is not None:
+        if args.out is not None:
+            raise HillbenchError("export: give --out DIR or --file PATH, not both")
+        return args.file
+    out = args.out if args.out is not None else str(Path(args.db).parent)
+    if Path(out).suffix.lstrip(".") in (*FORMATS, "pq") or out == "-":
+        raise HillbenchError(
+            f"export: --out {out}: --out is a directory (as for run and report); "
+            f"pass --file {out} to write that file"
+        )
+    return out
