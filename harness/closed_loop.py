@@ -50,6 +50,7 @@ from typing import Any
 
 import numpy as np
 
+from harness.errors import HillbenchError
 from harness.plugins import PluginError, Registry, build
 from harness.space import ControlSpace
 from harness.specs import TrialSpec, canonical
@@ -65,7 +66,7 @@ STOPS = ("end", "collision", "max_steps", "exhausted")
 _WORLD_CACHE_SIZE = 3  # a 10 m corridor's distance field is ~40 MB at 1 mm
 
 
-class ClosedLoopError(ValueError):
+class ClosedLoopError(HillbenchError):
     """A ``closed_loop`` setting or part is unusable. ``key`` is the scenario key to blame
     (``closed_loop.cycles_per_step``, ``world``, ``simulator``)."""
 
