@@ -52,9 +52,9 @@ import numpy as np
 
 from harness.errors import HillbenchError
 from harness.plugins import PluginError, Registry, build
+from harness.results import TargetResult, TrialResult, trial_fields
 from harness.space import ControlSpace
 from harness.specs import TrialSpec, canonical
-from harness.trial import TargetResult, TrialResult
 
 #: The keys of ``closed_loop = { ... }`` and what each takes.
 CLOSED_LOOP_KEYS = {
@@ -503,13 +503,7 @@ def run_drive(
     if callable(getattr(world, "describe", None)):
         instance = {**instance, "world": world.describe()}
     result = TrialResult(
-        suite=cell.suite,
-        scenario=cell.scenario,
-        cell=dict(cell.cell),
-        searcher=s_name,
-        searcher_options=dict(spec.searcher.options),
-        trial=spec.trial,
-        seed=spec.seed,
+        **trial_fields(spec),
         n_config=space.n_config,
         budget=loop.budget,
         instance=instance,

@@ -69,16 +69,23 @@ class TrialResult:
         return out
 
 
+def trial_fields(spec: TrialSpec) -> dict[str, Any]:
+    """The fields of a :class:`TrialResult` that say which trial it is (from its spec)."""
+    return {
+        "suite": spec.cell.suite,
+        "scenario": spec.cell.scenario,
+        "cell": dict(spec.cell.cell),
+        "searcher": spec.searcher.name,
+        "searcher_options": dict(spec.searcher.options),
+        "trial": spec.trial,
+        "seed": spec.seed,
+    }
+
+
 def failed_result(spec: TrialSpec, err: BaseException) -> TrialResult:
     """The record of a trial whose plugin raised: kept, marked, and left out of statistics."""
     return TrialResult(
-        suite=spec.cell.suite,
-        scenario=spec.cell.scenario,
-        cell=dict(spec.cell.cell),
-        searcher=spec.searcher.name,
-        searcher_options=dict(spec.searcher.options),
-        trial=spec.trial,
-        seed=spec.seed,
+        **trial_fields(spec),
         n_config=ControlSpace(**spec.cell.space).n_config,
         budget=spec.cell.budget,
         instance={},

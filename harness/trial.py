@@ -21,7 +21,7 @@ from harness.distinct import DistinctCounter
 from harness.evaluation import Evaluation
 from harness.plugins import PluginError, Registry, build
 from harness.protocols import Event, Rollout
-from harness.results import TargetResult, TrialResult
+from harness.results import TargetResult, TrialResult, trial_fields
 from harness.space import ControlSpace
 from harness.specs import TrialSpec
 
@@ -168,13 +168,7 @@ def _result(spec: TrialSpec, parts: TrialParts, targets, loop: _Loop, wall: floa
     if parts.world is not None and callable(getattr(parts.world, "describe", None)):
         instance = {**instance, "world": parts.world.describe()}
     return TrialResult(
-        suite=spec.cell.suite,
-        scenario=spec.cell.scenario,
-        cell=dict(spec.cell.cell),
-        searcher=spec.searcher.name,
-        searcher_options=dict(spec.searcher.options),
-        trial=spec.trial,
-        seed=spec.seed,
+        **trial_fields(spec),
         n_config=parts.space.n_config,
         budget=loop.budget,
         instance=instance,

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from harness.results import TargetResult, TrialResult
+from harness.results import TargetResult, TrialResult, trial_fields
 from harness.space import ControlSpace
 from harness.specs import TrialSpec
 
@@ -64,13 +64,7 @@ def result(spec: TrialSpec, **fields) -> TrialResult:
     """A made-up result for ``spec`` (the store and report tests need no real trial);
     ``fields`` override the defaults."""
     out = {
-        "suite": spec.cell.suite,
-        "scenario": spec.cell.scenario,
-        "cell": dict(spec.cell.cell),
-        "searcher": spec.searcher.name,
-        "searcher_options": dict(spec.searcher.options),
-        "trial": spec.trial,
-        "seed": spec.seed,
+        **trial_fields(spec),
         "n_config": ControlSpace(**spec.cell.space).n_config,
         "budget": spec.cell.budget,
         "instance": {},

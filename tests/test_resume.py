@@ -104,20 +104,26 @@ def _cli(*args: str) -> list[str]:
     return [sys.executable, "-m", "harness.cli", "--plugin", "hb_slow_plugin", "run", *args]
 
 
-def test_a_killed_suite_resumes_with_every_trial_exactly_once(plugin_dir):
+def _slow_run(plugin_dir: Path, stored: int):
+    """The slow suite on the process pool in a new session, once ``stored`` trials are in."""
     scen = plugin_dir / "slow.toml"
     scen.write_text(SLOW_SUITE)
     db = plugin_dir / "results.sqlite"
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(plugin_dir), *sys.path])}
     args = _cli(str(scen), "--db", str(db), "--jobs", "2", "--record", "none", "--no-report")
     proc = subprocess.Popen(
-        args, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True
+        args, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True
     )
+    deadline = time.monotonic() + 60
+    while _count(db) < stored and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert proc.poll() is None, "the suite finished before it could be stopped"
+    return proc, scen, db, args, env
+
+
+def test_a_killed_suite_resumes_with_every_trial_exactly_once(plugin_dir):
+    proc, scen, db, args, env = _slow_run(plugin_dir, 6)
     try:
-        deadline = time.monotonic() + 60
-        while _count(db) < 6 and proc.poll() is None and time.monotonic() < deadline:
-            time.sleep(0.05)
-        assert proc.poll() is None, "the suite finished before it could be killed"
         os.kill(proc.pid, signal.SIGKILL)  # the driver only, as a crash would
         proc.wait(10)
     finally:
@@ -211,19 +217,8 @@ def test_jsonl_lists_every_trial_of_the_suite_resumed_ones_included(tmp_path, ca
 
 
 def test_ctrl_c_stops_the_run_says_interrupted_once_and_keeps_what_finished(plugin_dir):
-    scen = plugin_dir / "slow.toml"
-    scen.write_text(SLOW_SUITE)
-    db = plugin_dir / "results.sqlite"
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(plugin_dir), *sys.path])}
-    args = _cli(str(scen), "--db", str(db), "--jobs", "2", "--record", "none", "--no-report")
-    proc = subprocess.Popen(
-        args, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True
-    )
+    proc, _scen, db, _args, _env = _slow_run(plugin_dir, 4)
     try:
-        deadline = time.monotonic() + 60
-        while _count(db) < 4 and proc.poll() is None and time.monotonic() < deadline:
-            time.sleep(0.05)
-        assert proc.poll() is None, "the suite finished before it could be interrupted"
         os.killpg(proc.pid, signal.SIGINT)  # what Ctrl-C sends: the driver and its workers
         out, err = proc.communicate(timeout=60)
     finally:
