@@ -10,20 +10,35 @@ Three paths, chosen once per trial, every one counting the same cycles:
 * **direct**: the simulator predicts the rollouts and the heuristic scores them.
 
 The table and separable paths never call the simulator (the rollout is ``None``; a recorder
-simulates the paths it draws itself). Each path also has a form for a handful of rows given
-as Python lists, which the trial loop uses for small batches, where numpy's fixed cost per
-call would dominate.
+simulates the paths it draws itself). One compiled pass over a batch (numba) checks its
+bounds, computes its flat codes and, on the table and separable paths, its costs: a round of
+a one-at-a-time searcher then costs one call instead of a dozen numpy calls, and a big batch
+one pass instead of several. The pass adds in the same order as the heuristic's ``cost``, in
+IEEE double arithmetic (no fast-math), so the numbers are the same to the bit.
 """
 
 from __future__ import annotations
 
 from typing import Any
 
+import numba
 import numpy as np
 
 from harness.plugins import PluginError
 from harness.protocols import Rollout
 from harness.space import ControlSpace
+
+_NO_TERMS = np.empty((0, 0), dtype=np.float64)
+_NO_TABLE = np.empty(0, dtype=np.float64)
+_NO_CODES = np.empty(0, dtype=np.int64)
+
+
+class OutsideSpace(Exception):
+    """A batch row outside the space; ``row`` is its index in the batch."""
+
+    def __init__(self, row: int) -> None:
+        super().__init__(row)
+        self.row = row
 
 
 class Evaluation:
@@ -45,12 +60,15 @@ class Evaluation:
         self.terms: np.ndarray | None = None
         if table_costs is not None:
             self.mode = "table"
+            table_costs = np.ascontiguousarray(table_costs, dtype=np.float64)
         elif callable(getattr(heuristic, "separable_terms", None)):
             self.terms = self._separable_terms()
-            self._terms_lists = self.terms.tolist()
             self.mode = "separable"
         else:
             self.mode = "direct"
+        self._table = _NO_TABLE if table_costs is None else table_costs
+        self._terms = _NO_TERMS if self.terms is None else self.terms
+        self._flat, self._top, self._npd = space.flat_fits, space.max_index, space.n_per_dim
 
     def _separable_terms(self) -> np.ndarray:
         space = self.space
@@ -69,23 +87,34 @@ class Evaluation:
             )
         return np.ascontiguousarray(terms)
 
-    # ---- numpy batches
+    def checked(self, batch: np.ndarray):
+        """``(codes or None, costs, rollout or None)`` for an int64 batch ``(n, ndim)``.
 
-    def __call__(self, batch: np.ndarray, codes: np.ndarray | None = None):
-        """``(costs, rollout)`` for an int64 batch ``(n, ndim)``; ``codes`` are its flat codes
-        when the caller has them (the table path needs them)."""
-        if self.mode == "table":
-            if codes is None:
-                codes = self.space.flat(batch)
-            return self.table_costs[codes], None
-        if self.mode == "separable":
-            cols = batch.T
-            terms = self.terms
-            costs = terms[0].take(cols[0])
-            for j in range(1, len(terms)):
-                costs += terms[j].take(cols[j])
-            return costs, None
-        return self.direct(batch)
+        Raises :class:`OutsideSpace` for a row outside the space. ``codes`` are the flat
+        codes when the space has them; the costs come from the compiled pass on the table
+        and separable paths, from the simulator and heuristic on the direct one (the caller
+        checks their count).
+        """
+        batch = np.ascontiguousarray(batch)
+        n = len(batch)
+        flat = self._flat
+        codes = np.empty(n, dtype=np.int64) if flat else _NO_CODES
+        costs = np.empty(n if self.mode != "direct" else 0, dtype=np.float64)
+        bad = _pass(batch, self._top, self._npd, flat, self._terms, self._table, codes, costs)
+        if bad >= 0:
+            raise OutsideSpace(bad)
+        rollout = None
+        if self.mode == "direct":
+            costs, rollout = self.direct(batch)
+        return (codes if flat else None), costs, rollout
+
+    def __call__(self, batch: np.ndarray):
+        """``(costs, rollout)`` for an int64 batch ``(n, ndim)`` inside the space."""
+        try:
+            _, costs, rollout = self.checked(batch)
+        except OutsideSpace as err:
+            raise ValueError(f"{batch[err.row].tolist()} lies outside the space") from None
+        return costs, rollout
 
     def simulate(self, batch: np.ndarray) -> Rollout:
         try:
@@ -106,23 +135,32 @@ class Evaluation:
             ) from err
         return costs, rollout
 
-    # ---- a few rows as Python lists
 
-    def small(self, rows: list[list[int]], codes: list[int] | None, batch: np.ndarray):
-        """``(costs as a list of floats, rollout)`` for rows given both as lists and as the
-        int64 ``batch`` they came from; the same numbers as :meth:`__call__`."""
-        if self.mode == "separable":
-            terms = self._terms_lists
-            costs = []
-            for row in rows:
-                c = terms[0][row[0]]
-                for j in range(1, len(row)):
-                    c += terms[j][row[j]]
-                costs.append(c)
-            return costs, None
-        if self.mode == "table":
-            return self.table_costs[codes].tolist(), None
-        costs, rollout = self.direct(batch)
-        if costs.shape != (len(rows),):
-            return costs, rollout  # the caller reports the wrong count
-        return costs.tolist(), rollout
+@numba.njit(cache=True, nogil=True)
+def _pass(batch, top, npd, flat, terms, table, codes, costs):  # pragma: no cover - compiled
+    """Bounds, flat codes and (table or separable) costs of a batch, in one pass.
+
+    Returns the index of the first row outside the space, or -1. Separable costs add the
+    terms left to right, as ``cost`` must; table costs look the codes up.
+    """
+    n, ndim = batch.shape
+    for i in range(n):
+        c = 0
+        for j in range(ndim):
+            v = batch[i, j]
+            if v < 0 or v > top:
+                return i
+            if flat:
+                c = c * npd + v
+        if flat:
+            codes[i] = c
+    if terms.shape[0]:
+        for i in range(n):
+            acc = terms[0, batch[i, 0]]
+            for j in range(1, ndim):
+                acc += terms[j, batch[i, j]]
+            costs[i] = acc
+    elif table.shape[0]:
+        for i in range(n):
+            costs[i] = table[codes[i]]
+    return -1

@@ -1,5 +1,9 @@
 """Progress of a suite run: trials done of total, rate and ETA, per suite and per cell.
 
+The ETA is the planned work left over the throughput seen (:class:`harness.estimate.WorkModel`,
+given with :meth:`SuiteProgress.set_work`), not trials left over trials per second; without a
+work model it falls back to the trial rate.
+
 On a terminal this is a live ``rich`` display (one bar per suite, one per cell being worked
 on); elsewhere (a log file, CI) it prints a plain line every few seconds and one per finished
 cell, since a redrawn bar turns a log into noise. ``quiet`` prints nothing.
@@ -12,6 +16,8 @@ import time
 from collections import OrderedDict
 from dataclasses import dataclass
 from typing import IO, Any
+
+from harness.estimate import WorkModel, duration
 
 MODES = ("auto", "rich", "plain", "quiet")
 MAX_CELL_BARS = 6  # cells shown at once; the rest wait hidden until they advance
@@ -54,6 +60,7 @@ class SuiteProgress:
         self.cells: dict[tuple[str, Any], _Count] = {}
         self._active: OrderedDict[tuple[str, Any], None] = OrderedDict()
         self._rich = None
+        self.work: WorkModel | None = None
         if mode == "rich":
             self._start_rich()
 
@@ -66,7 +73,6 @@ class SuiteProgress:
             ProgressColumn,
             TextColumn,
             TimeElapsedColumn,
-            TimeRemainingColumn,
         )
         from rich.text import Text
 
@@ -83,8 +89,7 @@ class SuiteProgress:
             MofNCompleteColumn(),
             RateColumn(),
             TimeElapsedColumn(),
-            TextColumn("ETA"),
-            TimeRemainingColumn(),
+            TextColumn("ETA {task.fields[eta]}"),
             console=Console(file=self.stream),
             transient=False,
             speed_estimate_period=60.0,
@@ -101,7 +106,9 @@ class SuiteProgress:
         for key, (label, ctotal, cdone) in cells.items():
             self.cells[(name, key)] = _Count(label, ctotal, cdone, cdone)
         if self._rich is not None:
-            s.task_id = self._rich.add_task(f"[bold]{name}[/]", total=total, completed=done)
+            s.task_id = self._rich.add_task(
+                f"[bold]{name}[/]", total=total, completed=done, eta=self.eta(name)
+            )
         elif self.mode == "plain":
             self._print(f"{name}: {total} trials, {done} already stored, {total - done} to run")
 
@@ -113,7 +120,7 @@ class SuiteProgress:
         s.done += n
         c.done += n
         if self._rich is not None:
-            self._rich.update(s.task_id, completed=s.done)
+            self._rich.update(s.task_id, completed=s.done, eta=self.eta(suite))
             self._rich_cell(suite, cell, c)
         elif self.mode == "plain":
             if c.done >= c.total:
@@ -123,8 +130,31 @@ class SuiteProgress:
                 self._print(self.line(suite))
                 self._last_line = now
 
+    def set_work(self, work: WorkModel) -> None:
+        """Estimate the time left from ``work`` (call :meth:`finished` for every trial)."""
+        self.work = work
+
+    def finished(self, spec, result) -> None:
+        """One trial finished (once per trial, however many suites list it)."""
+        if self.work is not None:
+            self.work.finished(spec, result)
+
+    def eta(self, suite: str) -> str:
+        s = self.suites[suite]
+        left = s.total - s.done
+        if left <= 0:
+            return "done"
+        if self.work is not None:
+            return duration(self.work.seconds_left(suite))
+        new = s.done - s.start_done
+        elapsed = max(time.monotonic() - self.t0, 1e-9)
+        return _duration(left / (new / elapsed)) if new else "?"
+
     def tick(self) -> None:
         """Nothing finished for a while: a plain line says the run is alive (rich redraws)."""
+        if self._rich is not None:
+            for name, s in self.suites.items():
+                self._rich.update(s.task_id, eta=self.eta(name))
         if self.mode == "plain" and time.monotonic() - self._last_line >= self.plain_every:
             for suite, s in self.suites.items():
                 if s.done < s.total:
@@ -134,7 +164,9 @@ class SuiteProgress:
     def _rich_cell(self, suite: str, cell: Any, c: _Count) -> None:
         key = (suite, cell)
         if c.task_id is None:
-            c.task_id = self._rich.add_task(f"  {c.label}", total=c.total, completed=c.start_done)
+            c.task_id = self._rich.add_task(
+                f"  {c.label}", total=c.total, completed=c.start_done, eta=""
+            )
         self._rich.update(c.task_id, completed=c.done, visible=True)
         self._active.pop(key, None)
         if c.done >= c.total:
@@ -152,10 +184,9 @@ class SuiteProgress:
         elapsed = max(time.monotonic() - self.t0, 1e-9)
         new = s.done - s.start_done
         rate = new / elapsed
-        left = s.total - s.done
-        eta = left / rate if rate > 0 else float("inf")
         pct = 100.0 * s.done / s.total if s.total else 100.0
-        tail = "done" if left == 0 else f"ETA {_duration(eta)}"
+        eta = self.eta(suite)
+        tail = eta if eta == "done" else f"ETA {eta}"
         return (
             f"{suite}: {s.done}/{s.total} trials ({pct:.0f}%), {rate:.1f} trials/s, "
             f"elapsed {_duration(elapsed)}, {tail}"

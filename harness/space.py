@@ -10,6 +10,7 @@ from __future__ import annotations
 import itertools
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 
 INDEX_DTYPE = np.int64
@@ -109,13 +110,8 @@ class ControlSpace:
 
         Order: dimension 0 down, dimension 0 up, dimension 1 down, ...
         """
-        index = np.asarray(index, dtype=INDEX_DTYPE)
-        # only one coordinate moves per row: row 2j leaves the space iff index[j] == 0,
-        # row 2j+1 iff index[j] == max (cheaper than bounds-checking every row)
-        keep = np.empty(2 * self.ndim, dtype=bool)
-        keep[0::2] = index > 0
-        keep[1::2] = index < self._max
-        return (index + self._axis)[keep]
+        # one compiled call: this is every hill climber's inner loop, one call per step
+        return _axis_neighbours(np.asarray(index, dtype=INDEX_DTYPE).reshape(-1), self._max)
 
     def full_neighbours(self, index: np.ndarray) -> np.ndarray:
         """All ``3**ndim - 1`` neighbours (every combination of -1, 0, +1) inside the bounds."""
@@ -145,6 +141,24 @@ class ControlSpace:
         low = self.low if np.isscalar(self.low) else list(self.low)
         high = self.high if np.isscalar(self.high) else list(self.high)
         return {"ndim": self.ndim, "ndiv": self.ndiv, "low": low, "high": high}
+
+
+@numba.njit(cache=True, nogil=True)
+def _axis_neighbours(index, top):  # pragma: no cover - compiled
+    ndim = index.shape[0]
+    n = 0
+    for j in range(ndim):
+        n += (index[j] > 0) + (index[j] < top)
+    out = np.empty((n, ndim), dtype=np.int64)
+    k = 0
+    for j in range(ndim):
+        for step in (-1, 1):
+            v = index[j] + step
+            if 0 <= v <= top:
+                out[k, :] = index
+                out[k, j] = v
+                k += 1
+    return out
 
 
 _OFFSETS: dict[int, np.ndarray] = {}

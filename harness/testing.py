@@ -662,19 +662,17 @@ def _check_separable(h, space, rollout, probe, enumerate_limit: int, where: str)
     if space.n_config <= enumerate_limit:
         batches.append(space.unflat(np.arange(space.n_config)))
     for batch in batches:
-        gathered, _ = evaluation(batch)
-        small, _ = evaluation.small(batch.tolist(), None, batch)
+        got, _ = evaluation(batch)
         cost = _costs(h, rollout(batch), len(batch), where)
-        for name, got in (("gathered", gathered), ("per-row", np.array(small))):
-            differs = got.view(np.uint64) != cost.view(np.uint64)
-            if differs.any():
-                k = int(np.flatnonzero(differs)[0])
-                raise _fail(
-                    where,
-                    f"separable_terms() summed left to right ({name}) gives {got[k]!r} for "
-                    f"{batch[k].tolist()}, cost() gives {cost[k]!r}; the costs must agree to "
-                    f"the bit: add the terms in cost() in dimension order, as the harness does",
-                )
+        differs = got.view(np.uint64) != cost.view(np.uint64)
+        if differs.any():
+            k = int(np.flatnonzero(differs)[0])
+            raise _fail(
+                where,
+                f"separable_terms() summed left to right gives {got[k]!r} for "
+                f"{batch[k].tolist()}, cost() gives {cost[k]!r}; the costs must agree to "
+                f"the bit: add the terms in cost() in dimension order, as the harness does",
+            )
 
 
 def _as_space(space: ControlSpace | dict | None) -> ControlSpace:

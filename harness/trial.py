@@ -2,10 +2,11 @@
 
 One round: ``ask`` a batch, check it (an integer array inside the space), cost it
 (:mod:`harness.evaluation`), note the targets it reached and the best-so-far trace, count its
-distinct configurations (:mod:`harness.distinct`), then ``tell``. Every step of a round is a
-vector operation over the batch; batches of at most :data:`SMALL_BATCH` rows take the same
-steps with per-row Python arithmetic instead, which gives the same numbers (tested) without
-numpy's fixed cost per call.
+distinct configurations (:mod:`harness.distinct`), then ``tell``. The check, the flat codes
+and (from a table or separable terms) the costs are one compiled pass; the rest of a round
+is vector operations over the batch, or, for batches of at most :data:`SMALL_BATCH` rows, the
+same steps on Python lists, which give the same numbers (tested) without numpy's fixed cost
+per call.
 """
 
 from __future__ import annotations
@@ -18,15 +19,15 @@ from typing import Any
 import numpy as np
 
 from harness.distinct import DistinctCounter
-from harness.evaluation import Evaluation
+from harness.evaluation import Evaluation, OutsideSpace
 from harness.plugins import PluginError, Registry, build
 from harness.protocols import Event, Rollout
 from harness.results import TargetResult, TrialResult
 from harness.space import ControlSpace
 from harness.specs import TrialSpec
 
-#: Batches of at most this many rows take the loop's per-row Python path: below it, numpy's
-#: fixed cost per call (about 1 us, a dozen calls per round) outweighs the arithmetic.
+#: Batches of at most this many rows are accounted for on Python lists: below it, numpy's
+#: fixed cost per call (about 1 us, several calls per round) outweighs the arithmetic.
 SMALL_BATCH = 16
 
 #: ``evaluate(batch) -> (costs, rollout or None)``: None when costs came without simulating
@@ -210,9 +211,7 @@ class _Loop:
         self.cycles = 0
         self.exhausted = False
         self.seen = DistinctCounter(space)
-        self.flat = space.flat_fits
         self.top = space.max_index
-        self.npd = space.n_per_dim
         self.ndim = space.ndim
 
     # ---- the rounds
@@ -289,24 +288,22 @@ class _Loop:
     def _bad_cost(self, value) -> PluginError:
         return PluginError(f"heuristic {self.h_name!r} returned {value} among its costs")
 
-    # ---- one batch, as vector operations
+    # ---- one batch
+
+    def _prepare(self, batch: np.ndarray):
+        """Bounds, flat codes and costs of a batch (one compiled pass, or the simulator)."""
+        try:
+            codes, costs, rollout = self.evaluation.checked(batch)
+        except OutsideSpace as err:
+            raise self._outside(batch[err.row].tolist()) from None
+        if costs.shape != (len(batch),):
+            raise self._wrong_count(costs.size, len(batch))
+        return codes, costs, rollout
 
     def _take(self, batch: np.ndarray) -> tuple[np.ndarray, bool]:
         """Cost one batch and account for it; returns its costs and whether the trial is done."""
         n = len(batch)
-        # one comparison finds rows below 0 too: as unsigned they are huge
-        if batch.view(np.uint64).max() > self.top:
-            raise self._outside(batch[~self.space.contains(batch)][0].tolist())
-        codes = None
-        if self.flat:
-            cols = batch.T
-            codes = cols[0].copy()
-            for j in range(1, self.ndim):
-                codes *= self.npd
-                codes += cols[j]
-        costs, rollout = self.evaluation(batch, codes)
-        if costs.shape != (n,):
-            raise self._wrong_count(costs.size, n)
+        codes, costs, rollout = self._prepare(batch)
         bmin = costs.min()
         if not -np.inf < bmin:  # NaN or -inf: no target could be judged honestly
             raise self._bad_cost(bmin)
@@ -344,27 +341,12 @@ class _Loop:
             return max(t.cycles for t in self.targets) - self.cycles, True
         return n, False
 
-    # ---- one small batch, as per-row Python arithmetic (the same numbers)
+    # ---- one small batch: the same steps on Python lists (the same numbers)
 
     def _take_small(self, batch: np.ndarray) -> tuple[np.ndarray, bool]:
-        rows = batch.tolist()
-        n = len(rows)
-        top = self.top
-        for row in rows:
-            if min(row) < 0 or max(row) > top:
-                raise self._outside(row)
-        codes = None
-        if self.flat:
-            npd = self.npd
-            codes = []
-            for row in rows:
-                c = row[0]
-                for v in row[1:]:
-                    c = c * npd + v
-                codes.append(c)
-        costs, rollout = self.evaluation.small(rows, codes, batch)
-        if isinstance(costs, np.ndarray) or len(costs) != n:  # a wrong count, left as numpy
-            raise self._wrong_count(np.size(costs), n)
+        n = len(batch)
+        codes, costs_array, rollout = self._prepare(batch)
+        costs = costs_array.tolist()
         for c in costs:
             if not -np.inf < c:
                 raise self._bad_cost(c)
@@ -380,20 +362,19 @@ class _Loop:
             for k in range(used):
                 if costs[k] < best:
                     best = costs[k]
-                    self.trace.append((start + k, float(best)))
-            self.best = float(best)
+                    self.trace.append((start + k, best))
+            self.best = best
         if used < n:
-            batch, rows = batch[:used], rows[:used]
+            batch = batch[:used]
             codes = None if codes is None else codes[:used]
         if codes is None:
             self.seen.add(batch)
-        else:
-            self.seen.add_codes(codes)
-        costs = np.array(costs, dtype=np.float64)
+        else:  # as ints: a million tiny arrays would cost more than their codes
+            self.seen.add_codes(codes.tolist())
         if self.listener is not None:
-            self.listener.batch(self.cycles, batch, costs[:used], rollout)
+            self.listener.batch(self.cycles, batch, costs_array[:used], rollout)
         self.cycles += used
-        return costs, done
+        return costs_array, done
 
 
 def _describe_batch(batch) -> str:

@@ -232,3 +232,28 @@ def test_the_best_so_far_trace_never_rises():
     trace = run_trial(spec, REGISTRY).trace
     costs = [c for _, c in trace]
     assert all(b < a for a, b in zip(costs, costs[1:], strict=False)), trace
+
+
+@pytest.mark.parametrize(
+    "ndim, ndiv, batch", [(3, 4, 7), (2, 3, 1), (5, 3, 100), (1, 5, 4), (3, 3, 10**6), (4, 2, 9)]
+)
+def test_grid_refinement_raster_blocks_propose_what_raster_codes_do(ndim, ndiv, batch):
+    """Raster batches are built from blocks of trailing dimensions; the order and the points
+    skipped must be those of unravelling each raster code."""
+    from plugins.searchers.grid_refinement import GridRefinement
+
+    space = ControlSpace(ndim, ndiv)
+    blocks = GridRefinement(space, np.random.default_rng(0), batch=batch)
+    codes = GridRefinement(space, np.random.default_rng(0), batch=batch)
+    codes._start_tail = lambda: None  # the code-by-code path
+
+    def everything(searcher):
+        out = []
+        while len(b := searcher.ask()):
+            out.append(b)
+        return np.concatenate(out)
+
+    a, b = everything(blocks), everything(codes)
+    assert blocks._tail is not None or batch < 2**ndiv + 1
+    np.testing.assert_array_equal(a, b)
+    assert len(np.unique(space.flat(a))) == len(a) == space.n_config

@@ -14,6 +14,7 @@ from pathlib import Path
 
 from harness import __version__
 from harness.errors import OK, TRIAL_FAILED, HillbenchError
+from harness.estimate import WorkModel, estimate_suites
 from harness.executors import EXECUTORS
 from harness.plugins import load_registry
 from harness.progress import SuiteProgress
@@ -105,6 +106,11 @@ def add_parser(sub) -> None:
     p.add_argument("--live", action="store_true", help="stream recordings to a Rerun viewer")
     p.add_argument("--connect", metavar="URL", help="stream recordings to the Rerun viewer at URL")
     p.add_argument("--no-report", action="store_true", help="do not write the report")
+    p.add_argument(
+        "--no-estimate",
+        action="store_true",
+        help="start at once: no calibration of the cost (the ETA then follows the trial rate)",
+    )
     p.set_defaults(func=run)
 
 
@@ -119,6 +125,7 @@ def run(args) -> int:
     say = (lambda *a, **k: None) if args.quiet else print
     with ResultsStore.open(db_path) as store:  # fails here, before any work, if unusable
         previous = _terminate_as_interrupt()
+        progress = SuiteProgress("quiet" if args.quiet else "auto")
         try:
             done = run_suites(
                 suites,
@@ -129,8 +136,8 @@ def run(args) -> int:
                 dask_scheduler=args.dask_scheduler,
                 recording=policy,
                 argv=["hillbench", *getattr(args, "argv", [])],
-                progress=SuiteProgress("quiet" if args.quiet else "auto"),
-                on_start=lambda plan, ex: say(_header(suites, store, plan, ex)),
+                progress=progress,
+                on_start=lambda plan, ex: _start(args, registry, suites, store, plan, ex, progress),
             )
         finally:
             if previous is not None:
@@ -208,6 +215,26 @@ def _terminate_as_interrupt():
         return signal.signal(signal.SIGTERM, handler)
     except ValueError:  # not the main thread
         return None
+
+
+def _start(args, registry, suites, store, plan, executor, progress) -> None:
+    """Before the first trial: the counts, then (unless --no-estimate) what the work will cost
+    on this machine, from a short calibration that also plans the progress's ETA."""
+    say = (lambda *a, **k: None) if args.quiet else print
+    say(_header(suites, store, plan, executor))
+    if not plan.pending or args.no_estimate:
+        return
+    from harness.tables import Tables
+
+    specs = [item.spec for item in plan.pending]
+    # the workers' table cache: what the pilots tabulate, the trials then load
+    tables = Tables(versions=registry.versions())
+    # one pilot per searcher and cell keeps this short; the ETA then corrects itself from
+    # the trials as they finish
+    estimates, groups = estimate_suites(specs, registry, tables, pilots=1)
+    for estimate in estimates:
+        say(f"estimate: {estimate.line(executor.jobs)}", flush=True)
+    progress.set_work(WorkModel(specs, groups, executor.jobs))
 
 
 def _header(suites, store, plan, executor) -> str:

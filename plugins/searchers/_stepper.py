@@ -46,6 +46,9 @@ class SteppedSearcher(BaseSearcher):
         if self._done or self._asked is None:
             return
         costs = np.asarray(costs, dtype=np.float64).reshape(-1)
+        if not self._told and len(costs) == len(self._asked):  # the usual case: all at once
+            self._advance(costs)
+            return
         self._costs.append(costs[: len(self._asked) - self._told])
         self._told += len(self._costs[-1])
         if self._told >= len(self._asked):

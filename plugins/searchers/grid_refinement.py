@@ -61,7 +61,25 @@ class GridRefinement(BaseSearcher):
                 while math.gcd(a, self._size) != 1:
                     a += 1
                 self._affine = (a, int(self.rng.integers(0, self._size)))
+        self._tail = None
+        if self.order == "raster":
+            self._start_tail()
         self.emit("level", level=level, divisions=2**level, points=self._size)
+
+    def _start_tail(self) -> None:
+        """Raster batches as whole blocks: every combination of the last ``k`` dimensions
+        (``side**k <= batch`` rows, built once per level) under a few leading prefixes, so a
+        batch is copies, not a division per coordinate."""
+        ndim, side = self.space.ndim, self._side
+        k = 0
+        while k < ndim and side ** (k + 1) <= self.batch:
+            k += 1
+        if k == 0:
+            return
+        tail = self._unravel_in(np.arange(side**k, dtype=np.int64), k)
+        self._tail = tail
+        self._tail_odd = (np.bitwise_or.reduce(tail, axis=1) & 1).astype(bool)
+        self._head_dims = ndim - k
 
     def ask(self) -> np.ndarray:
         while True:
@@ -73,6 +91,11 @@ class GridRefinement(BaseSearcher):
                     self.emit("exhausted")
                     return self.empty()
                 self._start_level(self._level + 1)
+            if self._tail is not None:
+                grid = self._raster_block()
+                if len(grid):
+                    return grid
+                continue
             stop = min(self._pos + self.batch, self._size)
             if self._perm is not None:
                 codes = self._perm[self._pos : stop]
@@ -94,10 +117,32 @@ class GridRefinement(BaseSearcher):
                 grid *= self._step
                 return grid
 
+    def _raster_block(self) -> np.ndarray:
+        """The next whole prefixes of the level in raster order, coarser points left out."""
+        tail, t = self._tail, len(self._tail)
+        first = self._pos // t
+        m = max(1, min(self.batch // t, self._size // t - first))
+        self._pos += m * t
+        heads = self._unravel_in(np.arange(first, first + m, dtype=np.int64), self._head_dims)
+        grid = np.empty((m * t, self.space.ndim), dtype=np.int64)
+        grid[:, : self._head_dims] = np.repeat(heads, t, axis=0)
+        grid[:, self._head_dims :] = np.tile(tail, (m, 1))
+        if self._level > 1:
+            # points where every coordinate is even were seen at the coarser level
+            head_odd = (np.bitwise_or.reduce(heads, axis=1) & 1).astype(bool)
+            grid = grid[np.repeat(head_odd, t) | np.tile(self._tail_odd, m)]
+        grid *= self._step
+        return grid
+
     def _unravel(self, codes: np.ndarray) -> np.ndarray:
-        """Level coordinates of raster codes: C order, the last dimension fastest."""
-        ndim, side = self.space.ndim, self._side
+        return self._unravel_in(codes, self.space.ndim)
+
+    def _unravel_in(self, codes: np.ndarray, ndim: int) -> np.ndarray:
+        """Level coordinates of raster codes over ``ndim`` dimensions: the last fastest."""
+        side = self._side
         grid = np.empty((len(codes), ndim), dtype=np.int64)
+        if ndim == 0:
+            return grid
         rest = codes
         for j in range(ndim - 1, 0, -1):
             rest, grid[:, j] = np.divmod(rest, side)
