@@ -45,7 +45,7 @@ class Session:
     ) -> None:
         self.registry: Registry = load_registry(plugins)
         self.suite: Suite = load_suite(path, self.registry, trials=trials, seed=seed)
-        self.tables = Tables(versions=self.registry.versions())  # the workers' key
+        self.tables = Tables()
 
     @property
     def cells(self) -> list[CellSpec]:
