@@ -1,10 +1,12 @@
 """What a suite will cost before it runs, and how much of it is left while it runs.
 
 **Calibration** (:func:`calibrate`): a few pilot trials of every searcher in every cell, run
-here, each capped at ``pilot_cycles`` cycles. A pilot that reaches its targets (or its whole
-budget) under the cap measured its trial exactly; a capped one is extrapolated at the cycle
-rate it showed, to the full budget, as if it would never reach its targets: that part of the
-estimate is an upper bound, and the line says how much of it is. Pilots are timed in CPU
+here, each capped at ``pilot_cycles`` cycles (then at what ``PILOT_SECONDS`` allows). A pilot
+that reaches its targets (or its whole budget) under the cap measured its trial exactly; a
+capped one is extrapolated at the cycle rate it showed to random search's expected cycles,
+``n_config / K`` for its hardest target (the budget when K is unknown or the trial runs to
+its budget). That part is a guess, high for a searcher better than random search, and the
+line says how much of the estimate it is. Pilots are timed in CPU
 seconds, so the estimate is what the work costs on workers that each have a core, however
 busy the machine is while it calibrates. The pilots are real trials
 (the same specs, seeds and tables), so a cell's tables computed for them are reused by the
@@ -57,13 +59,13 @@ class GroupEstimate:
 
 @dataclass
 class SuiteEstimate:
-    """A suite's expected cycles and CPU seconds, and how far they are an upper bound."""
+    """A suite's expected cycles and CPU seconds, and how much of them is extrapolated."""
 
     name: str
     trials: int
     cycles: float
     seconds: float
-    bound_seconds: float  # of ``seconds``, the part extrapolated from capped pilots
+    bound_seconds: float  # of ``seconds``, the part extrapolated from pilots cut short
     calibration_s: float
 
     def line(self, workers: int) -> str:
@@ -71,7 +73,8 @@ class SuiteEstimate:
         wall = self.seconds / max(1, workers)
         share = self.bound_seconds / self.seconds if self.seconds > 0 else 0.0
         bound = (
-            f"; {share:.0%} of it from trials that may stop before their budget: an upper bound"
+            f"; {share:.0%} of it extrapolated from pilots cut short, at random search's pace: "
+            f"likely high"
             if share >= 0.005
             else ""
         )
@@ -144,7 +147,18 @@ def _pilot(spec: TrialSpec, registry: Registry, tables, cap: int):
     (c1, w1), (c2, w2) = runs[0], runs[-1]
     per_cycle = (w2 - w1) / (c2 - c1) if c2 > c1 and w2 > w1 else w2 / max(1, c2)
     fixed = max(0.0, w2 - per_cycle * c2)
-    return budget, fixed + per_cycle * budget, True
+    cycles = _expected_cycles(result, budget, spec.cell.stop == "targets")
+    return cycles, fixed + per_cycle * cycles, True
+
+
+def _expected_cycles(result: TrialResult, budget: int, stops_at_targets: bool) -> int:
+    """A capped pilot's guess at its trial's cycles: random search's expectation,
+    ``n_config / K`` for the hardest target (at least what the pilot already ran, at most
+    the budget), when the trial stops at its targets and every K is known; else the budget."""
+    ks = [t.K for t in result.targets.values()]
+    if not stops_at_targets or not ks or any(k is None or k < 1 for k in ks):
+        return budget
+    return int(min(budget, max(result.cycles, result.n_config / min(ks))))
 
 
 def _finished_under(result: TrialResult, cap: int, budget: int) -> bool:

@@ -48,14 +48,20 @@ def test_pilots_that_finish_measure_their_trials_exactly(registry):
         assert est.capped == 0.0 and est.seconds > 0
 
 
-def test_a_capped_pilot_counts_its_whole_budget_and_says_so(registry):
+def test_a_capped_pilot_is_extrapolated_and_says_so(registry):
     cell = _cell(budget=3_000_000, ndim=5, ndiv=6, targets=(-1.0,))  # unreachable
     spec = TrialSpec(cell, Component("random"), 0, 3)
     (est,) = calibrate([spec], registry, pilot_cycles=20_000).values()
     assert est.capped == 1.0 and est.cycles == 3_000_000
     line = summarize("s", [spec] * 4, {group_of(spec): est}, 1.0).line(2)
     assert re.match(r"s: 4 trials, ~1.2e\+07 cycles, ~.+ on 2 workers \(calibrated", line)
-    assert "100% of it from trials that may stop before their budget: an upper bound" in line
+    assert "100% of it extrapolated from pilots cut short, at random search's pace" in line
+    # a reachable target: random search's n_config / K, here K = 1 of 65**3 = 274,625
+    cell = _cell(budget=3_000_000, ndim=3, ndiv=6, targets=(0.0,))
+    spec = TrialSpec(cell, Component("grid-refinement", {"batch": 1000}), 0, 3)
+    (est,) = calibrate([spec], registry, pilot_cycles=1000).values()
+    if est.capped:  # (unless the grid found d within the pilots)
+        assert est.cycles == 274_625
 
 
 def _result(spec, wall):

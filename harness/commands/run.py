@@ -228,7 +228,7 @@ def _start(args, registry, suites, store, plan, executor, progress) -> None:
 
     specs = [item.spec for item in plan.pending]
     # the workers' table cache: what the pilots tabulate, the trials then load
-    tables = Tables(versions=registry.versions())
+    tables = Tables()
     # one pilot per searcher and cell keeps this short; the ETA then corrects itself from
     # the trials as they finish
     estimates, groups = estimate_suites(specs, registry, tables, pilots=1)
