@@ -62,6 +62,7 @@ class DriveGroup:
     """The drives of one suite, corridor, precision, searcher and cycles per step."""
 
     suite: str
+    scenario: str
     corridor: str
     precision: str
     searcher: str
@@ -121,6 +122,7 @@ def drive_groups(trials: list[Any]) -> list[DriveGroup]:
             continue
         key = (
             t.result.suite,
+            t.result.scenario,
             corridor_label(t.config),
             precision_label(t.config),
             t.searcher_label,
@@ -141,12 +143,14 @@ def _fmt(x: float, digits: int = 3) -> str:
 def table_rows(groups: list[DriveGroup]) -> list[list[str]]:
     rows = []
     for g in sorted(
-        groups, key=lambda g: (g.suite, g.corridor, g.precision, g.searcher, g.cycles_per_step)
+        groups,
+        key=lambda g: (g.suite, g.corridor, g.precision, g.scenario, g.searcher, g.cycles_per_step),
     ):
         lo, hi = g.wilson
         r = g.regrets()
         rows.append(
             [
+                g.scenario,
                 g.corridor,
                 g.precision,
                 g.searcher,
@@ -164,6 +168,7 @@ def table_rows(groups: list[DriveGroup]) -> list[list[str]]:
 
 
 HEAD = [
+    "scenario",
     "corridor",
     "control",
     "searcher",
@@ -180,28 +185,32 @@ HEAD = [
 
 def _tradeoff_figure(figs, suite: str, corridor: str, precision: str, gs: list[DriveGroup]):
     fig, (ax_s, ax_p, ax_r) = figs.plt.subplots(1, 3, figsize=(15.0, 4.4), layout="constrained")
-    by_searcher: dict[str, list[DriveGroup]] = defaultdict(list)
+    by_searcher: dict[tuple[str, str], list[DriveGroup]] = defaultdict(list)
     for g in gs:
-        by_searcher[g.searcher].append(g)
-    for searcher, sg in by_searcher.items():
+        by_searcher[(g.scenario, g.searcher)].append(g)
+    several = len({g.scenario for g in gs}) > 1
+    for (scenario, name), sg in by_searcher.items():
         sg = sorted(sg, key=lambda g: g.cycles_per_step)
         x = np.array([g.cycles_per_step for g in sg], dtype=float)
+        searcher = f"{name} ({scenario})" if several else name
         c = figs.colour(searcher)
+        # variants of one searcher (rrhc, rrhc[warm_start=True]) share a colour: dash them
+        ls = "--" if "[" in name else "-"
         s = np.array([g.success for g in sg])
         ci = np.array([g.wilson for g in sg])
         ax_s.errorbar(
             x, s, yerr=np.maximum(0.0, [s - ci[:, 0], ci[:, 1] - s]), color=c, marker="o", ms=4,
-            capsize=3,
+            capsize=3, ls=ls,
             label=f"{searcher} (n={sg[0].n})",
         )  # fmt: skip
-        ax_p.plot(x, [g.progress for g in sg], color=c, marker="o", ms=4, label=searcher)
+        ax_p.plot(x, [g.progress for g in sg], color=c, marker="o", ms=4, ls=ls, label=searcher)
         med, lo, hi = [], [], []
         for g in sg:
             r = g.regrets()
             med.append(np.median(r) if r.size else np.nan)
             lo.append(np.quantile(r, 0.25) if r.size else np.nan)
             hi.append(np.quantile(r, 0.75) if r.size else np.nan)
-        ax_r.plot(x, med, color=c, marker="o", ms=4, label=searcher)
+        ax_r.plot(x, med, color=c, marker="o", ms=4, ls=ls, label=searcher)
         ax_r.fill_between(x, lo, hi, color=c, alpha=0.12, lw=0)
     for ax in (ax_s, ax_p, ax_r):
         ax.set_xscale("log")
@@ -241,7 +250,7 @@ def add_section(doc, figs, trials: list[Any]) -> None:
         "landscape tabulated at that pose); steps at optimum: the fraction with zero regret."
     )
     doc.table(HEAD, table_rows(groups))
-    panels: dict[tuple[str, str, str], list[DriveGroup]] = defaultdict(list)
+    panels: dict[tuple[str, str, str], list[DriveGroup]] = defaultdict(list)  # all scenarios
     for g in groups:
         panels[(g.suite, g.corridor, g.precision)].append(g)
     for (suite, corridor, precision), gs in panels.items():
@@ -251,3 +260,42 @@ def add_section(doc, figs, trials: list[Any]) -> None:
             f"Closed loop ({corridor} corridor, {precision} control): success rate, mean "
             f"progress and per-step regret against cycles per step",
         )
+
+
+def format_drives(results: list[Any]) -> str:
+    """The printed table of ``hillbench run`` for drives (``TrialResult`` with ``drive``):
+    per scenario, cell and searcher, drives that reached the end and the mean progress."""
+    groups: dict[tuple[str, str, str], list[dict]] = defaultdict(list)
+    failed: dict[tuple[str, str, str], int] = defaultdict(int)
+    for r in results:
+        label = r.searcher + (
+            "[" + ",".join(f"{k}={v}" for k, v in sorted(r.searcher_options.items())) + "]"
+            if r.searcher_options
+            else ""
+        )
+        key = (r.scenario, ",".join(f"{k}={v}" for k, v in r.cell.items()) or "-", label)
+        if r.error:
+            failed[key] += 1
+        else:
+            groups[key].append(r.drive)
+    lines = [["scenario", "cell", "searcher", "reached the end", "mean progress", "steps"]]
+    for key in dict.fromkeys([*groups, *failed]):
+        ds = groups.get(key, [])
+        k, n = sum(bool(d["reached"]) for d in ds), len(ds)
+        more = f" ({failed[key]} failed)" if failed.get(key) else ""
+        lines.append(
+            [
+                *key,
+                f"{k}/{n}{more}",
+                f"{np.mean([min(1.0, d['progress'] / d['end']) for d in ds]):.2f}" if ds else "-",
+                f"{np.mean([d['steps'] for d in ds]):.1f}" if ds else "-",
+            ]
+        )
+    widths = [max(len(str(row[i])) for row in lines) for i in range(len(lines[0]))]
+    out = []
+    for i, row in enumerate(lines):
+        out.append("  ".join(str(c).ljust(w) for c, w in zip(row, widths, strict=True)).rstrip())
+        if i == 0:
+            out.append("  ".join("-" * w for w in widths))
+    out.append("closed-loop drives; mean progress = fraction of the finish distance (1 = reached)")
+    return "\n".join(out)

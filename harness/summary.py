@@ -130,6 +130,12 @@ def _num(x: float, censored: bool = False) -> str:
 
 
 def format_table(results: list[TrialResult]) -> str:
+    drives = [r for r in results if r.drive is not None]  # closed loop: a table of their own
+    if drives:
+        from harness.drive_report import format_drives
+
+        rest = [r for r in results if r.drive is None]
+        return "\n\n".join(([format_table(rest)] if rest else []) + [format_drives(drives)])
     rows = summarise(results)
     ups = speedups(rows)
     refs = {(r.scenario, r.cell, r.target): r for r in rows if r.searcher == REFERENCE}

@@ -250,6 +250,14 @@ def test_drives_are_stored_exported_and_loaded_whole(tmp_path, registry, capsys)
     n_steps = con.execute("SELECT COUNT(*) FROM drive_steps").fetchone()[0]
     con.close()
     assert n_steps == sum(r.drive["steps"] for r in fresh.values())
+    from harness.summary import format_table
+
+    printed = format_table(list(fresh.values()))  # what `hillbench run` prints for drives
+    assert "reached the end" in printed and "mean/n_config" not in printed
+    for r in fresh.values():
+        label = "rrhc[warm_start=True]" if r.searcher_options else r.searcher
+        line = next(ln for ln in printed.splitlines() if f" {label} " in ln)
+        assert f" {int(r.drive['reached'])}/1 " in line, line
     out = tmp_path / "e.jsonl"
     assert main(["export", "--db", str(db), "--format", "jsonl", "--file", str(out)]) == 0
     recs = [json.loads(x) for x in out.read_text().splitlines()]
@@ -413,7 +421,9 @@ def test_the_report_has_the_closed_loop_trade_off(tmp_path, registry):
             ]
             k = sum(d["reached"] for d in ds)
             lo, hi = wilson(k, len(ds))
-            row = f"| wide | coarse (ndiv=3) | {searcher} | {cps} | 3 | {k}/3 = {k / 3:.2f} "
+            row = (
+                f"| drive | wide | coarse (ndiv=3) | {searcher} | {cps} | 3 | {k}/3 = {k / 3:.2f} "
+            )
             assert f"{row}[{lo:.2f}, {hi:.2f}]" in md, row
     # drives are not mixed into the open-loop statistics table
     assert "| end |" not in md
