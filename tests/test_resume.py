@@ -248,8 +248,11 @@ def test_the_header_counts_what_the_progress_lines_count(tmp_path, capsys):
     assert main(serial_run(scen, db)) == 0  # 3 trials a cell now: 2 more of each to run
     out = capsys.readouterr().out.splitlines()
     head = re.search(r"(\d+) trials; (\d+) already stored .*, (\d+) to run", out[0])
-    line = re.search(r"(\d+) trials, (\d+) already stored, (\d+) to run", out[1])
-    assert head and line and head.groups() == line.groups() == ("24", "8", "16"), out[:2]
+    progress = [
+        m for ln in out if (m := re.match(r"twice: (\d+) trials, (\d+) .*, (\d+) to run", ln))
+    ]
+    assert head and progress, out[:3]
+    assert head.groups() == progress[0].groups() == ("24", "8", "16"), out[:3]
     assert "(8 distinct: scenarios share cells)" in out[0]
 
 
