@@ -1,23 +1,25 @@
-"""The report: tables and figures that stand next to the paper's, from the results store.
+"""The report: a document that explains itself, from the results store.
 
 ``build_report`` writes ``report.md`` (figures linked from ``figures/``) and ``report.html``
 (self-contained: every figure embedded as a base64 PNG; the SVGs sit beside it in
 ``figures/``). It reads each suite's latest run, so an edited scenario's old trials do not mix
 into its tables.
 
-Figures, detected from what the cells sweep and how they stop:
+The document is a list of sections (:data:`SECTIONS`), each a function of the shared
+:class:`ReportContext` that appends blocks to the document; a new kind of result adds its own
+section function (``build_report(..., sections=[*SECTIONS, my_section])``) without touching the
+others. In order:
 
-- ``fig3-*`` / ``fig4-*`` / ``fig5-*``: mean cycles / n_config against ``space.ndim`` /
-  ``space.ndiv`` / ``heuristic.f`` (the paper's Fig. 3, 4, 5), log scale, one panel per target,
-  one line per searcher, bootstrap 95% CI as error bars; an open marker is a lower bound
-  (some runs hit the budget).
-- ``fig7-*`` / ``fig8-*`` (or ``anytime-*``): best-so-far cost against cycles for each searcher
-  and control resolution, from cells with ``stop = "budget"`` (the paper's Fig. 7 wide and
-  Fig. 8 thin corridors): mean (the paper's curve) and median with the interquartile band.
-- ``ecdf-*``: runtime ECDFs per scenario, pooled over its cells and targets.
-
-The paper's quoted real-world numbers (its section 4) are tabled beside the measured ones when
-the store holds robot cells that match them (world preset wide/thin, ndim 4, ndiv 3 or 5).
+- an introduction: where the numbers come from and how to read them;
+- per suite, a headline (what was compared, the main result with its interval), then per
+  scenario what it is (landscape or world, f, ndim, ndiv, budget, targets, K), the paper's claim
+  beside the measured speed-ups where the scenario is one of its systematic sweeps, the table of
+  statistics (``harness/summary.py`` texts: the same digits as the terminal) and its figures
+  (``harness/figures.py``);
+- best cost against cycles for ``stop = "budget"`` cells (the paper's Fig. 7 and 8);
+- the paper's real-world numbers (its section 4) beside the measured ones, for robot cells
+  matching them (world preset wide/thin, ndim 4, ndiv 3 or 5), every rrhc variant its own row;
+- notes (definitions, the 0.05 benchmark on dyadic grids, unknown K), failed trials, figures.
 """
 
 from __future__ import annotations
@@ -29,31 +31,39 @@ import math
 import os
 import re
 from collections import defaultdict
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from harness.stats import (
-    REFERENCE,
-    Speedup,
-    TargetStats,
-    anytime,
-    cycle_grid,
-    runtime_ecdf,
-    speedups,
-    target_stats,
+from harness.figures import (
+    FIGURE_PREFIXES,
+    SWEEP_FIGURES,
+    Figures,
+    anytime_figure,
+    ecdf_figure,
+    sweep_figure,
 )
+from harness.stats import REFERENCE, Speedup, TargetStats
 from harness.store import ResultsStore, StoredTrial
+from harness.summary import (
+    K_text,
+    coincidence_notes,
+    ert_text,
+    fmt,
+    mean_text,
+    median_text,
+    per_config_text,
+    speedup_of,
+    speedup_text,
+    success_text,
+    table_rows,
+    target_text,
+)
 
-SWEEP_FIGURES = {
-    "space.ndim": ("fig3", "ndim"),
-    "space.ndiv": ("fig4", "ndiv"),
-    "heuristic.f": ("fig5", "f"),
-}
 PAPER_SEARCHERS = ("rrhc", "grid-refinement", "random")
-FIGURE_PREFIXES = ("fig3-", "fig4-", "fig5-", "fig7-", "fig8-", "anytime-", "ecdf-")
 
 #: The paper's section 4 (real-world verification): mean cycles to the global minimum per
 #: searcher, and the mean minimum cost, for each corridor and control resolution.
@@ -77,6 +87,17 @@ PAPER_REAL_WORLD: dict[tuple[str, str], dict[str, Any]] = {
 }
 RESOLUTION = {3: "coarse", 5: "fine"}  # ndiv of the paper's coarse and fine control (ndim 4)
 
+#: The paper's section 3 claims, per swept key: (text, does it hold at this value?).
+PAPER_CLAIMS: dict[str, Callable[[Any], str]] = {
+    "space.ndim": lambda v: (
+        "comparable (ndim ≤ 2)" if v <= 2 else "rrhc significantly faster, up to 1000x"
+    ),
+    "space.ndiv": lambda v: (
+        "comparable (ndiv ≤ 5)" if v <= 5 else "rrhc significantly faster, up to 1000x"
+    ),
+    "heuristic.f": lambda v: "rrhc faster, by less as f grows",
+}
+
 
 @dataclass
 class ReportPaths:
@@ -85,34 +106,6 @@ class ReportPaths:
     figures: Path
     images: list[Path] = field(default_factory=list)  # PNG
     svgs: list[Path] = field(default_factory=list)
-
-
-# -- small helpers ---------------------------------------------------------------------------
-
-
-def _slug(*parts: Any) -> str:
-    text = "-".join(str(p) for p in parts if p not in (None, ""))
-    return re.sub(r"[^A-Za-z0-9.=_-]+", "_", text).strip("_")[:120] or "x"
-
-
-def _num(x: float, lower: bool = False) -> str:
-    if x is None or (isinstance(x, float) and math.isnan(x)):
-        return "-"
-    if math.isinf(x):
-        return "censored" if x > 0 else "-inf"
-    a = abs(x)
-    text = f"{x:.3g}" if (a >= 1e5 or (0 < a < 1e-3)) else f"{x:.4g}"
-    if "e" in text:
-        mant, exp = text.split("e")
-        text = f"{mant}e{int(exp)}"
-    return ("≥" if lower else "") + text
-
-
-def _ci(ci: tuple[float, float]) -> str:
-    lo, hi = ci
-    if math.isnan(lo) or math.isnan(hi):
-        return ""
-    return f" [{_num(lo)}, {_num(hi)}]"
 
 
 def _norm(text: str) -> str:
@@ -138,10 +131,9 @@ class _Recordings:
 
     def find(self, suite: str, scenario: str, cell: str, searcher: str) -> list[Path]:
         out: list[Path] = []
-        for c in {cell, "default" if cell in ("-", "") else cell}:
-            out.extend(
-                self.files.get((_norm(suite), _norm(scenario), _norm(c), _norm(searcher)), [])
-            )
+        out.extend(
+            self.files.get((_norm(suite), _norm(scenario), _norm(cell), _norm(searcher)), [])
+        )
         return sorted(set(out), key=lambda p: (len(p.name), p.name))
 
 
@@ -153,234 +145,11 @@ def _recording_roots(store: ResultsStore) -> list[Path]:
     return sorted(roots)
 
 
-# -- figures ---------------------------------------------------------------------------------
-
-
-class _Figures:
-    def __init__(self, out: Path) -> None:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-
-        self.plt = plt
-        # plain tick labels (log axes default to mathtext, which costs a second a figure) and
-        # SVG text kept as text: a report of many figures stays quick to write
-        plt.rcParams["svg.fonttype"] = "none"
-        self.out = out
-        out.mkdir(parents=True, exist_ok=True)
-        self.png: list[Path] = []
-        self.svg: list[Path] = []
-        self.colours: dict[str, Any] = {}
-
-    def colour(self, searcher: str):
-        if searcher not in self.colours:
-            cycle = self.plt.rcParams["axes.prop_cycle"].by_key()["color"]
-            fixed = {"rrhc": 0, "grid-refinement": 1, "random": 2}
-            base = searcher.split("[")[0]
-            idx = fixed.get(
-                base, 3 + len([s for s in self.colours if s.split("[")[0] not in fixed])
-            )
-            self.colours[searcher] = cycle[idx % len(cycle)]
-        return self.colours[searcher]
-
-    @staticmethod
-    def plain_log_ticks(ax, axis: str = "y") -> None:
-        from matplotlib.ticker import FuncFormatter, NullFormatter
-
-        target = ax.yaxis if axis == "y" else ax.xaxis
-        target.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
-        lo, hi = ax.get_ylim() if axis == "y" else ax.get_xlim()
-        if lo > 0 and hi / lo < 30:  # under ~1.5 decades: label the 2s and 5s as well
-
-            def minor(v, _):
-                return f"{v:g}" if f"{v:.0e}"[0] in "25" else ""
-
-            target.set_minor_formatter(FuncFormatter(minor))
-        else:
-            target.set_minor_formatter(NullFormatter())
-
-    def save(self, fig, name: str) -> Path:
-        png = self.out / f"{name}.png"
-        svg = self.out / f"{name}.svg"
-        fig.savefig(png, dpi=110)
-        fig.savefig(svg)
-        self.plt.close(fig)
-        self.png.append(png)
-        self.svg.append(svg)
-        return png
-
-
-def _sweep_figure(
-    figs: _Figures,
-    suite: str,
-    scenario: str,
-    key: str,
-    fixed_label: str,
-    rows: list[TargetStats],
-    fixed_text: str,
-) -> Path | None:
-    targets = list(dict.fromkeys(r.target for r in rows))
-    searchers = list(dict.fromkeys(r.searcher for r in rows))
-    fig_id, short = SWEEP_FIGURES[key]
-    fig, axes = figs.plt.subplots(
-        1, len(targets), figsize=(5.2 * len(targets), 4.0), squeeze=False, layout="constrained"
-    )
-    xs = sorted({r.cell[key] for r in rows})
-    any_censored = False
-    for ax, target in zip(axes[0], targets, strict=True):
-        for s in searchers:
-            pts = sorted(
-                (r.cell[key], r)
-                for r in rows
-                if r.target == target and r.searcher == s and r.trials
-            )
-            if not pts:
-                continue
-            x = np.array([p[0] for p in pts], dtype=float)
-            y = np.array([p[1].normalised for p in pts])
-            lo = np.array([p[1].normalised_ci[0] for p in pts])
-            hi = np.array([p[1].normalised_ci[1] for p in pts])
-            lo = np.where(np.isnan(lo), y, lo)
-            hi = np.where(np.isnan(hi), y, hi)
-            cen = np.array([p[1].censored for p in pts])
-            any_censored |= bool(cen.any())
-            c = figs.colour(s)
-            ax.errorbar(
-                x,
-                y,
-                yerr=[np.maximum(y - lo, 0), np.maximum(hi - y, 0)],
-                color=c,
-                marker="o",
-                capsize=3,
-                label=s,
-                mfc=c,
-            )
-            if cen.any():
-                ax.plot(x[cen], y[cen], "o", color=c, mfc="white", ms=7, zorder=5)
-        ax.set_yscale("log")
-        figs.plain_log_ticks(ax, "y")
-        ax.set_xticks(xs)
-        ax.set_xlabel(short)
-        ax.set_ylabel("mean cycles / n_config")
-        ax.set_title(f"target {target}")
-        ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=8)
-    note = "  (open marker: lower bound, runs censored at the budget)" if any_censored else ""
-    fig.suptitle(f"{scenario}: cycles to target against {short} {fixed_text}{note}", fontsize=10)
-    return figs.save(fig, _slug(fig_id, short, suite, scenario, fixed_label))
-
-
-def _ecdf_figure(figs: _Figures, suite: str, scenario: str, rows: list[TargetStats]) -> Path | None:
-    searchers = list(dict.fromkeys(r.searcher for r in rows))
-    fig, ax = figs.plt.subplots(figsize=(6.0, 4.0), layout="constrained")
-    drawn = False
-    for s in searchers:
-        e = runtime_ecdf([r for r in rows if r.searcher == s])
-        if not e.pairs:
-            continue
-        x = np.concatenate(([e.x[0] if len(e.x) else 1e-9], e.x))
-        y = np.concatenate(([0.0], e.y))
-        if len(e.x):
-            ax.step(
-                x,
-                y,
-                where="post",
-                color=figs.colour(s),
-                label=f"{s} ({e.pairs} trial-target pairs)",
-            )
-            drawn = True
-    if not drawn:
-        figs.plt.close(fig)
-        return None
-    ax.set_xscale("log")
-    figs.plain_log_ticks(ax, "x")
-    ax.set_ylim(0, 1.02)
-    ax.set_xlabel("cycles / n_config")
-    ax.set_ylabel("fraction of (trial, target) pairs solved")
-    n_targets = len({r.target for r in rows})
-    n_cells = len({r.cell_label for r in rows})
-    ax.set_title(
-        f"{scenario}: runtime ECDF over {n_cells} cell(s) x {n_targets} target(s)", fontsize=10
-    )
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
-    return figs.save(fig, _slug("ecdf", suite, scenario))
-
-
-def _world_key(config: dict) -> str | None:
-    w = config.get("world")
-    if not w:
-        return None
-    return w["name"] + (
-        "[" + ",".join(f"{k}={v}" for k, v in sorted(w["options"].items())) + "]"
-        if w.get("options")
-        else ""
-    )
-
-
-def _preset(t: StoredTrial) -> str | None:
-    """``wide`` / ``thin`` for a corridor trial, from the world's options or the names."""
-    w = t.config.get("world") or {}
-    opts = w.get("options") or {}
-    for v in (opts.get("preset"), w.get("name"), t.result.scenario, t.cell_label):
-        for p in ("wide", "thin"):
-            if isinstance(v, str) and p in v.lower():
-                return p
-    return None
-
-
-def _anytime_figure(
-    figs: _Figures,
-    suite: str,
-    title: str,
-    fig_id: str,
-    groups: dict[tuple[str, str], list[StoredTrial]],
-) -> Path | None:
-    budget = max(t.result.budget for ts in groups.values() for t in ts)
-    grid = cycle_grid(budget)
-    fig, (ax_mean, ax_med) = figs.plt.subplots(1, 2, figsize=(12.0, 4.4), layout="constrained")
-    styles = ["-", "--", ":", "-."]
-    resolutions = list(dict.fromkeys(res for _, res in groups))
-    lows, highs = [], []
-    for (searcher, res), ts in groups.items():
-        curve = anytime([t.result.trace for t in ts], grid)
-        c = figs.colour(searcher)
-        ls = styles[resolutions.index(res) % len(styles)]
-        label = f"{searcher} {res}".strip()
-        ax_mean.plot(grid, curve.mean, color=c, ls=ls, label=f"{label} (n={curve.trials})")
-        ax_med.plot(grid, curve.median, color=c, ls=ls, label=label)
-        ax_med.fill_between(grid, curve.q25, curve.q75, color=c, alpha=0.12, lw=0)
-        finite = curve.mean[np.isfinite(curve.mean)]
-        if finite.size:
-            lows.append(np.nanmin(np.concatenate([finite, curve.q25[np.isfinite(curve.q25)]])))
-            highs.append(np.nanmax(finite))
-    lo, hi = (min(lows), max(highs)) if lows else (0, 1)
-    for ax in (ax_mean, ax_med):
-        ax.set_xscale("log")
-        figs.plain_log_ticks(ax, "x")
-        if lo > 0 and hi / lo > 50:
-            ax.set_yscale("log")
-            figs.plain_log_ticks(ax, "y")
-        ax.set_xlabel("search cycles")
-        ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=7)
-    ax_mean.set_ylabel("mean best-so-far cost")
-    ax_mean.set_title("mean (the paper's curve)", fontsize=10)
-    ax_med.set_ylabel("median best-so-far cost")
-    ax_med.set_title("median, interquartile band", fontsize=10)
-    fig.suptitle(title, fontsize=10)
-    return figs.save(fig, _slug(fig_id, "anytime", suite, title.split(":")[0]))
-
-
-# -- documents -------------------------------------------------------------------------------
-
-
 Cell = str | tuple[str, str]  # text, or (text, href)
 
 
 @dataclass
-class _Doc:
+class Doc:
     blocks: list[tuple] = field(default_factory=list)
 
     def h(self, level: int, text: str) -> None:
@@ -405,7 +174,7 @@ def _md_cell(c: Cell) -> str:
     return str(c).replace("|", "\\|")
 
 
-def _render_md(doc: _Doc, out: Path) -> str:
+def _render_md(doc: Doc, out: Path) -> str:
     lines: list[str] = []
     for b in doc.blocks:
         if b[0] == "h":
@@ -450,7 +219,7 @@ def _html_cell(c: Cell) -> str:
     return _inline(str(c))
 
 
-def _render_html(doc: _Doc, out: Path, title: str) -> str:
+def _render_html(doc: Doc, out: Path, title: str) -> str:
     parts = [
         f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{html.escape(title)}"
         f"</title><style>{_CSS}</style></head><body>"
@@ -480,84 +249,558 @@ def _render_html(doc: _Doc, out: Path, title: str) -> str:
     return "\n".join(parts)
 
 
-# -- the report ------------------------------------------------------------------------------
+# -- what every section reads ----------------------------------------------------------------
 
 
-def _stats_table(
-    rows: list[TargetStats], ups: dict[tuple, Speedup], recs: _Recordings, out: Path
-) -> tuple[list[str], list[list[Cell]]]:
+@dataclass
+class ReportContext:
+    """Everything a section may read: the trials, their statistics, figures and recordings."""
+
+    store: ResultsStore
+    out: Path
+    trials: list[StoredTrial]
+    rows: list[TargetStats]  # coincident targets collapsed
+    ups: dict[tuple, Speedup]
+    figs: Figures
+    recs: _Recordings
+    notes: list[str] = field(default_factory=list)  # sections add; the notes section lists
+
+    def speedup(self, s: TargetStats) -> Speedup | None:
+        return speedup_of(self.ups, s)
+
+    def by_suite(self) -> dict[str, dict[str, list[TargetStats]]]:
+        out: dict[str, dict[str, list[TargetStats]]] = defaultdict(lambda: defaultdict(list))
+        for s in self.rows:
+            out[s.suite][s.scenario].append(s)
+        return out
+
+
+Section = Callable[[ReportContext, Doc], None]
+
+
+# -- sections ---------------------------------------------------------------------------------
+
+
+def intro_section(ctx: ReportContext, doc: Doc) -> None:
+    n_ok = sum(t.ok for t in ctx.trials)
+    suites = list(dict.fromkeys(t.result.suite for t in ctx.trials))
+    doc.p(
+        f"Generated {_dt.datetime.now(_dt.UTC).isoformat(timespec='seconds')} from "
+        f"`{ctx.store.path}`: {len(ctx.trials)} trials ({n_ok} ok, {len(ctx.trials) - n_ok} "
+        f"failed) of {len(suites)} suite(s) ({', '.join(suites)}), each suite's latest run."
+    )
+    doc.p(
+        "How to read it: a **cycle** is one simulate + score of one configuration. A trial that "
+        "never reached a target is **censored** at its budget: its mean is then a lower bound "
+        "(`≥`, with the budget beside it, and no interval), so the censoring-aware figures "
+        "carry the comparison: **ERT** (cycles spent over all runs per success, with its 95% "
+        "bootstrap interval) and the **success** rate (with its 95% Wilson interval). Brackets "
+        f"are 95% intervals. **{REFERENCE} speed-up** = a searcher's cycles / {REFERENCE}'s on the "
+        "same cell, target and trials (means when no run is censored, else ERTs, marked ERT). "
+        "**K** = configurations meeting the target. The notes at the end define each figure."
+    )
+
+
+def suite_section(ctx: ReportContext, doc: Doc) -> None:
+    for suite, scenarios in ctx.by_suite().items():
+        doc.h(2, f"Suite {suite}")
+        doc.p(_headline(ctx, suite, scenarios))
+        for scenario, rows in scenarios.items():
+            _scenario_section(ctx, doc, suite, scenario, rows)
+
+
+def anytime_section(ctx: ReportContext, doc: Doc) -> None:
+    """Best-so-far cost against cycles: ``stop = "budget"`` cells, one figure per world."""
+    groups: dict[tuple[str, str], dict[tuple[str, str], list[StoredTrial]]] = defaultdict(
+        lambda: defaultdict(list)
+    )
+    for t in ctx.trials:
+        if not t.ok or t.config.get("stop") != "budget":
+            continue
+        wk = _world_key(t.config) or t.result.scenario
+        groups[(t.result.suite, wk)][(t.searcher_label, _resolution_label(t))].append(t)
+    if not groups:
+        return
+    doc.h(2, "Best cost against cycles (stop = budget)")
+    doc.p(
+        "The paper's Fig. 7 (wide corridor) and Fig. 8 (thin corridor): the best cost found "
+        "so far, over trials, for each searcher and control resolution; left the mean, "
+        "right the median with the interquartile band."
+    )
+    for (suite, wk), g in groups.items():
+        sample = next(iter(g.values()))[0]
+        fig_id = {"wide": "fig7", "thin": "fig8"}.get(_preset(sample) or "", "anytime")
+        scen = sorted({t.result.scenario for ts in g.values() for t in ts})
+        title = f"{', '.join(scen)}: best-so-far cost ({wk})"
+        png = anytime_figure(ctx.figs, suite, title, fig_id, dict(g))
+        if png is not None:
+            label = {"fig7": "Fig. 7 analogue", "fig8": "Fig. 8 analogue"}.get(fig_id, "Anytime")
+            doc.img(png, f"{label}: {title}")
+        rows = []
+        for (searcher, res), ts in g.items():
+            best = np.array([t.result.best_cost for t in ts])
+            rows.append(
+                [
+                    searcher,
+                    res or "-",
+                    str(len(ts)),
+                    fmt(ts[0].result.budget),
+                    fmt(float(np.mean(best))),
+                    fmt(float(np.median(best))),
+                ]
+            )
+        doc.table(
+            ["searcher", "resolution", "runs", "budget", "mean final best cost", "median"], rows
+        )
+
+
+def paper_real_world_section(ctx: ReportContext, doc: Doc) -> None:
+    rows, fidelity = _paper_table(ctx)
+    if not rows:
+        return
+    doc.h(2, "The paper's real-world numbers beside the measured ones")
+    doc.p(
+        "Paper: Davies et al., section 4 (mean cycles to the global minimum over 100 trials; "
+        "mean minimum cost). Measured: cycles to target `global` (the mean with its interval; "
+        "ERT when runs were censored), the mean number of distinct configurations those cycles "
+        "evaluated, and the mean of each corridor's global minimum (tabulated exactly). Each "
+        "rrhc variant is its own row against the paper's one rrhc figure: `rrhc[memory=True]` "
+        "does not evaluate a configuration twice, which is the paper's count if it did not "
+        "count re-evaluations as cycles."
+    )
+    doc.table(
+        [
+            "corridor",
+            "control",
+            "searcher",
+            "paper cycles",
+            "measured cycles",
+            "success",
+            "distinct configs",
+            "paper x rrhc",
+            f"measured x {REFERENCE} [95% CI]",
+            "paper min cost",
+            "measured min cost",
+            "cell",
+        ],
+        rows,
+    )
+    if fidelity:
+        doc.p(fidelity)
+
+
+def notes_section(ctx: ReportContext, doc: Doc) -> None:
+    doc.h(2, "Notes")
+    items = [
+        "**mean** cycles to the target: censored runs count at their budget, so with any "
+        "censored run it is a lower bound (`≥`, budget beside it) and no interval is drawn "
+        "around it; otherwise its 95% bootstrap interval (BCa, 9999 resamples, seeded).",
+        "**median**: censored runs count as +∞; past the budget (`>B`) when the middle run "
+        "was censored.",
+        "**mean / n_config**: the paper's plotted metric (Eq. 2), exact for any n_config.",
+        "**ERT** (expected running time, COCO): sum over runs of min(cycles, budget) / number "
+        "of successes; an estimate with or without censoring; `∞` when no run succeeded. "
+        "Interval: bootstrap percentile over runs (`∞` at the top when a resample has no "
+        "success).",
+        "**success**: runs that reached the target within the budget, with the 95% Wilson "
+        "score interval.",
+        f"**{REFERENCE} speed-up**: paired by trial index (same world and heuristic instance). "
+        "Without censoring, the ratio of mean cycles with a paired BCa bootstrap interval; with "
+        "censoring on either side, the ratio of ERTs (marked ERT) with a paired percentile "
+        "bootstrap interval; `≥…x ERT (none reached)` when the searcher never reached the "
+        "target (the next run would be its first success, so its ERT is at least all cycles "
+        "spent).",
+        "**K**: configurations meeting the target (ties); random and grid search depend on it "
+        "more than on their method. `unknown` when it was not counted.",
+        "**Coincident targets**: two targets with the same K and the same first hit in every "
+        "trial of every searcher are one result; they are shown as one row (`0, 0.05`), one "
+        "figure panel (`0 = 0.05`), with a sentence under the table.",
+    ]
+    items += list(dict.fromkeys(ctx.notes))
+    doc.ul(items)
+
+
+def failed_section(ctx: ReportContext, doc: Doc) -> None:
+    failed = [t for t in ctx.trials if not t.ok]
+    if not failed:
+        return
+    doc.h(2, f"Failed trials ({len(failed)})")
+    doc.p(
+        "A plugin raised in these trials; they are left out of the statistics above and run "
+        "again by the next `hillbench run` of the suite."
+    )
+    doc.table(
+        ["scenario", "cell", "searcher", "trial", "error"],
+        [
+            [
+                t.result.scenario,
+                t.cell_label,
+                t.searcher_label,
+                str(t.result.trial),
+                (t.result.error or "")[:200],
+            ]
+            for t in failed[:50]
+        ],
+    )
+
+
+def figures_section(ctx: ReportContext, doc: Doc) -> None:
+    if ctx.figs.png:
+        doc.h(2, "Figures")
+        doc.ul([f"`{os.path.relpath(p, ctx.out)}` (+ `.svg`)" for p in ctx.figs.png])
+
+
+#: The report's sections in order; pass ``sections=`` to ``build_report`` to add one.
+SECTIONS: list[Section] = [
+    intro_section,
+    suite_section,
+    anytime_section,
+    paper_real_world_section,
+    notes_section,
+    failed_section,
+    figures_section,
+]
+
+
+# -- the parts of a suite's section -----------------------------------------------------------
+
+
+def _searchers_text(names: list[str]) -> str:
+    return " and ".join(", ".join(names).rsplit(", ", 1)) if names else "nothing"
+
+
+def _cycles_text(s: TargetStats) -> str:
+    """What one searcher needed: the mean with its interval, or the ERT when censored."""
+    if not s.censored:
+        return f"{mean_text(s, ci=True)} cycles on average"
+    return (
+        f"ERT {ert_text(s, ci=True)} cycles ({s.successes}/{s.trials} reached the target "
+        f"within the budget of {fmt(s.budget)})"
+    )
+
+
+def _headline(ctx: ReportContext, suite: str, scenarios: dict[str, list[TargetStats]]) -> str:
+    rows = [s for rs in scenarios.values() for s in rs if s.trials]
+    if not rows:
+        return "No trial of this suite ran to completion."
+    searchers = list(dict.fromkeys(s.searcher for s in rows))
+    cells = {(s.scenario, s.cell_label) for s in rows}
+    trials = max(s.trials for s in rows)
+    text = (
+        f"Compared {_searchers_text(searchers)} on {len(cells)} cell(s) of "
+        f"{len(scenarios)} scenario(s), up to {trials} trials per cell and searcher."
+    )
+    refs = [s for s in rows if s.searcher == REFERENCE]
+    if not refs or len(searchers) < 2:
+        return text
+    # the main result: the largest space (the paper's point is how searchers scale with it)
+    main = max(refs, key=lambda s: (s.n_config, s.scenario, -len(s.targets)))
+    others = [
+        (s, ctx.speedup(s))
+        for s in rows
+        if s.group == main.group and s.searcher != REFERENCE and ctx.speedup(s) is not None
+    ]
+    text += (
+        f" In the largest space ({main.scenario} {main.cell_label}, n_config "
+        f"{fmt(main.n_config)}, target {target_text(main)}), {REFERENCE} needed "
+        f"{_cycles_text(main)}"
+    )
+    if others:
+        text += "; " + "; ".join(
+            f"{s.searcher} {speedup_text(u, ci=True)} as many" for s, u in others
+        )
+    text += "."
+    spans = []
+    for name in searchers:
+        ups = [u for u in ctx.ups.values() if u.suite == suite and u.searcher == name]
+        ups = [u for u in ups if not math.isnan(u.ratio)]
+        if name == REFERENCE or not ups:
+            continue
+        lo, hi = min(ups, key=lambda u: u.ratio), max(ups, key=lambda u: u.ratio)
+        spans.append(
+            f"{name} / {REFERENCE} from {speedup_text(lo)} ({lo.scenario} {lo.cell_label}) "
+            f"to {speedup_text(hi)} ({hi.scenario} {hi.cell_label})"
+        )
+    if spans:
+        text += " Over all cells and targets: " + "; ".join(spans) + "."
+    return text
+
+
+def _values(rows: list[TargetStats], get: Callable[[dict], Any]) -> list[Any]:
+    vals = []
+    for s in rows:
+        v = get(s.config or {})
+        if v is not None and v not in vals:
+            vals.append(v)
+    try:
+        return sorted(vals)
+    except TypeError:
+        return vals
+
+
+def _listing(vals: list[Any], what: str) -> str:
+    if not vals:
+        return ""
+    if len(vals) == 1:
+        return f"{what} {vals[0]}"
+    return f"{what} ∈ {{{', '.join(str(v) for v in vals)}}}"
+
+
+def _describe(rows: list[TargetStats]) -> str:
+    """What a scenario is: landscape or world, f, ndim, ndiv, budget, targets, K."""
+    cfg = rows[0].config or {}
+    if not cfg:
+        return ""
+
+    def comp(c):
+        if not c:
+            return ""
+        opts = ", ".join(f"{k}={v}" for k, v in sorted((c.get("options") or {}).items()))
+        return f"`{c['name']}`" + (f" ({opts})" if opts else "")
+
+    heuristics = list(dict.fromkeys(comp(s.config.get("heuristic")) for s in rows if s.config))
+    worlds = list(dict.fromkeys(comp(s.config.get("world")) for s in rows if s.config))
+    worlds = [w for w in worlds if w]
+    parts = []
+    if worlds:
+        parts.append(
+            f"World {' / '.join(worlds)}, simulator {comp(cfg.get('simulator'))}, "
+            f"heuristic {' / '.join(heuristics)}."
+        )
+    else:
+        parts.append(
+            f"Landscape {' / '.join(heuristics)} through simulator {comp(cfg.get('simulator'))}."
+        )
+    ndims = _values(rows, lambda c: c.get("space", {}).get("ndim"))
+    ndivs = _values(rows, lambda c: c.get("space", {}).get("ndiv"))
+    lows = _values(rows, lambda c: c.get("space", {}).get("low"))
+    highs = _values(rows, lambda c: c.get("space", {}).get("high"))
+    n_configs = sorted({s.n_config for s in rows})
+    space = ", ".join(x for x in (_listing(ndims, "ndim"), _listing(ndivs, "ndiv")) if x)
+    bounds = f" in [{lows[0]}, {highs[0]}]" if len(lows) == len(highs) == 1 else ""
+    nc = (
+        fmt(n_configs[0]) if len(n_configs) == 1 else f"{fmt(n_configs[0])} to {fmt(n_configs[-1])}"
+    )
+    parts.append(f"Control space: {space}{bounds}; n_config {nc}.")
+    targets = list(dict.fromkeys(t for s in rows for t in s.targets))
+    ks = list(dict.fromkeys(K_text(s) for s in rows if s.trials))
+    ktext = f"K {ks[0]} in every cell" if len(ks) == 1 else f"K {', '.join(ks)} by cell"
+    parts.append(f"Targets {', '.join(targets)}; {ktext}.")
+    budgets = sorted({s.budget for s in rows})
+    btext = fmt(budgets[0]) if len(budgets) == 1 else f"{fmt(budgets[0])} to {fmt(budgets[-1])}"
+    stops = {s.config.get("stop", "targets") for s in rows if s.config}
+    stop = (
+        "every trial runs to its budget"
+        if stops == {"budget"}
+        else "a trial stops when it has reached every target"
+    )
+    trials = sorted({s.trials for s in rows})
+    ttext = str(trials[0]) if len(trials) == 1 else f"{trials[0]} to {trials[-1]}"
+    parts.append(f"Budget {btext} cycles per trial; {stop}; {ttext} trials per cell and searcher.")
+    return " ".join(parts)
+
+
+def _scenario_section(
+    ctx: ReportContext, doc: Doc, suite: str, scenario: str, rows: list[TargetStats]
+) -> None:
+    doc.h(3, scenario)
+    what = _describe(rows)
+    if what:
+        doc.p(what)
+    swept = list(dict.fromkeys(k for r in rows for k in r.cell))
+    placed: list[tuple[Path, str]] = []
+    for key in swept:
+        if key not in SWEEP_FIGURES or len({r.cell.get(key) for r in rows}) < 2:
+            continue
+        others = [k for k in swept if k != key]
+        combos: dict[str, list[TargetStats]] = defaultdict(list)
+        for r in rows:
+            combos[",".join(f"{k}={r.cell.get(k)}" for k in others)].append(r)
+        for label, crow in combos.items():
+            fixed = _fixed_text(crow[0].config, key) + (f", {label}" if label else "")
+            png = sweep_figure(ctx.figs, suite, scenario, key, label, crow, fixed)
+            if png is not None:
+                fig_id, short = SWEEP_FIGURES[key]
+                placed.append(
+                    (
+                        png,
+                        f"{fig_id.replace('fig', 'Fig. ')} analogue: mean cycles / n_config "
+                        f"against {short} ({scenario}{', ' + label if label else ''})",
+                    )
+                )
+        if _is_bowl(rows) and key in PAPER_CLAIMS:
+            _claims(ctx, doc, key, rows)
+    png = ecdf_figure(ctx.figs, suite, scenario, rows)
+    if png is not None:
+        placed.append((png, f"Runtime ECDFs per cell and target ({scenario})"))
+    head, body = _stats_table(ctx, rows)
+    doc.table(head, body)
+    for sentence in coincidence_notes(rows):
+        doc.p(sentence)
+    if any(r.same_as for r in rows) and _is_bowl(rows):
+        ctx.notes.append(_dyadic_note(rows))
+    if any(not r.K for r in rows if r.trials):
+        ctx.notes.append(
+            "**K unknown** in some cells: the configurations meeting the target were not "
+            "counted (the exact count was out of its work bound). Random and grid search "
+            "depend on K, so read those rows with care."
+        )
+    for png, caption in placed:
+        doc.img(png, caption)
+
+
+def _is_bowl(rows: list[TargetStats]) -> bool:
+    return all((s.config.get("heuristic") or {}).get("name") == "bowl-cosine" for s in rows)
+
+
+def _claims(ctx: ReportContext, doc: Doc, key: str, rows: list[TargetStats]) -> None:
+    """The paper's section 3 claim for this sweep beside the measured speed-ups."""
+    others = [s for s in dict.fromkeys(r.searcher for r in rows) if s != REFERENCE]
+    by_value: dict[tuple, dict[str, Speedup | None]] = defaultdict(dict)
+    for r in rows:
+        if r.searcher != REFERENCE:
+            by_value[(r.cell.get(key), target_text(r))][r.searcher] = ctx.speedup(r)
+    if not by_value or not others:
+        return
+    short = SWEEP_FIGURES[key][1]
+    body = []
+    for (v, target), ups in sorted(by_value.items(), key=lambda kv: (kv[0][0], kv[0][1])):
+        body.append(
+            [str(v), target, *(speedup_text(ups.get(o), ci=True) for o in others)]
+            + [PAPER_CLAIMS[key](v)]
+        )
+    doc.p(
+        f"The paper's claim for this sweep (section 3) beside the measured {REFERENCE} speed-ups:"
+    )
+    doc.table([short, "target", *(f"{o} / {REFERENCE}" for o in others), "paper"], body)
+    if key == "heuristic.f":
+        for o in others:
+            for target in dict.fromkeys(t for _, t in by_value):
+                seq = [
+                    ups[o].ratio
+                    for (v, t), ups in sorted(by_value.items(), key=lambda kv: kv[0][0])
+                    if t == target and ups.get(o) is not None
+                ]
+                if len(seq) >= 2:
+                    shrinks = all(b <= a for a, b in zip(seq, seq[1:], strict=False))
+                    doc.p(
+                        f"{o} / {REFERENCE}, target {target}: from {fmt(seq[0])}x to "
+                        f"{fmt(seq[-1])}x as f grows; "
+                        + ("it shrinks at every step." if shrinks else "not monotone in f.")
+                    )
+
+
+def _one_axis_costs(f: float, ndiv: int, low: float, high: float) -> tuple[float, float]:
+    """(grid step, the lowest Eq. 1 cost of a configuration off the centre along one axis)."""
+    h = (high - low) / 2**ndiv
+    x = np.arange(1, 2**ndiv + 1) * h
+    c = 0.05 * f * f * x * x - np.cos(2 * np.pi * f * x) + 1
+    return h, float(c.min())
+
+
+def _dyadic_note(rows: list[TargetStats]) -> str:
+    """Why 0.05 coincides with 0 on the paper's grids (Eq. 1 on dyadic grids)."""
+    cases = set()
+    for s in rows:
+        space = s.config.get("space", {})
+        f = (s.config.get("heuristic") or {}).get("options", {}).get("f")
+        ndiv = space.get("ndiv")
+        if s.same_as and f is not None and ndiv is not None:
+            cases.add((f, ndiv, space.get("low", 0.0), space.get("high", 1.0)))
+    detail = "; ".join(
+        f"f={f}, ndiv={n}: {fmt(_one_axis_costs(f, n, lo, hi)[1])}"
+        for f, n, lo, hi in sorted(cases)[:8]
+    )
+    return (
+        "**The 0.05 benchmark on dyadic grids.** Eq. 1 is a sum over axes of "
+        "0.05 f² x² − cos(2π f x) + 1 (x: the offset from the centre d, which is a grid point). "
+        "Along one axis it dips to 0.05 or below only at x = 0 and in a window of width about "
+        "0.005/f just inside x = ±1/f (the secondary minima, cost 0.0499); a second axis off "
+        "the centre adds about as much again. On a grid of step 2^-ndiv those windows hold a "
+        "configuration only when the grid is very fine or 1/f is a multiple of the step (f a "
+        "power of two). The cheapest configuration other than d along one axis costs"
+        + (f" ({detail})" if detail else "")
+        + ", more than 0.05: d alone meets 0.05, as it alone meets 0, so K = 1 for both and "
+        "every search reaches both at the same cycle. The paper saw smaller gaps at 0.05 than at "
+        "0; on these grids the two benchmarks cannot differ."
+    )
+
+
+def _recording_link(ctx: ReportContext, r: TargetStats) -> Cell:
+    files = ctx.recs.find(r.suite, r.scenario, r.cell_label, r.searcher)
+    if not files:
+        return "-"
+    if len(files) == 1:
+        return (files[0].stem, os.path.relpath(files[0], ctx.out))
+    return (f"{len(files)} files", os.path.relpath(files[0].parent, ctx.out))
+
+
+def _stats_table(ctx: ReportContext, rows: list[TargetStats]) -> tuple[list[str], list[list[Cell]]]:
     head = [
         "cell",
         "target",
         "searcher",
         "n_config",
         "K",
-        "runs",
-        "success",
+        "success [95% CI]",
         "mean cycles [95% CI]",
         "median",
         "mean / n_config",
-        "ERT",
-        f"speed-up of {REFERENCE} [95% CI]",
+        "ERT [95% CI]",
+        f"{REFERENCE} speed-up [95% CI]",
         "recordings",
     ]
-    body: list[list[Cell]] = []
     cells = list(dict.fromkeys(r.cell_label for r in rows))
     targets = list(dict.fromkeys(r.target for r in rows))
     # searchers side by side for each cell and target: the comparison the table is for
-    rows = sorted(rows, key=lambda r: (cells.index(r.cell_label), targets.index(r.target)))
-    for r in rows:
-        up = ups.get((r.suite, r.scenario, r.cell_label, r.target, r.searcher))
-        up_text = "-"
-        if up is not None:
-            up_text = f"{_num(up.ratio)}x{_ci(up.ci)}" + (" *" if up.rough else "")
-        runs = f"{r.trials}" + (f" (+{r.failed} failed)" if r.failed else "")
-        links: list[Cell] = []
-        files = recs.find(r.suite, r.scenario, r.cell_label, r.searcher)
-        link: Cell = "-"
-        if files:
-            links = [(f.stem, os.path.relpath(f, out)) for f in files[:3]]
-            link = (
-                links[0]
-                if len(files) == 1
-                else (f"{len(files)} files", os.path.relpath(files[0].parent, out))
-            )
-        n_config = f"{r.n_config:.3g}" if r.n_config >= 1e6 else str(r.n_config)
+    ordered = sorted(rows, key=lambda r: (cells.index(r.cell_label), targets.index(r.target)))
+    body: list[list[Cell]] = []
+    for r in ordered:
         body.append(
             [
                 r.cell_label,
-                r.target,
+                target_text(r),
                 r.searcher,
-                n_config,
-                r.K_text,
-                runs,
-                f"{100 * r.success_rate:.0f}%" if r.trials else "-",
-                _num(r.mean, r.censored) + _ci(r.mean_ci),
-                _num(r.median),
-                _num(r.normalised, r.censored),
-                _num(r.ert),
-                up_text,
-                link,
+                fmt(r.n_config),
+                K_text(r),
+                success_text(r, ci=True),
+                mean_text(r, ci=True),
+                median_text(r),
+                per_config_text(r, ci=True),
+                ert_text(r, ci=True),
+                speedup_text(ctx.speedup(r), ci=True),
+                _recording_link(ctx, r),
             ]
         )
     return head, body
 
 
-def _paper_table(trials: list[StoredTrial], stats: list[TargetStats]) -> list[list[Cell]] | None:
-    """Rows: corridor, resolution, searcher, paper cycles, measured cycles, ratios, min cost."""
+def _paper_cells(ctx: ReportContext) -> dict[tuple, tuple[str, str]]:
     meta: dict[tuple, tuple[str, str]] = {}
-    for t in trials:
+    for t in ctx.trials:
         preset = _preset(t)
         space = t.config.get("space", {})
         res = RESOLUTION.get(space.get("ndiv")) if space.get("ndim") == 4 else None
         if preset and res:
             meta[(t.result.suite, t.result.scenario, t.cell_label)] = (preset, res)
+    return meta
+
+
+def _paper_table(ctx: ReportContext) -> tuple[list[list[Cell]], str]:
+    """Rows: corridor, resolution, searcher, paper and measured cycles, ratios, min cost."""
+    meta = _paper_cells(ctx)
     if not meta:
-        return None
+        return [], ""
+    distinct: dict[tuple, list[int]] = defaultdict(list)
+    for t in ctx.trials:
+        if t.ok:
+            key = (t.result.suite, t.result.scenario, t.cell_label, t.searcher_label)
+            distinct[key].append(t.result.distinct)
     best: dict[tuple[str, str, str], TargetStats] = {}
-    for s in stats:
+    for s in ctx.rows:
         m = meta.get((s.suite, s.scenario, s.cell_label))
-        if m is None or s.target != "global" or s.searcher not in PAPER_SEARCHERS or not s.trials:
+        base = s.searcher.split("[")[0]
+        if m is None or "global" not in s.targets or base not in PAPER_SEARCHERS or not s.trials:
             continue
         key = (*m, s.searcher)
         cur = best.get(key)
@@ -566,32 +809,52 @@ def _paper_table(trials: list[StoredTrial], stats: list[TargetStats]) -> list[li
         if cur is None or rank > (cur.trials, cur.config.get("stop") == "targets"):
             best[key] = s
     rows: list[list[Cell]] = []
+    closer: list[str] = []
     for (preset, res), paper in PAPER_REAL_WORLD.items():
-        ref = best.get((preset, res, "rrhc"))
-        for searcher in PAPER_SEARCHERS:
-            s = best.get((preset, res, searcher))
-            p_cycles = paper["cycles"][searcher]
-            p_ratio = p_cycles / paper["cycles"]["rrhc"]
-            if s is None:
-                continue
-            m_ratio = s.mean / ref.mean if ref is not None and ref.mean > 0 else float("nan")
-            min_cost = float(np.nanmean(s.target_values)) if s.target_values.size else float("nan")
+        here = sorted(
+            (s for (p, r, _), s in best.items() if (p, r) == (preset, res)),
+            key=lambda s: (PAPER_SEARCHERS.index(s.searcher.split("[")[0]), s.searcher),
+        )
+        rrhc_rows = []
+        for s in here:
+            base = s.searcher.split("[")[0]
+            p_cycles = paper["cycles"][base]
+            stop_targets = s.config.get("stop") == "targets"
+            d = distinct.get((s.suite, s.scenario, s.cell_label, s.searcher), [])
+            measured = s.mean if not s.censored else s.ert
+            if base == "rrhc":
+                rrhc_rows.append((s.searcher, measured / p_cycles))
             rows.append(
                 [
                     preset,
                     res,
-                    searcher,
-                    _num(p_cycles),
-                    _num(s.mean, s.censored) + _ci(s.mean_ci),
-                    f"{100 * s.success_rate:.0f}%",
-                    _num(p_ratio) + "x",
-                    _num(m_ratio) + "x" if searcher != "rrhc" else "-",
-                    _num(paper["min_cost"]),
-                    _num(min_cost),
+                    s.searcher,
+                    fmt(p_cycles),
+                    mean_text(s, ci=True) if not s.censored else "ERT " + ert_text(s, ci=True),
+                    success_text(s, ci=True),
+                    fmt(float(np.mean(d))) if d and stop_targets else "-",
+                    fmt(p_cycles / paper["cycles"]["rrhc"]) + "x" if base != "rrhc" else "-",
+                    speedup_text(ctx.speedup(s), ci=True),
+                    fmt(paper["min_cost"]),
+                    fmt(float(np.nanmean(s.target_values))) if s.target_values.size else "-",
                     f"{s.scenario} {s.cell_label}",
                 ]
             )
-    return rows or None
+        if len(rrhc_rows) > 1:
+            ratios = ", ".join(f"{name} {fmt(q)}x" for name, q in rrhc_rows)
+            nearest = min(rrhc_rows, key=lambda x: abs(math.log(x[1])) if x[1] > 0 else math.inf)
+            closer.append(f"{preset} {res}: measured / paper {ratios}; nearest {nearest[0]}")
+    fidelity = ""
+    if closer:
+        fidelity = (
+            "Which rrhc did the paper count? Measured rrhc cycles over the paper's: "
+            + "; ".join(closer)
+            + "."
+        )
+    return rows, fidelity
+
+
+# -- the report ------------------------------------------------------------------------------
 
 
 def build_report(
@@ -599,6 +862,7 @@ def build_report(
     out: str | Path,
     suites: list[str] | None = None,
     recordings: list[Path] | None = None,
+    sections: list[Section] | None = None,
 ) -> ReportPaths:
     """Write ``report.md``, ``report.html`` and ``figures/`` under ``out``; return their paths."""
     out = Path(out)
@@ -608,180 +872,49 @@ def build_report(
         for old in figdir.iterdir():
             if old.suffix in (".png", ".svg") and old.name.startswith(FIGURE_PREFIXES):
                 old.unlink()
-    figs = _Figures(figdir)
     trials = store.load_latest(suites)
-    stats = target_stats(trials)
-    ups = {(u.suite, u.scenario, u.cell_label, u.target, u.searcher): u for u in speedups(stats)}
-    recs = _Recordings(recordings or _recording_roots(store))
-
-    doc = _Doc()
+    rows, ups = table_rows(trials)
+    ctx = ReportContext(
+        store=store,
+        out=out,
+        trials=trials,
+        rows=rows,
+        ups=ups,
+        figs=Figures(figdir),
+        recs=_Recordings(recordings or _recording_roots(store)),
+    )
+    doc = Doc()
     title = "hillbench report"
     doc.h(1, title)
-    n_ok = sum(t.ok for t in trials)
-    doc.p(
-        f"Generated {_dt.datetime.now(_dt.UTC).isoformat(timespec='seconds')} from `{store.path}`: "
-        f"{len(trials)} trials ({n_ok} ok, {len(trials) - n_ok} failed) in "
-        f"{len({t.result.suite for t in trials})} suite(s), each suite's latest run."
-    )
-    doc.p(
-        "Cycles are search cycles (one simulate + score of one configuration). A run that never "
-        "reached the target is censored: it counts at its budget in the mean, which is then a "
-        "lower bound (marked ≥), and the median reads `censored` when the middle run is. "
-        "ERT = sum of min(cycles, budget) over runs / successes. Brackets: bootstrap 95% CI "
-        "(BCa, seeded). Speed-up of rrhc = mean cycles of the searcher / mean cycles of rrhc, "
-        "paired by trial (same world and heuristic instance); * = one side censored. "
-        "K = configurations meeting the target (ties)."
-    )
-
-    paper_rows = _paper_table(trials, stats)
-    by_scenario: dict[tuple[str, str], list[TargetStats]] = defaultdict(list)
-    for s in stats:
-        by_scenario[(s.suite, s.scenario)].append(s)
-
-    # figures first collected per scenario, then placed in the document
-    for (suite, scenario), rows in by_scenario.items():
-        doc.h(2, f"{suite} / {scenario}")
-        swept = list(dict.fromkeys(k for r in rows for k in r.cell))
-        placed = []
-        for key in swept:
-            if key not in SWEEP_FIGURES or len({r.cell.get(key) for r in rows}) < 2:
-                continue
-            others = [k for k in swept if k != key]
-            combos: dict[str, list[TargetStats]] = defaultdict(list)
-            for r in rows:
-                combos[",".join(f"{k}={r.cell.get(k)}" for k in others)].append(r)
-            for label, crow in combos.items():
-                fixed = _fixed_text(crow[0].config, key)
-                png = _sweep_figure(
-                    figs, suite, scenario, key, label, crow, fixed + (f", {label}" if label else "")
-                )
-                if png is not None:
-                    fig_id, short = SWEEP_FIGURES[key]
-                    placed.append(
-                        (
-                            png,
-                            f"{fig_id.replace('fig', 'Fig. ')} analogue: mean cycles / "
-                            f"n_config against {short} ({scenario}{', ' + label if label else ''})",
-                        )
-                    )
-        png = _ecdf_figure(figs, suite, scenario, rows)
-        if png is not None:
-            placed.append((png, f"Runtime ECDF ({scenario})"))
-        head, body = _stats_table(rows, ups, recs, out)
-        doc.table(head, body)
-        for png, caption in placed:
-            doc.img(png, caption)
-
-    # anytime curves: stop = "budget" cells, one figure per world (or scenario without one)
-    groups: dict[tuple[str, str], dict[tuple[str, str], list[StoredTrial]]] = defaultdict(
-        lambda: defaultdict(list)
-    )
-    for t in trials:
-        if not t.ok or t.config.get("stop") != "budget":
-            continue
-        wk = _world_key(t.config) or t.result.scenario
-        world_cfg = t.config.get("world")
-        group_key = (t.result.suite, wk if world_cfg else t.result.scenario)
-        res = _resolution_label(t)
-        groups[group_key][(t.searcher_label, res)].append(t)
-    if groups:
-        doc.h(2, "Best cost against cycles (stop = budget)")
-        doc.p(
-            "The paper's Fig. 7 (wide corridor) and Fig. 8 (thin corridor): the best cost found "
-            "so far, over trials, for each searcher and control resolution; left the mean, "
-            "right the median with the interquartile band."
-        )
-        for (suite, wk), g in groups.items():
-            sample = next(iter(g.values()))[0]
-            preset = _preset(sample)
-            fig_id = {"wide": "fig7", "thin": "fig8"}.get(preset or "", "anytime")
-            scen = sorted({t.result.scenario for ts in g.values() for t in ts})
-            title_txt = f"{', '.join(scen)}: best-so-far cost ({wk})"
-            png = _anytime_figure(figs, suite, title_txt, fig_id, dict(g))
-            if png is not None:
-                label = {"fig7": "Fig. 7 analogue", "fig8": "Fig. 8 analogue"}.get(
-                    fig_id, "Anytime"
-                )
-                doc.img(png, f"{label}: {title_txt}")
-            rows = []
-            for (searcher, res), ts in g.items():
-                best = np.array([t.result.best_cost for t in ts])
-                rows.append(
-                    [
-                        searcher,
-                        res or "-",
-                        str(len(ts)),
-                        str(ts[0].result.budget),
-                        _num(float(np.mean(best))),
-                        _num(float(np.median(best))),
-                    ]
-                )
-            doc.table(
-                [
-                    "searcher",
-                    "resolution",
-                    "runs",
-                    "budget",
-                    "mean final best cost",
-                    "median final best cost",
-                ],
-                rows,
-            )
-
-    if paper_rows:
-        doc.h(2, "The paper's real-world numbers beside the measured ones")
-        doc.p(
-            "Paper: Davies et al., section 4 (mean cycles to the global minimum over 100 "
-            "trials; mean minimum cost). Measured: mean cycles to target `global` with its "
-            "bootstrap CI, and the mean of each instance's global minimum (tabulated exactly)."
-        )
-        doc.table(
-            [
-                "corridor",
-                "control",
-                "searcher",
-                "paper cycles",
-                "measured cycles [95% CI]",
-                "success",
-                "paper x rrhc",
-                "measured x rrhc",
-                "paper min cost",
-                "measured min cost",
-                "cell",
-            ],
-            paper_rows,
-        )
-
-    failed = [t for t in trials if not t.ok]
-    if failed:
-        doc.h(2, f"Failed trials ({len(failed)})")
-        doc.p(
-            "A plugin raised in these trials; they are left out of the statistics above and "
-            "run again by the next `hillbench run` of the suite."
-        )
-        doc.table(
-            ["scenario", "cell", "searcher", "trial", "error"],
-            [
-                [
-                    t.result.scenario,
-                    t.cell_label,
-                    t.searcher_label,
-                    str(t.result.trial),
-                    (t.result.error or "")[:200],
-                ]
-                for t in failed[:50]
-            ],
-        )
-
-    if figs.png:
-        doc.h(2, "Figures")
-        doc.ul([f"`{os.path.relpath(p, out)}` (+ `.svg`)" for p in figs.png])
-
+    for section in SECTIONS if sections is None else sections:
+        section(ctx, doc)
     md_path = out / "report.md"
     html_path = out / "report.html"
     md_path.write_text(_render_md(doc, out))
     html_path.write_text(_render_html(doc, out, title))
-    return ReportPaths(md_path, html_path, figdir, list(figs.png), list(figs.svg))
+    return ReportPaths(md_path, html_path, figdir, list(ctx.figs.png), list(ctx.figs.svg))
+
+
+def _world_key(config: dict) -> str | None:
+    w = config.get("world")
+    if not w:
+        return None
+    return w["name"] + (
+        "[" + ",".join(f"{k}={v}" for k, v in sorted(w["options"].items())) + "]"
+        if w.get("options")
+        else ""
+    )
+
+
+def _preset(t: StoredTrial) -> str | None:
+    """``wide`` / ``thin`` for a corridor trial, from the world's options or the names."""
+    w = t.config.get("world") or {}
+    opts = w.get("options") or {}
+    for v in (opts.get("preset"), w.get("name"), t.result.scenario, t.cell_label):
+        for p in ("wide", "thin"):
+            if isinstance(v, str) and p in v.lower():
+                return p
+    return None
 
 
 def _fixed_text(config: dict, key: str) -> str:

@@ -1,26 +1,34 @@
-"""Statistics of stored trials: the paper's metric and the honest companions it lacks.
+"""Statistics of stored trials: the paper's metric and the censoring-aware companions it lacks.
 
-Per cell, searcher and target:
+Per cell, searcher and target (a :class:`TargetStats`):
 
-- ``mean`` / ``median`` cycles to the target. A run that never reached it is *censored*: it
-  counts at its budget in the mean (which then is a lower bound, flagged ``censored``) and as
-  +inf in the median (so a median past the budget reads "censored", not a number).
-- ``normalised``: mean cycles / n_config, the paper's plotted metric (Eq. 2).
-- ``success_rate``: the fraction of runs that reached the target within the budget.
+- ``mean`` / ``median`` cycles to the target. A run that never reached it is *censored* at its
+  budget. The mean counts it at the budget, so with any censored run it is only a lower bound
+  (``censored``): no interval is given around it. The median counts it as +inf, so it is a
+  number only while the middle run succeeded.
+- ``normalised``: mean cycles / n_config, the paper's plotted metric (Eq. 2), exact in ``log10``
+  for spaces too large for a float.
+- ``success_rate`` with its Wilson score interval (``success_ci``).
 - ``ert``: expected running time, sum over runs of min(RT, budget) divided by the number of
-  successes (Hansen et al., COCO): the cycles spent per success, restarts of failed runs
-  included. With no success it is +inf.
-- ``mean_ci``: a bootstrap 95% confidence interval for the mean (BCa, scipy.stats.bootstrap),
-  seeded from the group's names, so the same data always give the same interval.
-- ``K``: how many configurations meet the target (ties): random and grid search depend on it.
+  successes (Hansen et al., COCO): the cycles spent per success, failed runs included. It is
+  an estimate, not a bound, censored or not; ``ert_ci`` is its bootstrap percentile interval
+  (resampled runs; the upper end is +inf when a resample holds no success).
+- ``mean_ci``: a bootstrap 95% interval for the mean (BCa), only when no run is censored.
+- ``K``: how many configurations meet the target (ties); empty when unknown.
 
-Between searchers: the speed-up ``mean(other) / mean(reference)`` (how many times more cycles
-the other needs), with a paired bootstrap CI: trials of one cell and index share the world and
-heuristic instance, so they are resampled together.
+Intervals are computed on first use and seeded from the group's names, so the same data always
+give the same interval.
 
-Over targets and cells: runtime ECDFs (the fraction of (trial, target) pairs solved by
-x * n_config cycles) and anytime curves (mean, median and quartiles of the best-so-far cost
-against cycles) from the stored traces.
+Between searchers (:func:`speedups`): ``other / reference`` of the mean cycles with a paired
+bootstrap interval when neither side is censored; of the ERTs (paired percentile bootstrap)
+when one is. Trials of one cell and index share the world and heuristic instance, so they are
+resampled together.
+
+Targets that coincide (:func:`collapse_coincident`): two targets of a cell with the same K and
+the same first hit in every trial of every searcher are one result, shown once.
+
+Curves: runtime ECDFs (the fraction of trials that reached a target by x cycles) and anytime
+curves (mean, median and quartiles of the best-so-far cost against cycles) from the traces.
 """
 
 from __future__ import annotations
@@ -30,6 +38,7 @@ import warnings
 from collections import defaultdict
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -42,6 +51,7 @@ from harness.trial import TrialResult
 CONFIDENCE = 0.95
 N_RESAMPLES = 9999
 REFERENCE = "rrhc"
+NAN_PAIR = (float("nan"), float("nan"))
 
 
 # -- the plain numbers --------------------------------------------------------------------------
@@ -50,6 +60,23 @@ REFERENCE = "rrhc"
 def success_rate(hits: Sequence[bool]) -> float:
     hits = np.asarray(hits, dtype=bool)
     return float(hits.mean()) if hits.size else float("nan")
+
+
+def wilson_ci(successes: int, n: int, confidence: float = CONFIDENCE) -> tuple[float, float]:
+    """The Wilson score interval of a binomial proportion (sound at 0 and n successes too)."""
+    if n <= 0:
+        return NAN_PAIR
+    from scipy.stats import norm
+
+    z = float(norm.ppf(0.5 + confidence / 2))
+    p = successes / n
+    denom = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    # exact at the ends: 0 and n successes give 0 and 1 without rounding dust
+    lo = 0.0 if successes == 0 else max(0.0, centre - half)
+    hi = 1.0 if successes == n else min(1.0, centre + half)
+    return (lo, hi)
 
 
 def ert(runtimes: Sequence[float], hits: Sequence[bool], budgets: Sequence[float] | float) -> float:
@@ -109,7 +136,7 @@ def bootstrap_ci(
 
     x = np.asarray(x, dtype=float)
     if x.size < 2 or not np.all(np.isfinite(x)):
-        return (float("nan"), float("nan"))
+        return NAN_PAIR
     if np.ptp(x) == 0:
         v = float(statistic(x))
         return (v, v)
@@ -129,7 +156,7 @@ def bootstrap_ci(
         lo, hi = float(res.confidence_interval.low), float(res.confidence_interval.high)
         if np.isfinite(lo) and np.isfinite(hi):
             return (lo, hi)
-    return (float("nan"), float("nan"))
+    return NAN_PAIR
 
 
 def _ratio_of_means(a, b, axis=-1):
@@ -150,10 +177,10 @@ def ratio_ci(
     a = np.asarray(a, dtype=float)
     b = np.asarray(b, dtype=float)
     if not a.size or not b.size or b.mean() <= 0:
-        return float("nan"), (float("nan"), float("nan"))
+        return float("nan"), NAN_PAIR
     ratio = float(a.mean() / b.mean())
     if min(a.size, b.size) < 2 or (np.ptp(a) == 0 and np.ptp(b) == 0):
-        return ratio, ((ratio, ratio) if a.size >= 2 else (float("nan"), float("nan")))
+        return ratio, ((ratio, ratio) if a.size >= 2 else NAN_PAIR)
     for method in ("BCa", "percentile"):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
@@ -171,7 +198,42 @@ def ratio_ci(
         lo, hi = float(res.confidence_interval.low), float(res.confidence_interval.high)
         if np.isfinite(lo) and np.isfinite(hi):
             return ratio, (lo, hi)
-    return ratio, (float("nan"), float("nan"))
+    return ratio, NAN_PAIR
+
+
+def _ert_of_resamples(spent: np.ndarray, hits: np.ndarray, idx: np.ndarray) -> np.ndarray:
+    """ERT of every resample (rows of ``idx``): +inf where a resample holds no success."""
+    s = spent[idx].sum(axis=-1)
+    n = hits[idx].sum(axis=-1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(n > 0, s / np.maximum(n, 1), np.inf)
+
+
+def _percentiles(values: np.ndarray, confidence: float) -> tuple[float, float]:
+    """The percentile interval without interpolating (so +inf stays +inf, never NaN)."""
+    alpha = (1 - confidence) / 2
+    lo = float(np.quantile(values, alpha, method="inverted_cdf"))
+    hi = float(np.quantile(values, 1 - alpha, method="inverted_cdf"))
+    return (lo, hi)
+
+
+def ert_ci(
+    runtimes: Sequence[float],
+    hits: Sequence[bool],
+    budgets: Sequence[float] | float,
+    key: Any = 0,
+    confidence: float = CONFIDENCE,
+    n_resamples: int = N_RESAMPLES,
+) -> tuple[float, float]:
+    """The bootstrap percentile interval of the ERT (runs resampled); (nan, nan) below 2 runs."""
+    rt = np.asarray(runtimes, dtype=float)
+    h = np.asarray(hits, dtype=bool)
+    if rt.size < 2 or not h.any():
+        return NAN_PAIR
+    budget = np.broadcast_to(np.asarray(budgets, dtype=float), rt.shape)
+    spent = np.where(h, np.minimum(rt, budget), budget)
+    idx = np.random.default_rng(_seed(key)).integers(0, rt.size, size=(n_resamples, rt.size))
+    return _percentiles(_ert_of_resamples(spent, h, idx), confidence)
 
 
 # -- grouping stored trials -----------------------------------------------------------------
@@ -191,9 +253,13 @@ def _parts(t) -> tuple[TrialResult, str, str, bool, dict]:
     )
 
 
-@dataclass
+@dataclass(eq=False)
 class TargetStats:
-    """One row of the statistics table: a cell, a searcher, a target."""
+    """One row of the statistics table: a cell, a searcher, a target.
+
+    ``same_as`` lists the further targets that coincide with this one (same K, same first hit
+    in every trial of every searcher of the cell): one row stands for all of them.
+    """
 
     suite: str
     scenario: str
@@ -208,7 +274,6 @@ class TargetStats:
     failed: int
     successes: int
     mean: float
-    mean_ci: tuple[float, float]
     median: float
     ert: float
     K: list[int]
@@ -216,6 +281,14 @@ class TargetStats:
     runtimes: np.ndarray = field(repr=False)  # min(RT, budget) per ok trial
     hits: np.ndarray = field(repr=False)
     trial_index: np.ndarray = field(repr=False)
+    budgets: np.ndarray = field(repr=False)
+    confidence: float = CONFIDENCE
+    n_resamples: int = N_RESAMPLES
+    same_as: tuple[str, ...] = ()
+
+    @property
+    def key(self) -> list:
+        return [self.suite, self.scenario, self.cell_label, self.searcher, self.target]
 
     @property
     def censored(self) -> bool:
@@ -225,27 +298,93 @@ class TargetStats:
     def success_rate(self) -> float:
         return self.successes / self.trials if self.trials else float("nan")
 
+    @cached_property
+    def success_ci(self) -> tuple[float, float]:
+        return wilson_ci(self.successes, self.trials, self.confidence)
+
+    @cached_property
+    def mean_ci(self) -> tuple[float, float]:
+        """The bootstrap interval of the mean; none (nan, nan) when it is a lower bound."""
+        if self.censored:
+            return NAN_PAIR
+        return bootstrap_ci(
+            self.runtimes, key=self.key, confidence=self.confidence, n_resamples=self.n_resamples
+        )
+
+    @cached_property
+    def ert_ci(self) -> tuple[float, float]:
+        return ert_ci(
+            self.runtimes,
+            self.hits,
+            self.budgets,
+            key=[*self.key, "ert"],
+            confidence=self.confidence,
+            n_resamples=self.n_resamples,
+        )
+
+    @property
+    def log10_n_config(self) -> float:
+        return log10_int(self.n_config)
+
     @property
     def normalised(self) -> float:
-        return self.mean / self.n_config
+        """mean / n_config as a float (0.0 when it underflows: see ``log10_normalised``)."""
+        return per_config(self.mean, self.n_config)
+
+    @property
+    def log10_normalised(self) -> float:
+        return log10_ratio(self.mean, self.n_config)
 
     @property
     def normalised_ci(self) -> tuple[float, float]:
-        return (self.mean_ci[0] / self.n_config, self.mean_ci[1] / self.n_config)
+        return (
+            per_config(self.mean_ci[0], self.n_config),
+            per_config(self.mean_ci[1], self.n_config),
+        )
 
     @property
-    def K_text(self) -> str:
-        if not self.K:
-            return "?"
-        return str(self.K[0]) if len(self.K) == 1 else f"{self.K[0]}-{self.K[-1]}"
+    def K_known(self) -> bool:
+        return bool(self.K)
+
+    @property
+    def targets(self) -> tuple[str, ...]:
+        """This row's target and the ones that coincide with it."""
+        return (self.target, *self.same_as)
 
     @property
     def group(self) -> tuple[str, str, str, str]:
         return (self.suite, self.scenario, self.cell_label, self.target)
 
 
-@dataclass
+def log10_int(n: int) -> float:
+    """log10 of a positive integer of any size (math.log10 takes big ints exactly)."""
+    return math.log10(n) if n > 0 else -math.inf
+
+
+def log10_ratio(x: float, n: int) -> float:
+    if not (x > 0) or math.isinf(x):
+        return float("nan") if math.isnan(x) else (math.inf if x > 0 else -math.inf)
+    return math.log10(x) - log10_int(n)
+
+
+def per_config(x: float, n: int) -> float:
+    """x / n for any integer n: a float / int division that cannot overflow."""
+    if math.isnan(x) or n <= 0:
+        return float("nan")
+    if n < 2**1000:
+        return x / n
+    return 10 ** log10_ratio(x, n) if x > 0 else (0.0 if x == 0 else x)
+
+
+@dataclass(eq=False)
 class Speedup:
+    """``searcher`` over ``reference`` on one cell and target, paired by trial index.
+
+    ``kind`` is ``"mean"`` (neither side censored: the ratio of mean cycles, BCa interval) or
+    ``"ERT"`` (a side censored: the ratio of ERTs, percentile interval). ``lower_bound``: the
+    searcher never reached the target, so its ERT and the ratio are at least the value given.
+    """
+
     suite: str
     scenario: str
     cell_label: str
@@ -253,9 +392,61 @@ class Speedup:
     searcher: str
     reference: str
     ratio: float
-    ci: tuple[float, float]
     pairs: int
-    rough: bool  # a side had censored runs: the ratio is one of lower bounds
+    kind: str
+    lower_bound: bool = False
+    _a: TargetStats | None = field(default=None, repr=False)
+    _b: TargetStats | None = field(default=None, repr=False)
+    _common: list[int] = field(default_factory=list, repr=False)
+
+    @property
+    def rough(self) -> bool:
+        """A side had censored runs (the ratio is of ERTs, not of means)."""
+        return self.kind == "ERT"
+
+    @cached_property
+    def ci(self) -> tuple[float, float]:
+        if self._a is None or self._b is None or self.lower_bound:
+            return NAN_PAIR
+        a, b = _paired(self._a, self._b, self._common)
+        key = [*self.group, self.searcher, self.reference]
+        conf, n_res = self._a.confidence, self._a.n_resamples
+        if self.kind == "mean":
+            return ratio_ci(a[0], b[0], key=key, confidence=conf, n_resamples=n_res)[1]
+        return _ert_ratio_ci(a, b, key, conf, n_res)
+
+    @property
+    def group(self) -> tuple[str, str, str, str]:
+        return (self.suite, self.scenario, self.cell_label, self.target)
+
+
+def _paired(a: TargetStats, b: TargetStats, common: list[int]):
+    """(runtimes, hits, budgets) of ``a`` and ``b`` on the trial indices in ``common``."""
+
+    def pick(s: TargetStats):
+        pos = {int(i): k for k, i in enumerate(s.trial_index.tolist())}
+        sel = np.array([pos[i] for i in common], dtype=int)
+        return s.runtimes[sel], s.hits[sel], s.budgets[sel]
+
+    return pick(a), pick(b)
+
+
+def _ert_ratio_ci(a, b, key, confidence, n_resamples) -> tuple[float, float]:
+    (ra, ha, ba), (rb, hb, bb) = a, b
+    if ra.size < 2:
+        return NAN_PAIR
+    sa = np.where(ha, np.minimum(ra, ba), ba)
+    sb = np.where(hb, np.minimum(rb, bb), bb)
+    idx = np.random.default_rng(_seed(key)).integers(0, ra.size, size=(n_resamples, ra.size))
+    ea = _ert_of_resamples(sa, ha, idx)
+    eb = _ert_of_resamples(sb, hb, idx)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        r = ea / eb
+    r = np.where(np.isinf(ea) & np.isinf(eb), np.nan, r)  # neither side solved: no ratio
+    r = r[~np.isnan(r)]
+    if r.size < n_resamples // 2:
+        return NAN_PAIR
+    return _percentiles(r, confidence)
 
 
 def target_stats(
@@ -264,6 +455,7 @@ def target_stats(
     """Statistics per (suite, scenario, cell, searcher, target), in first-seen order.
 
     Failed trials (a plugin raised) are counted in ``failed`` and left out of everything else.
+    Intervals are computed when first read.
     """
     groups: dict[tuple, list] = defaultdict(list)
     meta: dict[tuple, tuple] = {}
@@ -288,7 +480,8 @@ def target_stats(
         hits = np.array([r.targets[label].cycles is not None for r in ok], dtype=bool)
         budgets = np.array([r.budget for r in ok], dtype=float)
         ks = sorted({int(r.targets[label].K) for r in ok if r.targets[label].K is not None})
-        mean = float(rt.mean()) if rt.size else float("nan")
+        if any(r.targets[label].K is None for r in ok):
+            ks = []  # unknown for some trial: the range would claim more than is known
         out.append(
             TargetStats(
                 suite=suite,
@@ -303,10 +496,7 @@ def target_stats(
                 trials=len(ok),
                 failed=len(members) - len(ok),
                 successes=int(hits.sum()),
-                mean=mean,
-                mean_ci=bootstrap_ci(
-                    rt, key=list(key), confidence=confidence, n_resamples=n_resamples
-                ),
+                mean=float(rt.mean()) if rt.size else float("nan"),
                 median=censored_median(rt, hits),
                 ert=ert(rt, hits, budgets),
                 K=ks,
@@ -314,20 +504,73 @@ def target_stats(
                 runtimes=rt,
                 hits=hits,
                 trial_index=np.array([r.trial for r in ok], dtype=int),
+                budgets=budgets,
+                confidence=confidence,
+                n_resamples=n_resamples,
             )
         )
     return out
 
 
-def speedups(
-    stats: Sequence[TargetStats],
-    reference: str | None = REFERENCE,
-    confidence: float = CONFIDENCE,
-    n_resamples: int = N_RESAMPLES,
-) -> list[Speedup]:
-    """Each searcher's mean cycles over the reference's, per cell and target, paired by trial.
+def _same_result(a: TargetStats, b: TargetStats) -> bool:
+    if not a.K or a.K != b.K or a.trials != b.trials:
+        return False
+    ia, ib = np.argsort(a.trial_index), np.argsort(b.trial_index)
+    return bool(
+        np.array_equal(a.trial_index[ia], b.trial_index[ib])
+        and np.array_equal(a.hits[ia], b.hits[ib])
+        and np.array_equal(a.runtimes[ia], b.runtimes[ib])
+    )
 
-    The reference is ``rrhc`` when the cell has it, else the cell's first searcher.
+
+def coincident_targets(stats: Sequence[TargetStats]) -> dict[tuple[str, str, str], list[list[str]]]:
+    """Per (suite, scenario, cell): its targets in classes that coincide.
+
+    Two targets coincide when, for every searcher, they have the same K and every trial reached
+    both at the same cycle (or neither). Classes keep the targets' first-seen order.
+    """
+    by_cell: dict[tuple, dict[str, dict[str, TargetStats]]] = defaultdict(dict)
+    for s in stats:
+        by_cell[(s.suite, s.scenario, s.cell_label)].setdefault(s.target, {})[s.searcher] = s
+    out: dict[tuple[str, str, str], list[list[str]]] = {}
+    for cell, per_target in by_cell.items():
+        classes: list[list[str]] = []
+        for target, rows in per_target.items():
+            for cls in classes:
+                other = per_target[cls[0]]
+                if set(other) == set(rows) and all(_same_result(other[k], rows[k]) for k in rows):
+                    cls.append(target)
+                    break
+            else:
+                classes.append([target])
+        out[cell] = classes
+    return out
+
+
+def collapse_coincident(stats: Sequence[TargetStats]) -> list[TargetStats]:
+    """The rows with coincident targets merged into the first one's (``same_as`` names the rest)."""
+    classes = coincident_targets(stats)
+    drop: set[tuple] = set()
+    extra: dict[tuple, tuple[str, ...]] = {}
+    for cell, groups in classes.items():
+        for cls in groups:
+            extra[(*cell, cls[0])] = tuple(cls[1:])
+            drop.update((*cell, t) for t in cls[1:])
+    out = []
+    for s in stats:
+        key = (s.suite, s.scenario, s.cell_label, s.target)
+        if key in drop:
+            continue
+        s.same_as = extra.get(key, ())
+        out.append(s)
+    return out
+
+
+def speedups(stats: Sequence[TargetStats], reference: str | None = REFERENCE) -> list[Speedup]:
+    """Each searcher against the reference, per cell and target, paired by trial.
+
+    The reference is ``rrhc`` when the cell has it, else the cell's first searcher. Intervals
+    are computed when first read.
     """
     by_group: dict[tuple, list[TargetStats]] = defaultdict(list)
     for s in stats:
@@ -338,30 +581,35 @@ def speedups(
         for r in rows:
             if r is ref or not r.trials or not ref.trials:
                 continue
-            ra = dict(zip(r.trial_index.tolist(), r.runtimes.tolist(), strict=True))
-            rb = dict(zip(ref.trial_index.tolist(), ref.runtimes.tolist(), strict=True))
-            common = sorted(set(ra) & set(rb))
-            a = np.array([ra[i] for i in common])
-            b = np.array([rb[i] for i in common])
-            ratio, ci = ratio_ci(
-                a,
-                b,
-                key=[*group, r.searcher, ref.searcher],
-                paired=True,
-                confidence=confidence,
-                n_resamples=n_resamples,
-            )
+            common = sorted(set(r.trial_index.tolist()) & set(ref.trial_index.tolist()))
+            (ra, ha, ba), (rb, hb, bb) = _paired(r, ref, common)
+            censored = not (ha.all() and hb.all())
+            lower = False
+            if not censored:
+                kind = "mean"
+                ratio = float(ra.mean() / rb.mean()) if rb.size and rb.mean() > 0 else math.nan
+            else:
+                kind = "ERT"
+                ea, eb = ert(ra, ha, ba), ert(rb, hb, bb)
+                if math.isinf(ea) and not math.isinf(eb):
+                    # no success: the next run would be the first, so ERT >= all cycles spent
+                    ratio, lower = float(np.minimum(ra, ba).sum() / eb), True
+                elif math.isinf(eb) or not eb > 0:
+                    ratio = math.nan
+                else:
+                    ratio = ea / eb
             out.append(
                 Speedup(
-                    *group[:2],
-                    group[2],
-                    group[3],
-                    r.searcher,
-                    ref.searcher,
-                    ratio,
-                    ci,
-                    len(common),
-                    r.censored or ref.censored,
+                    *group,
+                    searcher=r.searcher,
+                    reference=ref.searcher,
+                    ratio=ratio,
+                    pairs=len(common),
+                    kind=kind,
+                    lower_bound=lower,
+                    _a=r,
+                    _b=ref,
+                    _common=common,
                 )
             )
     return out
@@ -372,23 +620,34 @@ def speedups(
 
 @dataclass
 class Ecdf:
-    """Fraction of (trial, target) pairs solved within x (cycles / n_config, or cycles)."""
+    """Fraction of runs that reached the target within x (cycles / n_config, or cycles).
+
+    ``runs`` counts every run, censored ones included, so the curve ends at the success rate.
+    """
 
     x: np.ndarray
     y: np.ndarray
-    pairs: int
+    runs: int
+
+    @property
+    def pairs(self) -> int:  # the older name
+        return self.runs
 
 
 def runtime_ecdf(stats: Iterable[TargetStats], normalise: bool = True) -> Ecdf:
-    """Pool the rows given (e.g. one searcher over a scenario's cells and targets)."""
-    xs, pairs = [], 0
+    """The ECDF of the rows given (one row: one cell, searcher and target, over its trials).
+
+    ``normalise`` divides by n_config; a space too large for a float's range cannot be, so
+    pass ``normalise=False`` for it (``TargetStats.log10_n_config`` tells).
+    """
+    xs, runs = [], 0
     for s in stats:
-        pairs += s.trials
+        runs += s.trials
         solved = s.runtimes[s.hits]
-        xs.append(solved / s.n_config if normalise else solved)
+        xs.append(np.array([per_config(v, s.n_config) for v in solved]) if normalise else solved)
     x = np.sort(np.concatenate(xs)) if xs else np.zeros(0)
-    y = np.arange(1, len(x) + 1) / pairs if pairs else np.zeros(0)
-    return Ecdf(x, y, pairs)
+    y = np.arange(1, len(x) + 1) / runs if runs else np.zeros(0)
+    return Ecdf(x, y, runs)
 
 
 @dataclass

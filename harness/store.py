@@ -145,7 +145,8 @@ def searcher_label(name: str, options: dict[str, Any]) -> str:
 
 
 def cell_label(cell: dict[str, Any]) -> str:
-    return ",".join(f"{k}={v}" for k, v in cell.items()) or "-"
+    """``space.ndim=3``; ``default`` for a scenario without a sweep (as ``CellSpec.label``)."""
+    return ",".join(f"{k}={v}" for k, v in cell.items()) or "default"
 
 
 def export_record(trial: StoredTrial) -> dict[str, Any]:

@@ -1,138 +1,260 @@
-"""The per-cell table ``hillbench run`` prints: cycles to each target, normalised by n_config."""
+"""Statistics as text: the one number formatter, the texts of each statistic, and the run table.
+
+``hillbench run`` prints :func:`format_table`; the report (``harness/report.py``) builds its
+tables from the same texts, so the terminal and the report print the same digits for the same
+statistic. The numbers themselves come from ``harness/stats.py``.
+
+Conventions, the same everywhere:
+
+- numbers carry four significant digits: ``83.33``, ``8930``, ``1.887e6``, ``2.5e-4``; an exact
+  count (n_config, a budget) is rounded the same way from the integer, so any size prints;
+- a figure from censored runs is a lower bound, marked ``≥``, with the budget beside it; no
+  interval is put around it;
+- ``∞`` is an ERT with no success; ``unknown`` a K that was not counted.
+"""
 
 from __future__ import annotations
 
 import math
-from collections import defaultdict
-from dataclasses import dataclass
+import textwrap
+from collections.abc import Iterable, Sequence
+from typing import Any
 
 import numpy as np
 
-from harness.trial import TrialResult
+from harness.stats import (
+    REFERENCE,
+    Speedup,
+    TargetStats,
+    collapse_coincident,
+    speedups,
+    target_stats,
+)
 
-REFERENCE = "rrhc"
-
-
-@dataclass
-class Row:
-    scenario: str
-    cell: str
-    target: str
-    searcher: str
-    n_config: int
-    K: str
-    trials: int
-    successes: int
-    failed: int
-    mean: float  # censored runs counted at their budget: a lower bound when any is censored
-    median: float  # inf when more than half are censored
-    censored: bool
-
-    @property
-    def success_rate(self) -> float:
-        return self.successes / self.trials if self.trials else float("nan")
-
-    @property
-    def normalised(self) -> float:
-        # true division of a float by an int never overflows, however large n_config is
-        return self.mean / self.n_config if self.n_config < 2**1000 else 0.0
+LOWER = "≥"
+INF = "∞"
 
 
-def _cell_label(cell: dict) -> str:
-    return ",".join(f"{k}={v}" for k, v in cell.items()) or "-"
+# -- numbers -------------------------------------------------------------------------------------
 
 
-def _searcher_label(r: TrialResult) -> str:
-    if not r.searcher_options:
-        return r.searcher
-    return (
-        r.searcher + "[" + ",".join(f"{k}={v}" for k, v in sorted(r.searcher_options.items())) + "]"
-    )
+def _exact(n: int) -> str:
+    """An integer in four significant digits, rounded without floats (so any size prints)."""
+    sign, n = ("-" if n < 0 else ""), abs(n)
+    if n < 100_000:
+        return sign + str(n)
+    d = len(str(n))
+    q = (n + 5 * 10 ** (d - 5)) // 10 ** (d - 4)
+    if q == 10_000:  # 99995.. rounds up a digit
+        q, d = 1000, d + 1
+    mant = f"{q // 1000}.{q % 1000:03d}".rstrip("0").rstrip(".")
+    return f"{sign}{mant}e{d - 1}"
 
 
-def summarise(results: list[TrialResult]) -> list[Row]:
-    groups: dict[tuple, list[TrialResult]] = defaultdict(list)
-    order = []
-    for r in results:
-        for label in r.targets:
-            key = (r.scenario, _cell_label(r.cell), label, _searcher_label(r))
-            if key not in groups:
-                order.append(key)
-            groups[key].append(r)
-    rows = []
-    for key in order:
-        rs = groups[key]
-        ok = [r for r in rs if r.error is None]
-        label = key[2]
-        cyc = np.array(
-            [
-                r.targets[label].cycles if r.targets[label].cycles is not None else r.budget
-                for r in ok
-            ],
-            dtype=float,
+def fmt(x: float | int | None) -> str:
+    """The number formatter of the table and the report: four significant digits.
+
+    ``1.887e6`` from 1e5 up and below 1e-3, ``8930`` and ``83.33`` in between, ``-`` for none
+    or NaN, ``∞`` for infinity.
+    """
+    if x is None:
+        return "-"
+    if isinstance(x, (int, np.integer)) and not isinstance(x, bool):
+        return _exact(int(x))
+    x = float(x)
+    if math.isnan(x):
+        return "-"
+    if math.isinf(x):
+        return INF if x > 0 else "-" + INF
+    a = abs(x)
+    if a == 0:
+        return "0"
+    if a >= 1e5 or a < 1e-3:
+        mant, exp = f"{x:.3e}".split("e")
+        mant = mant.rstrip("0").rstrip(".")
+        return f"{mant}e{int(exp)}"
+    if a >= 1000:
+        return f"{x:.0f}"
+    return f"{x:.4g}"
+
+
+def fmt_log10(v: float) -> str:
+    """A positive number given by its log10, for ratios beyond a float's range (1.5e-720)."""
+    if math.isnan(v):
+        return "-"
+    if -300 < v < 300:
+        return fmt(10**v)
+    exp = math.floor(v)
+    mant = 10 ** (v - exp)
+    if round(mant, 3) >= 10:
+        mant, exp = mant / 10, exp + 1
+    return f"{mant:.3f}".rstrip("0").rstrip(".") + f"e{exp}"
+
+
+def interval(ci: tuple[float, float]) -> str:
+    """`` [lo, hi]``, or nothing when there is no interval."""
+    lo, hi = ci
+    if math.isnan(lo) or math.isnan(hi):
+        return ""
+    return f" [{fmt(lo)}, {fmt(hi)}]"
+
+
+def percent(p: float) -> str:
+    return "-" if math.isnan(p) else f"{100 * p:.3g}%"
+
+
+# -- the texts of one row -----------------------------------------------------------------------
+
+
+def target_text(s: TargetStats) -> str:
+    """``0``, or ``0, 0.05`` when targets coincide (one row stands for both)."""
+    return ", ".join(s.targets)
+
+
+def K_text(s: TargetStats) -> str:
+    if not s.K:
+        return "unknown"
+    return str(s.K[0]) if len(s.K) == 1 else f"{s.K[0]}-{s.K[-1]}"
+
+
+def budget_text(s: TargetStats) -> str:
+    budgets = sorted({int(b) for b in s.budgets.tolist()}) or [s.budget]
+    if len(budgets) == 1:
+        return fmt(budgets[0])
+    return f"{fmt(budgets[0])}-{fmt(budgets[-1])}"
+
+
+def mean_text(s: TargetStats, ci: bool = False) -> str:
+    """The mean cycles: with its interval when measured, a lower bound with the budget if not."""
+    if not s.trials:
+        return "-"
+    if s.censored:
+        return f"{LOWER}{fmt(s.mean)} (budget {budget_text(s)})"
+    return fmt(s.mean) + (interval(s.mean_ci) if ci else "")
+
+
+def median_text(s: TargetStats) -> str:
+    if not s.trials:
+        return "-"
+    if math.isinf(s.median):
+        return f">{budget_text(s)} (budget)"
+    return fmt(s.median)
+
+
+def per_config_text(s: TargetStats, ci: bool = False) -> str:
+    """mean / n_config (the paper's metric); a lower bound when censored, any n_config."""
+    if not s.trials:
+        return "-"
+    text = fmt_log10(s.log10_normalised) if s.mean > 0 else fmt(0.0)
+    if s.censored:
+        cap = fmt_log10(math.log10(max(s.budget, 1)) - s.log10_n_config)
+        return f"{LOWER}{text} (budget {cap})"
+    if ci and s.n_config < 2**1000:
+        return text + interval(s.normalised_ci)
+    return text
+
+
+def ert_text(s: TargetStats, ci: bool = False) -> str:
+    if not s.trials:
+        return "-"
+    if math.isinf(s.ert):
+        return f"{INF} (none reached)"
+    if not ci:
+        return fmt(s.ert)
+    lo, hi = s.ert_ci
+    if math.isnan(lo):
+        return fmt(s.ert)
+    return f"{fmt(s.ert)} [{fmt(lo)}, {fmt(hi)}]"
+
+
+def success_text(s: TargetStats, ci: bool = False) -> str:
+    text = f"{s.successes}/{s.trials}"
+    if ci and s.trials:
+        lo, hi = s.success_ci
+        text += f" ({percent(s.success_rate)} [{percent(lo)}, {percent(hi)}])"
+    if s.failed:
+        text += f" (+{s.failed} failed)"
+    return text
+
+
+def speedup_text(u: Speedup | None, ci: bool = False) -> str:
+    """``4.167x`` (of means), ``4.167x ERT`` (of ERTs: a side censored), ``≥…x`` (none reached)."""
+    if u is None or math.isnan(u.ratio):
+        return "-"
+    if u.lower_bound:
+        return f"{LOWER}{fmt(u.ratio)}x ERT (none reached)"
+    text = f"{fmt(u.ratio)}x" + (" ERT" if u.kind == "ERT" else "")
+    return text + (interval(u.ci) if ci else "")
+
+
+# -- notes shared by the table and the report ------------------------------------------------------
+
+
+def coincidence_notes(rows: Sequence[TargetStats]) -> list[str]:
+    """One sentence per scenario whose cells have coincident targets (rows already collapsed)."""
+    all_cells: dict[tuple[str, str], list[str]] = {}
+    seen: dict[tuple[str, str, tuple[str, ...]], list[str]] = {}
+    for s in rows:
+        cells = all_cells.setdefault((s.suite, s.scenario), [])
+        if s.cell_label not in cells:
+            cells.append(s.cell_label)
+        if s.same_as:
+            cells = seen.setdefault((s.suite, s.scenario, s.targets), [])
+            if s.cell_label not in cells:
+                cells.append(s.cell_label)
+    out = []
+    for (suite, scenario, targets), cells in seen.items():
+        names = " and ".join(", ".join(targets).rsplit(", ", 1))
+        where = (
+            f"every cell of {scenario}"
+            if cells == all_cells[(suite, scenario)]
+            else f"{scenario} {', '.join(cells)}"
         )
-        hit = np.array([r.targets[label].cycles is not None for r in ok], dtype=bool)
-        ks = sorted({r.targets[label].K for r in ok if r.targets[label].K is not None})
-        k_text = "?" if not ks else (str(ks[0]) if len(ks) == 1 else f"{ks[0]}-{ks[-1]}")
-        if len(ok):
-            srt = np.sort(np.where(hit, cyc, np.inf))
-            median = float(np.median(srt)) if np.isfinite(srt[(len(srt) - 1) // 2]) else math.inf
-            if math.isnan(median):
-                median = math.inf
-            mean = float(cyc.mean())
-        else:
-            mean = median = float("nan")
-        rows.append(
-            Row(
-                scenario=key[0],
-                cell=key[1],
-                target=label,
-                searcher=key[3],
-                n_config=rs[0].n_config,
-                K=k_text,
-                trials=len(ok),
-                successes=int(hit.sum()),
-                failed=len(rs) - len(ok),
-                mean=mean,
-                median=median,
-                censored=bool((~hit).any()),
-            )
+        out.append(
+            f"Targets {names} coincide in {where}: the same K configurations meet them and "
+            "every trial reached them at the same cycle, so they are shown once."
         )
-    return rows
-
-
-def speedups(rows: list[Row], reference: str = REFERENCE) -> dict[tuple, float]:
-    """Mean cycles of each searcher divided by the reference's, per (scenario, cell, target)."""
-    ref = {(r.scenario, r.cell, r.target): r for r in rows if r.searcher == reference}
-    out = {}
-    for r in rows:
-        base = ref.get((r.scenario, r.cell, r.target))
-        if base is not None and r.searcher != reference and base.mean > 0:
-            out[(r.scenario, r.cell, r.target, r.searcher)] = r.mean / base.mean
     return out
 
 
-def _count(n: int) -> str:
-    """An exact integer, short (first four digits): 274625, 1.785e+07, even beyond floats."""
-    if n <= 10**6:
-        return str(n)
-    digits = str(n)
-    return f"{digits[0]}.{digits[1:4]}e+{len(digits) - 1:02d}"
+def legend_notes(rows: Sequence[TargetStats]) -> list[str]:
+    out = [
+        f"{REFERENCE} speed-up = a searcher's cycles / {REFERENCE}'s on the same cell and target, "
+        "paired by trial (same world and heuristic instance)."
+    ]
+    if any(s.censored for s in rows):
+        out.append(
+            f"{LOWER} : some runs did not reach the target within the budget (censored, counted "
+            "at the budget): the mean is a lower bound and the median, when the middle run is "
+            "censored, is past the budget. ERT = cycles spent over all runs / successes, an "
+            f"estimate also with censored runs ({INF}: none reached). A speed-up marked ERT is "
+            "the ratio of ERTs, because a side was censored."
+        )
+    if any(not s.K for s in rows if s.trials):
+        out.append("K unknown: the configurations meeting the target were not counted.")
+    return out
 
 
-def _num(x: float, censored: bool = False) -> str:
-    if math.isinf(x):
-        return "censored"
-    if math.isnan(x):
-        return "-"
-    text = f"{x:.4g}" if abs(x) < 1e5 else f"{x:.3e}"
-    return (">=" if censored else "") + text
+# -- the run table ------------------------------------------------------------------------------
 
 
-def format_table(results: list[TrialResult]) -> str:
-    rows = summarise(results)
-    ups = speedups(rows)
-    refs = {(r.scenario, r.cell, r.target): r for r in rows if r.searcher == REFERENCE}
+def table_rows(trials: Iterable[Any]) -> tuple[list[TargetStats], dict[tuple, Speedup]]:
+    """The statistics rows (coincident targets collapsed) and their speed-ups, by row key."""
+    rows = collapse_coincident(target_stats(trials))
+    ups = {(u.suite, u.scenario, u.cell_label, u.target, u.searcher): u for u in speedups(rows)}
+    return rows, ups
+
+
+def speedup_of(ups: dict[tuple, Speedup], s: TargetStats) -> Speedup | None:
+    return ups.get((s.suite, s.scenario, s.cell_label, s.target, s.searcher))
+
+
+def format_table(trials: Iterable[Any]) -> str:
+    """The table ``hillbench run`` prints: per cell, target and searcher, the run's statistics.
+
+    ``trials``: TrialResults or StoredTrials.
+    """
+    rows, ups = table_rows(trials)
     head = [
         "scenario",
         "cell",
@@ -140,33 +262,29 @@ def format_table(results: list[TrialResult]) -> str:
         "searcher",
         "n_config",
         "K",
+        "success",
         "mean",
         "median",
         "mean/n_config",
-        "success",
-        "rrhc speed-up",
+        "ERT",
+        f"{REFERENCE} speed-up",
     ]
     lines = [head]
-    for r in rows:
-        up = ups.get((r.scenario, r.cell, r.target, r.searcher))
-        ref = refs.get((r.scenario, r.cell, r.target))
-        # a censored side makes the ratio an estimate from lower bounds: mark it
-        rough = r.censored or (ref is not None and ref.censored)
-        up_text = "-" if up is None else f"{up:.3g}x" + ("*" if rough else "")
-        succ = f"{r.successes}/{r.trials}" + (f" ({r.failed} failed)" if r.failed else "")
+    for s in rows:
         lines.append(
             [
-                r.scenario,
-                r.cell,
-                r.target,
-                r.searcher,
-                _count(r.n_config),
-                r.K,
-                _num(r.mean, r.censored),
-                _num(r.median),
-                _num(r.normalised, r.censored) if not math.isnan(r.mean) else "-",
-                succ,
-                up_text,
+                s.scenario,
+                s.cell_label,
+                target_text(s),
+                s.searcher,
+                fmt(s.n_config),
+                K_text(s),
+                success_text(s),
+                mean_text(s),
+                median_text(s),
+                per_config_text(s),
+                ert_text(s),
+                speedup_text(speedup_of(ups, s)),
             ]
         )
     widths = [max(len(str(row[i])) for row in lines) for i in range(len(head))]
@@ -175,9 +293,5 @@ def format_table(results: list[TrialResult]) -> str:
         out.append("  ".join(str(c).ljust(w) for c, w in zip(row, widths, strict=True)).rstrip())
         if n == 0:
             out.append("  ".join("-" * w for w in widths))
-    if any(r.censored for r in rows):
-        out.append(
-            ">= : some runs hit the budget (censored, counted at the budget); "
-            "* : ratio of such lower bounds"
-        )
+    out += [textwrap.fill(n, 100) for n in coincidence_notes(rows) + legend_notes(rows)]
     return "\n".join(out)

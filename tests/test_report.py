@@ -227,3 +227,157 @@ def test_main_job_writes_results_report_and_recordings(tmp_path, monkeypatch, ca
     rrds = sorted((tmp_path / "recordings").glob("**/*.rrd"))
     assert len(rrds) == 2 * 3  # --record first: trial 0 of each of 2 cells x 3 searchers
     assert (tmp_path / "hillbench-results" / "report.md").read_text().count("trial-0.rrd") == 12
+
+
+# -- the report reads on its own: hand-made stores --------------------------------------------
+
+
+def _store(db: Path, suite: str, cases: list[tuple[str, int, dict[str, tuple]]], **cell_kw):
+    """A store holding one cell: (searcher, trial, {target: (cycles, K)}) per trial."""
+    n_config = cell_kw.pop("n_config", 81)
+    budget = cell_kw.pop("budget", 500)
+    cell = CellSpec(
+        suite=suite,
+        scenario="sc",
+        cell={"space.ndim": 2},
+        space={"ndim": 2, "ndiv": 3, "low": 0.0, "high": 1.0},
+        simulator=Component("identity"),
+        heuristic=Component("bowl-cosine", {"f": 6}),
+        world=None,
+        targets=tuple(Target(float(t)) for t in cases[0][2]),
+        budget=budget,
+    )
+    items, entries = [], []
+    for name, k, targets in cases:
+        spec = TrialSpec(cell, Component(name), k, 0)
+        r = TrialResult(
+            suite=suite,
+            scenario="sc",
+            cell=dict(cell.cell),
+            searcher=name,
+            searcher_options={},
+            trial=k,
+            seed=spec.seed,
+            n_config=n_config,
+            budget=budget,
+            instance={},
+            targets={t: TargetResult(t, float(t), 1e-9, c, kk) for t, (c, kk) in targets.items()},
+            best_cost=0.0,
+            cycles=budget,
+            distinct=10,
+            wall_s=0.0,
+            trace=[(1, 1.0)],
+        )
+        ident = spec.identity({"x": "1"})
+        items.append((ident, spec, r))
+        entries.append(PlanEntry(suite, "sc", dict(cell.cell), ident))
+    with ResultsStore.open(db) as store:
+        store.put(items)
+        store.plan(store.begin_run(["test"], "serial", 1, {}, None, "0"), entries)
+
+
+def _report(tmp_path, cases, build=None, **kw):
+    from harness.report import build_report
+
+    tmp_path.mkdir(parents=True, exist_ok=True)
+    db = tmp_path / "r.sqlite"
+    _store(db, "hand", cases, **kw)
+    with ResultsStore.open(db) as store:
+        paths = build_report(store, tmp_path / "out", recordings=[], **(build or {}))
+    return paths, paths.md.read_text()
+
+
+def test_report_of_a_huge_space(tmp_path):
+    cases = [(s, k, {"0": (10 + k, 1)}) for s in ("rrhc", "random") for k in range(3)]
+    _, md = _report(tmp_path, cases, n_config=65**400)
+    assert "1.463e725" in md  # n_config, exact to four digits
+    assert "e-725" in md  # mean / n_config, from logarithms
+    assert "OverflowError" not in md
+
+
+def test_coincident_targets_collapse_to_one_row_with_its_sentence(tmp_path):
+    same = [
+        (s, k, {"0": (10 + k, 1), "0.05": (10 + k, 1)})
+        for s in ("rrhc", "random")
+        for k in range(3)
+    ]
+    _, md = _report(tmp_path, same)
+    rows = [line for line in md.splitlines() if line.startswith("| space.ndim=2 |")]
+    assert len(rows) == 2 and all("| 0, 0.05 |" in r for r in rows)
+    assert "Targets 0 and 0.05 coincide in every cell of sc" in md
+    assert "The 0.05 benchmark on dyadic grids" in md  # the explanation goes in the notes
+    differ = [
+        (s, k, {"0": (10 + k, 1), "0.05": (5 + k, 4)}) for s in ("rrhc", "random") for k in range(3)
+    ]
+    _, md = _report(tmp_path / "b", differ)
+    assert len([x for x in md.splitlines() if x.startswith("| space.ndim=2 |")]) == 4
+    assert "coincide in" not in md
+
+
+def test_a_searcher_with_no_success_stays_in_the_ecdf_legend(tmp_path):
+    cases = [("rrhc", k, {"0": (10 + k, 1)}) for k in range(3)]
+    cases += [("random", k, {"0": (None, 1)}) for k in range(3)]
+    paths, md = _report(tmp_path, cases)
+    (svg,) = [p.with_suffix(".svg") for p in paths.images if p.name.startswith("ecdf-")]
+    text = svg.read_text()
+    assert "random: 0/3 reached" in text and "rrhc: 3/3 reached" in text and "budget" in text
+    # censored: a lower bound with the budget, no interval, and an ERT-based speed-up
+    assert "| ≥500 (budget 500) |" in md and "x ERT (none reached)" in md
+
+
+def test_table_and_report_print_the_same_digits(tmp_path):
+    from harness.summary import format_table
+
+    rng = np.random.default_rng(7)
+    cases = [
+        (s, k, {"0": (int(rng.integers(1, 400)) if s == "rrhc" or k % 3 else None, 1)})
+        for s in ("rrhc", "grid-refinement", "random")
+        for k in range(9)
+    ]
+    _, md = _report(tmp_path, cases)
+    with ResultsStore.open(tmp_path / "r.sqlite") as store:
+        table = format_table(store.load_latest())
+    from harness.summary import ert_text, mean_text, per_config_text, table_rows
+
+    with ResultsStore.open(tmp_path / "r.sqlite") as store:
+        rows, _ = table_rows(store.load_latest())
+    assert len(rows) == 3
+    for r in rows:
+        for text in (mean_text(r), per_config_text(r), ert_text(r)):
+            assert text in table and text in md, text
+
+
+def test_a_section_can_be_appended(tmp_path):
+    from harness.report import SECTIONS
+
+    def closed_loop(ctx, doc):
+        doc.h(2, "Closed loop")
+        doc.p(f"{len(ctx.rows)} rows seen")
+
+    cases = [("rrhc", k, {"0": (10 + k, 1)}) for k in range(2)]
+    _, md = _report(tmp_path, cases, build={"sections": [*SECTIONS, closed_loop]})
+    assert md.rstrip().endswith("1 rows seen") and "## Closed loop" in md
+
+
+def test_the_results_doc_runs_a_suite_from_python_with_its_tables(tmp_path, monkeypatch, capsys):
+    doc = (Path(__file__).parents[1] / "docs" / "results.md").read_text()
+    (block,) = [b for b in re.findall(r"```python\n(.*?)```", doc, flags=re.S) if "run_suite" in b]
+    monkeypatch.chdir(tmp_path)  # from any folder
+    monkeypatch.setenv("HILLBENCH_CACHE", str(tmp_path / "cache"))
+    # one trial and the wide corridor only, to keep the test short; otherwise verbatim
+    block = block.replace("trials=2", "trials=1").replace(
+        "== 3]", '== 3 and t.cell.cell["world.preset"] == "wide"]'
+    )
+    assert "trials=1" in block and "wide" in block
+    scope: dict = {}
+    exec(compile(block, "docs/results.md", "exec"), scope)
+    assert all(r.targets["global"].K for r in scope["results"])  # the tables gave K
+    out = capsys.readouterr().out
+    assert "rrhc[memory=True]" in out and "global" in out
+
+
+def test_recording_sizes_are_labelled_in_binary_units():
+    from harness.commands.view import _size
+
+    assert _size(512) == "512 B" and _size(150 * 1024) == "150.0 KiB"
+    assert _size(3 * 1024**2) == "3.0 MiB"

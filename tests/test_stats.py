@@ -15,11 +15,13 @@ from harness.stats import (
     bootstrap_ci,
     censored_median,
     ert,
+    ert_ci,
     ratio_ci,
     runtime_ecdf,
     speedups,
     success_rate,
     target_stats,
+    wilson_ci,
 )
 from harness.suite import run_one
 from harness.trial import TargetResult, TrialResult
@@ -82,9 +84,48 @@ def test_target_stats_on_a_hand_made_group():
     assert s.ert == pytest.approx(160 / 3)
     assert s.median == pytest.approx(25.0)
     assert s.normalised == pytest.approx(0.04)
-    assert s.K_text == "3"
+    assert s.K == [3]
+    # a mean with a censored run is a lower bound: no interval around it
+    assert all(math.isnan(v) for v in s.mean_ci)
+    lo, hi = s.ert_ci
+    assert lo <= s.ert <= hi
+    lo, hi = s.success_ci
+    assert lo < 0.75 < hi
+
+
+def test_an_uncensored_mean_has_its_bootstrap_interval():
+    (s,) = target_stats([_result("rrhc", k, c) for k, c in enumerate([10, 20, 40, 30])])
     lo, hi = s.mean_ci
-    assert lo <= s.mean <= hi
+    assert lo < s.mean == 25.0 < hi
+
+
+def test_wilson_interval_against_known_values():
+    # Wilson 95% for 8/10 (z = 1.95996): [0.4902, 0.9433]; for 0/20: [0, 0.1611]
+    lo, hi = wilson_ci(8, 10)
+    assert lo == pytest.approx(0.4902, abs=1e-4) and hi == pytest.approx(0.9433, abs=1e-4)
+    assert wilson_ci(0, 20) == (0.0, pytest.approx(0.1611, abs=1e-4))
+    assert wilson_ci(20, 20)[1] == 1.0
+
+
+def test_ert_interval_covers_one_over_p():
+    # geometric runtimes with p = 0.02 censored at 60: the ERT interval should cover 1/p = 50
+    rng = np.random.default_rng(5)
+    covered, reps = 0, 60
+    for i in range(reps):
+        t = rng.geometric(0.02, size=80)
+        lo, hi = ert_ci(t, t <= 60, 60, key=i, n_resamples=999)
+        covered += lo <= 50 <= hi
+    assert 0.85 <= covered / reps <= 1.0
+
+
+def test_censored_speedups_are_ratios_of_ERTs():
+    rrhc = [_result("rrhc", k, c) for k, c in enumerate([10, 20, 30, 40])]
+    rand = [_result("random", k, c) for k, c in enumerate([50, None, 70, None])]
+    (up,) = speedups(target_stats(rrhc + rand, n_resamples=999))
+    # ERT(random) = (50 + 100 + 70 + 100) / 2 = 160; ERT(rrhc) = 25
+    assert up.kind == "ERT" and up.rough and up.ratio == pytest.approx(160 / 25)
+    lo, hi = up.ci
+    assert lo <= up.ratio <= hi
 
 
 def test_failed_trials_are_counted_but_left_out():
@@ -139,7 +180,7 @@ def test_speedups_pair_trials_by_index():
     assert up.searcher == "grid-refinement" and up.reference == "rrhc"
     assert up.ratio == pytest.approx(2.0)
     assert up.ci == pytest.approx((2.0, 2.0))  # pairs found by trial index, not order
-    assert up.pairs == 4 and not up.rough
+    assert up.pairs == 4 and up.kind == "mean" and not up.rough
 
 
 def test_runtime_ecdf_hand_computed():
@@ -153,7 +194,7 @@ def test_runtime_ecdf_hand_computed():
         n_resamples=999,
     )
     e = runtime_ecdf(rows)
-    assert e.pairs == 4
+    assert e.runs == 4  # trials, the censored one included
     assert e.x.tolist() == [0.1, 0.2, 0.3]  # cycles / n_config of the solved runs
     assert e.y.tolist() == [0.25, 0.5, 0.75]  # the censored run never counts
 
