@@ -42,7 +42,7 @@ def test_readme_commands_are_real_subcommands():
 
 def test_readme_notebook_example_runs(monkeypatch, tmp_path):
     (block,) = [b for b in python_blocks() if "from harness.api import Session" in b]
-    monkeypatch.chdir(Path(__file__).parents[1])
+    monkeypatch.chdir(tmp_path)  # any folder: the example finds its scenario by itself
     monkeypatch.setenv("HILLBENCH_CACHE", str(tmp_path / "cache"))
     scope: dict = {}
     exec(compile(block, "README.md", "exec"), scope)
