@@ -57,13 +57,12 @@ class Figures:
         self.colours: dict[str, Any] = {}
 
     def colour(self, searcher: str):
+        """The paper's three searchers keep their colours; every other name (a variant such as
+        ``rrhc[memory=True]`` included) takes the next free one, so no two lines share one."""
         if searcher not in self.colours:
             cycle = self.plt.rcParams["axes.prop_cycle"].by_key()["color"]
             fixed = {"rrhc": 0, "grid-refinement": 1, "random": 2}
-            base = searcher.split("[")[0]
-            idx = fixed.get(
-                base, 3 + len([s for s in self.colours if s.split("[")[0] not in fixed])
-            )
+            idx = fixed.get(searcher, 3 + len([s for s in self.colours if s not in fixed]))
             self.colours[searcher] = cycle[idx % len(cycle)]
         return self.colours[searcher]
 
@@ -129,7 +128,7 @@ def sweep_figure(
     fig_id, short = SWEEP_FIGURES[key]
     xs = sorted({r.cell[key] for r in rows})
     fig, axes = figs.plt.subplots(
-        1, len(groups), figsize=(5.4 * len(groups), 4.2), squeeze=False, layout="constrained"
+        1, len(groups), figsize=(5.4 * len(groups), 4.6), squeeze=False, layout="constrained"
     )
     any_censored = drawn = False
     for ax, group in zip(axes[0], groups, strict=True):
@@ -172,9 +171,11 @@ def sweep_figure(
                 ax.plot(x[cen], y[cen], "^", color=c, mfc="white", mew=1.5, ms=8, zorder=5)
                 budget = np.array([per_config(r.budget, r.n_config) for _, r in pts])[cen]
                 ax.plot(x[cen], budget, "_", color="0.45", ms=14, mew=2, zorder=4)
-        if any_censored:
-            ax.plot([], [], "^", color="0.3", mfc="white", ls=":", label="lower bound (censored)")
-            ax.plot([], [], "_", color="0.45", ms=14, mew=2, ls="none", label="budget")
+    if any_censored:
+        ax = axes[0][0]
+        ax.plot([], [], "^", color="0.3", mfc="white", ls=":", label="lower bound (censored)")
+        ax.plot([], [], "_", color="0.45", ms=14, mew=2, ls="none", label="budget")
+    for ax, group in zip(axes[0], groups, strict=True):
         ax.set_yscale("log")
         figs.plain_log_ticks(ax, "y")
         ax.set_xticks(range(len(xs)), [str(v) for v in xs])
@@ -183,10 +184,12 @@ def sweep_figure(
         ax.set_ylabel("mean cycles / n_config")
         ax.set_title("target " + " = ".join(group) if len(group) > 1 else f"target {group[0]}")
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=8)
     if not drawn:
         figs.plt.close(fig)
         return None
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    ncols = min(len(labels), 3 * len(groups))
+    fig.legend(handles, labels, loc="outside lower center", ncols=ncols, fontsize=8)
     fig.suptitle(f"{scenario}: cycles to target against {short} {fixed_text}", fontsize=10)
     return figs.save(fig, slug(fig_id, short, suite, scenario, fixed_label))
 
@@ -202,12 +205,12 @@ def ecdf_figure(figs: Figures, suite: str, scenario: str, rows: list[TargetStats
             boxes.append((cell, group, [r for r in crow if r.targets == group]))
     if not boxes:
         return None
-    ncols = min(4, len(boxes))
+    ncols = min(3, len(boxes))
     nrows = math.ceil(len(boxes) / ncols)
     fig, axes = figs.plt.subplots(
         nrows,
         ncols,
-        figsize=(4.3 * ncols, 3.4 * nrows + 0.4),
+        figsize=(4.6 * ncols, 3.6 * nrows + 0.4),
         squeeze=False,
         layout="constrained",
     )
@@ -240,7 +243,7 @@ def ecdf_figure(figs: Figures, suite: str, scenario: str, rows: list[TargetStats
         ax.set_ylabel("fraction of trials")
         ax.set_title(f"{cell}, target {' = '.join(group)}", fontsize=9)
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=7, loc="upper left")
+        ax.legend(fontsize=7, loc="best")
     fig.suptitle(f"{scenario}: trials that reached the target within x cycles", fontsize=10)
     return figs.save(fig, slug("ecdf", suite, scenario))
 

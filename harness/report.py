@@ -112,6 +112,11 @@ def _norm(text: str) -> str:
     return re.sub(r"[^a-z0-9]+", "", str(text).lower())
 
 
+def _cell_key(label: str) -> str:
+    """A cell label whatever the order of its swept keys (the store keeps them sorted)."""
+    return ",".join(sorted(_norm(part) for part in str(label).split(",")))
+
+
 class _Recordings:
     """Finds ``<root>/<suite>/<scenario>/<cell>/<searcher>/trial-<k>.rrd`` whatever the sanitiser.
 
@@ -126,13 +131,13 @@ class _Recordings:
                 continue
             for f in sorted(root.glob("*/*/*/*/*.rrd")):
                 rel = f.relative_to(root).parts
-                key = tuple(_norm(p) for p in rel[:4])
+                key = (_norm(rel[0]), _norm(rel[1]), _cell_key(rel[2]), _norm(rel[3]))
                 self.files[key].append(f)
 
     def find(self, suite: str, scenario: str, cell: str, searcher: str) -> list[Path]:
         out: list[Path] = []
         out.extend(
-            self.files.get((_norm(suite), _norm(scenario), _norm(cell), _norm(searcher)), [])
+            self.files.get((_norm(suite), _norm(scenario), _cell_key(cell), _norm(searcher)), [])
         )
         return sorted(set(out), key=lambda p: (len(p.name), p.name))
 
@@ -197,10 +202,14 @@ def _render_md(doc: Doc, out: Path) -> str:
 
 
 _CSS = """
-body { font-family: system-ui, sans-serif; margin: 2em auto; max-width: 1200px; color: #222; }
-table { border-collapse: collapse; margin: 0.5em 0 1.5em; font-size: 0.85em; }
-th, td { border: 1px solid #ccc; padding: 3px 7px; text-align: right; }
-th { background: #f2f2f2; } td:nth-child(-n+3) { text-align: left; }
+body { font-family: system-ui, sans-serif; margin: 2em auto; max-width: 1400px; color: #222;
+       padding: 0 1em; }
+table { border-collapse: collapse; margin: 0.5em 0 1.5em; font-size: 0.8em; }
+th, td { border: 1px solid #ccc; padding: 3px 6px; text-align: right; white-space: nowrap; }
+th { background: #f2f2f2; vertical-align: bottom; }
+th:nth-child(-n+3), td.txt { text-align: left; }
+td .ci { color: #666; font-size: 0.9em; }
+.wide { overflow-x: auto; }
 figure { margin: 1em 0 2em; } figure img { max-width: 100%; }
 figcaption { font-size: 0.85em; color: #555; } code { background: #f4f4f4; }
 """
@@ -213,10 +222,21 @@ def _inline(text: str) -> str:
     return re.sub(r"\*\*([^*]+)\*\*", r"<b>\1</b>", t)
 
 
+def _html_td(c: Cell) -> str:
+    """Words read from the left (class ``txt``), numbers from the right."""
+    words = isinstance(c, tuple) or re.match(r"[A-Za-z]", str(c))
+    return f"<td class='txt'>{_html_cell(c)}</td>" if words else f"<td>{_html_cell(c)}</td>"
+
+
 def _html_cell(c: Cell) -> str:
+    """A table cell; an interval or a budget goes on a line of its own, so columns stay narrow."""
     if isinstance(c, tuple):
         return f'<a href="{html.escape(c[1])}">{html.escape(c[0])}</a>'
-    return _inline(str(c))
+    text = _inline(str(c))
+    text = re.sub(
+        r" (\[[^\]]*\]|\((?:budget|none)[^)]*\))", r"<br><span class='ci'>\1</span>", text
+    )
+    return text
 
 
 def _render_html(doc: Doc, out: Path, title: str) -> str:
@@ -233,10 +253,11 @@ def _render_html(doc: Doc, out: Path, title: str) -> str:
             parts.append("<ul>" + "".join(f"<li>{_inline(i)}</li>" for i in b[1]) + "</ul>")
         elif b[0] == "table":
             head = "".join(f"<th>{html.escape(h)}</th>" for h in b[1])
-            body = "".join(
-                "<tr>" + "".join(f"<td>{_html_cell(c)}</td>" for c in row) + "</tr>" for row in b[2]
+            body = "".join("<tr>" + "".join(_html_td(c) for c in row) + "</tr>" for row in b[2])
+            parts.append(
+                f"<div class='wide'><table><thead><tr>{head}</tr></thead>"
+                f"<tbody>{body}</tbody></table></div>"
             )
-            parts.append(f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>")
         elif b[0] == "img":
             data = base64.b64encode(b[1].read_bytes()).decode("ascii")
             svg = os.path.relpath(b[1].with_suffix(".svg"), out)
@@ -381,12 +402,24 @@ def paper_real_world_section(ctx: ReportContext, doc: Doc) -> None:
             f"measured x {REFERENCE} [95% CI]",
             "paper min cost",
             "measured min cost",
-            "cell",
+            "scenario",
         ],
         rows,
     )
     if fidelity:
-        doc.p(fidelity)
+        variants = list(dict.fromkeys(v for *_, ratios, _ in fidelity for v in ratios))
+        doc.p(
+            "Which rrhc did the paper count? Each variant's measured cycles over the paper's "
+            "rrhc figure (1x would be an exact match; the measured mean is that of these trials "
+            "and corridors, with the interval in the table above):"
+        )
+        doc.table(
+            ["corridor", "control", "paper rrhc", *(f"{v} / paper" for v in variants), "nearer"],
+            [
+                [p, r, paper, *(fmt(ratios[v]) + "x" if v in ratios else "-" for v in variants), n]
+                for p, r, paper, ratios, n in fidelity
+            ],
+        )
 
 
 def notes_section(ctx: ReportContext, doc: Doc) -> None:
@@ -772,6 +805,8 @@ def _stats_table(ctx: ReportContext, rows: list[TargetStats]) -> tuple[list[str]
                 _recording_link(ctx, r),
             ]
         )
+    if all(row[-1] == "-" for row in body):  # no recordings of this scenario: no column
+        head, body = head[:-1], [row[:-1] for row in body]
     return head, body
 
 
@@ -786,11 +821,11 @@ def _paper_cells(ctx: ReportContext) -> dict[tuple, tuple[str, str]]:
     return meta
 
 
-def _paper_table(ctx: ReportContext) -> tuple[list[list[Cell]], str]:
+def _paper_table(ctx: ReportContext) -> tuple[list[list[Cell]], list[tuple]]:
     """Rows: corridor, resolution, searcher, paper and measured cycles, ratios, min cost."""
     meta = _paper_cells(ctx)
     if not meta:
-        return [], ""
+        return [], []
     distinct: dict[tuple, list[int]] = defaultdict(list)
     for t in ctx.trials:
         if t.ok:
@@ -809,7 +844,7 @@ def _paper_table(ctx: ReportContext) -> tuple[list[list[Cell]], str]:
         if cur is None or rank > (cur.trials, cur.config.get("stop") == "targets"):
             best[key] = s
     rows: list[list[Cell]] = []
-    closer: list[str] = []
+    closer: list[tuple] = []  # (corridor, control, paper rrhc, {variant: measured/paper}, nearest)
     for (preset, res), paper in PAPER_REAL_WORLD.items():
         here = sorted(
             (s for (p, r, _), s in best.items() if (p, r) == (preset, res)),
@@ -837,21 +872,13 @@ def _paper_table(ctx: ReportContext) -> tuple[list[list[Cell]], str]:
                     speedup_text(ctx.speedup(s), ci=True),
                     fmt(paper["min_cost"]),
                     fmt(float(np.nanmean(s.target_values))) if s.target_values.size else "-",
-                    f"{s.scenario} {s.cell_label}",
+                    s.scenario,
                 ]
             )
         if len(rrhc_rows) > 1:
-            ratios = ", ".join(f"{name} {fmt(q)}x" for name, q in rrhc_rows)
             nearest = min(rrhc_rows, key=lambda x: abs(math.log(x[1])) if x[1] > 0 else math.inf)
-            closer.append(f"{preset} {res}: measured / paper {ratios}; nearest {nearest[0]}")
-    fidelity = ""
-    if closer:
-        fidelity = (
-            "Which rrhc did the paper count? Measured rrhc cycles over the paper's: "
-            + "; ".join(closer)
-            + "."
-        )
-    return rows, fidelity
+            closer.append((preset, res, fmt(paper["cycles"]["rrhc"]), dict(rrhc_rows), nearest[0]))
+    return rows, closer
 
 
 # -- the report ------------------------------------------------------------------------------

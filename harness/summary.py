@@ -171,7 +171,7 @@ def success_text(s: TargetStats, ci: bool = False) -> str:
     text = f"{s.successes}/{s.trials}"
     if ci and s.trials:
         lo, hi = s.success_ci
-        text += f" ({percent(s.success_rate)} [{percent(lo)}, {percent(hi)}])"
+        text += f" ({percent(s.success_rate)}) [{percent(lo)}, {percent(hi)}]"
     if s.failed:
         text += f" (+{s.failed} failed)"
     return text
