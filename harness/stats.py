@@ -43,10 +43,10 @@ from typing import Any
 
 import numpy as np
 
+from harness.results import TrialResult
 from harness.specs import digest
 from harness.store import cell_label as _cell_label
 from harness.store import searcher_label as _searcher_label
-from harness.trial import TrialResult
 
 CONFIDENCE = 0.95
 N_RESAMPLES = 9999

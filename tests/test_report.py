@@ -6,6 +6,7 @@ import base64
 import importlib.util
 import io
 import re
+import textwrap
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -15,9 +16,9 @@ from cli_args import serial_run
 
 from harness.cli import main
 from harness.commands import run as run_command
+from harness.results import TargetResult, TrialResult
 from harness.specs import CellSpec, Component, Target, TrialSpec
 from harness.store import PlanEntry, ResultsStore
-from harness.trial import TargetResult, TrialResult
 
 SUITE = """
 [suite]
@@ -361,19 +362,40 @@ def test_a_section_can_be_appended(tmp_path):
 
 def test_the_results_doc_runs_a_suite_from_python_with_its_tables(tmp_path, monkeypatch, capsys):
     doc = (Path(__file__).parents[1] / "docs" / "results.md").read_text()
-    (block,) = [b for b in re.findall(r"```python\n(.*?)```", doc, flags=re.S) if "run_suite" in b]
+    blocks = re.findall(r"```python\n(.*?)```", doc, flags=re.S)
+    (block,) = [textwrap.dedent(b) for b in blocks if "run_suite" in b]
     monkeypatch.chdir(tmp_path)  # from any folder
     monkeypatch.setenv("HILLBENCH_CACHE", str(tmp_path / "cache"))
-    # one trial and the wide corridor only, to keep the test short; otherwise verbatim
-    block = block.replace("trials=2", "trials=1").replace(
-        "== 3]", '== 3 and t.cell.cell["world.preset"] == "wide"]'
-    )
-    assert "trials=1" in block and "wide" in block
+    # a robot cell with target "global" (it needs the exact table), serially; else verbatim
+    (tmp_path / "global.toml").write_text(ROBOT_GLOBAL)
+    block = block.replace('scenarios / "quick.toml"', 'Path("global.toml")')
+    block = block.replace('executor="process"', 'executor="serial"')
+    assert "global.toml" in block and "serial" in block
     scope: dict = {}
     exec(compile(block, "docs/results.md", "exec"), scope)
-    assert all(r.targets["global"].K for r in scope["results"])  # the tables gave K
-    out = capsys.readouterr().out
-    assert "rrhc[memory=True]" in out and "global" in out
+    results = scope["done"].results
+    assert len(results) == 4 and all(r.targets["global"].K for r in results)
+    assert all(r.targets["global"].cycles is not None for r in results)
+    assert "global" in capsys.readouterr().out
+    assert (tmp_path / "hillbench-results" / "report.html").is_file()
+
+
+ROBOT_GLOBAL = """
+[suite]
+name = "doc"
+trials = 2
+seed = 1
+
+[[scenario]]
+name = "wide"
+space = { ndim = 3, ndiv = 2, low = -2.1, high = 2.1 }
+simulator = "diff-drive"
+heuristic = "path-clearance"
+world = { name = "perlin-corridor", preset = "wide" }
+targets = ["global"]
+budget = 2000
+searchers = ["rrhc", "grid-refinement"]
+"""
 
 
 def test_recording_sizes_are_labelled_in_binary_units():

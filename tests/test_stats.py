@@ -7,7 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from harness.scenario import Suite
+from harness.executors import run_one
+from harness.results import TargetResult, TrialResult
 from harness.specs import CellSpec, Component, Target, TrialSpec
 from harness.stats import (
     anytime,
@@ -23,8 +24,7 @@ from harness.stats import (
     target_stats,
     wilson_ci,
 )
-from harness.suite import run_one
-from harness.trial import TargetResult, TrialResult
+from harness.suite import Suite
 
 
 def _result(

@@ -6,9 +6,9 @@ import math
 
 import pytest
 
+from harness.results import TargetResult, TrialResult
 from harness.stats import target_stats
 from harness.summary import fmt, fmt_log10, format_table, table_rows
-from harness.trial import TargetResult, TrialResult
 
 
 def result(
