@@ -366,7 +366,9 @@ class ResultsStore:
         listed under both names.
         """
         rows = [
-            (run_id, pos, e.suite, e.scenario, _dumps(e.cell), e.identity)
+            # the cell in the scenario's key order (not canonical): its label reads as the
+            # scenario, the progress and the recording paths write it
+            (run_id, pos, e.suite, e.scenario, json.dumps(e.cell, default=str), e.identity)
             for pos, e in enumerate(entries)
         ]
         self._write(

@@ -240,7 +240,7 @@ def _store(db: Path, suite: str, cases: list[tuple[str, int, dict[str, tuple]]],
     cell = CellSpec(
         suite=suite,
         scenario="sc",
-        cell={"space.ndim": 2},
+        cell=cell_kw.pop("cell", {"space.ndim": 2}),
         space={"ndim": 2, "ndiv": 3, "low": 0.0, "high": 1.0},
         simulator=Component("identity"),
         heuristic=Component("bowl-cosine", {"f": 6}),
@@ -396,6 +396,13 @@ targets = ["global"]
 budget = 2000
 searchers = ["rrhc", "grid-refinement"]
 """
+
+
+def test_a_cell_label_keeps_the_scenario_order_of_its_keys(tmp_path):
+    # the recorder writes recordings/<suite>/<scenario>/<CellSpec.label>/...: the same text
+    cases = [("rrhc", k, {"0": (10 + k, 1)}) for k in range(2)]
+    _, md = _report(tmp_path, cases, cell={"space.ndim": 2, "heuristic.f": 6})
+    assert "| space.ndim=2,heuristic.f=6 |" in md and "heuristic.f=6,space.ndim" not in md
 
 
 def test_recording_sizes_are_labelled_in_binary_units():
