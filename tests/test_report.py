@@ -15,7 +15,7 @@ from helpers import THREE, bowl, result, serial_run, suite
 
 from harness.cli import main
 from harness.commands import run as run_command
-from harness.results import TargetResult
+from harness.results import TargetResult, TrialResult
 from harness.specs import CellSpec, Component, Target, TrialSpec
 from harness.store import PlanEntry, ResultsStore
 
