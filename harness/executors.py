@@ -98,15 +98,21 @@ def make_tasks(
     """Group trials into tasks of about 1/(workers*per_worker) of the estimated work.
 
     The searchers of one cell and trial index stay in one task when they may share a cost
-    table (``shares_table``, e.g. :func:`harness.tables.table_predicate`); other trials are
-    independent units. Units are packed in suite order until a task holds its share of the
-    work or ``max_items`` trials, so a heavy trial is a task of its own (its result is stored,
-    and the progress moves, as soon as it is done) and light ones travel in bulk. Tasks come
-    largest first: the long ones start early and the short ones fill the gaps at the end.
+    table (``shares_table``, e.g. :func:`harness.tables.table_predicate`); closed-loop drives
+    on the same world instance (every searcher and cell of a trial index) stay in one task,
+    so the worker builds the corridor once (harness/closed_loop.py keeps it); other trials
+    are independent units. Units are packed in suite order until a task holds its share of
+    the work or ``max_items`` trials, so a heavy trial is a task of its own (its result is
+    stored, and the progress moves, as soon as it is done) and light ones travel in bulk.
+    Tasks come largest first: the long ones start early and the short ones fill the gaps at
+    the end.
     """
     units: dict[tuple, list[WorkItem]] = {}
     for n, item in enumerate(items):
-        key = (id(item.spec.cell), item.spec.trial) if shares_table(item.spec) else (n,)
+        if item.spec.cell.closed_loop is not None:  # every drive on one corridor builds it once
+            key = ("drives", item.spec.world_seed)
+        else:
+            key = (id(item.spec.cell), item.spec.trial) if shares_table(item.spec) else (n,)
         units.setdefault(key, []).append(item)
     costs = [sum(estimated_cycles(i.spec) for i in g) for g in units.values()]
     total = sum(costs)
@@ -143,10 +149,10 @@ def _registry(plugins: tuple[str, ...]) -> Registry:
 def prime(plugins: Sequence[str], registry: Registry) -> None:
     """Hand this process's already loaded registry to in-process workers (serial executor)."""
     with _LOCK:
-        _REGISTRIES.setdefault(tuple(plugins), registry)
+        _REGISTRIES[tuple(plugins)] = registry  # the latest: a registry loaded before may be stale
 
 
-def _tables(versions: dict[str, str]):
+def _tables():
     """This thread's cost-table cache (one per worker process when single-threaded).
 
     The searchers of one cell and trial index share an instance, and so a table: they run in
@@ -155,7 +161,7 @@ def _tables(versions: dict[str, str]):
     """
     cache = getattr(_STATE, "tables", None)
     if cache is None:
-        cache = _STATE.tables = Tables(versions=versions)
+        cache = _STATE.tables = Tables()
     return cache
 
 
@@ -178,15 +184,19 @@ def run_task(task: Task, config: WorkerConfig) -> list[tuple[str, TrialResult]]:
         registry = _registry(config.plugins)
     except PluginError as err:
         raise ExecutorError(f"worker (pid {os.getpid()}) cannot load the plugins: {err}") from err
-    versions = registry.versions()
-    if config.versions and versions != config.versions:
-        raise ExecutorError(
-            f"worker (pid {os.getpid()}) has plugin versions {versions}, the driver has "
-            f"{config.versions}: install the same versions on every worker"
-        )
-    tables = _tables(versions) if config.tables else None
+    tables = _tables() if config.tables else None
     out = []
     for item in task.items:
+        mine = registry.trial_identity(item.spec)
+        if mine != item.identity:  # other code here than where the trial was planned
+            code = registry.trial_code(item.spec)
+            err = PluginError(
+                f"worker (pid {os.getpid()}) has other code for this trial than the driver "
+                f"(here {code}); install the same plugins and versions on every worker, and do "
+                f"not edit plugin sources during a run"
+            )
+            out.append((item.identity, failed_result(item.spec, err)))
+            continue
         listener = None
         if config.recording is not None:
             try:

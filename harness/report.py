@@ -38,6 +38,7 @@ from typing import Any
 
 import numpy as np
 
+from harness import drive_report
 from harness.figures import (
     FIGURE_PREFIXES,
     SWEEP_FIGURES,
@@ -280,10 +281,11 @@ class ReportContext:
     store: ResultsStore
     out: Path
     trials: list[StoredTrial]
-    rows: list[TargetStats]  # coincident targets collapsed
+    rows: list[TargetStats]  # coincident targets collapsed; closed-loop drives left out
     ups: dict[tuple, Speedup]
     figs: Figures
     recs: _Recordings
+    drives: list[StoredTrial] = field(default_factory=list)  # closed-loop drives
     notes: list[str] = field(default_factory=list)  # sections add; the notes section lists
 
     def speedup(self, s: TargetStats) -> Speedup | None:
@@ -373,6 +375,11 @@ def anytime_section(ctx: ReportContext, doc: Doc) -> None:
         doc.table(
             ["searcher", "resolution", "runs", "budget", "mean final best cost", "median"], rows
         )
+
+
+def drive_section(ctx: ReportContext, doc: Doc) -> None:
+    """Closed-loop drives (``harness/drive_report.py``)."""
+    drive_report.add_section(doc, ctx.figs, ctx.drives)
 
 
 def paper_real_world_section(ctx: ReportContext, doc: Doc) -> None:
@@ -488,6 +495,7 @@ SECTIONS: list[Section] = [
     intro_section,
     suite_section,
     anytime_section,
+    drive_section,
     paper_real_world_section,
     notes_section,
     failed_section,
@@ -897,16 +905,19 @@ def build_report(
     figdir = out / "figures"
     if figdir.is_dir():  # a stale figure of ours would mislead; anything else is left alone
         for old in figdir.iterdir():
-            if old.suffix in (".png", ".svg") and old.name.startswith(FIGURE_PREFIXES):
+            ours = (*FIGURE_PREFIXES, drive_report.FIGURE_PREFIX)
+            if old.suffix in (".png", ".svg") and old.name.startswith(ours):
                 old.unlink()
     trials = store.load_latest(suites)
-    rows, ups = table_rows(trials)
+    drives = [t for t in trials if t.result.drive is not None]  # closed loop: their own section
+    rows, ups = table_rows([t for t in trials if t.result.drive is None])
     ctx = ReportContext(
         store=store,
         out=out,
         trials=trials,
         rows=rows,
         ups=ups,
+        drives=drives,
         figs=Figures(figdir),
         recs=_Recordings(recordings or _recording_roots(store)),
     )
