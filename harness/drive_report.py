@@ -220,7 +220,7 @@ def _tradeoff_figure(figs, suite: str, corridor: str, precision: str, gs: list[D
     ax_r.set_title("per-step regret: median, interquartile band", fontsize=10)
     ax_s.legend(fontsize=7)
     fig.suptitle(f"{suite}: closed loop, {corridor} corridor, {precision} control", fontsize=10)
-    from harness.report import _slug
+    from harness.figures import slug as _slug
 
     return figs.save(fig, _slug(FIGURE_PREFIX + "tradeoff", suite, corridor, precision))
 
