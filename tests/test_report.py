@@ -380,3 +380,23 @@ def test_recording_sizes_are_labelled_in_binary_units():
 
     assert _size(512) == "512 B" and _size(150 * 1024) == "150.0 KiB"
     assert _size(3 * 1024**2) == "3.0 MiB"
+
+
+def test_the_report_explains_each_suite_and_scenario_and_the_papers_claims(filled):
+    from harness.report import build_report
+
+    tmp, db = filled
+    with ResultsStore.open(db) as store:
+        md = build_report(store, tmp / "explained").md.read_text()
+    # a headline per suite: what was compared and the main result with its interval
+    assert re.search(r"Compared rrhc, grid-refinement and random on \d+ cell\(s\)", md)
+    assert "In the largest space (" in md and "Over all cells and targets:" in md
+    # what each scenario is
+    assert "Landscape `bowl-cosine` (f=2) through simulator `identity`. Control space: ndim" in md
+    assert "World `perlin-corridor` (preset=wide)" in md
+    # the paper's section 3 claims beside the measured speed-ups, for each kind of sweep
+    # dims, divs, freq and anytime (which sweeps ndiv too)
+    assert md.count("The paper's claim for this sweep (section 3)") == 4
+    assert "comparable (ndim ≤ 2)" in md and "comparable (ndiv ≤ 5)" in md
+    assert "rrhc faster, by less as f grows" in md
+    assert re.search(r"random / rrhc, target 0: from \S+x to \S+x as f grows; ", md)
