@@ -146,7 +146,8 @@ def searcher_label(name: str, options: dict[str, Any]) -> str:
 
 
 def cell_label(cell: dict[str, Any]) -> str:
-    return ",".join(f"{k}={v}" for k, v in cell.items()) or "-"
+    """``space.ndim=3``; ``default`` for a scenario without a sweep (as ``CellSpec.label``)."""
+    return ",".join(f"{k}={v}" for k, v in cell.items()) or "default"
 
 
 def _now() -> str:
@@ -365,7 +366,9 @@ class ResultsStore:
         listed under both names.
         """
         rows = [
-            (run_id, pos, e.suite, e.scenario, _dumps(e.cell), e.identity)
+            # the cell in the scenario's key order (not canonical): its label reads as the
+            # scenario, the progress and the recording paths write it
+            (run_id, pos, e.suite, e.scenario, json.dumps(e.cell, default=str), e.identity)
             for pos, e in enumerate(entries)
         ]
         self._write(
