@@ -99,6 +99,47 @@ def _worker_main(conn: Connection, lifeline: Connection, entry: Callable) -> Non
         conn.send(("done", None))
 
 
+def _isolated_main(conn: Connection, lifeline: Connection, fn: Callable, args: tuple) -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    threading.Thread(target=_watch_driver, args=(lifeline,), daemon=True).start()
+    try:
+        conn.send((True, fn(*args)))
+    except BaseException as err:  # noqa: BLE001 - reported to the driver, which decides
+        conn.send((False, f"{type(err).__name__}: {err}"))
+
+
+def run_isolated(fn: Callable, args: tuple, timeout: float) -> Any:
+    """``fn(*args)`` in a fresh worker process, so that plugin code run outside the pool (the
+    run's time estimate) cannot crash or hang the driver either.
+
+    Raises :class:`WorkerDied`, :class:`TrialTimedOut`, or RuntimeError with what ``fn`` raised.
+    """
+    ctx = multiprocessing.get_context("forkserver")
+    parent, child = ctx.Pipe(duplex=False)
+    lifeline_r, lifeline = ctx.Pipe(duplex=False)
+    proc = ctx.Process(target=_isolated_main, args=(child, lifeline_r, fn, args), daemon=True)
+    proc.start()
+    child.close()
+    lifeline_r.close()
+    try:
+        if not parent.poll(timeout):
+            raise TrialTimedOut(f"timed out after {timeout:g} s")
+        try:
+            ok, value = parent.recv()
+        except (EOFError, OSError):
+            proc.join(5)
+            raise WorkerDied(f"the process running it {death_reason(proc.exitcode)}") from None
+        if not ok:
+            raise RuntimeError(value)
+        return value
+    finally:
+        if proc.is_alive():
+            proc.kill()
+        proc.join(5)
+        parent.close()
+        lifeline.close()
+
+
 class _Worker:
     def __init__(self, ctx, entry: Callable) -> None:
         self.conn, child = ctx.Pipe(duplex=True)

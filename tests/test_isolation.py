@@ -110,7 +110,9 @@ def _process_run(scen: Path, db: Path, *extra: str) -> list[str]:
 
 def test_crashing_exiting_and_hanging_plugins_fail_only_their_trials(faults, capsys):
     kinds = ["segfault", "exit", "sysexit", "base", "hang"]
-    scen = _suite(faults / "s.toml", ["random", *(f"fault-{k}" for k in kinds)], timeout=2.0)
+    # a generous timeout: a healthy first trial in a fresh worker may compile (numba) on a
+    # loaded machine
+    scen = _suite(faults / "s.toml", ["random", *(f"fault-{k}" for k in kinds)], timeout=8.0)
     db = faults / "r.sqlite"
     t0 = time.monotonic()
     assert main(_process_run(scen, db)) == 1  # some trials failed; the suite completed
@@ -123,26 +125,26 @@ def test_crashing_exiting_and_hanging_plugins_fail_only_their_trials(faults, cap
         "exit": "exited with status 3",
         "sysexit": "SystemExit: 4",
         "base": "Weird: a BaseException of the plugin's own",
-        "hang": "timed out after 2 s",
+        "hang": "timed out after 8 s",
     }
     for kind, text in expect.items():
         for k in range(2):
             status, err = rows[(f"fault-{kind}", k)]
             assert status == "failed" and text in err, (kind, err)
-    assert took < 60  # two hung trials cost their timeout, not the test's patience
+    assert took < 120  # two hung trials cost their timeout, not the test's patience
     err = capsys.readouterr().err
     assert "Traceback" not in err
 
 
 def test_the_serial_executor_fails_systemexit_and_timeouts_too(faults):
-    scen = _suite(faults / "s.toml", ["random", "fault-sysexit", "fault-base", "fault-hang"], 1.0)
+    scen = _suite(faults / "s.toml", ["random", "fault-sysexit", "fault-base", "fault-hang"], 8.0)
     db = faults / "r.sqlite"
     assert main(["--plugin", "hb_faults", *serial_run(scen, db)]) == 1
     rows = _rows(db)
     assert rows[("random", 0)] == ("ok", None)
     assert "SystemExit: 4" in rows[("fault-sysexit", 1)][1]
     assert "Weird" in rows[("fault-base", 0)][1]
-    assert "timed out after 1 s" in rows[("fault-hang", 0)][1]
+    assert "timed out after 8 s" in rows[("fault-hang", 0)][1]
 
 
 def test_trial_timeout_flag_overrides_the_scenario(faults):

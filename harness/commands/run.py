@@ -17,7 +17,7 @@ from harness.errors import OK, TRIAL_FAILED, HillbenchError
 from harness.estimate import WorkModel, estimate_suites
 from harness.executors import EXECUTORS
 from harness.plugins import load_registry
-from harness.pool import STOP, request_stop
+from harness.pool import STOP, TrialTimedOut, WorkerDied, request_stop, run_isolated
 from harness.progress import SuiteProgress
 from harness.records import record, write_records
 from harness.scenario import ScenarioError, load_suite
@@ -241,17 +241,34 @@ def _start(args, registry, suites, store, plan, executor, progress) -> None:
     say(_header(suites, store, plan, executor))
     if not plan.pending or args.no_estimate:
         return
-    from harness.tables import Tables
 
     specs = [item.spec for item in plan.pending]
-    # the workers' table cache: what the pilots tabulate, the trials then load
-    tables = Tables()
-    # one pilot per searcher and cell keeps this short; the ETA then corrects itself from
-    # the trials as they finish
-    estimates, groups = estimate_suites(specs, registry, tables, pilots=1)
+    # the pilots run plugin code: in a worker process of their own, so that a plugin that
+    # crashes or hangs costs the estimate, not the run (its trials then fail in the pool)
+    limits = [s.cell.trial_timeout for s in specs if s.cell.trial_timeout]
+    limit = min([ESTIMATE_TIMEOUT_S, *(2 * t for t in limits[:1] and [max(limits)])])
+    try:
+        estimates, groups = run_isolated(_estimate, (tuple(registry.modules), specs), limit)
+    except (WorkerDied, TrialTimedOut, RuntimeError) as err:
+        say(f"estimate: skipped (the pilot trials failed: {err})", flush=True)
+        return
     for estimate in estimates:
         say(f"estimate: {estimate.line(executor.jobs)}", flush=True)
     progress.set_work(WorkModel(specs, groups, executor.jobs))
+
+
+#: the time-estimate's pilot trials are given up after this long
+ESTIMATE_TIMEOUT_S = 120.0
+
+
+def _estimate(plugins: tuple[str, ...], specs):
+    """The pilots, in the worker process :func:`harness.pool.run_isolated` starts."""
+    from harness.executors import _registry
+    from harness.tables import Tables
+
+    # the workers' table cache: what the pilots tabulate, the trials then load; one pilot
+    # per searcher and cell keeps this short; the ETA then corrects itself as trials finish
+    return estimate_suites(specs, _registry(plugins), Tables(), pilots=1)
 
 
 def _header(suites, store, plan, executor) -> str:
