@@ -114,10 +114,12 @@ def test_unreadable_scenario_files_are_one_line(tmp_path, capsys):
 def test_validating_oversized_inputs_stays_under_300_mb(tmp_path):
     """Each refused before allocating: a fresh process per case, its peak resident memory."""
     code = textwrap.dedent("""
-        import json, resource, sys
+        import json, re, sys
         from harness.cli import main
         status = main(["validate", sys.argv[1]])
-        print(json.dumps([status, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss // 1024]))
+        # VmHWM: this process's own peak (ru_maxrss would carry the parent's over exec)
+        hwm = re.search(r"VmHWM:\\s+(\\d+) kB", open("/proc/self/status").read()).group(1)
+        print(json.dumps([status, int(hwm) // 1024]))
     """)
     procs = {}
     for n, case in enumerate(c for c, (_, t) in CASES.items() if t):
