@@ -76,6 +76,7 @@ class Heuristic(Protocol):
     - ``count_at_most(threshold: float) -> int | None``: how many configurations cost at
       most ``threshold`` (the ties ``K``), if it can be counted without a full table.
     - ``instance() -> dict``: the trial's drawn instance (Eq. 1: ``d`` as indices), JSON-able.
+    - ``scene() -> harness.scene.Scene``: what a recording draws for it (Eq. 1: its landscape).
     """
 
     def cost(self, rollout: Rollout) -> np.ndarray: ...
@@ -83,13 +84,17 @@ class Heuristic(Protocol):
 
 @runtime_checkable
 class Simulator(Protocol):
-    """Predicts the motion for a batch of physical controls ``(batch, ndim)``."""
+    """Predicts the motion for a batch of physical controls ``(batch, ndim)``.
+
+    Optional: ``scene() -> harness.scene.Scene``, what a recording draws for it (a start pose).
+    """
 
     def rollout(self, controls: np.ndarray) -> Rollout: ...
 
 
 class World(Protocol):
-    """One environment instance. Any object; ``describe() -> dict`` is used when present."""
+    """One environment instance. Any object; ``describe() -> dict`` is used when present, and
+    ``scene() -> harness.scene.Scene`` draws it in recordings (walls, ground, frame)."""
 
 
 class BaseSearcher:

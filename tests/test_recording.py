@@ -16,8 +16,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from harness import hookimpl
 from harness.recording import (
-    WALL_HEIGHT,
     RecordingPolicy,
     TrialRecorder,
     free_port,
@@ -140,7 +140,15 @@ class Recording:
         return [v[0] for v in self.columns[entity]["Scalars:scalars"]]
 
     def texts(self) -> list[str]:
-        return [v[0] for v in self.columns["events"]["TextLog:text"]]
+        """The event lines without their leading ``<cycle>: ``, which must be the row's."""
+        out = []
+        for cycle, v in zip(
+            self.cycles["events"], self.columns["events"]["TextLog:text"], strict=True
+        ):
+            head, _, text = v[0].partition(": ")
+            assert head == str(cycle), (cycle, v[0])
+            out.append(text)
+        return out
 
 
 def dedupe(cycles: list[int], values: list[float]) -> list[tuple[int, float]]:
@@ -244,7 +252,7 @@ ROBOT_ENTITIES = [
 def test_robot_recording(robot, searcher):
     spec, result, tee, path = robot[searcher]
     rec = Recording(path)
-    assert rec.application_id == "hillbench"
+    assert rec.application_id == "hillbench-world-parallel"  # its own layout in a viewer
     assert rec.recording_id == spec.identity()
     present = set(rec.static) | set(rec.cycles)
     missing = [e for e in ROBOT_ENTITIES if e not in present]
@@ -262,10 +270,18 @@ def test_robot_recording(robot, searcher):
     assert dedupe(rec.cycles["cost/best"], rec.scalars("cost/best")) == trace
     assert rec.scalars("cost/best")[-1] == result.best_cost
     assert rec.cycles["world/best"] == [c for c, _ in trace]
-    # searcher events: one marker per restart and per move, one sweep drawing per sweep
+    # 4 dimensions: the control space in parallel coordinates, one polyline per candidate
+    # through the axes c1..c4 at u = index / 8 (drawn upwards: y = 1 - u)
+    lines = rec.columns["control/candidates"]["LineStrips2D:strips"]
+    assert all(len(row) == 1 and len(row[0]) == 4 for row in lines)
+    assert [p[0] for p in lines[0][0]] == pytest.approx([0.0, 1.6 / 3, 3.2 / 3, 1.6], abs=1e-6)
+    ys = np.array([[p[1] for p in row[0]] for row in lines])
+    assert np.allclose(ys * 8, np.round(ys * 8), atol=1e-5) and ys.min() >= 0 and ys.max() <= 1
+    assert "control/axes" in rec.static and "control/bounds" not in rec.static
+    # searcher events: one marker per restart and per move; the trail shows the sweeps
     assert len(rec.cycles.get("control/restarts", [])) == tee.seen["restart"]
     assert len(rec.cycles.get("control/moves", [])) == tee.seen["move"]
-    assert len(rec.cycles.get("control/sweep", [])) == tee.seen["sweep"]
+    assert "control/sweep" not in rec.cycles
     restart_lines = [t for t in rec.texts() if t.startswith("restart #")]
     assert len(restart_lines) == tee.seen["restart"]
     if searcher.startswith("rrhc"):
@@ -282,12 +298,15 @@ def test_robot_recording(robot, searcher):
             assert not any(f"target {label} reached" in t for t in rec.texts())
         else:
             assert target.cycles in reached and reached[target.cycles] <= target.value + target.tol
-    # the static world: walls extruded from the world's polygons, inside its bounds
+    # the static world is the world's own scene: walls extruded from its polygons
     walls = rec.static["world/walls"]
     verts = np.array(walls["Mesh3D:vertex_positions"])
     tris = np.array(walls["Mesh3D:triangle_indices"])
     assert len(verts) > 8 and len(tris) > 8 and tris.max() < len(verts)
-    assert set(np.round(verts[:, 2], 6)) == {0.0, round(WALL_HEIGHT, 6)}
+    drawn = tee.parts.world.scene().items["walls"]
+    assert np.allclose(verts, drawn.vertices, atol=1e-6)
+    assert np.array_equal(tris, drawn.triangles)
+    assert set(np.round(verts[:, 2], 6)) == {0.0, 0.02}
     xmin, ymin, xmax, ymax = tee.parts.world.bounds
     assert verts[:, 0].min() >= xmin - 1e-6 and verts[:, 0].max() <= xmax + 1e-6
     assert verts[:, 1].min() >= ymin - 1e-6 and verts[:, 1].max() <= ymax + 1e-6
@@ -361,11 +380,17 @@ def test_bowl_landscape(registry, tmp_path, ndim):
     low = verts[np.argmin(verts[:, 2])]
     assert np.allclose(low[:2], d_u[:2], atol=1e-6) and abs(low[2]) < 1e-6
     assert "world/minimum" in rec.static and "control/minimum" in rec.static
-    assert ("control/bounds" in rec.static) == (ndim >= 3)
-    # candidates lie on or above the slice: the slice is the lower envelope of Eq. 1
-    pts = np.array([p[0] for p in rec.columns["control/candidates"]["Points3D:positions"]])
+    assert ("control/bounds" in rec.static) == (ndim == 3)
+    assert ("control/axes" in rec.static) == (ndim > 3)
+    kind = {2: "landscape-2d", 3: "landscape-3d", 5: "landscape-parallel"}[ndim]
+    assert rec.application_id == f"hillbench-{kind}"
+    if ndim <= 3:
+        pts = np.array([p[0] for p in rec.columns["control/candidates"]["Points3D:positions"]])
+        assert pts.min() >= -1e-6 and pts.max() <= 1 + 1e-6
+    else:  # parallel coordinates: 5 points a candidate, y = 1 - u
+        pts = np.array([r[0] for r in rec.columns["control/candidates"]["LineStrips2D:strips"]])
+        assert pts.shape[1:] == (5, 2) and pts[..., 1].min() >= 0 and pts[..., 1].max() <= 1
     assert len(pts) == result.cycles
-    assert pts.min() >= -1e-6 and pts.max() <= 1 + 1e-6
     trace = result.trace
     assert dedupe(rec.cycles["cost/best"], rec.scalars("cost/best")) == trace
     assert rec.cycles["world/best"] == rec.cycles["control/best"] == [c for c, _ in trace]
@@ -471,3 +496,125 @@ def test_recordings_and_view_commands(robot, capsys):
     assert capsys.readouterr().out.strip().endswith(str(path))
     with pytest.raises(SystemExit, match="no such file"):
         main(["view", "--print", str(root / "missing.rrd")])
+
+
+def test_view_without_a_display_names_the_fix(robot, capsys, monkeypatch):
+    from harness.cli import main
+
+    for var in ("DISPLAY", "WAYLAND_DISPLAY", "WAYLAND_SOCKET"):
+        monkeypatch.delenv(var, raising=False)
+    monkeypatch.setattr("harness.recording.viewers.sys.platform", "linux")
+    _spec, _result, _tee, path = robot["rrhc"]
+    assert main(["view", str(path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no display" in err[0] and "--web" in err[0] and str(path) in err[0]
+    # --live native cannot open a window either: one line, status 2, nothing stored as error
+    policy = RecordingPolicy("first", live="native")
+    from harness.recording import ViewerError
+
+    with pytest.raises(ViewerError, match="--live web"):
+        policy.start()
+
+
+# --------------------------------------------------------------------------- plugins' scenes
+
+
+class BeaconWorld:
+    """A world only this test knows: a square arena with two beacons, drawn by itself."""
+
+    def __init__(self, rng) -> None:
+        self.start = (0.0, 0.0, 0.0)
+        self.beacons = rng.uniform(0.2, 0.8, size=(2, 2))
+
+    def scene(self):
+        from harness.scene import LineStrips, Mesh, Points, Scene
+
+        box = Mesh(
+            np.array([[1, -0.5, 0], [1.1, -0.5, 0], [1.1, 0.5, 0], [1, 0.5, 0.0]]),
+            np.array([[0, 1, 2], [0, 2, 3]]),
+            colour=(10, 20, 30, 255),
+        )
+        return Scene(
+            items={
+                "arena": box,
+                "beacons": Points(self.beacons, colour=(1, 2, 3, 255), labels=["a", "b"]),
+                "fence": LineStrips([[[0, -0.5], [1, -0.5], [1, 0.5]]], width=0.01),
+            },
+            frame=(0.0, -0.5, 1.1, 0.5),
+        )
+
+
+class BrokenSceneWorld:
+    def __init__(self, rng) -> None:
+        self.start = (0.0, 0.0, 0.0)
+
+    def scene(self):
+        raise ValueError("no paint")
+
+
+@hookimpl
+def register_worlds(register):
+    register("test-beacons", BeaconWorld)
+    register("test-broken-scene", BrokenSceneWorld)
+
+
+SCENE = """
+[suite]
+name = "scene"
+trials = 1
+seed = 4
+
+[[scenario]]
+name = "beacons"
+space = { ndim = 2, ndiv = 3, low = -2.1, high = 2.1 }
+simulator = "diff-drive"
+heuristic = { name = "bowl-cosine", f = 6 }
+world = "WORLD"
+targets = [0.0]
+budget = 60
+stop = "budget"
+searchers = ["random"]
+"""
+
+
+def test_a_third_party_world_draws_itself(tmp_path):
+    from harness import load_registry
+
+    reg = load_registry([__name__])
+    spec = suite_from(SCENE.replace("WORLD", "test-beacons"), tmp_path, reg).trial_specs()[0]
+    result, tee, path = record(spec, reg, tmp_path)
+    rec = Recording(path)
+    beacons = rec.static["world/beacons"]
+    drawn = np.array(beacons["Points3D:positions"])
+    assert np.allclose(drawn[:, :2], tee.parts.world.beacons) and np.allclose(drawn[:, 2], 0)
+    assert beacons["Points3D:labels"] == ["a", "b"]
+    arena = rec.static["world/arena"]
+    assert len(arena["Mesh3D:vertex_positions"]) == 4
+    assert np.allclose(arena["Mesh3D:vertex_normals"], [[0, 0, 1]] * 4)
+    assert "world/fence" in rec.static and "world/start" in rec.static  # the simulator's
+    # the generic views need nothing from the plugins
+    assert rec.cycles["cost/candidate"] == list(range(1, result.cycles + 1))
+    assert len(rec.cycles["world/candidates"]) == result.cycles
+    assert rec.application_id == "hillbench-world-2d"
+
+
+def test_a_scene_that_raises_is_reported_not_fatal(tmp_path):
+    from harness import load_registry
+
+    reg = load_registry([__name__])
+    spec = suite_from(SCENE.replace("WORLD", "test-broken-scene"), tmp_path, reg).trial_specs()[0]
+    with pytest.warns(RuntimeWarning, match="no paint"):
+        result, tee, path = record(spec, reg, tmp_path)
+    rec = Recording(path)
+    assert any("BrokenSceneWorld.scene() failed: ValueError: no paint" in t for t in rec.texts())
+    assert rec.cycles["cost/candidate"] == list(range(1, result.cycles + 1))
+    assert "world/start" in rec.static  # the simulator's scene still came through
+
+
+def test_scene_items_are_checked():
+    from harness.scene import Scene, check_scene
+
+    with pytest.raises(TypeError, match="W.scene\\(\\) returned dict"):
+        check_scene({}, "W")
+    with pytest.raises(TypeError, match="item 'x' is a str"):
+        check_scene(Scene(items={"x": "wall"}), "W")

@@ -1,27 +1,38 @@
-"""The real Rerun viewer, headless on a software Vulkan driver, renders our recordings.
+"""The real Rerun viewers render our recordings: the native one headless on a software Vulkan
+driver, and the web viewer in headless Chromium with SwiftShader WebGL.
 
-Starts ``rerun --headless --bind 127.0.0.1`` (lavapipe from Debian's mesa-vulkan-drivers is
-enough), opens recordings through rerun's viewer client, seeks to the last cycle, takes a
-screenshot, and checks that no view reports an error and that the image shows what the
-recording holds. Skips, saying why, only when no Vulkan driver is installed.
+Native: starts ``rerun --headless --bind 127.0.0.1`` (lavapipe from Debian's
+mesa-vulkan-drivers is enough), opens recordings through rerun's viewer client, seeks to the
+last cycle, takes a screenshot, and checks that no view reports an error and that the image
+shows what the recording holds. Skips, saying why, only when no Vulkan driver is installed.
 
-``HILLBENCH_SCREENSHOTS=1 pytest tests/test_viewer.py`` also writes the README's
-``docs/screenshot-robot.png`` and ``docs/screenshot-bowl.png``.
+Web: ``hillbench view --web`` and ``hillbench run --live web`` serve the web viewer; Debian's
+``chromium`` opens the printed URL (tests/browser.py) and the screenshot must show the
+recording (the red best path in the World view). Skips only when chromium is not installed
+and ``HILLBENCH_REQUIRE_BROWSER`` is unset; CI (.ci/run) installs it and sets that.
+
+``HILLBENCH_SCREENSHOTS=DIR pytest tests/test_viewer.py`` also writes every screenshot to DIR
+(``=1``: the README's ``docs/screenshot-robot.png`` and ``docs/screenshot-bowl.png``).
 """
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import glob
 import io
 import os
+import re
 import signal
+import subprocess
+import sys
 import textwrap
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+from browser import Browser, chromium_path
 
 from harness.recording import RecordingPolicy, TrialRecorder, spawn_viewer
 from harness.scenario import load_suite
@@ -78,7 +89,18 @@ def vulkan_missing() -> str | None:
     return None
 
 
-pytestmark = pytest.mark.skipif(vulkan_missing() is not None, reason=str(vulkan_missing()))
+native = pytest.mark.skipif(vulkan_missing() is not None, reason=str(vulkan_missing()))
+
+
+def browser_missing() -> str | None:
+    if chromium_path() is not None:
+        return None
+    if os.environ.get("HILLBENCH_REQUIRE_BROWSER"):
+        return None  # CI: the test must run, and fails loudly without chromium
+    return "chromium is not installed (apt-get install chromium); CI installs it"
+
+
+web = pytest.mark.skipif(browser_missing() is not None, reason=str(browser_missing()))
 
 
 @pytest.fixture(scope="module")
@@ -176,7 +198,12 @@ def not_blank(img: np.ndarray) -> None:
 
 
 def save_for_docs(png: bytes, name: str) -> None:
-    if os.environ.get("HILLBENCH_SCREENSHOTS") != "1":
+    where = os.environ.get("HILLBENCH_SCREENSHOTS")
+    if not where:
+        return
+    if where != "1":
+        Path(where).mkdir(parents=True, exist_ok=True)
+        (Path(where) / name).write_bytes(png)
         return
     from PIL import Image
 
@@ -188,6 +215,7 @@ def save_for_docs(png: bytes, name: str) -> None:
     assert out.stat().st_size < 300_000, (out, out.stat().st_size)
 
 
+@native
 def test_robot_recording_renders(viewer, recorded):
     client, _url, _log = viewer
     _spec, result, path = recorded["robot"]
@@ -207,6 +235,7 @@ def test_robot_recording_renders(viewer, recorded):
     save_for_docs(png, "screenshot-robot.png")
 
 
+@native
 def test_bowl_recording_renders(viewer, recorded):
     client, _url, _log = viewer
     _spec, result, path = recorded["bowl"]
@@ -219,6 +248,7 @@ def test_bowl_recording_renders(viewer, recorded):
     save_for_docs(png, "screenshot-bowl.png")
 
 
+@native
 def test_live_stream_into_the_viewer(viewer, registry, tmp_path):
     """--connect: a worker streams a recorded trial into the running viewer while it runs."""
     client, url, _log = viewer
@@ -244,3 +274,134 @@ def test_live_stream_into_the_viewer(viewer, registry, tmp_path):
         assert time.monotonic() < deadline, f"live data did not arrive: {state.recordings}"
         time.sleep(0.2)
     assert policy.path_for(spec).exists()  # streamed and saved
+
+
+@native
+def test_robot_and_bowl_keep_their_own_layouts_in_one_viewer(viewer, recorded):
+    """Each kind of layout has its own application id, so the second recording opened in the
+    same viewer gets its own blueprint, not the first one's."""
+    client, _url, _log = viewer
+    _s, robot_result, robot = recorded["robot"]
+    _s, bowl_result, bowl = recorded["bowl"]
+    state = open_at_end(client, robot, robot_result.cycles)
+    check_views(state, ["World: predicted paths", "Control space, 4-D: parallel"])
+    state = open_at_end(client, bowl, bowl_result.cycles)
+    check_views(state, ["Eq. 1 cost landscape", "Control space, 2-D"])
+    assert not any(v.name.startswith("World") for v in state.views if v.visible)
+
+
+# --------------------------------------------------------------------------- the web viewer
+
+
+def red_in_world(img: np.ndarray) -> int:
+    """Red best-path pixels in the World view (the top-left panel of the layout)."""
+    h, w, _ = img.shape
+    world = img[int(0.05 * h) : int(0.5 * h), : int(0.6 * w)]
+    red = (world[..., 0] > 200) & (world[..., 1] < 90) & (world[..., 2] < 90)
+    return int(red.sum())
+
+
+def viewer_shows_recording(img: np.ndarray) -> bool:
+    colours = len(np.unique(img.reshape(-1, 3) // 8, axis=0))
+    return img.std() > 10 and colours > 200 and red_in_world(img) > 300
+
+
+def check_in_browser(url: str, tmp_path: Path, name: str) -> None:
+    with Browser(url, log=tmp_path / "chromium.log") as browser:
+        img, png = browser.wait_for(viewer_shows_recording, timeout=240)
+    (tmp_path / f"{name}.png").write_bytes(png)
+    save_for_docs(png, f"{name}.png")
+    not_blank(img)
+    assert red_in_world(img) > 300, (
+        f"the web viewer shows no best path after 240 s: {red_in_world(img)} red pixels in "
+        f"the World view; screenshot {tmp_path / name}.png"
+    )
+
+
+def _stop(proc: subprocess.Popen) -> None:
+    if proc.poll() is None:
+        os.killpg(proc.pid, signal.SIGTERM)
+        try:
+            proc.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+
+
+def _listening(pid: int) -> set[str]:
+    import psutil
+
+    out = set()
+    for p in [psutil.Process(pid), *psutil.Process(pid).children(recursive=True)]:
+        try:
+            out.update(
+                c.laddr.ip for c in p.net_connections(kind="tcp") if c.status == psutil.CONN_LISTEN
+            )
+        except psutil.Error:
+            continue
+    return out
+
+
+@web
+def test_view_web_in_a_browser(recorded, tmp_path):
+    """`hillbench view --web FILE`: prints the URL, serves on 127.0.0.1 only, and Chromium
+    shows the recording."""
+    _spec, _result, path = recorded["robot"]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "harness.cli", "view", "--web", str(path)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+        env={k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")},
+    )
+    try:
+        line = proc.stdout.readline()
+        match = re.search(r"open (http://127\.0\.0\.1:\d+/\?url=\S+)", line)
+        assert match, f"no URL printed: {line!r} {proc.stderr.read() if proc.poll() else ''}"
+        assert _listening(proc.pid) == {"127.0.0.1"}  # nothing beyond loopback
+        check_in_browser(match.group(1), tmp_path, "viewer-web-view")
+    finally:
+        _stop(proc)
+
+
+@web
+def test_run_live_web_streams_to_a_browser(tmp_path):
+    """`hillbench run FILE --live web`: the trials stream to the web viewer as they run, its
+    URL is printed, the run is stored as done; the page in Chromium shows the recording."""
+    suite = tmp_path / "live.toml"
+    text = textwrap.dedent(SUITE)
+    suite.write_text(text[: text.index('[[scenario]]\nname = "bowl"')])
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "harness.cli",
+            "run",
+            str(suite),
+            "--live",
+            "web",
+            "--executor",
+            "serial",
+            "--out",
+            str(tmp_path / "out"),
+            "--no-report",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        env={k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")},
+    )
+    pid = re.search(r"kill (\d+)", proc.stderr)
+    try:
+        assert proc.returncode == 0, proc.stdout + proc.stderr
+        url = re.search(r"open (http://127\.0\.0\.1:\d+/\?url=\S+)", proc.stderr)
+        assert url and pid, proc.stderr
+        rrds = list((tmp_path / "out" / "recordings").rglob("*.rrd"))
+        assert len(rrds) == 1  # recordings belong to the run's --out directory
+        assert _listening(int(pid.group(1))) == {"127.0.0.1"}
+        check_in_browser(url.group(1), tmp_path, "viewer-web-live")
+    finally:
+        if pid:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(int(pid.group(1)), signal.SIGTERM)

@@ -109,7 +109,24 @@ def add_parser(sub) -> None:
         metavar="MAX",
         help="record the per-cycle data of at most MAX cycles a trial (0: no cap; default 20000)",
     )
-    p.add_argument("--live", action="store_true", help="stream recordings to a Rerun viewer")
+    p.add_argument(
+        "--live",
+        nargs="?",
+        const="auto",
+        default=None,
+        metavar="auto|native|web",
+        help="stream recordings to a viewer while they run: native (a window), web (the web "
+        "viewer, served on 127.0.0.1; open the printed URL), auto (default: native when there "
+        "is a display, else web)",
+    )
+    p.add_argument("--port", type=int, help="with --live: the viewer's port (default: a free one)")
+    p.add_argument(
+        "--bind",
+        default="127.0.0.1",
+        metavar="ADDRESS",
+        help="with --live: the address the viewer listens on (default: %(default)s, this "
+        "machine only)",
+    )
     p.add_argument("--connect", metavar="URL", help="stream recordings to the Rerun viewer at URL")
     p.add_argument("--no-report", action="store_true", help="do not write the report")
     p.set_defaults(func=run)
@@ -123,7 +140,18 @@ def run(args) -> int:
         return 2
 
 
-def _recording_policy(args):
+def _live_mode(args) -> None:
+    """``--live FILE`` is a bare ``--live`` followed by a scenario file."""
+    from harness.recording.policy import LIVE_MODES
+
+    if args.live is not None and args.live not in LIVE_MODES:
+        if not Path(args.live).exists():
+            raise RunError(f"--live {args.live}: expected one of {', '.join(LIVE_MODES)}")
+        args.files.insert(0, args.live)
+        args.live = "auto"
+
+
+def _recording_policy(args, root: Path = DEFAULT_RECORDINGS):
     explicit = args.record is not None or args.live or args.connect
     mode = args.record or "first"
     if mode == "none":
@@ -143,9 +171,11 @@ def _recording_policy(args):
         policy = RecordingPolicy(
             mode=mode,
             max_cycles=args.record_cycles,
-            root=str(DEFAULT_RECORDINGS),
-            live=bool(args.live),
+            root=str(root),
+            live=args.live or False,
             connect=args.connect,
+            port=args.port,
+            bind=args.bind,
         )
     except ValueError as err:
         raise RunError(str(err)) from err
@@ -224,6 +254,7 @@ def _run(args) -> int:
         raise RunError(f"--jobs {args.jobs}: must be >= 1")
     if args.dask_scheduler and args.executor != "dask":
         raise RunError("--dask-scheduler needs --executor dask")
+    _live_mode(args)
     registry = load_registry(args.plugin)
     versions = registry.versions()
     files = args.files or [str(DEFAULT_SCENARIO)]
@@ -247,7 +278,8 @@ def _run(args) -> int:
 
 
 def _run_with_store(args, registry, versions, suites, store, out_dir) -> int:
-    policy = _recording_policy(args)
+    # recordings belong to the run's results directory when one is given
+    policy = _recording_policy(args, out_dir / "recordings" if args.out else DEFAULT_RECORDINGS)
     quiet = args.quiet
     say = (lambda *a, **k: None) if quiet else print
     if policy == "unavailable":
@@ -256,6 +288,14 @@ def _run_with_store(args, registry, versions, suites, store, out_dir) -> int:
             "pass --record none to silence this"
         )
         policy = None
+
+    if policy is not None:
+        from harness.recording import ViewerError
+
+        try:  # before the run is begun: a viewer that cannot start is bad input, not an error
+            policy.start()
+        except ViewerError as err:
+            raise RunError(str(err)) from err
 
     plan = _plan(suites, versions, store)
     executor_name = args.executor
@@ -277,7 +317,7 @@ def _drive(args, registry, versions, suites, store, out_dir, policy, say, execut
         executor.name,
         executor.jobs,
         versions,
-        str(DEFAULT_RECORDINGS) if policy is not None else None,
+        str(policy.root) if policy is not None else None,
         __version__,
     )
     store.plan(run_id, entries)
@@ -307,8 +347,6 @@ def _drive(args, registry, versions, suites, store, out_dir, policy, say, execut
     status = "error"
     previous = _terminate_as_interrupt()
     try:
-        if policy is not None:
-            policy.start()
         tasks = make_tasks(pending, executor.jobs, shares_table=_table_predicate(registry))
         for results in executor.run(tasks, config):
             if not results:
@@ -404,9 +442,11 @@ def _drive(args, registry, versions, suites, store, out_dir, policy, say, execut
         dirs = [policy.root / safe_name(s.name) for s in suites]
         rrds = [f for d in dirs for f in d.glob("**/*.rrd")]
         where_txt = dirs[0] if len(dirs) == 1 else policy.root
+        root = "" if policy.root == DEFAULT_RECORDINGS else f" {policy.root}"
         say(
-            f"recordings: {where_txt}/  ({len(rrds)} .rrd files; "
-            f"`hillbench recordings` lists them, `hillbench view --latest` opens the newest)"
+            f"recordings: {where_txt}/  ({len(rrds)} .rrd files; `hillbench recordings{root}` "
+            f"lists them, `hillbench view{' --root' + root if root else ''} --latest` opens "
+            f"the newest)"
         )
     # every trial that could run is stored, but a script must still see that some failed
     return 1 if n_failed else 0

@@ -1,4 +1,9 @@
-"""``hillbench view [PATH | --latest]`` and ``hillbench recordings``: open and list recordings."""
+"""``hillbench view [PATH | --latest] [--web]`` and ``hillbench recordings``: open, list them.
+
+``view`` opens the native viewer where there is a display; ``view --web`` serves the web
+viewer (127.0.0.1 only unless ``--bind``) and prints the URL to open; without a display and
+without ``--web`` it says so in one line and exits with status 2.
+"""
 
 from __future__ import annotations
 
@@ -15,6 +20,18 @@ def add_parser(sub) -> None:
     p.add_argument("--latest", action="store_true", help="the newest recording under --root")
     p.add_argument(
         "--root", default=str(DEFAULT_ROOT), help="where recordings are (default: %(default)s)"
+    )
+    p.add_argument(
+        "--web",
+        action="store_true",
+        help="serve the web viewer and print its URL (for a machine without a display)",
+    )
+    p.add_argument("--port", type=int, help="with --web: the page's port; gRPC uses PORT+1")
+    p.add_argument(
+        "--bind",
+        default="127.0.0.1",
+        metavar="ADDRESS",
+        help="the address the viewer listens on (default: %(default)s, this machine only)",
     )
     p.add_argument(
         "--print",
@@ -62,18 +79,53 @@ def _resolve(args) -> list[Path]:
 
 
 def run_view(args) -> int:
-    from harness.recording import rerun_executable
+    from harness.recording import ViewerError, has_display, rerun_executable
 
     paths = _resolve(args)
-    # the viewer also hosts a gRPC server; keep it on this machine
-    cmd = [rerun_executable(), "--bind", "127.0.0.1", *[str(p) for p in paths]]
-    print(" ".join(cmd))
-    if args.dry_run:
-        return 0
+    try:
+        if args.web:
+            return _serve_web(args, paths)
+        # the viewer also hosts a gRPC server; keep it on this machine unless told
+        cmd = [rerun_executable(), "--bind", args.bind, *[str(p) for p in paths]]
+        print(" ".join(cmd))
+        if args.dry_run:
+            return 0
+        if not has_display():
+            print(
+                f"hillbench view: no display here (neither DISPLAY nor WAYLAND_DISPLAY is set): "
+                f"pass --web to open it in a browser (served on {args.bind}), or copy "
+                f"{paths[0]} to a machine with a display and run `rerun FILE` there",
+                file=sys.stderr,
+            )
+            return 2
+    except ViewerError as err:
+        print(f"hillbench view: {err}", file=sys.stderr)
+        return 2
     try:
         return subprocess.call(cmd)
     except KeyboardInterrupt:
         return 130
+
+
+def _serve_web(args, paths: list[Path]) -> int:
+    from harness.recording.viewers import spawn_web_viewer, tunnel_hint, web_command
+
+    if args.dry_run:
+        print(" ".join(web_command(paths, args.port, args.bind)[0]))
+        return 0
+    viewer = spawn_web_viewer(paths, port=args.port, bind=args.bind, detach=False)
+    print(f"web viewer: open {viewer.web_url}", flush=True)
+    print(
+        f"serving {len(paths)} recording(s) on {args.bind}; {tunnel_hint(viewer)}; Ctrl-C stops it",
+        file=sys.stderr,
+        flush=True,
+    )
+    try:
+        return viewer.process.wait()
+    except KeyboardInterrupt:
+        return 130
+    finally:
+        viewer.stop()
 
 
 def _size(n: int) -> str:

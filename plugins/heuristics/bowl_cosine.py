@@ -56,6 +56,16 @@ class BowlCosine:
     def count_at_most(self, threshold: float) -> int:
         return count_sums_at_most(self._terms, threshold)
 
+    def scene(self):
+        """Drawn as the recording's world: Eq. 1 over (c1, c2), the slice through ``d``."""
+        from harness.scene import Landscape, Scene
+
+        return Scene(
+            landscape=Landscape(
+                through=self.d, label="global minimum d", title="Eq. 1 cost landscape"
+            )
+        )
+
     def instance(self) -> dict:
         if self.d_index is not None:
             return {"d_index": self.d_index.tolist()}

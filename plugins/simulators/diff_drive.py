@@ -115,6 +115,14 @@ class DiffDrive:
             )
         return Rollout(controls=controls, positions=pos, headings=head, travel=self.travel)
 
+    def scene(self):
+        """What a recording draws (``harness.scene``): the start pose, where every path begins."""
+        from harness.scene import Arrows, Scene
+
+        x, y, heading = self.start
+        arrow = [[0.12 * math.cos(heading), 0.12 * math.sin(heading), 0.0]]
+        return Scene(items={"start": Arrows([[x, y, 0.012]], arrow, width=0.012, labels=["start"])})
+
     def describe(self) -> dict:
         return {
             "segment_length": self.segment_length,

@@ -460,6 +460,19 @@ class PerlinCorridor:
         d = shapely.distance(self.walls, shapely.points(flat))
         return np.asarray(d, dtype=float).reshape(pts.shape[:-1])
 
+    def scene(self):
+        """What a recording draws (``harness.scene``): the walls as a 2 cm relief, the ground
+        and the centreline; the World view is framed on the corridor."""
+        from harness.scene import LineStrips, Scene, extrude, ground
+
+        centre = np.asarray(shapely.LineString(self.centreline).simplify(5e-4).coords)
+        items = {"ground": ground(self.bounds)}
+        walls = extrude(self.walls, 0.02)
+        if walls is not None:
+            items["walls"] = walls
+        items["centreline"] = LineStrips([centre], colour=(90, 90, 100, 255), width=0.003)
+        return Scene(items=items, frame=tuple(float(v) for v in self.free.bounds))
+
     def describe(self) -> dict:
         return {
             "params": dict(self.params),

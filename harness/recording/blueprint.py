@@ -1,0 +1,140 @@
+"""The layout a recording opens on: World, Control space, Cost per cycle, Events.
+
+The viewer keeps one blueprint per application id, so recordings of different layouts get
+different ids (:func:`application_id`): a robot recording and an Eq. 1 recording opened in
+one viewer each keep their own views.
+"""
+
+from __future__ import annotations
+
+import math
+
+from harness.recording.scene import APPLICATION_ID, TIMELINE
+from harness.recording.style import PARALLEL_LIMIT, PARALLEL_WIDTH
+
+#: The world view shows the paths of the last TRAIL cycles (and, above 3 dimensions, the
+#: control view the last TRAIL candidates).
+TRAIL = 40
+
+
+def layout_kind(has_world: bool, has_landscape: bool, ndim: int) -> str:
+    """What decides the layout: the World view's content and the control view's form."""
+    world = "world" if has_world else "landscape" if has_landscape else "plain"
+    control = "parallel" if ndim > PARALLEL_LIMIT else f"{ndim}d"
+    return f"{world}-{control}"
+
+
+def application_id(kind: str) -> str:
+    return f"{APPLICATION_ID}-{kind}"
+
+
+def frame_eye(rrb, frame: tuple[float, float, float, float]):
+    """A camera that shows the whole ground rectangle ``frame`` from above and in front."""
+    xmin, ymin, xmax, ymax = frame
+    cx, cy = (xmin + xmax) / 2, (ymin + ymax) / 2
+    span = max(xmax - xmin, ymax - ymin, 1e-3)
+    return rrb.EyeControls3D(
+        position=(cx, cy - 0.3 * span, 0.42 * span),
+        look_target=(cx, cy, 0.0),
+        eye_up=(0, 0, 1),
+    )
+
+
+def build(
+    *,
+    ndim: int,
+    world_name: str,
+    frame: tuple[float, float, float, float] | None,
+    plot_range: tuple[float, float],
+    has_landscape: bool,
+):
+    import rerun as rr
+    import rerun.blueprint as rrb
+
+    history = rrb.VisibleTimeRanges(
+        timeline=TIMELINE,
+        start=rr.TimeRangeBoundary.infinite(),
+        end=rr.TimeRangeBoundary.cursor_relative(),
+    )
+    trail = rrb.VisibleTimeRanges(
+        timeline=TIMELINE,
+        start=rr.TimeRangeBoundary.cursor_relative(seq=-TRAIL + 1),
+        end=rr.TimeRangeBoundary.cursor_relative(),
+    )
+    # cameras on the unit square (with a cost height) and on the unit cube
+    eye_low = rrb.EyeControls3D(
+        position=(0.62, -0.5, 1.35), look_target=(0.5, 0.45, 0.05), eye_up=(0, 0, 1)
+    )
+    eye_cube = rrb.EyeControls3D(
+        position=(1.95, -1.15, 1.6), look_target=(0.5, 0.5, 0.45), eye_up=(0, 0, 1)
+    )
+    if ndim > PARALLEL_LIMIT:
+        control = rrb.Spatial2DView(
+            origin="/control",
+            name=f"Control space, {ndim}-D: parallel coordinates of the last {TRAIL} candidates",
+            overrides={"/control/candidates": trail, "/control/restarts": trail},
+            visual_bounds=rrb.VisualBounds2D(
+                x_range=(-0.12, PARALLEL_WIDTH + 0.12), y_range=(-0.1, 1.16)
+            ),
+        )
+    else:
+        axes = (
+            "axes " + ", ".join(f"c{j + 1}" for j in range(ndim)) + ", height = cost"
+            if ndim <= 2
+            else "axes c1, c2, c3"
+        )
+        control = rrb.Spatial3DView(
+            origin="/control",
+            contents=["$origin/**", "/world/landscape"],
+            name=f"Control space, {ndim}-D ({axes})",
+            overrides={
+                "/control/candidates": history,
+                "/control/moves": history,
+                "/control/restarts": history,
+            },
+            eye_controls=eye_low if ndim <= 2 else eye_cube,
+            line_grid=rrb.LineGrid3D(visible=False),
+        )
+    if frame is not None:
+        eye = frame_eye(rrb, frame)
+    elif has_landscape:
+        eye = eye_low
+    else:
+        eye = None
+    world = rrb.Spatial3DView(
+        origin="/world",
+        name=world_name,
+        overrides={"/world/candidates": trail},
+        eye_controls=eye,
+        line_grid=rrb.LineGrid3D(visible=False),
+    )
+    lo, hi = plot_range
+    every = rr.TimeRange(start=rr.TimeRangeBoundary.infinite(), end=rr.TimeRangeBoundary.infinite())
+    cost = rrb.TimeSeriesView(
+        origin="/cost",
+        name="Cost per cycle",
+        axis_x=rrb.TimeAxis(view_range=every),
+        axis_y=rrb.ScalarAxis(range=(lo, hi) if math.isfinite(hi - lo) else None),
+        plot_legend=rrb.PlotLegend(corner="RightTop"),
+    )
+    # the cycle is the first word of every message: the viewer's timeline column is too
+    # narrow for it at the default size
+    events = rrb.TextLogView(
+        origin="/events",
+        name="Events",
+        columns=rrb.TextLogColumns(
+            timeline_columns=[rrb.components.TimelineColumn(TIMELINE, visible=False)],
+            text_log_columns=["LogLevel", "Body"],
+        ),
+    )
+    layout = rrb.Horizontal(
+        rrb.Vertical(world, cost, row_shares=[3, 2]),
+        rrb.Vertical(control, events, row_shares=[3, 2]),
+        column_shares=[3, 2],
+    )
+    return rrb.Blueprint(
+        layout,
+        rrb.TimePanel(timeline=TIMELINE, state="expanded"),
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+    )

@@ -1,0 +1,43 @@
+"""Per-cycle rows, buffered per entity and sent as columns (never one logging call per cycle)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: Rows buffered before a chunk is sent; live streams also flush every LIVE_FLUSH_S seconds.
+CHUNK_ROWS = 4096
+LIVE_FLUSH_S = 0.25
+
+
+class Columns:
+    """Rows buffered for one entity until the next flush: their cycles and their parts."""
+
+    __slots__ = ("cycles", "parts", "rows")
+
+    def __init__(self) -> None:
+        self.cycles: list[np.ndarray] = []
+        self.parts: dict[str, list] = {}
+        self.rows = 0
+
+    def add(self, cycles, **parts) -> None:
+        cycles = np.asarray(cycles, dtype=np.int64).reshape(-1)
+        self.cycles.append(cycles)
+        self.rows += len(cycles)
+        for key, value in parts.items():
+            self.parts.setdefault(key, []).append(value)
+
+    def __len__(self) -> int:
+        return self.rows
+
+    def take(self) -> tuple[np.ndarray, dict[str, list]]:
+        cycles, parts = np.concatenate(self.cycles), self.parts
+        self.cycles, self.parts, self.rows = [], {}, 0
+        return cycles, parts
+
+
+def send(rec, rr, timeline: str, entity: str, buf: Columns, make) -> None:
+    """Send what ``buf`` holds to ``entity`` as one chunk; ``make(parts)`` builds the columns."""
+    if not len(buf):
+        return
+    cycles, parts = buf.take()
+    rec.send_columns(entity, [rr.TimeColumn(timeline, sequence=cycles)], make(parts))

@@ -1,0 +1,893 @@
+"""The trial recorder: a :class:`~harness.trial.TrialListener` that writes one trial to ``.rrd``.
+
+Per-cycle data is buffered raw and turned into columns per chunk of CHUNK_ROWS cycles, sent with
+``send_columns`` (never one call per cycle). After ``max_cycles`` recorded cycles the per-cycle
+data and the search events stop; the best cost, the best path and the target markers stay exact
+to the end, and the recording says it was capped (an ``events`` line and ``result.capped``).
+What the world looks like comes from the plugins' ``scene()`` (``harness.scene``); the recorder
+reads no other attribute of a plugin.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+import importlib.metadata
+import json
+import math
+import time
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from harness.recording import blueprint
+from harness.recording.columns import CHUNK_ROWS, LIVE_FLUSH_S, Columns, send
+from harness.recording.policy import DEFAULT_MAX_CYCLES, safe_name
+from harness.recording.scene import TIMELINE, log_scene, open_stream, plugin_scene
+from harness.recording.style import (
+    AXIS,
+    BEST,
+    CANDIDATE,
+    MINIMUM,
+    MOVE,
+    PARALLEL_LIMIT,
+    REACHED,
+    RESTART,
+    SWEEP,
+    CostScale,
+    parallel_x,
+    polylines,
+    project,
+    target_colour,
+)
+from harness.specs import TrialSpec, canonical
+from harness.trial import TrialListener, TrialResult
+
+#: Random configurations evaluated once per recording to fix the colour and height scales.
+PROBE_SIZE = 256
+#: Path points kept per control segment (plus the start): arcs of at most 2.1 rad/m over
+#: 0.3/4 m chords deviate from their chords by at most kappa c^2 / 8 = 1.5 mm.
+PATH_POINTS_PER_SEGMENT = 4
+#: Path coordinates are rounded to this grid (metres) so the chunks compress well.
+PATH_QUANTUM = 1.0 / 1024
+#: Most vertices per side of a landscape mesh.
+LANDSCAPE_SIDE = 129
+ON_SURFACE = np.array([235, 235, 235, 255], dtype=np.uint8)
+#: Walls are a low relief (``harness.scene`` users choose), paths run just above them.
+WALL_HEIGHT = 0.02
+PATH_HEIGHT = 0.024
+#: The best path is drawn a little above the candidates' paths.
+_LIFT = np.array([0.0, 0.0, 0.008], dtype=np.float32)
+
+
+@functools.lru_cache(maxsize=1)
+def _distributions() -> dict[str, list[str]]:
+    return importlib.metadata.packages_distributions()
+
+
+def plugin_versions(objects: list[Any]) -> dict[str, str]:
+    """Distribution versions of the modules that built these plugin objects, plus rerun's."""
+    out = {}
+    for obj in objects:
+        if obj is None:
+            continue
+        top = type(obj).__module__.split(".")[0]
+        for dist in _distributions().get(top, []):
+            with contextlib.suppress(importlib.metadata.PackageNotFoundError):
+                out[dist] = importlib.metadata.version(dist)
+    for dist in ("rerun-sdk", "numpy"):
+        with contextlib.suppress(importlib.metadata.PackageNotFoundError):
+            out[dist] = importlib.metadata.version(dist)
+    return dict(sorted(out.items()))
+
+
+# --- the recorder -----------------------------------------------------------------------------
+
+_BUFFERS = (
+    "candidates",
+    "paths",
+    "cost",
+    "best",
+    "best_path",
+    "best_point",
+    "sweep",
+    "moves",
+    "restarts",
+    "text",
+    "reached",
+    "land_best",
+)
+
+
+class TrialRecorder(TrialListener):
+    """Writes one trial to ``path`` (and streams it to ``url`` when live).
+
+    Never lets a recording problem fail the trial: the first exception inside the recorder is
+    reported as a warning, kept in :attr:`error`, and recording stops.
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        identity: str,
+        max_cycles: int = DEFAULT_MAX_CYCLES,
+        url: str | None = None,
+    ) -> None:
+        self.path = Path(path)
+        self.identity = identity
+        self.max_cycles = int(max_cycles)
+        self.url = url
+        self.error: str | None = None
+        self.recorded = 0  # cycles with per-cycle data
+        self.capped = False
+        self.counts: dict[str, int] = {}  # events drawn, by kind
+        self.skipped: dict[str, int] = {}  # events after the cap, by kind
+        self._rec = None
+
+    # -- listener hooks (each guarded) --
+
+    def start(self, context: dict[str, Any]) -> None:
+        self._guard(self._start, context)
+
+    def batch(self, cycle: int, batch: np.ndarray, costs: np.ndarray, rollout) -> None:
+        if self._rec is not None:
+            self._guard(self._batch, cycle, batch, costs, rollout)
+
+    def events(self, cycle: int, events: list) -> None:
+        if self._rec is not None:
+            self._guard(self._events, cycle, events)
+
+    def target(self, label: str, cycle: int, cost: float) -> None:
+        if self._rec is not None:
+            self._guard(self._target, label, cycle, cost)
+
+    def end(self, result: TrialResult) -> None:
+        if self._rec is not None:
+            self._guard(self._end, result)
+
+    def _guard(self, fn, *args) -> None:
+        try:
+            fn(*args)
+        except Exception as err:  # a recording problem must not fail the trial
+            self.error = f"{type(err).__name__}: {err}"
+            warnings.warn(
+                f"recording {self.path} stopped: {self.error}", RuntimeWarning, stacklevel=3
+            )
+            self._close()
+
+    # -- start: stream, properties, static scene, blueprint --
+
+    def _start(self, context: dict[str, Any]) -> None:
+        import rerun as rr
+
+        self._rr = rr
+        spec: TrialSpec = context["spec"]
+        parts = context["parts"]
+        self.spec, self.parts = spec, parts
+        self.space = parts.space
+        self.targets = context.get("targets", [])
+        self._max = max(self.space.max_index, 1)
+        self._ndim = self.space.ndim
+        self._parallel = self._ndim > PARALLEL_LIMIT
+        problems: list[str] = []
+        self.scene = plugin_scene(parts, problems)
+        self._probe()
+        self.kind = blueprint.layout_kind(
+            bool(self.scene.items), self.landscape is not None, self._ndim
+        )
+        cell = spec.cell
+        rec = open_stream(
+            self.path,
+            self.identity,
+            self.url,
+            application_id=blueprint.application_id(self.kind),
+            name=f"{cell.scenario} {cell.label} {spec.searcher.label} trial {spec.trial}",
+        )
+        self._rec = rec
+        self.versions = plugin_versions(
+            [parts.searcher, parts.heuristic, parts.simulator, parts.world]
+        )
+        rec.send_property(
+            "hillbench",
+            rr.AnyValues(
+                suite=cell.suite,
+                scenario=cell.scenario,
+                cell=cell.label,
+                cell_values=canonical(cell.cell),
+                searcher=spec.searcher.label,
+                searcher_options=canonical(spec.searcher.options),
+                trial=spec.trial,
+                seed=str(spec.seed),
+                suite_seed=spec.suite_seed,
+                identity=self.identity,
+                space=canonical(cell.space),
+                heuristic=cell.heuristic.label,
+                simulator=cell.simulator.label,
+                world=cell.world.label if cell.world else "",
+                budget=cell.budget,
+                max_cycles=self.max_cycles,
+                layout=self.kind,
+                versions=canonical(self.versions),
+            ),
+        )
+
+        self.best = math.inf
+        self._best_logged_cycle = 0
+        self._current: tuple[tuple[int, ...], float] | None = None
+        self._pending: list[tuple[int, Any]] = []
+        self._keep: dict[int, np.ndarray] = {}
+        self._raw: list[tuple] = []  # (first cycle, rows, costs, decimated points or None)
+        self._raw_rows = 0
+        self._series_best = math.inf  # the best so far, as far as the cost/best rows go
+        self._batch_end = -1
+        self._last_flush = time.perf_counter()
+        self._buf = {name: Columns() for name in _BUFFERS}
+
+        # candidates drawn on the coloured Eq. 1 surface are white, to stand out from it
+        self._on_surface = self.landscape is not None and self._ndim <= 2
+        self._log_static()
+        rec.send_blueprint(
+            blueprint.build(
+                ndim=self._ndim,
+                world_name=self._world_name(),
+                frame=self.scene.frame,
+                plot_range=self._plot_range,
+                has_landscape=self.landscape is not None,
+            )
+        )
+        self._text(
+            0,
+            f"{spec.searcher.label} trial {spec.trial}, seed {spec.seed}: "
+            f"{self.space.n_config} configurations, budget {cell.budget}",
+            "INFO",
+        )
+        for text in problems:
+            self._text(0, text, "WARN")
+
+    def _world_name(self) -> str:
+        if self.scene.items:
+            return (
+                f"World: predicted paths of the last {blueprint.TRAIL} candidates, best in red"
+                if self.has_paths
+                else "World"
+            )
+        if self.landscape is not None:
+            title = self.scene.landscape.title
+            if len(self._land_axes) == self._ndim:
+                return f"{title}, best in red"
+            names = ", ".join(f"c{a + 1}" for a in self._land_axes)
+            through = self.scene.landscape.label or "a point"
+            return f"{title}: slice through {through} over ({names}), best in red"
+        return "World (nothing to draw: no plugin describes a scene)"
+
+    def _probe(self) -> None:
+        """Evaluate random configurations once: the cost scale, and whether there are paths."""
+        rng = np.random.default_rng([int(self.spec.seed) % 2**63, 0x7265636F7264])
+        probe = self.space.sample(rng, PROBE_SIZE)
+        costs, rollout = self.parts.evaluate(probe)
+        costs = np.asarray(costs, dtype=np.float64)
+        if rollout is None:
+            rollout = self.parts.simulate(probe[:1])
+        self.has_paths = getattr(rollout, "positions", None) is not None
+        known = [t.value for t in self.targets if np.isfinite(t.value)]
+        self.landscape = self._landscape_values()
+        lo = min([float(costs.min()), *known])
+        z_hi = float(np.quantile(costs, 0.9))
+        if self.landscape is not None:
+            lo = min(lo, float(self.landscape[2].min()))
+            z_hi = float(self.landscape[2].max())
+        self.scale = CostScale(costs, lo, z_hi)
+        self._plot_range = (lo - 0.03 * (z_hi - lo), float(np.quantile(costs, 0.75)))
+
+    def _landscape_values(self):
+        """The heuristic's landscape (``Scene.landscape``) on the grid: its axes' index
+        values, the index rows, the costs; None when there is none to draw."""
+        land = self.scene.landscape
+        if land is None or self._ndim > 64:
+            return None
+        through = np.asarray(land.through, dtype=np.float64).reshape(-1)
+        axes = tuple(a for a in land.axes if 0 <= a < self._ndim)[:2]
+        if through.shape != (self._ndim,) or not axes:
+            return None
+        self._land_axes = axes
+        side = np.unique(
+            np.round(
+                np.linspace(0, self.space.max_index, min(self.space.n_per_dim, LANDSCAPE_SIDE))
+            )
+        ).astype(np.int64)
+        grids = np.meshgrid(*([side] * len(axes)), indexing="ij")
+        idx = np.stack([g.reshape(-1) for g in grids], axis=1)
+        full = np.zeros((len(idx), self._ndim), np.int64)
+        full[:, list(axes)] = idx
+        controls = np.tile(through, (len(idx), 1))
+        controls[:, list(axes)] = self.space.values(full)[:, list(axes)]
+        costs = self._cost_of(controls)
+        lo = self.space.values(np.zeros((1, self._ndim), np.int64))[0]
+        hi = self.space.values(np.full((1, self._ndim), self.space.max_index, np.int64))[0]
+        span = np.where(hi != lo, hi - lo, 1.0)
+        self._through_u = (through - lo) / span
+        self._through_cost = float(self._cost_of(through[None, :])[0])
+        return side, idx, costs
+
+    def _cost_of(self, controls: np.ndarray) -> np.ndarray:
+        """Costs of physical controls, through the trial's simulator and heuristic."""
+        rollout = self.parts.simulator.rollout(controls)
+        return np.asarray(self.parts.heuristic.cost(rollout), dtype=np.float64)
+
+    def _log_static(self) -> None:
+        rr, rec = self._rr, self._rec
+        rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        log_scene(rec, self.scene, "world")
+        if self.has_paths:
+            rec.log("world/candidates", rr.LineStrips3D.from_fields(radii=[0.0025]), static=True)
+            rec.log(
+                "world/best",
+                rr.LineStrips3D.from_fields(colors=[BEST], radii=[0.006]),
+                static=True,
+            )
+        if self._parallel:
+            self._log_parallel_axes()
+        else:
+            rec.log("control", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+            if self._ndim == 3:
+                rec.log(
+                    "control/bounds",
+                    rr.Boxes3D(
+                        centers=[0.5, 0.5, 0.5], half_sizes=[0.5] * 3, colors=[AXIS], radii=0.002
+                    ),
+                    static=True,
+                )
+            elif self._ndim == 1:
+                rec.log(
+                    "control/axis",
+                    rr.LineStrips3D([[[0, 0, 0], [1, 0, 0]]], colors=[AXIS], radii=0.002),
+                    static=True,
+                )
+            rec.log("control/candidates", rr.Points3D.from_fields(radii=[0.005]), static=True)
+            rec.log(
+                "control/sweep",
+                rr.LineStrips3D.from_fields(colors=[SWEEP], radii=[0.002]),
+                static=True,
+            )
+            rec.log(
+                "control/moves",
+                rr.Arrows3D.from_fields(colors=[MOVE], radii=[0.0025]),
+                static=True,
+            )
+            rec.log(
+                "control/restarts",
+                rr.Points3D.from_fields(colors=[RESTART], radii=[0.012]),
+                static=True,
+            )
+            rec.log(
+                "control/best", rr.Points3D.from_fields(colors=[BEST], radii=[0.018]), static=True
+            )
+        if self.landscape is not None:
+            self._log_landscape()
+        # cost plot styling
+        rec.log(
+            "cost/candidate",
+            rr.SeriesPoints(
+                colors=[CANDIDATE[:3]],
+                markers=["circle"],
+                marker_sizes=[1.0],
+                names=["candidate cost"],
+            ),
+            static=True,
+        )
+        rec.log(
+            "cost/best",
+            rr.SeriesLines(colors=[BEST[:3]], widths=[2.5], names=["best so far"]),
+            static=True,
+        )
+        rec.log(
+            "cost/reached",
+            rr.SeriesPoints(
+                colors=[REACHED[:3]],
+                markers=["diamond"],
+                marker_sizes=[6.0],
+                names=["target reached"],
+            ),
+            static=True,
+        )
+        for k, t in enumerate(self.targets):
+            path = f"cost/target/{safe_name(t.label)}"
+            rec.log(
+                path,
+                rr.SeriesLines(
+                    colors=[target_colour(k)[:3]],
+                    widths=[1.2],
+                    names=[f"target {t.label} = {t.value:.4g}"],
+                ),
+                static=True,
+            )
+            rec.send_columns(
+                path, [rr.TimeColumn(TIMELINE, sequence=[1])], rr.Scalars.columns(scalars=[t.value])
+            )
+
+    def _log_parallel_axes(self) -> None:
+        """Parallel coordinates: one vertical axis per dimension, labelled c1, c2, ..."""
+        rr, rec = self._rr, self._rec
+        xs = parallel_x(self._ndim)
+        axes = [[[x, 0.0], [x, 1.0]] for x in xs]
+        rec.log("control/axes", rr.LineStrips2D(axes, colors=[AXIS], radii=0.003), static=True)
+        rec.log(
+            "control/axis_labels",
+            rr.Points2D(
+                [[x, 1.07] for x in xs],
+                radii=0.001,
+                colors=[AXIS],
+                labels=[f"c{j + 1}" for j in range(self._ndim)],
+                show_labels=True,
+            ),
+            static=True,
+        )
+        rec.log("control/candidates", rr.LineStrips2D.from_fields(radii=[0.004]), static=True)
+        rec.log(
+            "control/restarts",
+            rr.LineStrips2D.from_fields(colors=[RESTART], radii=[0.006]),
+            static=True,
+        )
+        rec.log(
+            "control/moves",
+            rr.LineStrips2D.from_fields(colors=[MOVE], radii=[0.007]),
+            static=True,
+        )
+        rec.log(
+            "control/best", rr.LineStrips2D.from_fields(colors=[BEST], radii=[0.012]), static=True
+        )
+
+    def _log_landscape(self) -> None:
+        """The heuristic's landscape as the "world" of a scenario without one: its surface
+        over one or two dimensions (``world/landscape`` when those are all the dimensions, in
+        control-space coordinates, shown under the candidates too; else ``world/slice``)."""
+        rr, rec = self._rr, self._rec
+        side, idx, costs = self.landscape
+        u = idx / self._max
+        z = self.scale.height(costs)
+        # the surface is coloured by its own cost distribution: a slice is far cheaper than
+        # random configurations of the whole space, which would all be one colour
+        colours = CostScale(costs, float(costs.min()), float(costs.max())).colours(costs)
+        surface = "world/landscape" if self._ndim <= 2 else "world/slice"
+        if u.shape[1] == 1:
+            pts = np.stack([u[:, 0], np.zeros_like(z), z], axis=1).astype(np.float32)
+            rec.log(
+                surface,
+                rr.LineStrips3D([pts], colors=[(200, 200, 210, 255)], radii=0.002),
+                static=True,
+            )
+        else:
+            n = len(side)
+            verts = np.stack([u[:, 0], u[:, 1], z], axis=1).astype(np.float32)
+            i, j = np.meshgrid(np.arange(n - 1), np.arange(n - 1), indexing="ij")
+            a = (i * n + j).reshape(-1)
+            tris = np.concatenate(
+                [np.stack([a, a + n, a + n + 1], 1), np.stack([a, a + n + 1, a + 1], 1)]
+            ).astype(np.uint32)
+            rec.log(
+                surface,
+                rr.Mesh3D(vertex_positions=verts, triangle_indices=tris, vertex_colors=colours),
+                static=True,
+            )
+        du = self._through_u
+        zmin = float(self.scale.height(np.array([self._through_cost]))[0])
+        label = [self.scene.landscape.label] if self.scene.landscape.label else None
+        top = max(zmin + 0.1, 0.4)
+        # a pin from the marked point up above the surface, which would otherwise hide it
+        axes = self._land_axes
+        foot = [du[axes[0]], du[axes[1]] if len(axes) > 1 else 0.0]
+        pin = np.array([[foot + [zmin + 0.004], foot + [top]]], np.float32)
+        rec.log(
+            "world/minimum",
+            rr.LineStrips3D(pin, colors=[MINIMUM], radii=0.004, labels=label),
+            static=True,
+        )
+        if self._ndim <= 2:
+            rec.log(
+                "control/minimum",
+                rr.LineStrips3D(pin, colors=[MINIMUM], radii=0.004, labels=label),
+                static=True,
+            )
+        elif self._parallel:
+            rec.log(
+                "control/minimum",
+                rr.LineStrips2D(
+                    polylines(du[None, :]), colors=[MINIMUM], radii=0.006, labels=label
+                ),
+                static=True,
+            )
+        else:
+            rec.log(
+                "control/minimum",
+                rr.Points3D(project(du[None, :]), colors=[MINIMUM], radii=0.016, labels=label),
+                static=True,
+            )
+        rec.log(
+            "world/best", rr.LineStrips3D.from_fields(colors=[BEST], radii=[0.005]), static=True
+        )
+
+    # -- per batch --
+
+    def _u(self, rows: np.ndarray) -> np.ndarray:
+        return np.asarray(rows, dtype=np.float64) / self._max
+
+    def _points(self, rows: np.ndarray, costs: np.ndarray | None) -> np.ndarray:
+        """Where configurations are drawn in the control view: 3-D points (up to 3 dims) or
+        parallel-coordinate polylines (m, ndim, 2)."""
+        if self._parallel:
+            return polylines(self._u(rows))
+        z = None
+        if self._ndim <= 2:
+            z = self.scale.height(costs) + 0.004 if costs is not None else 0.0
+        return project(self._u(rows), z)
+
+    def _decimate(self, positions: np.ndarray) -> np.ndarray:
+        """Keep PATH_POINTS_PER_SEGMENT points per control segment (plus the start)."""
+        n = positions.shape[1]
+        keep = self._keep.get(n)
+        if keep is None:
+            p = min(n, PATH_POINTS_PER_SEGMENT * self._ndim + 1)
+            keep = self._keep[n] = np.unique(np.round(np.linspace(0, n - 1, p)).astype(np.intp))
+        return positions[:, keep, :2]
+
+    def _paths(self, points: np.ndarray) -> np.ndarray:
+        """3D paths (m, P, 3) float32 from decimated (m, P, 2) points, quantised."""
+        out = np.empty((len(points), points.shape[1], 3), dtype=np.float32)
+        out[..., :2] = np.round(points / PATH_QUANTUM) * PATH_QUANTUM
+        out[..., 2] = PATH_HEIGHT
+        return out
+
+    def _positions(self, rows: np.ndarray, rollout, start: int, stop: int) -> np.ndarray:
+        pos = getattr(rollout, "positions", None) if rollout is not None else None
+        if pos is None:
+            return np.asarray(self.parts.simulate(rows[start:stop]).positions)
+        return np.asarray(pos[start:stop])
+
+    def _batch(self, cycle: int, batch: np.ndarray, costs: np.ndarray, rollout) -> None:
+        # Per batch only the raw rows are kept (and the path points decimated); colours,
+        # projections, the best-so-far series and table paths are computed per chunk.
+        n = len(costs)
+        costs = np.asarray(costs, dtype=np.float64)
+        room = n if self.max_cycles <= 0 else max(0, min(n, self.max_cycles - self.recorded))
+        if self._pending:
+            pending, self._pending = self._pending, []
+            for at, ev in pending:
+                self._draw_event(at, ev, cycle, batch, costs, room)
+        if room:
+            c = costs[:room]
+            pos = getattr(rollout, "positions", None) if self.has_paths else None
+            if pos is not None:
+                pos = self._decimate(pos[:room])
+            self._raw.append((cycle + 1, np.array(batch[:room]), c, pos))
+            self._raw_rows += room
+            bmin = float(c.min())
+            if bmin < self.best:
+                self.best = bmin
+            self.recorded += room
+            if self.max_cycles > 0 and self.recorded >= self.max_cycles and not self.capped:
+                self.capped = True
+                self._text(
+                    cycle + room,
+                    f"recording capped at {self.max_cycles} cycles (best and targets go on)",
+                    "WARN",
+                )
+        if room < n:
+            rest = costs[room:]
+            run = np.minimum.accumulate(np.concatenate(([self.best], rest)))
+            better = np.flatnonzero(run[1:] < run[:-1])
+            if len(better):
+                self._process_raw()  # keep every entity's rows in cycle order
+                k = room + int(better[-1])  # only the last improvement of the batch gets a path
+                cyc = cycle + 1 + room + better
+                self._buf["best"].add(cyc, scalars=run[1:][better])
+                self._buf["best_point"].add(
+                    [cycle + 1 + k], positions=self._points(batch[k : k + 1], costs[k : k + 1])
+                )
+                self._best_on_slice([cycle + 1 + k], batch[k : k + 1], costs[k : k + 1])
+                if self.has_paths:
+                    pos = self._positions(batch, rollout, k, k + 1)
+                    self._buf["best_path"].add(
+                        [cycle + 1 + k], strips=self._paths(self._decimate(pos)) + _LIFT
+                    )
+                self.best = float(run[-1])
+                self._series_best = self.best
+                self._best_logged_cycle = int(cyc[-1])
+        self._batch_end = cycle + n
+        if self._raw_rows >= CHUNK_ROWS or (
+            self.url and time.perf_counter() - self._last_flush > LIVE_FLUSH_S
+        ):
+            self._flush()
+
+    def _process_raw(self) -> None:
+        """Turn the buffered raw rows into entity columns, vectorised over the whole chunk."""
+        if not self._raw:
+            return
+        raw, self._raw, self._raw_rows = self._raw, [], 0
+        lens = np.array([len(r[2]) for r in raw])
+        starts = np.array([r[0] for r in raw])
+        cyc = np.repeat(starts - np.cumsum(lens) + lens, lens) + np.arange(int(lens.sum()))
+        rows = np.concatenate([r[1] for r in raw])
+        c = np.concatenate([r[2] for r in raw])
+        run = np.minimum.accumulate(np.concatenate(([self._series_best], c)))
+        best_col = run[1:]
+        better = np.flatnonzero(best_col < run[:-1])
+        self._series_best = float(run[-1])
+        colours = self.scale.colours(c)
+        pts = self._points(rows, c)
+        shown = np.broadcast_to(ON_SURFACE, colours.shape) if self._on_surface else colours
+        self._buf["candidates"].add(cyc, positions=pts, colors=shown)
+        self._buf["cost"].add(cyc, scalars=c)
+        self._buf["best"].add(cyc, scalars=best_col)
+        if self.has_paths:
+            missing = [i for i, r in enumerate(raw) if r[3] is None]
+            if missing:  # costs from a table: simulate the paths in one batch per chunk
+                sim = self._decimate(
+                    np.asarray(
+                        self.parts.simulate(np.concatenate([raw[i][1] for i in missing])).positions
+                    )
+                )
+                start = 0
+                filled = list(raw)
+                for i in missing:
+                    m = len(raw[i][2])
+                    filled[i] = (*raw[i][:3], sim[start : start + m])
+                    start += m
+                raw = filled
+            paths = self._paths(np.concatenate([r[3] for r in raw]))
+            self._buf["paths"].add(cyc, strips=paths, colors=colours)
+            if len(better):
+                self._buf["best_path"].add(cyc[better], strips=paths[better] + _LIFT)
+        if len(better):
+            self._buf["best_point"].add(cyc[better], positions=pts[better])
+            self._best_on_slice(cyc[better], rows[better], best_col[better])
+            self._best_logged_cycle = int(cyc[better[-1]])
+
+    def _best_on_slice(self, cycles, rows: np.ndarray, costs: np.ndarray) -> None:
+        """Eq. 1: a red pin at the best configuration on the landscape (over (c1, c2) above 2
+        dims), tall enough to show above the hills around it."""
+        if self.landscape is None:
+            return
+        u = self._u(rows)[:, list(self._land_axes)]
+        if u.shape[1] == 1:
+            u = np.concatenate([u, np.zeros_like(u)], axis=1)
+        foot = np.stack([u[:, 0], u[:, 1], self.scale.height(costs) + 0.004], axis=1)
+        top = foot.copy()
+        top[:, 2] = np.maximum(foot[:, 2] + 0.08, 0.3)
+        pins = np.stack([foot, top], axis=1).astype(np.float32)
+        self._buf["land_best"].add(cycles, strips=pins)
+
+    # -- events --
+
+    def _events(self, at: int, events: list) -> None:
+        # Events wait for the next batch: those collected after ask() announce it (a sweep
+        # needs its rows), those collected after tell() (moves) are drawn at ``at``.
+        self._pending.extend((at, ev) for ev in events)
+
+    def _count(self, kind: str, drawn: bool) -> bool:
+        bucket = self.counts if drawn else self.skipped
+        bucket[kind] = bucket.get(kind, 0) + 1
+        return drawn
+
+    def _draw_event(self, at: int, ev, cycle: int | None, batch, costs, room: int) -> None:
+        """Draw one event. ``batch`` is the batch the event announces (ask events), else None."""
+        kind, data = ev.kind, ev.data
+        capped = self.max_cycles > 0 and self.recorded >= self.max_cycles
+        if kind == "exhausted":
+            self._count(kind, True)
+            self._text(at, "searcher exhausted: every configuration proposed", "INFO")
+            return
+        if capped and (batch is None or room == 0):
+            self._count(kind, False)
+            return
+        # a move concludes the batch that ended at ``at``; the others announce the next one
+        t = at if kind == "move" or batch is None else at + 1
+        if kind == "restart":
+            idx = np.asarray(data.get("at", []), dtype=np.int64).reshape(1, -1)
+            cost = None
+            if batch is not None and len(batch) and np.array_equal(batch[0], idx[0]):
+                cost = float(costs[0])
+            self._current = (tuple(idx[0].tolist()), cost if cost is not None else math.nan)
+            pos = self._points(idx, np.array([cost]) if cost is not None else None)
+            self._buf["restarts"].add([t], positions=pos)
+            n = self.counts.get("restart", 0) + 1
+            extra = f", cost {cost:.4g}" if cost is not None else ""
+            self._text(t, f"restart #{n} at {_short(idx[0])}{extra}", "DEBUG")
+        elif kind == "sweep":
+            if self._parallel:  # parallel coordinates: the trail of candidates shows them
+                self._count(kind, True)
+                return
+            if batch is None:  # announced after tell(): nothing to draw it against
+                self._count(kind, False)
+                return
+            src = np.asarray(data["src"], dtype=np.int64).reshape(1, -1)
+            off, n = int(data.get("offset", 0)), int(data.get("n", 0))
+            nb = batch[off : off + n]
+            if len(nb) == 0:
+                self._count(kind, False)
+                return
+            src_cost = None
+            if self._current is not None and self._current[0] == tuple(src[0].tolist()):
+                src_cost = self._current[1]
+            a = self._points(
+                src,
+                np.array([src_cost]) if src_cost is not None and np.isfinite(src_cost) else None,
+            )
+            b = self._points(nb, costs[off : off + n])
+            strips = np.stack([np.repeat(a, len(b), axis=0), b], axis=1)
+            self._buf["sweep"].add([t + off], strips=strips, lengths=len(b))
+        elif kind == "move":
+            src = np.asarray(data["src"], dtype=np.int64).reshape(1, -1)
+            dst = np.asarray(data["dst"], dtype=np.int64).reshape(1, -1)
+            dcost = data.get("cost")
+            scost = (
+                self._current[1]
+                if (self._current is not None and self._current[0] == tuple(src[0].tolist()))
+                else None
+            )
+            a = self._points(
+                src, np.array([scost]) if scost is not None and np.isfinite(scost) else None
+            )
+            b = self._points(dst, np.array([dcost]) if dcost is not None else None)
+            if self._parallel:  # the climber's current configuration
+                self._buf["moves"].add([t], strips=b)
+            else:
+                self._buf["moves"].add([t], origins=a, vectors=b - a)
+            self._current = (
+                tuple(dst[0].tolist()),
+                float(dcost) if dcost is not None else math.nan,
+            )
+        elif kind == "level":
+            self._text(
+                t,
+                f"grid refinement level {data.get('level')}: "
+                f"{data.get('divisions')} divisions, {data.get('points')} points",
+                "INFO",
+            )
+        else:
+            self._text(t, f"{kind}: {json.dumps(data, default=str)}", "DEBUG")
+        self._count(kind, True)
+
+    def _text(self, cycle: int, text: str, level: str) -> None:
+        # the cycle leads the message: the viewer's own cycle column is too narrow to read
+        self._buf["text"].add([cycle], text=f"{cycle}: {text}", level=level)
+
+    def _target(self, label: str, cycle: int, cost: float) -> None:
+        self._buf["reached"].add([cycle], scalars=np.array([cost]))
+        self._text(cycle, f"target {label} reached, cost {cost:.6g}", "INFO")
+
+    # -- the end --
+
+    def _end(self, result: TrialResult) -> None:
+        self._process_raw()
+        if self._pending:
+            pending, self._pending = self._pending, []
+            for at, ev in pending:
+                self._draw_event(at, ev, None, None, None, 0)
+        rr, rec = self._rr, self._rec
+        if (
+            np.isfinite(result.best_cost)
+            and result.cycles > self._best_logged_cycle
+            and (self.capped or self.recorded < result.cycles)
+        ):
+            self._buf["best"].add([result.cycles], scalars=np.array([result.best_cost]))
+        reached = ", ".join(
+            f"{t.label} at {t.cycles}" if t.cycles is not None else f"{t.label} not reached"
+            for t in result.targets.values()
+        )
+        self._text(
+            result.cycles,
+            f"finished: {result.distinct} distinct, best {result.best_cost:.6g}",
+            "INFO",
+        )
+        if reached:
+            self._text(result.cycles, f"targets: {reached}", "INFO")
+        if self.skipped:
+            skipped = ", ".join(f"{v} {k}" for k, v in sorted(self.skipped.items()))
+            self._text(result.cycles, f"not drawn after the cap: {skipped}", "INFO")
+        for t in self.targets:
+            rec.send_columns(
+                f"cost/target/{safe_name(t.label)}",
+                [rr.TimeColumn(TIMELINE, sequence=[max(result.cycles, 1)])],
+                rr.Scalars.columns(scalars=[t.value]),
+            )
+        self._flush()
+        rec.send_property(
+            "result",
+            rr.AnyValues(
+                cycles=result.cycles,
+                recorded_cycles=self.recorded,
+                capped=self.capped,
+                best_cost=float(result.best_cost),
+                distinct=result.distinct,
+                exhausted=bool(result.exhausted),
+                targets=canonical({k: [t.value, t.cycles] for k, t in result.targets.items()}),
+                events=canonical(self.counts),
+                events_after_cap=canonical(self.skipped),
+            ),
+        )
+        self._close()
+
+    def _close(self) -> None:
+        rec, self._rec = self._rec, None
+        if rec is not None:
+            try:
+                rec.flush()
+                rec.disconnect()
+            except Exception as err:  # noqa: BLE001 - closing must not fail a trial either
+                self.error = self.error or f"{type(err).__name__}: {err}"
+
+    # -- sending --
+
+    def _flush(self) -> None:
+        rr, rec = self._rr, self._rec
+        self._last_flush = time.perf_counter()
+        self._process_raw()
+        buf = self._buf
+        cat = np.concatenate
+
+        def out(name: str, entity: str, make) -> None:
+            send(rec, rr, TIMELINE, entity, buf[name], make)
+
+        if self._parallel:  # control-space rows are polylines (parallel coordinates)
+
+            def control(p, colours: bool = False):
+                if colours:
+                    return rr.LineStrips2D.columns(
+                        strips=cat(p["positions"]), colors=cat(p["colors"])
+                    )
+                return rr.LineStrips2D.columns(strips=cat(p["positions"]))
+
+            out("candidates", "control/candidates", lambda p: control(p, True))
+            out("best_point", "control/best", control)
+            out("restarts", "control/restarts", control)
+            out(
+                "moves", "control/moves", lambda p: rr.LineStrips2D.columns(strips=cat(p["strips"]))
+            )
+        else:
+            out(
+                "candidates",
+                "control/candidates",
+                lambda p: rr.Points3D.columns(
+                    positions=cat(p["positions"]), colors=cat(p["colors"])
+                ),
+            )
+            out(
+                "best_point",
+                "control/best",
+                lambda p: rr.Points3D.columns(positions=cat(p["positions"])),
+            )
+            out(
+                "restarts",
+                "control/restarts",
+                lambda p: rr.Points3D.columns(positions=cat(p["positions"])),
+            )
+            out(
+                "moves",
+                "control/moves",
+                lambda p: rr.Arrows3D.columns(origins=cat(p["origins"]), vectors=cat(p["vectors"])),
+            )
+            out(
+                "sweep",
+                "control/sweep",
+                lambda p: rr.LineStrips3D.columns(strips=cat(p["strips"])).partition(
+                    np.asarray(p["lengths"])
+                ),
+            )
+        out("cost", "cost/candidate", lambda p: rr.Scalars.columns(scalars=cat(p["scalars"])))
+        out("best", "cost/best", lambda p: rr.Scalars.columns(scalars=cat(p["scalars"])))
+        out("reached", "cost/reached", lambda p: rr.Scalars.columns(scalars=cat(p["scalars"])))
+        out(
+            "paths",
+            "world/candidates",
+            lambda p: rr.LineStrips3D.columns(strips=cat(p["strips"]), colors=cat(p["colors"])),
+        )
+        out("best_path", "world/best", lambda p: rr.LineStrips3D.columns(strips=cat(p["strips"])))
+        out("land_best", "world/best", lambda p: rr.LineStrips3D.columns(strips=cat(p["strips"])))
+        out("text", "events", lambda p: rr.TextLog.columns(text=p["text"], level=p["level"]))
+
+
+def _short(index) -> str:
+    """An index vector as ``[3,1,4]`` (no spaces), for event lines that fit their column."""
+    return "[" + ",".join(str(int(v)) for v in index) + "]"
