@@ -55,6 +55,11 @@ class Searcher(Protocol):
     next ``ask()``. The harness may stop at any point (target reached, budget spent) and
     then calls nothing more. ``pop_events()`` returns and clears the events emitted since
     the last call; the harness calls it after every ``ask`` and every ``tell``.
+
+    Optional warm start (closed-loop drives, harness/closed_loop.py): ``warm(plan)`` is called
+    before the first ``ask`` of every control step but the first, with the previous step's
+    best configuration shifted by the segments the robot executed (int64 ``(ndim,)``; the
+    freed last entries repeat the old last one). A searcher may start from it or ignore it.
     """
 
     def ask(self) -> np.ndarray: ...
@@ -87,6 +92,12 @@ class Simulator(Protocol):
     """Predicts the motion for a batch of physical controls ``(batch, ndim)``.
 
     Optional: ``scene() -> harness.scene.Scene``, what a recording draws for it (a start pose).
+
+    Closed-loop drives (harness/closed_loop.py) also need ``start``, the pose every rollout
+    begins from (a tuple of floats the harness stores but never reads inside), and
+    ``advance(control, segments) -> Rollout``: drive the first ``segments`` entries of one
+    physical control ``(ndim,)`` from ``start``, make the pose reached the new ``start``, and
+    return the driven path as a one-row Rollout with ``positions``.
     """
 
     def rollout(self, controls: np.ndarray) -> Rollout: ...
@@ -94,7 +105,12 @@ class Simulator(Protocol):
 
 class World(Protocol):
     """One environment instance. Any object; ``describe() -> dict`` is used when present, and
-    ``scene() -> harness.scene.Scene`` draws it in recordings (walls, ground, frame)."""
+    ``scene() -> harness.scene.Scene`` draws it in recordings (walls, ground, frame).
+
+    Closed-loop drives also need ``end`` (the finish line, metres along the course from the
+    start), ``progress(points) -> ndarray`` (metres along the course of each point ``(..., 2)``)
+    and ``distance(points) -> ndarray`` (clearance to the nearest wall, 0 inside one).
+    """
 
 
 class BaseSearcher:

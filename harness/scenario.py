@@ -11,16 +11,18 @@ import itertools
 import math
 import re
 import tomllib
-from dataclasses import dataclass, field
 from fractions import Fraction
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from harness.errors import HillbenchError
 from harness.plugins import PluginError, Registry, build, check_options
 from harness.space import ControlSpace
 from harness.specs import DEFAULT_TOL, CellSpec, Component, Target, TrialSpec
+from harness.suite import Suite
+from harness.tables import EVALUATIONS, TableError, uses_table
 
 SUITE_KEYS = {"name", "trials", "seed", "description"}
 SCENARIO_KEYS = {
@@ -39,30 +41,13 @@ SCENARIO_KEYS = {
     "searchers": "a list of names or { name = ..., options... }",
     "sweep": '{ "dotted.key" = [values, ...] }',
     "trials": "trials per cell (overrides [suite] trials)",
+    "closed_loop": "{ cycles_per_step = N, execute_segments = 1, max_steps = 200 }: drives",
 }
 SPACE_KEYS = {"ndim", "ndiv", "low", "high"}
 
 
-class ScenarioError(Exception):
+class ScenarioError(HillbenchError):
     """A scenario file is wrong; the message says where and how to fix it."""
-
-
-@dataclass
-class Suite:
-    path: Path
-    name: str
-    trials: int
-    seed: int
-    cells: list[tuple[CellSpec, list[Component], int]] = field(default_factory=list)
-
-    def trial_specs(self) -> list[TrialSpec]:
-        """Every trial of the suite: cells × searchers × trial indices."""
-        out = []
-        for cell, searchers, trials in self.cells:
-            for searcher in searchers:
-                for k in range(trials):
-                    out.append(TrialSpec(cell, searcher, k, self.seed))
-        return out
 
 
 class _Locator:
@@ -169,6 +154,12 @@ def load_suite(
 ) -> Suite:
     """Read and validate a scenario file; raise :class:`ScenarioError` naming file and line."""
     path = Path(path)
+    for what, value, least in (("trials", trials, 1), ("seed", seed, 0)):
+        if value is not None and (not _is_int(value) or value < least):
+            # the caller's override, not the file's line (e.g. ``run --trials -2``)
+            raise ScenarioError(
+                f"{what} = {value!r} (overriding {path}): must be an integer >= {least}"
+            )
     try:
         text = path.read_text()
     except OSError as err:
@@ -317,25 +308,38 @@ def _check_builds(
     for searcher in searchers:
         try:
             if space is None:
-                space = build_parts(TrialSpec(cell, searcher, 0, 0), registry).space
+                parts = build_parts(TrialSpec(cell, searcher, 0, 0), registry)
+                space = parts.space
+                if cell.closed_loop is not None:
+                    _check_closed_loop(cell, parts, i, loc)
             else:  # the rest of the cell is built already: only the searcher is new
                 reg = registry.get("searcher", searcher.name)
                 build(reg, space, np.random.default_rng(0), **searcher.options)
         except PluginError as err:
             if isinstance(err.__cause__, ImportError):
                 continue
-            text = str(err)
-            kind = next(
-                (k for k in ("searcher", "heuristic", "simulator", "world") if text.startswith(k)),
-                "searchers",
-            )
+            kind = err.kind or "searcher"  # not said: point at the searchers line
             key = "searchers" if kind == "searcher" else kind
             raise loc.error(
                 i,
                 key,
-                f"{text} (in the cell {cell.label})",
+                f"{err} (in the cell {cell.label})",
                 needle=searcher.name if kind == "searcher" else None,
             ) from None
+
+
+def _check_closed_loop(cell: CellSpec, parts, i: int, loc: _Locator) -> None:
+    from harness.closed_loop import ClosedLoopError, check_parts
+
+    try:
+        check_parts(
+            parts.world,
+            parts.simulator,
+            cell.world.name if cell.world else None,
+            cell.simulator.name,
+        )
+    except ClosedLoopError as err:
+        raise loc.error(i, err.key, f"{err} (in the cell {cell.label})") from None
 
 
 def _searchers(raw: dict, i: int, loc: _Locator, registry: Registry) -> list[Component]:
@@ -395,6 +399,31 @@ def _cell(
             raise loc.error(i, kind, str(err)) from None
         comps[kind] = comp
 
+    loop = None
+    if "closed_loop" in raw:
+        from harness.closed_loop import ClosedLoopError, parse_closed_loop
+
+        try:
+            loop = parse_closed_loop(raw["closed_loop"], cs.ndim)
+        except ClosedLoopError as err:
+            raise loc.error(i, err.key, str(err)) from None
+        for key in ("budget", "stop"):
+            if key in raw:
+                raise loc.error(
+                    i,
+                    key,
+                    "a closed_loop cell spends closed_loop.cycles_per_step cycles on every "
+                    f"control step; remove {key}",
+                )
+        if raw.get("targets", ["global"]) != ["global"]:
+            raise loc.error(
+                i,
+                "targets",
+                "a closed_loop cell scores every step against its exact optimum (target "
+                '"global"); remove targets',
+            )
+        raw = {**raw, "targets": ["global"], "budget": loop.budget}
+
     tol = raw.get("tol", DEFAULT_TOL)
     if not _is_number(tol) or tol < 0:
         raise loc.error(i, "tol", f"must be a number >= 0, got {tol!r}")
@@ -415,12 +444,13 @@ def _cell(
     if stop not in ("targets", "budget"):
         raise loc.error(i, "stop", f'must be "targets" or "budget", got {stop!r}')
     evaluation = raw.get("evaluation", "auto")
-    if evaluation not in ("auto", "direct", "table"):
-        raise loc.error(i, "evaluation", f'must be "auto", "direct" or "table", got {evaluation!r}')
+    if evaluation not in EVALUATIONS:
+        choices = ", ".join(f'"{e}"' for e in EVALUATIONS)
+        raise loc.error(i, "evaluation", f"must be one of {choices}, got {evaluation!r}")
     table_limit = raw.get("table_limit", 2_000_000)
     if not _is_int(table_limit) or table_limit < 0:
         raise loc.error(i, "table_limit", f"must be an integer >= 0, got {table_limit!r}")
-    return CellSpec(
+    cell = CellSpec(
         suite=suite,
         scenario=raw["name"],
         cell=cellvals,
@@ -433,7 +463,13 @@ def _cell(
         stop=stop,
         evaluation=evaluation,
         table_limit=table_limit,
+        closed_loop=None if loop is None else loop.describe(),
     )
+    try:
+        uses_table(cell, n_config=cs.n_config)  # the policy's own check, with file and line
+    except TableError as err:
+        raise loc.error(i, "evaluation", err.problem) from None
+    return cell
 
 
 def _is_int(x: Any) -> bool:

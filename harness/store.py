@@ -24,9 +24,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from harness import drive_store
+from harness.errors import HillbenchError
+from harness.results import TargetResult, TrialResult
 from harness.specs import TrialSpec
-from harness.suite import jsonl_record
-from harness.trial import TargetResult, TrialResult
 
 SCHEMA_VERSION = 1
 DEFAULT_DIR = Path("hillbench-results")
@@ -103,7 +104,7 @@ CREATE TABLE IF NOT EXISTS targets (
 """
 
 
-class StoreError(Exception):
+class StoreError(HillbenchError):
     """The results database cannot be opened or written; the message names the file and the fix."""
 
 
@@ -146,15 +147,6 @@ def searcher_label(name: str, options: dict[str, Any]) -> str:
 
 def cell_label(cell: dict[str, Any]) -> str:
     return ",".join(f"{k}={v}" for k, v in cell.items()) or "-"
-
-
-def export_record(trial: StoredTrial) -> dict[str, Any]:
-    """The per-trial object of ``run --jsonl`` and ``hillbench export`` (same fields in both)."""
-    return {
-        "identity": trial.identity,
-        "status": trial.status,
-        **jsonl_record(trial.result, "full"),
-    }
 
 
 def _now() -> str:
@@ -296,6 +288,7 @@ class ResultsStore:
             for statement in _SCHEMA.split(";"):  # executescript would commit half-way
                 if statement.strip():
                     c.execute(statement)
+            drive_store.create(c)
             c.execute(
                 "INSERT OR IGNORE INTO meta (key, value) "
                 "VALUES ('schema_version', ?), ('created_at', ?)",
@@ -473,6 +466,7 @@ class ResultsStore:
                 for pos, t in enumerate(r.targets.values())
             ],
         )
+        drive_store.put(c, identity, r.drive)
 
     def load(
         self,
@@ -510,6 +504,7 @@ class ResultsStore:
             )
             for ident, label, value, tol, cycles, k in c.execute(q, chunk):
                 targets[ident].append(TargetResult(label, _unreal(value), tol, cycles, _unbig(k)))
+        drives = drive_store.load(c, ids)
         out = []
         for r in rows:
             result = TrialResult(
@@ -531,6 +526,7 @@ class ResultsStore:
                 exhausted=bool(r["exhausted"]),
                 trace=[(int(a), float(b)) for a, b in json.loads(r["trace"])],
                 error=r["error"],
+                drive=drives.get(r["identity"]),
             )
             out.append(
                 StoredTrial(

@@ -11,6 +11,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from harness.errors import HillbenchError
+
 DEFAULT_ROOT = Path("recordings")
 
 
@@ -54,12 +56,12 @@ def _resolve(args) -> list[Path]:
     from harness.recording import find_recordings
 
     if args.paths and args.latest:
-        raise SystemExit("hillbench view: give PATH or --latest, not both")
+        raise HillbenchError("view: give PATH or --latest, not both")
     if not args.paths:
         found = find_recordings(args.root) if Path(args.root).exists() else []
         if not found:
-            raise SystemExit(
-                f"hillbench view: no recordings under {args.root}/; run a suite first "
+            raise HillbenchError(
+                f"view: no recordings under {args.root}/; run a suite first "
                 f"(hillbench run records the first trial of every cell and searcher)"
             )
         return found[:1]
@@ -69,38 +71,32 @@ def _resolve(args) -> list[Path]:
         if path.is_dir():
             found = find_recordings(path)
             if not found:
-                raise SystemExit(f"hillbench view: no .rrd files under {path}")
+                raise HillbenchError(f"view: no .rrd files under {path}")
             out.append(found[0])  # the newest in that directory
         elif path.is_file():
             out.append(path)
         else:
-            raise SystemExit(f"hillbench view: {path}: no such file or directory")
+            raise HillbenchError(f"view: {path}: no such file or directory")
     return out
 
 
 def run_view(args) -> int:
-    from harness.recording import ViewerError, has_display, rerun_executable
+    from harness.recording import has_display, rerun_executable
 
     paths = _resolve(args)
-    try:
-        if args.web:
-            return _serve_web(args, paths)
-        # the viewer also hosts a gRPC server; keep it on this machine unless told
-        cmd = [rerun_executable(), "--bind", args.bind, *[str(p) for p in paths]]
-        print(" ".join(cmd))
-        if args.dry_run:
-            return 0
-        if not has_display():
-            print(
-                f"hillbench view: no display here (neither DISPLAY nor WAYLAND_DISPLAY is set): "
-                f"pass --web to open it in a browser (served on {args.bind}), or copy "
-                f"{paths[0]} to a machine with a display and run `rerun FILE` there",
-                file=sys.stderr,
-            )
-            return 2
-    except ViewerError as err:
-        print(f"hillbench view: {err}", file=sys.stderr)
-        return 2
+    if args.web:
+        return _serve_web(args, paths)
+    # the viewer also hosts a gRPC server; keep it on this machine unless told
+    cmd = [rerun_executable(), "--bind", args.bind, *[str(p) for p in paths]]
+    print(" ".join(cmd))
+    if args.dry_run:
+        return 0
+    if not has_display():
+        raise HillbenchError(
+            f"view: no display here (neither DISPLAY nor WAYLAND_DISPLAY is set): pass --web "
+            f"to open it in a browser (served on {args.bind}), or copy {paths[0]} to a machine "
+            f"with a display and run `rerun FILE` there"
+        )
     try:
         return subprocess.call(cmd)
     except KeyboardInterrupt:

@@ -21,11 +21,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from urllib.parse import quote
 
+from harness.errors import HillbenchError
+
 LOOPBACK = "127.0.0.1"
 _WILDCARD = ("0.0.0.0", "::", "")
 
 
-class ViewerError(Exception):
+class ViewerError(HillbenchError):
     """A viewer cannot be started here; the message is one line that names the fix."""
 
 
