@@ -50,10 +50,11 @@ from typing import Any
 
 import numpy as np
 
+from harness.errors import HillbenchError
 from harness.plugins import PluginError, Registry, build
+from harness.results import TargetResult, TrialResult, trial_fields
 from harness.space import ControlSpace
 from harness.specs import TrialSpec, canonical
-from harness.trial import TargetResult, TrialResult
 
 #: The keys of ``closed_loop = { ... }`` and what each takes.
 CLOSED_LOOP_KEYS = {
@@ -65,7 +66,7 @@ STOPS = ("end", "collision", "max_steps", "exhausted")
 _WORLD_CACHE_SIZE = 3  # a 10 m corridor's distance field is ~40 MB at 1 mm
 
 
-class ClosedLoopError(ValueError):
+class ClosedLoopError(HillbenchError):
     """A ``closed_loop`` setting or part is unusable. ``key`` is the scenario key to blame
     (``closed_loop.cycles_per_step``, ``world``, ``simulator``)."""
 
@@ -408,7 +409,15 @@ def run_drive(
         listener = None  # a trial recorder that cannot draw drives: the drive runs unrecorded
     if listener is not None:
         listener.drive_start(
-            {"spec": spec, "world": world, "space": space, "closed_loop": loop, "end": end}
+            {
+                "spec": spec,
+                "world": world,
+                "space": space,
+                "closed_loop": loop,
+                "end": end,
+                # predictions from the current pose, for a recorder that draws candidates
+                "simulate": lambda batch: simulator.rollout(space.values(batch)),
+            }
         )
     steps: list[StepResult] = []
     table_total = 0.0
@@ -502,13 +511,7 @@ def run_drive(
     if callable(getattr(world, "describe", None)):
         instance = {**instance, "world": world.describe()}
     result = TrialResult(
-        suite=cell.suite,
-        scenario=cell.scenario,
-        cell=dict(cell.cell),
-        searcher=s_name,
-        searcher_options=dict(spec.searcher.options),
-        trial=spec.trial,
-        seed=spec.seed,
+        **trial_fields(spec),
         n_config=space.n_config,
         budget=loop.budget,
         instance=instance,

@@ -37,9 +37,23 @@ from harness.recording.policy import (
     safe_name,
 )
 from harness.recording.reading import find_recordings, read_properties
-from harness.recording.recorder import PATH_HEIGHT, WALL_HEIGHT, TrialRecorder, plugin_versions
-from harness.recording.scene import APPLICATION_ID, TIMELINE, log_scene, open_stream, plugin_scene
-from harness.recording.style import CostScale, polylines, project
+from harness.recording.recorder import (
+    PATH_HEIGHT,
+    PATH_POINTS_PER_SEGMENT,
+    WALL_HEIGHT,
+    TrialRecorder,
+    plugin_versions,
+)
+from harness.recording.scene import (
+    APPLICATION_ID,
+    TIMELINE,
+    WALL_TOLERANCE,
+    log_scene,
+    open_stream,
+    plugin_scene,
+    wall_mesh,
+)
+from harness.recording.style import GROUND, WALL, CostScale, polylines, project
 from harness.recording.viewers import (
     Viewer,
     ViewerError,
@@ -53,7 +67,11 @@ from harness.recording.viewers import (
 
 __all__ = [
     "APPLICATION_ID",
+    "GROUND",
     "PATH_HEIGHT",
+    "PATH_POINTS_PER_SEGMENT",
+    "WALL",
+    "WALL_TOLERANCE",
     "WALL_HEIGHT",
     "CostScale",
     "DEFAULT_MAX_CYCLES",
@@ -80,4 +98,5 @@ __all__ = [
     "spawn_viewer",
     "spawn_web_viewer",
     "wait_for_port",
+    "wall_mesh",
 ]
