@@ -1,6 +1,7 @@
 """How fast and how small recordings are, measured side by side in one run.
 
-    python benchmarks/bench_recording.py [--cycles 200000] [--trial-budget 20000]
+    python benchmarks/bench_recording.py [--cycles 200000] [--trial-budget 20000] [--repeat 3]
+                                         [--trials-only]
 
 Prints:
   1. cycles per second logged for robot rollouts (the paper's 4-D diff-drive, 241 path points
@@ -11,8 +12,9 @@ Prints:
   2. bytes per cycle in the .rrd file (total, and without the static scene);
   3. the wall time of one recorded trial against the same trial unrecorded (direct
      evaluation, and with the cost table, where the recorder must simulate the paths the
-     table skips).
-Aims (issue 5): >= 100000 cycles/s, < 600 bytes per cycle, recorded trial <= 2x unrecorded.
+     table skips); the best of --repeat runs each, interleaved so both see the same load.
+Aims (issues 5 and 13): >= 100000 cycles/s, < 600 bytes per cycle, a recorded trial <= 2x
+the unrecorded one, with direct and with table evaluation.
 """
 
 from __future__ import annotations
@@ -125,6 +127,10 @@ def main() -> int:
     ap.add_argument("--cycles", type=int, default=200_000)
     ap.add_argument("--naive-cycles", type=int, default=10_000)
     ap.add_argument("--trial-budget", type=int, default=20_000)
+    ap.add_argument("--repeat", type=int, default=3, help="trial timings: the best of N runs")
+    ap.add_argument(
+        "--trials-only", action="store_true", help="only part 3 (recorded vs unrecorded trials)"
+    )
     args = ap.parse_args()
     registry = load_registry()
     rng = np.random.default_rng(0)
@@ -135,68 +141,83 @@ def main() -> int:
         points = parts.simulate(parts.space.sample(rng, 1)).positions.shape[1]
         print(f"robot: 4-D diff-drive, ndiv 5, {points} path points per rollout")
         print()
-        print("1-2. logging robot rollouts")
-        print(
-            f"{'recorder':<34} {'batch':>6} {'cycles':>8} {'cycles/s':>10} {'B/cycle':>8} "
-            f"{'B/cycle (no static)':>20}"
-        )
-        static = None
-        for size in (8, 1024):
-            batches = make_batches(parts, size, 16384, rng)
-            # the static part alone (world mesh, properties, blueprint): a recording of 0 cycles
-            if static is None:
-                empty = TrialRecorder(tmp / "empty.rrd", "empty", max_cycles=0)
-                empty.start({"spec": spec, "parts": parts, "targets": []})
-                empty._close()
-                static = (tmp / "empty.rrd").stat().st_size
-            rec = TrialRecorder(tmp / f"rec-{size}.rrd", f"rec-{size}", max_cycles=0)
-            rec.start({"spec": spec, "parts": parts, "targets": []})
-            seconds = feed(rec, batches, args.cycles)
-            size_b = (tmp / f"rec-{size}.rrd").stat().st_size
-            print(
-                f"{'hillbench (send_columns, chunks)':<34} {size:>6} {args.cycles:>8} "
-                f"{args.cycles / seconds:>10.0f} {size_b / args.cycles:>8.0f} "
-                f"{(size_b - static) / args.cycles:>20.0f}"
-            )
-            seconds = naive(tmp / f"naive-{size}.rrd", batches, args.naive_cycles, parts)
-            size_b = (tmp / f"naive-{size}.rrd").stat().st_size
-            print(
-                f"{'naive (rr.log per cycle)':<34} {size:>6} {args.naive_cycles:>8} "
-                f"{args.naive_cycles / seconds:>10.0f} {size_b / args.naive_cycles:>8.0f} "
-                f"{'':>20}"
-            )
-        print(f"static scene (world mesh, properties, blueprint): {static} bytes")
-        print()
-        print(
-            f"3. one rrhc trial of {args.trial_budget} cycles (stop = budget), recorded "
-            f"(cap {args.trial_budget}) vs unrecorded"
-        )
-        print(
-            f"{'evaluation':<12} {'unrecorded s':>13} {'recorded s':>11} {'ratio':>6} {'file':>10}"
-        )
-        from harness.tables import Tables
+        if not args.trials_only:
+            logging_rates(args, tmp, spec, parts, rng)
+        trial_ratios(args, registry, tmp)
+    return 0
 
-        for evaluation in ("direct", "table"):
-            tables = Tables(cache_dir=tmp / "tables") if evaluation == "table" else None
-            spec = robot_spec(registry, tmp, args.trial_budget, "auto" if tables else "direct")
-            if tables is not None:
-                run_trial(spec, registry, tables=tables)  # build the table outside the timing
-            # the world's distance field is built once per trial in both runs (it is part of
-            # a trial); warm the JIT caches first so neither run pays for compilation
-            run_trial(spec, registry, tables=tables)
+
+def logging_rates(args, tmp: Path, spec, parts, rng) -> None:
+    print("1-2. logging robot rollouts")
+    print(
+        f"{'recorder':<34} {'batch':>6} {'cycles':>8} {'cycles/s':>10} {'B/cycle':>8} "
+        f"{'B/cycle (no static)':>20}"
+    )
+    static = None
+    for size in (8, 1024):
+        batches = make_batches(parts, size, 16384, rng)
+        # the static part alone (world mesh, properties, blueprint): a recording of 0 cycles
+        if static is None:
+            empty = TrialRecorder(tmp / "empty.rrd", "empty", max_cycles=0)
+            empty.start({"spec": spec, "parts": parts, "targets": []})
+            empty._close()
+            static = (tmp / "empty.rrd").stat().st_size
+        rec = TrialRecorder(tmp / f"rec-{size}.rrd", f"rec-{size}", max_cycles=0)
+        rec.start({"spec": spec, "parts": parts, "targets": []})
+        seconds = feed(rec, batches, args.cycles)
+        size_b = (tmp / f"rec-{size}.rrd").stat().st_size
+        print(
+            f"{'hillbench (send_columns, chunks)':<34} {size:>6} {args.cycles:>8} "
+            f"{args.cycles / seconds:>10.0f} {size_b / args.cycles:>8.0f} "
+            f"{(size_b - static) / args.cycles:>20.0f}"
+        )
+        seconds = naive(tmp / f"naive-{size}.rrd", batches, args.naive_cycles, parts)
+        size_b = (tmp / f"naive-{size}.rrd").stat().st_size
+        print(
+            f"{'naive (rr.log per cycle)':<34} {size:>6} {args.naive_cycles:>8} "
+            f"{args.naive_cycles / seconds:>10.0f} {size_b / args.naive_cycles:>8.0f} "
+            f"{'':>20}"
+        )
+    print(f"static scene (world mesh, properties, blueprint): {static} bytes")
+    print()
+
+
+def trial_ratios(args, registry, tmp: Path) -> None:
+    """Part 3: the best of ``--repeat`` runs of each, unrecorded and recorded, side by side."""
+    print(
+        f"3. one rrhc trial of {args.trial_budget} cycles (stop = budget), recorded "
+        f"(cap {args.trial_budget}) vs unrecorded"
+    )
+    print(f"{'evaluation':<12} {'unrecorded s':>13} {'recorded s':>11} {'ratio':>6} {'file':>10}")
+    from harness.tables import Tables
+
+    for evaluation in ("direct", "table"):
+        tables = Tables(cache_dir=tmp / "tables") if evaluation == "table" else None
+        spec = robot_spec(registry, tmp, args.trial_budget, "auto" if tables else "direct")
+        if tables is not None:
+            run_trial(spec, registry, tables=tables)  # build the table outside the timing
+        # the world's distance field is built once per trial in both runs (it is part of
+        # a trial); warm the JIT caches first so neither run pays for compilation
+        run_trial(spec, registry, tables=tables)
+        out = tmp / f"trial-{evaluation}.rrd"
+        warm = TrialRecorder(tmp / "warm.rrd", spec.identity(), max_cycles=args.trial_budget)
+        run_trial(spec, registry, listener=warm, tables=tables)  # imports, caches
+        plain_s, rec_s = [], []
+        for _ in range(args.repeat):  # interleaved, so both see the same machine load
             t0 = time.perf_counter()
             plain = run_trial(spec, registry, tables=tables)
             t1 = time.perf_counter()
-            out = tmp / f"trial-{evaluation}.rrd"
             recorder = TrialRecorder(out, spec.identity(), max_cycles=args.trial_budget)
             recorded = run_trial(spec, registry, listener=recorder, tables=tables)
             t2 = time.perf_counter()
             assert recorded.trace == plain.trace and recorder.error is None
-            print(
-                f"{evaluation:<12} {t1 - t0:>13.3f} {t2 - t1:>11.3f} "
-                f"{(t2 - t1) / (t1 - t0):>6.2f} {out.stat().st_size / 1e6:>8.2f} MB"
-            )
-    return 0
+            plain_s.append(t1 - t0)
+            rec_s.append(t2 - t1)
+        a, b = min(plain_s), min(rec_s)
+        print(
+            f"{evaluation:<12} {a:>13.3f} {b:>11.3f} {b / a:>6.2f} "
+            f"{out.stat().st_size / 1e6:>8.2f} MB"
+        )
 
 
 if __name__ == "__main__":

@@ -523,6 +523,19 @@ class TrialRecorder(TrialListener):
             z = self.scale.height(costs) + 0.004 if costs is not None else 0.0
         return project(self._u(rows), z)
 
+    def _simulate_paths(self, rows: np.ndarray) -> np.ndarray:
+        """Decimated paths of rows the trial did not simulate (table or separable costs): each
+        distinct configuration of the chunk once (a hill climber revisits many)."""
+        if self.space.flat_fits:
+            _, first, inverse = np.unique(
+                self.space.flat(rows), return_index=True, return_inverse=True
+            )
+            distinct = rows[first]
+        else:
+            distinct, inverse = np.unique(rows, axis=0, return_inverse=True)
+        paths = self._decimate(np.asarray(self.parts.simulate(distinct).positions))
+        return paths[inverse.reshape(-1)]
+
     def _decimate(self, positions: np.ndarray) -> np.ndarray:
         """Keep PATH_POINTS_PER_SEGMENT points per control segment (plus the start)."""
         n = positions.shape[1]
@@ -623,11 +636,7 @@ class TrialRecorder(TrialListener):
         if self.has_paths:
             missing = [i for i, r in enumerate(raw) if r[3] is None]
             if missing:  # costs from a table: simulate the paths in one batch per chunk
-                sim = self._decimate(
-                    np.asarray(
-                        self.parts.simulate(np.concatenate([raw[i][1] for i in missing])).positions
-                    )
-                )
+                sim = self._simulate_paths(np.concatenate([raw[i][1] for i in missing]))
                 start = 0
                 filled = list(raw)
                 for i in missing:
@@ -662,7 +671,13 @@ class TrialRecorder(TrialListener):
 
     def _events(self, at: int, events: list) -> None:
         # Events wait for the next batch: those collected after ask() announce it (a sweep
-        # needs its rows), those collected after tell() (moves) are drawn at ``at``.
+        # needs its rows), those collected after tell() (moves) are drawn at ``at``. In
+        # parallel coordinates a sweep is shown by the trail of candidates: only counted.
+        if self._parallel:
+            kept = [ev for ev in events if ev.kind != "sweep"]
+            if len(kept) < len(events):
+                self.counts["sweep"] = self.counts.get("sweep", 0) + len(events) - len(kept)
+            events = kept
         self._pending.extend((at, ev) for ev in events)
 
     def _count(self, kind: str, drawn: bool) -> bool:
