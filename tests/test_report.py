@@ -5,6 +5,7 @@ from __future__ import annotations
 import base64
 import io
 import re
+import textwrap
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -14,7 +15,7 @@ from helpers import THREE, bowl, result, serial_run, suite
 
 from harness.cli import main
 from harness.commands import run as run_command
-from harness.results import TargetResult
+from harness.results import TargetResult, TrialResult
 from harness.specs import CellSpec, Component, Target, TrialSpec
 from harness.store import PlanEntry, ResultsStore
 
@@ -197,3 +198,205 @@ def test_export_out_is_a_directory_as_for_run_and_report(filled, capsys):
     assert main(["export", "--db", str(db), "--out", str(tmp / "t.csv")]) == 2  # a file name
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "--out is a directory" in err and "--file" in err
+
+
+# -- the report reads on its own: hand-made stores --------------------------------------------
+
+
+def _store(db: Path, suite: str, cases: list[tuple[str, int, dict[str, tuple]]], **cell_kw):
+    """A store holding one cell: (searcher, trial, {target: (cycles, K)}) per trial."""
+    n_config = cell_kw.pop("n_config", 81)
+    budget = cell_kw.pop("budget", 500)
+    cell = CellSpec(
+        suite=suite,
+        scenario="sc",
+        cell=cell_kw.pop("cell", {"space.ndim": 2}),
+        space={"ndim": 2, "ndiv": 3, "low": 0.0, "high": 1.0},
+        simulator=Component("identity"),
+        heuristic=Component("bowl-cosine", {"f": 6}),
+        world=None,
+        targets=tuple(Target(float(t)) for t in cases[0][2]),
+        budget=budget,
+    )
+    items, entries = [], []
+    for name, k, targets in cases:
+        spec = TrialSpec(cell, Component(name), k, 0)
+        r = TrialResult(
+            suite=suite,
+            scenario="sc",
+            cell=dict(cell.cell),
+            searcher=name,
+            searcher_options={},
+            trial=k,
+            seed=spec.seed,
+            n_config=n_config,
+            budget=budget,
+            instance={},
+            targets={t: TargetResult(t, float(t), 1e-9, c, kk) for t, (c, kk) in targets.items()},
+            best_cost=0.0,
+            cycles=budget,
+            distinct=10,
+            wall_s=0.0,
+            trace=[(1, 1.0)],
+        )
+        ident = spec.identity({"x": "1"})
+        items.append((ident, spec, r))
+        entries.append(PlanEntry(suite, "sc", dict(cell.cell), ident))
+    with ResultsStore.open(db) as store:
+        store.put(items)
+        store.plan(store.begin_run(["test"], "serial", 1, {}, None, "0"), entries)
+
+
+def _report(tmp_path, cases, build=None, **kw):
+    from harness.report import build_report
+
+    tmp_path.mkdir(parents=True, exist_ok=True)
+    db = tmp_path / "r.sqlite"
+    _store(db, "hand", cases, **kw)
+    with ResultsStore.open(db) as store:
+        paths = build_report(store, tmp_path / "out", recordings=[], **(build or {}))
+    return paths, paths.md.read_text()
+
+
+def test_report_of_a_huge_space(tmp_path):
+    cases = [(s, k, {"0": (10 + k, 1)}) for s in ("rrhc", "random") for k in range(3)]
+    _, md = _report(tmp_path, cases, n_config=65**400)
+    assert "1.463e725" in md  # n_config, exact to four digits
+    assert "e-725" in md  # mean / n_config, from logarithms
+    assert "OverflowError" not in md
+
+
+def test_coincident_targets_collapse_to_one_row_with_its_sentence(tmp_path):
+    same = [
+        (s, k, {"0": (10 + k, 1), "0.05": (10 + k, 1)})
+        for s in ("rrhc", "random")
+        for k in range(3)
+    ]
+    _, md = _report(tmp_path, same)
+    rows = [line for line in md.splitlines() if line.startswith("| space.ndim=2 |")]
+    assert len(rows) == 2 and all("| 0, 0.05 |" in r for r in rows)
+    assert "Targets 0 and 0.05 coincide in every cell of sc" in md
+    assert "The 0.05 benchmark on dyadic grids" in md  # the explanation goes in the notes
+    differ = [
+        (s, k, {"0": (10 + k, 1), "0.05": (5 + k, 4)}) for s in ("rrhc", "random") for k in range(3)
+    ]
+    _, md = _report(tmp_path / "b", differ)
+    assert len([x for x in md.splitlines() if x.startswith("| space.ndim=2 |")]) == 4
+    assert "coincide in" not in md
+
+
+def test_a_searcher_with_no_success_stays_in_the_ecdf_legend(tmp_path):
+    cases = [("rrhc", k, {"0": (10 + k, 1)}) for k in range(3)]
+    cases += [("random", k, {"0": (None, 1)}) for k in range(3)]
+    paths, md = _report(tmp_path, cases)
+    (svg,) = [p.with_suffix(".svg") for p in paths.images if p.name.startswith("ecdf-")]
+    text = svg.read_text()
+    assert "random: 0/3 reached" in text and "rrhc: 3/3 reached" in text and "budget" in text
+    # censored: a lower bound with the budget, no interval, and an ERT-based speed-up
+    assert "| ≥500 (budget 500) |" in md and "x ERT (none reached)" in md
+
+
+def test_table_and_report_print_the_same_digits(tmp_path):
+    from harness.summary import format_table
+
+    rng = np.random.default_rng(7)
+    cases = [
+        (s, k, {"0": (int(rng.integers(1, 400)) if s == "rrhc" or k % 3 else None, 1)})
+        for s in ("rrhc", "grid-refinement", "random")
+        for k in range(9)
+    ]
+    _, md = _report(tmp_path, cases)
+    with ResultsStore.open(tmp_path / "r.sqlite") as store:
+        table = format_table(store.load_latest())
+    from harness.summary import ert_text, mean_text, per_config_text, table_rows
+
+    with ResultsStore.open(tmp_path / "r.sqlite") as store:
+        rows, _ = table_rows(store.load_latest())
+    assert len(rows) == 3
+    for r in rows:
+        for text in (mean_text(r), per_config_text(r), ert_text(r)):
+            assert text in table and text in md, text
+
+
+def test_a_section_can_be_appended(tmp_path):
+    from harness.report import SECTIONS
+
+    def closed_loop(ctx, doc):
+        doc.h(2, "Closed loop")
+        doc.p(f"{len(ctx.rows)} rows seen")
+
+    cases = [("rrhc", k, {"0": (10 + k, 1)}) for k in range(2)]
+    _, md = _report(tmp_path, cases, build={"sections": [*SECTIONS, closed_loop]})
+    assert md.rstrip().endswith("1 rows seen") and "## Closed loop" in md
+
+
+def test_the_results_doc_runs_a_suite_from_python_with_its_tables(tmp_path, monkeypatch, capsys):
+    doc = (Path(__file__).parents[1] / "docs" / "results.md").read_text()
+    blocks = re.findall(r"```python\n(.*?)```", doc, flags=re.S)
+    (block,) = [textwrap.dedent(b) for b in blocks if "run_suite" in b]
+    monkeypatch.chdir(tmp_path)  # from any folder
+    monkeypatch.setenv("HILLBENCH_CACHE", str(tmp_path / "cache"))
+    # a robot cell with target "global" (it needs the exact table), serially; else verbatim
+    (tmp_path / "global.toml").write_text(ROBOT_GLOBAL)
+    block = block.replace('scenarios / "quick.toml"', 'Path("global.toml")')
+    block = block.replace('executor="process"', 'executor="serial"')
+    assert "global.toml" in block and "serial" in block
+    scope: dict = {}
+    exec(compile(block, "docs/results.md", "exec"), scope)
+    results = scope["done"].results
+    assert len(results) == 4 and all(r.targets["global"].K for r in results)
+    assert all(r.targets["global"].cycles is not None for r in results)
+    assert "global" in capsys.readouterr().out
+    assert (tmp_path / "hillbench-results" / "report.html").is_file()
+
+
+ROBOT_GLOBAL = """
+[suite]
+name = "doc"
+trials = 2
+seed = 1
+
+[[scenario]]
+name = "wide"
+space = { ndim = 3, ndiv = 2, low = -2.1, high = 2.1 }
+simulator = "diff-drive"
+heuristic = "path-clearance"
+world = { name = "perlin-corridor", preset = "wide" }
+targets = ["global"]
+budget = 2000
+searchers = ["rrhc", "grid-refinement"]
+"""
+
+
+def test_a_cell_label_keeps_the_scenario_order_of_its_keys(tmp_path):
+    # the recorder writes recordings/<suite>/<scenario>/<CellSpec.label>/...: the same text
+    cases = [("rrhc", k, {"0": (10 + k, 1)}) for k in range(2)]
+    _, md = _report(tmp_path, cases, cell={"space.ndim": 2, "heuristic.f": 6})
+    assert "| space.ndim=2,heuristic.f=6 |" in md and "heuristic.f=6,space.ndim" not in md
+
+
+def test_recording_sizes_are_labelled_in_binary_units():
+    from harness.commands.view import _size
+
+    assert _size(512) == "512 B" and _size(150 * 1024) == "150.0 KiB"
+    assert _size(3 * 1024**2) == "3.0 MiB"
+
+
+def test_the_report_explains_each_suite_and_scenario_and_the_papers_claims(filled):
+    from harness.report import build_report
+
+    tmp, db = filled
+    with ResultsStore.open(db) as store:
+        md = build_report(store, tmp / "explained").md.read_text()
+    # a headline per suite: what was compared and the main result with its interval
+    assert re.search(r"Compared rrhc, grid-refinement and random on \d+ cell\(s\)", md)
+    assert "In the largest space (" in md and "Over all cells and targets:" in md
+    # what each scenario is
+    assert "Landscape `bowl-cosine` (f=2) through simulator `identity`. Control space: ndim" in md
+    assert "World `perlin-corridor` (preset=wide)" in md
+    # the paper's section 3 claims beside the measured speed-ups, for each kind of sweep
+    # dims, divs, freq and anytime (which sweeps ndiv too)
+    assert md.count("The paper's claim for this sweep (section 3)") == 4
+    assert "comparable (ndim ≤ 2)" in md and "comparable (ndiv ≤ 5)" in md
+    assert "rrhc faster, by less as f grows" in md
+    assert re.search(r"random / rrhc, target 0: from \S+x to \S+x as f grows; ", md)
