@@ -108,6 +108,29 @@ def hand_random(cycles: int, ndim: int, ndiv: int, *, table: bool, batch: int = 
     return wall / cycles
 
 
+def distinct_share(cycles: int) -> tuple[float, float]:
+    """(seconds per cycle, peak MiB) of the exact distinct count alone, for the codes of a
+    random search of ``cycles`` on ndim 5, ndiv 6, fed in default-size batches."""
+    import tracemalloc
+
+    from harness import ControlSpace
+    from harness.distinct import DistinctCounter
+
+    space = ControlSpace(5, 6)
+    rng = np.random.default_rng(2)
+    batches = [space.flat(space.sample(rng, 16384)) for _ in range(-(-cycles // 16384))]
+    tracemalloc.start()
+    t0 = time.perf_counter()
+    counter = DistinctCounter(space)
+    for codes in batches:
+        counter.add(codes)
+    counter.count()
+    wall = time.perf_counter() - t0
+    peak = tracemalloc.get_traced_memory()[1] / 2**20
+    tracemalloc.stop()
+    return wall / (len(batches) * 16384), peak
+
+
 def hand_one_at_a_time(cycles: int, ndim: int, ndiv: int) -> float:
     """Random search one configuration at a time with numpy: what a plain ask/tell loop costs."""
     rng = np.random.default_rng(1)
@@ -169,7 +192,7 @@ def gfo_loop(cycles: int, ndim: int, ndiv: int) -> float | None:
 
     opt = HillClimbingOptimizer(space, random_state=1)
     t0 = time.perf_counter()
-    opt.search(score, n_iter=cycles, verbosity=[])
+    opt.search(score, n_iter=cycles, memory=False, verbosity=False)  # every call evaluated
     return (time.perf_counter() - t0) / cycles
 
 
@@ -212,6 +235,12 @@ def main() -> None:
     hand_tab = row(
         "hand-written numpy, Eq. 1 from per-dimension tables",
         best_of(lambda: hand_random(n, 5, 6, table=True), r),
+    )
+    share, peak = distinct_share(n)
+    row("  of which the exact distinct count (alone, same codes)", share)
+    print(
+        f"  distinct count: {share / h_rand:.1%} of the random trial, peak {peak:.0f} MiB "
+        f"traced beyond its input (aim < 10%, < 300 MB)"
     )
     print(f"one configuration per round, ndim 5, ndiv 6, {s} cycles (best of {r}):")
     h_one = row(

@@ -26,7 +26,7 @@ import numpy as np
 
 from harness.space import ControlSpace
 
-MERGE_AT = 1 << 23  # codes buffered before a merge into the sorted set (64 MiB of int64)
+MERGE_AT = 1 << 24  # codes buffered before a merge into the sorted set (64 MiB as uint32)
 BYTEMAP_FLUSH = 1 << 20  # codes buffered before they are marked in the byte map
 BYTEMAP_LIMIT = 1 << 26  # spaces up to this many configurations use one byte each
 _SMALL_FLUSH = 1 << 12  # codes from small batches, kept as Python ints until this many
@@ -42,18 +42,32 @@ class DistinctCounter:
         self.code_dtype = np.uint32 if self.n_config <= 2**32 else np.int64
         self._bytemap: np.ndarray | None = None
         self._unique: np.ndarray | None = None  # sorted distinct codes (or rows)
-        self._pending: list[np.ndarray] = []
+        self._pending: list[np.ndarray] = []  # byte-map and row modes
         self._pending_n = 0
         self._small: list[int] = []
+        self.sorted_mode = self.flat and not self.bytemap_mode
+        self._buf = np.empty(0, dtype=self.code_dtype)  # sorted mode: codes, in arrival order
+        self._buf_n = 0
 
     def add(self, codes_or_rows: np.ndarray) -> None:
         """Add a batch: flat int64 codes when the space has them, else ``(n, ndim)`` rows."""
+        if self.sorted_mode:
+            need = self._buf_n + len(codes_or_rows)
+            if need > len(self._buf):
+                grown = np.empty(max(need, 2 * len(self._buf), 1 << 16), dtype=self.code_dtype)
+                grown[: self._buf_n] = self._buf[: self._buf_n]
+                self._buf = grown
+            self._buf[self._buf_n : need] = codes_or_rows  # uint32 when it fits: a faster sort
+            self._buf_n = need
+            if need >= MERGE_AT and need >= self._unique_n():
+                self._merge_buffer()
+            return
         self._pending.append(codes_or_rows)
         self._pending_n += len(codes_or_rows)
         if self.bytemap_mode:
             if self._pending_n >= BYTEMAP_FLUSH:
                 self._merge(final=False)
-        elif self._pending_n >= MERGE_AT and self._pending_n >= self._unique_n():
+        elif self._pending_n >= max(MERGE_AT, self._unique_n()):  # whole rows
             self._merge(final=False)
 
     def add_codes(self, codes: list[int]) -> None:
@@ -64,6 +78,13 @@ class DistinctCounter:
 
     def count(self) -> int:
         self._flush_small()
+        if self.sorted_mode:
+            if self._unique is None:  # everything still buffered: one sort, count the changes
+                codes = self._buf[: self._buf_n]
+                codes.sort()
+                return int(len(codes) > 0) + int(np.count_nonzero(codes[1:] != codes[:-1]))
+            self._merge_buffer()
+            return self._unique_n()
         self._merge(final=True)
         if self._bytemap is not None:
             return int(np.count_nonzero(self._bytemap))
@@ -76,6 +97,18 @@ class DistinctCounter:
         if self._small:
             small, self._small = self._small, []
             self.add(np.array(small, dtype=np.int64))
+
+    def _merge_buffer(self) -> None:
+        """Sort the buffered codes and merge them into the sorted distinct set."""
+        codes = self._buf[: self._buf_n]
+        self._buf_n = 0
+        codes.sort()
+        new = _dedupe_sorted(codes)  # a copy: the buffer is reused
+        if self._unique is not None:
+            both = np.concatenate([self._unique, new])
+            both.sort(kind="stable")  # two sorted runs: timsort merges them in linear time
+            new = _dedupe_sorted(both)
+        self._unique = new
 
     def _merge(self, final: bool) -> None:
         if not self._pending:
@@ -92,12 +125,7 @@ class DistinctCounter:
                 self._bytemap = np.zeros(self.n_config, dtype=np.uint8)
             self._bytemap[new] = 1
             return
-        new = _sorted_unique(new.astype(self.code_dtype))
-        if self._unique is not None:
-            both = np.concatenate([self._unique, new])
-            both.sort(kind="stable")  # two sorted runs: timsort merges them in linear time
-            new = _dedupe_sorted(both)
-        self._unique = new
+        self._unique = _sorted_unique(new)  # a short trial in a byte-map space: no map needed
 
 
 def _sorted_unique(codes: np.ndarray) -> np.ndarray:
@@ -106,8 +134,9 @@ def _sorted_unique(codes: np.ndarray) -> np.ndarray:
 
 
 def _dedupe_sorted(codes: np.ndarray) -> np.ndarray:
+    """The distinct values of sorted ``codes``, always a new array."""
     if len(codes) < 2:
-        return codes
+        return codes.copy()
     keep = np.empty(len(codes), dtype=bool)
     keep[0] = True
     np.not_equal(codes[1:], codes[:-1], out=keep[1:])
