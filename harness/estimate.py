@@ -69,7 +69,8 @@ class SuiteEstimate:
     calibration_s: float
 
     def line(self, workers: int) -> str:
-        """``paper-systematic: 7500 trials, ~1.3e10 cycles, ~12 min on 2 workers (...)``."""
+        """``paper-systematic: 6900 trials to run, ~1.3e10 cycles, ~28 min on 2 workers (...)``
+        (a trial two scenarios share is counted once)."""
         wall = self.seconds / max(1, workers)
         share = self.bound_seconds / self.seconds if self.seconds > 0 else 0.0
         bound = (
@@ -79,7 +80,7 @@ class SuiteEstimate:
             else ""
         )
         return (
-            f"{self.name}: {self.trials} trials, ~{self.cycles:.2g} cycles, "
+            f"{self.name}: {self.trials} trials to run, ~{self.cycles:.2g} cycles, "
             f"~{duration(wall)} on {workers} worker{'s' if workers != 1 else ''} "
             f"(calibrated here in {self.calibration_s:.1f} s{bound})"
         )

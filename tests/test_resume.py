@@ -246,7 +246,9 @@ def test_the_header_counts_what_the_progress_lines_count(tmp_path, capsys):
     assert main([*serial_run(scen, db), "--trials", "1"]) == 0
     capsys.readouterr()
     assert main(serial_run(scen, db)) == 0  # 3 trials a cell now: 2 more of each to run
-    out = capsys.readouterr().out.splitlines()
+    out = [
+        line for line in capsys.readouterr().out.splitlines() if not line.startswith("estimate:")
+    ]
     head = re.search(r"(\d+) trials; (\d+) already stored .*, (\d+) to run", out[0])
     line = re.search(r"(\d+) trials, (\d+) already stored, (\d+) to run", out[1])
     assert head and line and head.groups() == line.groups() == ("24", "8", "16"), out[:2]
