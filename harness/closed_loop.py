@@ -51,10 +51,12 @@ from typing import Any
 import numpy as np
 
 from harness.errors import HillbenchError
+from harness.evaluation import Evaluation
 from harness.plugins import PluginError, Registry, build
 from harness.results import TargetResult, TrialResult, trial_fields
 from harness.space import ControlSpace
 from harness.specs import TrialSpec, canonical
+from harness.trial import SearchLoop
 
 #: The keys of ``closed_loop = { ... }`` and what each takes.
 CLOSED_LOOP_KEYS = {
@@ -223,90 +225,26 @@ class _Search:
 
 def _search(
     searcher: Any,
-    evaluate,
+    evaluation: Evaluation,
     space: ControlSpace,
     budget: int,
-    threshold: float | None,
+    optimum: float | None,
+    tol: float,
     names: tuple[str, str],
     listener: Any = None,
     offset: int = 0,
 ) -> _Search:
-    """One control step: ask/tell until the step's budget is spent (a minimal trial loop,
-    with the trial loop's checks; no targets stop it)."""
-    s_name, h_name = names
-    best, best_row, cycles, hit = math.inf, None, 0, None
-    flats: list[np.ndarray] = []
-    top = space.max_index
-
-    def call(what: str, fn, *args):
-        try:
-            return fn(*args)
-        except Exception as err:
-            raise PluginError(
-                f"searcher {s_name!r} {what}() raised {type(err).__name__}: {err}"
-            ) from err
-
-    exhausted = False
-    while cycles < budget:
-        batch = call("ask", searcher.ask)
-        events = call("pop_events", searcher.pop_events)
-        if listener is not None and events:
-            listener.events(offset + cycles, events)
-        if not isinstance(batch, np.ndarray) or batch.dtype.kind not in "iu" or batch.ndim != 2:
-            raise PluginError(
-                f"searcher {s_name!r} asked a {type(batch).__name__}"
-                f"{f' of dtype {batch.dtype}' if isinstance(batch, np.ndarray) else ''}; "
-                f"expected an integer ndarray of shape (n, {space.ndim})"
-            )
-        if len(batch) == 0:
-            exhausted = True
-            break
-        if batch.shape[1] != space.ndim:
-            raise PluginError(
-                f"searcher {s_name!r} asked a batch of shape {batch.shape}; "
-                f"expected (n, {space.ndim})"
-            )
-        batch = batch.astype(np.int64, copy=False)
-        if not space.contains(batch).all():
-            row = batch[~space.contains(batch)][0]
-            raise PluginError(
-                f"searcher {s_name!r} asked {row.tolist()}, outside the space "
-                f"(indices 0..{top} in each of {space.ndim} dimensions)"
-            )
-        full = batch
-        if len(batch) > budget - cycles:
-            batch = batch[: budget - cycles]
-        costs, rollout = evaluate(batch)
-        if costs.shape != (len(batch),):
-            raise PluginError(
-                f"heuristic {h_name!r} returned {costs.size} costs for a batch of "
-                f"{len(batch)} candidates"
-            )
-        k = int(np.argmin(costs))
-        if not -np.inf < costs[k]:
-            raise PluginError(f"heuristic {h_name!r} returned {costs[k]} among its costs")
-        if costs[k] < best:
-            best, best_row = float(costs[k]), batch[k].copy()
-        if hit is None and threshold is not None:
-            ok = np.flatnonzero(costs <= threshold)
-            if len(ok):
-                hit = cycles + int(ok[0]) + 1
-        flats.append(space.flat(batch) if space.flat_fits else batch)
-        if listener is not None:
-            listener.batch(offset + cycles, batch, costs, rollout)
-        cycles += len(batch)
-        if cycles >= budget:
-            break
-        call("tell", searcher.tell, full, costs)
-        events = call("pop_events", searcher.pop_events)
-        if listener is not None and events:
-            listener.events(offset + cycles, events)
-    if flats:
-        allf = np.concatenate(flats)
-        distinct = len(np.unique(allf) if allf.ndim == 1 else np.unique(allf, axis=0))
-    else:
-        distinct = 0
-    return _Search(best, best_row, cycles, distinct, hit, exhausted)
+    """One control step: the trial loop itself (:class:`harness.trial.SearchLoop`) with the
+    step's budget, run to it whatever it finds; ``hit`` is the cycle the step's optimum was
+    first met."""
+    targets = [] if optimum is None else [TargetResult("optimum", optimum, tol, None, None)]
+    loop = SearchLoop(
+        space, searcher, evaluation, targets, budget,
+        stop_on_targets=False, names=names, listener=listener, offset=offset,
+    )  # fmt: skip
+    loop.run()
+    hit = targets[0].cycles if targets else None
+    return _Search(loop.best, loop.best_row, loop.cycles, loop.seen.count(), hit, loop.exhausted)
 
 
 def shifted_plan(plan: np.ndarray, segments: int) -> np.ndarray:
@@ -400,10 +338,7 @@ def run_drive(
         except Exception as err:
             raise PluginError(f"{what} {name!r} raised {type(err).__name__}: {err}") from err
 
-    def evaluate_direct(batch: np.ndarray):
-        rollout = call("simulator", sim_name, simulator.rollout, space.values(batch))
-        costs = np.asarray(call("heuristic", h_name, heuristic.cost, rollout), dtype=np.float64)
-        return costs, rollout
+    direct = Evaluation(space, heuristic, simulator, (h_name, sim_name))  # simulate and score
 
     if listener is not None and not callable(getattr(listener, "drive_start", None)):
         listener = None  # a trial recorder that cannot draw drives: the drive runs unrecorded
@@ -428,15 +363,11 @@ def run_drive(
         pose = [float(v) for v in simulator.start]
         t_tab = time.perf_counter()
         if tabulate:
-            table = tables.compute(spec, space, heuristic, simulator, evaluate_direct)
-            costs_flat = table.costs
+            table = tables.compute(spec, space, heuristic, simulator, direct.direct)
             optimum = table.minimum
-
-            def evaluate(batch, _c=costs_flat):
-                return _c[space.flat(batch)], None
+            evaluation = Evaluation(space, heuristic, simulator, (h_name, sim_name), table.costs)
         else:
-            optimum = None
-            evaluate = evaluate_direct
+            optimum, evaluation = None, direct
         table_s = time.perf_counter() - t_tab
         table_total += table_s
         step_rng = np.random.default_rng(seeds.spawn(1)[0])
@@ -448,10 +379,11 @@ def run_drive(
         t_s = time.perf_counter()
         res = _search(
             searcher,
-            evaluate,
+            evaluation,
             space,
             loop.cycles_per_step,
-            None if optimum is None else optimum + tol,
+            optimum,
+            tol,
             (s_name, h_name),
             listener,
             offset,

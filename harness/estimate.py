@@ -81,7 +81,7 @@ class SuiteEstimate:
         )
         return (
             f"{self.name}: {self.trials} trials to run, ~{self.cycles:.2g} cycles, "
-            f"~{duration(wall)} on {workers} worker{'s' if workers != 1 else ''} "
+            f"~{duration(wall)} on {workers} idle worker{'s' if workers != 1 else ''} "
             f"(calibrated here in {self.calibration_s:.1f} s{bound})"
         )
 

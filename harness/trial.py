@@ -155,7 +155,16 @@ def run_trial(
     targets = _resolve_targets(spec, parts)
     if listener is not None:
         listener.start({"spec": spec, "parts": parts, "targets": targets})
-    loop = _Loop(spec, parts, targets, listener)
+    loop = SearchLoop(
+        parts.space,
+        parts.searcher,
+        parts.evaluation,
+        targets,
+        spec.cell.budget,
+        stop_on_targets=spec.cell.stop == "targets",
+        names=(spec.searcher.name, spec.cell.heuristic.name),
+        listener=listener,
+    )
     loop.run()
     result = _result(spec, parts, targets, loop, time.perf_counter() - t0)
     if listener is not None:
@@ -163,7 +172,9 @@ def run_trial(
     return result
 
 
-def _result(spec: TrialSpec, parts: TrialParts, targets, loop: _Loop, wall: float) -> TrialResult:
+def _result(
+    spec: TrialSpec, parts: TrialParts, targets, loop: SearchLoop, wall: float
+) -> TrialResult:
     heuristic = parts.heuristic
     instance = heuristic.instance() if callable(getattr(heuristic, "instance", None)) else {}
     if parts.world is not None and callable(getattr(parts.world, "describe", None)):
@@ -183,18 +194,38 @@ def _result(spec: TrialSpec, parts: TrialParts, targets, loop: _Loop, wall: floa
     )
 
 
-class _Loop:
-    """The rounds of one trial: the state they share, and one method per step."""
+class SearchLoop:
+    """The rounds of one search: ask, check, cost, account, tell, until the budget is spent,
+    the searcher is exhausted or (``stop_on_targets``) every target is reached.
 
-    def __init__(self, spec: TrialSpec, parts: TrialParts, targets, listener) -> None:
-        self.space = space = parts.space
-        self.searcher = parts.searcher
-        self.evaluation = parts.evaluation
+    A trial is one search (:func:`run_trial`); a closed-loop drive runs one per control step
+    (``harness.closed_loop``), its recorder's cycles shifted by ``offset``. After :meth:`run`:
+    ``cycles``, ``best`` and ``best_row`` (the first configuration that cost ``best``),
+    ``trace``, ``targets[i].cycles``, ``exhausted`` and ``seen.count()`` (distinct).
+    """
+
+    def __init__(
+        self,
+        space: ControlSpace,
+        searcher: Any,
+        evaluation: Evaluation,
+        targets: list[TargetResult],
+        budget: int,
+        *,
+        stop_on_targets: bool,
+        names: tuple[str, str],
+        listener: Any = None,
+        offset: int = 0,
+    ) -> None:
+        self.space = space
+        self.searcher = searcher
+        self.evaluation = evaluation
         self.listener = listener
-        self.s_name = spec.searcher.name
-        self.h_name = spec.cell.heuristic.name
-        self.budget = int(spec.cell.budget)
-        self.stop_on_targets = spec.cell.stop == "targets"
+        self.offset = offset
+        self._on_target = getattr(listener, "target", None)
+        self.s_name, self.h_name = names
+        self.budget = int(budget)
+        self.stop_on_targets = stop_on_targets
         self.targets = targets
         # the loosest target first: a batch that misses it misses every other
         self.pending = sorted(
@@ -202,6 +233,7 @@ class _Loop:
         )
         self.thresholds = [t.value + t.tol for t in targets]
         self.best = np.inf
+        self.best_row: np.ndarray | None = None
         self.trace: list[tuple[int, float]] = []
         self.cycles = 0
         self.exhausted = False
@@ -267,7 +299,7 @@ class _Loop:
                 f"searcher {self.s_name!r} pop_events() raised {type(err).__name__}: {err}"
             ) from err
         if events and self.listener is not None:
-            self.listener.events(self.cycles, events)
+            self.listener.events(self.offset + self.cycles, events)
 
     def _outside(self, row: list[int]) -> PluginError:
         return PluginError(
@@ -309,16 +341,17 @@ class _Loop:
             run = np.minimum(np.minimum.accumulate(costs[:used]), self.best)
             prev = np.concatenate(([self.best], run[:-1]))
             start = self.cycles + 1
-            self.trace.extend(
-                (start + k, float(run[k])) for k in np.flatnonzero(run < prev).tolist()
-            )
+            better = np.flatnonzero(run < prev)
+            self.trace.extend((start + k, float(run[k])) for k in better.tolist())
+            if len(better):
+                self.best_row = batch[better[-1]].copy()
             self.best = min(self.best, float(run[-1]))
         if used < n:
             batch = batch[:used]
             codes = None if codes is None else codes[:used]
         self.seen.add(batch if codes is None else codes)
         if self.listener is not None:
-            self.listener.batch(self.cycles, batch, costs[:used], rollout)
+            self.listener.batch(self.offset + self.cycles, batch, costs[:used], rollout)
         self.cycles += used
         return costs, done
 
@@ -330,8 +363,8 @@ class _Loop:
             first = first_at(self.thresholds[i])
             target = self.targets[i]
             target.cycles = self.cycles + first + 1
-            if self.listener is not None:
-                self.listener.target(target.label, target.cycles, float(costs[first]))
+            if self._on_target is not None:
+                self._on_target(target.label, self.offset + target.cycles, float(costs[first]))
         if self.stop_on_targets and not self.pending:
             return max(t.cycles for t in self.targets) - self.cycles, True
         return n, False
@@ -354,10 +387,13 @@ class _Loop:
         best = self.best
         if bmin < best:
             start = self.cycles + 1
+            row = -1
             for k in range(used):
                 if costs[k] < best:
-                    best = costs[k]
+                    best, row = costs[k], k
                     self.trace.append((start + k, best))
+            if row >= 0:
+                self.best_row = batch[row].copy()
             self.best = best
         if used < n:
             batch = batch[:used]
@@ -367,7 +403,7 @@ class _Loop:
         else:  # as ints: a million tiny arrays would cost more than their codes
             self.seen.add_codes(codes.tolist())
         if self.listener is not None:
-            self.listener.batch(self.cycles, batch, costs_array[:used], rollout)
+            self.listener.batch(self.offset + self.cycles, batch, costs_array[:used], rollout)
         self.cycles += used
         return costs_array, done
 

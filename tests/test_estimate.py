@@ -54,7 +54,7 @@ def test_a_capped_pilot_is_extrapolated_and_says_so(registry):
     (est,) = calibrate([spec], registry, pilot_cycles=20_000).values()
     assert est.capped == 1.0 and est.cycles == 3_000_000
     line = summarize("s", [spec] * 4, {group_of(spec): est}, 1.0).line(2)
-    assert re.match(r"s: 4 trials to run, ~1.2e\+07 cycles, ~.+ on 2 workers \(calibrated", line)
+    assert re.match(r"s: 4 trials to run, ~1.2e\+07 cycles, ~.+ on 2 idle workers \(calibrated", line)
     assert "100% of it extrapolated from pilots cut short, at random search's pace" in line
     # a reachable target: random search's n_config / K, here K = 1 of 65**3 = 274,625
     cell = _cell(budget=3_000_000, ndim=3, ndiv=6, targets=(0.0,))
@@ -117,7 +117,7 @@ def test_validate_prints_the_estimate(tmp_path, capsys):
     scenario = _scenario(tmp_path)
     assert main(["validate", str(scenario), "--jobs", "2"]) == 0
     out = capsys.readouterr().out
-    assert re.search(r"estimate: est: 2 trials to run, ~\d.*cycles, ~\d+ s on 2 workers", out)
+    assert re.search(r"estimate: est: 2 trials to run, ~\d.*cycles, ~\d+ s on 2 idle workers", out)
     assert main(["validate", str(scenario), "--no-estimate"]) == 0
     assert "estimate" not in capsys.readouterr().out
 
