@@ -129,7 +129,7 @@ def test_run_prints_the_estimate_before_the_first_trial(tmp_path, capsys):
     out = capsys.readouterr().out.splitlines()
     header = next(i for i, line in enumerate(out) if line.startswith("hillbench "))
     assert re.match(
-        r"estimate: est: 2 trials to run, ~\d.*cycles, ~\d+ s on 1 worker \(", out[header + 1]
+        r"estimate: est: 2 trials to run, ~\d.*cycles, ~\d+ s on 1 idle worker \(", out[header + 1]
     )
     db.unlink()
     assert main([*args, "--no-report", "--no-estimate"]) == 0
