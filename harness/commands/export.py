@@ -14,19 +14,15 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from harness.commands import add_db_option
 from harness.errors import HillbenchError
 from harness.records import FORMATS, record, write_records
-from harness.store import DEFAULT_DB, ResultsStore
+from harness.store import ResultsStore
 
 
 def add_parser(sub) -> None:
     p = sub.add_parser("export", help="write the per-trial table of the results store")
-    p.add_argument(
-        "--db",
-        metavar="PATH",
-        default=str(DEFAULT_DB),
-        help=f"results database (default: {DEFAULT_DB})",
-    )
+    add_db_option(p)
     p.add_argument(
         "--format",
         choices=FORMATS,

@@ -4,18 +4,14 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from harness.commands import add_db_option
 from harness.errors import HillbenchError
-from harness.store import DEFAULT_DB, ResultsStore, StoreError
+from harness.store import ResultsStore, StoreError
 
 
 def add_parser(sub) -> None:
     p = sub.add_parser("report", help="write report.md, report.html and figures from the store")
-    p.add_argument(
-        "--db",
-        metavar="PATH",
-        default=str(DEFAULT_DB),
-        help=f"results database (default: {DEFAULT_DB})",
-    )
+    add_db_option(p)
     p.add_argument(
         "--out",
         metavar="DIR",
