@@ -254,6 +254,14 @@ def format_table(trials: Iterable[Any]) -> str:
 
     ``trials``: TrialResults or StoredTrials.
     """
+    trials = list(trials)
+    results = [getattr(t, "result", t) for t in trials]
+    if any(r.drive is not None for r in results):  # closed-loop drives: a table of their own
+        from harness.drive_report import format_drives
+
+        rest = [t for t, r in zip(trials, results, strict=True) if r.drive is None]
+        drives = [r for r in results if r.drive is not None]
+        return "\n\n".join(([format_table(rest)] if rest else []) + [format_drives(drives)])
     rows, ups = table_rows(trials)
     head = [
         "scenario",
