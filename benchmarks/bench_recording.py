@@ -90,7 +90,7 @@ def naive(path: Path, batches, cycles: int, parts) -> float:
     """The same entities, one ``rr.log`` call per entity per cycle."""
     import rerun as rr
 
-    from harness.recording import CostScale, project
+    from harness.recording import CostScale, polylines
 
     rec = rr.RecordingStream("hillbench", recording_id="naive")
     rec.save(str(path))
@@ -102,7 +102,7 @@ def naive(path: Path, batches, cycles: int, parts) -> float:
     k = 0
     while done < cycles:
         rows, costs, rollout = batches[k % len(batches)]
-        pts = project(rows / parts.space.max_index)
+        pts = polylines(rows / parts.space.max_index)  # 4-D: parallel coordinates
         colours = scale.colours(costs)
         for i in range(len(costs)):
             if done >= cycles:
@@ -113,7 +113,7 @@ def naive(path: Path, batches, cycles: int, parts) -> float:
             path3 = np.zeros((len(keep), 3), np.float32)
             path3[:, :2] = rollout.positions[i, keep]
             rec.log("world/candidates", rr.LineStrips3D([path3], colors=[colours[i]]))
-            rec.log("control/candidates", rr.Points3D([pts[i]], colors=[colours[i]]))
+            rec.log("control/candidates", rr.LineStrips2D([pts[i]], colors=[colours[i]]))
             rec.log("cost/candidate", rr.Scalars(costs[i]))
             rec.log("cost/best", rr.Scalars(best))
         k += 1

@@ -618,3 +618,39 @@ def test_scene_items_are_checked():
         check_scene({}, "W")
     with pytest.raises(TypeError, match="item 'x' is a str"):
         check_scene(Scene(items={"x": "wall"}), "W")
+
+
+def _no_display(monkeypatch) -> None:
+    for var in ("DISPLAY", "WAYLAND_DISPLAY", "WAYLAND_SOCKET"):
+        monkeypatch.delenv(var, raising=False)
+    monkeypatch.setattr("harness.recording.viewers.sys.platform", "linux")
+
+
+def test_live_without_a_display_serves_the_web_viewer(monkeypatch):
+    from harness.recording.viewers import start_live_viewer
+
+    _no_display(monkeypatch)
+    said: list[str] = []
+    viewer = start_live_viewer("auto", None, "127.0.0.1", said.append)
+    try:
+        assert viewer.kind == "web" and viewer.web_url.startswith("http://127.0.0.1:")
+        assert "serving the web viewer instead" in said[0]
+        assert any(viewer.web_url in s for s in said)
+        assert _listening_addresses(viewer.pid) == {"127.0.0.1"}
+    finally:
+        viewer.stop()
+
+
+def test_a_live_viewer_that_cannot_start_is_bad_input_not_a_failed_run(tmp_path, monkeypatch):
+    import sqlite3
+
+    from harness.cli import main
+
+    _no_display(monkeypatch)
+    (tmp_path / "s.toml").write_text(textwrap.dedent(BOWL))
+    out = tmp_path / "out"
+    code = main(["run", str(tmp_path / "s.toml"), "--live", "native", "--out", str(out)])
+    assert code == 2
+    with sqlite3.connect(out / "results.sqlite") as db:
+        assert db.execute("SELECT count(*) FROM runs").fetchone()[0] == 0  # nothing begun
+    assert not (out / "recordings").exists()
