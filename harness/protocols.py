@@ -81,6 +81,7 @@ class Heuristic(Protocol):
     - ``count_at_most(threshold: float) -> int | None``: how many configurations cost at
       most ``threshold`` (the ties ``K``), if it can be counted without a full table.
     - ``instance() -> dict``: the trial's drawn instance (Eq. 1: ``d`` as indices), JSON-able.
+    - ``scene() -> harness.scene.Scene``: what a recording draws for it (Eq. 1: its landscape).
     - ``separable_terms() -> ndarray (ndim, 2**ndiv + 1)``: for a cost that depends only on
       the controls and is a sum of per-dimension terms, the term of every grid value along
       every dimension. The harness then costs batches by gathering terms and adding them
@@ -95,6 +96,8 @@ class Heuristic(Protocol):
 class Simulator(Protocol):
     """Predicts the motion for a batch of physical controls ``(batch, ndim)``.
 
+    Optional: ``scene() -> harness.scene.Scene``, what a recording draws for it (a start pose).
+
     Closed-loop drives (harness/closed_loop.py) also need ``start``, the pose every rollout
     begins from (a tuple of floats the harness stores but never reads inside), and
     ``advance(control, segments) -> Rollout``: drive the first ``segments`` entries of one
@@ -106,7 +109,8 @@ class Simulator(Protocol):
 
 
 class World(Protocol):
-    """One environment instance. Any object; ``describe() -> dict`` is used when present.
+    """One environment instance. Any object; ``describe() -> dict`` is used when present, and
+    ``scene() -> harness.scene.Scene`` draws it in recordings (walls, ground, frame).
 
     Closed-loop drives also need ``end`` (the finish line, metres along the course from the
     start), ``progress(points) -> ndarray`` (metres along the course of each point ``(..., 2)``)
