@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sqlite3
 from pathlib import Path
 
 from harness.results import TargetResult, TrialResult, trial_fields
@@ -15,6 +16,20 @@ def serial_run(scenario: Path, db: Path, *extra: str) -> list[str]:
         "run", str(scenario), "--db", str(db), "--executor", "serial",
         "--record", "none", "--no-report", *extra,
     ]  # fmt: skip
+
+
+def stored_trials(db: Path) -> int:
+    """Trials in a results database another process may be writing (0 before it exists)."""
+    if not db.exists():
+        return 0
+    try:
+        con = sqlite3.connect(db, timeout=5)
+        try:
+            return con.execute("SELECT COUNT(*) FROM trials").fetchone()[0]
+        finally:
+            con.close()
+    except sqlite3.OperationalError:  # not created yet
+        return 0
 
 
 def bowl(

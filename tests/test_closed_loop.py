@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import serial_run
+from helpers import serial_run, stored_trials
 
 from harness.cli import main
 from harness.closed_loop import run_drive, shifted_plan
@@ -287,17 +287,6 @@ def register_searchers(register):
 '''
 
 
-def _count(db: Path) -> int:
-    try:
-        con = sqlite3.connect(db, timeout=5)
-        try:
-            return con.execute("SELECT COUNT(*) FROM trials").fetchone()[0]
-        finally:
-            con.close()
-    except sqlite3.OperationalError:
-        return 0
-
-
 def test_a_killed_closed_loop_suite_resumes_to_exactly_the_expected_drives(tmp_path):
     (tmp_path / "hb_slow_cl.py").write_text(SLOW_PLUGIN)
     scen = write_suite(
@@ -317,7 +306,7 @@ def test_a_killed_closed_loop_suite_resumes_to_exactly_the_expected_drives(tmp_p
     )
     try:
         deadline = time.monotonic() + 120
-        while _count(db) < 3 and proc.poll() is None and time.monotonic() < deadline:
+        while stored_trials(db) < 3 and proc.poll() is None and time.monotonic() < deadline:
             time.sleep(0.05)
         assert proc.poll() is None, "the suite finished before it could be killed"
         os.kill(proc.pid, signal.SIGKILL)
@@ -325,7 +314,7 @@ def test_a_killed_closed_loop_suite_resumes_to_exactly_the_expected_drives(tmp_p
     finally:
         with contextlib.suppress(ProcessLookupError):
             os.killpg(proc.pid, signal.SIGKILL)
-    stored = _count(db)
+    stored = stored_trials(db)
     assert 0 < stored < 12
     done = subprocess.run(args, env=env, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr

@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 
 import pytest
-from helpers import NDIM_1_2, bowl, serial_run, suite
+from helpers import NDIM_1_2, bowl, serial_run, stored_trials, suite
 
 from harness.cli import main
 from harness.plugins import load_registry
@@ -87,19 +87,6 @@ def plugin_dir(tmp_path, monkeypatch):
     return tmp_path
 
 
-def _count(db: Path) -> int:
-    if not db.exists():
-        return 0
-    try:
-        con = sqlite3.connect(db, timeout=5)
-        try:
-            return con.execute("SELECT COUNT(*) FROM trials").fetchone()[0]
-        finally:
-            con.close()
-    except sqlite3.OperationalError:  # not created yet
-        return 0
-
-
 def _cli(*args: str) -> list[str]:
     return [sys.executable, "-m", "harness.cli", "--plugin", "hb_slow_plugin", "run", *args]
 
@@ -115,7 +102,7 @@ def _slow_run(plugin_dir: Path, stored: int):
         args, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True
     )
     deadline = time.monotonic() + 60
-    while _count(db) < stored and proc.poll() is None and time.monotonic() < deadline:
+    while stored_trials(db) < stored and proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.05)
     assert proc.poll() is None, "the suite finished before it could be stopped"
     return proc, scen, db, args, env
@@ -129,7 +116,7 @@ def test_a_killed_suite_resumes_with_every_trial_exactly_once(plugin_dir):
     finally:
         with contextlib.suppress(ProcessLookupError):
             os.killpg(proc.pid, signal.SIGKILL)  # then its orphaned workers
-    stored = _count(db)
+    stored = stored_trials(db)
     total = 3 * 2 * 10
     assert 0 < stored < total
 
@@ -227,7 +214,7 @@ def test_ctrl_c_stops_the_run_says_interrupted_once_and_keeps_what_finished(plug
     assert proc.returncode == 130, err
     lines = [ln for ln in err.decode().splitlines() if "interrupted" in ln]
     assert len(lines) == 1, err.decode()
-    stored = _count(db)
+    stored = stored_trials(db)
     assert f"{stored} trials finished this run and are stored" in lines[0]
     con = sqlite3.connect(db)
     assert con.execute("SELECT status FROM runs").fetchall() == [("interrupted",)]
