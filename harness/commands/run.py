@@ -103,7 +103,24 @@ def add_parser(sub) -> None:
         metavar="MAX",
         help="record the per-cycle data of at most MAX cycles a trial (0: no cap; default 20000)",
     )
-    p.add_argument("--live", action="store_true", help="stream recordings to a Rerun viewer")
+    p.add_argument(
+        "--live",
+        nargs="?",
+        const="auto",
+        default=None,
+        metavar="auto|native|web",
+        help="stream recordings to a viewer while they run: native (a window), web (the web "
+        "viewer, served on 127.0.0.1; open the printed URL), auto (default: native when there "
+        "is a display, else web)",
+    )
+    p.add_argument("--port", type=int, help="with --live: the viewer's port (default: a free one)")
+    p.add_argument(
+        "--bind",
+        default="127.0.0.1",
+        metavar="ADDRESS",
+        help="with --live: the address the viewer listens on (default: %(default)s, this "
+        "machine only)",
+    )
     p.add_argument("--connect", metavar="URL", help="stream recordings to the Rerun viewer at URL")
     p.add_argument("--no-report", action="store_true", help="do not write the report")
     p.add_argument(
@@ -117,13 +134,17 @@ def add_parser(sub) -> None:
 def run(args) -> int:
     if args.dask_scheduler and args.executor != "dask":
         raise RunError("--dask-scheduler needs --executor dask")
+    _live_mode(args)
     registry = load_registry(args.plugin)
     suites = _load_suites(args, registry)
-    policy = _recording_policy(args)
     out_dir = Path(args.out) if args.out else DEFAULT_DIR
+    # recordings belong to the run's results directory when one is given
+    policy = _recording_policy(args, out_dir / "recordings" if args.out else DEFAULT_RECORDINGS)
     db_path = Path(args.db) if args.db else out_dir / "results.sqlite"
     say = (lambda *a, **k: None) if args.quiet else print
     with ResultsStore.open(db_path) as store:  # fails here, before any work, if unusable
+        if policy is not None:  # before the run is begun: a viewer that cannot start is
+            policy.start()  # bad input (ViewerError, exit 2), never a run stored as error
         previous = _terminate_as_interrupt()
         progress = SuiteProgress("quiet" if args.quiet else "auto")
         try:
@@ -181,7 +202,18 @@ def _load_suites(args, registry):
     return suites
 
 
-def _recording_policy(args):
+def _live_mode(args) -> None:
+    """``--live FILE`` is a bare ``--live`` followed by a scenario file."""
+    from harness.recording.policy import LIVE_MODES
+
+    if args.live is not None and args.live not in LIVE_MODES:
+        if not Path(args.live).exists():
+            raise RunError(f"--live {args.live}: expected one of {', '.join(LIVE_MODES)}")
+        args.files.insert(0, args.live)
+        args.live = "auto"
+
+
+def _recording_policy(args, root: Path = DEFAULT_RECORDINGS):
     from harness.recording import RecordingPolicy
 
     mode = args.record or "first"
@@ -193,9 +225,11 @@ def _recording_policy(args):
         policy = RecordingPolicy(
             mode=mode,
             max_cycles=args.record_cycles,
-            root=str(DEFAULT_RECORDINGS),
-            live=bool(args.live),
+            root=str(root),
+            live=args.live or False,
             connect=args.connect,
+            port=args.port,
+            bind=args.bind,
         )
     except ValueError as err:
         raise RunError(str(err)) from err
@@ -287,7 +321,8 @@ def _recordings_line(policy, suites) -> str:
     dirs = [policy.root / safe_name(s.name) for s in suites]
     rrds = [f for d in dirs for f in d.glob("**/*.rrd")]
     where = dirs[0] if len(dirs) == 1 else policy.root
+    root = "" if policy.root == DEFAULT_RECORDINGS else f" {policy.root}"
     return (
-        f"recordings: {where}/  ({len(rrds)} .rrd files; "
-        f"`hillbench recordings` lists them, `hillbench view --latest` opens the newest)"
+        f"recordings: {where}/  ({len(rrds)} .rrd files; `hillbench recordings{root}` lists "
+        f"them, `hillbench view{' --root' + root if root else ''} --latest` opens the newest)"
     )

@@ -101,6 +101,14 @@ class DiffDrive:
         _arcs_nb(x0, y0, th0, controls, inverse, dx, dy, self.s_local, seg, pos, head)
         return Rollout(controls=controls, positions=pos, headings=head, travel=self.travel)
 
+    def scene(self):
+        """What a recording draws (``harness.scene``): the start pose, where every path begins."""
+        from harness.scene import Arrows, Scene
+
+        x, y, heading = self.start
+        arrow = [[0.12 * math.cos(heading), 0.12 * math.sin(heading), 0.0]]
+        return Scene(items={"start": Arrows([[x, y, 0.012]], arrow, width=0.012, labels=["start"])})
+
     def advance(self, control: np.ndarray, segments: int) -> Rollout:
         """Drive the first ``segments`` curvatures of ``control`` (ndim,) from ``start`` and
         make the pose reached the new ``start``. Returns the driven path as a one-row
