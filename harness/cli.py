@@ -9,7 +9,7 @@ import sys
 from harness.errors import BAD_INPUT, INTERRUPTED, HillbenchError
 
 #: Subcommand modules, each with ``add_parser(subparsers)`` that sets ``func`` on its parser.
-COMMANDS = ["run", "validate", "plugins", "export", "report", "view"]
+COMMANDS = ["run", "validate", "plugins", "export", "report", "view", "recordings"]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -376,7 +376,7 @@ def test_a_cell_label_keeps_the_scenario_order_of_its_keys(tmp_path):
 
 
 def test_recording_sizes_are_labelled_in_binary_units():
-    from harness.commands.view import _size
+    from harness.commands.recordings import _size
 
     assert _size(512) == "512 B" and _size(150 * 1024) == "150.0 KiB"
     assert _size(3 * 1024**2) == "3.0 MiB"
