@@ -56,7 +56,7 @@ from harness.plugins import PluginError, Registry, build
 from harness.results import TargetResult, TrialResult, trial_fields
 from harness.space import ControlSpace
 from harness.specs import TrialSpec, canonical
-from harness.trial import SearchLoop
+from harness.trial import SearchLoop, build_models
 
 #: The keys of ``closed_loop = { ... }`` and what each takes.
 CLOSED_LOOP_KEYS = {
@@ -310,16 +310,7 @@ def run_drive(
     loop = parse_closed_loop(cell.closed_loop, space.ndim)
     world_rng, heuristic_rng, searcher_rng = spec.rngs()
     world = _world(spec, registry, world_rng) if cell.world is not None else None
-    heuristic = build(
-        registry.get("heuristic", cell.heuristic.name),
-        space,
-        heuristic_rng,
-        world,
-        **cell.heuristic.options,
-    )
-    simulator = build(
-        registry.get("simulator", cell.simulator.name), space, world, **cell.simulator.options
-    )
+    heuristic, simulator = build_models(cell, registry, space, world, heuristic_rng)
     try:
         check_parts(world, simulator, cell.world.name if cell.world else None, cell.simulator.name)
     except ClosedLoopError as err:

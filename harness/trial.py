@@ -65,13 +65,9 @@ class TrialParts:
     evaluation: Evaluation | None = None  # what ``evaluate`` calls (its ``mode`` says which)
 
 
-def build_parts(spec: TrialSpec, registry: Registry, tables=None) -> TrialParts:
-    cell = spec.cell
-    space = ControlSpace(**cell.space)
-    world_rng, heuristic_rng, searcher_rng = spec.rngs()
-    world = None
-    if cell.world is not None:
-        world = build(registry.get("world", cell.world.name), world_rng, **cell.world.options)
+def build_models(cell, registry: Registry, space: ControlSpace, world, heuristic_rng):
+    """The cell's heuristic (its instance drawn from ``heuristic_rng``) and simulator, for the
+    world given: what a trial and a closed-loop drive both build."""
     heuristic = build(
         registry.get("heuristic", cell.heuristic.name),
         space,
@@ -82,6 +78,17 @@ def build_parts(spec: TrialSpec, registry: Registry, tables=None) -> TrialParts:
     simulator = build(
         registry.get("simulator", cell.simulator.name), space, world, **cell.simulator.options
     )
+    return heuristic, simulator
+
+
+def build_parts(spec: TrialSpec, registry: Registry, tables=None) -> TrialParts:
+    cell = spec.cell
+    space = ControlSpace(**cell.space)
+    world_rng, heuristic_rng, searcher_rng = spec.rngs()
+    world = None
+    if cell.world is not None:
+        world = build(registry.get("world", cell.world.name), world_rng, **cell.world.options)
+    heuristic, simulator = build_models(cell, registry, space, world, heuristic_rng)
     searcher = build(
         registry.get("searcher", spec.searcher.name), space, searcher_rng, **spec.searcher.options
     )
