@@ -20,15 +20,12 @@ the start and the finish line. Properties ``hillbench`` (names, seed, identity) 
 from __future__ import annotations
 
 import math
-import warnings
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from harness.recording import (
     APPLICATION_ID,
-    DEFAULT_MAX_CYCLES,
     GROUND,
     PATH_HEIGHT,
     PATH_POINTS_PER_SEGMENT,
@@ -37,6 +34,7 @@ from harness.recording import (
     WALL_TOLERANCE,
     wall_mesh,
 )
+from harness.recording.guard import GuardedRecording
 from harness.specs import canonical
 
 STEP = "step"
@@ -59,37 +57,15 @@ def _cost_colours(costs: np.ndarray) -> np.ndarray:
     return out
 
 
-class DriveRecorder:
+class DriveRecorder(GuardedRecording):
     """Records one drive (a :class:`harness.closed_loop.DriveListener`). A recording problem
     never fails the drive: it is warned about once, kept in :attr:`error`, and recording stops.
     """
 
-    def __init__(
-        self,
-        path: str | Path,
-        identity: str,
-        max_cycles: int = DEFAULT_MAX_CYCLES,
-        url: str | None = None,
-    ) -> None:
-        self.path = Path(path)
-        self.identity = identity
-        self.max_cycles = int(max_cycles)
-        self.url = url
-        self.error: str | None = None
-        self.recorded = 0
-        self._rec = None
-
     def _guard(self, fn, *args, starting: bool = False) -> None:
         if self._rec is None and not starting:
             return  # not started, or stopped after a problem
-        try:
-            fn(*args)
-        except Exception as err:
-            self.error = f"{type(err).__name__}: {err}"
-            warnings.warn(
-                f"recording {self.path} stopped: {self.error}", RuntimeWarning, stacklevel=3
-            )
-            self._close()
+        super()._guard(fn, *args)
 
     # the listener hooks
     def drive_start(self, context: dict[str, Any]) -> None:

@@ -16,7 +16,6 @@ import importlib.metadata
 import json
 import math
 import time
-import warnings
 from pathlib import Path
 from typing import Any
 
@@ -24,6 +23,7 @@ import numpy as np
 
 from harness.recording import blueprint
 from harness.recording.columns import CHUNK_ROWS, LIVE_FLUSH_S, Columns, send
+from harness.recording.guard import GuardedRecording
 from harness.recording.policy import DEFAULT_MAX_CYCLES, safe_name
 from harness.recording.scene import TIMELINE, log_scene, open_stream, plugin_scene
 from harness.recording.style import (
@@ -101,7 +101,7 @@ _BUFFERS = (
 )
 
 
-class TrialRecorder(TrialListener):
+class TrialRecorder(GuardedRecording, TrialListener):
     """Writes one trial to ``path`` (and streams it to ``url`` when live).
 
     Never lets a recording problem fail the trial: the first exception inside the recorder is
@@ -115,16 +115,10 @@ class TrialRecorder(TrialListener):
         max_cycles: int = DEFAULT_MAX_CYCLES,
         url: str | None = None,
     ) -> None:
-        self.path = Path(path)
-        self.identity = identity
-        self.max_cycles = int(max_cycles)
-        self.url = url
-        self.error: str | None = None
-        self.recorded = 0  # cycles with per-cycle data
+        super().__init__(path, identity, max_cycles, url)
         self.capped = False
         self.counts: dict[str, int] = {}  # events drawn, by kind
         self.skipped: dict[str, int] = {}  # events after the cap, by kind
-        self._rec = None
 
     # -- listener hooks (each guarded) --
 
@@ -146,16 +140,6 @@ class TrialRecorder(TrialListener):
     def end(self, result: TrialResult) -> None:
         if self._rec is not None:
             self._guard(self._end, result)
-
-    def _guard(self, fn, *args) -> None:
-        try:
-            fn(*args)
-        except Exception as err:  # a recording problem must not fail the trial
-            self.error = f"{type(err).__name__}: {err}"
-            warnings.warn(
-                f"recording {self.path} stopped: {self.error}", RuntimeWarning, stacklevel=3
-            )
-            self._close()
 
     # -- start: stream, properties, static scene, blueprint --
 

@@ -1,0 +1,43 @@
+"""What every recorder shares: where it writes, and that a recording problem never fails
+the trial or drive it records (the first one is warned about, kept in ``error``, and
+recording stops)."""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+
+from harness.recording.policy import DEFAULT_MAX_CYCLES
+
+
+class GuardedRecording:
+    """Base of :class:`~harness.recording.recorder.TrialRecorder` and
+    :class:`~harness.drive_recording.DriveRecorder`; subclasses define ``_close``."""
+
+    def __init__(
+        self,
+        path: str | Path,
+        identity: str,
+        max_cycles: int = DEFAULT_MAX_CYCLES,
+        url: str | None = None,
+    ) -> None:
+        self.path = Path(path)
+        self.identity = identity
+        self.max_cycles = int(max_cycles)
+        self.url = url
+        self.error: str | None = None
+        self.recorded = 0  # cycles with per-cycle data
+        self._rec = None
+
+    def _guard(self, fn, *args) -> None:
+        try:
+            fn(*args)
+        except Exception as err:  # a recording problem must not fail what it records
+            self.error = f"{type(err).__name__}: {err}"
+            warnings.warn(
+                f"recording {self.path} stopped: {self.error}", RuntimeWarning, stacklevel=3
+            )
+            self._close()
+
+    def _close(self) -> None:
+        raise NotImplementedError
