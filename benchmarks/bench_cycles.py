@@ -67,13 +67,18 @@ def harness_trial(registry, searcher: Component, ndim: int, ndiv: int, cycles: i
     return wall / cycles
 
 
+def landscape(ndim: int, ndiv: int) -> tuple[np.random.Generator, int, np.ndarray]:
+    """The hand-written rows' Eq. 1 instance: (their generator, 2**ndiv, the centre d)."""
+    rng = np.random.default_rng(1)
+    top = 2**ndiv
+    return rng, top, rng.integers(0, top, size=ndim, endpoint=True) / top
+
+
 def hand_random(cycles: int, ndim: int, ndiv: int, *, table: bool, batch: int = 65536) -> float:
     """Random search by hand: Eq. 1 elementwise or from per-dimension tables, the running
     minimum, and an exact distinct count (one sort of the flat codes at the end)."""
-    rng = np.random.default_rng(1)
-    top = 2**ndiv
+    rng, top, d = landscape(ndim, ndiv)
     npd = top + 1
-    d = rng.integers(0, top, size=ndim, endpoint=True) / top
     terms = (
         A * (np.arange(npd) / top - d[:, None]) ** 2
         - np.cos(W * (np.arange(npd) / top - d[:, None]))
@@ -133,9 +138,7 @@ def distinct_share(cycles: int) -> tuple[float, float]:
 
 def hand_one_at_a_time(cycles: int, ndim: int, ndiv: int) -> float:
     """Random search one configuration at a time with numpy: what a plain ask/tell loop costs."""
-    rng = np.random.default_rng(1)
-    top = 2**ndiv
-    d = rng.integers(0, top, size=ndim, endpoint=True) / top
+    rng, top, d = landscape(ndim, ndiv)
     best = np.inf
     seen = set()
     t0 = time.perf_counter()
@@ -163,9 +166,7 @@ def nevergrad_loop(cycles: int, ndim: int, ndiv: int) -> float | None:
         import nevergrad as ng
     except ImportError:
         return None
-    top = 2**ndiv
-    rng = np.random.default_rng(1)
-    d = rng.integers(0, top, size=ndim, endpoint=True) / top
+    _, top, d = landscape(ndim, ndiv)
     param = ng.p.Array(shape=(ndim,), lower=0, upper=top).set_integer_casting()
     opt = ng.optimizers.DiscreteOnePlusOne(parametrization=param, budget=cycles)
     t0 = time.perf_counter()
@@ -181,9 +182,7 @@ def gfo_loop(cycles: int, ndim: int, ndiv: int) -> float | None:
         from gradient_free_optimizers import HillClimbingOptimizer
     except ImportError:
         return None
-    top = 2**ndiv
-    rng = np.random.default_rng(1)
-    d = rng.integers(0, top, size=ndim, endpoint=True) / top
+    _, top, d = landscape(ndim, ndiv)
     space = {f"x{j}": np.arange(top + 1) for j in range(ndim)}
 
     def score(p):  # gfo maximises
