@@ -592,6 +592,11 @@ class ResultsStore:
             out.extend(self.load_plan(run_id, suite))
         return out
 
+    def stored_by(self, run_id: int) -> int:
+        """Trials (finished or failed) whose stored row was written by run ``run_id``."""
+        q = "SELECT COUNT(*) FROM trials WHERE run_id = ?"
+        return self._conn.execute(q, (run_id,)).fetchone()[0]
+
     def count(self) -> dict[str, int]:
         rows = self._conn.execute("SELECT status, COUNT(*) FROM trials GROUP BY status").fetchall()
         return {status: n for status, n in rows}

@@ -245,8 +245,9 @@ def _execute(ex, tasks, config, plan, store, run_id, progress, recording) -> tup
     except KeyboardInterrupt:
         status = "interrupted"
         ex.abort()  # workers stop now, not after their current task
+        # counted in the store, not by ``ran``: Ctrl-C may land between a commit and the count
         raise Interrupted(
-            f"{ran} trials finished this run and are stored in {store.path}; "
+            f"{store.stored_by(run_id)} trials finished this run and are stored in {store.path}; "
             f"run the same command again to resume"
         ) from None
     finally:
