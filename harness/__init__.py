@@ -5,6 +5,7 @@ This package is the whole API a plugin author imports::
     from harness import hookimpl, BaseSearcher, ControlSpace, Rollout, Event
 """
 
+from harness import closed_loop  # noqa: F401  (registers the closed-loop trial kind)
 from harness.hookspecs import hookimpl, hookspec
 from harness.plugins import PluginError, Registration, Registry, load_registry
 from harness.protocols import BaseSearcher, Event, Heuristic, Rollout, Searcher, Simulator, World

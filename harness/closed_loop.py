@@ -56,7 +56,7 @@ from harness.plugins import PluginError, Registry, build
 from harness.results import TargetResult, TrialResult, trial_fields
 from harness.space import ControlSpace
 from harness.specs import TrialSpec, canonical
-from harness.trial import SearchLoop, build_models
+from harness.trial import TRIAL_KINDS, SearchLoop, build_models
 
 #: The keys of ``closed_loop = { ... }`` and what each takes.
 CLOSED_LOOP_KEYS = {
@@ -454,3 +454,6 @@ def run_drive(
     if listener is not None:
         listener.end(result)
     return result
+
+
+TRIAL_KINDS["closed_loop"] = run_drive

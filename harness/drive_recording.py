@@ -24,17 +24,10 @@ from typing import Any
 
 import numpy as np
 
-from harness.recording import (
-    APPLICATION_ID,
-    GROUND,
-    PATH_HEIGHT,
-    PATH_POINTS_PER_SEGMENT,
-    WALL,
-    WALL_HEIGHT,
-    WALL_TOLERANCE,
-    wall_mesh,
-)
 from harness.recording.guard import GuardedRecording
+from harness.recording.recorder import PATH_HEIGHT, PATH_POINTS_PER_SEGMENT, WALL_HEIGHT
+from harness.recording.scene import APPLICATION_ID, WALL_TOLERANCE, wall_mesh
+from harness.recording.style import GROUND, WALL
 from harness.specs import canonical
 
 STEP = "step"

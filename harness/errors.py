@@ -40,3 +40,9 @@ class Interrupted(HillbenchError):
 
     exit_status = INTERRUPTED
     kind = "interrupted"
+
+
+class ExecutorError(HillbenchError):
+    """An executor could not start or a worker could not set up; the message says how to fix it.
+
+    Raised by :mod:`harness.executors` and by the process pool below it (:mod:`harness.pool`)."""

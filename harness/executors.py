@@ -25,7 +25,7 @@ from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from harness.errors import HillbenchError
+from harness.errors import ExecutorError, HillbenchError
 from harness.plugins import PluginError, Registry, load_registry
 from harness.pool import STOP, TrialTimedOut, WorkerDied, WorkerPool
 from harness.results import TrialResult, failed_result
@@ -36,10 +36,6 @@ from harness.trial import run_trial
 
 EXECUTORS = ("serial", "process", "dask")
 IDLE_S = 5.0  # an executor with nothing finished for this long yields an empty batch
-
-
-class ExecutorError(HillbenchError):
-    """An executor could not start or a worker could not set up; the message says how to fix it."""
 
 
 @dataclass(frozen=True)

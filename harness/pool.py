@@ -31,6 +31,8 @@ from collections.abc import Callable, Iterable, Iterator
 from multiprocessing.connection import Connection, wait
 from typing import Any
 
+from harness.errors import ExecutorError
+
 #: set by :func:`request_stop` (SIGTERM); the pools return as soon as they see it
 STOP = threading.Event()
 #: how long the driver waits at most between looks at timeouts and :data:`STOP`
@@ -268,8 +270,6 @@ class WorkerPool:
         elif kind == "done":
             w.task, w.current = None, None
         elif kind == "error":
-            from harness.executors import ExecutorError
-
             raise ExecutorError(f"a worker could not set up: {value}")
         return True
 
@@ -278,8 +278,6 @@ class WorkerPool:
         if w.current is None and not w.ran_any:
             self._start_deaths += 1
             if self._start_deaths >= START_DEATHS:
-                from harness.executors import ExecutorError
-
                 raise ExecutorError(
                     f"{START_DEATHS} worker processes in a row {reason} before running any "
                     f"trial: a plugin that kills the process when imported? Try --executor serial"

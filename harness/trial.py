@@ -35,6 +35,12 @@ Evaluate = Callable[[np.ndarray], tuple[np.ndarray, Rollout | None]]
 #: ``simulate(batch) -> Rollout``: the simulator's prediction for a batch of index rows
 Simulate = Callable[[np.ndarray], Rollout]
 
+#: The trials that are not one search, by the cell field that makes them so:
+#: ``TRIAL_KINDS["closed_loop"](spec, registry, listener, tables)`` runs a receding-horizon
+#: drive. The drive is built on this module's :class:`SearchLoop`, so it sits above it and
+#: registers itself (:mod:`harness.closed_loop`, imported with the ``harness`` package).
+TRIAL_KINDS: dict[str, Callable[..., TrialResult]] = {}
+
 
 class TrialListener:
     """What a recorder implements; every method is optional. Called only when attached."""
@@ -154,9 +160,7 @@ def run_trial(
     Exceptions raised inside a plugin come out as :class:`PluginError` naming the plugin.
     """
     if spec.cell.closed_loop is not None:  # a receding-horizon drive, not one selection
-        from harness.closed_loop import run_drive
-
-        return run_drive(spec, registry, listener, tables)
+        return TRIAL_KINDS["closed_loop"](spec, registry, listener, tables)
     t0 = time.perf_counter()
     parts = build_parts(spec, registry, tables)
     targets = _resolve_targets(spec, parts)

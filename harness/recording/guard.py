@@ -7,7 +7,8 @@ from __future__ import annotations
 import warnings
 from pathlib import Path
 
-from harness.recording.policy import DEFAULT_MAX_CYCLES
+#: Per-cycle data is recorded for at most this many cycles per trial unless told otherwise.
+DEFAULT_MAX_CYCLES = 20_000
 
 
 class GuardedRecording:

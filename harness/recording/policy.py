@@ -5,15 +5,13 @@ from __future__ import annotations
 import re
 import sys
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
+from harness.drive_recording import DriveRecorder
+from harness.recording.guard import DEFAULT_MAX_CYCLES
+from harness.recording.recorder import TrialRecorder
+from harness.recording.viewers import Viewer, start_live_viewer
 from harness.specs import TrialSpec, path_stem
-
-if TYPE_CHECKING:
-    from harness.recording.recorder import TrialRecorder
-    from harness.recording.viewers import Viewer
-
-DEFAULT_MAX_CYCLES = 20_000
 
 #: How ``--live`` shows the stream: a native window, the web viewer, or pick (native when a
 #: display is found, else web).
@@ -130,8 +128,6 @@ class RecordingPolicy:
         """
         if not self.enabled or not self.live or self.url is not None:
             return
-        from harness.recording.viewers import start_live_viewer
-
         say = say or (lambda text: print(text, file=sys.stderr))
         self.viewer = start_live_viewer(self.live_mode or "auto", self.port, self.bind, say)
         self.url = self.viewer.grpc_url
@@ -146,16 +142,12 @@ class RecordingPolicy:
                 "so the workers know the viewer's URL"
             )
         if spec.cell.closed_loop is not None:  # a receding-horizon drive has its own layout
-            from harness.drive_recording import DriveRecorder
-
             return DriveRecorder(
                 self.path_for(spec),
                 identity,
                 max_cycles=self.max_cycles,
                 url=self.url if self.live else None,
             )
-        from harness.recording.recorder import TrialRecorder
-
         return TrialRecorder(
             self.path_for(spec),
             identity,

@@ -23,8 +23,7 @@ import numpy as np
 
 from harness.recording import blueprint
 from harness.recording.columns import CHUNK_ROWS, LIVE_FLUSH_S, Columns, send
-from harness.recording.guard import GuardedRecording
-from harness.recording.policy import DEFAULT_MAX_CYCLES, safe_name
+from harness.recording.guard import DEFAULT_MAX_CYCLES, GuardedRecording
 from harness.recording.scene import TIMELINE, log_scene, open_stream, plugin_scene
 from harness.recording.style import (
     AXIS,
@@ -42,7 +41,7 @@ from harness.recording.style import (
     project,
     target_colour,
 )
-from harness.specs import TrialSpec, canonical
+from harness.specs import TrialSpec, canonical, path_stem
 from harness.trial import TrialListener, TrialResult
 
 #: Random configurations evaluated once per recording to fix the colour and height scales.
@@ -377,7 +376,7 @@ class TrialRecorder(GuardedRecording, TrialListener):
             static=True,
         )
         for k, t in enumerate(self.targets):
-            path = f"cost/target/{safe_name(t.label)}"
+            path = f"cost/target/{path_stem(t.label)}"
             rec.log(
                 path,
                 rr.SeriesLines(
@@ -787,7 +786,7 @@ class TrialRecorder(GuardedRecording, TrialListener):
             self._text(result.cycles, f"not drawn after the cap: {skipped}", "INFO")
         for t in self.targets:
             rec.send_columns(
-                f"cost/target/{safe_name(t.label)}",
+                f"cost/target/{path_stem(t.label)}",
                 [rr.TimeColumn(TIMELINE, sequence=[max(result.cycles, 1)])],
                 rr.Scalars.columns(scalars=[t.value]),
             )
