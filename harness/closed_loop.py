@@ -52,10 +52,11 @@ import numpy as np
 
 from harness.errors import HillbenchError
 from harness.evaluation import Evaluation
-from harness.plugins import PluginError, Registry, build
+from harness.plugins import PluginError, Registration, Registry, build
 from harness.results import TargetResult, TrialResult, trial_fields
 from harness.space import ControlSpace
 from harness.specs import TrialSpec, canonical
+from harness.tables import Tables, uses_table
 from harness.trial import TRIAL_KINDS, SearchLoop, build_models
 
 #: The keys of ``closed_loop = { ... }`` and what each takes.
@@ -255,26 +256,38 @@ def shifted_plan(plan: np.ndarray, segments: int) -> np.ndarray:
 
 # --------------------------------------------------------------------------- the drive
 
+# --------------------------------------------------------------------------- the world
+
 _WORLDS: OrderedDict[str, Any] = OrderedDict()
 
 
-def _world(spec: TrialSpec, registry: Registry, rng: np.random.Generator):
-    """The trial's world, from a small per-process cache: every searcher and every
-    cycles-per-step cell of a trial index drives the same corridor (its seed depends on the
-    world options and trial index only), and a long corridor's field is costly to build.
-    A world is only read by a drive, never changed."""
+def world_key(spec: TrialSpec, registry: Registry) -> str:
+    """What a drive's world is made from: the world plugin's code (its fingerprint, as in
+    :meth:`~harness.plugins.Registry.trial_code`), its options and the trial's world seed."""
     comp = spec.cell.world
-    reg = registry.get("world", comp.name)
-    key = canonical([comp.describe(), spec.world_seed, reg.origin, registry.versions()])
+    return canonical([registry.fingerprint("world", comp.name), comp.describe(), spec.world_seed])
+
+
+def _world(spec: TrialSpec, registry: Registry, rng: np.random.Generator):
+    """The trial's world, from a small per-process cache keyed by :func:`world_key`: every
+    searcher and every cycles-per-step cell of a trial index drives the same corridor (its seed
+    depends on the world options and trial index only), and a long corridor's distance field
+    costs more to build than a short drive (12 drives on 2 corridors: 3.2 s cached, 13 s not).
+    A world is only read by a drive, never changed."""
+    key = world_key(spec, registry)
     world = _WORLDS.get(key)
     if world is None:
-        world = build(reg, rng, **comp.options)
+        comp = spec.cell.world
+        world = build(registry.get("world", comp.name), rng, **comp.options)
         _WORLDS[key] = world
         while len(_WORLDS) > _WORLD_CACHE_SIZE:
             _WORLDS.popitem(last=False)
     else:
         _WORLDS.move_to_end(key)
     return world
+
+
+# --------------------------------------------------------------------------- the drive
 
 
 class DriveListener:
@@ -295,16 +308,41 @@ class DriveListener:
     def end(self, result: TrialResult) -> None: ...
 
 
-def run_drive(
-    spec: TrialSpec, registry: Registry, listener: Any = None, tables: Any = None
-) -> TrialResult:
-    """Drive the corridor once (the trial ``spec`` of a closed-loop cell).
+def _call(what: str, name: str, fn, *args):
+    """``fn(*args)``, a plugin's method: what it raises comes out as a PluginError naming it."""
+    try:
+        return fn(*args)
+    except Exception as err:
+        raise PluginError(f"{what} {name!r} raised {type(err).__name__}: {err}") from err
 
-    ``listener`` is a :class:`DriveListener` (anything without ``drive_start`` is ignored).
-    Exceptions raised inside a plugin come out as :class:`PluginError` naming the plugin."""
-    from harness.tables import Tables, uses_table
 
-    t0 = time.perf_counter()
+@dataclass
+class _Drive:
+    """What one drive is built from, once, before its first step."""
+
+    spec: TrialSpec
+    space: ControlSpace
+    loop: ClosedLoop
+    world: Any
+    heuristic: Any
+    simulator: Any
+    searcher: Registration
+    direct: Evaluation  # simulate and score
+    tables: Tables
+    tabulate: bool  # each step's landscape is tabulated (the cell's table policy)
+    tol: float  # the tolerance of "found the step's optimum"
+    seeds: np.random.SeedSequence  # step k's searcher: the k-th child
+    end: float
+
+    @property
+    def names(self) -> tuple[str, str, str]:
+        """The searcher, heuristic and simulator names, for error messages."""
+        cell = self.spec.cell
+        return self.spec.searcher.name, cell.heuristic.name, cell.simulator.name
+
+
+def _build_drive(spec: TrialSpec, registry: Registry, tables: Tables | None) -> _Drive:
+    """The drive's parts, checked to be able to drive (a :class:`PluginError` else)."""
     cell = spec.cell
     space = ControlSpace(**cell.space)
     loop = parse_closed_loop(cell.closed_loop, space.ndim)
@@ -315,134 +353,168 @@ def run_drive(
         check_parts(world, simulator, cell.world.name if cell.world else None, cell.simulator.name)
     except ClosedLoopError as err:
         raise PluginError(str(err)) from err
-    s_reg = registry.get("searcher", spec.searcher.name)
-    h_name, sim_name, s_name = cell.heuristic.name, cell.simulator.name, spec.searcher.name
-    tol = next((t.tol for t in cell.targets if t.value == "global"), 1e-9)
-    tables = tables if tables is not None else Tables(cache_dir=False)
-    tabulate = uses_table(cell, heuristic, space.n_config)
-    seeds = searcher_rng.bit_generator.seed_seq
-    end = float(world.end)
+    return _Drive(
+        spec=spec,
+        space=space,
+        loop=loop,
+        world=world,
+        heuristic=heuristic,
+        simulator=simulator,
+        searcher=registry.get("searcher", spec.searcher.name),
+        direct=Evaluation(space, heuristic, simulator, (cell.heuristic.name, cell.simulator.name)),
+        tables=tables if tables is not None else Tables(cache_dir=False),
+        tabulate=uses_table(cell, heuristic, space.n_config),
+        tol=next((t.tol for t in cell.targets if t.value == "global"), 1e-9),
+        seeds=searcher_rng.bit_generator.seed_seq,
+        end=float(world.end),
+    )
 
-    def call(what: str, name: str, fn, *args):
-        try:
-            return fn(*args)
-        except Exception as err:
-            raise PluginError(f"{what} {name!r} raised {type(err).__name__}: {err}") from err
 
-    direct = Evaluation(space, heuristic, simulator, (h_name, sim_name))  # simulate and score
+def _drive_listener(listener: Any, d: _Drive) -> Any:
+    """The listener started on the drive, or None: a trial recorder that cannot draw drives
+    (no ``drive_start``) is dropped, and the drive runs unrecorded."""
+    if listener is None or not callable(getattr(listener, "drive_start", None)):
+        return None
+    space, simulator = d.space, d.simulator
+    listener.drive_start(
+        {
+            "spec": d.spec,
+            "world": d.world,
+            "space": space,
+            "closed_loop": d.loop,
+            "end": d.end,
+            # predictions from the current pose, for a recorder that draws candidates
+            "simulate": lambda batch: simulator.rollout(space.values(batch)),
+        }
+    )
+    return listener
 
-    if listener is not None and not callable(getattr(listener, "drive_start", None)):
-        listener = None  # a trial recorder that cannot draw drives: the drive runs unrecorded
-    if listener is not None:
-        listener.drive_start(
-            {
-                "spec": spec,
-                "world": world,
-                "space": space,
-                "closed_loop": loop,
-                "end": end,
-                # predictions from the current pose, for a recorder that draws candidates
-                "simulate": lambda batch: simulator.rollout(space.values(batch)),
-            }
-        )
+
+def _landscape(d: _Drive) -> tuple[float | None, Evaluation, float]:
+    """The step's optimum, what its costs come from, and the seconds tabulating took: the
+    whole space tabulated at the current pose when the cell allows, else direct evaluation
+    and no optimum."""
+    t0 = time.perf_counter()
+    if not d.tabulate:
+        return None, d.direct, time.perf_counter() - t0
+    table = d.tables.compute(d.spec, d.space, d.heuristic, d.simulator, d.direct.direct)
+    _, h_name, sim_name = d.names
+    evaluation = Evaluation(d.space, d.heuristic, d.simulator, (h_name, sim_name), table.costs)
+    return table.minimum, evaluation, time.perf_counter() - t0
+
+
+def _step_searcher(d: _Drive, warm: np.ndarray | None) -> Any:
+    """A fresh searcher for the next step, seeded by the next child of the trial's searcher
+    seed sequence, warm-started from ``warm`` when it takes ``warm(plan)``."""
+    searcher = build(
+        d.searcher, d.space, np.random.default_rng(d.seeds.spawn(1)[0]), **d.spec.searcher.options
+    )
+    if warm is not None and callable(getattr(searcher, "warm", None)):
+        _call("searcher", d.names[0], searcher.warm, warm.copy())
+    return searcher
+
+
+def _execute(
+    d: _Drive,
+    k: int,
+    pose: list[float],
+    res: _Search,
+    optimum: float | None,
+    *,
+    wall_s: float,
+    table_s: float,
+) -> tuple[StepResult, Any]:
+    """Drive the first ``execute_segments`` of the step's best plan; the step's record and the
+    path driven. Progress and clearance are taken up to the first wall contact, if any."""
+    space, simulator = d.space, d.simulator
+    control = space.values(res.best_row[None])[0]
+    path = _call("simulator", d.names[2], simulator.advance, control, d.loop.execute_segments)
+    pts = np.asarray(path.positions, dtype=np.float64)[0]
+    clear = np.asarray(d.world.distance(pts), dtype=np.float64)
+    hit = np.flatnonzero(clear <= 0.0)
+    upto = int(hit[0]) if len(hit) else len(pts) - 1
+    step = StepResult(
+        step=k,
+        pose=pose,
+        plan=res.best_row.tolist(),
+        control=control.tolist(),
+        cycles=res.cycles,
+        distinct=res.distinct,
+        best_cost=res.best,
+        optimum=optimum,
+        regret=None if optimum is None else res.best - optimum,
+        found=None if optimum is None else bool(res.best <= optimum + d.tol),
+        cycles_to_optimum=res.hit,
+        end_pose=[float(v) for v in simulator.start],
+        progress=float(d.world.progress(pts[upto])),
+        clearance=float(clear[: upto + 1].min()),
+        collided=bool(len(hit)),
+        wall_s=wall_s,
+        table_s=table_s,
+    )
+    return step, path
+
+
+def _drive_steps(d: _Drive, listener: Any) -> tuple[list[StepResult], str, float]:
+    """The receding-horizon loop: search from the current pose, execute, repeat until a stop.
+    Returns the steps, why the drive stopped (:data:`STOPS`) and the seconds tabulating."""
+    s_name, h_name, _ = d.names
     steps: list[StepResult] = []
     table_total = 0.0
     warm: np.ndarray | None = None
-    stop = "max_steps"
-    offset = 0
-    for k in range(loop.max_steps):
-        pose = [float(v) for v in simulator.start]
-        t_tab = time.perf_counter()
-        if tabulate:
-            table = tables.compute(spec, space, heuristic, simulator, direct.direct)
-            optimum = table.minimum
-            evaluation = Evaluation(space, heuristic, simulator, (h_name, sim_name), table.costs)
-        else:
-            optimum, evaluation = None, direct
-        table_s = time.perf_counter() - t_tab
+    offset = 0  # cycles so far: a recorder's cycle axis runs over the whole drive
+    for k in range(d.loop.max_steps):
+        pose = [float(v) for v in d.simulator.start]
+        optimum, evaluation, table_s = _landscape(d)
         table_total += table_s
-        step_rng = np.random.default_rng(seeds.spawn(1)[0])
-        searcher = build(s_reg, space, step_rng, **spec.searcher.options)
-        if warm is not None and callable(getattr(searcher, "warm", None)):
-            call("searcher", s_name, searcher.warm, warm.copy())
+        searcher = _step_searcher(d, warm)
         if listener is not None:
             listener.step(k, pose, offset)
         t_s = time.perf_counter()
         res = _search(
-            searcher,
-            evaluation,
-            space,
-            loop.cycles_per_step,
-            optimum,
-            tol,
-            (s_name, h_name),
-            listener,
-            offset,
-        )
+            searcher, evaluation, d.space, d.loop.cycles_per_step, optimum, d.tol,
+            (s_name, h_name), listener, offset,
+        )  # fmt: skip
         wall_s = time.perf_counter() - t_s
         offset += res.cycles
         if res.best_row is None:
-            stop = "exhausted"
-            break
-        control = space.values(res.best_row[None])[0]
-        path = call("simulator", sim_name, simulator.advance, control, loop.execute_segments)
-        pts = np.asarray(path.positions, dtype=np.float64)[0]
-        clear = np.asarray(world.distance(pts), dtype=np.float64)
-        hit = np.flatnonzero(clear <= 0.0)
-        upto = int(hit[0]) if len(hit) else len(pts) - 1
-        progress = float(world.progress(pts[upto]))
-        step = StepResult(
-            step=k,
-            pose=pose,
-            plan=res.best_row.tolist(),
-            control=control.tolist(),
-            cycles=res.cycles,
-            distinct=res.distinct,
-            best_cost=res.best,
-            optimum=optimum,
-            regret=None if optimum is None else res.best - optimum,
-            found=None if optimum is None else bool(res.best <= optimum + tol),
-            cycles_to_optimum=res.hit,
-            end_pose=[float(v) for v in simulator.start],
-            progress=progress,
-            clearance=float(clear[: upto + 1].min()),
-            collided=bool(len(hit)),
-            wall_s=wall_s,
-            table_s=table_s,
-        )
+            return steps, "exhausted", table_total
+        step, path = _execute(d, k, pose, res, optimum, wall_s=wall_s, table_s=table_s)
         steps.append(step)
         if listener is not None:
             listener.executed(k, step, path)
         if step.collided:
-            stop = "collision"
-            break
-        if progress >= end:
-            stop = "end"
-            break
-        warm = shifted_plan(res.best_row, loop.execute_segments)
+            return steps, "collision", table_total
+        if step.progress >= d.end:
+            return steps, "end", table_total
+        warm = shifted_plan(res.best_row, d.loop.execute_segments)
+    return steps, "max_steps", table_total
 
-    drive = drive_record(loop, end, stop, steps, table_total)
+
+def _drive_result(
+    d: _Drive, steps: list[StepResult], stop: str, table_s: float, t0: float
+) -> TrialResult:
+    """The drive as a trial's result: target ``end``, the mean per-step regret as
+    ``best_cost`` (the mean best cost when no step was tabulated) and the ``drive`` record."""
+    drive = drive_record(d.loop, d.end, stop, steps, table_s)
     regrets = [s.regret for s in steps if s.regret is not None]
-    best_cost = (
-        float(np.mean(regrets))
-        if regrets
-        else float(np.mean([s.best_cost for s in steps]))
-        if steps
-        else math.inf
-    )
+    if regrets:
+        best_cost = float(np.mean(regrets))
+    elif steps:
+        best_cost = float(np.mean([s.best_cost for s in steps]))
+    else:
+        best_cost = math.inf
+    heuristic, world = d.heuristic, d.world
     instance = heuristic.instance() if callable(getattr(heuristic, "instance", None)) else {}
     if callable(getattr(world, "describe", None)):
         instance = {**instance, "world": world.describe()}
-    result = TrialResult(
-        **trial_fields(spec),
-        n_config=space.n_config,
-        budget=loop.budget,
+    reached_at = drive["cycles"] if drive["reached"] else None
+    return TrialResult(
+        **trial_fields(d.spec),
+        n_config=d.space.n_config,
+        budget=d.loop.budget,
         instance=instance,
-        targets={
-            "end": TargetResult(
-                "end", end, 0.0, drive["cycles"] if drive["reached"] else None, None
-            )
-        },
+        targets={"end": TargetResult("end", d.end, 0.0, reached_at, None)},
         best_cost=best_cost,
         cycles=drive["cycles"],
         distinct=int(sum(s.distinct for s in steps)),
@@ -451,6 +523,20 @@ def run_drive(
         trace=[],
         drive=drive,
     )
+
+
+def run_drive(
+    spec: TrialSpec, registry: Registry, listener: Any = None, tables: Any = None
+) -> TrialResult:
+    """Drive the corridor once (the trial ``spec`` of a closed-loop cell).
+
+    ``listener`` is a :class:`DriveListener` (anything without ``drive_start`` is ignored).
+    Exceptions raised inside a plugin come out as :class:`PluginError` naming the plugin."""
+    t0 = time.perf_counter()
+    d = _build_drive(spec, registry, tables)
+    listener = _drive_listener(listener, d)
+    steps, stop, table_s = _drive_steps(d, listener)
+    result = _drive_result(d, steps, stop, table_s, t0)
     if listener is not None:
         listener.end(result)
     return result

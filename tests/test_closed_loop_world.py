@@ -1,0 +1,71 @@
+"""The closed-loop world cache is keyed by what made the world: its plugin's code (the
+fingerprint trial identities use), its options and the trial's world seed."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+
+from harness import closed_loop
+from harness.plugins import load_registry
+from harness.specs import CellSpec, Component, Target, TrialSpec
+
+
+@pytest.fixture(scope="module")
+def registry():
+    return load_registry()
+
+
+def drive_spec(trial: int = 0, **world) -> TrialSpec:
+    options = {"preset": "wide", "length": 3.5, "resolution": 0.002, **world}
+    cell = CellSpec(
+        suite="w",
+        scenario="drive",
+        cell={},
+        space={"ndim": 4, "ndiv": 3, "low": -2.1, "high": 2.1},
+        simulator=Component("diff-drive"),
+        heuristic=Component("path-clearance"),
+        world=Component("perlin-corridor", options),
+        targets=(Target("global"),),
+        budget=100,
+        closed_loop={"cycles_per_step": 5, "max_steps": 2},
+    )
+    return TrialSpec(cell, Component("random"), trial, 3)
+
+
+def world_of(spec, registry):
+    return closed_loop._world(spec, registry, spec.rngs()[0])
+
+
+def test_the_same_world_is_built_once_per_process(registry):
+    closed_loop._WORLDS.clear()
+    spec = drive_spec()
+    other_searcher = dataclasses.replace(spec, searcher=Component("rrhc"))
+    assert world_of(spec, registry) is world_of(other_searcher, registry)
+    assert len(closed_loop._WORLDS) == 1
+
+
+def test_a_change_to_the_world_code_options_or_seed_builds_a_new_world(registry, monkeypatch):
+    closed_loop._WORLDS.clear()
+    spec = drive_spec()
+    first = world_of(spec, registry)
+    assert world_of(drive_spec(preset="thin"), registry) is not first  # options
+    assert world_of(drive_spec(trial=1), registry) is not first  # the world seed
+    assert closed_loop.world_key(spec, registry) == closed_loop.world_key(spec, registry)
+
+    code = registry.fingerprint
+
+    def edited(kind, name):  # the world plugin's source edited; every version the same
+        return "edited" if kind == "world" else code(kind, name)
+
+    monkeypatch.setattr(registry, "fingerprint", edited)
+    assert registry.versions() == load_registry().versions()
+    assert world_of(spec, registry) is not first
+
+
+def test_the_cache_holds_a_few_worlds(registry):
+    closed_loop._WORLDS.clear()
+    for trial in range(closed_loop._WORLD_CACHE_SIZE + 2):
+        world_of(drive_spec(trial=trial), registry)
+    assert len(closed_loop._WORLDS) == closed_loop._WORLD_CACHE_SIZE
