@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from harness.closed_loop import ClosedLoop, ClosedLoopError, check_parts, parse_closed_loop
 from harness.errors import HillbenchError
 from harness.plugins import PluginError, Registry, build, check_options
 from harness.space import ControlSpace
@@ -171,12 +172,42 @@ def load_suite(
     ``trials``, ``seed`` and ``trial_timeout`` override the file's (``run --trials`` ...).
     """
     path = Path(path)
+    _check_overrides(path, trials, seed, trial_timeout)
+    text, data = _read(path)
+    loc = _Locator(path, text)
+    suite = _suite(data, path, loc, trials, seed)
+    names: set[str] = set()
+    total_trials = 0
+    for i, raw in enumerate(_scenario_tables(data, path)):
+        cell_trials = _scenario_trials(raw, i, loc, names, suite.trials, trials)
+        searchers = _searchers(raw, i, loc, registry)
+        sweep = _sweep(raw, i, loc)
+        total_trials += math.prod(len(v) for v in sweep.values()) * len(searchers) * cell_trials
+        if total_trials > MAX_SUITE_TRIALS:
+            raise loc.error(
+                i,
+                "trials",
+                f"the suite would hold {total_trials} trials (cells x searchers x trials), more "
+                f"than {MAX_SUITE_TRIALS}; use fewer trials, searchers or sweep values",
+            )
+        for cellvals, cell_raw in _sweep_cells(raw, sweep, i, loc):
+            cell = _cell(cell_raw, cellvals, suite.name, i, _SweptLocator(loc, cellvals), registry)
+            if trial_timeout is not None:
+                cell = dataclasses.replace(cell, trial_timeout=float(trial_timeout))
+            _check_builds(cell, searchers, i, loc, registry)
+            suite.cells.append((cell, searchers, cell_trials))
+    return suite
+
+
+def _check_overrides(
+    path: Path, trials: int | None, seed: int | None, trial_timeout: float | None
+) -> None:
+    """The caller's overrides (``run --trials -2``): named as such, not by a line of the file."""
     for what, value, least, most in (
         ("trials", trials, 1, MAX_TRIALS),
         ("seed", seed, 0, MAX_SEED),
     ):
         if value is not None and (not _is_int(value) or not least <= value <= most):
-            # the caller's override, not the file's line (e.g. ``run --trials -2``)
             raise ScenarioError(
                 f"{what} = {value!r} (overriding {path}): must be an integer from {least} to {most}"
             )
@@ -185,6 +216,10 @@ def load_suite(
             f"trial timeout = {trial_timeout!r} (overriding {path}): must be a number of "
             f"seconds > 0"
         )
+
+
+def _read(path: Path) -> tuple[str, dict]:
+    """The file's text and its TOML, refused when unreadable, not UTF-8, not TOML or with nan."""
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as err:
@@ -203,8 +238,11 @@ def load_suite(
             f"{path}: nested too deeply to read; a scenario needs a few levels of tables"
         ) from None
     _check_finite(data, path, text)
-    loc = _Locator(path, text)
+    return text, data
 
+
+def _suite(data: dict, path: Path, loc: _Locator, trials: int | None, seed: int | None) -> Suite:
+    """The ``[suite]`` table (name, trials, seed; the overrides win), with no cells yet."""
     suite_raw = data.get("suite", {})
     unknown_top = sorted(set(data) - {"suite", "scenario"})
     if unknown_top:
@@ -240,6 +278,10 @@ def load_suite(
         raise loc.error(
             None, "seed", f"at most 2**63 - 1 (stored as a 64-bit integer), got {suite_seed}"
         )
+    return Suite(path, str(name), n_trials, suite_seed)
+
+
+def _scenario_tables(data: dict, path: Path) -> list[dict]:
     scenarios = data.get("scenario")
     if (
         not scenarios
@@ -247,72 +289,65 @@ def load_suite(
         or not all(isinstance(sc, dict) for sc in scenarios)
     ):
         raise ScenarioError(f"{path}: no [[scenario]] tables; add at least one [[scenario]]")
+    return scenarios
 
-    suite = Suite(path, str(name), n_trials, suite_seed)
-    names = set()
-    total_trials = 0
-    for i, raw in enumerate(scenarios):
-        sname = raw.get("name")
-        if not isinstance(sname, str) or not sname:
-            raise loc.error(i, None, 'every [[scenario]] needs a name = "..."')
-        if sname in names:
+
+def _scenario_trials(
+    raw: dict, i: int, loc: _Locator, names: set[str], default: int, override: int | None
+) -> int:
+    """Check the scenario's name (unique: added to ``names``) and keys; its trials per cell:
+    the caller's ``override``, else the scenario's, else the suite's ``default``."""
+    sname = raw.get("name")
+    if not isinstance(sname, str) or not sname:
+        raise loc.error(i, None, 'every [[scenario]] needs a name = "..."')
+    if sname in names:
+        raise loc.error(i, "name", f"scenario name {sname!r} is used twice; names must be unique")
+    names.add(sname)
+    for key in raw:
+        if key not in SCENARIO_KEYS:
+            raise loc.error(i, key, f"unknown scenario key; accepted: {', '.join(SCENARIO_KEYS)}")
+    cell_trials = raw.get("trials", default) if override is None else override
+    if not _is_int(cell_trials) or cell_trials < 1:
+        raise loc.error(i, "trials", f"must be an integer >= 1, got {cell_trials!r}")
+    if cell_trials > MAX_TRIALS:
+        raise loc.error(i, "trials", f"at most {MAX_TRIALS} per cell, got {cell_trials}")
+    return cell_trials
+
+
+def _sweep(raw: dict, i: int, loc: _Locator) -> dict[str, list]:
+    """The scenario's ``sweep``, checked: known keys, non-empty lists, at most MAX_CELLS cells."""
+    sweep = raw.get("sweep", {})
+    if not isinstance(sweep, dict):
+        raise loc.error(i, "sweep", 'must be a table of "dotted.key" = [values]')
+    for key, values in sweep.items():
+        _check_sweep_key(key, i, loc)
+        if not isinstance(values, list) or not values:
             raise loc.error(
-                i, "name", f"scenario name {sname!r} is used twice; names must be unique"
+                i, key, "a sweep value must be a non-empty list", needle=key, at="sweep"
             )
-        names.add(sname)
-        for key in raw:
-            if key not in SCENARIO_KEYS:
-                raise loc.error(
-                    i, key, f"unknown scenario key; accepted: {', '.join(SCENARIO_KEYS)}"
-                )
-        cell_trials = raw.get("trials", n_trials) if trials is None else trials
-        if not _is_int(cell_trials) or cell_trials < 1:
-            raise loc.error(i, "trials", f"must be an integer >= 1, got {cell_trials!r}")
-        if cell_trials > MAX_TRIALS:
-            raise loc.error(i, "trials", f"at most {MAX_TRIALS} per cell, got {cell_trials}")
-        searchers = _searchers(raw, i, loc, registry)
-        sweep = raw.get("sweep", {})
-        if not isinstance(sweep, dict):
-            raise loc.error(i, "sweep", 'must be a table of "dotted.key" = [values]')
-        for key, values in sweep.items():
-            _check_sweep_key(key, i, loc)
-            if not isinstance(values, list) or not values:
-                raise loc.error(
-                    i, key, "a sweep value must be a non-empty list", needle=key, at="sweep"
-                )
-        keys = list(sweep)
-        n_cells = math.prod(len(sweep[k]) for k in keys)
-        if n_cells > MAX_CELLS:
-            raise loc.error(
-                i,
-                "sweep",
-                f"{n_cells} cells (the product of the sweep's lists) is more than {MAX_CELLS}; "
-                f"split the scenario or sweep fewer values",
-            )
-        total_trials += n_cells * len(searchers) * cell_trials
-        if total_trials > MAX_SUITE_TRIALS:
-            raise loc.error(
-                i,
-                "trials",
-                f"the suite would hold {total_trials} trials (cells x searchers x trials), more "
-                f"than {MAX_SUITE_TRIALS}; use fewer trials, searchers or sweep values",
-            )
-        for combo in itertools.product(*(sweep[k] for k in keys)):
-            cell_raw = copy.deepcopy(
-                {k: v for k, v in raw.items() if k not in ("sweep", "searchers")}
-            )
-            cellvals = dict(zip(keys, combo, strict=True))
-            for key, value in cellvals.items():
-                try:
-                    _set_dotted(cell_raw, key, value)
-                except ValueError as err:
-                    raise loc.error(i, key, str(err), needle=key, at="sweep") from None
-            cell = _cell(cell_raw, cellvals, suite.name, i, _SweptLocator(loc, cellvals), registry)
-            if trial_timeout is not None:
-                cell = dataclasses.replace(cell, trial_timeout=float(trial_timeout))
-            _check_builds(cell, searchers, i, loc, registry)
-            suite.cells.append((cell, searchers, cell_trials))
-    return suite
+    n_cells = math.prod(len(values) for values in sweep.values())
+    if n_cells > MAX_CELLS:
+        raise loc.error(
+            i,
+            "sweep",
+            f"{n_cells} cells (the product of the sweep's lists) is more than {MAX_CELLS}; "
+            f"split the scenario or sweep fewer values",
+        )
+    return sweep
+
+
+def _sweep_cells(raw: dict, sweep: dict[str, list], i: int, loc: _Locator):
+    """Every point of the sweep: its values by dotted key, and the scenario with them set."""
+    keys = list(sweep)
+    for combo in itertools.product(*(sweep[k] for k in keys)):
+        cell_raw = copy.deepcopy({k: v for k, v in raw.items() if k not in ("sweep", "searchers")})
+        cellvals = dict(zip(keys, combo, strict=True))
+        for key, value in cellvals.items():
+            try:
+                _set_dotted(cell_raw, key, value)
+            except ValueError as err:
+                raise loc.error(i, key, str(err), needle=key, at="sweep") from None
+        yield cellvals, cell_raw
 
 
 _NOT_SWEPT = {"name", "description", "searchers", "trials", "sweep"}
@@ -358,8 +393,6 @@ def _check_sweep_key(key: str, i: int, loc: _Locator) -> None:
 
 def _check_global_target(cell: CellSpec, parts, i: int, loc: _Locator) -> None:
     """A target "global" needs a minimum: the heuristic's analytic one, or a table."""
-    from harness.tables import uses_table
-
     if not any(t.value == "global" for t in cell.targets) or cell.closed_loop is not None:
         return
     if callable(getattr(parts.heuristic, "global_minimum", None)):
@@ -411,8 +444,6 @@ def _check_builds(
 
 
 def _check_closed_loop(cell: CellSpec, parts, i: int, loc: _Locator) -> None:
-    from harness.closed_loop import ClosedLoopError, check_parts
-
     try:
         check_parts(
             parts.world,
@@ -452,6 +483,33 @@ def _searchers(raw: dict, i: int, loc: _Locator, registry: Registry) -> list[Com
 def _cell(
     raw: dict, cellvals: dict, suite: str, i: int, loc: _Locator, registry: Registry
 ) -> CellSpec:
+    """One point of a scenario's sweep (``raw``, its values set) as a validated cell."""
+    space, cs = _space(raw, i, loc)
+    comps = _components(raw, i, loc, registry)
+    loop = None
+    if "closed_loop" in raw:
+        loop = _closed_loop(raw, cs.ndim, i, loc)
+        raw = {**raw, "targets": ["global"], "budget": loop.budget}
+    cell = CellSpec(
+        suite=suite,
+        scenario=raw["name"],
+        cell=cellvals,
+        space=space,
+        simulator=comps["simulator"],
+        heuristic=comps["heuristic"],
+        world=comps["world"],
+        targets=_targets(raw, i, loc),
+        closed_loop=None if loop is None else loop.describe(),
+        **_run_settings(raw, cs.n_config, i, loc),
+    )
+    try:
+        uses_table(cell, n_config=cs.n_config)  # the policy's own check, with file and line
+    except TableError as err:
+        raise loc.error(i, "evaluation", err.problem) from None
+    return cell
+
+
+def _space(raw: dict, i: int, loc: _Locator) -> tuple[dict, ControlSpace]:
     space = raw.get("space")
     if not isinstance(space, dict):
         raise loc.error(
@@ -463,10 +521,13 @@ def _cell(
                 i, f"space.{key}", f"unknown space key; accepted: {', '.join(sorted(SPACE_KEYS))}"
             )
     try:
-        cs = ControlSpace(**space)
+        return dict(space), ControlSpace(**space)
     except (TypeError, ValueError) as err:
         raise loc.error(i, "space", str(err)) from None
 
+
+def _components(raw: dict, i: int, loc: _Locator, registry: Registry) -> dict[str, Component]:
+    """The cell's simulator, heuristic and (optional: None) world, names and options checked."""
     comps = {}
     for kind in ("simulator", "heuristic", "world"):
         if kind not in raw:
@@ -480,32 +541,34 @@ def _cell(
         except (ValueError, PluginError) as err:
             raise loc.error(i, kind, str(err)) from None
         comps[kind] = comp
+    return comps
 
-    loop = None
-    if "closed_loop" in raw:
-        from harness.closed_loop import ClosedLoopError, parse_closed_loop
 
-        try:
-            loop = parse_closed_loop(raw["closed_loop"], cs.ndim)
-        except ClosedLoopError as err:
-            raise loc.error(i, err.key, str(err)) from None
-        for key in ("budget", "stop"):
-            if key in raw:
-                raise loc.error(
-                    i,
-                    key,
-                    "a closed_loop cell spends closed_loop.cycles_per_step cycles on every "
-                    f"control step; remove {key}",
-                )
-        if raw.get("targets", ["global"]) != ["global"]:
+def _closed_loop(raw: dict, ndim: int, i: int, loc: _Locator) -> ClosedLoop:
+    """The cell's ``closed_loop``: its budget and target are the drive's, not the file's."""
+    try:
+        loop = parse_closed_loop(raw["closed_loop"], ndim)
+    except ClosedLoopError as err:
+        raise loc.error(i, err.key, str(err)) from None
+    for key in ("budget", "stop"):
+        if key in raw:
             raise loc.error(
                 i,
-                "targets",
-                "a closed_loop cell scores every step against its exact optimum (target "
-                '"global"); remove targets',
+                key,
+                "a closed_loop cell spends closed_loop.cycles_per_step cycles on every "
+                f"control step; remove {key}",
             )
-        raw = {**raw, "targets": ["global"], "budget": loop.budget}
+    if raw.get("targets", ["global"]) != ["global"]:
+        raise loc.error(
+            i,
+            "targets",
+            "a closed_loop cell scores every step against its exact optimum (target "
+            '"global"); remove targets',
+        )
+    return loop
 
+
+def _targets(raw: dict, i: int, loc: _Locator) -> tuple[Target, ...]:
     tol = raw.get("tol", DEFAULT_TOL)
     if not _is_number(tol) or tol < 0:
         raise loc.error(i, "tol", f"must be a number >= 0, got {tol!r}")
@@ -520,8 +583,12 @@ def _cell(
             raise loc.error(i, "targets", f'{t!r} is not a number or "global"')
     if len({t.label for t in targets}) != len(targets):
         raise loc.error(i, "targets", "a target is listed twice")
+    return tuple(targets)
 
-    budget = _budget(raw.get("budget"), cs.n_config, i, loc)
+
+def _run_settings(raw: dict, n_config: int, i: int, loc: _Locator) -> dict[str, Any]:
+    """How the cell's trials run: budget, stop, evaluation, table_limit and trial_timeout."""
+    budget = _budget(raw.get("budget"), n_config, i, loc)
     stop = raw.get("stop", "targets")
     if stop not in ("targets", "budget"):
         raise loc.error(i, "stop", f'must be "targets" or "budget", got {stop!r}')
@@ -537,27 +604,13 @@ def _cell(
         raise loc.error(
             i, "trial_timeout", f"must be a number of seconds > 0, got {trial_timeout!r}"
         )
-    cell = CellSpec(
-        suite=suite,
-        scenario=raw["name"],
-        cell=cellvals,
-        space=dict(space),
-        simulator=comps["simulator"],
-        heuristic=comps["heuristic"],
-        world=comps["world"],
-        targets=tuple(targets),
-        budget=budget,
-        stop=stop,
-        evaluation=evaluation,
-        table_limit=table_limit,
-        closed_loop=None if loop is None else loop.describe(),
-        trial_timeout=None if trial_timeout is None else float(trial_timeout),
-    )
-    try:
-        uses_table(cell, n_config=cs.n_config)  # the policy's own check, with file and line
-    except TableError as err:
-        raise loc.error(i, "evaluation", err.problem) from None
-    return cell
+    return {
+        "budget": budget,
+        "stop": stop,
+        "evaluation": evaluation,
+        "table_limit": table_limit,
+        "trial_timeout": None if trial_timeout is None else float(trial_timeout),
+    }
 
 
 def _check_finite(data: Any, path: Path, text: str) -> None:
