@@ -48,85 +48,15 @@ def build(
     plot_range: tuple[float, float],
     has_landscape: bool,
 ):
+    """The blueprint: World and Cost per cycle on the left, Control space and Events on the
+    right."""
     import rerun as rr
     import rerun.blueprint as rrb
 
-    history = rrb.VisibleTimeRanges(
-        timeline=TIMELINE,
-        start=rr.TimeRangeBoundary.infinite(),
-        end=rr.TimeRangeBoundary.cursor_relative(),
-    )
-    trail = rrb.VisibleTimeRanges(
-        timeline=TIMELINE,
-        start=rr.TimeRangeBoundary.cursor_relative(seq=-TRAIL + 1),
-        end=rr.TimeRangeBoundary.cursor_relative(),
-    )
-    # cameras on the unit square (with a cost height) and on the unit cube
-    eye_low = rrb.EyeControls3D(
-        position=(0.62, -0.5, 1.35), look_target=(0.5, 0.45, 0.05), eye_up=(0, 0, 1)
-    )
-    eye_cube = rrb.EyeControls3D(
-        position=(1.95, -1.15, 1.6), look_target=(0.5, 0.5, 0.45), eye_up=(0, 0, 1)
-    )
-    if ndim > PARALLEL_LIMIT:
-        control = rrb.Spatial2DView(
-            origin="/control",
-            name=f"Control space, {ndim}-D: parallel coordinates of the last {TRAIL} candidates",
-            overrides={"/control/candidates": trail, "/control/restarts": trail},
-            visual_bounds=rrb.VisualBounds2D(
-                x_range=(-0.12, PARALLEL_WIDTH + 0.12), y_range=(-0.1, 1.16)
-            ),
-        )
-    else:
-        axes = (
-            "axes " + ", ".join(f"c{j + 1}" for j in range(ndim)) + ", height = cost"
-            if ndim <= 2
-            else "axes c1, c2, c3"
-        )
-        control = rrb.Spatial3DView(
-            origin="/control",
-            contents=["$origin/**", "/world/landscape"],
-            name=f"Control space, {ndim}-D ({axes})",
-            overrides={
-                "/control/candidates": history,
-                "/control/moves": history,
-                "/control/restarts": history,
-            },
-            eye_controls=eye_low if ndim <= 2 else eye_cube,
-            line_grid=rrb.LineGrid3D(visible=False),
-        )
-    if frame is not None:
-        eye = frame_eye(rrb, frame)
-    elif has_landscape:
-        eye = eye_low
-    else:
-        eye = None
-    world = rrb.Spatial3DView(
-        origin="/world",
-        name=world_name,
-        overrides={"/world/candidates": trail},
-        eye_controls=eye,
-        line_grid=rrb.LineGrid3D(visible=False),
-    )
-    lo, hi = plot_range
-    every = rr.TimeRange(start=rr.TimeRangeBoundary.infinite(), end=rr.TimeRangeBoundary.infinite())
-    cost = rrb.TimeSeriesView(
-        origin="/cost",
-        name="Cost per cycle",
-        axis_x=rrb.TimeAxis(view_range=every),
-        axis_y=rrb.ScalarAxis(range=(lo, hi) if math.isfinite(hi - lo) else None),
-        plot_legend=rrb.PlotLegend(corner="RightTop"),
-    )
-    # the cycle is the first word of every message: the viewer's timeline column is too
-    # narrow for it at the default size
-    events = rrb.TextLogView(
-        origin="/events",
-        name="Events",
-        columns=rrb.TextLogColumns(
-            timeline_columns=[rrb.components.TimelineColumn(TIMELINE, visible=False)],
-            text_log_columns=["LogLevel", "Body"],
-        ),
-    )
+    control = _control_view(rr, rrb, ndim)
+    world = _world_view(rr, rrb, world_name, frame, has_landscape)
+    cost = _cost_view(rr, rrb, plot_range)
+    events = _events_view(rrb)
     layout = rrb.Horizontal(
         rrb.Vertical(world, cost, row_shares=[3, 2]),
         rrb.Vertical(control, events, row_shares=[3, 2]),
@@ -137,4 +67,113 @@ def build(
         rrb.TimePanel(timeline=TIMELINE, state="expanded"),
         rrb.BlueprintPanel(state="collapsed"),
         rrb.SelectionPanel(state="collapsed"),
+    )
+
+
+def _history(rr, rrb):
+    """Everything up to the time cursor."""
+    return rrb.VisibleTimeRanges(
+        timeline=TIMELINE,
+        start=rr.TimeRangeBoundary.infinite(),
+        end=rr.TimeRangeBoundary.cursor_relative(),
+    )
+
+
+def _trail(rr, rrb):
+    """The last :data:`TRAIL` cycles up to the time cursor."""
+    return rrb.VisibleTimeRanges(
+        timeline=TIMELINE,
+        start=rr.TimeRangeBoundary.cursor_relative(seq=-TRAIL + 1),
+        end=rr.TimeRangeBoundary.cursor_relative(),
+    )
+
+
+def _eye_low(rrb):
+    """A camera on the unit square, with a cost height."""
+    return rrb.EyeControls3D(
+        position=(0.62, -0.5, 1.35), look_target=(0.5, 0.45, 0.05), eye_up=(0, 0, 1)
+    )
+
+
+def _eye_cube(rrb):
+    """A camera on the unit cube."""
+    return rrb.EyeControls3D(
+        position=(1.95, -1.15, 1.6), look_target=(0.5, 0.5, 0.45), eye_up=(0, 0, 1)
+    )
+
+
+def _control_view(rr, rrb, ndim: int):
+    """Above :data:`PARALLEL_LIMIT` dimensions, parallel coordinates of the last candidates;
+    else the space as points (with the cost as height up to 2-D), every candidate so far."""
+    if ndim > PARALLEL_LIMIT:
+        trail = _trail(rr, rrb)
+        return rrb.Spatial2DView(
+            origin="/control",
+            name=f"Control space, {ndim}-D: parallel coordinates of the last {TRAIL} candidates",
+            overrides={"/control/candidates": trail, "/control/restarts": trail},
+            visual_bounds=rrb.VisualBounds2D(
+                x_range=(-0.12, PARALLEL_WIDTH + 0.12), y_range=(-0.1, 1.16)
+            ),
+        )
+    axes = (
+        "axes " + ", ".join(f"c{j + 1}" for j in range(ndim)) + ", height = cost"
+        if ndim <= 2
+        else "axes c1, c2, c3"
+    )
+    history = _history(rr, rrb)
+    return rrb.Spatial3DView(
+        origin="/control",
+        contents=["$origin/**", "/world/landscape"],
+        name=f"Control space, {ndim}-D ({axes})",
+        overrides={
+            "/control/candidates": history,
+            "/control/moves": history,
+            "/control/restarts": history,
+        },
+        eye_controls=_eye_low(rrb) if ndim <= 2 else _eye_cube(rrb),
+        line_grid=rrb.LineGrid3D(visible=False),
+    )
+
+
+def _world_view(rr, rrb, world_name: str, frame, has_landscape: bool):
+    """The plugins' scenes with the last :data:`TRAIL` cycles' paths; the camera on the
+    world's ``frame``, else on the landscape's unit square, else the viewer's."""
+    if frame is not None:
+        eye = frame_eye(rrb, frame)
+    elif has_landscape:
+        eye = _eye_low(rrb)
+    else:
+        eye = None
+    return rrb.Spatial3DView(
+        origin="/world",
+        name=world_name,
+        overrides={"/world/candidates": _trail(rr, rrb)},
+        eye_controls=eye,
+        line_grid=rrb.LineGrid3D(visible=False),
+    )
+
+
+def _cost_view(rr, rrb, plot_range: tuple[float, float]):
+    """Cost per cycle over the whole run, on ``plot_range`` when it is finite."""
+    lo, hi = plot_range
+    every = rr.TimeRange(start=rr.TimeRangeBoundary.infinite(), end=rr.TimeRangeBoundary.infinite())
+    return rrb.TimeSeriesView(
+        origin="/cost",
+        name="Cost per cycle",
+        axis_x=rrb.TimeAxis(view_range=every),
+        axis_y=rrb.ScalarAxis(range=(lo, hi) if math.isfinite(hi - lo) else None),
+        plot_legend=rrb.PlotLegend(corner="RightTop"),
+    )
+
+
+def _events_view(rrb):
+    # the cycle is the first word of every message: the viewer's timeline column is too
+    # narrow for it at the default size
+    return rrb.TextLogView(
+        origin="/events",
+        name="Events",
+        columns=rrb.TextLogColumns(
+            timeline_columns=[rrb.components.TimelineColumn(TIMELINE, visible=False)],
+            text_log_columns=["LogLevel", "Body"],
+        ),
     )
