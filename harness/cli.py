@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
-from harness.errors import BAD_INPUT, INTERRUPTED, HillbenchError
+from harness.errors import BAD_INPUT, INTERRUPTED, PIPE_CLOSED, HillbenchError
 
 #: Subcommand modules, each with ``add_parser(subparsers)`` that sets ``func`` on its parser.
 COMMANDS = ["run", "validate", "plugins", "export", "report", "view", "recordings"]
@@ -34,8 +35,24 @@ def main(argv: list[str] | None = None) -> int:
     """Run a command; every :class:`~harness.errors.HillbenchError` ends here, as one line.
 
     The exit statuses are those of :mod:`harness.errors`: 0 ok, 1 a trial failed, 2 bad
-    input, 130 interrupted.
+    input, 130 interrupted, 141 the reader of the output went away (``hillbench ... | head``).
     """
+    try:
+        status = _main(argv)
+        sys.stdout.flush()  # a closed pipe shows here, not in the interpreter's exit
+        return status
+    except BrokenPipeError:
+        # The reader (head, less) closed the pipe: stop quietly, as the Python docs' "Note on
+        # SIGPIPE" says, pointing stdout at devnull so the exit's flush cannot raise again.
+        try:
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+        except (OSError, ValueError):  # stdout is not a file (replaced, closed)
+            pass
+        return PIPE_CLOSED
+
+
+def _main(argv: list[str] | None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     parser = build_parser()
     args = parser.parse_args(argv)

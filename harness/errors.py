@@ -11,6 +11,8 @@ error's :attr:`~HillbenchError.exit_status`. The statuses, in every command:
 2     bad input: a scenario, an option, a flag, a plugin that cannot load, a store
       or an executor that cannot be used
 130   interrupted (Ctrl-C, or SIGTERM during a run)
+141   the output's reader went away (``hillbench recordings | head``): 128 + SIGPIPE, as
+      a command killed by the signal; nothing is printed
 ====  ==========================================================================
 
 A failed trial is not an exception: it is stored with its error and the command returns 1.
@@ -26,6 +28,8 @@ TRIAL_FAILED = 1
 BAD_INPUT = 2
 #: exit status of an interrupted command
 INTERRUPTED = 130
+#: exit status when stdout's reader closed the pipe (128 + SIGPIPE, as a shell reports it)
+PIPE_CLOSED = 141
 
 
 class HillbenchError(Exception):
