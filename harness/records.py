@@ -4,8 +4,9 @@ One object per stored trial (:func:`record`): ``identity``, ``status`` and every
 :meth:`harness.results.TrialResult.to_json`, trace included. ``hillbench export`` and
 ``hillbench run --jsonl`` both write these records through :func:`write_records` (the
 fields are documented in docs/results.md). CSV and Parquet are flat: the nested fields
-(``cell``, ``searcher_options``, ``instance``, ``targets``, ``trace``) are JSON text in
-their column.
+(``cell``, ``searcher_options``, ``instance``, ``targets``, ``trace``, ``drive``) are JSON
+text in their column. A trial that is not a drive has no ``drive``: a null in JSON lines
+and Parquet, an empty cell in CSV (never the text ``null``).
 """
 
 from __future__ import annotations
@@ -71,7 +72,8 @@ def _clean(obj: Any) -> Any:
 
 
 def _flat(value: Any, key: str) -> Any:
-    if key in NESTED:
+    """A nested field as JSON text; a missing one (a trial that is no drive) stays a null."""
+    if key in NESTED and value is not None:
         return json.dumps(value, separators=(",", ":"))
     return value
 

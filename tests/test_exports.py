@@ -1,0 +1,73 @@
+"""``hillbench export`` of drives, trials and both: a trial that is not a drive has a real null."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import pytest
+from helpers import bowl, serial_run, suite, write
+
+from harness.cli import main
+
+DRIVES = """
+[suite]
+name = "cl"
+trials = 1
+seed = 5
+
+[[scenario]]
+name = "drive"
+space = { ndim = 4, ndiv = 3, low = -2.1, high = 2.1 }
+simulator = "diff-drive"
+heuristic = "path-clearance"
+world = { name = "perlin-corridor", preset = "wide", length = 3.0, resolution = 0.001 }
+closed_loop = { cycles_per_step = 20, max_steps = 10 }
+searchers = ["random"]
+"""
+
+
+@pytest.fixture(scope="module")
+def stores(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("exports")
+    drives = write(tmp, DRIVES, "drives.toml")
+    trials = write(tmp, suite("bowls", 2, 1, bowl()), "trials.toml")
+    out = {}
+    for name, files in {"drives": [drives], "trials": [trials], "both": [trials, drives]}.items():
+        db = tmp / f"{name}.sqlite"
+        argv = serial_run(files[0], db, "--quiet")
+        argv[2:2] = map(str, files[1:])  # the other scenario files, before the options
+        assert main(argv) == 0
+        out[name] = db
+    return tmp, out
+
+
+def _exports(tmp, db, name):
+    import pyarrow.parquet as pq
+
+    paths = {f: tmp / f"{name}.{f}" for f in ("jsonl", "csv", "parquet")}
+    for fmt, path in paths.items():
+        assert main(["export", "--db", str(db), "--format", fmt, "--file", str(path)]) == 0
+    rows = [json.loads(x) for x in paths["jsonl"].read_text().splitlines()]
+    with paths["csv"].open() as fh:
+        table = list(csv.DictReader(fh))
+    pq_rows = pq.read_table(paths["parquet"]).to_pylist()
+    return rows, table, pq_rows
+
+
+@pytest.mark.parametrize("name", ["drives", "trials", "both"])
+def test_a_trial_that_is_no_drive_exports_a_null_drive(stores, name):
+    tmp, dbs = stores
+    rows, table, pq_rows = _exports(tmp, dbs[name], name)
+    assert len(rows) == len(table) == len(pq_rows) > 0
+    kinds = {r["drive"] is not None for r in rows}
+    assert kinds == {"drives": {True}, "trials": {False}, "both": {True, False}}[name]
+    for r, c, p in zip(rows, table, pq_rows, strict=True):
+        assert r["identity"] == c["identity"] == p["identity"]
+        if r["drive"] is None:
+            assert c["drive"] == ""  # an empty cell, as every other missing value in CSV
+            assert p["drive"] is None  # a null, not the text "null"
+        else:
+            assert r["drive"]["steps"] == len(r["drive"]["step_records"]) > 0
+            assert json.loads(c["drive"]) == r["drive"] == json.loads(p["drive"])
+    assert not any(p[k] == "null" for p in pq_rows for k in p)
