@@ -3,8 +3,9 @@ keyed by the trial's identity) and one ``drive_steps`` row per control step.
 
 Called by :class:`harness.store.ResultsStore` inside its own transactions, so a drive and
 its steps are committed together with the trial row or not at all. The tables are created
-with ``IF NOT EXISTS`` on every open, so a store written before closed loops existed gains
-them (empty) and reads as before. Columns are documented in ``docs/results.md``.
+with ``IF NOT EXISTS`` on every open for writing: a store of schema version 1 (before closed
+loops) gains them, empty, and is marked version 2 (``harness.store``); read-only, it is read
+as it is, without drives. Columns are documented in ``docs/results.md``.
 """
 
 from __future__ import annotations

@@ -29,7 +29,10 @@ from harness.errors import HillbenchError
 from harness.results import TargetResult, TrialResult
 from harness.specs import TrialSpec
 
-SCHEMA_VERSION = 1
+#: 1: runs, run_trials, trials, targets; 2: + the closed loop's drives and drive_steps
+SCHEMA_VERSION = 2
+#: the oldest schema this code reads (and upgrades in place when it opens a file to write)
+OLDEST_READABLE = 1
 DEFAULT_DIR = Path("hillbench-results")
 DEFAULT_DB = DEFAULT_DIR / "results.sqlite"
 _SQLITE_MAGIC = b"SQLite format 3\x00"
@@ -270,16 +273,29 @@ class ResultsStore:
                 f"{self.path}: a SQLite database, but not a hillbench results database "
                 f"(tables: {', '.join(sorted(tables))}); it was left untouched: pass --db NEW_PATH"
             )
+        version = SCHEMA_VERSION
         if "meta" in tables:
             row = c.execute("SELECT value FROM meta WHERE key = 'schema_version'").fetchone()
             version = int(row[0]) if row else 0
-            if version != SCHEMA_VERSION:
+            if version > SCHEMA_VERSION:
                 raise StoreError(
-                    f"{self.path}: results schema version {version}, this hillbench reads version "
-                    f"{SCHEMA_VERSION}; use the hillbench that wrote it, or pass --db NEW_PATH"
+                    f"{self.path}: results schema version {version} is newer than this hillbench "
+                    f"reads ({SCHEMA_VERSION}); upgrade hillbench (pip install -U hillbench, or "
+                    f"the checkout that wrote it), or pass --db NEW_PATH"
                 )
+            if version < OLDEST_READABLE:
+                raise StoreError(
+                    f"{self.path}: results schema version {version}, this hillbench reads "
+                    f"versions {OLDEST_READABLE} to {SCHEMA_VERSION}; use the hillbench that "
+                    f"wrote it, or pass --db NEW_PATH"
+                )
+        if not tables and not create:
+            raise StoreError(
+                f"{self.path}: an empty file, not a results database yet; run "
+                f"`hillbench run --db {self.path}` to fill it, or pass --db PATH"
+            )
         if not create:
-            return
+            return  # read as it is: an older file lacks only tables that would be empty
         # WAL keeps readers (hillbench report) working while a run writes; a killed process
         # loses at most the transaction it was in.
         c.execute("PRAGMA journal_mode = WAL")
@@ -295,6 +311,16 @@ class ResultsStore:
                 "VALUES ('schema_version', ?), ('created_at', ?)",
                 (str(SCHEMA_VERSION), _now()),
             )
+            if version < SCHEMA_VERSION:
+                # An older file, upgraded in place: every version only added tables (created
+                # above, empty), so its rows read as before. Older hillbench refuses it after.
+                c.execute(
+                    "UPDATE meta SET value = ? WHERE key = 'schema_version'", (str(SCHEMA_VERSION),)
+                )
+                c.execute(
+                    "INSERT OR REPLACE INTO meta (key, value) VALUES (?, ?)",
+                    (f"upgraded_from_{version}", _now()),
+                )
             c.execute("COMMIT")
         except BaseException:
             if c.in_transaction:

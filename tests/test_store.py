@@ -191,3 +191,82 @@ def test_a_run_keeps_the_command_line_it_was_given(tmp_path):
         (run,) = store.runs()
     assert json.loads(run["argv"]) == ["hillbench", *args]  # not this process's sys.argv
     assert run["status"] == "done" and run["executor"] == "serial"
+
+
+# ---------------------------------------------------------------- schema versions
+
+
+def _as_schema_1(db) -> None:
+    """Make ``db`` what version 1 wrote: the same tables without the closed loop's two."""
+    con = sqlite3.connect(db)
+    con.execute("DROP TABLE drive_steps")
+    con.execute("DROP TABLE drives")
+    con.execute("UPDATE meta SET value = '1' WHERE key = 'schema_version'")
+    con.commit()
+    con.close()
+
+
+def _schema(db) -> tuple[int, set[str]]:
+    con = sqlite3.connect(db)
+    version = int(con.execute("SELECT value FROM meta WHERE key = 'schema_version'").fetchone()[0])
+    tables = {r[0] for r in con.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+    con.close()
+    return version, tables
+
+
+def test_a_new_store_has_the_schema_version_of_its_tables(tmp_path):
+    from harness.store import SCHEMA_VERSION
+
+    with ResultsStore.open(tmp_path / "r.sqlite"):
+        pass
+    version, tables = _schema(tmp_path / "r.sqlite")
+    assert version == SCHEMA_VERSION == 2  # 2: the drives tables came with the closed loop
+    assert {"drives", "drive_steps"} <= tables
+
+
+def test_a_version_1_store_is_read_as_it_is_and_resumed_after_an_upgrade(tmp_path, capsys):
+    scen = tmp_path / "st.toml"
+    scen.write_text(SUITE)
+    db = tmp_path / "r.sqlite"
+    assert main(serial_run(scen, db, "--quiet")) == 0
+    with ResultsStore.open(db, create=False) as store:
+        before = [record(t) for t in store.load()]
+    _as_schema_1(db)
+    # read (report, export): the file is left a version 1 file
+    assert main(["report", "--db", str(db), "--out", str(tmp_path / "rep")]) == 0
+    with ResultsStore.open(db, create=False) as store:
+        assert [record(t) for t in store.load()] == before
+    version, tables = _schema(db)
+    assert version == 1 and "drives" not in tables
+    # written (a rerun): upgraded in place, every trial kept, nothing rerun
+    capsys.readouterr()
+    assert main(serial_run(scen, db)) == 0
+    assert "0 to run" in capsys.readouterr().out
+    version, tables = _schema(db)
+    assert version == 2 and {"drives", "drive_steps"} <= tables
+    with ResultsStore.open(db, create=False) as store:
+        assert [record(t) for t in store.load()] == before
+
+
+def test_a_newer_schema_is_refused_in_one_line_naming_the_file(tmp_path, capsys):
+    scen = tmp_path / "st.toml"
+    scen.write_text(SUITE)
+    db = tmp_path / "r.sqlite"
+    with ResultsStore.open(db):
+        pass
+    con = sqlite3.connect(db)
+    con.execute("UPDATE meta SET value = '3' WHERE key = 'schema_version'")
+    con.commit()
+    con.close()
+    before = db.read_bytes()
+    for argv in (
+        serial_run(scen, db, "--quiet"),
+        ["report", "--db", str(db), "--out", str(tmp_path / "rep")],
+        ["export", "--db", str(db), "--file", str(tmp_path / "t.csv")],
+    ):
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1, err
+        assert f"{db}: results schema version 3 is newer than this hillbench reads (2)" in err
+        assert "upgrade hillbench" in err and "--db NEW_PATH" in err
+    assert db.read_bytes() == before
