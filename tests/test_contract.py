@@ -275,8 +275,15 @@ class IntCosts(Sphere):
 
 
 class Unseeded(Sphere):
+    """Ignores its rng: its centre comes from fresh OS entropy.
+
+    Drawn anywhere in the box, not on the grid: a grid point of the kit's 125-configuration
+    space made two instances coincide one time in 125, and the kit then (rightly) saw nothing.
+    """
+
     def __init__(self, space, rng, world=None):
-        super().__init__(space, np.random.default_rng(), world)
+        super().__init__(space, rng, world)
+        self.c = np.random.default_rng().uniform(space.low, space.high, space.ndim)
 
 
 class BatchCoupled(Sphere):
@@ -304,6 +311,15 @@ HEURISTICS = [
     (WrongMinimum, r"global_minimum\(\) = -1.0, but the grid's minimum is 0.0"),
     (WrongCount, r"count_at_most\(.*\) = 1, but \d+ configurations cost at most that"),
 ]
+
+
+def test_two_unseeded_instances_never_coincide():
+    """The Unseeded fixture must differ every time, or its test fails one run in n_config."""
+    space = kit._as_space(None)  # the space check_heuristic uses by default
+    probe = Rollout(controls=space.values(space.sample(np.random.default_rng(0), 16)))
+    for _ in range(2000):
+        a, b = (Unseeded(space, np.random.default_rng(0)) for _ in range(2))
+        assert not np.array_equal(a.cost(probe), b.cost(probe))
 
 
 @pytest.mark.parametrize(("cls", "message"), HEURISTICS, ids=[c.__name__ for c, _ in HEURISTICS])
