@@ -14,7 +14,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from harness.commands import add_db_option
+from harness.commands import add_db_option, nothing_stored
 from harness.errors import HillbenchError
 from harness.records import FORMATS, record, write_records
 from harness.store import ResultsStore
@@ -59,6 +59,8 @@ def run(args) -> int:
             trials = store.load(suites=args.suite or None)
         else:
             trials = store.load_latest(args.suite or None)
+        if not trials:
+            raise nothing_stored(args.db, store, args.suite, "export")
     out = _destination(args)
     fmt = args.format
     if fmt is None:
@@ -68,6 +70,8 @@ def run(args) -> int:
         out = str(Path(out) / f"trials.{fmt}")
     try:
         write_records(out, [record(t) for t in trials], fmt)
+    except BrokenPipeError:
+        raise  # `export --file - | head`: the reader left; cli.main ends quietly
     except OSError as err:
         fix = "pass --file PATH" if args.file is not None else "pass --out DIR"
         raise HillbenchError(f"{out}: cannot write: {err.strerror}; {fix}") from err

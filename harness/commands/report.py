@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from harness.commands import add_db_option
+from harness.commands import add_db_option, nothing_stored
 from harness.errors import HillbenchError
-from harness.store import ResultsStore, StoreError
+from harness.store import ResultsStore
 
 
 def add_parser(sub) -> None:
@@ -32,17 +32,8 @@ def run(args) -> int:
     from harness.report import build_report
 
     with ResultsStore.open(args.db, create=False) as store:
-        latest = store.latest_runs(args.suite or None)
-        if not latest:
-            known = ", ".join(store.latest_runs()) or "none"
-            raise StoreError(
-                f"{args.db}: no trials to report"
-                + (
-                    f" for suite(s) {', '.join(args.suite)} (stored suites: {known})"
-                    if args.suite
-                    else "; run `hillbench run` first"
-                )
-            )
+        if not store.latest_runs(args.suite or None):
+            raise nothing_stored(args.db, store, args.suite, "report")
         out = args.out or Path(args.db).parent
         try:
             paths = build_report(store, out, suites=args.suite or None)

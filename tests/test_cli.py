@@ -1,0 +1,93 @@
+"""The ``hillbench`` command as a shell sees it: pipes, exit statuses, one-line errors."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import pytest
+
+from harness.errors import PIPE_CLOSED
+
+
+def _into_closed_pipe(*args: str) -> subprocess.CompletedProcess:
+    """Run ``hillbench ARGS`` with stdout into a pipe whose reader has already gone.
+
+    The reader closes before the command writes its first byte, which is the earliest ``head``
+    can: every write then fails with EPIPE, whatever the machine's load.
+    """
+    r, w = os.pipe()
+    os.close(r)
+    try:
+        return subprocess.run(
+            [sys.executable, "-m", "harness.cli", *args],
+            stdout=w,
+            stderr=subprocess.PIPE,
+            text=True,
+            timeout=120,
+        )
+    finally:
+        os.close(w)
+
+
+@pytest.mark.parametrize("args", [("plugins",), ("recordings", "RECS")], ids=["plugins", "recs"])
+def test_a_reader_that_leaves_early_ends_the_command_quietly(args, tmp_path):
+    recs = tmp_path / "recs"
+    recs.mkdir()
+    (recs / "a.rrd").write_bytes(b"not a recording")  # listed as damaged: one row to print
+    args = tuple(str(recs) if a == "RECS" else a for a in args)
+    done = _into_closed_pipe(*args)
+    assert "Traceback" not in done.stderr and "BrokenPipe" not in done.stderr, done.stderr
+    assert done.stderr == ""
+    assert done.returncode == PIPE_CLOSED
+
+
+def _empty_store(path):
+    from harness.store import ResultsStore
+
+    ResultsStore.open(path).close()  # what a run leaves when it stored nothing
+
+
+def _not_a_store(path):
+    path.write_text("my notes\n")
+
+
+def _zero_bytes(path):
+    path.write_bytes(b"")  # `touch results.sqlite`
+
+
+def _sqlite_without_tables(path):
+    import sqlite3
+
+    sqlite3.connect(path).execute("PRAGMA user_version = 1").connection.close()
+
+
+@pytest.mark.parametrize("command", ["report", "export"])
+@pytest.mark.parametrize(
+    ("make", "says"),
+    [
+        (_empty_store, "no trials to {command}; run `hillbench run --db {db}` first"),
+        (_not_a_store, "not a SQLite database"),
+        (_zero_bytes, "an empty file, not a results database yet; run `hillbench run --db"),
+        (_sqlite_without_tables, "an empty file, not a results database yet"),
+        (None, "no results database here"),
+    ],
+    ids=["empty-store", "text-file", "zero-bytes", "bare-sqlite", "missing"],
+)
+def test_report_and_export_of_nothing_say_so_in_one_line(tmp_path, capsys, command, make, says):
+    from harness.cli import main
+
+    db = tmp_path / "results.sqlite"
+    if make is not None:
+        make(db)
+    before = db.read_bytes() if db.exists() else None
+    code = main([command, "--db", str(db), "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert code == 2, err
+    assert err.count("\n") == 1 and "Traceback" not in err, err
+    assert err.startswith(f"hillbench: error: {db}: "), err
+    assert says.format(command=command, db=db) in err, err
+    assert not (tmp_path / "out").exists()  # nothing written
+    if before is not None and make is not _empty_store:
+        assert db.read_bytes() == before  # left as it was
