@@ -48,7 +48,14 @@ from harness.figures import (
     sweep_figure,
 )
 from harness.stats import REFERENCE, Speedup, TargetStats
-from harness.store import ResultsStore, StoredTrial
+from harness.store import (
+    ResultsStore,
+    StoredTrial,
+    corridor_preset,
+    resolution_label,
+    resolution_name,
+    world_label,
+)
 from harness.summary import (
     K_text,
     coincidence_notes,
@@ -86,7 +93,6 @@ PAPER_REAL_WORLD: dict[tuple[str, str], dict[str, Any]] = {
         "min_cost": 0.4527,
     },
 }
-RESOLUTION = {3: "coarse", 5: "fine"}  # ndiv of the paper's coarse and fine control (ndim 4)
 
 #: The paper's section 3 claims, per swept key: (text, does it hold at this value?).
 PAPER_CLAIMS: dict[str, Callable[[Any], str]] = {
@@ -340,7 +346,7 @@ def anytime_section(ctx: ReportContext, doc: Doc) -> None:
     for t in ctx.trials:
         if not t.ok or t.config.get("stop") != "budget":
             continue
-        wk = _world_key(t.config) or t.result.scenario
+        wk = world_label(t.config) or t.result.scenario
         groups[(t.result.suite, wk)][(t.searcher_label, _resolution_label(t))].append(t)
     if not groups:
         return
@@ -822,8 +828,7 @@ def _paper_cells(ctx: ReportContext) -> dict[tuple, tuple[str, str]]:
     meta: dict[tuple, tuple[str, str]] = {}
     for t in ctx.trials:
         preset = _preset(t)
-        space = t.config.get("space", {})
-        res = RESOLUTION.get(space.get("ndiv")) if space.get("ndim") == 4 else None
+        res = resolution_name(t.config)
         if preset and res:
             meta[(t.result.suite, t.result.scenario, t.cell_label)] = (preset, res)
     return meta
@@ -933,26 +938,9 @@ def build_report(
     return ReportPaths(md_path, html_path, figdir, list(ctx.figs.png), list(ctx.figs.svg))
 
 
-def _world_key(config: dict) -> str | None:
-    w = config.get("world")
-    if not w:
-        return None
-    return w["name"] + (
-        "[" + ",".join(f"{k}={v}" for k, v in sorted(w["options"].items())) + "]"
-        if w.get("options")
-        else ""
-    )
-
-
 def _preset(t: StoredTrial) -> str | None:
     """``wide`` / ``thin`` for a corridor trial, from the world's options or the names."""
-    w = t.config.get("world") or {}
-    opts = w.get("options") or {}
-    for v in (opts.get("preset"), w.get("name"), t.result.scenario, t.cell_label):
-        for p in ("wide", "thin"):
-            if isinstance(v, str) and p in v.lower():
-                return p
-    return None
+    return corridor_preset(t.config, t.result.scenario, t.cell_label)
 
 
 def _fixed_text(config: dict, key: str) -> str:
@@ -970,8 +958,4 @@ def _fixed_text(config: dict, key: str) -> str:
 
 
 def _resolution_label(t: StoredTrial) -> str:
-    space = t.config.get("space", {})
-    ndiv = space.get("ndiv")
-    name = RESOLUTION.get(ndiv) if space.get("ndim") == 4 and _preset(t) else None
-    base = f"ndiv={ndiv}" if ndiv is not None else ""
-    return f"{name} ({base})" if name else base
+    return resolution_label(t.config, named=_preset(t) is not None)

@@ -27,6 +27,10 @@ resampled together.
 Targets that coincide (:func:`collapse_coincident`): two targets of a cell with the same K and
 the same first hit in every trial of every searcher are one result, shown once.
 
+Closed-loop drives (:func:`drive_stats`, a :class:`DriveStats` per cell and searcher): drives
+that reached the end with the Wilson interval, mean progress, and the per-step regret
+distribution over every step of every drive.
+
 Curves: runtime ECDFs (the fraction of trials that reached a target by x cycles) and anytime
 curves (mean, median and quartiles of the best-so-far cost against cycles) from the traces.
 """
@@ -46,6 +50,7 @@ import numpy as np
 from harness.results import TrialResult
 from harness.specs import digest
 from harness.store import cell_label as _cell_label
+from harness.store import corridor_label, resolution_label
 from harness.store import searcher_label as _searcher_label
 
 CONFIDENCE = 0.95
@@ -251,6 +256,12 @@ def _parts(t) -> tuple[TrialResult, str, str, bool, dict]:
         r.error is None,
         {},
     )
+
+
+def trial_key(t) -> tuple[str, str, str, str]:
+    """(suite, scenario, cell label, searcher label): the group a trial's statistics are in."""
+    r, slabel, clabel, _, _ = _parts(t)
+    return (r.suite, r.scenario, clabel, slabel)
 
 
 @dataclass(eq=False)
@@ -613,6 +624,128 @@ def speedups(stats: Sequence[TargetStats], reference: str | None = REFERENCE) ->
                 )
             )
     return out
+
+
+# -- closed-loop drives --------------------------------------------------------------------------
+
+
+@dataclass(eq=False)
+class DriveStats:
+    """The drives of one cell and searcher (a drive is a trial whose result has a ``drive``).
+
+    ``corridor`` and ``resolution`` name the cell's world and control space (``-`` when the
+    trials carry no configuration, as bare results of a run do); ``cycles_per_step`` is the
+    cell's budget per control step. Failed drives are counted in ``failed`` only.
+    """
+
+    suite: str
+    scenario: str
+    cell: dict[str, Any]
+    cell_label: str
+    searcher: str
+    corridor: str
+    resolution: str
+    cycles_per_step: int
+    drives: list[dict] = field(default_factory=list, repr=False)
+    failed: int = 0
+    confidence: float = CONFIDENCE
+
+    @property
+    def n(self) -> int:
+        return len(self.drives)
+
+    @property
+    def reached(self) -> int:
+        return sum(bool(d["reached"]) for d in self.drives)
+
+    @property
+    def success_rate(self) -> float:
+        return self.reached / self.n if self.n else float("nan")
+
+    @property
+    def success_ci(self) -> tuple[float, float]:
+        return wilson_ci(self.reached, self.n, self.confidence)
+
+    @property
+    def progress(self) -> float:
+        """Mean fraction of the finish distance covered (1 = reached)."""
+        if not self.drives:
+            return float("nan")
+        return float(np.mean([min(1.0, d["progress"] / d["end"]) for d in self.drives]))
+
+    @property
+    def progress_m(self) -> float:
+        """Mean metres along the centreline where the drives stopped."""
+        return float(np.mean([d["progress"] for d in self.drives])) if self.drives else math.nan
+
+    @property
+    def steps(self) -> float:
+        return float(np.mean([d["steps"] for d in self.drives])) if self.drives else math.nan
+
+    @cached_property
+    def regrets(self) -> np.ndarray:
+        """Per-step regret (best found - the step's optimum) of every step of every drive."""
+        return np.array(
+            [
+                s["regret"]
+                for d in self.drives
+                for s in d["step_records"]
+                if s.get("regret") is not None
+            ],
+            dtype=float,
+        )
+
+    def regret_quantile(self, q: float) -> float:
+        return float(np.quantile(self.regrets, q)) if self.regrets.size else float("nan")
+
+    @property
+    def found_rate(self) -> float:
+        """The fraction of steps that found their optimum within the step's budget."""
+        f = [s["found"] for d in self.drives for s in d["step_records"] if s["found"] is not None]
+        return float(np.mean(f)) if f else float("nan")
+
+    @property
+    def wall_ms_per_step(self) -> float:
+        if not self.drives:
+            return float("nan")
+        return 1e3 * float(np.mean([d["wall_s_per_step"] for d in self.drives]))
+
+
+def drive_stats(trials: Iterable, confidence: float = CONFIDENCE) -> list[DriveStats]:
+    """Statistics of the drives among ``trials`` (StoredTrials or TrialResults), per suite,
+    scenario, cell and searcher, in first-seen order; trials that are no drives are skipped.
+
+    A failed trial (no drive to show) is counted in ``failed`` of its cell and searcher when
+    their other trials are drives.
+    """
+    groups: dict[tuple, DriveStats] = {}
+    pending_failed: dict[tuple, int] = defaultdict(int)
+    for t in trials:
+        r, slabel, clabel, ok, config = _parts(t)
+        key = (r.suite, r.scenario, clabel, slabel)
+        if not ok:
+            pending_failed[key] += 1
+            continue
+        if r.drive is None:
+            continue
+        g = groups.get(key)
+        if g is None:
+            g = groups[key] = DriveStats(
+                suite=r.suite,
+                scenario=r.scenario,
+                cell=dict(r.cell),
+                cell_label=clabel,
+                searcher=slabel,
+                corridor=corridor_label(config) if config else "-",
+                resolution=resolution_label(config) if config else "-",
+                cycles_per_step=int(r.drive["closed_loop"]["cycles_per_step"]),
+                confidence=confidence,
+            )
+        g.drives.append(r.drive)
+    for key, n in pending_failed.items():
+        if key in groups:
+            groups[key].failed += n
+    return list(groups.values())
 
 
 # -- curves --------------------------------------------------------------------------------------

@@ -1,8 +1,10 @@
 """Statistics as text: the one number formatter, the texts of each statistic, and the run table.
 
-``hillbench run`` prints :func:`format_table`; the report (``harness/report.py``) builds its
-tables from the same texts, so the terminal and the report print the same digits for the same
-statistic. The numbers themselves come from ``harness/stats.py``.
+``hillbench run`` prints :func:`format_table`; the report (``harness/report.py``, and its
+closed-loop section ``harness/drive_report.py``) builds its tables from the same texts, so the
+terminal and the report print the same digits for the same statistic. The numbers themselves
+come from ``harness/stats.py``; the labels (searcher, cell, corridor, resolution) from
+``harness/store.py``.
 
 Conventions, the same everywhere:
 
@@ -24,11 +26,14 @@ import numpy as np
 
 from harness.stats import (
     REFERENCE,
+    DriveStats,
     Speedup,
     TargetStats,
     collapse_coincident,
+    drive_stats,
     speedups,
     target_stats,
+    trial_key,
 )
 
 LOWER = "≥"
@@ -167,14 +172,18 @@ def ert_text(s: TargetStats, ci: bool = False) -> str:
     return f"{fmt(s.ert)} [{fmt(lo)}, {fmt(hi)}]"
 
 
-def success_text(s: TargetStats, ci: bool = False) -> str:
-    text = f"{s.successes}/{s.trials}"
-    if ci and s.trials:
-        lo, hi = s.success_ci
-        text += f" ({percent(s.success_rate)}) [{percent(lo)}, {percent(hi)}]"
-    if s.failed:
-        text += f" (+{s.failed} failed)"
+def proportion_text(k: int, n: int, failed: int = 0, ci: tuple[float, float] | None = None) -> str:
+    """``8/10``, with ``ci`` (a Wilson interval) ``8/10 (80%) [49%, 94.3%]``; ``(+1 failed)``."""
+    text = f"{k}/{n}"
+    if ci is not None and n:
+        text += f" ({percent(k / n)}) [{percent(ci[0])}, {percent(ci[1])}]"
+    if failed:
+        text += f" (+{failed} failed)"
     return text
+
+
+def success_text(s: TargetStats, ci: bool = False) -> str:
+    return proportion_text(s.successes, s.trials, s.failed, s.success_ci if ci else None)
 
 
 def speedup_text(u: Speedup | None, ci: bool = False) -> str:
@@ -185,6 +194,26 @@ def speedup_text(u: Speedup | None, ci: bool = False) -> str:
         return f"{LOWER}{fmt(u.ratio)}x ERT (none reached)"
     text = f"{fmt(u.ratio)}x" + (" ERT" if u.kind == "ERT" else "")
     return text + (interval(u.ci) if ci else "")
+
+
+# -- the texts of one closed-loop row ----------------------------------------------------------
+
+
+def reached_text(g: DriveStats, ci: bool = False) -> str:
+    """Drives that reached the end: ``2/3``, with ``ci`` its Wilson interval."""
+    return proportion_text(g.reached, g.n, g.failed, g.success_ci if ci else None)
+
+
+def progress_text(g: DriveStats) -> str:
+    """Mean progress as a fraction of the finish distance, and in metres: ``0.6667 (2.333 m)``."""
+    if not g.n:
+        return "-"
+    return f"{fmt(g.progress)} ({fmt(g.progress_m)} m)"
+
+
+def regret_text(g: DriveStats, q: float) -> str:
+    """A quantile of the per-step regret over every step of the drives."""
+    return fmt(g.regret_quantile(q))
 
 
 # -- notes shared by the table and the report ------------------------------------------------------
@@ -255,13 +284,11 @@ def format_table(trials: Iterable[Any]) -> str:
     ``trials``: TrialResults or StoredTrials.
     """
     trials = list(trials)
-    results = [getattr(t, "result", t) for t in trials]
-    if any(r.drive is not None for r in results):  # closed-loop drives: a table of their own
-        from harness.drive_report import format_drives
-
-        rest = [t for t, r in zip(trials, results, strict=True) if r.drive is None]
-        drives = [r for r in results if r.drive is not None]
-        return "\n\n".join(([format_table(rest)] if rest else []) + [format_drives(drives)])
+    drives = drive_stats(trials)
+    if drives:  # closed-loop drives: a table of their own
+        cells = {(g.suite, g.scenario, g.cell_label, g.searcher) for g in drives}
+        rest = [t for t in trials if trial_key(t) not in cells]
+        return "\n\n".join(([format_table(rest)] if rest else []) + [format_drive_table(drives)])
     rows, ups = table_rows(trials)
     head = [
         "scenario",
@@ -295,11 +322,46 @@ def format_table(trials: Iterable[Any]) -> str:
                 speedup_text(speedup_of(ups, s)),
             ]
         )
-    widths = [max(len(str(row[i])) for row in lines) for i in range(len(head))]
+    out = _columns(lines)
+    out += [textwrap.fill(n, 100) for n in coincidence_notes(rows) + legend_notes(rows)]
+    return "\n".join(out)
+
+
+def format_drive_table(drives: Sequence[DriveStats]) -> str:
+    """The table ``hillbench run`` prints for closed-loop drives, per cell and searcher, in the
+    texts of the report's closed-loop table (``harness/drive_report.py``)."""
+    lines = [
+        ["scenario", "cell", "searcher", "cycles/step", "reached the end", "mean progress", "steps"]
+    ]
+    for g in drives:
+        lines.append(
+            [
+                g.scenario,
+                g.cell_label,
+                g.searcher,
+                fmt(g.cycles_per_step),
+                reached_text(g),
+                progress_text(g),
+                fmt(g.steps),
+            ]
+        )
+    out = _columns(lines)
+    out.append(
+        textwrap.fill(
+            "closed-loop drives; mean progress: the fraction of the finish distance (1 = "
+            "reached) and metres along the centreline",
+            100,
+        )
+    )
+    return "\n".join(out)
+
+
+def _columns(lines: list[list[str]]) -> list[str]:
+    """Rows as left-aligned columns, the first a header underlined with dashes."""
+    widths = [max(len(str(row[i])) for row in lines) for i in range(len(lines[0]))]
     out = []
     for n, row in enumerate(lines):
         out.append("  ".join(str(c).ljust(w) for c, w in zip(row, widths, strict=True)).rstrip())
         if n == 0:
             out.append("  ".join("-" * w for w in widths))
-    out += [textwrap.fill(n, 100) for n in coincidence_notes(rows) + legend_notes(rows)]
-    return "\n".join(out)
+    return out

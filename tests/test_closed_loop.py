@@ -371,18 +371,9 @@ def test_a_closed_loop_cell_takes_no_budget(tmp_path, registry):
         load_suite(path, registry)
 
 
-def test_wilson_interval_matches_scipy():
+def test_the_report_has_the_closed_loop_trade_off(tmp_path, registry):
     from scipy.stats import binomtest
 
-    from harness.drive_report import wilson
-
-    for k, n in [(0, 4), (3, 4), (4, 4), (5, 10), (17, 40)]:
-        ref = binomtest(k, n).proportion_ci(confidence_level=0.95, method="wilson")
-        assert wilson(k, n) == pytest.approx((ref.low, ref.high), abs=1e-12)
-
-
-def test_the_report_has_the_closed_loop_trade_off(tmp_path, registry):
-    from harness.drive_report import wilson
     from harness.report import build_report
 
     path = write_suite(tmp_path / "s.toml", TRIALS="3", CPS="20", SEARCHERS='["rrhc", "random"]')
@@ -409,11 +400,10 @@ def test_the_report_has_the_closed_loop_trade_off(tmp_path, registry):
                 and t.result.drive["closed_loop"]["cycles_per_step"] == cps
             ]
             k = sum(d["reached"] for d in ds)
-            lo, hi = wilson(k, len(ds))
-            row = (
-                f"| drive | wide | coarse (ndiv=3) | {searcher} | {cps} | 3 | {k}/3 = {k / 3:.2f} "
-            )
-            assert f"{row}[{lo:.2f}, {hi:.2f}]" in md, row
+            ci = binomtest(k, len(ds)).proportion_ci(confidence_level=0.95, method="wilson")
+            pct = [f"{100 * p:.3g}%" for p in (k / 3, ci.low, ci.high)]
+            row = f"| drive | wide | coarse (ndiv=3) | {searcher} | {cps} | {k}/3 ({pct[0]}) "
+            assert f"{row}[{pct[1]}, {pct[2]}] |" in md, row
     # drives are not mixed into the open-loop statistics table
     assert "| end |" not in md
 

@@ -107,6 +107,14 @@ def test_wilson_interval_against_known_values():
     assert wilson_ci(20, 20)[1] == 1.0
 
 
+def test_wilson_interval_matches_scipy():
+    from scipy.stats import binomtest
+
+    for k, n in [(0, 4), (3, 4), (4, 4), (5, 10), (17, 40)]:
+        ref = binomtest(k, n).proportion_ci(confidence_level=0.95, method="wilson")
+        assert wilson_ci(k, n) == pytest.approx((ref.low, ref.high), abs=1e-12)
+
+
 def test_ert_interval_covers_one_over_p():
     # geometric runtimes with p = 0.02 censored at 60: the ERT interval should cover 1/p = 50
     rng = np.random.default_rng(5)

@@ -1,0 +1,128 @@
+"""The closed-loop tables: one engine (harness/stats.py) and one set of texts
+(harness/summary.py) for the terminal and the report."""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+import pytest
+from helpers import serial_run, write
+
+from harness.cli import main
+from harness.results import TrialResult
+from harness.stats import wilson_ci
+from harness.store import ResultsStore
+from harness.summary import format_table
+
+DRIVES = """
+[suite]
+name = "cl"
+trials = 3
+seed = 5
+
+[[scenario]]
+name = "swept"
+space = { ndim = 4, ndiv = 3, low = -2.1, high = 2.1 }
+simulator = "diff-drive"
+heuristic = "path-clearance"
+world = { name = "perlin-corridor", preset = "wide", length = 3.0, resolution = 0.001 }
+closed_loop = { cycles_per_step = 20, max_steps = 12 }
+sweep = { "closed_loop.cycles_per_step" = [2, 60] }
+searchers = ["rrhc", "random"]
+
+[[scenario]]
+name = "plain"
+space = { ndim = 4, ndiv = 3, low = -2.1, high = 2.1 }
+simulator = "diff-drive"
+heuristic = "path-clearance"
+world = { name = "perlin-corridor", preset = "wide", length = 3.0, resolution = 0.001 }
+closed_loop = { cycles_per_step = 5, max_steps = 12 }
+searchers = ["random"]
+"""
+
+
+def _drive(reached: bool, progress: float, regrets: list[float], end: float = 3.0) -> dict:
+    steps = [{"regret": r, "found": r == 0.0} for r in regrets]
+    return {
+        "closed_loop": {"cycles_per_step": 10, "execute_segments": 1, "max_steps": 50},
+        "reached": reached,
+        "progress": progress,
+        "end": end,
+        "steps": len(steps),
+        "wall_s_per_step": 0.002,
+        "step_records": steps,
+    }
+
+
+def _result(drive: dict | None, trial: int, error: str | None = None) -> TrialResult:
+    return TrialResult(
+        suite="s", scenario="d", cell={}, searcher="random", searcher_options={}, trial=trial,
+        seed=trial, n_config=81, budget=10, instance={}, targets={}, best_cost=0.0, cycles=10,
+        distinct=10, wall_s=0.1, exhausted=False, trace=[], error=error, drive=drive,
+    )  # fmt: skip
+
+
+def test_drive_statistics_come_from_the_one_engine():
+    from harness.stats import drive_stats
+
+    results = [
+        _result(_drive(True, 3.2, [0.0, 0.5]), 0),  # past the finish: progress counts as 1
+        _result(_drive(False, 1.5, [1.0, 2.0, 0.0]), 1),
+        _result(_drive(False, 0.75, [4.0]), 2),
+        _result(None, 3, error="ValueError: boom"),
+    ]
+    (g,) = drive_stats(results)
+    assert (g.n, g.reached, g.failed) == (3, 1, 1)
+    assert g.success_ci == wilson_ci(1, 3)
+    assert g.progress == pytest.approx((1.0 + 0.5 + 0.25) / 3)
+    assert g.progress_m == pytest.approx((3.2 + 1.5 + 0.75) / 3)
+    assert g.regret_quantile(0.5) == 0.75 == float(np.median([0.0, 0.5, 1.0, 2.0, 0.0, 4.0]))
+    assert g.found_rate == pytest.approx(2 / 6)
+    assert g.cell_label == "default"  # the label of an unswept cell everywhere, not "-"
+    printed = format_table(results)
+    row = next(ln for ln in printed.splitlines() if ln.startswith("d "))
+    assert re.search(r"\bdefault\b", row) and "1/3 (+1 failed)" in row
+    assert "0.5833 (1.817 m)" in row  # fmt's four digits, as the report prints them
+
+
+@pytest.fixture(scope="module")
+def drives_run(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("drives")
+    path = write(tmp, DRIVES, "cl.toml")
+    db = tmp / "r.sqlite"
+    assert main(serial_run(path, db, "--quiet")) == 0
+    return tmp, db
+
+
+def test_the_terminal_and_the_report_print_the_same_digits(drives_run):
+    from harness.report import build_report
+
+    tmp, db = drives_run
+    with ResultsStore.open(db, create=False) as store:
+        trials = store.load_latest()
+        paths = build_report(store, tmp / "rep")
+    printed = format_table(trials).splitlines()
+    head = re.split(r"\s{2,}", printed[0])
+    md_rows = [
+        [c.strip() for c in ln.strip("|").split("|")]
+        for ln in paths.md.read_text().splitlines()
+        if ln.startswith(("| swept |", "| plain |"))
+    ]
+    assert len(md_rows) == 5  # 2 searchers x 2 budgets, and the plain cell
+    seen = 0
+    for line in printed[2:]:
+        cells = dict(zip(head, re.split(r"\s{2,}", line), strict=False))
+        if cells.get("scenario") not in ("swept", "plain"):
+            continue
+        (md,) = [
+            r for r in md_rows
+            if r[0] == cells["scenario"] and r[3] == cells["searcher"]
+            and r[4] == cells["cycles/step"]
+        ]  # fmt: skip
+        # the same text for the same statistic: k/n, then the report adds its interval
+        assert md[5].startswith(cells["reached the end"] + " ("), (md[5], cells)
+        assert md[6] == cells["mean progress"]
+        seen += 1
+    assert seen == 5
+    assert "| plain | wide | coarse (ndiv=3) | random | 5 |" in paths.md.read_text()
