@@ -29,7 +29,10 @@ from harness.errors import HillbenchError
 from harness.results import TargetResult, TrialResult
 from harness.specs import TrialSpec
 
-SCHEMA_VERSION = 1
+#: 1: runs, run_trials, trials, targets; 2: + the closed loop's drives and drive_steps
+SCHEMA_VERSION = 2
+#: the oldest schema this code reads (and upgrades in place when it opens a file to write)
+OLDEST_READABLE = 1
 DEFAULT_DIR = Path("hillbench-results")
 DEFAULT_DB = DEFAULT_DIR / "results.sqlite"
 _SQLITE_MAGIC = b"SQLite format 3\x00"
@@ -148,6 +151,56 @@ def searcher_label(name: str, options: dict[str, Any]) -> str:
 def cell_label(cell: dict[str, Any]) -> str:
     """``space.ndim=3``; ``default`` for a scenario without a sweep (as ``CellSpec.label``)."""
     return ",".join(f"{k}={v}" for k, v in cell.items()) or "default"
+
+
+#: the paper's control resolutions of the robot (ndim 4): ndiv 3 is coarse, 5 fine
+RESOLUTION = {3: "coarse", 5: "fine"}
+
+
+def world_label(config: dict[str, Any]) -> str | None:
+    """``perlin-corridor[length=8.0,preset=wide]`` (options sorted); None without a world."""
+    w = config.get("world")
+    if not w:
+        return None
+    opts = w.get("options") or {}
+    return w["name"] + (
+        "[" + ",".join(f"{k}={v}" for k, v in sorted(opts.items())) + "]" if opts else ""
+    )
+
+
+def corridor_label(config: dict[str, Any]) -> str:
+    """A corridor by its ``preset`` (``wide``), else the world's label; ``-`` without a world."""
+    opts = (config.get("world") or {}).get("options") or {}
+    if "preset" in opts:
+        return str(opts["preset"])
+    return world_label(config) or "-"
+
+
+def corridor_preset(config: dict[str, Any], *names: str) -> str | None:
+    """``wide`` or ``thin`` when the world's preset, its name or one of ``names`` (the
+    scenario, the cell) says so: the paper's two corridors; else None."""
+    w = config.get("world") or {}
+    opts = w.get("options") or {}
+    for v in (opts.get("preset"), w.get("name"), *names):
+        for p in ("wide", "thin"):
+            if isinstance(v, str) and p in v.lower():
+                return p
+    return None
+
+
+def resolution_name(config: dict[str, Any]) -> str | None:
+    """``coarse`` or ``fine`` for the paper's 4-segment control spaces, else None."""
+    space = config.get("space", {})
+    return RESOLUTION.get(space.get("ndiv")) if space.get("ndim") == 4 else None
+
+
+def resolution_label(config: dict[str, Any], named: bool = True) -> str:
+    """``coarse (ndiv=3)``, or ``ndiv=6`` for a space the paper has no name for (``named``:
+    whether the paper's names apply, i.e. the cell is a robot in a corridor)."""
+    ndiv = config.get("space", {}).get("ndiv")
+    base = f"ndiv={ndiv}" if ndiv is not None else ""
+    name = resolution_name(config) if named else None
+    return f"{name} ({base})" if name else base
 
 
 def _now() -> str:
@@ -270,16 +323,29 @@ class ResultsStore:
                 f"{self.path}: a SQLite database, but not a hillbench results database "
                 f"(tables: {', '.join(sorted(tables))}); it was left untouched: pass --db NEW_PATH"
             )
+        version = SCHEMA_VERSION
         if "meta" in tables:
             row = c.execute("SELECT value FROM meta WHERE key = 'schema_version'").fetchone()
             version = int(row[0]) if row else 0
-            if version != SCHEMA_VERSION:
+            if version > SCHEMA_VERSION:
                 raise StoreError(
-                    f"{self.path}: results schema version {version}, this hillbench reads version "
-                    f"{SCHEMA_VERSION}; use the hillbench that wrote it, or pass --db NEW_PATH"
+                    f"{self.path}: results schema version {version} is newer than this hillbench "
+                    f"reads ({SCHEMA_VERSION}); upgrade hillbench (pip install -U hillbench, or "
+                    f"the checkout that wrote it), or pass --db NEW_PATH"
                 )
+            if version < OLDEST_READABLE:
+                raise StoreError(
+                    f"{self.path}: results schema version {version}, this hillbench reads "
+                    f"versions {OLDEST_READABLE} to {SCHEMA_VERSION}; use the hillbench that "
+                    f"wrote it, or pass --db NEW_PATH"
+                )
+        if not tables and not create:
+            raise StoreError(
+                f"{self.path}: an empty file, not a results database yet; run "
+                f"`hillbench run --db {self.path}` to fill it, or pass --db PATH"
+            )
         if not create:
-            return
+            return  # read as it is: an older file lacks only tables that would be empty
         # WAL keeps readers (hillbench report) working while a run writes; a killed process
         # loses at most the transaction it was in.
         c.execute("PRAGMA journal_mode = WAL")
@@ -295,6 +361,16 @@ class ResultsStore:
                 "VALUES ('schema_version', ?), ('created_at', ?)",
                 (str(SCHEMA_VERSION), _now()),
             )
+            if version < SCHEMA_VERSION:
+                # An older file, upgraded in place: every version only added tables (created
+                # above, empty), so its rows read as before. Older hillbench refuses it after.
+                c.execute(
+                    "UPDATE meta SET value = ? WHERE key = 'schema_version'", (str(SCHEMA_VERSION),)
+                )
+                c.execute(
+                    "INSERT OR REPLACE INTO meta (key, value) VALUES (?, ?)",
+                    (f"upgraded_from_{version}", _now()),
+                )
             c.execute("COMMIT")
         except BaseException:
             if c.in_transaction:
@@ -536,7 +612,8 @@ class ResultsStore:
                     identity=r["identity"],
                     result=result,
                     config=json.loads(r["config"]),
-                    cell_label=r["cell_label"],
+                    # an unswept cell is "default" (stores before the label was one were "-")
+                    cell_label=r["cell_label"] if result.cell else cell_label({}),
                     searcher_label=r["searcher_label"],
                     suite_seed=r["suite_seed"],
                     status=r["status"],
