@@ -66,6 +66,12 @@ def test_a_path_that_hits_a_wall_costs_its_best_point_before_the_hit():
     assert cost == pytest.approx(by_hand, rel=1e-12)
     assert cost == pytest.approx(continuous, abs=2e-3)
     assert cost < 1.2 - 0.7 + 0.1  # taken before the hit, not after (>= 1000 there)
+    # with a collision cost the same path costs exactly that much more; a clear one does not
+    hc = PathClearance(SPACE, None, StraightCorridor(0.1, end=0.7), collision_cost=1000.0)
+    assert hc.cost(r)[0] == cost + 1000.0
+    h, r = _straight(StraightCorridor(0.1))
+    clear = PathClearance(SPACE, None, StraightCorridor(0.1), collision_cost=1000.0)
+    assert clear.cost(r)[0] == h.cost(r)[0]
 
 
 def test_collision_penalty_persists_after_leaving_the_wall():
@@ -75,6 +81,7 @@ def test_collision_penalty_persists_after_leaving_the_wall():
     travel = np.linspace(0, 1.2, 241)
     got = eq3_numpy(d, travel[None], 1.2, 0.1, 0.01, 1e-4)[0]
     assert got == pytest.approx((1.2 - travel[99]) + 0.001, rel=1e-12)
+    assert eq3_numpy(d, travel[None], 1.2, 0.1, 0.01, 1e-4, 7.0)[0] == got + 7.0
 
 
 def test_start_inside_a_wall_is_the_floor_penalty():
@@ -86,8 +93,8 @@ def test_start_inside_a_wall_is_the_floor_penalty():
 
 
 @settings(max_examples=40, deadline=None)
-@given(st.integers(0, 2**32 - 1))
-def test_compiled_cost_equals_numpy_reference(seed):
+@given(st.integers(0, 2**32 - 1), st.sampled_from([0.0, 1000.0]))
+def test_compiled_cost_equals_numpy_reference(seed, collision_cost):
     rng = np.random.default_rng(seed)
     d = rng.uniform(0, 0.1, size=(16, 37)) * (rng.random((16, 37)) > 0.02)
     travel = np.sort(rng.uniform(0, 1.2, 37))
@@ -97,8 +104,10 @@ def test_compiled_cost_equals_numpy_reference(seed):
         def distance(self, pts):
             return d
 
-    h = PathClearance(SPACE, None, Table())
-    ref = eq3_numpy(d, np.broadcast_to(travel, d.shape), travel.max(), 0.1, 0.01, 1e-4)
+    h = PathClearance(SPACE, None, Table(), collision_cost=collision_cost)
+    ref = eq3_numpy(
+        d, np.broadcast_to(travel, d.shape), travel.max(), 0.1, 0.01, 1e-4, collision_cost
+    )
     np.testing.assert_array_equal(h.cost(rollout), ref)
 
 
@@ -122,14 +131,20 @@ def test_fused_field_path_equals_generic_distance_path(corridor):
     np.testing.assert_array_equal(fused, generic)
 
 
-def test_tabulate_equals_direct_evaluation(corridor):
+@pytest.mark.parametrize("collision_cost", [0.0, 1000.0])
+def test_tabulate_equals_direct_evaluation(corridor, collision_cost):
     space = ControlSpace(4, 4, -2.1, 2.1)
     sim = DiffDrive(space, corridor)
-    h = PathClearance(space, None, corridor)
+    h = PathClearance(space, None, corridor, collision_cost=collision_cost)
     table = h.tabulate(space, sim)
     idx = space.sample(np.random.default_rng(1), 3000)
     np.testing.assert_array_equal(table[space.flat(idx)], h.cost(sim.rollout(space.values(idx))))
     assert table.shape == (space.n_config,)
+    if collision_cost:  # the thin corridor has colliding plans, and they now cost more
+        plain = PathClearance(space, None, corridor).tabulate(space, sim)
+        hit = table != plain
+        assert 0 < hit.sum() < len(table)
+        np.testing.assert_array_equal(table[hit], plain[hit] + collision_cost)
 
 
 def test_tabulate_declines_what_it_cannot_do(corridor):
@@ -154,3 +169,6 @@ def test_options_and_requirements():
     assert h.cost(r)[0] == pytest.approx((2.0 - 1.2) + 0.2 * (0.02 / 0.1) ** 2)
     with pytest.raises(ValueError, match="positions"):
         h.cost(Rollout(controls=np.zeros((1, 4))))
+    for bad in (-1.0, float("inf"), float("nan")):
+        with pytest.raises(ValueError, match="collision_cost"):
+            PathClearance(SPACE, None, StraightCorridor(0.1), collision_cost=bad)

@@ -13,7 +13,13 @@ to 0.1 (0.01 / 1e-4)^2 = 1000 and, being a running minimum, stays there for the 
 path. So a colliding path costs what it cost at its best point BEFORE the hit (typically just
 before it: L - d_travel there plus the clearance penalty so far): hitting a wall late beats
 hitting it early, and any collision-free path that gets as far beats both. This is Eq. 3 as
-written; nothing is added for the collision itself.
+written; nothing is added for the collision itself (the default, ``collision_cost = 0``).
+
+``collision_cost`` (an option, not in the paper) adds a constant to a path whose running
+d_obs_min reached the floor: the "step cost for potential collisions" of the paper's section 2
+and its reference [9]. At 1000 (the floor penalty) every colliding path costs more than every
+collision-free one, which makes a closed-loop drive thread a gap rather than aim at the wall
+before it (see scenarios/closed-loop-collision.toml).
 
 Because every later point costs at least the floor penalty, evaluation of a path stops once
 d_obs_min reaches the floor and that penalty is above the best cost so far; the cost is the
@@ -44,6 +50,8 @@ class PathClearance:
       weight (0.1), clearance (0.01 m), floor (1e-4 m): the penalty weight * (clearance /
         max(d_obs_min, floor))^2.
       length (none): L; by default the rollout's total travel (ndim * segment_length).
+      collision_cost (0): added to the cost of a path that touches a wall (its running
+        d_obs_min reaches ``floor``); 0 is Eq. 3 as written.
 
     Needs a world with ``distance(points)`` and a simulator whose rollout has ``positions``
     and ``travel``. Fast path: :meth:`tabulate` evaluates a whole grid sharing common path
@@ -63,6 +71,7 @@ class PathClearance:
         clearance: float = 0.01,
         floor: float = 1e-4,
         length: float | None = None,
+        collision_cost: float = 0.0,
     ) -> None:
         if world is None or not callable(getattr(world, "distance", None)):
             raise ValueError(
@@ -72,12 +81,15 @@ class PathClearance:
             raise ValueError("need weight >= 0, clearance > 0 and floor > 0")
         if length is not None and not length > 0:
             raise ValueError(f"length must be > 0, got {length!r}")
+        if not (math.isfinite(collision_cost) and collision_cost >= 0):
+            raise ValueError(f"collision_cost must be a finite number >= 0, got {collision_cost!r}")
         self.space = space
         self.world = world
         self.weight = float(weight)
         self.clearance = float(clearance)
         self.floor = float(floor)
         self.length = None if length is None else float(length)
+        self.collision_cost = float(collision_cost)
 
     def _length(self, travel: np.ndarray) -> float:
         return self.length if self.length is not None else float(np.max(travel))
@@ -103,6 +115,7 @@ class PathClearance:
                 self.weight,
                 self.clearance,
                 self.floor,
+                self.collision_cost,
                 field.values,
                 field.x0,
                 field.y0,
@@ -113,7 +126,7 @@ class PathClearance:
         d = np.ascontiguousarray(self.world.distance(rollout.positions), dtype=np.float64)
         out = np.empty(len(d))
         rows = np.ascontiguousarray(travel if travel.ndim == 2 else travel[None, :])
-        _cost_nb(d, rows, L, self.weight, self.clearance, self.floor, out)
+        _cost_nb(d, rows, L, self.weight, self.clearance, self.floor, self.collision_cost, out)
         return out
 
     def _field(self) -> DistanceField | None:
@@ -178,6 +191,7 @@ class PathClearance:
                 self.weight,
                 self.clearance,
                 self.floor,
+                self.collision_cost,
                 vals,
                 fx0,
                 fy0,
@@ -195,16 +209,24 @@ class PathClearance:
 
 
 def eq3_numpy(
-    d: np.ndarray, travel: np.ndarray, L: float, weight: float, clearance: float, floor: float
+    d: np.ndarray,
+    travel: np.ndarray,
+    L: float,
+    weight: float,
+    clearance: float,
+    floor: float,
+    collision_cost: float = 0.0,
 ) -> np.ndarray:
     """Reference Eq. 3 on wall distances ``d`` (b, m) and travel (b, m)."""
-    dmin = np.maximum(np.minimum.accumulate(d, axis=1), floor)
+    run = np.minimum.accumulate(d, axis=1)
+    dmin = np.maximum(run, floor)
     q = clearance / dmin
-    return np.min((L - travel) + weight * (q * q), axis=1)
+    best = np.min((L - travel) + weight * (q * q), axis=1)
+    return np.where(run[:, -1] <= floor, best + collision_cost, best)
 
 
 @numba.njit(cache=True)
-def _cost_nb(d, travel, L, weight, clearance, floor, out):
+def _cost_nb(d, travel, L, weight, clearance, floor, hit, out):
     b, m = d.shape
     pen_floor = weight * ((clearance / floor) * (clearance / floor))
     shared = travel.shape[0] == 1  # one travel row for the whole batch
@@ -223,11 +245,11 @@ def _cost_nb(d, travel, L, weight, clearance, floor, out):
                 best = c
             if dmin <= floor and pen_floor >= best:
                 break  # every later point costs at least pen_floor
-        out[r] = best
+        out[r] = best + hit if dmin <= floor else best
 
 
 @numba.njit(cache=True)
-def _cost_field_nb(pos, travel, L, weight, clearance, floor, vals, fx0, fy0, inv, out):
+def _cost_field_nb(pos, travel, L, weight, clearance, floor, hit, vals, fx0, fy0, inv, out):
     b, m = pos.shape[0], pos.shape[1]
     pen_floor = weight * ((clearance / floor) * (clearance / floor))
     shared = travel.shape[0] == 1
@@ -246,7 +268,7 @@ def _cost_field_nb(pos, travel, L, weight, clearance, floor, vals, fx0, fy0, inv
                 best = c
             if dmin <= floor and pen_floor >= best:
                 break
-        out[r] = best
+        out[r] = best + hit if dmin <= floor else best
 
 
 @numba.njit(cache=True)
@@ -275,6 +297,7 @@ def _expand_nb(
     weight,
     clearance,
     floor,
+    hit,
     vals,
     fx0,
     fy0,
@@ -317,7 +340,7 @@ def _expand_nb(
                         bst = cst
                     if dm0 <= floor and pen_floor >= bst:
                         break
-            nbest[out] = bst
+            nbest[out] = bst + hit if last and dm0 <= floor else bst
             if not last:
                 nx[out] = px
                 ny[out] = py
