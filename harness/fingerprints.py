@@ -25,11 +25,18 @@ import sys
 import sysconfig
 from pathlib import Path
 
-#: Where the harness code that computes a result starts: the trial loop, the exact tables and
-#: the closed-loop drive. With every harness module they import (transitively, except
+#: Where the harness code that computes a result starts: the trial loop, the exact tables,
+#: the closed-loop drive, and the services plugins compute with (a plugin's own fingerprint
+#: leaves the harness out). With every harness module they import (transitively, except
 #: :data:`NOT_RESULT_MODULES`) they make the harness's fingerprint in a development install:
-#: edit one, and trials run again.
-RESULT_ROOTS = ("harness.trial", "harness.tables", "harness.closed_loop")
+#: edit one, and trials run again (tests/test_result_code.py checks the shipped plugins).
+RESULT_ROOTS = (
+    "harness.trial",
+    "harness.tables",
+    "harness.closed_loop",
+    "harness.distance_field",
+    "harness.arcs",
+)
 #: Imported by that code but making no number: plugin loading, errors, this module.
 NOT_RESULT_MODULES = frozenset(
     {"harness", "harness.plugins", "harness.hookspecs", "harness.errors", "harness.fingerprints"}
