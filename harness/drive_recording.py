@@ -137,82 +137,91 @@ class DriveRecorder(GuardedRecording):
             )
         )
 
-    def _log_world(self, world, end: float) -> None:
+    def _log_world(self, world, end: float):
+        """The corridor, static: walls, ground, centreline, finish, and an empty candidates
+        entity. Returns the camera on the whole ground (None when the world has no bounds)."""
         rr, rec = self._rr, self._rec
-        mesh = (
-            wall_mesh(getattr(world, "walls", None), WALL_HEIGHT)
-            if hasattr(world, "walls")
-            else None
-        )
-        if mesh is not None:
-            rec.log(
-                "world/walls",
-                rr.Mesh3D(
-                    vertex_positions=mesh.vertices.astype(np.float32),
-                    triangle_indices=mesh.faces.astype(np.uint32),
-                    vertex_normals=mesh.vertex_normals.astype(np.float32),
-                    albedo_factor=WALL,
-                ),
-                static=True,
-            )
-        bounds = getattr(world, "bounds", None)
-        eye = None
-        if bounds is not None:
-            import rerun.blueprint as rrb
-
-            x0, y0, x1, y1 = (float(v) for v in bounds)
-            cx, cy, span = (x0 + x1) / 2, (y0 + y1) / 2, max(x1 - x0, y1 - y0)
-            eye = rrb.EyeControls3D(  # the whole corridor from above, a little from the side
-                position=(cx, cy - 0.25 * span, 0.75 * span),
-                look_target=(cx, cy, 0.0),
-                eye_up=(0, 0, 1),
-            )
-            quad = np.array([[x0, y0, 0], [x1, y0, 0], [x1, y1, 0], [x0, y1, 0]], np.float32)
-            rec.log(
-                "world/ground",
-                rr.Mesh3D(
-                    vertex_positions=quad,
-                    triangle_indices=[[0, 1, 2], [0, 2, 3]],
-                    vertex_normals=[[0, 0, 1]] * 4,
-                    albedo_factor=GROUND,
-                ),
-                static=True,
-            )
+        self._log_walls(world)
+        eye = self._log_ground(world)
         centre = getattr(world, "centreline", None)
         if centre is not None and len(centre) > 1:
-            import shapely
-
-            c = np.asarray(
-                shapely.LineString(np.asarray(centre)[:, :2]).simplify(WALL_TOLERANCE).coords,
-                dtype=np.float32,
-            )
-            line = np.concatenate([c, np.full((len(c), 1), 0.001, np.float32)], axis=1)
-            rec.log(
-                "world/centreline",
-                rr.LineStrips3D([line], colors=[(90, 90, 100, 255)], radii=0.0015),
-                static=True,
-            )
-            # the finish: the first centreline sample at least `end` along it
-            prog = np.asarray(world.progress(np.asarray(centre)[:, :2]))
-            at = np.flatnonzero(prog >= end)
-            if len(at):
-                p = np.asarray(centre)[at[0], :2]
-                rec.log(
-                    "world/finish",
-                    rr.Points3D(
-                        [[p[0], p[1], PATH_HEIGHT]],
-                        radii=0.02,
-                        colors=[(255, 255, 255, 255)],
-                        labels=[f"finish ({end:.2f} m)"],
-                    ),
-                    static=True,
-                )
+            self._log_course(world, np.asarray(centre)[:, :2], end)
         rec.log(
             "world/candidates",
             rr.LineStrips3D.from_fields(radii=[0.0015]),
             static=True,
         )
         return eye
+
+    def _log_walls(self, world) -> None:
+        if not hasattr(world, "walls"):
+            return
+        mesh = wall_mesh(getattr(world, "walls", None), WALL_HEIGHT)
+        if mesh is None:
+            return
+        self._rec.log(
+            "world/walls",
+            self._rr.Mesh3D(
+                vertex_positions=mesh.vertices.astype(np.float32),
+                triangle_indices=mesh.faces.astype(np.uint32),
+                vertex_normals=mesh.vertex_normals.astype(np.float32),
+                albedo_factor=WALL,
+            ),
+            static=True,
+        )
+
+    def _log_ground(self, world):
+        """The ground rectangle of the world's ``bounds``, and a camera on all of it."""
+        bounds = getattr(world, "bounds", None)
+        if bounds is None:
+            return None
+        import rerun.blueprint as rrb
+
+        x0, y0, x1, y1 = (float(v) for v in bounds)
+        cx, cy, span = (x0 + x1) / 2, (y0 + y1) / 2, max(x1 - x0, y1 - y0)
+        eye = rrb.EyeControls3D(  # the whole corridor from above, a little from the side
+            position=(cx, cy - 0.25 * span, 0.75 * span),
+            look_target=(cx, cy, 0.0),
+            eye_up=(0, 0, 1),
+        )
+        quad = np.array([[x0, y0, 0], [x1, y0, 0], [x1, y1, 0], [x0, y1, 0]], np.float32)
+        self._rec.log(
+            "world/ground",
+            self._rr.Mesh3D(
+                vertex_positions=quad,
+                triangle_indices=[[0, 1, 2], [0, 2, 3]],
+                vertex_normals=[[0, 0, 1]] * 4,
+                albedo_factor=GROUND,
+            ),
+            static=True,
+        )
+        return eye
+
+    def _log_course(self, world, centre: np.ndarray, end: float) -> None:
+        """The centreline (simplified), and the finish: its first sample ``end`` along it."""
+        import shapely
+
+        rr, rec = self._rr, self._rec
+        c = np.asarray(shapely.LineString(centre).simplify(WALL_TOLERANCE).coords, dtype=np.float32)
+        line = np.concatenate([c, np.full((len(c), 1), 0.001, np.float32)], axis=1)
+        rec.log(
+            "world/centreline",
+            rr.LineStrips3D([line], colors=[(90, 90, 100, 255)], radii=0.0015),
+            static=True,
+        )
+        at = np.flatnonzero(np.asarray(world.progress(centre)) >= end)
+        if len(at):
+            p = centre[at[0]]
+            rec.log(
+                "world/finish",
+                rr.Points3D(
+                    [[p[0], p[1], PATH_HEIGHT]],
+                    radii=0.02,
+                    colors=[(255, 255, 255, 255)],
+                    labels=[f"finish ({end:.2f} m)"],
+                ),
+                static=True,
+            )
 
     def _path3(self, positions: np.ndarray, every: int) -> np.ndarray:
         pts = np.asarray(positions, dtype=np.float32)
