@@ -56,6 +56,19 @@ def _seed(obj: Any) -> int:
     return int(digest(obj, 15), 16)
 
 
+def options_label(name: str, options: dict[str, Any]) -> str:
+    """``rrhc``, ``rrhc[memory=True]``: a plugin by its name and sorted options, everywhere
+    (the tables, the report, the recordings' paths and ``hillbench recordings``)."""
+    if not options:
+        return name
+    return name + "[" + ",".join(f"{k}={v}" for k, v in sorted(options.items())) + "]"
+
+
+def cell_label(cell: dict[str, Any]) -> str:
+    """``space.ndim=3`` (the sweep's keys in the scenario's order); ``default`` unswept."""
+    return ",".join(f"{k}={v}" for k, v in cell.items()) or "default"
+
+
 @dataclass(frozen=True)
 class Component:
     """A plugin name with its options, as a scenario names it."""
@@ -68,10 +81,7 @@ class Component:
 
     @property
     def label(self) -> str:
-        if not self.options:
-            return self.name
-        opts = ",".join(f"{k}={v}" for k, v in sorted(self.options.items()))
-        return f"{self.name}[{opts}]"
+        return options_label(self.name, self.options)
 
 
 @dataclass(frozen=True)
@@ -128,9 +138,7 @@ class CellSpec:
 
     @property
     def label(self) -> str:
-        if not self.cell:
-            return "default"
-        return ",".join(f"{k}={v}" for k, v in self.cell.items())
+        return cell_label(self.cell)
 
     def instance_describe(self) -> dict:
         """What determines a trial's world and heuristic instance (not targets or budget)."""

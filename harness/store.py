@@ -27,7 +27,7 @@ from typing import Any
 from harness import drive_store
 from harness.errors import HillbenchError
 from harness.results import TargetResult, TrialResult
-from harness.specs import TrialSpec
+from harness.specs import TrialSpec, cell_label, options_label
 
 #: 1: runs, run_trials, trials, targets; 2: + the closed loop's drives and drive_steps
 SCHEMA_VERSION = 2
@@ -141,16 +141,8 @@ class StoredTrial:
         return self.status == "ok"
 
 
-def searcher_label(name: str, options: dict[str, Any]) -> str:
-    """``rrhc`` or ``rrhc[memory=True]``: the same text the printed table uses."""
-    if not options:
-        return name
-    return name + "[" + ",".join(f"{k}={v}" for k, v in sorted(options.items())) + "]"
-
-
-def cell_label(cell: dict[str, Any]) -> str:
-    """``space.ndim=3``; ``default`` for a scenario without a sweep (as ``CellSpec.label``)."""
-    return ",".join(f"{k}={v}" for k, v in cell.items()) or "default"
+#: ``rrhc[memory=True]``: the one label of a searcher (``Component.label`` is the same function)
+searcher_label = options_label
 
 
 #: the paper's control resolutions of the robot (ndim 4): ndiv 3 is coarse, 5 fine
@@ -162,10 +154,7 @@ def world_label(config: dict[str, Any]) -> str | None:
     w = config.get("world")
     if not w:
         return None
-    opts = w.get("options") or {}
-    return w["name"] + (
-        "[" + ",".join(f"{k}={v}" for k, v in sorted(opts.items())) + "]" if opts else ""
-    )
+    return options_label(w["name"], w.get("options") or {})
 
 
 def corridor_label(config: dict[str, Any]) -> str:
