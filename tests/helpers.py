@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import os
 import sqlite3
+import subprocess
+import sys
 from pathlib import Path
 
 from harness.results import TargetResult, TrialResult, trial_fields
@@ -99,3 +102,23 @@ def result(spec: TrialSpec, **fields) -> TrialResult:
 THREE = '["rrhc", "grid-refinement", "random"]'
 NDIM_1_2 = '{ "space.ndim" = [1, 2] }'
 NDIM_2_3 = '{ "space.ndim" = [2, 3] }'
+
+
+def into_closed_pipe(*args: str) -> subprocess.CompletedProcess:
+    """Run ``hillbench ARGS`` with stdout into a pipe whose reader has already gone.
+
+    The reader closes before the command writes its first byte, which is the earliest ``head``
+    can: every write then fails with EPIPE, whatever the machine's load.
+    """
+    r, w = os.pipe()
+    os.close(r)
+    try:
+        return subprocess.run(
+            [sys.executable, "-m", "harness.cli", *args],
+            stdout=w,
+            stderr=subprocess.PIPE,
+            text=True,
+            timeout=120,
+        )
+    finally:
+        os.close(w)

@@ -2,33 +2,10 @@
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
-
 import pytest
+from helpers import into_closed_pipe
 
 from harness.errors import PIPE_CLOSED
-
-
-def _into_closed_pipe(*args: str) -> subprocess.CompletedProcess:
-    """Run ``hillbench ARGS`` with stdout into a pipe whose reader has already gone.
-
-    The reader closes before the command writes its first byte, which is the earliest ``head``
-    can: every write then fails with EPIPE, whatever the machine's load.
-    """
-    r, w = os.pipe()
-    os.close(r)
-    try:
-        return subprocess.run(
-            [sys.executable, "-m", "harness.cli", *args],
-            stdout=w,
-            stderr=subprocess.PIPE,
-            text=True,
-            timeout=120,
-        )
-    finally:
-        os.close(w)
 
 
 @pytest.mark.parametrize("args", [("plugins",), ("recordings", "RECS")], ids=["plugins", "recs"])
@@ -37,7 +14,7 @@ def test_a_reader_that_leaves_early_ends_the_command_quietly(args, tmp_path):
     recs.mkdir()
     (recs / "a.rrd").write_bytes(b"not a recording")  # listed as damaged: one row to print
     args = tuple(str(recs) if a == "RECS" else a for a in args)
-    done = _into_closed_pipe(*args)
+    done = into_closed_pipe(*args)
     assert "Traceback" not in done.stderr and "BrokenPipe" not in done.stderr, done.stderr
     assert done.stderr == ""
     assert done.returncode == PIPE_CLOSED

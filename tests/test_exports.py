@@ -6,9 +6,10 @@ import csv
 import json
 
 import pytest
-from helpers import bowl, serial_run, suite, write
+from helpers import bowl, into_closed_pipe, serial_run, suite, write
 
 from harness.cli import main
+from harness.errors import PIPE_CLOSED
 
 DRIVES = """
 [suite]
@@ -71,3 +72,10 @@ def test_a_trial_that_is_no_drive_exports_a_null_drive(stores, name):
             assert r["drive"]["steps"] == len(r["drive"]["step_records"]) > 0
             assert json.loads(c["drive"]) == r["drive"] == json.loads(p["drive"])
     assert not any(p[k] == "null" for p in pq_rows for k in p)
+
+
+def test_export_to_a_reader_that_left_ends_quietly(stores):
+    """`hillbench export --file - | head`: not "cannot write: Broken pipe", no traceback."""
+    _, dbs = stores
+    done = into_closed_pipe("export", "--db", str(dbs["both"]), "--format", "jsonl", "--file", "-")
+    assert (done.returncode, done.stderr) == (PIPE_CLOSED, "")
