@@ -914,8 +914,13 @@ def build_report(
             if old.suffix in (".png", ".svg") and old.name.startswith(ours):
                 old.unlink()
     trials = store.load_latest(suites)
-    drives = [t for t in trials if t.result.drive is not None]  # closed loop: their own section
-    rows, ups = table_rows([t for t in trials if t.result.drive is None])
+
+    # closed-loop drives have their own section; a failed one (no drive) counts there too
+    def is_drive(t: StoredTrial) -> bool:
+        return t.result.drive is not None or "closed_loop" in t.config
+
+    drives = [t for t in trials if is_drive(t)]
+    rows, ups = table_rows([t for t in trials if not is_drive(t)])
     ctx = ReportContext(
         store=store,
         out=out,

@@ -126,3 +126,55 @@ def test_the_terminal_and_the_report_print_the_same_digits(drives_run):
         seen += 1
     assert seen == 5
     assert "| plain | wide | coarse (ndiv=3) | random | 5 |" in paths.md.read_text()
+
+
+def test_a_failed_drive_is_counted_in_the_report_s_drive_table(tmp_path):
+    """A drive whose plugin raised has no drive to show: its cell's row says so, and it is not
+    mixed into the open-loop statistics."""
+    from helpers import result
+
+    from harness.report import build_report
+    from harness.results import TargetResult
+    from harness.specs import CellSpec, Component, Target, TrialSpec
+    from harness.store import PlanEntry
+
+    cell = CellSpec(
+        suite="cl", scenario="d", cell={},
+        space={"ndim": 4, "ndiv": 3, "low": -2.1, "high": 2.1},
+        simulator=Component("diff-drive"), heuristic=Component("path-clearance"),
+        world=Component("perlin-corridor", {"preset": "wide"}), targets=(Target("end"),),
+        budget=10, closed_loop={"cycles_per_step": 10, "execute_segments": 1, "max_steps": 50},
+    )  # fmt: skip
+    items, entries = [], []
+    for k, (drive, error) in enumerate(
+        [(_drive(True, 3.0, [0.0]), None), (_drive(False, 1.5, [1.0]), None), (None, "boom")]
+    ):
+        spec = TrialSpec(cell, Component("random"), k, 0)
+        for s in (drive or {}).get("step_records", []):
+            s.update(
+                pose=[0, 0, 0], plan=[0] * 4, control=[0.0] * 4, cycles=10, distinct=10,
+                best_cost=1.0, optimum=1.0, cycles_to_optimum=None, end_pose=[0, 0, 0],
+                progress=1.0, clearance=0.1, collided=False, wall_s=0.001, table_s=0.0,
+                step=0,
+            )  # fmt: skip
+        if drive is not None:
+            drive.update(stop="end" if drive["reached"] else "steps", collisions=0,
+                         min_clearance=0.1, cycles=10, table_s=0.0, mean_regret=0.0,
+                         found_rate=1.0)  # fmt: skip
+        r = result(
+            spec, drive=drive, error=error,
+            targets={"end": TargetResult("end", 0.0, 0.0, 10 if drive and drive["reached"] else None, None)},
+        )  # fmt: skip
+        ident = spec.identity({"x": "1"})
+        items.append((ident, spec, r))
+        entries.append(PlanEntry("cl", "d", {}, ident))
+    db = tmp_path / "r.sqlite"
+    with ResultsStore.open(db) as store:
+        store.put(items)
+        store.plan(store.begin_run(["test"], "serial", 1, {}, None, "0"), entries)
+        paths = build_report(store, tmp_path / "rep")
+    md = paths.md.read_text()
+    assert "| d | wide | coarse (ndiv=3) | random | 10 | 1/2 (50%) [" in md
+    row = next(ln for ln in md.splitlines() if ln.startswith("| d | wide |"))
+    assert "(+1 failed)" in row, row
+    assert "| end |" not in md  # not in the open-loop table
