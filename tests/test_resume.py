@@ -101,10 +101,13 @@ def _slow_run(plugin_dir: Path, stored: int):
     proc = subprocess.Popen(
         args, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True
     )
-    deadline = time.monotonic() + 60
+    # a guard against a hung run, not a timing: under load (28 on 2 cores, seen) starting the
+    # pool and storing 6 trials took over a minute, the old deadline, and the kill found none
+    deadline = time.monotonic() + 600
     while stored_trials(db) < stored and proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.05)
     assert proc.poll() is None, "the suite finished before it could be stopped"
+    assert stored_trials(db) >= stored, f"no {stored} trials stored in 600 s: the run hangs"
     return proc, scen, db, args, env
 
 
