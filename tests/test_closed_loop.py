@@ -305,10 +305,11 @@ def test_a_killed_closed_loop_suite_resumes_to_exactly_the_expected_drives(tmp_p
         args, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True
     )
     try:
-        deadline = time.monotonic() + 120
+        deadline = time.monotonic() + 600  # a guard against a hang, not a timing
         while stored_trials(db) < 3 and proc.poll() is None and time.monotonic() < deadline:
             time.sleep(0.05)
         assert proc.poll() is None, "the suite finished before it could be killed"
+        assert stored_trials(db) >= 3, "no 3 drives stored in 600 s: the run hangs"
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait(10)
     finally:
