@@ -215,6 +215,7 @@ table { border-collapse: collapse; margin: 0.5em 0 1.5em; font-size: 0.8em; }
 th, td { border: 1px solid #ccc; padding: 3px 6px; text-align: right; white-space: nowrap; }
 th { background: #f2f2f2; vertical-align: bottom; }
 th:nth-child(-n+3), td.txt { text-align: left; }
+td.txt { white-space: normal; }
 td .ci { color: #666; font-size: 0.9em; }
 .wide { overflow-x: auto; }
 figure { margin: 1em 0 2em; } figure img { max-width: 100%; }
@@ -239,7 +240,7 @@ def _html_cell(c: Cell) -> str:
     """A table cell; an interval or a budget goes on a line of its own, so columns stay narrow."""
     if isinstance(c, tuple):
         return f'<a href="{html.escape(c[1])}">{html.escape(c[0])}</a>'
-    text = _inline(str(c))
+    text = re.sub(r",(?=\S)", ",<wbr>", _inline(str(c)))  # a cell label breaks between keys
     text = re.sub(
         r" (\[[^\]]*\]|\((?:budget|none)[^)]*\))", r"<br><span class='ci'>\1</span>", text
     )
