@@ -85,25 +85,43 @@ def _curve_cell(g: DriveStats) -> str:
     return ",".join(f"{k}={v}" for k, v in g.cell.items() if k not in _FIGURE_KEYS)
 
 
+def tradeoff_curves(gs: list[DriveStats]) -> dict[str, tuple[str, list[DriveStats]]]:
+    """The curves of one trade-off panel: label -> (drives per point, its points by budget).
+
+    One curve per searcher and setting: the scenarios of one setting (closed-loop.toml's sweep
+    and its exact-optimum reference, say) are points of one curve. A searcher met in several
+    settings (another heuristic, say) gets one curve each, labelled with its scenarios.
+    """
+    by_searcher: dict[tuple[str, str, str], list[DriveStats]] = defaultdict(list)
+    for g in gs:
+        by_searcher[(g.searcher, _curve_cell(g), g.setting)].append(g)
+    settings = defaultdict(set)
+    for name, rest, setting in by_searcher:
+        settings[(name, rest)].add(setting)
+    out = {}
+    for (name, rest, setting), sg in by_searcher.items():
+        sg = sorted(sg, key=lambda g: g.cycles_per_step)
+        label = name + (f" {rest}" if rest else "")
+        if len(settings[(name, rest)]) > 1:
+            label += " (" + "+".join(dict.fromkeys(g.scenario for g in sg)) + ")"
+        ns = sorted({g.n for g in sg})
+        out[label] = (str(ns[0]) if len(ns) == 1 else f"{ns[0]}-{ns[-1]}", sg)
+    return out
+
+
 def _tradeoff_figure(figs, suite: str, corridor: str, resolution: str, gs: list[DriveStats]):
     fig, (ax_s, ax_p, ax_r) = figs.plt.subplots(1, 3, figsize=(15.0, 4.4), layout="constrained")
-    by_searcher: dict[tuple[str, str], list[DriveStats]] = defaultdict(list)
-    for g in gs:
-        by_searcher[(g.scenario, g.searcher, _curve_cell(g))].append(g)
-    several = len({g.scenario for g in gs}) > 1
-    for (scenario, name, rest), sg in by_searcher.items():
-        sg = sorted(sg, key=lambda g: g.cycles_per_step)
+    for searcher, (n, sg) in tradeoff_curves(gs).items():
         x = np.array([g.cycles_per_step for g in sg], dtype=float)
-        searcher = name + (f" ({scenario})" if several else "") + (f" {rest}" if rest else "")
         c = figs.colour(searcher)
         # variants of one searcher (rrhc, rrhc[warm_start=True]) share a colour: dash them
-        ls = "--" if "[" in name else "-"
+        ls = "--" if "[" in sg[0].searcher else "-"
         s = np.array([g.success_rate for g in sg])
         ci = np.array([g.success_ci for g in sg])
         ax_s.errorbar(
             x, s, yerr=np.maximum(0.0, [s - ci[:, 0], ci[:, 1] - s]), color=c, marker="o", ms=4,
             capsize=3, ls=ls,
-            label=f"{searcher} (n={sg[0].n})",
+            label=f"{searcher} (n={n})",
         )  # fmt: skip
         ax_p.plot(x, [g.progress for g in sg], color=c, marker="o", ms=4, ls=ls, label=searcher)
         med = [g.regret_quantile(0.5) for g in sg]

@@ -37,6 +37,7 @@ curves (mean, median and quartiles of the best-so-far cost against cycles) from 
 
 from __future__ import annotations
 
+import json
 import math
 import warnings
 from collections import defaultdict
@@ -646,6 +647,9 @@ class DriveStats:
     corridor: str
     resolution: str
     cycles_per_step: int
+    #: the configuration but for the budget per step (and the budget it makes): drives of one
+    #: searcher with the same ``setting`` lie on one trade-off curve, whatever their scenario
+    setting: str = ""
     drives: list[dict] = field(default_factory=list, repr=False)
     failed: int = 0
     confidence: float = CONFIDENCE
@@ -711,6 +715,16 @@ class DriveStats:
         return 1e3 * float(np.mean([d["wall_s_per_step"] for d in self.drives]))
 
 
+def _drive_setting(config: dict) -> str:
+    """A drive's configuration without its budget per step: what a trade-off curve holds fixed."""
+    rest = {k: v for k, v in config.items() if k != "budget"}
+    if isinstance(rest.get("closed_loop"), dict):
+        rest["closed_loop"] = {
+            k: v for k, v in rest["closed_loop"].items() if k != "cycles_per_step"
+        }
+    return json.dumps(rest, sort_keys=True, default=str)
+
+
 def drive_stats(trials: Iterable, confidence: float = CONFIDENCE) -> list[DriveStats]:
     """Statistics of the drives among ``trials`` (StoredTrials or TrialResults), per suite,
     scenario, cell and searcher, in first-seen order; trials that are no drives are skipped.
@@ -739,6 +753,7 @@ def drive_stats(trials: Iterable, confidence: float = CONFIDENCE) -> list[DriveS
                 corridor=corridor_label(config) if config else "-",
                 resolution=resolution_label(config) if config else "-",
                 cycles_per_step=int(r.drive["closed_loop"]["cycles_per_step"]),
+                setting=_drive_setting(config),
                 confidence=confidence,
             )
         g.drives.append(r.drive)

@@ -178,3 +178,34 @@ def test_a_failed_drive_is_counted_in_the_report_s_drive_table(tmp_path):
     row = next(ln for ln in md.splitlines() if ln.startswith("| d | wide |"))
     assert "(+1 failed)" in row, row
     assert "| end |" not in md  # not in the open-loop table
+
+
+def test_one_trade_off_curve_per_searcher_and_setting(drives_run, tmp_path):
+    from harness.drive_report import tradeoff_curves
+    from harness.stats import drive_stats
+
+    _, db = drives_run
+    with ResultsStore.open(db, create=False) as store:
+        trials = store.load_latest()
+    curves = tradeoff_curves(drive_stats(trials))
+    # random of "swept" (2 and 60 cycles a step) and of "plain" (5): one setting, one curve
+    assert sorted(curves) == ["random", "rrhc"]
+    n, points = curves["random"]
+    assert [g.cycles_per_step for g in points] == [2, 5, 60] and n == "3"
+    assert {g.scenario for g in points} == {"swept", "plain"}
+
+    # the same searcher under another heuristic is a curve of its own, named by its scenario
+    other = DRIVES.replace('name = "plain"', 'name = "costly"').replace(
+        'heuristic = "path-clearance"\nworld = { name = "perlin-corridor", preset = "wide", '
+        'length = 3.0, resolution = 0.001 }\nclosed_loop = { cycles_per_step = 5',
+        'heuristic = { name = "path-clearance", collision_cost = 1000.0 }\n'
+        'world = { name = "perlin-corridor", preset = "wide", length = 3.0, resolution = 0.001 }'
+        "\nclosed_loop = { cycles_per_step = 5",
+    )
+    assert "collision_cost" in other
+    db2 = tmp_path / "r.sqlite"
+    assert main(serial_run(write(tmp_path, other, "cl.toml"), db2, "--quiet")) == 0
+    with ResultsStore.open(db2, create=False) as store:
+        curves = tradeoff_curves(drive_stats(store.load_latest()))
+    assert sorted(curves) == ["random (costly)", "random (swept)", "rrhc"]
+    assert [g.cycles_per_step for g in curves["random (swept)"][1]] == [2, 60]
