@@ -99,7 +99,7 @@ def tradeoff_curves(gs: list[DriveStats]) -> dict[str, tuple[str, list[DriveStat
     for name, rest, setting in by_searcher:
         settings[(name, rest)].add(setting)
     out = {}
-    for (name, rest, setting), sg in by_searcher.items():
+    for (name, rest, _setting), sg in by_searcher.items():
         sg = sorted(sg, key=lambda g: g.cycles_per_step)
         label = name + (f" {rest}" if rest else "")
         if len(settings[(name, rest)]) > 1:

@@ -197,7 +197,7 @@ def test_one_trade_off_curve_per_searcher_and_setting(drives_run, tmp_path):
     # the same searcher under another heuristic is a curve of its own, named by its scenario
     other = DRIVES.replace('name = "plain"', 'name = "costly"').replace(
         'heuristic = "path-clearance"\nworld = { name = "perlin-corridor", preset = "wide", '
-        'length = 3.0, resolution = 0.001 }\nclosed_loop = { cycles_per_step = 5',
+        "length = 3.0, resolution = 0.001 }\nclosed_loop = { cycles_per_step = 5",
         'heuristic = { name = "path-clearance", collision_cost = 1000.0 }\n'
         'world = { name = "perlin-corridor", preset = "wide", length = 3.0, resolution = 0.001 }'
         "\nclosed_loop = { cycles_per_step = 5",
