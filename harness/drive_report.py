@@ -109,6 +109,29 @@ def tradeoff_curves(gs: list[DriveStats]) -> dict[str, tuple[str, list[DriveStat
     return out
 
 
+#: consecutive budgets further apart than this ratio are joined by a dotted line: nothing was
+#: measured between them (closed-loop.toml's 1000 cycles a step and its exact optimum, 1.2e6)
+GAP_RATIO = 10.0
+
+
+def _stretches(x: np.ndarray) -> list[slice]:
+    """The index ranges of ``x`` (sorted budgets) with no step of more than GAP_RATIO."""
+    cuts = [0, *(i + 1 for i in range(len(x) - 1) if x[i + 1] > GAP_RATIO * x[i]), len(x)]
+    return [slice(a, b) for a, b in zip(cuts, cuts[1:], strict=False)]
+
+
+def _line(ax, x, y, c, ls, label=None):
+    """A curve drawn solid (or ``ls``) over measured stretches and dotted across the gaps."""
+    y = np.asarray(y, dtype=float)
+    parts = _stretches(x)
+    for k, sl in enumerate(parts):
+        ax.plot(x[sl], y[sl], color=c, marker="o", ms=4, ls=ls, label=label if k == 0 else None)
+        if k:
+            gap = slice(sl.start - 1, sl.start + 1)
+            ax.plot(x[gap], y[gap], color=c, ls=":", lw=1, alpha=0.6)
+    return parts
+
+
 def _tradeoff_figure(figs, suite: str, corridor: str, resolution: str, gs: list[DriveStats]):
     fig, (ax_s, ax_p, ax_r) = figs.plt.subplots(1, 3, figsize=(15.0, 4.4), layout="constrained")
     for searcher, (n, sg) in tradeoff_curves(gs).items():
@@ -119,16 +142,16 @@ def _tradeoff_figure(figs, suite: str, corridor: str, resolution: str, gs: list[
         s = np.array([g.success_rate for g in sg])
         ci = np.array([g.success_ci for g in sg])
         ax_s.errorbar(
-            x, s, yerr=np.maximum(0.0, [s - ci[:, 0], ci[:, 1] - s]), color=c, marker="o", ms=4,
-            capsize=3, ls=ls,
-            label=f"{searcher} (n={n})",
+            x, s, yerr=np.maximum(0.0, [s - ci[:, 0], ci[:, 1] - s]), color=c, marker="none",
+            capsize=3, ls="none",
         )  # fmt: skip
-        ax_p.plot(x, [g.progress for g in sg], color=c, marker="o", ms=4, ls=ls, label=searcher)
+        _line(ax_s, x, s, c, ls, label=f"{searcher} (n={n})")
+        _line(ax_p, x, [g.progress for g in sg], c, ls)
         med = [g.regret_quantile(0.5) for g in sg]
-        lo = [g.regret_quantile(0.25) for g in sg]
-        hi = [g.regret_quantile(0.75) for g in sg]
-        ax_r.plot(x, med, color=c, marker="o", ms=4, ls=ls, label=searcher)
-        ax_r.fill_between(x, lo, hi, color=c, alpha=0.12, lw=0)
+        lo = np.array([g.regret_quantile(0.25) for g in sg])
+        hi = np.array([g.regret_quantile(0.75) for g in sg])
+        for sl in _line(ax_r, x, med, c, ls):
+            ax_r.fill_between(x[sl], lo[sl], hi[sl], color=c, alpha=0.12, lw=0)
     for ax in (ax_s, ax_p, ax_r):
         ax.set_xscale("log")
         figs.plain_log_ticks(ax, "x")

@@ -209,3 +209,12 @@ def test_one_trade_off_curve_per_searcher_and_setting(drives_run, tmp_path):
         curves = tradeoff_curves(drive_stats(store.load_latest()))
     assert sorted(curves) == ["random (costly)", "random (swept)", "rrhc"]
     assert [g.cycles_per_step for g in curves["random (swept)"][1]] == [2, 60]
+
+
+def test_budgets_a_decade_apart_are_a_gap_in_the_curve():
+    from harness.drive_report import _stretches
+
+    x = np.array([10, 30, 100, 300, 1000, 1185921], dtype=float)  # closed-loop.toml's
+    assert _stretches(x) == [slice(0, 5), slice(5, 6)]
+    assert _stretches(np.array([10.0, 100.0, 1000.0])) == [slice(0, 3)]  # 10x: still one
+    assert _stretches(np.array([5.0])) == [slice(0, 1)]
