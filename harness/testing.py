@@ -565,8 +565,12 @@ def check_heuristic(
             where, "the paired simulator's rollout()", simulator.rollout, space.values(batch)
         )
 
-    h1 = _call(where, "the factory", factory, space, np.random.default_rng(seed), world, **options)
-    h2 = _call(where, "the factory", factory, space, np.random.default_rng(seed), world, **options)
+    # three more instances from the same seed: an unseeded heuristic that draws from K
+    # possible instances then slips through one time in K**3, not one in K
+    h1, *same_seed = (
+        _call(where, "the factory", factory, space, np.random.default_rng(seed), world, **options)
+        for _ in range(4)
+    )
     if not callable(getattr(h1, "cost", None)):
         raise _fail(where, "the heuristic has no cost(rollout) method")
     probe = space.sample(np.random.default_rng([seed, 99]), 16)
@@ -577,8 +581,7 @@ def check_heuristic(
         again = _costs(h1, rollout(batch), n, where)
         if not np.array_equal(c1, again):
             raise _fail(where, "cost() of the same rollouts differs between two calls")
-        c2 = _costs(h2, rollout(batch), n, where)
-        if not np.array_equal(c1, c2):
+        if any(not np.array_equal(c1, _costs(h, rollout(batch), n, where)) for h in same_seed):
             raise _fail(
                 where,
                 "not deterministic: two instances built with the same seed give different "

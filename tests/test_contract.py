@@ -322,6 +322,22 @@ def test_two_unseeded_instances_never_coincide():
         assert not np.array_equal(a.cost(probe), b.cost(probe))
 
 
+def test_an_instance_that_matches_its_twin_by_chance_is_still_caught():
+    """The kit builds four instances from one seed: a heuristic whose second instance happens
+    to equal the first (one draw of K possible ones coinciding) is caught by the third."""
+    built = []
+
+    class SometimesSame(Sphere):
+        def __init__(self, space, rng, world=None):
+            super().__init__(space, rng, world)
+            built.append(self)
+            if len(built) % 4 == 3:  # the kit's third instance from the seed
+                self.c = self.c + 0.5
+
+    with pytest.raises(AssertionError, match="not deterministic: two instances built with"):
+        check_heuristic(SometimesSame)
+
+
 @pytest.mark.parametrize(("cls", "message"), HEURISTICS, ids=[c.__name__ for c, _ in HEURISTICS])
 def test_the_kit_names_what_a_broken_heuristic_does(cls, message):
     check_heuristic(Sphere)
