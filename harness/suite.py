@@ -198,22 +198,26 @@ def run_suites(
             str(recording.root) if recording is not None else None,
             __version__,
         )
-        store.plan(run_id, plan.entries)
-        if on_start is not None:
-            on_start(plan, ex)
-        progress = progress or SuiteProgress("quiet")
-        for suite in suites:
-            sc = plan.cells[suite.name]
-            progress.add_suite(
-                suite.name,
-                sum(v[0] for v in sc.values()),
-                sum(v[1] for v in sc.values()),
-                {key: (f"{key[0]} {key[1]}", v[0], v[1]) for key, v in sc.items()},
-            )
-        plugins = tuple(registry.modules)
-        prime(plugins, registry)  # the serial executor runs here: no second registry load
-        config = WorkerConfig(plugins=plugins, versions=versions, recording=recording)
-        tasks = make_tasks(plan.pending, ex.jobs, shares_table=table_predicate(registry))
+        try:  # until _execute takes over, a failure (a closed pipe, Ctrl-C) ends the run too
+            store.plan(run_id, plan.entries)
+            if on_start is not None:
+                on_start(plan, ex)
+            progress = progress or SuiteProgress("quiet")
+            for suite in suites:
+                sc = plan.cells[suite.name]
+                progress.add_suite(
+                    suite.name,
+                    sum(v[0] for v in sc.values()),
+                    sum(v[1] for v in sc.values()),
+                    {key: (f"{key[0]} {key[1]}", v[0], v[1]) for key, v in sc.items()},
+                )
+            plugins = tuple(registry.modules)
+            prime(plugins, registry)  # the serial executor runs here: no second registry load
+            config = WorkerConfig(plugins=plugins, versions=versions, recording=recording)
+            tasks = make_tasks(plan.pending, ex.jobs, shares_table=table_predicate(registry))
+        except BaseException as err:
+            store.end_run(run_id, "interrupted" if isinstance(err, KeyboardInterrupt) else "error")
+            raise
         t0 = time.perf_counter()
         ran, failed_now = _execute(ex, tasks, config, plan, store, run_id, progress, recording)
         wall = time.perf_counter() - t0

@@ -67,3 +67,22 @@ def test_cell_lookup_explains_misses():
     s = Session(QUICK, trials=1)
     with pytest.raises(KeyError, match="0 cells match"):
         s.cell("bowl-cosine", **{"space.ndim": 99})
+
+
+def test_a_run_that_fails_before_its_first_trial_is_not_left_running(tmp_path):
+    """A closed pipe or Ctrl-C while the header prints (on_start) ends the run in the store."""
+    import sqlite3
+
+    path = tmp_path / "api.toml"
+    path.write_text(TABLED)
+    s = Session(path)
+    db = tmp_path / "results.sqlite"
+
+    def broken_pipe(plan, ex):
+        raise BrokenPipeError
+
+    with pytest.raises(BrokenPipeError):
+        run_suite(s.suite, s.registry, db, executor="serial", on_start=broken_pipe)
+    con = sqlite3.connect(db)
+    assert con.execute("SELECT status FROM runs").fetchall() == [("error",)]
+    con.close()
