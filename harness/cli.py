@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import select
 import sys
 
 from harness.errors import BAD_INPUT, INTERRUPTED, PIPE_CLOSED, HillbenchError
@@ -42,6 +43,8 @@ def main(argv: list[str] | None = None) -> int:
         sys.stdout.flush()  # a closed pipe shows here, not in the interpreter's exit
         return status
     except BrokenPipeError:
+        if not _stdout_reader_gone():
+            raise  # another pipe broke (a worker's, say): a failure to show, not to swallow
         # The reader (head, less) closed the pipe: stop quietly, as the Python docs' "Note on
         # SIGPIPE" says, pointing stdout at devnull so the exit's flush cannot raise again.
         try:
@@ -50,6 +53,16 @@ def main(argv: list[str] | None = None) -> int:
         except (OSError, ValueError):  # stdout is not a file (replaced, closed)
             pass
         return PIPE_CLOSED
+
+
+def _stdout_reader_gone() -> bool:
+    """Whether stdout is a pipe whose reading end was closed (poll reports an error on it)."""
+    try:
+        poller = select.poll()
+        poller.register(sys.stdout.fileno(), select.POLLOUT)
+        return any(ev & (select.POLLERR | select.POLLHUP) for _, ev in poller.poll(0))
+    except (AttributeError, OSError, ValueError):  # stdout replaced or closed: not a pipe
+        return False
 
 
 def _main(argv: list[str] | None) -> int:

@@ -20,6 +20,19 @@ def test_a_reader_that_leaves_early_ends_the_command_quietly(args, tmp_path):
     assert done.returncode == PIPE_CLOSED
 
 
+def test_a_broken_pipe_that_is_not_stdout_is_not_swallowed(monkeypatch, capsys):
+    """Only a closed reader of stdout ends quietly; a worker's pipe breaking is a failure."""
+    from harness import cli
+    from harness.commands import plugins
+
+    def worker_pipe_broke(args):
+        raise BrokenPipeError("a worker's pipe")
+
+    monkeypatch.setattr(plugins, "run", worker_pipe_broke)
+    with pytest.raises(BrokenPipeError, match="a worker's pipe"):
+        cli.main(["plugins"])
+
+
 def _empty_store(path):
     from harness.store import ResultsStore
 
