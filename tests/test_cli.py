@@ -39,6 +39,25 @@ def _empty_store(path):
     ResultsStore.open(path).close()  # what a run leaves when it stored nothing
 
 
+def _planned_not_run(path):
+    """A run stopped before its first trial: a plan in the store, no trials."""
+    from helpers import bowl, suite
+
+    from harness.plugins import load_registry
+    from harness.scenario import load_suite
+    from harness.suite import run_suite
+
+    scen = path.parent / "s.toml"
+    scen.write_text(suite("s", 2, 1, bowl("b", f=2, budget=100)))
+    registry = load_registry()
+
+    def ctrl_c(plan, ex):
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_suite(load_suite(scen, registry), registry, path, executor="serial", on_start=ctrl_c)
+
+
 def _not_a_store(path):
     path.write_text("my notes\n")
 
@@ -58,12 +77,13 @@ def _sqlite_without_tables(path):
     ("make", "says"),
     [
         (_empty_store, "no trials to {command}; run `hillbench run --db {db}` first"),
+        (_planned_not_run, "no trials to {command}; run `hillbench run --db {db}` first"),
         (_not_a_store, "not a SQLite database"),
         (_zero_bytes, "an empty file, not a results database yet; run `hillbench run --db"),
         (_sqlite_without_tables, "an empty file, not a results database yet"),
         (None, "no results database here"),
     ],
-    ids=["empty-store", "text-file", "zero-bytes", "bare-sqlite", "missing"],
+    ids=["empty-store", "planned-only", "text-file", "zero-bytes", "bare-sqlite", "missing"],
 )
 def test_report_and_export_of_nothing_say_so_in_one_line(tmp_path, capsys, command, make, says):
     from harness.cli import main
@@ -79,5 +99,5 @@ def test_report_and_export_of_nothing_say_so_in_one_line(tmp_path, capsys, comma
     assert err.startswith(f"hillbench: error: {db}: "), err
     assert says.format(command=command, db=db) in err, err
     assert not (tmp_path / "out").exists()  # nothing written
-    if before is not None and make is not _empty_store:
+    if before is not None and make not in (_empty_store, _planned_not_run):
         assert db.read_bytes() == before  # left as it was
