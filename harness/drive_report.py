@@ -192,7 +192,8 @@ def add_section(doc, figs, trials: list[Any]) -> None:
     doc.table(HEAD, table_rows(groups))
     panels: dict[tuple[str, str, str], list[DriveStats]] = defaultdict(list)  # all scenarios
     for g in groups:
-        panels[(g.suite, g.corridor, g.resolution)].append(g)
+        if g.n:  # a cell whose every drive failed has its table row, and no point to draw
+            panels[(g.suite, g.corridor, g.resolution)].append(g)
     for (suite, corridor, resolution), gs in panels.items():
         png = _tradeoff_figure(figs, suite, corridor, resolution, gs)
         doc.img(

@@ -47,7 +47,7 @@ from harness.figures import (
     ecdf_figure,
     sweep_figure,
 )
-from harness.stats import REFERENCE, Speedup, TargetStats
+from harness.stats import REFERENCE, Speedup, TargetStats, is_drive
 from harness.store import (
     ResultsStore,
     StoredTrial,
@@ -917,9 +917,6 @@ def build_report(
     trials = store.load_latest(suites)
 
     # closed-loop drives have their own section; a failed one (no drive) counts there too
-    def is_drive(t: StoredTrial) -> bool:
-        return t.result.drive is not None or "closed_loop" in t.config
-
     drives = [t for t in trials if is_drive(t)]
     rows, ups = table_rows([t for t in trials if not is_drive(t)])
     ctx = ReportContext(

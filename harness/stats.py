@@ -725,25 +725,35 @@ def _drive_setting(config: dict) -> str:
     return json.dumps(rest, sort_keys=True, default=str)
 
 
+def is_drive(t) -> bool:
+    """Whether a trial (StoredTrial or TrialResult) is a closed-loop drive, failed ones too:
+    it has a drive, or its configuration has ``closed_loop``. The one test everyone asks."""
+    r, _, _, _, config = _parts(t)
+    return r.drive is not None or "closed_loop" in config
+
+
 def drive_stats(trials: Iterable, confidence: float = CONFIDENCE) -> list[DriveStats]:
     """Statistics of the drives among ``trials`` (StoredTrials or TrialResults), per suite,
     scenario, cell and searcher, in first-seen order; trials that are no drives are skipped.
 
-    A failed trial (no drive to show) is counted in ``failed`` of its cell and searcher when
-    their other trials are drives.
+    A failed drive (no drive to show) is counted in ``failed`` of its cell and searcher; a cell
+    whose every drive failed is a group with ``n = 0``. A bare failed TrialResult carries no
+    configuration: it counts when the other trials of its cell and searcher are drives.
     """
     groups: dict[tuple, DriveStats] = {}
     pending_failed: dict[tuple, int] = defaultdict(int)
     for t in trials:
         r, slabel, clabel, ok, config = _parts(t)
         key = (r.suite, r.scenario, clabel, slabel)
-        if not ok:
-            pending_failed[key] += 1
+        if not is_drive(t):
+            if not ok:
+                pending_failed[key] += 1
             continue
-        if r.drive is None:
+        if ok and r.drive is None:
             continue
         g = groups.get(key)
         if g is None:
+            settings = r.drive["closed_loop"] if r.drive is not None else config["closed_loop"]
             g = groups[key] = DriveStats(
                 suite=r.suite,
                 scenario=r.scenario,
@@ -752,11 +762,14 @@ def drive_stats(trials: Iterable, confidence: float = CONFIDENCE) -> list[DriveS
                 searcher=slabel,
                 corridor=corridor_label(config) if config else "-",
                 resolution=resolution_label(config) if config else "-",
-                cycles_per_step=int(r.drive["closed_loop"]["cycles_per_step"]),
+                cycles_per_step=int(settings["cycles_per_step"]),
                 setting=_drive_setting(config),
                 confidence=confidence,
             )
-        g.drives.append(r.drive)
+        if ok:
+            g.drives.append(r.drive)
+        else:
+            g.failed += 1
     for key, n in pending_failed.items():
         if key in groups:
             groups[key].failed += n

@@ -31,6 +31,7 @@ from harness.stats import (
     TargetStats,
     collapse_coincident,
     drive_stats,
+    is_drive,
     speedups,
     target_stats,
     trial_key,
@@ -285,9 +286,9 @@ def format_table(trials: Iterable[Any]) -> str:
     """
     trials = list(trials)
     drives = drive_stats(trials)
-    if drives:  # closed-loop drives: a table of their own
+    if drives:  # closed-loop drives: a table of their own, failed ones counted there
         cells = {(g.suite, g.scenario, g.cell_label, g.searcher) for g in drives}
-        rest = [t for t in trials if trial_key(t) not in cells]
+        rest = [t for t in trials if not is_drive(t) and trial_key(t) not in cells]
         return "\n\n".join(([format_table(rest)] if rest else []) + [format_drive_table(drives)])
     rows, ups = table_rows(trials)
     head = [

@@ -128,9 +128,17 @@ def test_the_terminal_and_the_report_print_the_same_digits(drives_run):
     assert "| plain | wide | coarse (ndiv=3) | random | 5 |" in paths.md.read_text()
 
 
-def test_a_failed_drive_is_counted_in_the_report_s_drive_table(tmp_path):
+@pytest.mark.parametrize(
+    ("outcomes", "says"),
+    [
+        ([(True, None), (False, None), (None, "boom")], ("1/2 (50%) [", "(+1 failed)")),
+        ([(None, "boom"), (None, "boom")], ("0/0 (+2 failed)",)),
+    ],
+    ids=["one-failed", "all-failed"],
+)
+def test_a_failed_drive_is_counted_in_the_report_s_drive_table(tmp_path, outcomes, says):
     """A drive whose plugin raised has no drive to show: its cell's row says so, and it is not
-    mixed into the open-loop statistics."""
+    mixed into the open-loop statistics, even when every drive of the cell failed."""
     from helpers import result
 
     from harness.report import build_report
@@ -146,9 +154,9 @@ def test_a_failed_drive_is_counted_in_the_report_s_drive_table(tmp_path):
         budget=10, closed_loop={"cycles_per_step": 10, "execute_segments": 1, "max_steps": 50},
     )  # fmt: skip
     items, entries = [], []
-    for k, (drive, error) in enumerate(
-        [(_drive(True, 3.0, [0.0]), None), (_drive(False, 1.5, [1.0]), None), (None, "boom")]
-    ):
+    made = {True: lambda: _drive(True, 3.0, [0.0]), False: lambda: _drive(False, 1.5, [1.0])}
+    for k, (reached, error) in enumerate(outcomes):
+        drive = None if reached is None else made[reached]()
         spec = TrialSpec(cell, Component("random"), k, 0)
         for s in (drive or {}).get("step_records", []):
             s.update(
@@ -174,10 +182,14 @@ def test_a_failed_drive_is_counted_in_the_report_s_drive_table(tmp_path):
         store.plan(store.begin_run(["test"], "serial", 1, {}, None, "0"), entries)
         paths = build_report(store, tmp_path / "rep")
     md = paths.md.read_text()
-    assert "| d | wide | coarse (ndiv=3) | random | 10 | 1/2 (50%) [" in md
     row = next(ln for ln in md.splitlines() if ln.startswith("| d | wide |"))
-    assert "(+1 failed)" in row, row
+    assert row.startswith("| d | wide | coarse (ndiv=3) | random | 10 | "), row
+    assert all(text in row for text in says), row
     assert "| end |" not in md  # not in the open-loop table
+    with ResultsStore.open(db, create=False) as store:
+        printed = format_table(store.load_latest()).splitlines()
+    assert "target" not in printed[0], printed  # the terminal has no open-loop table either
+    assert any(says[-1] in line for line in printed), printed
 
 
 def test_one_trade_off_curve_per_searcher_and_setting(drives_run, tmp_path):
