@@ -116,10 +116,11 @@ def corridor():
     return PerlinCorridor(np.random.default_rng(4), preset="thin", resolution=0.001)
 
 
-def test_fused_field_path_equals_generic_distance_path(corridor):
+@pytest.mark.parametrize("collision_cost", [0.0, 1000.0])
+def test_fused_field_path_equals_generic_distance_path(corridor, collision_cost):
     sim = DiffDrive(SPACE, corridor)
     r = sim.rollout(SPACE.values(SPACE.sample(np.random.default_rng(0), 300)))
-    fused = PathClearance(SPACE, None, corridor).cost(r)
+    fused = PathClearance(SPACE, None, corridor, collision_cost=collision_cost).cost(r)
 
     class Plain:  # the same world seen only through distance(): no field fast path
         start = corridor.start
@@ -127,8 +128,12 @@ def test_fused_field_path_equals_generic_distance_path(corridor):
         def distance(self, pts):
             return corridor.distance(pts)
 
-    generic = PathClearance(SPACE, None, Plain()).cost(r)
+    generic = PathClearance(SPACE, None, Plain(), collision_cost=collision_cost).cost(r)
     np.testing.assert_array_equal(fused, generic)
+    # and both are the reference on the same wall distances
+    d = corridor.distance(r.positions)
+    ref = eq3_numpy(d, np.broadcast_to(r.travel, d.shape), 1.2, 0.1, 0.01, 1e-4, collision_cost)
+    np.testing.assert_allclose(fused, ref, rtol=1e-12)
 
 
 @pytest.mark.parametrize("collision_cost", [0.0, 1000.0])
@@ -140,11 +145,14 @@ def test_tabulate_equals_direct_evaluation(corridor, collision_cost):
     idx = space.sample(np.random.default_rng(1), 3000)
     np.testing.assert_array_equal(table[space.flat(idx)], h.cost(sim.rollout(space.values(idx))))
     assert table.shape == (space.n_config,)
-    if collision_cost:  # the thin corridor has colliding plans, and they now cost more
-        plain = PathClearance(space, None, corridor).tabulate(space, sim)
-        hit = table != plain
-        assert 0 < hit.sum() < len(table)
-        np.testing.assert_array_equal(table[hit], plain[hit] + collision_cost)
+    if collision_cost:  # the colliding plans (by the reference) cost exactly that much more
+        flat = space.flat(idx)
+        plain = PathClearance(space, None, corridor).tabulate(space, sim)[flat]
+        paths = sim.rollout(space.values(idx)).positions
+        hit = corridor.distance(paths).min(axis=1) <= 1e-4
+        assert 0 < hit.sum() < len(idx)
+        np.testing.assert_array_equal(table[flat][hit], plain[hit] + collision_cost)
+        np.testing.assert_array_equal(table[flat][~hit], plain[~hit])
 
 
 def test_tabulate_declines_what_it_cannot_do(corridor):
@@ -169,6 +177,6 @@ def test_options_and_requirements():
     assert h.cost(r)[0] == pytest.approx((2.0 - 1.2) + 0.2 * (0.02 / 0.1) ** 2)
     with pytest.raises(ValueError, match="positions"):
         h.cost(Rollout(controls=np.zeros((1, 4))))
-    for bad in (-1.0, float("inf"), float("nan")):
+    for bad in (-1.0, float("inf"), float("nan"), "high", True):
         with pytest.raises(ValueError, match="collision_cost"):
             PathClearance(SPACE, None, StraightCorridor(0.1), collision_cost=bad)

@@ -17,9 +17,10 @@ written; nothing is added for the collision itself (the default, ``collision_cos
 
 ``collision_cost`` (an option, not in the paper) adds a constant to a path whose running
 d_obs_min reached the floor: the "step cost for potential collisions" of the paper's section 2
-and its reference [9]. At 1000 (the floor penalty) every colliding path costs more than every
-collision-free one, which makes a closed-loop drive thread a gap rather than aim at the wall
-before it (see scenarios/closed-loop-collision.toml).
+and its reference [9]. At ``weight * (clearance / floor)**2`` or more (1000 with the defaults)
+every colliding path costs more than every collision-free one. In closed loop it lets the exact
+optimum of each step drive the thin corridor with fine control (6/8 drives reach the end, 0/4
+without it); coarse control still does not get through (see scenarios/closed-loop-collision.toml).
 
 Because every later point costs at least the floor penalty, evaluation of a path stops once
 d_obs_min reaches the floor and that penalty is above the best cost so far; the cost is the
@@ -81,7 +82,8 @@ class PathClearance:
             raise ValueError("need weight >= 0, clearance > 0 and floor > 0")
         if length is not None and not length > 0:
             raise ValueError(f"length must be > 0, got {length!r}")
-        if not (math.isfinite(collision_cost) and collision_cost >= 0):
+        number = isinstance(collision_cost, int | float) and not isinstance(collision_cost, bool)
+        if not (number and math.isfinite(collision_cost) and collision_cost >= 0):
             raise ValueError(f"collision_cost must be a finite number >= 0, got {collision_cost!r}")
         self.space = space
         self.world = world
