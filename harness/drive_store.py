@@ -3,9 +3,10 @@ keyed by the trial's identity) and one ``drive_steps`` row per control step.
 
 Called by :class:`harness.store.ResultsStore` inside its own transactions, so a drive and
 its steps are committed together with the trial row or not at all. The tables are created
-with ``IF NOT EXISTS`` on every open for writing: a store of schema version 1 (before closed
-loops) gains them, empty, and is marked version 2 (``harness.store``); read-only, it is read
-as it is, without drives. Columns are documented in ``docs/results.md``.
+with ``IF NOT EXISTS`` on every open for writing: a store of schema version 1 gains them if
+it has none (written before closed loops) or keeps its own (the first closed-loop code wrote
+them under version 1), and is marked version 2 (``harness.store``); read-only, it is read as
+it is, with its drives if it has them. Columns are documented in ``docs/results.md``.
 """
 
 from __future__ import annotations

@@ -29,7 +29,8 @@ from harness.errors import HillbenchError
 from harness.results import TargetResult, TrialResult
 from harness.specs import TrialSpec, cell_label, options_label
 
-#: 1: runs, run_trials, trials, targets; 2: + the closed loop's drives and drive_steps
+#: 1: runs, run_trials, trials, targets (and, from the first closed-loop code on, drives and
+#: drive_steps already); 2: drives and drive_steps always
 SCHEMA_VERSION = 2
 #: the oldest schema this code reads (and upgrades in place when it opens a file to write)
 OLDEST_READABLE = 1

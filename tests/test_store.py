@@ -197,7 +197,8 @@ def test_a_run_keeps_the_command_line_it_was_given(tmp_path):
 
 
 def _as_schema_1(db) -> None:
-    """Make ``db`` what version 1 wrote: the same tables without the closed loop's two."""
+    """Make ``db`` what version 1 wrote before closed loops: the same tables without the two
+    drive tables (the first closed-loop code wrote them under version 1: see below)."""
     con = sqlite3.connect(db)
     con.execute("DROP TABLE drive_steps")
     con.execute("DROP TABLE drives")
@@ -244,6 +245,48 @@ def test_a_version_1_store_is_read_as_it_is_and_resumed_after_an_upgrade(tmp_pat
     assert "0 to run" in capsys.readouterr().out
     version, tables = _schema(db)
     assert version == 2 and {"drives", "drive_steps"} <= tables
+    with ResultsStore.open(db, create=False) as store:
+        assert [record(t) for t in store.load()] == before
+
+
+DRIVE_SUITE = """
+[suite]
+name = "cl1"
+trials = 2
+seed = 3
+
+[[scenario]]
+name = "d"
+space = { ndim = 4, ndiv = 3, low = -2.1, high = 2.1 }
+simulator = "diff-drive"
+heuristic = "path-clearance"
+world = { name = "perlin-corridor", preset = "wide", length = 3.0, resolution = 0.001 }
+closed_loop = { cycles_per_step = 20, max_steps = 4 }
+searchers = ["random"]
+"""
+
+
+def test_a_version_1_store_with_drives_keeps_them_read_and_upgraded(tmp_path, capsys):
+    """The first closed-loop code wrote its drive tables under version 1: read as they are,
+    and kept, row for row, when a run upgrades the file."""
+    scen = tmp_path / "cl.toml"
+    scen.write_text(DRIVE_SUITE)
+    db = tmp_path / "r.sqlite"
+    assert main(serial_run(scen, db, "--quiet")) == 0
+    with ResultsStore.open(db, create=False) as store:
+        before = [record(t) for t in store.load()]
+    assert len(before) == 2 and all(r["drive"]["steps"] >= 1 for r in before)
+    con = sqlite3.connect(db)
+    con.execute("UPDATE meta SET value = '1' WHERE key = 'schema_version'")  # tables stay
+    con.commit()
+    con.close()
+    with ResultsStore.open(db, create=False) as store:  # read-only: as it is
+        assert [record(t) for t in store.load()] == before
+    assert _schema(db)[0] == 1
+    capsys.readouterr()
+    assert main(serial_run(scen, db)) == 0  # written: upgraded, nothing rerun, nothing lost
+    assert "0 to run" in capsys.readouterr().out
+    assert _schema(db)[0] == 2
     with ResultsStore.open(db, create=False) as store:
         assert [record(t) for t in store.load()] == before
 
