@@ -254,8 +254,6 @@ def shifted_plan(plan: np.ndarray, segments: int) -> np.ndarray:
     return np.concatenate([plan[segments:], np.repeat(plan[-1:], segments)])
 
 
-# --------------------------------------------------------------------------- the drive
-
 # --------------------------------------------------------------------------- the world
 
 _WORLDS: OrderedDict[str, Any] = OrderedDict()

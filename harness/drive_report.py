@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from harness.specs import cell_label
 from harness.stats import DriveStats, drive_stats
 from harness.summary import fmt, percent, progress_text, reached_text, regret_text
 
@@ -82,7 +83,9 @@ _FIGURE_KEYS = ("closed_loop.cycles_per_step", "world.preset", "space.ndiv")
 
 
 def _curve_cell(g: DriveStats) -> str:
-    return ",".join(f"{k}={v}" for k, v in g.cell.items() if k not in _FIGURE_KEYS)
+    """The cell's swept keys that are not the figure's own, as a label ("" when none)."""
+    rest = {k: v for k, v in g.cell.items() if k not in _FIGURE_KEYS}
+    return cell_label(rest) if rest else ""
 
 
 def tradeoff_curves(gs: list[DriveStats]) -> dict[str, tuple[str, list[DriveStats]]]:

@@ -705,7 +705,9 @@ class DriveStats:
     @property
     def found_rate(self) -> float:
         """The fraction of steps that found their optimum within the step's budget."""
-        f = [s["found"] for d in self.drives for s in d["step_records"] if s["found"] is not None]
+        f = [
+            s["found"] for d in self.drives for s in d["step_records"] if s.get("found") is not None
+        ]
         return float(np.mean(f)) if f else float("nan")
 
     @property

@@ -52,7 +52,13 @@ def test_a_change_to_the_world_code_options_or_seed_builds_a_new_world(registry,
     first = world_of(spec, registry)
     assert world_of(drive_spec(preset="thin"), registry) is not first  # options
     assert world_of(drive_spec(trial=1), registry) is not first  # the world seed
-    assert closed_loop.world_key(spec, registry) == closed_loop.world_key(spec, registry)
+    # what does not make the world leaves its key alone: the searcher, the budget per step
+    other = TrialSpec(spec.cell, Component("rrhc"), spec.trial, spec.suite_seed)
+    assert closed_loop.world_key(other, registry) == closed_loop.world_key(spec, registry)
+    budget = dict(spec.cell.closed_loop, cycles_per_step=999)
+    richer = dataclasses.replace(spec, cell=dataclasses.replace(spec.cell, closed_loop=budget))
+    assert richer.cell != spec.cell
+    assert closed_loop.world_key(richer, registry) == closed_loop.world_key(spec, registry)
 
     code = registry.fingerprint
 
