@@ -66,6 +66,33 @@ def bowl(
     return "\n".join(lines) + "\n"
 
 
+def drive(
+    name: str = "drive",
+    *,
+    cycles_per_step: int = 20,
+    max_steps: int = 10,
+    heuristic: str = '"path-clearance"',
+    searchers: str = '["random"]',
+    sweep: str | None = None,
+    length: float = 3.0,
+) -> str:
+    """A closed-loop ``[[scenario]]``: the robot in a short wide corridor, coarse control."""
+    lines = [
+        "[[scenario]]",
+        f'name = "{name}"',
+        "space = { ndim = 4, ndiv = 3, low = -2.1, high = 2.1 }",
+        'simulator = "diff-drive"',
+        f"heuristic = {heuristic}",
+        'world = { name = "perlin-corridor", preset = "wide", '
+        f"length = {length}, resolution = 0.001 }}",
+        f"closed_loop = {{ cycles_per_step = {cycles_per_step}, max_steps = {max_steps} }}",
+        f"searchers = {searchers}",
+    ]
+    if sweep is not None:
+        lines.append(f"sweep = {sweep}")
+    return "\n".join(lines) + "\n"
+
+
 def suite(name: str, trials: int, seed: int, *scenarios: str) -> str:
     """A scenario file: the ``[suite]`` table, then the scenarios."""
     head = f'[suite]\nname = "{name}"\ntrials = {trials}\nseed = {seed}\n'

@@ -7,7 +7,7 @@ import re
 
 import numpy as np
 import pytest
-from helpers import serial_run, write
+from helpers import drive, serial_run, suite, write
 
 from harness.cli import main
 from harness.results import TrialResult
@@ -15,31 +15,18 @@ from harness.stats import wilson_ci
 from harness.store import ResultsStore
 from harness.summary import format_table
 
-DRIVES = """
-[suite]
-name = "cl"
-trials = 3
-seed = 5
-
-[[scenario]]
-name = "swept"
-space = { ndim = 4, ndiv = 3, low = -2.1, high = 2.1 }
-simulator = "diff-drive"
-heuristic = "path-clearance"
-world = { name = "perlin-corridor", preset = "wide", length = 3.0, resolution = 0.001 }
-closed_loop = { cycles_per_step = 20, max_steps = 12 }
-sweep = { "closed_loop.cycles_per_step" = [2, 60] }
-searchers = ["rrhc", "random"]
-
-[[scenario]]
-name = "plain"
-space = { ndim = 4, ndiv = 3, low = -2.1, high = 2.1 }
-simulator = "diff-drive"
-heuristic = "path-clearance"
-world = { name = "perlin-corridor", preset = "wide", length = 3.0, resolution = 0.001 }
-closed_loop = { cycles_per_step = 5, max_steps = 12 }
-searchers = ["random"]
-"""
+DRIVES = suite(
+    "cl",
+    3,
+    5,
+    drive(
+        "swept",
+        max_steps=12,
+        searchers='["rrhc", "random"]',
+        sweep='{ "closed_loop.cycles_per_step" = [2, 60] }',
+    ),
+    drive("plain", cycles_per_step=5, max_steps=12),
+)
 
 
 def _drive(reached: bool, progress: float, regrets: list[float], end: float = 3.0) -> dict:
@@ -207,12 +194,14 @@ def test_one_trade_off_curve_per_searcher_and_setting(drives_run, tmp_path):
     assert {g.scenario for g in points} == {"swept", "plain"}
 
     # the same searcher under another heuristic is a curve of its own, named by its scenario
-    other = DRIVES.replace('name = "plain"', 'name = "costly"').replace(
-        'heuristic = "path-clearance"\nworld = { name = "perlin-corridor", preset = "wide", '
-        "length = 3.0, resolution = 0.001 }\nclosed_loop = { cycles_per_step = 5",
-        'heuristic = { name = "path-clearance", collision_cost = 1000.0 }\n'
-        'world = { name = "perlin-corridor", preset = "wide", length = 3.0, resolution = 0.001 }'
-        "\nclosed_loop = { cycles_per_step = 5",
+    other = DRIVES.replace(
+        drive("plain", cycles_per_step=5, max_steps=12),
+        drive(
+            "costly",
+            cycles_per_step=5,
+            max_steps=12,
+            heuristic='{ name = "path-clearance", collision_cost = 1000.0 }',
+        ),
     )
     assert "collision_cost" in other
     db2 = tmp_path / "r.sqlite"

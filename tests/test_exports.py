@@ -6,26 +6,12 @@ import csv
 import json
 
 import pytest
-from helpers import bowl, into_closed_pipe, serial_run, suite, write
+from helpers import bowl, drive, into_closed_pipe, serial_run, suite, write
 
 from harness.cli import main
 from harness.errors import PIPE_CLOSED
 
-DRIVES = """
-[suite]
-name = "cl"
-trials = 1
-seed = 5
-
-[[scenario]]
-name = "drive"
-space = { ndim = 4, ndiv = 3, low = -2.1, high = 2.1 }
-simulator = "diff-drive"
-heuristic = "path-clearance"
-world = { name = "perlin-corridor", preset = "wide", length = 3.0, resolution = 0.001 }
-closed_loop = { cycles_per_step = 20, max_steps = 10 }
-searchers = ["random"]
-"""
+DRIVES = suite("cl", 1, 5, drive())
 
 
 @pytest.fixture(scope="module")

@@ -7,7 +7,7 @@ import math
 import sqlite3
 
 import pytest
-from helpers import bowl, result, serial_run, suite
+from helpers import bowl, drive, result, serial_run, suite
 
 from harness.cli import main
 from harness.records import record
@@ -249,21 +249,7 @@ def test_a_version_1_store_is_read_as_it_is_and_resumed_after_an_upgrade(tmp_pat
         assert [record(t) for t in store.load()] == before
 
 
-DRIVE_SUITE = """
-[suite]
-name = "cl1"
-trials = 2
-seed = 3
-
-[[scenario]]
-name = "d"
-space = { ndim = 4, ndiv = 3, low = -2.1, high = 2.1 }
-simulator = "diff-drive"
-heuristic = "path-clearance"
-world = { name = "perlin-corridor", preset = "wide", length = 3.0, resolution = 0.001 }
-closed_loop = { cycles_per_step = 20, max_steps = 4 }
-searchers = ["random"]
-"""
+DRIVE_SUITE = suite("cl1", 2, 3, drive("d", max_steps=4))
 
 
 def test_a_version_1_store_with_drives_keeps_them_read_and_upgraded(tmp_path, capsys):
