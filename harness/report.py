@@ -47,15 +47,9 @@ from harness.figures import (
     ecdf_figure,
     sweep_figure,
 )
+from harness.specs import corridor_preset, resolution_label, resolution_name, world_label
 from harness.stats import REFERENCE, Speedup, TargetStats, is_drive
-from harness.store import (
-    ResultsStore,
-    StoredTrial,
-    corridor_preset,
-    resolution_label,
-    resolution_name,
-    world_label,
-)
+from harness.store import ResultsStore, StoredTrial
 from harness.summary import (
     K_text,
     coincidence_notes,

@@ -69,6 +69,55 @@ def cell_label(cell: dict[str, Any]) -> str:
     return ",".join(f"{k}={v}" for k, v in cell.items()) or "default"
 
 
+# -- labels of a stored configuration (a cell's ``describe()``, as the store keeps it) ------
+
+#: the paper's control resolutions of the robot (ndim 4): ndiv 3 is coarse, 5 fine
+RESOLUTION = {3: "coarse", 5: "fine"}
+
+
+def world_label(config: dict[str, Any]) -> str | None:
+    """``perlin-corridor[length=8.0,preset=wide]`` (options sorted); None without a world."""
+    w = config.get("world")
+    if not w:
+        return None
+    return options_label(w["name"], w.get("options") or {})
+
+
+def corridor_label(config: dict[str, Any]) -> str:
+    """A corridor by its ``preset`` (``wide``), else the world's label; ``-`` without a world."""
+    opts = (config.get("world") or {}).get("options") or {}
+    if "preset" in opts:
+        return str(opts["preset"])
+    return world_label(config) or "-"
+
+
+def corridor_preset(config: dict[str, Any], *names: str) -> str | None:
+    """``wide`` or ``thin`` when the world's preset, its name or one of ``names`` (the
+    scenario, the cell) says so: the paper's two corridors; else None."""
+    w = config.get("world") or {}
+    opts = w.get("options") or {}
+    for v in (opts.get("preset"), w.get("name"), *names):
+        for p in ("wide", "thin"):
+            if isinstance(v, str) and p in v.lower():
+                return p
+    return None
+
+
+def resolution_name(config: dict[str, Any]) -> str | None:
+    """``coarse`` or ``fine`` for the paper's 4-segment control spaces, else None."""
+    space = config.get("space", {})
+    return RESOLUTION.get(space.get("ndiv")) if space.get("ndim") == 4 else None
+
+
+def resolution_label(config: dict[str, Any], named: bool = True) -> str:
+    """``coarse (ndiv=3)``, or ``ndiv=6`` for a space the paper has no name for (``named``:
+    whether the paper's names apply, i.e. the cell is a robot in a corridor)."""
+    ndiv = config.get("space", {}).get("ndiv")
+    base = f"ndiv={ndiv}" if ndiv is not None else ""
+    name = resolution_name(config) if named else None
+    return f"{name} ({base})" if name else base
+
+
 @dataclass(frozen=True)
 class Component:
     """A plugin name with its options, as a scenario names it."""

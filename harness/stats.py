@@ -49,10 +49,9 @@ from typing import Any
 import numpy as np
 
 from harness.results import TrialResult
-from harness.specs import digest
-from harness.store import cell_label as _cell_label
-from harness.store import corridor_label, resolution_label
-from harness.store import searcher_label as _searcher_label
+from harness.specs import cell_label as _cell_label
+from harness.specs import corridor_label, digest, resolution_label
+from harness.specs import options_label as _searcher_label
 
 CONFIDENCE = 0.95
 N_RESAMPLES = 9999

@@ -21,7 +21,8 @@ from harness.pool import STOP, TrialTimedOut, WorkerDied, request_stop, run_isol
 from harness.progress import SuiteProgress
 from harness.records import record, write_records
 from harness.scenario import ScenarioError, load_suite
-from harness.store import DEFAULT_DIR, ResultsStore, cell_label
+from harness.specs import cell_label
+from harness.store import DEFAULT_DIR, ResultsStore
 from harness.suite import SuiteRun, run_suites
 from harness.summary import format_table
 
