@@ -101,7 +101,19 @@ def _write_text(fh, records: Sequence[dict], fmt: str) -> None:
     w = csv.writer(fh)
     w.writerow(FIELDS)
     for r in records:
-        w.writerow(["" if r.get(k) is None else _flat(r.get(k), k) for k in FIELDS])
+        w.writerow(["" if r.get(k) is None else _cell_text(_flat(r.get(k), k)) for k in FIELDS])
+
+
+#: what a spreadsheet reads as the start of a formula in a text cell (OWASP "CSV injection")
+_FORMULA_START = ("=", "+", "-", "@", "\t", "\r")
+
+
+def _cell_text(value: Any) -> Any:
+    """A CSV cell: text that a spreadsheet would run as a formula (a plugin's name or error
+    message starting with ``=``, say) gets a leading ``'``; numbers are left as they are."""
+    if isinstance(value, str) and value.startswith(_FORMULA_START):
+        return "'" + value
+    return value
 
 
 def _write_parquet(out: str | Path, records: Sequence[dict]) -> None:

@@ -65,3 +65,19 @@ def test_export_to_a_reader_that_left_ends_quietly(stores):
     _, dbs = stores
     done = into_closed_pipe("export", "--db", str(dbs["both"]), "--format", "jsonl", "--file", "-")
     assert (done.returncode, done.stderr) == (PIPE_CLOSED, "")
+
+
+def test_csv_text_that_a_spreadsheet_would_run_is_neutralised(tmp_path):
+    from harness.records import FIELDS, write_records
+
+    rec = dict.fromkeys(FIELDS)
+    rec.update(scenario="=HYPERLINK(\"http://x\")", searcher="@sum", error="-boom", trial=3,
+               best_cost=-1.5, status="ok")  # fmt: skip
+    out = tmp_path / "t.csv"
+    write_records(out, [rec], "csv")
+    (row,) = csv.DictReader(out.open())
+    assert row["scenario"] == '\'=HYPERLINK("http://x")' and row["searcher"] == "'@sum"
+    assert row["error"] == "'-boom" and row["status"] == "ok"
+    assert row["best_cost"] == "-1.5" and row["trial"] == "3"  # numbers stay numbers
+    write_records(tmp_path / "t.jsonl", [rec], "jsonl")  # JSON keeps the text as it is
+    assert json.loads((tmp_path / "t.jsonl").read_text())["scenario"] == rec["scenario"]
