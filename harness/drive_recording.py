@@ -336,11 +336,3 @@ class DriveRecorder(GuardedRecording):
             ),
         )
         self._close()
-
-    def _close(self) -> None:
-        rec, self._rec = self._rec, None
-        if rec is not None:
-            try:
-                rec.flush()
-            finally:
-                rec.disconnect()

@@ -461,3 +461,32 @@ def test_a_drive_recording_has_the_trajectory_by_step_and_candidates_by_cycle(tm
     props = read_properties(rrd)["result"]
     assert props["steps"] == d["steps"] and props["stop"] == d["stop"]
     assert props["recorded_cycles"] == 150
+
+
+def test_a_recording_that_cannot_close_does_not_fail_the_drive(tmp_path, registry, monkeypatch):
+    """The recorders share one close (recording.guard): a stream whose flush fails at the
+    drive's end is kept as the recorder's error, and the drive's result stands."""
+    from harness.drive_recording import DriveRecorder
+    from harness.recording import RecordingPolicy
+    from harness.trial import run_trial
+
+    path = write_suite(tmp_path / "s.toml", TRIALS="1", CPS="10", SEARCHERS='["random"]')
+    (spec,) = load_suite(path, registry).trial_specs()
+    policy = RecordingPolicy("first", max_cycles=50, root=tmp_path / "recordings")
+    recorder = policy.listener_for(spec, spec.identity())
+    assert isinstance(recorder, DriveRecorder)
+    real_start = recorder._start
+
+    def start_then_break_flush(context):
+        real_start(context)
+
+        def broken_flush(*args, **kwargs):
+            raise OSError("disk full")
+
+        monkeypatch.setattr(recorder._rec, "flush", broken_flush)
+
+    monkeypatch.setattr(recorder, "_start", start_then_break_flush)
+    result = run_trial(spec, registry, listener=recorder)
+    assert result.error is None and result.drive is not None
+    assert recorder.error == "OSError: disk full"
+    assert recorder._rec is None

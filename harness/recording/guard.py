@@ -13,7 +13,8 @@ DEFAULT_MAX_CYCLES = 20_000
 
 class GuardedRecording:
     """Base of :class:`~harness.recording.recorder.TrialRecorder` and
-    :class:`~harness.drive_recording.DriveRecorder`; subclasses define ``_close``."""
+    :class:`~harness.drive_recording.DriveRecorder`: they set ``_rec`` (a Rerun stream) when
+    they start, and :meth:`_close` ends it."""
 
     def __init__(
         self,
@@ -41,4 +42,11 @@ class GuardedRecording:
             self._close()
 
     def _close(self) -> None:
-        raise NotImplementedError
+        """Flush and disconnect the stream (once); a failure here is kept in ``error`` too."""
+        rec, self._rec = self._rec, None
+        if rec is not None:
+            try:
+                rec.flush()
+                rec.disconnect()
+            except Exception as err:  # noqa: BLE001 - closing must not fail a trial either
+                self.error = self.error or f"{type(err).__name__}: {err}"

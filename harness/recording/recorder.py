@@ -807,15 +807,6 @@ class TrialRecorder(GuardedRecording, TrialListener):
         )
         self._close()
 
-    def _close(self) -> None:
-        rec, self._rec = self._rec, None
-        if rec is not None:
-            try:
-                rec.flush()
-                rec.disconnect()
-            except Exception as err:  # noqa: BLE001 - closing must not fail a trial either
-                self.error = self.error or f"{type(err).__name__}: {err}"
-
     # -- sending --
 
     def _flush(self) -> None:
