@@ -16,15 +16,14 @@ it, with its table cache, for every task it runs.
 
 from __future__ import annotations
 
-import contextlib
 import os
-import signal
 import threading
 import traceback
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+from harness.alarm import alarm
 from harness.errors import ExecutorError, HillbenchError
 from harness.plugins import PluginError, Registry, load_registry
 from harness.pool import STOP, TrialTimedOut, WorkerDied, WorkerPool
@@ -313,23 +312,9 @@ class SerialExecutor(Executor):
                 yield [out]
 
 
-@contextlib.contextmanager
 def _alarm(seconds: float | None):
     """Raise :class:`TrialTimedOut` in this (main) thread after ``seconds``."""
-    if not seconds or threading.current_thread() is not threading.main_thread():
-        yield
-        return
-
-    def ring(signum, frame):
-        raise TrialTimedOut(f"timed out after {seconds:g} s")
-
-    previous = signal.signal(signal.SIGALRM, ring)
-    signal.setitimer(signal.ITIMER_REAL, seconds)
-    try:
-        yield
-    finally:
-        signal.setitimer(signal.ITIMER_REAL, 0)
-        signal.signal(signal.SIGALRM, previous)
+    return alarm(seconds, lambda: TrialTimedOut(f"timed out after {seconds:g} s"))
 
 
 class ProcessExecutor(Executor):

@@ -48,19 +48,17 @@ simulators: the names, or ``{"name": ..., **options}``, of the parts to pair wit
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import functools
 import json
 import math
 import random
-import signal
-import threading
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
 
+from harness.alarm import alarm
 from harness.evaluation import Evaluation
 from harness.plugins import (
     FAMILY_SUFFIX,
@@ -120,24 +118,10 @@ def _jsonable(value: Any, what: str, where: str) -> None:
         ) from None
 
 
-@contextlib.contextmanager
-def _deadline(seconds: float, where: str, call: str) -> Iterator[None]:
+def _deadline(seconds: float, where: str, call: str):
     """Fail a call that does not return in time (on the main thread of POSIX systems)."""
-    usable = hasattr(signal, "setitimer") and threading.current_thread() is threading.main_thread()
-    if not usable:
-        yield
-        return
-
-    def on_alarm(signum, frame):
-        raise _fail(where, f"{call} did not return within {seconds:g} s (an endless loop?)")
-
-    old = signal.signal(signal.SIGALRM, on_alarm)
-    signal.setitimer(signal.ITIMER_REAL, seconds)
-    try:
-        yield
-    finally:
-        signal.setitimer(signal.ITIMER_REAL, 0)
-        signal.signal(signal.SIGALRM, old)
+    message = f"{call} did not return within {seconds:g} s (an endless loop?)"
+    return alarm(seconds, lambda: _fail(where, message))
 
 
 def _call(where: str, what: str, fn: Callable, *args, **kwargs):
