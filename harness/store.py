@@ -601,6 +601,18 @@ class ResultsStore:
             out.append(dataclasses.replace(t, result=result, cell_label=cell_label(cell_d)))
         return out
 
+    def has_latest(self, suites: Sequence[str] | None = None) -> bool:
+        """Whether any suite's latest plan has a stored trial: :meth:`load_latest` would not
+        be empty (asked in SQL, without loading a trial)."""
+        q = (
+            "SELECT EXISTS(SELECT 1 FROM run_trials r JOIN trials t ON t.identity = r.identity "
+            "WHERE r.run_id = ? AND r.suite = ?)"
+        )
+        return any(
+            self._conn.execute(q, (run_id, suite)).fetchone()[0]
+            for suite, run_id in self.latest_runs(suites).items()
+        )
+
     def load_latest(self, suites: Sequence[str] | None = None) -> list[StoredTrial]:
         """Every suite's latest plan, suite after suite."""
         out = []

@@ -32,7 +32,7 @@ def run(args) -> int:
     from harness.report import build_report
 
     with ResultsStore.open(args.db, create=False) as store:
-        if not store.load_latest(args.suite or None):  # what export asks too: trials, not plans
+        if not store.has_latest(args.suite or None):  # trials, not plans, as export asks
             raise nothing_stored(args.db, store, args.suite, "report")
         out = args.out or Path(args.db).parent
         try:
