@@ -8,7 +8,16 @@ This package is the whole API a plugin author imports::
 from harness import closed_loop  # noqa: F401  (registers the closed-loop trial kind)
 from harness.hookspecs import hookimpl, hookspec
 from harness.plugins import PluginError, Registration, Registry, load_registry
-from harness.protocols import BaseSearcher, Event, Heuristic, Rollout, Searcher, Simulator, World
+from harness.protocols import (
+    BaseSearcher,
+    Event,
+    ExactRun,
+    Heuristic,
+    Rollout,
+    Searcher,
+    Simulator,
+    World,
+)
 from harness.space import ControlSpace
 from harness.specs import CellSpec, Component, Target, TrialSpec
 from harness.trial import TrialResult, run_trial
@@ -21,6 +30,7 @@ __all__ = [
     "Component",
     "ControlSpace",
     "Event",
+    "ExactRun",
     "Heuristic",
     "PluginError",
     "Registration",

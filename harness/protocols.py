@@ -60,6 +60,11 @@ class Searcher(Protocol):
     before the first ``ask`` of every control step but the first, with the previous step's
     best configuration shifted by the segments the robot executed (int64 ``(ndim,)``; the
     freed last entries repeat the old last one). A searcher may start from it or ignore it.
+
+    Optional exact run lengths (:class:`ExactRun`): a searcher whose first proposal of any
+    configuration of a set is known without proposing anything (grid refinement's fixed
+    order; random search's geometric first hit) offers ``exact_visits(marked, stop_rows,
+    budget) -> ExactRun``. A scenario asks for it with ``run_length`` (docs/plugins.md).
     """
 
     def ask(self) -> np.ndarray: ...
@@ -116,6 +121,38 @@ class World(Protocol):
     start), ``progress(points) -> ndarray`` (metres along the course of each point ``(..., 2)``)
     and ``distance(points) -> ndarray`` (clearance to the nearest wall, 0 inside one).
     """
+
+
+@dataclass
+class ExactRun:
+    """A search's run, computed instead of simulated: what ``exact_visits`` returns.
+
+    ``exact_visits(marked, stop_rows, budget)`` receives ``marked``, int64 ``(K, ndim)``: the
+    configurations that meet the loosest target, cheapest first (target ``i`` is met by
+    ``marked[:K_i]``), and returns when the search would propose them:
+
+    - ``cycles``, ``rows``: int64 arrays, ``cycles`` increasing (1-based, counted as the
+      harness counts: every proposal, repeats included) and ``rows[j]`` the row of
+      ``marked`` proposed at ``cycles[j]``. It must hold every first proposal of a row up to
+      the end; repeats may be left out. It ends at the first proposal of a row below
+      ``stop_rows`` (the tightest target: the trial is done), or earlier.
+    - ``end``: the last cycle the search runs: that proposal's cycle, else ``budget``, or
+      the cycle at which the searcher is exhausted if that comes first.
+    - ``distinct``: the distinct configurations proposed in cycles ``1..end``; when they are
+      random (random search with replacement), their expectation given ``end``, said so in
+      the searcher's docs.
+    - ``exhausted``: whether the searcher had nothing left to propose at ``end``.
+    - ``law``: ``"trial"`` when the run equals the simulated one trial by trial (a fixed
+      order), ``"distribution"`` when it equals it only in distribution (its random numbers
+      are drawn differently). The contract kit checks each against simulation.
+    """
+
+    cycles: np.ndarray
+    rows: np.ndarray
+    end: int
+    distinct: int
+    exhausted: bool
+    law: str = "trial"
 
 
 class BaseSearcher:

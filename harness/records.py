@@ -46,6 +46,7 @@ FIELDS = (
     "trace",
     "error",
     "drive",
+    "run_length",
 )
 NESTED = ("cell", "searcher_options", "instance", "targets", "trace", "drive")
 _INT64 = 2**63 - 1

@@ -49,6 +49,8 @@ class TrialResult:
     trace: list[tuple[int, float]] = field(default_factory=list)
     error: str | None = None
     drive: dict[str, Any] | None = None  # a closed-loop drive's metrics and steps
+    # "simulated" (the search ran) or "exact" (its run length was computed: run_length.py)
+    run_length: str = "simulated"
 
     def cycles_to(self, label: str) -> int | None:
         return self.targets[label].cycles

@@ -42,6 +42,7 @@ SCENARIO_KEYS = {
     "evaluation": '"auto" (default), "direct" or "table"',
     "table_limit": "largest n_config to tabulate (default 2000000)",
     "trial_timeout": "seconds a trial may run before it is stopped and failed (default: none)",
+    "run_length": '"simulate" (default), "exact", or { exact_above = N }: computed run lengths',
     "searchers": "a list of names or { name = ..., options... }",
     "sweep": '{ "dotted.key" = [values, ...] }',
     "trials": "trials per cell (overrides [suite] trials)",
@@ -550,7 +551,7 @@ def _closed_loop(raw: dict, ndim: int, i: int, loc: _Locator) -> ClosedLoop:
         loop = parse_closed_loop(raw["closed_loop"], ndim)
     except ClosedLoopError as err:
         raise loc.error(i, err.key, str(err)) from None
-    for key in ("budget", "stop"):
+    for key in ("budget", "stop", "run_length"):
         if key in raw:
             raise loc.error(
                 i,
@@ -610,7 +611,33 @@ def _run_settings(raw: dict, n_config: int, i: int, loc: _Locator) -> dict[str, 
         "evaluation": evaluation,
         "table_limit": table_limit,
         "trial_timeout": None if trial_timeout is None else float(trial_timeout),
+        **_run_length(raw, stop, i, loc),
     }
+
+
+def _run_length(raw: dict, stop: str, i: int, loc: _Locator) -> dict[str, Any]:
+    """``run_length``: how a searcher that offers exact run lengths gets its cycles."""
+    value = raw.get("run_length", "simulate")
+    fix = 'use "simulate", "exact" or { exact_above = N } (N configurations)'
+    if isinstance(value, dict):
+        if set(value) != {"exact_above"}:
+            raise loc.error(i, "run_length", f"a table takes exactly one key, exact_above; {fix}")
+        above = value["exact_above"]
+        if not _is_int(above) or above < 0:
+            raise loc.error(i, "run_length", f"exact_above must be an integer >= 0, got {above!r}")
+        mode = "auto"
+    elif value in ("simulate", "exact"):
+        mode, above = value, 0
+    else:
+        raise loc.error(i, "run_length", f"got {value!r}; {fix}")
+    if mode != "simulate" and stop != "targets":
+        raise loc.error(
+            i,
+            "run_length",
+            'an exact run length ends at the targets; it needs stop = "targets" (the cost '
+            'curve of stop = "budget" is only simulated): remove run_length or stop',
+        )
+    return {"run_length": mode, "exact_above": above}
 
 
 def _check_finite(data: Any, path: Path, text: str) -> None:

@@ -169,6 +169,9 @@ class CellSpec:
     # seconds a trial may run before its worker is stopped (not in the identity: it decides
     # whether a trial fails, not its numbers)
     trial_timeout: float | None = None
+    # "simulate", "exact" or "auto" (exact when n_config > exact_above): harness/run_length.py
+    run_length: str = "simulate"
+    exact_above: int = 0
 
     def describe(self) -> dict:
         """Everything that determines the cell's numbers (names excluded)."""
@@ -183,6 +186,10 @@ class CellSpec:
         }
         if self.closed_loop is not None:  # absent otherwise: open-loop identities unchanged
             out["closed_loop"] = dict(self.closed_loop)
+        if self.run_length != "simulate":  # absent when simulated: identities unchanged
+            out["run_length"] = (
+                {"exact_above": self.exact_above} if self.run_length == "auto" else "exact"
+            )
         return out
 
     @property

@@ -30,8 +30,8 @@ from harness.results import TargetResult, TrialResult
 from harness.specs import TrialSpec, cell_label, options_label
 
 #: 1: runs, run_trials, trials, targets (and, from the first closed-loop code on, drives and
-#: drive_steps already); 2: drives and drive_steps always
-SCHEMA_VERSION = 2
+#: drive_steps already); 2: drives and drive_steps always; 3: trials.run_length
+SCHEMA_VERSION = 3
 #: the oldest schema this code reads (and upgrades in place when it opens a file to write)
 OLDEST_READABLE = 1
 DEFAULT_DIR = Path("hillbench-results")
@@ -92,7 +92,8 @@ CREATE TABLE IF NOT EXISTS trials (
     trace            TEXT NOT NULL,
     attempts         INTEGER NOT NULL DEFAULT 1,
     run_id           INTEGER,
-    finished_at      TEXT NOT NULL
+    finished_at      TEXT NOT NULL,
+    run_length       TEXT NOT NULL DEFAULT 'simulated'  -- or 'exact' (computed: run_length.py)
 );
 CREATE INDEX IF NOT EXISTS trials_by_cell ON trials (suite, scenario, cell_label, searcher_label);
 CREATE TABLE IF NOT EXISTS targets (
@@ -295,6 +296,11 @@ class ResultsStore:
                 if statement.strip():
                     c.execute(statement)
             drive_store.create(c)
+            columns = {r[1] for r in c.execute("PRAGMA table_info(trials)")}
+            if "run_length" not in columns:  # version 2 and older: every trial was simulated
+                c.execute(
+                    "ALTER TABLE trials ADD COLUMN run_length TEXT NOT NULL DEFAULT 'simulated'"
+                )
             c.execute(
                 "INSERT OR IGNORE INTO meta (key, value) "
                 "VALUES ('schema_version', ?), ('created_at', ?)",
@@ -302,7 +308,8 @@ class ResultsStore:
             )
             if version < SCHEMA_VERSION:
                 # An older file, upgraded in place: every version only added tables (created
-                # above, empty), so its rows read as before. Older hillbench refuses it after.
+                # above, empty) or a column with a default, so its rows read as before. Older
+                # hillbench refuses it after.
                 c.execute(
                     "UPDATE meta SET value = ? WHERE key = 'schema_version'", (str(SCHEMA_VERSION),)
                 )
@@ -447,7 +454,7 @@ class ResultsStore:
         }
         c.execute(
             "INSERT OR REPLACE INTO trials VALUES "
-            "(?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+            "(?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
             (
                 identity,
                 r.suite,
@@ -475,6 +482,7 @@ class ResultsStore:
                 attempts,
                 run_id,
                 _now(),
+                r.run_length,
             ),
         )
         c.executemany(
@@ -545,6 +553,7 @@ class ResultsStore:
                 trace=[(int(a), float(b)) for a, b in json.loads(r["trace"])],
                 error=r["error"],
                 drive=drives.get(r["identity"]),
+                run_length=r.get("run_length", "simulated"),  # a version 2 file read as it is
             )
             out.append(
                 StoredTrial(

@@ -23,6 +23,7 @@ from harness.evaluation import Evaluation, OutsideSpace
 from harness.plugins import PluginError, Registry, build
 from harness.protocols import Event, Rollout
 from harness.results import TargetResult, TrialResult, trial_fields
+from harness.run_length import exact_trial, uses_exact
 from harness.space import ControlSpace
 from harness.specs import TrialSpec, canonical
 
@@ -164,6 +165,11 @@ def run_trial(
     t0 = time.perf_counter()
     parts = build_parts(spec, registry, tables)
     targets = _resolve_targets(spec, parts)
+    names = (spec.searcher.name, spec.cell.heuristic.name)
+    if uses_exact(spec.cell, parts.searcher, parts.space.n_config):
+        # computed, not searched: nothing to record (a recorder is never started)
+        outcome = exact_trial(parts, targets, spec.cell.budget, names)
+        return _result(spec, parts, targets, outcome, time.perf_counter() - t0, "exact")
     if listener is not None:
         listener.start({"spec": spec, "parts": parts, "targets": targets})
     loop = SearchLoop(
@@ -173,7 +179,7 @@ def run_trial(
         targets,
         spec.cell.budget,
         stop_on_targets=spec.cell.stop == "targets",
-        names=(spec.searcher.name, spec.cell.heuristic.name),
+        names=names,
         listener=listener,
     )
     loop.run()
@@ -219,8 +225,9 @@ def _instance(spec: TrialSpec, parts: TrialParts) -> dict:
 
 
 def _result(
-    spec: TrialSpec, parts: TrialParts, targets, loop: SearchLoop, wall: float
+    spec: TrialSpec, parts: TrialParts, targets, loop, wall: float, run_length: str = "simulated"
 ) -> TrialResult:
+    """The trial's record from a finished :class:`SearchLoop` or an exact run's outcome."""
     instance = _instance(spec, parts)
     return TrialResult(
         **trial_fields(spec),
@@ -230,10 +237,11 @@ def _result(
         targets={t.label: t for t in targets},
         best_cost=float(loop.best),
         cycles=loop.cycles,
-        distinct=loop.seen.count(),
+        distinct=loop.distinct if run_length == "exact" else loop.seen.count(),
         wall_s=wall,
         exhausted=loop.exhausted,
         trace=loop.trace,
+        run_length=run_length,
     )
 
 

@@ -198,8 +198,10 @@ def test_a_run_keeps_the_command_line_it_was_given(tmp_path):
 
 def _as_schema_1(db) -> None:
     """Make ``db`` what version 1 wrote before closed loops: the same tables without the two
-    drive tables (the first closed-loop code wrote them under version 1: see below)."""
+    drive tables (the first closed-loop code wrote them under version 1: see below), and
+    without trials.run_length (version 3)."""
     con = sqlite3.connect(db)
+    con.execute("ALTER TABLE trials DROP COLUMN run_length")
     con.execute("DROP TABLE drive_steps")
     con.execute("DROP TABLE drives")
     con.execute("UPDATE meta SET value = '1' WHERE key = 'schema_version'")
@@ -221,8 +223,12 @@ def test_a_new_store_has_the_schema_version_of_its_tables(tmp_path):
     with ResultsStore.open(tmp_path / "r.sqlite"):
         pass
     version, tables = _schema(tmp_path / "r.sqlite")
-    assert version == SCHEMA_VERSION == 2  # 2: the drives tables came with the closed loop
+    # 2: the drives tables came with the closed loop; 3: trials.run_length
+    assert version == SCHEMA_VERSION == 3
     assert {"drives", "drive_steps"} <= tables
+    con = sqlite3.connect(tmp_path / "r.sqlite")
+    assert "run_length" in {r[1] for r in con.execute("PRAGMA table_info(trials)")}
+    con.close()
 
 
 def test_a_version_1_store_is_read_as_it_is_and_resumed_after_an_upgrade(tmp_path, capsys):
@@ -244,7 +250,7 @@ def test_a_version_1_store_is_read_as_it_is_and_resumed_after_an_upgrade(tmp_pat
     assert main(serial_run(scen, db)) == 0
     assert "0 to run" in capsys.readouterr().out
     version, tables = _schema(db)
-    assert version == 2 and {"drives", "drive_steps"} <= tables
+    assert version == 3 and {"drives", "drive_steps"} <= tables
     with ResultsStore.open(db, create=False) as store:
         assert [record(t) for t in store.load()] == before
 
@@ -264,6 +270,7 @@ def test_a_version_1_store_with_drives_keeps_them_read_and_upgraded(tmp_path, ca
     assert len(before) == 2 and all(r["drive"]["steps"] >= 1 for r in before)
     con = sqlite3.connect(db)
     con.execute("UPDATE meta SET value = '1' WHERE key = 'schema_version'")  # tables stay
+    con.execute("ALTER TABLE trials DROP COLUMN run_length")  # version 3's column
     con.commit()
     con.close()
     with ResultsStore.open(db, create=False) as store:  # read-only: as it is
@@ -272,7 +279,7 @@ def test_a_version_1_store_with_drives_keeps_them_read_and_upgraded(tmp_path, ca
     capsys.readouterr()
     assert main(serial_run(scen, db)) == 0  # written: upgraded, nothing rerun, nothing lost
     assert "0 to run" in capsys.readouterr().out
-    assert _schema(db)[0] == 2
+    assert _schema(db)[0] == 3
     with ResultsStore.open(db, create=False) as store:
         assert [record(t) for t in store.load()] == before
 
@@ -284,7 +291,11 @@ def test_a_newer_schema_is_refused_in_one_line_naming_the_file(tmp_path, capsys)
     with ResultsStore.open(db):
         pass
     con = sqlite3.connect(db)
-    con.execute("UPDATE meta SET value = '3' WHERE key = 'schema_version'")
+    from harness.store import SCHEMA_VERSION
+
+    con.execute(
+        "UPDATE meta SET value = ? WHERE key = 'schema_version'", (str(SCHEMA_VERSION + 1),)
+    )
     con.commit()
     con.close()
     before = db.read_bytes()
@@ -296,6 +307,9 @@ def test_a_newer_schema_is_refused_in_one_line_naming_the_file(tmp_path, capsys)
         assert main(argv) == 2
         err = capsys.readouterr().err
         assert err.count("\n") == 1, err
-        assert f"{db}: results schema version 3 is newer than this hillbench reads (2)" in err
+        assert (
+            f"{db}: results schema version {SCHEMA_VERSION + 1} is newer than this hillbench "
+            f"reads ({SCHEMA_VERSION})" in err
+        )
         assert "upgrade hillbench" in err and "--db NEW_PATH" in err
     assert db.read_bytes() == before

@@ -44,7 +44,8 @@ class BowlCosine:
         self._grid_terms = np.stack(
             [self._term(space.grid_values(j) - self.d[j]) for j in range(space.ndim)]
         )
-        self._terms = [np.sort(t) for t in self._grid_terms]
+        self._orders = [np.argsort(t, kind="stable") for t in self._grid_terms]
+        self._terms = [t[o] for t, o in zip(self._grid_terms, self._orders, strict=True)]
 
     def _term(self, x: np.ndarray) -> np.ndarray:
         return self._a * x * x - np.cos(self._w * x) + 1.0
@@ -68,6 +69,12 @@ class BowlCosine:
     def count_at_most(self, threshold: float) -> int | None:
         """The exact K, or None when counting it would take more than ``COUNT_WORK`` steps."""
         return count_sums_at_most(self._terms, threshold)
+
+    def configurations_at_most(self, threshold: float, limit: int) -> np.ndarray | None:
+        """The configurations costing at most ``threshold``, ``(K, ndim)`` grid indices in no
+        particular order, or None when there are more than ``limit`` (exact run lengths use
+        them: harness/run_length.py)."""
+        return tuples_at_most(self._terms, self._orders, threshold, limit)
 
     def scene(self):
         """Drawn as the recording's world: Eq. 1 over (c1, c2), the slice through ``d``."""
@@ -139,6 +146,39 @@ def count_sums_at_most(
         return count(0, threshold)
     except _TooMuchWork:
         return None
+
+
+def tuples_at_most(
+    sorted_terms: list[np.ndarray], orders: list[np.ndarray], threshold: float, limit: int
+) -> np.ndarray | None:
+    """Every tuple of grid indices whose terms, added left to right, sum to at most
+    ``threshold``: ``(K, ndim)``, or None past ``limit`` tuples (or ``8 * limit`` partial
+    ones on the way). ``orders[j]`` maps sorted position to grid index along dimension j.
+
+    Dimension by dimension, each partial sum is extended only by values that can still stay
+    under the threshold (with a little slack for rounding); the last step keeps the tuples
+    whose sum, in the same order as ``cost`` adds it, is at most the threshold: exact.
+    """
+    ndim = len(sorted_terms)
+    floors = np.concatenate((np.cumsum([t[0] for t in sorted_terms][::-1])[::-1], [0.0]))
+    slack = 1e-9 * (1.0 + abs(threshold) + float(np.sum([abs(t[-1]) for t in sorted_terms])))
+    partial = np.zeros(1)
+    rows = np.zeros((1, 0), dtype=np.int64)
+    for j in range(ndim):
+        t = sorted_terms[j]
+        room = threshold - partial - floors[j + 1] + slack
+        count = np.searchsorted(t, room, side="right")
+        total = int(count.sum())
+        if total > 8 * limit:
+            return None
+        parent = np.repeat(np.arange(len(partial)), count)
+        within = np.arange(total) - np.repeat(np.cumsum(count) - count, count)
+        partial = t[within] if j == 0 else partial[parent] + t[within]
+        rows = np.column_stack((rows[parent], orders[j][within]))
+    keep = partial <= threshold
+    if int(keep.sum()) > limit:
+        return None
+    return rows[keep]
 
 
 def _all_sums(terms: list[np.ndarray]) -> np.ndarray:

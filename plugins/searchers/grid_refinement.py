@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from harness import BaseSearcher, hookimpl
+from harness import BaseSearcher, ExactRun, hookimpl
 
 _SHUFFLE_LIMIT = 2**24
 
@@ -24,6 +24,12 @@ class GridRefinement(BaseSearcher):
         points use a random affine permutation of the level instead of a full shuffle).
       batch: configurations per ask (default 16384: numpy's cost per call is then
         under 2% of a batch).
+
+    Exact run lengths (``exact_visits``): the order is fixed (the shuffled one by the
+    searcher's own random numbers), so the cycle at which any configuration is proposed is
+    computed: the points of the coarser levels, then its rank inside its level less the
+    coarser points skipped before it. Equal to simulation trial by trial; the shuffled
+    order offers it while every level it passes holds at most 2**24 points.
     """
 
     def __init__(self, space, rng, *, order: str = "raster", batch: int = 16384) -> None:
@@ -151,6 +157,95 @@ class GridRefinement(BaseSearcher):
 
     def tell(self, batch: np.ndarray, costs: np.ndarray) -> None:
         pass
+
+    # ---- exact run lengths
+
+    def exact_visits(self, marked: np.ndarray, stop_rows: int, budget: int) -> ExactRun:
+        """When each of ``marked`` is proposed (see :class:`harness.ExactRun`)."""
+        if self._started:
+            raise RuntimeError("exact_visits needs a searcher that has not been asked yet")
+        marked = np.asarray(marked, dtype=np.int64).reshape(-1, self.space.ndim)
+        ndiv = self.space.ndiv
+        levels = self._levels_of(marked)
+        cycles = np.zeros(len(marked), dtype=np.int64)
+        stop_cycle = None
+        for level in range(min(1, ndiv), ndiv + 1):
+            self._start_level(level)  # draws the shuffled order exactly as ask() would
+            at = np.flatnonzero(levels == level)
+            if len(at):
+                cycles[at] = self._offset(level) + self._ranks(marked[at], level) + 1
+                stops = at[at < stop_rows]
+                if len(stops):
+                    stop_cycle = int(cycles[stops].min())
+                    break
+        self.pop_events()  # the levels started here are not a search anyone watches
+        end = min(budget, self.space.n_config) if stop_cycle is None else stop_cycle
+        seen = np.flatnonzero((cycles > 0) & (cycles <= end))
+        order = seen[np.argsort(cycles[seen], kind="stable")]
+        return ExactRun(
+            cycles=cycles[order],
+            rows=order.astype(np.int64),
+            end=int(end),
+            distinct=int(end),  # every configuration is proposed once
+            exhausted=stop_cycle is None and end == self.space.n_config,
+        )
+
+    def _levels_of(self, rows: np.ndarray) -> np.ndarray:
+        """The level at which each configuration is first proposed."""
+        ndiv = self.space.ndiv
+        if ndiv == 0:
+            return np.zeros(len(rows), dtype=np.int64)
+        # trailing zero bits common to every coordinate (0 counts as divisible by all)
+        common = np.bitwise_or.reduce(rows, axis=1) if rows.shape[1] else np.zeros(len(rows))
+        common = np.asarray(common, dtype=np.int64)
+        t = np.full(len(rows), ndiv, dtype=np.int64)
+        nz = common != 0
+        low_bit = common[nz] & -common[nz]
+        t[nz] = np.minimum(np.log2(low_bit).astype(np.int64), ndiv)
+        return np.maximum(1, ndiv - t)
+
+    def _offset(self, level: int) -> int:
+        """The cycles spent on the levels before ``level``: the grid one level coarser."""
+        if level <= 1:
+            return 0
+        return (2 ** (level - 1) + 1) ** self.space.ndim
+
+    def _ranks(self, rows: np.ndarray, level: int) -> np.ndarray:
+        """0-based position among the points level ``level`` proposes, in its order."""
+        u = rows // self._step  # level coordinates
+        side, ndim = self._side, self.space.ndim
+        weights = side ** np.arange(ndim - 1, -1, -1, dtype=np.int64)
+        codes = u @ weights
+        if self.order == "raster":
+            if level <= 1:
+                return codes
+            # coarser points (every coordinate even) raster-before each point
+            evens = (side + 1) // 2
+            below = np.zeros(len(u), dtype=np.int64)
+            prefix_even = np.ones(len(u), dtype=bool)
+            for j in range(ndim):
+                below += prefix_even * ((u[:, j] + 1) // 2) * evens ** (ndim - 1 - j)
+                prefix_even &= u[:, j] % 2 == 0
+            return codes - below
+        if self._perm is None:
+            raise NotImplementedError(
+                f"grid-refinement order = 'shuffled' has no exact run length past "
+                f"{_SHUFFLE_LIMIT} points a level (level {level} has {self._size}); "
+                f"use run_length = 'simulate'"
+            )
+        perm = self._perm
+        where = np.empty(self._size, dtype=np.int64)
+        where[perm] = np.arange(self._size, dtype=np.int64)
+        k = where[codes]
+        if level <= 1:
+            return k
+        coarse = np.ones(self._size, dtype=bool)  # in permutation order: all coordinates even
+        rest = perm.copy()
+        for _ in range(ndim):
+            rest, digit = np.divmod(rest, side)
+            coarse &= digit % 2 == 0
+        coarse_before = np.concatenate(([0], np.cumsum(coarse, dtype=np.int64)))
+        return k - coarse_before[k]
 
 
 # how harness.testing (and `hillbench plugins --check`) exercises the options

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from harness import BaseSearcher, hookimpl
+from harness import BaseSearcher, ExactRun, hookimpl
 
 _PERMUTE_LIMIT = 2**24
 _DRAW_AT_LEAST = 1024  # small batches are cut from draws of this many rows
@@ -19,6 +19,14 @@ class RandomSearch(BaseSearcher):
       batch: configurations per ask (default 16384: numpy's cost per call is then under
         2% of a batch); counting is per configuration, so a hit inside a batch counts the
         cycles up to it.
+
+    Exact run lengths (``exact_visits``), equal to simulation in distribution: with
+    replacement every cycle proposes one of K marked configurations with probability
+    K / n_config, so the cycles between them are geometric and which one is uniform; without
+    replacement the marked configurations sit at a uniformly random K-subset of the
+    positions 1..n_config, in a uniformly random order (the first is the negative
+    hypergeometric). With replacement the distinct count is its expectation given the
+    cycles, n_config * (1 - (1 - 1/n_config) ** cycles), rounded.
     """
 
     def __init__(self, space, rng, *, replacement: bool = True, batch: int = 16384) -> None:
@@ -83,6 +91,61 @@ class RandomSearch(BaseSearcher):
 
     def tell(self, batch: np.ndarray, costs: np.ndarray) -> None:
         pass
+
+    def exact_visits(self, marked: np.ndarray, stop_rows: int, budget: int) -> ExactRun:
+        """When each of ``marked`` is proposed, in distribution (see :class:`harness.ExactRun`)."""
+        k, n = len(marked), self.space.n_config
+        rng = np.random.default_rng(self.rng.integers(2**63))  # its own stream, drawn once
+        if self.replacement:
+            cycles, rows = self._visits_with_replacement(rng, k, n, stop_rows, budget)
+        else:
+            cycles, rows = self._visits_without_replacement(rng, k, n, stop_rows, budget)
+        stops = np.flatnonzero(rows < stop_rows)
+        if len(stops):
+            cycles, rows = cycles[: stops[0] + 1], rows[: stops[0] + 1]
+            end = int(cycles[-1])
+        else:
+            end = int(budget) if self.replacement else int(min(budget, n))
+        if self.replacement:  # the expected distinct count given the cycles
+            distinct = int(round(-n * np.expm1(end * np.log1p(-1.0 / n)))) if n > 1 else 1
+        else:
+            distinct = end
+        return ExactRun(
+            cycles=cycles,
+            rows=rows,
+            end=end,
+            distinct=min(distinct, end),
+            exhausted=not self.replacement and end == n and not len(stops),
+            law="distribution",
+        )
+
+    @staticmethod
+    def _visits_with_replacement(rng, k: int, n: int, stop_rows: int, budget: int):
+        """Geometric gaps between proposals of the marked set, a uniform row each."""
+        cycles, rows, at, block = [], [], 0, 256
+        while at < budget and k:
+            gaps = rng.geometric(k / n, size=block).astype(np.int64)
+            c = at + np.cumsum(gaps)
+            r = rng.integers(k, size=block)
+            cycles.append(c)
+            rows.append(r)
+            at = int(c[-1])
+            if (r < stop_rows).any():
+                break
+            block = min(block * 2, 1 << 16)
+        if not cycles:
+            return np.empty(0, dtype=np.int64), np.empty(0, dtype=np.int64)
+        c, r = np.concatenate(cycles), np.concatenate(rows)
+        keep = c <= budget
+        return c[keep], r[keep].astype(np.int64)
+
+    @staticmethod
+    def _visits_without_replacement(rng, k: int, n: int, stop_rows: int, budget: int):
+        """The marked rows at a uniform k-subset of the positions, in a uniform order."""
+        positions = np.sort(rng.choice(n, size=k, replace=False).astype(np.int64)) + 1
+        rows = rng.permutation(k).astype(np.int64)
+        keep = positions <= budget
+        return positions[keep], rows[keep]
 
 
 # how harness.testing (and `hillbench plugins --check`) exercises the options
