@@ -179,6 +179,8 @@ class GridRefinement(BaseSearcher):
                     stop_cycle = int(cycles[stops].min())
                     break
         self.pop_events()  # the levels started here are not a search anyone watches
+        if stop_cycle is not None and stop_cycle > budget:
+            stop_cycle = None  # the budget ends the run first
         end = min(budget, self.space.n_config) if stop_cycle is None else stop_cycle
         seen = np.flatnonzero((cycles > 0) & (cycles <= end))
         order = seen[np.argsort(cycles[seen], kind="stable")]
