@@ -4,9 +4,11 @@ Every figure is saved as PNG and SVG under the report's ``figures/``. Convention
 
 - sweep figures (``fig3-*``, ``fig4-*``, ``fig5-*``): mean cycles / n_config against the swept
   value, one panel per target (targets that coincide in every cell share one), one line per
-  searcher. A filled marker with its bootstrap 95% CI is a measured mean; an open triangle is a
-  lower bound (runs censored at the budget), joined by a dotted line and given no interval; a
-  grey dash is the budget. Searchers are offset sideways so no marker hides another.
+  searcher. A filled circle with its bootstrap 95% CI is a measured mean (a diamond when the
+  run lengths were computed: exact); the line joins measured means only. A cell with runs
+  censored at the budget is no point of the curve: its ERT with its interval (an open square)
+  when some run succeeded, else an upward arrow from the budget (the mean is at least there).
+  Searchers are offset sideways so no marker hides another.
 - ECDFs (``ecdf-*``): per cell and target, the fraction of *trials* that reached the target
   within x cycles / n_config; the budget is a vertical line, and a searcher that never
   reached it stays in the legend (``0/20 reached``).
@@ -130,7 +132,8 @@ def sweep_figure(
     fig, axes = figs.plt.subplots(
         1, len(groups), figsize=(5.4 * len(groups), 4.6), squeeze=False, layout="constrained"
     )
-    any_censored = drawn = False
+    drawn = False
+    marks: set[str] = set()
     for ax, group in zip(axes[0], groups, strict=True):
         for i, s in enumerate(searchers):
             pts = sorted(
@@ -147,34 +150,8 @@ def sweep_figure(
                 continue
             drawn = True
             x = np.array([xs.index(v) for v, _ in pts], dtype=float) + _dodge(len(searchers), i)
-            y = np.array([r.normalised for _, r in pts])
-            cen = np.array([r.censored for _, r in pts])
-            any_censored |= bool(cen.any())
-            ax.plot(x, y, color=c, ls=":", lw=1)  # through every point, lower bounds included
-            ax.plot(x, np.where(cen, np.nan, y), color=c, lw=1.6)  # through measured ones
-            m = ~cen
-            if m.any():
-                lo = np.array([r.normalised_ci[0] for _, r in pts])[m]
-                hi = np.array([r.normalised_ci[1] for _, r in pts])[m]
-                lo = np.where(np.isnan(lo), y[m], lo)
-                hi = np.where(np.isnan(hi), y[m], hi)
-                ax.errorbar(
-                    x[m],
-                    y[m],
-                    yerr=[np.maximum(y[m] - lo, 0), np.maximum(hi - y[m], 0)],
-                    color=c,
-                    marker="o",
-                    ls="none",
-                    capsize=3,
-                )
-            if cen.any():
-                ax.plot(x[cen], y[cen], "^", color=c, mfc="white", mew=1.5, ms=8, zorder=5)
-                budget = np.array([per_config(r.budget, r.n_config) for _, r in pts])[cen]
-                ax.plot(x[cen], budget, "_", color="0.45", ms=14, mew=2, zorder=4)
-    if any_censored:
-        ax = axes[0][0]
-        ax.plot([], [], "^", color="0.3", mfc="white", ls=":", label="lower bound (censored)")
-        ax.plot([], [], "_", color="0.45", ms=14, mew=2, ls="none", label="budget")
+            marks |= _draw_points(ax, c, x, [r for _, r in pts])
+    _mark_legend(axes[0][0], marks)
     for ax, group in zip(axes[0], groups, strict=True):
         ax.set_yscale("log")
         figs.plain_log_ticks(ax, "y")
@@ -188,10 +165,94 @@ def sweep_figure(
         figs.plt.close(fig)
         return None
     handles, labels = axes[0][0].get_legend_handles_labels()
-    ncols = min(len(labels), 3 * len(groups))
+    ncols = min(len(labels), 3 * len(groups) if len(labels) <= 3 * len(groups) else 2 * len(groups))
     fig.legend(handles, labels, loc="outside lower center", ncols=ncols, fontsize=8)
     fig.suptitle(f"{scenario}: cycles to target against {short} {fixed_text}", fontsize=10)
     return figs.save(fig, slug(fig_id, short, suite, scenario, fixed_label))
+
+
+def _draw_points(ax, c, x: np.ndarray, rows: list[TargetStats]) -> set[str]:
+    """One searcher's points of a sweep panel; returns the kinds of mark it drew.
+
+    A mean (no run censored) is a point with its bootstrap interval, a diamond when its run
+    lengths were computed (exact); the line joins these only. A cell with censored runs is
+    no point of the curve: its ERT with its interval as an open square when some run
+    succeeded, else an upward arrow from the budget (the mean is at least there).
+    """
+    y = np.array([r.normalised for r in rows])
+    cen = np.array([r.censored for r in rows])
+    ax.plot(x, np.where(cen, np.nan, y), color=c, lw=1.6)  # through measured means only
+    kinds: set[str] = set()
+    for xi, yi, r in zip(x, y, rows, strict=True):
+        if not r.censored:
+            lo, hi = (v if not math.isnan(v) else yi for v in r.normalised_ci)
+            exact = r.run_length != "simulated"
+            kinds.add("exact" if exact else "mean")
+            ax.errorbar(
+                [xi],
+                [yi],
+                yerr=[[max(yi - lo, 0)], [max(hi - yi, 0)]],
+                color=c,
+                marker="D" if exact else "o",
+                ms=6 if exact else 5,
+                ls="none",
+                capsize=3,
+            )
+        elif r.successes:
+            e = per_config(r.ert, r.n_config)
+            lo, hi = (per_config(v, r.n_config) for v in r.ert_ci)
+            open_above = not math.isfinite(hi) and not math.isnan(hi)  # too few successes
+            lo, hi = (e if math.isnan(lo) else lo), (e if not math.isfinite(hi) else hi)
+            kinds.add("ert")
+            if open_above:  # the interval has no upper end: an arrow says so
+                _arrow(ax, xi, e, c)
+            ax.errorbar(
+                [xi],
+                [e],
+                yerr=[[max(e - lo, 0)], [max(hi - e, 0)]],
+                color=c,
+                marker="s",
+                mfc="white",
+                mew=1.5,
+                ms=7,
+                ls="none",
+                capsize=3,
+                zorder=5,
+            )
+        else:
+            b = per_config(r.budget, r.n_config)
+            kinds.add("bound")
+            ax.plot([xi], [b], "_", color=c, ms=14, mew=2, zorder=5)
+            _arrow(ax, xi, b, c)
+    return kinds
+
+
+def _arrow(ax, x: float, y: float, c) -> None:
+    """An upward arrow from ``y``: a value (or an interval) with no known upper end."""
+    ax.annotate(
+        "",
+        xy=(x, y * 4),
+        xytext=(x, y),
+        arrowprops={"arrowstyle": "-|>", "color": c, "lw": 1.5},
+        zorder=5,
+    )
+
+
+#: legend entries for the kinds of mark a sweep panel may hold, in this order
+_MARKS = {
+    "mean": ("o", "0.3", "mean [95% CI]"),
+    "exact": ("D", "0.3", "mean, exact run lengths"),
+    "ert": ("s", "white", "ERT [95% CI], runs censored (arrow: CI open above)"),
+    "bound": ("$\\uparrow$", "0.3", "\u2265 budget, none reached"),
+}
+
+
+def _mark_legend(ax, kinds: set[str]) -> None:
+    if kinds <= {"mean"}:
+        return
+    for kind, (marker, mfc, label) in _MARKS.items():
+        if kind in kinds:
+            ax.plot([], [], ls="none", marker=marker, color="0.3", mfc=mfc, label=label)
 
 
 def ecdf_figure(figs: Figures, suite: str, scenario: str, rows: list[TargetStats]) -> Path | None:

@@ -58,6 +58,7 @@ from harness.summary import (
     mean_text,
     median_text,
     per_config_text,
+    searcher_text,
     speedup_of,
     speedup_text,
     success_text,
@@ -681,6 +682,15 @@ def _scenario_section(
         doc.p(sentence)
     if any(r.same_as for r in rows) and _is_bowl(rows):
         ctx.notes.append(_dyadic_note(rows))
+    if any(r.exact for r in rows):
+        doc.p(
+            "Rows marked **(exact)** were not simulated: their cycles come from the searcher's "
+            "closed form (the scenario's run_length). Grid refinement's fixed visiting order "
+            "gives each trial's cycles exactly; random search's first hit is geometric "
+            "(p = K / n_config) with replacement and negative hypergeometric without, so its "
+            "trials are draws from the exact law. Tests hold both to simulation wherever both "
+            "fit. Figures draw these points as diamonds."
+        )
     if any(not r.K for r in rows if r.trials):
         ctx.notes.append(
             "**K unknown** in some cells: the configurations meeting the target were not "
@@ -802,7 +812,7 @@ def _stats_table(ctx: ReportContext, rows: list[TargetStats]) -> tuple[list[str]
             [
                 r.cell_label,
                 target_text(r),
-                r.searcher,
+                searcher_text(r),
                 fmt(r.n_config),
                 K_text(r),
                 success_text(r, ci=True),

@@ -296,6 +296,14 @@ class TargetStats:
     confidence: float = CONFIDENCE
     n_resamples: int = N_RESAMPLES
     same_as: tuple[str, ...] = ()
+    exact: int = 0  # of the ok trials, those whose run length was computed (run_length.py)
+
+    @property
+    def run_length(self) -> str:
+        """``"simulated"``, ``"exact"`` (every trial computed) or ``"mixed"``."""
+        if not self.exact:
+            return "simulated"
+        return "exact" if self.exact == self.trials else "mixed"
 
     @property
     def key(self) -> list:
@@ -518,6 +526,7 @@ def target_stats(
                 budgets=budgets,
                 confidence=confidence,
                 n_resamples=n_resamples,
+                exact=sum(getattr(r, "run_length", "simulated") == "exact" for r in ok),
             )
         )
     return out

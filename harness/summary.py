@@ -123,6 +123,12 @@ def K_text(s: TargetStats) -> str:
     return str(s.K[0]) if len(s.K) == 1 else f"{s.K[0]}-{s.K[-1]}"
 
 
+def searcher_text(s: TargetStats) -> str:
+    """The searcher, marked ``(exact)`` / ``(part exact)`` where run lengths were computed."""
+    mark = {"simulated": "", "exact": " (exact)", "mixed": " (part exact)"}[s.run_length]
+    return s.searcher + mark
+
+
 def budget_text(s: TargetStats) -> str:
     budgets = sorted({int(b) for b in s.budgets.tolist()}) or [s.budget]
     if len(budgets) == 1:
@@ -262,6 +268,12 @@ def legend_notes(rows: Sequence[TargetStats]) -> list[str]:
         )
     if any(not s.K for s in rows if s.trials):
         out.append("K unknown: the configurations meeting the target were not counted.")
+    if any(s.exact for s in rows):
+        out.append(
+            "(exact): the cycles were computed from the searcher's closed form instead of "
+            "simulated (run_length): grid refinement's visiting order gives them trial by trial, "
+            "random search's first-hit law in distribution; tests hold both to simulation."
+        )
     return out
 
 
@@ -312,7 +324,7 @@ def format_table(trials: Iterable[Any]) -> str:
                 s.scenario,
                 s.cell_label,
                 target_text(s),
-                s.searcher,
+                searcher_text(s),
                 fmt(s.n_config),
                 K_text(s),
                 success_text(s),
