@@ -497,6 +497,96 @@ def check_searcher(
             _check_exhaustion(first, space, exhaustive, where)
         if through_loop:
             _check_through_loop(label, factory, options, space, seed)
+        _check_exact_visits(label, factory, options, space, seed)
+
+
+# ------------------------------------------------------------------- exact run lengths
+
+EXACT_TRIALS = 300  # trials each way when an exact run length is equal in distribution
+
+
+def _simulated_visits(searcher, space: ControlSpace, costs, rank, stop_rows: int, budget: int):
+    """Drive ``searcher`` on ``costs`` (by flat code) and note its first proposals of the
+    marked configurations (``rank``: flat code -> row); ``(cycles, rows, end, distinct)``."""
+    cycles, visits, seen, proposed = 0, [], set(), set()
+    while cycles < budget:
+        batch = np.asarray(searcher.ask()).reshape(-1, space.ndim)
+        if not len(batch):
+            break
+        flats = space.flat(batch).tolist()
+        for f in flats:
+            cycles += 1
+            proposed.add(f)
+            row = rank.get(f)
+            if row is not None and row not in seen:
+                seen.add(row)
+                visits.append((cycles, row))
+                if row < stop_rows:
+                    return visits, cycles, len(proposed)
+            if cycles >= budget:
+                return visits, cycles, len(proposed)
+        searcher.tell(batch, costs[space.flat(batch)])
+    return visits, cycles, len(proposed)
+
+
+def _check_exact_visits(
+    label: str, factory: Callable, options: dict, space: ControlSpace, seed: int
+) -> None:
+    """A searcher offering ``exact_visits`` (harness.ExactRun) against its own simulation:
+    equal trial by trial (law "trial") or, over EXACT_TRIALS trials, in distribution."""
+    probe = _call(label, "the factory", factory, space, np.random.default_rng(seed), **options)
+    if not callable(getattr(probe, "exact_visits", None)) or not space.flat_fits:
+        return
+    where = f"{label} exact_visits() on {_space_label(space)}"
+    costs = np.random.default_rng([seed, 17]).random(space.n_config)
+    order = np.argsort(costs, kind="stable")
+    budget = 20 * space.n_config
+    sims, exacts, law = [], [], "trial"
+    for k in range(EXACT_TRIALS):
+        marked = order[: 1 + k % max(1, min(8, space.n_config // 4))]  # K from 1 to 8
+        stop_rows = 1 + (k // 8) % len(marked)
+        rank = {int(f): i for i, f in enumerate(marked.tolist())}
+        searcher = factory(space, np.random.default_rng([seed, k]), **options)
+        with _deadline(TIMEOUT_S, where, "the simulated search"):
+            sim = _simulated_visits(searcher, space, costs, rank, stop_rows, budget)
+        fresh = factory(space, np.random.default_rng([seed, k]), **options)
+        run = _call(
+            where, "exact_visits", fresh.exact_visits, space.unflat(marked), stop_rows, budget
+        )
+        law = run.law
+        if law not in ("trial", "distribution"):
+            raise _fail(where, f'law must be "trial" or "distribution", got {law!r}')
+        cyc, rows = np.asarray(run.cycles).tolist(), np.asarray(run.rows).tolist()
+        if len(cyc) != len(rows):
+            raise _fail(where, f"{len(cyc)} cycles but {len(rows)} rows")
+        exact_visits = list(zip(cyc, rows, strict=True))
+        first = {}
+        for c, r in exact_visits:
+            first.setdefault(r, c)
+        exact = (sorted((c, r) for r, c in first.items()), int(run.end), int(run.distinct))
+        if law == "trial":
+            if exact != (sim[0], sim[1], sim[2]):
+                raise _fail(
+                    where,
+                    f"trial {k} (K = {len(marked)}): exact visits {exact[0][:5]}, end {exact[1]}, "
+                    f"distinct {exact[2]}; simulated {sim[0][:5]}, end {sim[1]}, "
+                    f"distinct {sim[2]}",
+                )
+            if k >= 20:  # a fixed order: a few trials say it all
+                return
+        sims.append(sim[1])
+        exacts.append(exact[1])
+    a, b = np.array(sims, dtype=float), np.array(exacts, dtype=float)
+    from scipy import stats
+
+    half = 4 * math.hypot(a.std(), b.std()) / math.sqrt(len(a))
+    p = stats.ks_2samp(a, b).pvalue
+    if abs(a.mean() - b.mean()) > max(half, 0.5) or p < 1e-4:
+        raise _fail(
+            where,
+            f"over {len(a)} trials the exact run lengths (mean {b.mean():.4g}) and the "
+            f"simulated ones (mean {a.mean():.4g}) differ in distribution (KS p = {p:.2g})",
+        )
 
 
 # --------------------------------------------------------------------------- heuristics

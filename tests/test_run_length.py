@@ -23,8 +23,11 @@ from harness.run_length import uses_exact
 from harness.scenario import ScenarioError, load_suite
 from harness.specs import CellSpec, Component, Target, TrialSpec
 from harness.store import ResultsStore
+from harness.testing import check_searcher
 from harness.trial import run_trial
 from plugins.heuristics.bowl_cosine import BowlCosine
+from plugins.searchers.grid_refinement import GridRefinement
+from plugins.searchers.random_search import RandomSearch
 
 REGISTRY = load_registry()
 GRIDS = [
@@ -248,3 +251,29 @@ def test_an_exact_run_length_needs_stop_at_the_targets(tmp_path):
     path = write(tmp_path, suite("x", 1, 1, bowl(run_length='"exact"', stop='"budget"')))
     with pytest.raises(ScenarioError, match='needs stop = "targets"'):
         load_suite(path, REGISTRY)
+
+
+class _LateGrid(GridRefinement):
+    """A third party's closed form, off by one cycle."""
+
+    def exact_visits(self, marked, stop_rows, budget):
+        run = super().exact_visits(marked, stop_rows, budget)
+        return dataclasses.replace(run, cycles=run.cycles + 1, end=run.end + 1)
+
+
+class _HastyRandom(RandomSearch):
+    """A third party's first-hit law with the wrong rate: p = 2K / n."""
+
+    def exact_visits(self, marked, stop_rows, budget):
+        run = super().exact_visits(marked, stop_rows, budget)
+        return dataclasses.replace(run, cycles=(run.cycles + 1) // 2, end=(run.end + 1) // 2)
+
+
+def test_the_contract_kit_holds_an_exact_run_length_to_simulation():
+    space = {"ndim": 2, "ndiv": 2, "low": 0.0, "high": 1.0}
+    check_searcher(GridRefinement, spaces=[space])
+    check_searcher(RandomSearch, spaces=[space])
+    with pytest.raises(AssertionError, match="exact visits"):
+        check_searcher(_LateGrid, spaces=[space])
+    with pytest.raises(AssertionError, match="differ in distribution"):
+        check_searcher(_HastyRandom, spaces=[space])
