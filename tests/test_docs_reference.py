@@ -17,7 +17,15 @@ from pathlib import Path
 import pytest
 
 from harness import hookspecs, protocols, testing
-from harness.protocols import BaseSearcher, Event, Heuristic, Rollout, Searcher, Simulator
+from harness.protocols import (
+    BaseSearcher,
+    Event,
+    ExactRun,
+    Heuristic,
+    Rollout,
+    Searcher,
+    Simulator,
+)
 from harness.space import ControlSpace
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "plugins.md"
@@ -92,7 +100,7 @@ def reference() -> dict[str, str]:
         for meth in _own_methods(cls):
             q = f"{cls.__name__}.{meth}"
             out[q] = signature_text(q, getattr(cls, meth))
-    for cls in (BaseSearcher, Event, Rollout, ControlSpace):
+    for cls in (BaseSearcher, Event, Rollout, ExactRun, ControlSpace):
         out[cls.__name__] = signature_text(cls.__name__, cls)
     for meth in _own_methods(ControlSpace):
         q = f"ControlSpace.{meth}"
