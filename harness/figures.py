@@ -165,7 +165,7 @@ def sweep_figure(
         figs.plt.close(fig)
         return None
     handles, labels = axes[0][0].get_legend_handles_labels()
-    ncols = min(len(labels), 3 * len(groups) if len(labels) <= 3 * len(groups) else 2 * len(groups))
+    ncols = len(labels) if len(labels) <= 3 * len(groups) else 2 * len(groups)
     fig.legend(handles, labels, loc="outside lower center", ncols=ncols, fontsize=8)
     fig.suptitle(f"{scenario}: cycles to target against {short} {fixed_text}", fontsize=10)
     return figs.save(fig, slug(fig_id, short, suite, scenario, fixed_label))
@@ -184,9 +184,11 @@ def _draw_points(ax, c, x: np.ndarray, rows: list[TargetStats]) -> set[str]:
     ax.plot(x, np.where(cen, np.nan, y), color=c, lw=1.6)  # through measured means only
     kinds: set[str] = set()
     for xi, yi, r in zip(x, y, rows, strict=True):
+        exact = r.run_length != "simulated"
+        if exact and r.censored:
+            kinds.add("exact-censored")
         if not r.censored:
             lo, hi = (v if not math.isnan(v) else yi for v in r.normalised_ci)
-            exact = r.run_length != "simulated"
             kinds.add("exact" if exact else "mean")
             ax.errorbar(
                 [xi],
@@ -206,12 +208,13 @@ def _draw_points(ax, c, x: np.ndarray, rows: list[TargetStats]) -> set[str]:
             kinds.add("ert")
             if open_above:  # the interval has no upper end: an arrow says so
                 _arrow(ax, xi, e, c)
+            _budget_dash(ax, xi, per_config(r.budget, r.n_config))
             ax.errorbar(
                 [xi],
                 [e],
                 yerr=[[max(e - lo, 0)], [max(hi - e, 0)]],
                 color=c,
-                marker="s",
+                marker="D" if exact else "s",
                 mfc="white",
                 mew=1.5,
                 ms=7,
@@ -222,9 +225,16 @@ def _draw_points(ax, c, x: np.ndarray, rows: list[TargetStats]) -> set[str]:
         else:
             b = per_config(r.budget, r.n_config)
             kinds.add("bound")
-            ax.plot([xi], [b], "_", color=c, ms=14, mew=2, zorder=5)
+            _budget_dash(ax, xi, b, c)
             _arrow(ax, xi, b, c)
+            if exact:
+                ax.plot([xi], [b], "D", color=c, mfc="white", mew=1.5, ms=6, zorder=6)
     return kinds
+
+
+def _budget_dash(ax, x: float, y: float, c="0.45") -> None:
+    """The budget of a censored point, narrower than the sideways offset of searchers."""
+    ax.plot([x], [y], "_", color=c, ms=8, mew=2, zorder=4)
 
 
 def _arrow(ax, x: float, y: float, c) -> None:
@@ -243,7 +253,8 @@ _MARKS = {
     "mean": ("o", "0.3", "mean [95% CI]"),
     "exact": ("D", "0.3", "mean, exact run lengths"),
     "ert": ("s", "white", "ERT [95% CI], runs censored (arrow: CI open above)"),
-    "bound": ("$\\uparrow$", "0.3", "\u2265 budget, none reached"),
+    "bound": ("$\\uparrow$", "0.3", "\u2265 budget (dash), none reached"),
+    "exact-censored": ("D", "white", "open diamond: exact run lengths, censored"),
 }
 
 

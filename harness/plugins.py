@@ -164,12 +164,18 @@ class Registry:
         What :meth:`harness.specs.TrialSpec.identity` and the table cache are keyed by; no
         other plugin counts, so installing an unrelated one changes nothing.
         """
+        from harness.space import ControlSpace
+
         cell = spec.cell
-        return {
+        code = {
             "harness": fingerprints.harness_fingerprint(),
             "searcher": self.fingerprint("searcher", spec.searcher.name),
             **self.cell_code(cell),
         }
+        factory = self.get("searcher", spec.searcher.name).factory
+        if cell.exact_for(factory, ControlSpace(**cell.space).n_config):
+            code["run_length"] = "exact"  # computed, not simulated: other numbers, other key
+        return code
 
     def trial_identity(self, spec) -> str:
         """The key a trial's result is stored under: its description and the code behind it."""

@@ -550,7 +550,7 @@ def _headline(ctx: ReportContext, suite: str, scenarios: dict[str, list[TargetSt
     )
     if others:
         text += "; " + "; ".join(
-            f"{s.searcher} {speedup_text(u, ci=True)} as many" for s, u in others
+            f"{searcher_text(s)} {speedup_text(u, ci=True)} as many" for s, u in others
         )
     text += "."
     spans = []
@@ -709,16 +709,27 @@ def _claims(ctx: ReportContext, doc: Doc, key: str, rows: list[TargetStats]) -> 
     """The paper's section 3 claim for this sweep beside the measured speed-ups."""
     others = [s for s in dict.fromkeys(r.searcher for r in rows) if s != REFERENCE]
     by_value: dict[tuple, dict[str, Speedup | None]] = defaultdict(dict)
+    exact: set[tuple] = set()  # (value, target, searcher) whose run lengths were computed
     for r in rows:
         if r.searcher != REFERENCE:
             by_value[(r.cell.get(key), target_text(r))][r.searcher] = ctx.speedup(r)
+            if r.exact:
+                exact.add((r.cell.get(key), target_text(r), r.searcher))
     if not by_value or not others:
         return
     short = SWEEP_FIGURES[key][1]
     body = []
     for (v, target), ups in sorted(by_value.items(), key=lambda kv: (kv[0][0], kv[0][1])):
         body.append(
-            [str(v), target, *(speedup_text(ups.get(o), ci=True) for o in others)]
+            [
+                str(v),
+                target,
+                *(
+                    speedup_text(ups.get(o), ci=True)
+                    + (" (exact)" if (v, target, o) in exact else "")
+                    for o in others
+                ),
+            ]
             + [PAPER_CLAIMS[key](v)]
         )
     doc.p(
@@ -881,7 +892,7 @@ def _paper_table(ctx: ReportContext) -> tuple[list[list[Cell]], list[tuple]]:
                 [
                     preset,
                     res,
-                    s.searcher,
+                    searcher_text(s),
                     fmt(p_cycles),
                     mean_text(s, ci=True) if not s.censored else "ERT " + ert_text(s, ci=True),
                     success_text(s, ci=True),

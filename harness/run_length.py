@@ -21,19 +21,16 @@ from harness.specs import CellSpec
 
 #: the most configurations meeting a target that an exact run length lists
 MARKED_LIMIT = 1 << 20
+#: the largest budget an exact run length takes (its cycles are int64 sums)
+MAX_EXACT_BUDGET = 2**62
 #: ``run_length`` values (a table ``{ exact_above = N }`` is ``"auto"``)
 RUN_LENGTHS = ("simulate", "exact", "auto")
 
 
 def uses_exact(cell: CellSpec, searcher: object, n_config: int) -> bool:
-    """Whether a trial of ``cell`` by ``searcher`` gets an exact run length: the one place
-    this is decided. ``"exact"``: whenever the searcher offers it; ``"auto"``: when the
-    space has more than ``exact_above`` configurations too."""
-    if not callable(getattr(searcher, "exact_visits", None)):
-        return False
-    if cell.run_length == "exact":
-        return True
-    return cell.run_length == "auto" and n_config > cell.exact_above
+    """Whether a trial of ``cell`` by ``searcher`` gets an exact run length
+    (:meth:`harness.specs.CellSpec.exact_for`, the one place it is decided)."""
+    return cell.exact_for(searcher, n_config)
 
 
 @dataclass
@@ -54,6 +51,11 @@ def marked(parts, thresholds: list[float], where: str) -> tuple[np.ndarray, np.n
     (the table, or the evaluation the search loop uses), so a prefix is exactly the set the
     loop would judge to meet the target."""
     space, loosest = parts.space, max(thresholds)
+    if not space.flat_fits:
+        raise PluginError(
+            f"{where}: an exact run length needs a space with a flat index (n_config <= 2**62, "
+            f'this one has {space.n_config:.3e}); use run_length = "simulate"'
+        )
     if parts.table is not None:
         costs = parts.table.costs
         flats = np.flatnonzero(costs <= loosest)
@@ -78,11 +80,8 @@ def marked(parts, thresholds: list[float], where: str) -> tuple[np.ndarray, np.n
         raise _too_many(where, None)
     rows = np.asarray(rows, dtype=np.int64).reshape(-1, space.ndim)
     costs, _ = parts.evaluation(rows)
-    if len(rows) and costs.max() > loosest:
-        raise PluginError(
-            f"{where}: heuristic configurations_at_most({loosest!r}) returned a configuration "
-            f"costing {costs.max()!r}"
-        )
+    keep = costs <= loosest  # the harness's own costs decide, as in the search loop
+    rows, costs = rows[keep], costs[keep]
     flats = space.flat(rows)
     order = np.lexsort((flats, costs))
     if len(np.unique(flats)) != len(flats):
@@ -111,12 +110,13 @@ def exact_trial(parts, targets: list[TargetResult], budget: int, names: tuple[st
                 f"{where}: {k} configurations meet target {t.label}, but K = {t.K} was counted; "
                 f"the heuristic's configurations_at_most() and count_at_most() disagree"
             )
-        if k == 0:
-            raise PluginError(
-                f"{where}: no configuration meets target {t.label}, so an exact run length "
-                f'would be the budget; use run_length = "simulate"'
-            )
+    if budget > MAX_EXACT_BUDGET:
+        raise PluginError(
+            f"{where}: an exact run length counts cycles in int64; the budget {budget} is "
+            f"over 2**62: lower it"
+        )
     try:
+        # a target nothing meets (K = 0) never stops the run: it ends at the budget
         run = parts.searcher.exact_visits(rows, min(counts), int(budget))
     except Exception as err:
         raise PluginError(f"{where} exact_visits() raised {type(err).__name__}: {err}") from err

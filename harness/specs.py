@@ -169,7 +169,8 @@ class CellSpec:
     # seconds a trial may run before its worker is stopped (not in the identity: it decides
     # whether a trial fails, not its numbers)
     trial_timeout: float | None = None
-    # "simulate", "exact" or "auto" (exact when n_config > exact_above): harness/run_length.py
+    # "simulate", "exact" or "auto" (exact when n_config > exact_above): harness/run_length.py.
+    # Not in describe(): a trial's identity says whether *it* is computed (Registry.trial_code)
     run_length: str = "simulate"
     exact_above: int = 0
 
@@ -186,15 +187,22 @@ class CellSpec:
         }
         if self.closed_loop is not None:  # absent otherwise: open-loop identities unchanged
             out["closed_loop"] = dict(self.closed_loop)
-        if self.run_length != "simulate":  # absent when simulated: identities unchanged
-            out["run_length"] = (
-                {"exact_above": self.exact_above} if self.run_length == "auto" else "exact"
-            )
         return out
 
     @property
     def label(self) -> str:
         return cell_label(self.cell)
+
+    def exact_for(self, searcher: object, n_config: int) -> bool:
+        """Whether a trial by ``searcher`` (the object or its class) gets an exact run length
+        (harness/run_length.py): the one place it is decided, for the trial and its identity.
+        ``"exact"``: whenever the searcher offers ``exact_visits``; ``"auto"``: when the space
+        has more than ``exact_above`` configurations too. Never for ``stop = "budget"``."""
+        if self.stop != "targets" or not callable(getattr(searcher, "exact_visits", None)):
+            return False
+        if self.run_length == "exact":
+            return True
+        return self.run_length == "auto" and n_config > self.exact_above
 
     def instance_describe(self) -> dict:
         """What determines a trial's world and heuristic instance (not targets or budget)."""

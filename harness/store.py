@@ -452,6 +452,9 @@ class ResultsStore:
             "evaluation": spec.cell.evaluation,
             "table_limit": spec.cell.table_limit,
         }
+        if spec.cell.run_length != "simulate":
+            config["run_length"] = spec.cell.run_length
+            config["exact_above"] = spec.cell.exact_above
         c.execute(
             "INSERT OR REPLACE INTO trials VALUES "
             "(?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",

@@ -17,7 +17,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy import stats
 
-from harness import ControlSpace, load_registry
+from harness import ControlSpace, PluginError, load_registry
 from harness.cli import main
 from harness.run_length import uses_exact
 from harness.scenario import ScenarioError, load_suite
@@ -52,10 +52,10 @@ def cell(ndim, ndiv, f, targets, budget=10**7, run_length="simulate", **more) ->
     )
 
 
-def both(spec: TrialSpec):
+def both(spec: TrialSpec, tables=None):
     """The trial simulated and computed."""
     exact = dataclasses.replace(spec, cell=dataclasses.replace(spec.cell, run_length="exact"))
-    return run_trial(spec, REGISTRY), run_trial(exact, REGISTRY)
+    return run_trial(spec, REGISTRY, tables=tables), run_trial(exact, REGISTRY, tables=tables)
 
 
 def below(trace, threshold):
@@ -94,9 +94,14 @@ def test_grid_refinement_exact_run_lengths_equal_simulation_trial_by_trial(searc
 
 def test_grid_refinement_exact_on_a_table_equals_simulation():
     """Tabulated costs (evaluation = "table") give the marked set from the table."""
+    from harness.tables import Tables
+    from harness.trial import build_parts
+
+    tables = Tables(cache_dir=False)
+    c = cell(2, 4, 6.0, ["global", 0.3], evaluation="table")
+    assert build_parts(TrialSpec(c, GRIDS[0], 0, 3), REGISTRY, tables).table is not None
     for trial in range(10):
-        c = cell(2, 4, 6.0, ["global", 0.3], evaluation="table")
-        sim, ex = both(TrialSpec(c, GRIDS[0], trial, 3))
+        sim, ex = both(TrialSpec(c, GRIDS[0], trial, 3), tables)
         assert ex.run_length == "exact"
         assert [t.cycles for t in ex.targets.values()] == [t.cycles for t in sim.targets.values()]
         assert ex.best_cost == sim.best_cost
@@ -167,9 +172,9 @@ def test_grid_refinement_exact_on_the_papers_largest_cell_is_about_half_the_spac
     threshold=st.floats(0.0, 3.0),
     seed=st.integers(0, 2**32),
 )
-def test_bowl_cosine_lists_exactly_the_configurations_at_most_a_threshold(
-    ndim, ndiv, f, threshold, seed
-):
+def test_bowl_cosine_lists_every_configuration_at_most_a_threshold(ndim, ndiv, f, threshold, seed):
+    """Every configuration meeting the threshold, none twice, and any extra only within
+    rounding of it (the harness drops those by its own costs)."""
     space = ControlSpace(ndim=ndim, ndiv=ndiv, low=0.0, high=1.0)
     h = BowlCosine(space, np.random.default_rng(seed), f=f)
     rows = h.configurations_at_most(threshold, 10**6)
@@ -178,8 +183,12 @@ def test_bowl_cosine_lists_exactly_the_configurations_at_most_a_threshold(
 
     costs = h.cost(Rollout(controls=space.values(every)))
     want = {tuple(r) for r in every[costs <= threshold].tolist()}
-    assert {tuple(r) for r in rows.tolist()} == want
-    assert len(rows) == len(want) == h.count_at_most(threshold)
+    got = [tuple(r) for r in rows.tolist()]
+    assert len(set(got)) == len(got)
+    assert want <= set(got)
+    extra = np.array([r for r in got if r not in want]).reshape(-1, ndim)
+    assert (h.cost(Rollout(controls=space.values(extra))) <= threshold + 1e-6).all()
+    assert len(want) == h.count_at_most(threshold)
 
 
 def test_bowl_cosine_refuses_to_list_past_the_limit():
@@ -277,3 +286,63 @@ def test_the_contract_kit_holds_an_exact_run_length_to_simulation():
         check_searcher(_LateGrid, spaces=[space])
     with pytest.raises(AssertionError, match="differ in distribution"):
         check_searcher(_HastyRandom, spaces=[space])
+
+
+def test_random_exact_on_a_huge_space_censors_cleanly_or_says_it_cannot():
+    """A mean gap of 1.1e15 cycles against a budget of 1e12: censored, no int64 overflow;
+    past 2**52 configurations per target the int64 law is refused in one line."""
+    c = cell(5, 10, 6.0, [0.0], budget=10**12, run_length="exact")  # 1025**5 = 1.1e15
+    for k in range(3):
+        r = run_trial(TrialSpec(c, RANDOMS[0], k, 1), REGISTRY)
+        assert r.run_length == "exact" and r.targets["0"].cycles is None
+        assert r.cycles == 10**12 and r.error is None
+    huge = cell(6, 10, 6.0, [0.0], budget=10**12, run_length="exact")  # 1.2e18
+    with pytest.raises(PluginError, match=r"n_config / K = 1.16e\+18 is over 2\*\*52"):
+        run_trial(TrialSpec(huge, RANDOMS[0], 0, 1), REGISTRY)
+
+
+def test_no_exact_run_length_for_a_budget_run_even_through_the_api():
+    c = cell(2, 3, 6.0, [0.0, 0.5], budget=500, run_length="exact", stop="budget")
+    r = run_trial(TrialSpec(c, GRIDS[0], 0, 1), REGISTRY)
+    assert r.run_length == "simulated" and r.cycles == 81 and r.exhausted
+
+
+def test_a_trials_identity_says_whether_it_is_computed():
+    """rrhc's identity ignores run_length (always simulated); grid refinement's changes only
+    where its run length is computed."""
+    base = cell(2, 3, 6.0, [0.0])  # 81 configurations
+    ident = {}
+    for mode, above in (
+        ("simulate", 0),
+        ("auto", 1000),
+        ("auto", 2000),
+        ("auto", 10),
+        ("exact", 0),
+    ):
+        c = dataclasses.replace(base, run_length=mode, exact_above=above)
+        for s in (Component("rrhc"), GRIDS[0]):
+            ident[(mode, above, s.name)] = REGISTRY.trial_identity(TrialSpec(c, s, 0, 1))
+    rrhc = {v for k, v in ident.items() if k[2] == "rrhc"}
+    assert len(rrhc) == 1
+    grid = {k[:2]: v for k, v in ident.items() if k[2] == "grid-refinement"}
+    assert grid[("simulate", 0)] == grid[("auto", 1000)] == grid[("auto", 2000)]
+    assert grid[("auto", 10)] == grid[("exact", 0)] != grid[("simulate", 0)]
+
+
+def test_a_target_nothing_meets_runs_an_exact_trial_to_its_budget():
+    c = cell(2, 3, 6.0, [-1.0, 0.5], budget=5000, run_length="exact")
+    for searcher, end in ((GRIDS[0], 81), (RANDOMS[0], 5000)):
+        sim, ex = both(TrialSpec(c, searcher, 0, 1))
+        assert ex.run_length == "exact" and ex.targets["-1"].cycles is None
+        assert ex.cycles == sim.cycles == end
+        assert ex.targets["0.5"].cycles is not None
+
+
+def test_a_grid_searcher_serves_one_run():
+    space = ControlSpace(ndim=2, ndiv=2)
+    g = GridRefinement(space, np.random.default_rng(0))
+    g.exact_visits(space.unflat(np.arange(3)), 1, 100)
+    with pytest.raises(RuntimeError):
+        g.ask()
+    with pytest.raises(RuntimeError):
+        g.exact_visits(space.unflat(np.arange(3)), 1, 100)

@@ -71,8 +71,9 @@ class BowlCosine:
         return count_sums_at_most(self._terms, threshold)
 
     def configurations_at_most(self, threshold: float, limit: int) -> np.ndarray | None:
-        """The configurations costing at most ``threshold``, ``(K, ndim)`` grid indices in no
-        particular order, or None when there are more than ``limit`` (exact run lengths use
+        """The configurations costing at most ``threshold`` (and perhaps a few more, within
+        rounding: the harness keeps those its own costs put at most the threshold),
+        ``(K, ndim)`` grid indices in no order, or None past ``limit`` (exact run lengths use
         them: harness/run_length.py)."""
         return tuples_at_most(self._terms, self._orders, threshold, limit)
 
@@ -156,8 +157,8 @@ def tuples_at_most(
     ones on the way). ``orders[j]`` maps sorted position to grid index along dimension j.
 
     Dimension by dimension, each partial sum is extended only by values that can still stay
-    under the threshold (with a little slack for rounding); the last step keeps the tuples
-    whose sum, in the same order as ``cost`` adds it, is at most the threshold: exact.
+    under the threshold, with a little slack for rounding: every tuple that meets it is
+    listed, and a caller judging by its own costs (the harness) drops the few that do not.
     """
     ndim = len(sorted_terms)
     floors = np.concatenate((np.cumsum([t[0] for t in sorted_terms][::-1])[::-1], [0.0]))
@@ -175,10 +176,9 @@ def tuples_at_most(
         within = np.arange(total) - np.repeat(np.cumsum(count) - count, count)
         partial = t[within] if j == 0 else partial[parent] + t[within]
         rows = np.column_stack((rows[parent], orders[j][within]))
-    keep = partial <= threshold
-    if int(keep.sum()) > limit:
+    if len(rows) > limit:
         return None
-    return rows[keep]
+    return rows
 
 
 def _all_sums(terms: list[np.ndarray]) -> np.ndarray:

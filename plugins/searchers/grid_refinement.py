@@ -51,6 +51,7 @@ class GridRefinement(BaseSearcher):
         self._size = 0
         self._perm = None
         self._affine = None
+        self._computed = False  # exact_visits drew the order: no ask() may follow
 
     def _start_level(self, level: int) -> None:
         self._level = level
@@ -88,6 +89,8 @@ class GridRefinement(BaseSearcher):
         self._head_dims = ndim - k
 
     def ask(self) -> np.ndarray:
+        if self._computed:
+            raise RuntimeError("ask() after exact_visits(): one searcher object, one run")
         while True:
             if not self._started:
                 self._started = True
@@ -164,13 +167,16 @@ class GridRefinement(BaseSearcher):
         """When each of ``marked`` is proposed (see :class:`harness.ExactRun`)."""
         if self._started:
             raise RuntimeError("exact_visits needs a searcher that has not been asked yet")
+        self._started = self._computed = True  # its order is drawn now: one run per object
         marked = np.asarray(marked, dtype=np.int64).reshape(-1, self.space.ndim)
         ndiv = self.space.ndiv
         levels = self._levels_of(marked)
         cycles = np.zeros(len(marked), dtype=np.int64)
         stop_cycle = None
+        # every level's order is drawn as ask() would draw it; the shuffled ranks hold ~5
+        # arrays of the level's size (at most 2**24 points: ~700 MB at that limit)
         for level in range(min(1, ndiv), ndiv + 1):
-            self._start_level(level)  # draws the shuffled order exactly as ask() would
+            self._start_level(level)
             at = np.flatnonzero(levels == level)
             if len(at):
                 cycles[at] = self._offset(level) + self._ranks(marked[at], level) + 1

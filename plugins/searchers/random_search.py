@@ -26,7 +26,8 @@ class RandomSearch(BaseSearcher):
     replacement the marked configurations sit at a uniformly random K-subset of the
     positions 1..n_config, in a uniformly random order (the first is the negative
     hypergeometric). With replacement the distinct count is its expectation given the
-    cycles, n_config * (1 - (1 - 1/n_config) ** cycles), rounded.
+    cycles and how the run ended (before the stopping draw the draws avoid the stopping
+    set), rounded; it needs n_config / K <= 2**52 (int64 sums).
     """
 
     def __init__(self, space, rng, *, replacement: bool = True, batch: int = 16384) -> None:
@@ -95,6 +96,11 @@ class RandomSearch(BaseSearcher):
     def exact_visits(self, marked: np.ndarray, stop_rows: int, budget: int) -> ExactRun:
         """When each of ``marked`` is proposed, in distribution (see :class:`harness.ExactRun`)."""
         k, n = len(marked), self.space.n_config
+        if self.replacement and k and n / k > _GAP_LIMIT:
+            raise NotImplementedError(
+                f"random search's exact run length draws int64 gaps: n_config / K = {n / k:.3g} "
+                f"is over 2**52; use run_length = 'simulate'"
+            )
         rng = np.random.default_rng(self.rng.integers(2**63))  # its own stream, drawn once
         if self.replacement:
             cycles, rows = self._visits_with_replacement(rng, k, n, stop_rows, budget)
@@ -106,8 +112,8 @@ class RandomSearch(BaseSearcher):
             end = int(cycles[-1])
         else:
             end = int(budget) if self.replacement else int(min(budget, n))
-        if self.replacement:  # the expected distinct count given the cycles
-            distinct = int(round(-n * np.expm1(end * np.log1p(-1.0 / n)))) if n > 1 else 1
+        if self.replacement:
+            distinct = _expected_distinct(n, stop_rows, end, stopped=bool(len(stops)))
         else:
             distinct = end
         return ExactRun(
@@ -125,12 +131,14 @@ class RandomSearch(BaseSearcher):
         cycles, rows, at, block = [], [], 0, 256
         while at < budget and k:
             gaps = rng.geometric(k / n, size=block).astype(np.int64)
-            c = at + np.cumsum(gaps)
             r = rng.integers(k, size=block)
+            # cut where the float sum passes the budget, so the int64 sum cannot overflow
+            past = np.searchsorted(np.cumsum(gaps, dtype=np.float64) + at, budget * 1.000001 + 2)
+            c = at + np.cumsum(gaps[: past + 1])
             cycles.append(c)
-            rows.append(r)
+            rows.append(r[: past + 1])
             at = int(c[-1])
-            if (r < stop_rows).any():
+            if past < block or (r < stop_rows).any():
                 break
             block = min(block * 2, 1 << 16)
         if not cycles:
@@ -146,6 +154,22 @@ class RandomSearch(BaseSearcher):
         rows = rng.permutation(k).astype(np.int64)
         keep = positions <= budget
         return positions[keep], rows[keep]
+
+
+#: the largest mean gap (n_config / K) the exact law draws: its int64 sums stay exact
+_GAP_LIMIT = 2**52
+
+
+def _expected_distinct(n: int, stop_rows: int, end: int, *, stopped: bool) -> int:
+    """The expected distinct count of ``end`` uniform draws with replacement, given how they
+    ended: draws before the stopping one avoid the ``stop_rows`` configurations, so they are
+    uniform over the other ``n - stop_rows`` (the stopping draw adds one)."""
+    m = n - stop_rows
+    before = end - 1 if stopped else end
+    if m <= 0 or before <= 0:
+        return int(stopped)
+    seen = -m * np.expm1(before * np.log1p(-1.0 / m)) if m > 1 else 1.0
+    return int(round(seen)) + int(stopped)
 
 
 # how harness.testing (and `hillbench plugins --check`) exercises the options
