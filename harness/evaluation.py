@@ -15,10 +15,16 @@ bounds, computes its flat codes and, on the table and separable paths, its costs
 a one-at-a-time searcher then costs one call instead of a dozen numpy calls, and a big batch
 one pass instead of several. The pass adds in the same order as the heuristic's ``cost``, in
 IEEE double arithmetic (no fast-math), so the numbers are the same to the bit.
+
+On the table and separable paths the costs are pure data the harness already holds: a
+:class:`CostOracle` hands them to a searcher that can compute its proposals ahead
+(``lookahead``, see ``harness.protocols.Searcher``); its compiled code costs a row with
+:func:`oracle_cost`, the same additions as the pass below.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import numba
@@ -39,6 +45,30 @@ class OutsideSpace(Exception):
     def __init__(self, row: int) -> None:
         super().__init__(row)
         self.row = row
+
+
+@dataclass(frozen=True)
+class CostOracle:
+    """The costs of every configuration of a trial, as data: what ``lookahead`` receives.
+
+    ``mode`` is ``"table"`` (``table`` holds the cost of every flat C-order code,
+    ``terms`` is empty) or ``"separable"`` (``terms[j, v]`` is the term of value ``v``
+    along dimension ``j``, shape ``(ndim, n_per_dim)``; ``table`` is empty). A row's cost is
+    ``oracle_cost(terms, table, n_per_dim, rows, i)`` in compiled code, or
+    :meth:`costs` for a batch: the very numbers the trial loop computes, to the bit.
+    """
+
+    mode: str
+    n_per_dim: int
+    terms: np.ndarray
+    table: np.ndarray
+
+    def costs(self, batch: np.ndarray) -> np.ndarray:
+        """The costs of an int64 batch ``(n, ndim)`` inside the space."""
+        batch = np.ascontiguousarray(batch, dtype=np.int64)
+        out = np.empty(len(batch), dtype=np.float64)
+        _oracle_costs(self.terms, self.table, self.n_per_dim, batch, out)
+        return out
 
 
 class Evaluation:
@@ -108,6 +138,12 @@ class Evaluation:
             costs, rollout = self.direct(batch)
         return (codes if flat else None), costs, rollout
 
+    def oracle(self) -> CostOracle | None:
+        """The costs as data (table or separable terms); None when they need simulating."""
+        if self.mode == "direct":
+            return None
+        return CostOracle(self.mode, self._npd, self._terms, self._table)
+
     def __call__(self, batch: np.ndarray):
         """``(costs, rollout)`` for an int64 batch ``(n, ndim)`` inside the space."""
         try:
@@ -136,6 +172,38 @@ class Evaluation:
         return costs, rollout
 
 
+@numba.njit(inline="always")
+def flat_code(rows, i, npd):  # pragma: no cover - compiled
+    """The flat C-order code of ``rows[i]`` (Horner's rule, dimension 0 most significant)."""
+    c = 0
+    for j in range(rows.shape[1]):
+        c = c * npd + rows[i, j]
+    return c
+
+
+@numba.njit(inline="always")
+def separable_cost(terms, rows, i):  # pragma: no cover - compiled
+    """The separable cost of ``rows[i]``: its terms added left to right, dimension 0 first."""
+    acc = terms[0, rows[i, 0]]
+    for j in range(1, rows.shape[1]):
+        acc += terms[j, rows[i, j]]
+    return acc
+
+
+@numba.njit(inline="always")
+def oracle_cost(terms, table, npd, rows, i):  # pragma: no cover - compiled
+    """The cost of ``rows[i]`` from a :class:`CostOracle`'s arrays, as the trial loop costs it."""
+    if terms.shape[0]:
+        return separable_cost(terms, rows, i)
+    return table[flat_code(rows, i, npd)]
+
+
+@numba.njit(cache=True, nogil=True)
+def _oracle_costs(terms, table, npd, rows, out):  # pragma: no cover - compiled
+    for i in range(rows.shape[0]):
+        out[i] = oracle_cost(terms, table, npd, rows, i)
+
+
 @numba.njit(cache=True, nogil=True)
 def _pass(batch, top, npd, flat, terms, table, codes, costs):  # pragma: no cover - compiled
     """Bounds, flat codes and (table or separable) costs of a batch, in one pass.
@@ -145,21 +213,15 @@ def _pass(batch, top, npd, flat, terms, table, codes, costs):  # pragma: no cove
     """
     n, ndim = batch.shape
     for i in range(n):
-        c = 0
         for j in range(ndim):
             v = batch[i, j]
             if v < 0 or v > top:
                 return i
-            if flat:
-                c = c * npd + v
         if flat:
-            codes[i] = c
+            codes[i] = flat_code(batch, i, npd)
     if terms.shape[0]:
         for i in range(n):
-            acc = terms[0, batch[i, 0]]
-            for j in range(1, ndim):
-                acc += terms[j, batch[i, j]]
-            costs[i] = acc
+            costs[i] = separable_cost(terms, batch, i)
     elif table.shape[0]:
         for i in range(n):
             costs[i] = table[codes[i]]

@@ -27,7 +27,8 @@ What is checked (see ``docs/plugins.md`` for the protocols themselves):
   batch has shape ``(0, ndim)`` and stays empty, and a searcher that exhausts has proposed
   every configuration (``exhaustive=True``: exactly once each); through the real trial
   loop the cycles used equal the budget (or the configurations proposed, when exhausted)
-  and equal the evaluations made.
+  and equal the evaluations made; a searcher offering ``lookahead`` proposes the same rows
+  with it as stepping (:func:`check_lookahead`).
 - heuristic: ``cost`` returns a finite float64 array of shape ``(n,)`` for batches of
   several sizes; row ``k`` of a batch costs what it costs alone; the same seed gives the
   same instance and costs; ``global_minimum``, ``count_at_most`` and ``instance``, when
@@ -50,6 +51,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import itertools
 import json
 import math
 import random
@@ -59,7 +61,7 @@ from typing import Any
 import numpy as np
 
 from harness.alarm import alarm
-from harness.evaluation import Evaluation
+from harness.evaluation import CostOracle, Evaluation
 from harness.plugins import (
     FAMILY_SUFFIX,
     KINDS,
@@ -497,6 +499,94 @@ def check_searcher(
             _check_exhaustion(first, space, exhaustive, where)
         if through_loop:
             _check_through_loop(label, factory, options, space, seed)
+    check_lookahead(factory, options, name=name, spaces=spaces, cycles=cycles, seed=seed)
+
+
+def _oracles(space: ControlSpace, land: Landscape) -> list[CostOracle]:
+    """The kit's landscape as the harness would offer it: a table, and (bowl) separable terms
+    that add, dimension 0 first, to the landscape's own integer sums."""
+    npd = space.n_per_dim
+    every = space.unflat(np.arange(space.n_config, dtype=np.int64))
+    out = [CostOracle("table", npd, np.empty((0, 0)), np.ascontiguousarray(land(every)))]
+    if land.kind == "bowl":
+        terms = (np.arange(npd)[None, :] - land.centre[:, None]) ** 2
+        out.append(CostOracle("separable", npd, terms.astype(np.float64), np.empty(0)))
+    return out
+
+
+def _rows(searcher: Any, land: Landscape, budget: int, where: str) -> tuple[np.ndarray, bool]:
+    """The rows the trial loop would count, up to ``budget``, and whether it exhausted."""
+    rows, used = [], 0
+    while used < budget:
+        batch = _check_batch(_call(where, "ask()", searcher.ask), searcher.space, where)
+        _call(where, "pop_events()", searcher.pop_events)
+        if len(batch) == 0:
+            return np.concatenate(rows) if rows else batch, True
+        rows.append(batch[: budget - used])
+        used += len(rows[-1])
+        if used < budget:
+            _call(where, "tell()", searcher.tell, batch, land(batch))
+            _call(where, "pop_events()", searcher.pop_events)
+    return np.concatenate(rows), False
+
+
+def check_lookahead(
+    factory: Callable,
+    options: dict | None = None,
+    *,
+    name: str | None = None,
+    spaces: Sequence[ControlSpace | dict] | None = None,
+    cycles: int = DEFAULT_CYCLES,
+    seed: int = 0,
+) -> None:
+    """A searcher offering ``lookahead(oracle, budget)`` proposes exactly the rows, in the same
+    order, with it as without it (stepping through ask/tell), up to any budget and through
+    exhaustion; with ``warm(plan)`` too when it has one. A searcher without ``lookahead``
+    passes at once. :func:`check_searcher` calls this.
+    """
+    options = dict(options or {})
+    label = _label("searcher", name or getattr(factory, "__name__", repr(factory)), options)
+    for sp in spaces if spaces is not None else SMALL_SPACES:
+        space = sp if isinstance(sp, ControlSpace) else ControlSpace(**sp)
+        where = f"{label} on {_space_label(space)}"
+        probe = _call(where, "the factory", factory, space, np.random.default_rng(seed), **options)
+        if not callable(getattr(probe, "lookahead", None)):
+            return
+        warms = [None, space.sample(np.random.default_rng([seed, 7]), 1)[0]]
+        if not callable(getattr(probe, "warm", None)):
+            warms = [None]
+        for kind, budget, warm in itertools.product(LANDSCAPES, (7, 4 * cycles), warms):
+            land = Landscape(space, kind, seed)
+            for oracle in _oracles(space, land):
+                at = f"{where}, landscape {kind!r} as a {oracle.mode} oracle, budget {budget}" + (
+                    "" if warm is None else f", warm({warm.tolist()})"
+                )
+                got = []
+                for ahead in (False, True):
+                    rng = np.random.default_rng(seed)
+                    searcher = _call(at, "the factory", factory, space, rng, **options)
+                    if warm is not None:
+                        _call(at, "warm(plan)", searcher.warm, warm.copy())
+                    if ahead:
+                        _call(at, "lookahead(oracle, budget)", searcher.lookahead, oracle, budget)
+                    got.append(_rows(searcher, land, budget, at))
+                (stepped, s_out), (looked, l_out) = got
+                if stepped.shape != looked.shape or not np.array_equal(stepped, looked):
+                    pairs = enumerate(zip(stepped, looked, strict=False))
+                    k = next(
+                        (i for i, (a, b) in pairs if not (a == b).all()),
+                        min(len(stepped), len(looked)),
+                    )
+                    raise _fail(
+                        at,
+                        f"with lookahead the searcher proposed other rows than stepping: row "
+                        f"{k} is {looked[k].tolist() if k < len(looked) else 'missing'}, "
+                        f"stepping proposed {stepped[k].tolist() if k < len(stepped) else 'none'} "
+                        f"({len(looked)} and {len(stepped)} rows); lookahead must compute the "
+                        f"same proposals as ask/tell",
+                    )
+                if s_out != l_out:
+                    raise _fail(at, f"exhausted {l_out} with lookahead, {s_out} stepping")
 
 
 # --------------------------------------------------------------------------- heuristics

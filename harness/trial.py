@@ -287,6 +287,7 @@ class SearchLoop:
     # ---- the rounds
 
     def run(self) -> None:
+        self._offer_lookahead()
         while self.cycles < self.budget:
             batch = self._ask()
             if batch is None:
@@ -300,6 +301,24 @@ class SearchLoop:
             if done or self.cycles >= self.budget:  # nothing more will be asked: no tell
                 return
             self._tell(batch, costs)
+
+    def _offer_lookahead(self) -> None:
+        """Hand a searcher that takes ``lookahead(oracle, budget)`` the costs as data, once,
+        before its first ask: only when they come without simulating and nothing listens (a
+        recorder gets every round as the searcher steps it). Its batches are then checked,
+        costed and counted as any other."""
+        look = getattr(self.searcher, "lookahead", None)
+        if self.listener is not None or not callable(look):
+            return
+        oracle = self.evaluation.oracle()
+        if oracle is None:
+            return
+        try:
+            look(oracle, self.budget)
+        except Exception as err:
+            raise PluginError(
+                f"searcher {self.s_name!r} lookahead() raised {type(err).__name__}: {err}"
+            ) from err
 
     def _ask(self) -> np.ndarray | None:
         """The searcher's next batch as int64 ``(n, ndim)``, or None when it is exhausted."""

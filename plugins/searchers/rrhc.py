@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from harness import BaseSearcher, hookimpl
+from harness.evaluation import CostOracle
+from plugins.searchers._rrhc_kernel import Ahead
 
 
 class RandomRestartHillClimbing(BaseSearcher):
@@ -26,6 +28,12 @@ class RandomRestartHillClimbing(BaseSearcher):
     Batches: a restart asks for the new point together with its neighbours (the next
     thing the climb would evaluate anyway, so cycle counts are unchanged); each later
     step asks for the current point's neighbours.
+
+    Lookahead: when the harness offers the costs as data (``lookahead``: table or
+    separable evaluation, nothing recording), the climbs are computed ahead in compiled
+    code (plugins/searchers/_rrhc_kernel.py) and each ask returns many sweeps' rows at once:
+    the same rows in the same order, so the same trial, at array speed. A recorded trial
+    steps as above, with its events.
     """
 
     def __init__(
@@ -57,6 +65,15 @@ class RandomRestartHillClimbing(BaseSearcher):
         self._current_cost = np.inf
         self._pending_restart = True
         self._known: np.ndarray | None = None  # (rows, costs) for remembered neighbours
+        self._full = neighbourhood == "full"
+        self._ahead: Ahead | None = None
+
+    def lookahead(self, oracle: CostOracle, budget: int) -> None:
+        """The costs as data, before the first ask: compute the climbs ahead from now on."""
+        self._ahead = Ahead(
+            self.space, self.rng, oracle, budget,
+            full=self._full, memory=self.memory, left_point=self._left_point,
+        )  # fmt: skip
 
     def _fresh(self, cand: np.ndarray) -> np.ndarray:
         """With memory, split off neighbours already evaluated (their costs are reused)."""
@@ -94,11 +111,19 @@ class RandomRestartHillClimbing(BaseSearcher):
                 return start
             start = self.space.sample(self.rng, 1)
         # the space is mostly seen: draw from what is left (it is small, or we would not be here)
-        seen = np.fromiter(self._seen, dtype=np.int64, count=len(self._seen))
+        return self._left_point(np.fromiter(self._seen, dtype=np.int64, count=len(self._seen)))
+
+    def _left_point(self, seen: np.ndarray) -> np.ndarray:
+        """A uniformly random configuration whose flat code is not in ``seen``, ``(1, ndim)``."""
         left = np.setdiff1d(np.arange(self.space.n_config, dtype=np.int64), seen)
         return self.space.unflat(left[self.rng.integers(len(left))])[None]
 
     def ask(self) -> np.ndarray:
+        if self._ahead is not None:
+            if self._warm is not None:
+                self._ahead.warm(self._warm[0])
+                self._warm = None
+            return self._ahead.ask()
         # a loop, not recursion: with memory, a climb may pass many points whose
         # neighbours are all known, and each of those is decided without asking
         while True:
@@ -120,6 +145,9 @@ class RandomRestartHillClimbing(BaseSearcher):
             self._decide(nb, np.empty(0))  # with memory, every neighbour is known
 
     def tell(self, batch: np.ndarray, costs: np.ndarray) -> None:
+        if self._ahead is not None:
+            self._ahead.check(costs)
+            return
         if self.memory:
             for f, c in zip(self.space.flat(batch).tolist(), costs.tolist(), strict=True):
                 self._seen[f] = c

@@ -1,0 +1,370 @@
+"""rrhc's climbs computed ahead, in compiled code: the rows its ask/tell would propose.
+
+Random-restart hill climbing decides every move from costs alone, so when the trial's costs
+are data (a table or separable terms: :class:`harness.evaluation.CostOracle`) the whole
+climb can be computed without a round through Python per neighbour sweep. :class:`Ahead`
+does that for :class:`plugins.searchers.rrhc.RandomRestartHillClimbing` (its
+``lookahead``): each ``ask`` returns the rows of many consecutive sweeps, exactly the rows
+and in exactly the order the stepwise searcher would ask them, and the harness checks,
+costs and counts them as any batch. Nothing is decided differently:
+
+* sweeps, moves and ties are the stepwise code's: neighbours in the space's order (axis:
+  dimension 0 down, up, dimension 1 down, ...; full: ``itertools.product((-1, 0, 1))``),
+  the lowest cost moved to if strictly lower, ties to the first; with ``memory``, the
+  neighbours already seen are not asked again and come after the fresh ones in the choice;
+* restarts draw from the searcher's generator in the same order: ``space.sample(rng, m)``
+  gives the same configurations as ``m`` calls of ``space.sample(rng, 1)`` and leaves the
+  generator in the same state (numpy's bounded integers draw 32-bit words one at a time
+  from the bit generator, which buffers the other half of a 64-bit draw itself); this is
+  checked once per bit generator and space shape (:func:`block_draws_match`) and the points
+  are drawn one call each where it does not hold. Restart points are drawn a block ahead;
+  ``memory``'s last resort (a point drawn from the configurations not seen yet, after 64
+  draws of seen ones) rewinds the generator to the block's start, replays the draws used
+  and draws in Python, exactly as the stepwise code;
+* the kernel stops at the trial's budget (the last chunk may end up to one sweep past it;
+  the harness evaluates only up to the budget, as for any batch).
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Callable
+
+import numba
+import numpy as np
+
+from harness.evaluation import CostOracle, flat_code, oracle_cost
+from harness.space import ControlSpace, _full_offsets
+
+#: rows in the first chunk an ``ask`` returns, doubled each ask up to :data:`MAX_CHUNK`: a
+#: trial that ends early (a target reached) wastes little, a long one pays one round per
+#: ~65k cycles
+FIRST_CHUNK = 256
+MAX_CHUNK = 1 << 16
+#: restart points drawn at a time (doubled up to :data:`MAX_STARTS`)
+FIRST_STARTS = 16
+MAX_STARTS = 4096
+#: draws of seen points before ``memory`` draws from what is left (rrhc's rule)
+REDRAWS = 64
+
+# kernel statuses
+FULL, NEED_STARTS, FALLBACK, EXHAUSTED, GROW = range(5)
+# slots of the integer state
+PHASE, SPOS, NSTARTS, TRIES, FORCED, COUNT, NOUT = range(7)
+RESTART, CLIMB = 0, 1
+_EMPTY_KEY = -1
+
+
+@functools.cache
+def _matches(bitgen: type, ndim: int, ndiv: int) -> bool:
+    space = ControlSpace(ndim, ndiv)
+    try:
+        one, block = (np.random.Generator(bitgen(20261217)) for _ in range(2))
+    except Exception:  # a bit generator that cannot be seeded so: draw one at a time
+        return False
+    singles = np.concatenate([space.sample(one, 1) for _ in range(9)])
+    together = space.sample(block, 9)
+    after = one.integers(2**62) == block.integers(2**62)  # the same state after
+    return bool(np.array_equal(singles, together) and after)
+
+
+def block_draws_match(rng: np.random.Generator, space: ControlSpace) -> bool:
+    """Whether ``space.sample(rng, m)`` is ``m`` calls of ``space.sample(rng, 1)`` (tested)."""
+    return _matches(type(rng.bit_generator), space.ndim, space.ndiv)
+
+
+def draw_starts(rng: np.random.Generator, space: ControlSpace, m: int) -> np.ndarray:
+    """The next ``m`` restart points, as ``m`` calls of ``space.sample(rng, 1)`` would draw."""
+    if block_draws_match(rng, space):
+        return space.sample(rng, m)
+    return np.concatenate([space.sample(rng, 1) for _ in range(m)])
+
+
+class Ahead:
+    """The climbs of one rrhc trial, computed in chunks (see the module docstring).
+
+    ``left_point(seen_codes)`` is the searcher's own last-resort draw for ``memory``.
+    """
+
+    def __init__(
+        self,
+        space: ControlSpace,
+        rng: np.random.Generator,
+        oracle: CostOracle,
+        budget: int,
+        *,
+        full: bool,
+        memory: bool,
+        left_point: Callable[[np.ndarray], np.ndarray],
+    ) -> None:
+        self.space, self.rng, self.memory = space, rng, memory
+        self.left_point = left_point
+        self.oracle = oracle
+        self.left = int(budget)  # cycles the harness will still count at most
+        ndim = space.ndim
+        self.offsets = _full_offsets(ndim) if full else np.empty((0, ndim), dtype=np.int64)
+        n_nb = len(self.offsets) if full else 2 * ndim
+        self.max_batch = 1 + n_nb
+        self.ist = np.zeros(7, dtype=np.int64)
+        self.cur = np.zeros(ndim, dtype=np.int64)
+        self.forced = np.zeros(ndim, dtype=np.int64)  # the next start, when ist[FORCED]
+        self.cur_cost = np.full(1, np.inf)
+        self.starts = np.empty((0, ndim), dtype=np.int64)
+        self.block_state: dict | None = None  # the generator before the current block
+        self.n_block = FIRST_STARTS
+        self.known_rows = np.empty((n_nb, ndim), dtype=np.int64)  # memory's seen neighbours
+        self.known_cost = np.empty(n_nb, dtype=np.float64)
+        cap = 1 << 10 if memory else 1
+        self.keys = np.full(cap, _EMPTY_KEY, dtype=np.int64)
+        self.vals = np.empty(cap, dtype=np.float64)
+        # the largest count of configurations the kernel compares with (memory's exhaustion)
+        self.n_config = min(space.n_config, 2**62) if space.flat_fits else 2**62
+        self.chunk = FIRST_CHUNK
+        self.exhausted = False
+        self.last_costs: np.ndarray | None = None
+
+    def warm(self, plan: np.ndarray) -> None:
+        """Start the next climb at ``plan`` (no draw, as the stepwise warm start)."""
+        self.forced[:] = plan
+        self.ist[FORCED] = 1
+
+    def ask(self) -> np.ndarray:
+        if self.exhausted:
+            return np.empty((0, self.space.ndim), dtype=np.int64)
+        want = max(1, min(self.chunk, self.left))
+        self.chunk = min(2 * self.chunk, MAX_CHUNK)
+        out = np.empty((want + self.max_batch, self.space.ndim), dtype=np.int64)
+        out_costs = np.empty(len(out), dtype=np.float64)
+        self.ist[NOUT] = 0
+        while True:
+            status = _climb(
+                self.ist, self.cur, self.cur_cost, self.forced, self.starts, self.offsets,
+                self.space.max_index, self.oracle.n_per_dim, self.oracle.terms,
+                self.oracle.table, self.memory, self.keys, self.vals, self.n_config,
+                out, out_costs, want, self.known_rows, self.known_cost,
+            )  # fmt: skip
+            if status == FULL:
+                break
+            if status == EXHAUSTED:
+                self.exhausted = True
+                break
+            if status == NEED_STARTS:
+                self._draw_block()
+            elif status == FALLBACK:
+                self._fall_back()
+            elif status == GROW:
+                self._grow()
+        n = int(self.ist[NOUT])
+        self.left -= n
+        self.last_costs = out_costs[:n]
+        return out[:n]
+
+    def check(self, costs: np.ndarray) -> None:
+        """The costs the harness told for the last chunk must be the oracle's (to the bit)."""
+        if self.last_costs is None or not np.array_equal(costs, self.last_costs):
+            raise ValueError(
+                "the costs told differ from the costs lookahead computed from the oracle; "
+                "the harness must cost batches exactly as its CostOracle does"
+            )
+
+    # ---- what the kernel hands back to Python
+
+    def _draw_block(self) -> None:
+        self.block_state = self.rng.bit_generator.state
+        self.starts = draw_starts(self.rng, self.space, self.n_block)
+        self.n_block = min(2 * self.n_block, MAX_STARTS)
+        self.ist[SPOS], self.ist[NSTARTS] = 0, len(self.starts)
+
+    def _fall_back(self) -> None:
+        """memory's last resort: replay the block's draws used, then draw in Python."""
+        self.rng.bit_generator.state = self.block_state
+        used = int(self.ist[SPOS])
+        if used:
+            draw_starts(self.rng, self.space, used)
+        seen = self.keys[self.keys != _EMPTY_KEY]
+        self.forced[:] = self.left_point(seen)[0]
+        self.ist[FORCED] = 1
+        self.starts = np.empty((0, self.space.ndim), dtype=np.int64)
+        self.ist[SPOS], self.ist[NSTARTS] = 0, 0
+
+    def _grow(self) -> None:
+        cap = len(self.keys)
+        while (int(self.ist[COUNT]) + self.max_batch) * 2 > cap:
+            cap *= 2
+        keys = np.full(cap, _EMPTY_KEY, dtype=np.int64)
+        vals = np.empty(cap, dtype=np.float64)
+        _rehash(self.keys, self.vals, keys, vals)
+        self.keys, self.vals = keys, vals
+
+
+# --------------------------------------------------------------------------- compiled
+
+
+@numba.njit(inline="always")
+def _copy(rows, i, dst):  # pragma: no cover - compiled
+    for j in range(dst.shape[0]):
+        dst[j] = rows[i, j]
+
+
+@numba.njit(inline="always")
+def _put(src, rows, i):  # pragma: no cover - compiled
+    for j in range(src.shape[0]):
+        rows[i, j] = src[j]
+
+
+@numba.njit(inline="always")
+def _copy_row(src, k, dst, i):  # pragma: no cover - compiled
+    for j in range(src.shape[1]):
+        dst[i, j] = src[k, j]
+
+
+@numba.njit(inline="always")
+def _slot(keys, code):  # pragma: no cover - compiled
+    """Where ``code`` is, or the empty slot where it would go (linear probing)."""
+    mask = np.uint64(len(keys) - 1)
+    h = (np.uint64(code) * np.uint64(0x9E3779B97F4A7C15)) >> np.uint64(20)
+    i = np.int64(h & mask)
+    while keys[i] != _EMPTY_KEY and keys[i] != code:
+        i = np.int64((np.uint64(i) + np.uint64(1)) & mask)
+    return i
+
+
+@numba.njit(inline="always")
+def _candidate(
+    out, i, nk, out_costs, terms, table, npd, memory, keys, vals, ist, known_rows, known_cost
+):  # pragma: no cover - compiled
+    """Take the neighbour just written to ``out[i]``: cost it and keep it (``i + 1``), or,
+    with memory, set it aside as known with its cost. Returns the rows and the known."""
+    code = 0
+    s = 0
+    if memory:
+        code = flat_code(out, i, npd)
+        s = _slot(keys, code)
+        if keys[s] == code:
+            _copy_row(out, i, known_rows, nk)
+            known_cost[nk] = vals[s]
+            return i, nk + 1
+    c = oracle_cost(terms, table, npd, out, i)
+    out_costs[i] = c
+    if memory:
+        keys[s] = code
+        vals[s] = c
+        ist[COUNT] += 1
+    return i + 1, nk
+
+
+@numba.njit(cache=True, nogil=True)
+def _rehash(keys, vals, new_keys, new_vals):  # pragma: no cover - compiled
+    for i in range(len(keys)):
+        if keys[i] != _EMPTY_KEY:
+            s = _slot(new_keys, keys[i])
+            new_keys[s] = keys[i]
+            new_vals[s] = vals[i]
+
+
+@numba.njit(cache=True, nogil=True)
+def _climb(
+    ist, cur, cur_cost, forced, starts, offsets, top, npd, terms, table, memory,
+    keys, vals, n_config, out, out_costs, want, known_rows, known_cost,
+):  # fmt: skip  # pragma: no cover - compiled
+    """Append whole batches (a restart with its sweep, or a sweep) to ``out`` until it holds
+    ``want`` rows; returns a status when Python must act first (nothing of that batch is
+    written yet, so the call resumes where it stopped)."""
+    ndim = cur.shape[0]
+    full = offsets.shape[0] > 0
+    max_batch = 1 + (offsets.shape[0] if full else 2 * ndim)
+    while True:
+        n_out = ist[NOUT]
+        if n_out >= want:
+            return FULL
+        if memory and (ist[COUNT] + max_batch) * 2 > len(keys):
+            return GROW
+        if ist[PHASE] == RESTART:
+            if ist[FORCED]:
+                ist[FORCED] = 0
+                for j in range(ndim):
+                    cur[j] = forced[j]
+            else:
+                while True:
+                    if memory and ist[TRIES] == REDRAWS:  # 64 seen: draw once more, fall back
+                        if ist[SPOS] >= ist[NSTARTS]:
+                            return NEED_STARTS
+                        ist[SPOS] += 1
+                        ist[TRIES] = 0
+                        return FALLBACK
+                    if ist[SPOS] >= ist[NSTARTS]:
+                        return NEED_STARTS
+                    s = ist[SPOS]
+                    ist[SPOS] += 1
+                    _copy(starts, s, cur)
+                    if not memory:
+                        break
+                    ist[TRIES] += 1
+                    if ist[TRIES] == 1 and ist[COUNT] >= n_config:
+                        ist[TRIES] = 0
+                        return EXHAUSTED
+                    code = flat_code(starts, s, npd)
+                    if keys[_slot(keys, code)] != code:
+                        ist[TRIES] = 0
+                        break
+            _put(cur, out, n_out)
+            c = oracle_cost(terms, table, npd, out, n_out)
+            out_costs[n_out] = c
+            if memory:
+                code = flat_code(out, n_out, npd)
+                s = _slot(keys, code)
+                keys[s] = code
+                vals[s] = c
+                ist[COUNT] += 1
+            cur_cost[0] = c
+            n_out += 1
+            ist[PHASE] = CLIMB
+        # the sweep: the neighbours of cur, in the space's order, written where they go
+        first = n_out
+        nk = 0
+        if full:
+            for k in range(offsets.shape[0]):
+                inside = True
+                for j in range(ndim):
+                    v = cur[j] + offsets[k, j]
+                    if v < 0 or v > top:
+                        inside = False
+                        break
+                    out[n_out, j] = v
+                if inside:
+                    n_out, nk = _candidate(
+                        out, n_out, nk, out_costs, terms, table, npd,
+                        memory, keys, vals, ist, known_rows, known_cost,
+                    )  # fmt: skip
+        else:
+            for j in range(ndim):
+                for step in (-1, 1):
+                    v = cur[j] + step
+                    if 0 <= v <= top:
+                        _put(cur, out, n_out)
+                        out[n_out, j] = v
+                        n_out, nk = _candidate(
+                            out, n_out, nk, out_costs, terms, table, npd,
+                            memory, keys, vals, ist, known_rows, known_cost,
+                        )  # fmt: skip
+        ist[NOUT] = n_out
+        # the choice: the first lowest cost, fresh rows first, then the known ones
+        best = np.inf
+        pick = -1
+        for r in range(first, n_out):
+            if out_costs[r] < best:
+                best = out_costs[r]
+                pick = r
+        known = -1
+        for q in range(nk):
+            if known_cost[q] < best:
+                best = known_cost[q]
+                known = q
+        if best < cur_cost[0]:  # never when nothing was compared (best stays inf)
+            if known >= 0:
+                _copy(known_rows, known, cur)
+            else:
+                _copy(out, pick, cur)
+            cur_cost[0] = best
+            continue
+        ist[PHASE] = RESTART

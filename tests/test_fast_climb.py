@@ -1,0 +1,289 @@
+"""rrhc computed ahead (``lookahead``) gives the very trial its stepwise ask/tell gives.
+
+The harness offers the costs as data (a :class:`harness.evaluation.CostOracle`) only on table
+and separable evaluation and only when nothing records; rrhc then returns many sweeps' rows
+per ask (plugins/searchers/_rrhc_kernel.py). A trial with a listener attached steps as
+before, so every comparison here is "unrecorded (fast) == recorded (stepwise)", over every
+option, seeds, budgets that cut climbs, both stop rules, both evaluations, and drives.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from harness import ControlSpace, load_registry
+from harness.closed_loop import run_drive
+from harness.evaluation import CostOracle, Evaluation
+from harness.scenario import load_suite
+from harness.specs import CellSpec, Component, Target, TrialSpec
+from harness.tables import Tables
+from harness.testing import check_lookahead
+from harness.trial import TrialListener, run_trial
+from plugins.searchers import _rrhc_kernel as kernel
+from plugins.searchers.rrhc import RandomRestartHillClimbing
+
+REGISTRY = load_registry()
+# the fixture counts lookaheads across examples; each example compares only its own
+SETTINGS = settings(
+    max_examples=30,
+    deadline=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],
+)
+OPTIONS = [
+    {"neighbourhood": n, "memory": m, "warm_start": w}
+    for n, m, w in itertools.product(("axis", "full"), (False, True), (False, True))
+]
+
+
+class Quiet(TrialListener):
+    """A recorder that keeps nothing: attaching it makes the trial step as it always did."""
+
+    def __init__(self) -> None:
+        self.batches = 0
+
+    def batch(self, cycle, batch, costs, rollout) -> None:
+        self.batches += 1
+
+
+class QuietDrive(Quiet):
+    """The same for a closed-loop drive (a drive listener has these hooks too)."""
+
+    def drive_start(self, context) -> None: ...
+
+    def step(self, step, pose, cycle) -> None: ...
+
+    def executed(self, step, result, path) -> None: ...
+
+
+@pytest.fixture
+def lookaheads(monkeypatch):
+    """How many trials rrhc computed ahead: a comparison that never took the fast path
+    would compare the stepwise code with itself."""
+    calls = []
+    original = RandomRestartHillClimbing.lookahead
+
+    def spy(self, oracle, budget):
+        calls.append(oracle.mode)
+        return original(self, oracle, budget)
+
+    monkeypatch.setattr(RandomRestartHillClimbing, "lookahead", spy)
+    return calls
+
+
+def bowl_cell(ndim, ndiv, *, f=3, targets=("global",), budget=400, stop="targets", table=False):
+    return CellSpec(
+        suite="fast",
+        scenario="fast",
+        cell={},
+        space={"ndim": ndim, "ndiv": ndiv, "low": 0.0, "high": 1.0},
+        simulator=Component("identity"),
+        heuristic=Component("bowl-cosine", {"f": f}),
+        world=None,
+        targets=tuple(Target(t) for t in targets),
+        budget=budget,
+        stop=stop,
+        evaluation="table" if table else "auto",
+    )
+
+
+def robot_cell(budget, stop="targets"):
+    """The robot in a corridor at coarse control (6561 configurations): tabulated."""
+    return CellSpec(
+        suite="fast",
+        scenario="robot",
+        cell={},
+        space={"ndim": 4, "ndiv": 3, "low": -2.1, "high": 2.1},
+        simulator=Component("diff-drive"),
+        heuristic=Component("path-clearance"),
+        world=Component("perlin-corridor", {"preset": "wide", "length": 3.0, "resolution": 0.001}),
+        targets=(Target("global"), Target(0.5)),
+        budget=budget,
+        stop=stop,
+    )
+
+
+def both(spec: TrialSpec, tables=None) -> tuple[dict, dict]:
+    """The trial unrecorded (computed ahead) and recorded (stepwise), without wall times."""
+    out = []
+    for listener in (None, Quiet()):
+        result = run_trial(spec, REGISTRY, listener, tables).to_json()
+        assert result["error"] is None, result["error"]
+        result.pop("wall_s")
+        out.append(result)
+    return out[0], out[1]
+
+
+@pytest.mark.parametrize(
+    "options", OPTIONS, ids=lambda o: ",".join(f"{k}={v}" for k, v in o.items())
+)
+@pytest.mark.parametrize("table", [False, True], ids=["separable", "table"])
+@SETTINGS
+@given(
+    ndim=st.integers(1, 4),
+    ndiv=st.integers(0, 4),
+    f=st.sampled_from([1, 3, 6]),
+    budget=st.integers(1, 3000),
+    stop=st.sampled_from(["targets", "budget"]),
+    seed=st.integers(0, 2**16),
+)
+def test_computed_ahead_is_the_stepwise_trial(
+    lookaheads, options, table, ndim, ndiv, f, budget, stop, seed
+):
+    if options["neighbourhood"] == "full" and ndim > 3:
+        ndim = 3
+    cell = bowl_cell(
+        ndim, ndiv, f=f, targets=("global", 0.5), budget=budget, stop=stop, table=table
+    )
+    spec = TrialSpec(cell, Component("rrhc", options), seed % 7, seed)
+    before = len(lookaheads)
+    fast, stepwise = both(spec, Tables(cache_dir=False) if table else None)
+    assert lookaheads[before:] == ["table" if table else "separable"]  # the fast path ran
+    assert fast == stepwise
+    assert fast["cycles"] >= 1 and fast["trace"]
+
+
+@pytest.mark.parametrize("memory", [False, True])
+@pytest.mark.parametrize("ndim", [5, 6])
+def test_long_censored_climbs_at_ndim_5_and_6_are_the_stepwise_trial(lookaheads, ndim, memory):
+    # the bench's landscape (Eq. 1, f 6, ndiv 6): many chunks, restarts drawn block by block
+    cell = bowl_cell(ndim, 6, f=6, targets=(-1.0,), budget=60_000, stop="budget")
+    fast, stepwise = both(TrialSpec(cell, Component("rrhc", {"memory": memory}), 0, 3))
+    assert lookaheads == ["separable"]
+    assert fast == stepwise and fast["cycles"] == 60_000
+
+
+@pytest.mark.parametrize("options", [{}, {"memory": True}, {"neighbourhood": "full"}], ids=str)
+@pytest.mark.parametrize("budget", [1, 37, 5000])
+def test_the_robot_table_is_the_stepwise_trial(lookaheads, options, budget):
+    spec = TrialSpec(robot_cell(budget), Component("rrhc", options), 1, 8)
+    fast, stepwise = both(spec, Tables(cache_dir=False))
+    assert lookaheads == ["table"]
+    assert fast == stepwise
+
+
+@pytest.mark.parametrize("options", OPTIONS[:4], ids=str)  # axis: each option, warm or not
+def test_memory_runs_the_space_out_exactly(lookaheads, options):
+    # a space of 27: memory's restarts fall back to drawing from what is left, then exhaust
+    cell = bowl_cell(3, 1, f=1, targets=(-1.0,), budget=400, stop="budget")
+    fast, stepwise = both(TrialSpec(cell, Component("rrhc", options), 0, 5))
+    assert lookaheads == ["separable"]
+    assert fast == stepwise
+    assert fast["exhausted"] == options["memory"]
+    if options["memory"]:
+        assert fast["distinct"] == fast["cycles"] == 27
+
+
+DRIVE = """
+[suite]
+name = "fast"
+trials = 1
+seed = 3
+
+[[scenario]]
+name = "drive"
+space = { ndim = 4, ndiv = 3, low = -2.1, high = 2.1 }
+simulator = "diff-drive"
+heuristic = "path-clearance"
+world = { name = "perlin-corridor", preset = "wide", length = 3.5, resolution = 0.001 }
+closed_loop = { cycles_per_step = 60, max_steps = 3 }
+searchers = [{ name = "rrhc", warm_start = true }, "rrhc", { name = "rrhc", memory = true }]
+"""
+
+
+def _no_times(value):
+    if isinstance(value, dict):
+        return {
+            k: _no_times(v)
+            for k, v in value.items()
+            if k not in ("wall_s", "table_s", "wall_s_per_step")
+        }
+    if isinstance(value, list):
+        return [_no_times(v) for v in value]
+    return value
+
+
+def test_a_drive_computed_ahead_is_the_stepwise_drive(tmp_path, lookaheads):
+    # every step tabulated at the pose, the searcher rebuilt and (warm) warm-started each step
+    path = tmp_path / "drive.toml"
+    path.write_text(DRIVE)
+    specs = load_suite(path, REGISTRY).trial_specs()
+    assert len(specs) == 3
+    for spec in specs:
+        before = len(lookaheads)
+        fast = run_drive(spec, REGISTRY).to_json()
+        steps = len(fast["drive"]["step_records"])
+        assert steps == 3 and lookaheads[before:] == ["table"] * steps
+        stepwise = run_drive(spec, REGISTRY, QuietDrive()).to_json()
+        assert len(lookaheads) == before + steps  # recorded: no lookahead
+        assert fast["error"] is None
+        assert _no_times(fast) == _no_times(stepwise)
+
+
+def test_a_recorded_trial_steps_and_keeps_every_candidate(lookaheads):
+    cell = bowl_cell(3, 4, f=3, targets=(-1.0,), budget=500, stop="budget")
+    spec = TrialSpec(cell, Component("rrhc"), 0, 1)
+    quiet = Quiet()
+    run_trial(spec, REGISTRY, quiet)
+    assert lookaheads == [] and quiet.batches > 40  # one batch per sweep, as always
+
+
+def test_the_oracle_costs_rows_as_the_trial_loop_does():
+    rng = np.random.default_rng(4)
+    space = ControlSpace(9, 3)  # over numpy's 8-way pairwise blocks: the order shows
+    heuristic = REGISTRY.get("heuristic", "bowl-cosine").factory(space, rng, None, f=6)
+    simulator = REGISTRY.get("simulator", "identity").factory(space, None)
+    batch = space.sample(rng, 5000)
+    separable = Evaluation(space, heuristic, simulator, ("h", "s"))
+    small = ControlSpace(3, 3)
+    table = Evaluation(small, heuristic, simulator, ("h", "s"), rng.random(small.n_config))
+    for ev, rows in ((separable, batch), (table, small.sample(rng, 500))):
+        _, costs, _ = ev.checked(rows)
+        oracle = ev.oracle()
+        assert oracle.mode == ev.mode
+        assert np.array_equal(oracle.costs(rows), costs)
+    direct = Evaluation(space, object(), simulator, ("h", "s"))
+    assert direct.mode == "direct" and direct.oracle() is None
+
+
+@pytest.mark.parametrize("bitgen", [np.random.PCG64, np.random.MT19937, np.random.Philox])
+@pytest.mark.parametrize(("ndim", "ndiv"), [(1, 0), (3, 3), (5, 6), (6, 20)])
+def test_restart_points_drawn_in_blocks_are_the_single_draws(bitgen, ndim, ndiv):
+    space = ControlSpace(ndim, ndiv)
+    one, block = np.random.Generator(bitgen(7)), np.random.Generator(bitgen(7))
+    singles = np.concatenate([space.sample(one, 1) for _ in range(33)])
+    assert np.array_equal(kernel.draw_starts(block, space, 33), singles)
+    assert one.integers(2**62) == block.integers(2**62)  # and the generator is where it was
+
+
+def test_costs_told_that_differ_from_the_oracle_fail_the_trial():
+    space = ControlSpace(2, 3)
+    terms = np.random.default_rng(0).random((2, space.n_per_dim))
+    oracle = CostOracle("separable", space.n_per_dim, terms, np.empty(0))
+    searcher = RandomRestartHillClimbing(space, np.random.default_rng(1))
+    searcher.lookahead(oracle, 100)
+    batch = searcher.ask()
+    searcher.tell(batch, oracle.costs(batch))  # the oracle's own costs: accepted
+    batch = searcher.ask()
+    with pytest.raises(ValueError, match="differ from the costs lookahead computed"):
+        searcher.tell(batch, oracle.costs(batch) + 1e-12)
+
+
+@pytest.mark.parametrize("options", OPTIONS, ids=str)
+def test_the_contract_kit_checks_lookahead_against_stepping(options):
+    check_lookahead(RandomRestartHillClimbing, options, name="rrhc")
+
+
+def test_the_contract_kit_catches_a_lookahead_that_proposes_other_rows(monkeypatch):
+    monkeypatch.setattr(kernel, "FIRST_STARTS", 1)
+    real = kernel.draw_starts
+    # a subtle break: the second restart point of every block is drawn twice
+    monkeypatch.setattr(
+        kernel, "draw_starts", lambda rng, space, m: np.repeat(real(rng, space, m), 2, axis=0)
+    )
+    with pytest.raises(AssertionError, match="lookahead"):
+        check_lookahead(RandomRestartHillClimbing, {}, name="rrhc")
