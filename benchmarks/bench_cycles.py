@@ -15,18 +15,28 @@ rows measured here, in this process, one after the other:
     at a time;
   * rrhc, ndim 3, ndiv 6: the whole harness beside the hand-written RRHC of
     ``bench_overhead.py``;
+  * rrhc computed ahead (issue 17): ndim 5 and 6, ndiv 6, on separable evaluation; on table
+    evaluation (a table of ndiv 6 would not fit: 9.3 GB at ndim 5) at the sizes the default
+    ``table_limit`` (2M) tabulates (ndim 5 ndiv 4: 1.4M configurations; ndim 6 ndiv 3:
+    531k) and at the largest that fit here (ndim 5 ndiv 5: 39M, 313 MB; ndim 6 ndiv 4: 24M,
+    193 MB); the default options and ``memory = true``. Each is the trial as it runs
+    unrecorded (``lookahead``) beside the same trial stepped through ask/tell as before (the
+    same searcher with ``lookahead`` hidden), wall and CPU ns per cycle (CPU time moves less
+    with the machine's load), the ratio, and a check that both give the same result;
   * where installed (never dependencies of hillbench): nevergrad's ``DiscreteOnePlusOne``
     through its ask/tell loop, and gradient-free-optimizers' ``HillClimbingOptimizer``, on the
     same ndim-5 landscape.
 
 Aims (issue 9): big batches <= 100 ns/cycle and within 1.5x of the hand-written table loop;
 one-at-a-time searchers <= 10 us/cycle; rrhc within 1.2x of its hand-written loop.
+Aim (issue 17): rrhc at ndim 5-6 <= 100 ns/cycle on table and separable evaluation.
 Timings on a shared machine move with its load: the load average is printed before and after.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import sys
 import time
@@ -35,7 +45,9 @@ import numpy as np
 
 from harness import load_registry
 from harness.specs import CellSpec, Component, Target, TrialSpec
+from harness.tables import Tables
 from harness.trial import run_trial
+from plugins.searchers.rrhc import RandomRestartHillClimbing
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from bench_overhead import hand_written as rrhc_hand_written  # noqa: E402
@@ -44,7 +56,7 @@ F = 6.0
 A, W = 0.05 * F * F, 2 * np.pi * F
 
 
-def cell(ndim: int, ndiv: int, cycles: int) -> CellSpec:
+def cell(ndim: int, ndiv: int, cycles: int, evaluation: str = "auto") -> CellSpec:
     return CellSpec(
         suite="bench",
         scenario="cycles",
@@ -56,6 +68,8 @@ def cell(ndim: int, ndiv: int, cycles: int) -> CellSpec:
         targets=(Target(-1.0),),  # unreachable: a censored trial that runs its whole budget
         budget=cycles,
         stop="budget",
+        evaluation=evaluation,
+        table_limit=10**8,
     )
 
 
@@ -161,6 +175,48 @@ def rrhc_hand(cycles: int) -> float:
     return (time.perf_counter() - t0) / cycles
 
 
+class SteppedRRHC(RandomRestartHillClimbing):
+    """rrhc as it ran before issue 17: one round through Python per sweep (no lookahead)."""
+
+    lookahead = None  # the harness offers the costs only to a callable lookahead
+
+
+def stepped_registry(registry):
+    """``registry`` with rrhc stepping: the same trials (name, options, seeds), the old path."""
+    out = dataclasses.replace(registry, entries={k: dict(v) for k, v in registry.entries.items()})
+    reg = registry.get("searcher", "rrhc")
+    out.entries["searcher"]["rrhc"] = dataclasses.replace(reg, factory=SteppedRRHC)
+    return out
+
+
+def rrhc_ahead_vs_stepped(registry, stepped, ndim, ndiv, evaluation, options, cycles, repeats):
+    """(ns/cycle computed ahead, ns/cycle stepped): one trial each of ``cycles`` (the stepped
+    one of a tenth of them: its cost per cycle is steady), best of ``repeats``; the two give
+    the same result for the same budget (checked)."""
+    tables = Tables(cache_dir=False, memory_bytes=1 << 30) if evaluation == "table" else None
+    searcher = Component("rrhc", options)
+
+    def once(reg, n):
+        spec = TrialSpec(cell(ndim, ndiv, n, evaluation), searcher, 0, 1)
+        t0, c0 = time.perf_counter(), time.process_time()
+        result = run_trial(spec, reg, tables=tables)
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+        assert result.error is None and result.cycles == n, result
+        return (wall / n, cpu / n), result
+
+    once(registry, 1000)  # the table (when tabulated), compiled code and caches, once
+    short = max(1, cycles // 10)
+    same = [once(r, short)[1].to_json() for r in (registry, stepped)]
+    for r in same:
+        r.pop("wall_s")
+    assert same[0] == same[1], "computed ahead and stepped rrhc disagree"
+    ahead = [once(registry, cycles)[0] for _ in range(repeats)]
+    step = [once(stepped, short)[0] for _ in range(repeats)]
+    return tuple(min(t[k] for t in ahead) for k in (0, 1)), tuple(
+        min(t[k] for t in step) for k in (0, 1)
+    )
+
+
 def nevergrad_loop(cycles: int, ndim: int, ndiv: int) -> float | None:
     try:
         import nevergrad as ng
@@ -205,6 +261,12 @@ def main() -> None:
     parser.add_argument("--small-cycles", type=int, default=20_000, help="one-at-a-time budget")
     parser.add_argument("--rrhc-cycles", type=int, default=300_000)
     parser.add_argument("--repeats", type=int, default=3, help="best of this many runs")
+    parser.add_argument(
+        "--climb-cycles", type=int, default=3_000_000, help="rrhc computed-ahead budget"
+    )
+    parser.add_argument(
+        "--only-climbs", action="store_true", help="only the rrhc computed-ahead rows"
+    )
     args = parser.parse_args()
     registry = load_registry()
     n, s, r = args.cycles, args.small_cycles, args.repeats
@@ -217,6 +279,41 @@ def main() -> None:
         shown = "not installed" if value is None else f"{value * 1e9:10.0f} ns/cycle"
         print(f"  {name:<58} {shown}", flush=True)
         return value
+
+    print(
+        f"rrhc computed ahead vs stepped (issue 17), Eq. 1 f 6, censored, {args.climb_cycles} "
+        f"cycles ahead, a tenth stepped (best of {r}):"
+    )
+    stepped = stepped_registry(registry)
+    print(
+        f"  {'':<34} {'ahead wall':>11} {'cpu':>6}  {'stepped wall':>12} {'cpu':>6}  "
+        f"{'ratio wall':>10} {'cpu':>6}   (ns/cycle)"
+    )
+    cells = (
+        (5, 6, "auto"),
+        (6, 6, "auto"),
+        (5, 4, "table"),
+        (6, 3, "table"),
+        (5, 5, "table"),
+        (6, 4, "table"),
+    )
+    for ndim, ndiv, evaluation in cells:
+        for options in ({}, {"memory": True}):
+            name = f"ndim {ndim} ndiv {ndiv} {'separable' if evaluation == 'auto' else 'table'}" + (
+                " memory" if options else ""
+            )
+            ahead, step = rrhc_ahead_vs_stepped(
+                registry, stepped, ndim, ndiv, evaluation, options, args.climb_cycles, r
+            )
+            (aw, ac), (sw, sc) = ahead, step
+            print(
+                f"  {name:<34} {aw * 1e9:11.0f} {ac * 1e9:6.0f}  {sw * 1e9:12.0f} {sc * 1e9:6.0f}  "
+                f"{sw / aw:9.1f}x {sc / ac:5.1f}x",
+                flush=True,
+            )
+    if args.only_climbs:
+        print(f"load average after: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+        return
 
     print(f"Eq. 1 ndim 5, ndiv 6, {n} cycles, censored (best of {r}):")
     h_rand = row(

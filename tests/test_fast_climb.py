@@ -273,6 +273,26 @@ def test_costs_told_that_differ_from_the_oracle_fail_the_trial():
         searcher.tell(batch, oracle.costs(batch) + 1e-12)
 
 
+def test_memory_last_resort_draws_replay_the_generator_exactly(monkeypatch):
+    # tiny spaces run out within a few climbs: after 64 draws of seen points rrhc draws
+    # from what is left; the rows proposed (not just the trial's summary) must match
+    falls = []
+    original = kernel.Ahead._fall_back
+
+    def spy(self):
+        falls.append(int(self.ist[kernel.SPOS]))
+        return original(self)
+
+    monkeypatch.setattr(kernel.Ahead, "_fall_back", spy)
+    # 81 and 125 configurations: with one or two left, 64 draws of seen ones are likely
+    spaces = [{"ndim": 2, "ndiv": 3}, {"ndim": 4, "ndiv": 1}, {"ndim": 3, "ndiv": 2}]
+    for seed in range(4):
+        check_lookahead(
+            RandomRestartHillClimbing, {"memory": True}, name="rrhc", spaces=spaces, seed=seed
+        )
+    assert len(falls) > 30 and len(set(falls)) > 10  # at many positions inside a block
+
+
 @pytest.mark.parametrize("options", OPTIONS, ids=str)
 def test_the_contract_kit_checks_lookahead_against_stepping(options):
     check_lookahead(RandomRestartHillClimbing, options, name="rrhc")

@@ -38,9 +38,10 @@ from harness.space import ControlSpace, _full_offsets
 
 #: rows in the first chunk an ``ask`` returns, doubled each ask up to :data:`MAX_CHUNK`: a
 #: trial that ends early (a target reached) wastes little, a long one pays one round per
-#: ~65k cycles
+#: 16k cycles, and a chunk's rows, codes and costs stay in cache while the harness
+#: accounts for them (65k rows measured slower, 4k no faster)
 FIRST_CHUNK = 256
-MAX_CHUNK = 1 << 16
+MAX_CHUNK = 1 << 14
 #: restart points drawn at a time (doubled up to :data:`MAX_STARTS`)
 FIRST_STARTS = 16
 MAX_STARTS = 4096
@@ -114,6 +115,12 @@ class Ahead:
         self.n_block = FIRST_STARTS
         self.known_rows = np.empty((n_nb, ndim), dtype=np.int64)  # memory's seen neighbours
         self.known_cost = np.empty(n_nb, dtype=np.float64)
+        # flat codes, where the space has them (memory and tables need them)
+        npd = space.n_per_dim
+        self.strides = np.array(
+            [npd ** (ndim - 1 - j) if space.flat_fits else 0 for j in range(ndim)], dtype=np.int64
+        )
+        self.prefix = np.empty(ndim, dtype=np.float64)  # scratch: cur's partial sums
         cap = 1 << 10 if memory else 1
         self.keys = np.full(cap, _EMPTY_KEY, dtype=np.int64)
         self.vals = np.empty(cap, dtype=np.float64)
@@ -141,7 +148,8 @@ class Ahead:
                 self.ist, self.cur, self.cur_cost, self.forced, self.starts, self.offsets,
                 self.space.max_index, self.oracle.n_per_dim, self.oracle.terms,
                 self.oracle.table, self.memory, self.keys, self.vals, self.n_config,
-                out, out_costs, want, self.known_rows, self.known_cost,
+                out, out_costs, want, self.known_rows, self.known_cost, self.strides,
+                self.prefix,
             )  # fmt: skip
             if status == FULL:
                 break
@@ -265,7 +273,7 @@ def _rehash(keys, vals, new_keys, new_vals):  # pragma: no cover - compiled
 @numba.njit(cache=True, nogil=True)
 def _climb(
     ist, cur, cur_cost, forced, starts, offsets, top, npd, terms, table, memory,
-    keys, vals, n_config, out, out_costs, want, known_rows, known_cost,
+    keys, vals, n_config, out, out_costs, want, known_rows, known_cost, strides, prefix,
 ):  # fmt: skip  # pragma: no cover - compiled
     """Append whole batches (a restart with its sweep, or a sweep) to ``out`` until it holds
     ``want`` rows; returns a status when Python must act first (nothing of that batch is
@@ -273,6 +281,8 @@ def _climb(
     ndim = cur.shape[0]
     full = offsets.shape[0] > 0
     max_batch = 1 + (offsets.shape[0] if full else 2 * ndim)
+    separable = terms.shape[0] > 0
+    codes = memory or not separable
     while True:
         n_out = ist[NOUT]
         if n_out >= want:
@@ -337,16 +347,45 @@ def _climb(
                         memory, keys, vals, ist, known_rows, known_cost,
                     )  # fmt: skip
         else:
+            # each neighbour differs from cur in one dimension j: its flat code is cur's
+            # plus or minus a stride, and its separable cost shares cur's first j terms
+            # (prefix[j], added left to right as ever; the rest is added after, in order)
+            cur_code = 0
+            if codes:
+                for j in range(ndim):
+                    cur_code = cur_code * npd + cur[j]
+            if separable:
+                acc = 0.0
+                for j in range(ndim):
+                    prefix[j] = acc
+                    acc = terms[0, cur[0]] if j == 0 else acc + terms[j, cur[j]]
             for j in range(ndim):
                 for step in (-1, 1):
                     v = cur[j] + step
                     if 0 <= v <= top:
                         _put(cur, out, n_out)
                         out[n_out, j] = v
-                        n_out, nk = _candidate(
-                            out, n_out, nk, out_costs, terms, table, npd,
-                            memory, keys, vals, ist, known_rows, known_cost,
-                        )  # fmt: skip
+                        code = cur_code + step * strides[j]
+                        s = 0
+                        if memory:
+                            s = _slot(keys, code)
+                            if keys[s] == code:
+                                _copy_row(out, n_out, known_rows, nk)
+                                known_cost[nk] = vals[s]
+                                nk += 1
+                                continue
+                        if separable:
+                            c = terms[0, v] if j == 0 else prefix[j] + terms[j, v]
+                            for q in range(j + 1, ndim):
+                                c += terms[q, cur[q]]
+                        else:
+                            c = table[code]
+                        out_costs[n_out] = c
+                        if memory:
+                            keys[s] = code
+                            vals[s] = c
+                            ist[COUNT] += 1
+                        n_out += 1
         ist[NOUT] = n_out
         # the choice: the first lowest cost, fresh rows first, then the known ones
         best = np.inf
