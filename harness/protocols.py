@@ -60,6 +60,15 @@ class Searcher(Protocol):
     before the first ``ask`` of every control step but the first, with the previous step's
     best configuration shifted by the segments the robot executed (int64 ``(ndim,)``; the
     freed last entries repeat the old last one). A searcher may start from it or ignore it.
+
+    Optional lookahead (harness/trial.py's ``SearchLoop``): ``lookahead(oracle, budget)`` is
+    called once before the first ``ask`` (after ``warm``) when the costs come without
+    simulating (a table or separable terms) and nothing records the trial. ``oracle`` is a
+    ``harness.evaluation.CostOracle`` (the cost of any configuration, as the trial loop
+    computes it, to the bit) and ``budget`` the most cycles the trial counts. A searcher may
+    then return many rounds' proposals per ``ask``; they must be exactly the rows, in the
+    same order, that stepping through ask/tell would propose (``harness.testing.
+    check_lookahead``). The harness checks, costs and counts them as any batch.
     """
 
     def ask(self) -> np.ndarray: ...

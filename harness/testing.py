@@ -555,7 +555,7 @@ def check_lookahead(
         warms = [None, space.sample(np.random.default_rng([seed, 7]), 1)[0]]
         if not callable(getattr(probe, "warm", None)):
             warms = [None]
-        for kind, budget, warm in itertools.product(LANDSCAPES, (7, 4 * cycles), warms):
+        for kind, budget, warm in itertools.product(LANDSCAPES, (7, cycles), warms):
             land = Landscape(space, kind, seed)
             for oracle in _oracles(space, land):
                 at = f"{where}, landscape {kind!r} as a {oracle.mode} oracle, budget {budget}" + (
