@@ -24,6 +24,7 @@ from harness.specs import CellSpec, Component, Target, TrialSpec
 from harness.tables import Tables
 from harness.testing import check_lookahead
 from harness.trial import TrialListener, run_trial
+from plugins.searchers import _ahead
 from plugins.searchers import _rrhc_kernel as kernel
 from plugins.searchers.rrhc import RandomRestartHillClimbing
 
@@ -256,7 +257,7 @@ def test_restart_points_drawn_in_blocks_are_the_single_draws(bitgen, ndim, ndiv)
     space = ControlSpace(ndim, ndiv)
     one, block = np.random.Generator(bitgen(7)), np.random.Generator(bitgen(7))
     singles = np.concatenate([space.sample(one, 1) for _ in range(33)])
-    assert np.array_equal(kernel.draw_starts(block, space, 33), singles)
+    assert np.array_equal(_ahead.draw_starts(block, space, 33), singles)
     assert one.integers(2**62) == block.integers(2**62)  # and the generator is where it was
 
 
@@ -299,11 +300,11 @@ def test_the_contract_kit_checks_lookahead_against_stepping(options):
 
 
 def test_the_contract_kit_catches_a_lookahead_that_proposes_other_rows(monkeypatch):
-    monkeypatch.setattr(kernel, "FIRST_STARTS", 1)
-    real = kernel.draw_starts
+    monkeypatch.setattr(_ahead, "FIRST_STARTS", 1)
+    real = _ahead.draw_starts
     # a subtle break: the second restart point of every block is drawn twice
     monkeypatch.setattr(
-        kernel, "draw_starts", lambda rng, space, m: np.repeat(real(rng, space, m), 2, axis=0)
+        _ahead, "draw_starts", lambda rng, space, m: np.repeat(real(rng, space, m), 2, axis=0)
     )
     with pytest.raises(AssertionError, match="lookahead"):
         check_lookahead(RandomRestartHillClimbing, {}, name="rrhc")

@@ -12,22 +12,16 @@ costs and counts them as any batch. Nothing is decided differently:
   dimension 0 down, up, dimension 1 down, ...; full: ``itertools.product((-1, 0, 1))``),
   the lowest cost moved to if strictly lower, ties to the first; with ``memory``, the
   neighbours already seen are not asked again and come after the fresh ones in the choice;
-* restarts draw from the searcher's generator in the same order: ``space.sample(rng, m)``
-  gives the same configurations as ``m`` calls of ``space.sample(rng, 1)`` and leaves the
-  generator in the same state (numpy's bounded integers draw 32-bit words one at a time
-  from the bit generator, which buffers the other half of a 64-bit draw itself); this is
-  checked once per bit generator and space shape (:func:`block_draws_match`) and the points
-  are drawn one call each where it does not hold. Restart points are drawn a block ahead;
-  ``memory``'s last resort (a point drawn from the configurations not seen yet, after 64
-  draws of seen ones) rewinds the generator to the block's start, replays the draws used
-  and draws in Python, exactly as the stepwise code;
+* restarts draw from the searcher's generator in the same order (block by block,
+  plugins/searchers/_ahead.py); ``memory``'s last resort (a point drawn from the
+  configurations not seen yet, after 64 draws of seen ones) rewinds the generator to the
+  block's start, replays the draws used and draws in Python, exactly as the stepwise code;
 * the kernel stops at the trial's budget (the last chunk may end up to one sweep past it;
   the harness evaluates only up to the budget, as for any batch).
 """
 
 from __future__ import annotations
 
-import functools
 from collections.abc import Callable
 
 import numba
@@ -35,53 +29,27 @@ import numpy as np
 
 from harness.evaluation import CostOracle, flat_code, oracle_cost
 from harness.space import ControlSpace, _full_offsets
+from plugins.searchers._ahead import (
+    NOUT,
+    NSTARTS,
+    SPOS,
+    Chunks,
+    get_row,
+    put_row,
+)
 
-#: rows in the first chunk an ``ask`` returns, doubled each ask up to :data:`MAX_CHUNK`: a
-#: trial that ends early (a target reached) wastes little, a long one pays one round per
-#: 16k cycles, and a chunk's rows, codes and costs stay in cache while the harness
-#: accounts for them (65k rows measured slower, 4k no faster)
-FIRST_CHUNK = 256
-MAX_CHUNK = 1 << 14
-#: restart points drawn at a time (doubled up to :data:`MAX_STARTS`)
-FIRST_STARTS = 16
-MAX_STARTS = 4096
 #: draws of seen points before ``memory`` draws from what is left (rrhc's rule)
 REDRAWS = 64
 
 # kernel statuses
 FULL, NEED_STARTS, FALLBACK, EXHAUSTED, GROW = range(5)
-# slots of the integer state
-PHASE, SPOS, NSTARTS, TRIES, FORCED, COUNT, NOUT = range(7)
+# slots of the integer state after the shared ones (SPOS, NSTARTS, NOUT)
+PHASE, TRIES, FORCED, COUNT = 3, 4, 5, 6
 RESTART, CLIMB = 0, 1
 _EMPTY_KEY = -1
 
 
-@functools.cache
-def _matches(bitgen: type, ndim: int, ndiv: int) -> bool:
-    space = ControlSpace(ndim, ndiv)
-    try:
-        one, block = (np.random.Generator(bitgen(20261217)) for _ in range(2))
-    except Exception:  # a bit generator that cannot be seeded so: draw one at a time
-        return False
-    singles = np.concatenate([space.sample(one, 1) for _ in range(9)])
-    together = space.sample(block, 9)
-    after = one.integers(2**62) == block.integers(2**62)  # the same state after
-    return bool(np.array_equal(singles, together) and after)
-
-
-def block_draws_match(rng: np.random.Generator, space: ControlSpace) -> bool:
-    """Whether ``space.sample(rng, m)`` is ``m`` calls of ``space.sample(rng, 1)`` (tested)."""
-    return _matches(type(rng.bit_generator), space.ndim, space.ndiv)
-
-
-def draw_starts(rng: np.random.Generator, space: ControlSpace, m: int) -> np.ndarray:
-    """The next ``m`` restart points, as ``m`` calls of ``space.sample(rng, 1)`` would draw."""
-    if block_draws_match(rng, space):
-        return space.sample(rng, m)
-    return np.concatenate([space.sample(rng, 1) for _ in range(m)])
-
-
-class Ahead:
+class Ahead(Chunks):
     """The climbs of one rrhc trial, computed in chunks (see the module docstring).
 
     ``left_point(seen_codes)`` is the searcher's own last-resort draw for ``memory``.
@@ -98,37 +66,22 @@ class Ahead:
         memory: bool,
         left_point: Callable[[np.ndarray], np.ndarray],
     ) -> None:
-        self.space, self.rng, self.memory = space, rng, memory
-        self.left_point = left_point
-        self.oracle = oracle
-        self.left = int(budget)  # cycles the harness will still count at most
         ndim = space.ndim
-        self.offsets = _full_offsets(ndim) if full else np.empty((0, ndim), dtype=np.int64)
-        n_nb = len(self.offsets) if full else 2 * ndim
-        self.max_batch = 1 + n_nb
-        self.ist = np.zeros(7, dtype=np.int64)
+        offsets = _full_offsets(ndim) if full else np.empty((0, ndim), dtype=np.int64)
+        n_nb = len(offsets) if full else 2 * ndim
+        super().__init__(space, rng, oracle, budget, 1 + n_nb, 7)
+        self.memory, self.left_point, self.offsets = memory, left_point, offsets
         self.cur = np.zeros(ndim, dtype=np.int64)
         self.forced = np.zeros(ndim, dtype=np.int64)  # the next start, when ist[FORCED]
         self.cur_cost = np.full(1, np.inf)
-        self.starts = np.empty((0, ndim), dtype=np.int64)
-        self.block_state: dict | None = None  # the generator before the current block
-        self.n_block = FIRST_STARTS
         self.known_rows = np.empty((n_nb, ndim), dtype=np.int64)  # memory's seen neighbours
         self.known_cost = np.empty(n_nb, dtype=np.float64)
-        # flat codes, where the space has them (memory and tables need them)
-        npd = space.n_per_dim
-        self.strides = np.array(
-            [npd ** (ndim - 1 - j) if space.flat_fits else 0 for j in range(ndim)], dtype=np.int64
-        )
-        self.prefix = np.empty(ndim, dtype=np.float64)  # scratch: cur's partial sums
         cap = 1 << 10 if memory else 1
         self.keys = np.full(cap, _EMPTY_KEY, dtype=np.int64)
         self.vals = np.empty(cap, dtype=np.float64)
         # the largest count of configurations the kernel compares with (memory's exhaustion)
         self.n_config = min(space.n_config, 2**62) if space.flat_fits else 2**62
-        self.chunk = FIRST_CHUNK
         self.exhausted = False
-        self.last_costs: np.ndarray | None = None
 
     def warm(self, plan: np.ndarray) -> None:
         """Start the next climb at ``plan`` (no draw, as the stepwise warm start)."""
@@ -138,11 +91,7 @@ class Ahead:
     def ask(self) -> np.ndarray:
         if self.exhausted:
             return np.empty((0, self.space.ndim), dtype=np.int64)
-        want = max(1, min(self.chunk, self.left))
-        self.chunk = min(2 * self.chunk, MAX_CHUNK)
-        out = np.empty((want + self.max_batch, self.space.ndim), dtype=np.int64)
-        out_costs = np.empty(len(out), dtype=np.float64)
-        self.ist[NOUT] = 0
+        out, out_costs, want = self.new_chunk()
         while True:
             status = _climb(
                 self.ist, self.cur, self.cur_cost, self.forced, self.starts, self.offsets,
@@ -157,43 +106,21 @@ class Ahead:
                 self.exhausted = True
                 break
             if status == NEED_STARTS:
-                self._draw_block()
+                self.draw_block()
             elif status == FALLBACK:
                 self._fall_back()
             elif status == GROW:
                 self._grow()
-        n = int(self.ist[NOUT])
-        self.left -= n
-        self.last_costs = out_costs[:n]
-        return out[:n]
-
-    def check(self, costs: np.ndarray) -> None:
-        """The costs the harness told for the last chunk must be the oracle's (to the bit)."""
-        if self.last_costs is None or not np.array_equal(costs, self.last_costs):
-            raise ValueError(
-                "the costs told differ from the costs lookahead computed from the oracle; "
-                "the harness must cost batches exactly as its CostOracle does"
-            )
+        return self.chunk_done(out, out_costs)
 
     # ---- what the kernel hands back to Python
 
-    def _draw_block(self) -> None:
-        self.block_state = self.rng.bit_generator.state
-        self.starts = draw_starts(self.rng, self.space, self.n_block)
-        self.n_block = min(2 * self.n_block, MAX_STARTS)
-        self.ist[SPOS], self.ist[NSTARTS] = 0, len(self.starts)
-
     def _fall_back(self) -> None:
-        """memory's last resort: replay the block's draws used, then draw in Python."""
-        self.rng.bit_generator.state = self.block_state
-        used = int(self.ist[SPOS])
-        if used:
-            draw_starts(self.rng, self.space, used)
+        """memory's last resort: the generator where stepping leaves it, then a Python draw."""
+        self.rewind()
         seen = self.keys[self.keys != _EMPTY_KEY]
         self.forced[:] = self.left_point(seen)[0]
         self.ist[FORCED] = 1
-        self.starts = np.empty((0, self.space.ndim), dtype=np.int64)
-        self.ist[SPOS], self.ist[NSTARTS] = 0, 0
 
     def _grow(self) -> None:
         cap = len(self.keys)
@@ -206,18 +133,6 @@ class Ahead:
 
 
 # --------------------------------------------------------------------------- compiled
-
-
-@numba.njit(inline="always")
-def _copy(rows, i, dst):  # pragma: no cover - compiled
-    for j in range(dst.shape[0]):
-        dst[j] = rows[i, j]
-
-
-@numba.njit(inline="always")
-def _put(src, rows, i):  # pragma: no cover - compiled
-    for j in range(src.shape[0]):
-        rows[i, j] = src[j]
 
 
 @numba.njit(inline="always")
@@ -306,7 +221,7 @@ def _climb(
                         return NEED_STARTS
                     s = ist[SPOS]
                     ist[SPOS] += 1
-                    _copy(starts, s, cur)
+                    get_row(starts, s, cur)
                     if not memory:
                         break
                     ist[TRIES] += 1
@@ -317,7 +232,7 @@ def _climb(
                     if keys[_slot(keys, code)] != code:
                         ist[TRIES] = 0
                         break
-            _put(cur, out, n_out)
+            put_row(cur, out, n_out)
             c = oracle_cost(terms, table, npd, out, n_out)
             out_costs[n_out] = c
             if memory:
@@ -363,7 +278,7 @@ def _climb(
                 for step in (-1, 1):
                     v = cur[j] + step
                     if 0 <= v <= top:
-                        _put(cur, out, n_out)
+                        put_row(cur, out, n_out)
                         out[n_out, j] = v
                         code = cur_code + step * strides[j]
                         s = 0
@@ -401,9 +316,9 @@ def _climb(
                 known = q
         if best < cur_cost[0]:  # never when nothing was compared (best stays inf)
             if known >= 0:
-                _copy(known_rows, known, cur)
+                get_row(known_rows, known, cur)
             else:
-                _copy(out, pick, cur)
+                get_row(out, pick, cur)
             cur_cost[0] = best
             continue
         ist[PHASE] = RESTART
