@@ -1,4 +1,4 @@
-"""rrhc computed ahead (``lookahead``) gives the very trial its stepwise ask/tell gives.
+"""rrhc and tabu computed ahead (``lookahead``) give the very trial their stepwise ask/tell gives.
 
 The harness offers the costs as data (a :class:`harness.evaluation.CostOracle`) only on table
 and separable evaluation and only when nothing records; rrhc then returns many sweeps' rows
@@ -27,6 +27,7 @@ from harness.trial import TrialListener, run_trial
 from plugins.searchers import _ahead
 from plugins.searchers import _rrhc_kernel as kernel
 from plugins.searchers.rrhc import RandomRestartHillClimbing
+from plugins.searchers.tabu import TabuSearch
 
 REGISTRY = load_registry()
 # the fixture counts lookaheads across examples; each example compares only its own
@@ -66,13 +67,13 @@ def lookaheads(monkeypatch):
     """How many trials rrhc computed ahead: a comparison that never took the fast path
     would compare the stepwise code with itself."""
     calls = []
-    original = RandomRestartHillClimbing.lookahead
+    for cls in (RandomRestartHillClimbing, TabuSearch):
 
-    def spy(self, oracle, budget):
-        calls.append(oracle.mode)
-        return original(self, oracle, budget)
+        def spy(self, oracle, budget, original=cls.lookahead):
+            calls.append(oracle.mode)
+            return original(self, oracle, budget)
 
-    monkeypatch.setattr(RandomRestartHillClimbing, "lookahead", spy)
+        monkeypatch.setattr(cls, "lookahead", spy)
     return calls
 
 
@@ -179,6 +180,61 @@ def test_memory_runs_the_space_out_exactly(lookaheads, options):
         assert fast["distinct"] == fast["cycles"] == 27
 
 
+TABU_OPTIONS = [
+    {},
+    {"neighbourhood": "full"},
+    {"tenure": 1, "patience": 1},
+    {"tenure": 2, "patience": 9},
+    {"tenure": 40, "patience": 3},
+]
+
+
+@pytest.mark.parametrize("options", TABU_OPTIONS, ids=str)
+@pytest.mark.parametrize("table", [False, True], ids=["separable", "table"])
+@SETTINGS
+@given(
+    ndim=st.integers(1, 4),
+    ndiv=st.integers(0, 4),
+    f=st.sampled_from([1, 3, 6]),
+    budget=st.integers(1, 3000),
+    stop=st.sampled_from(["targets", "budget"]),
+    seed=st.integers(0, 2**16),
+)
+def test_tabu_computed_ahead_is_the_stepwise_trial(
+    lookaheads, options, table, ndim, ndiv, f, budget, stop, seed
+):
+    if options.get("neighbourhood") == "full" and ndim > 3:
+        ndim = 3
+    cell = bowl_cell(
+        ndim, ndiv, f=f, targets=("global", 0.5), budget=budget, stop=stop, table=table
+    )
+    spec = TrialSpec(cell, Component("tabu", options), seed % 7, seed)
+    before = len(lookaheads)
+    fast, stepwise = both(spec, Tables(cache_dir=False) if table else None)
+    assert lookaheads[before:] == ["table" if table else "separable"]
+    assert fast == stepwise
+
+
+@pytest.mark.parametrize("ndim", [5, 6])
+def test_long_tabu_walks_at_ndim_5_and_6_are_the_stepwise_trial(lookaheads, ndim):
+    cell = bowl_cell(ndim, 6, f=6, targets=(-1.0,), budget=60_000, stop="budget")
+    fast, stepwise = both(TrialSpec(cell, Component("tabu"), 0, 3))
+    assert lookaheads == ["separable"]
+    assert fast == stepwise and fast["cycles"] == 60_000
+
+
+def test_the_robot_table_is_the_stepwise_tabu_trial(lookaheads):
+    spec = TrialSpec(robot_cell(5000), Component("tabu"), 1, 8)
+    fast, stepwise = both(spec, Tables(cache_dir=False))
+    assert lookaheads == ["table"]
+    assert fast == stepwise
+
+
+@pytest.mark.parametrize("options", TABU_OPTIONS, ids=str)
+def test_the_contract_kit_checks_tabu_lookahead(options):
+    check_lookahead(TabuSearch, options, name="tabu")
+
+
 DRIVE = """
 [suite]
 name = "fast"
@@ -192,7 +248,7 @@ simulator = "diff-drive"
 heuristic = "path-clearance"
 world = { name = "perlin-corridor", preset = "wide", length = 3.5, resolution = 0.001 }
 closed_loop = { cycles_per_step = 60, max_steps = 3 }
-searchers = [{ name = "rrhc", warm_start = true }, "rrhc", { name = "rrhc", memory = true }]
+searchers = [{ name = "rrhc", warm_start = true }, "rrhc", { name = "rrhc", memory = true }, "tabu"]
 """
 
 
@@ -213,7 +269,7 @@ def test_a_drive_computed_ahead_is_the_stepwise_drive(tmp_path, lookaheads):
     path = tmp_path / "drive.toml"
     path.write_text(DRIVE)
     specs = load_suite(path, REGISTRY).trial_specs()
-    assert len(specs) == 3
+    assert len(specs) == 4
     for spec in specs:
         before = len(lookaheads)
         fast = run_drive(spec, REGISTRY).to_json()

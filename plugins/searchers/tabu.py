@@ -7,7 +7,9 @@ from collections import deque
 import numpy as np
 
 from harness import hookimpl
+from harness.evaluation import CostOracle
 from plugins.searchers._stepper import Search, SteppedSearcher, positive_int
+from plugins.searchers._tabu_kernel import Ahead
 
 
 class TabuSearch(SteppedSearcher):
@@ -29,6 +31,10 @@ class TabuSearch(SteppedSearcher):
 
     Batches: a restart asks for the start point together with its neighbours; each
     later step asks for the current point's non-tabu neighbours.
+
+    Lookahead: on table and separable evaluation with nothing recording, the rounds are
+    computed ahead in compiled code (plugins/searchers/_tabu_kernel.py) and each ask
+    returns many rounds' rows: the same rows in the same order.
     """
 
     def __init__(
@@ -45,6 +51,33 @@ class TabuSearch(SteppedSearcher):
         self.tenure = positive_int("tenure", 2 * ndim + 2 if tenure is None else tenure)
         self.patience = positive_int("patience", 4 * ndim if patience is None else patience)
         self._neighbours = self.neighbourhood(neighbourhood)
+        self._full = neighbourhood == "full"
+        self._ahead: Ahead | None = None
+
+    def lookahead(self, oracle: CostOracle, budget: int) -> None:
+        """The costs as data, before the first ask: compute the rounds ahead from now on."""
+        if not self.space.flat_fits:  # tabu points are compared by flat code
+            return
+        if self._full:
+            try:  # a neighbourhood too large to enumerate fails as the stepwise ask fails
+                self.space.full_neighbours(np.zeros(self.space.ndim, dtype=np.int64))
+            except ValueError:
+                return
+        self._ahead = Ahead(
+            self.space, self.rng, oracle, budget,
+            full=self._full, tenure=self.tenure, patience=self.patience,
+        )  # fmt: skip
+
+    def ask(self) -> np.ndarray:
+        if self._ahead is not None:
+            return self._ahead.ask()
+        return super().ask()
+
+    def tell(self, batch: np.ndarray, costs: np.ndarray) -> None:
+        if self._ahead is not None:
+            self._ahead.check(costs)
+            return
+        super().tell(batch, costs)
 
     def search(self) -> Search:
         while True:
