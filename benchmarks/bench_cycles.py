@@ -15,11 +15,11 @@ rows measured here, in this process, one after the other:
     at a time;
   * rrhc, ndim 3, ndiv 6: the whole harness beside the hand-written RRHC of
     ``bench_overhead.py``;
-  * rrhc computed ahead (issue 17): ndim 5 and 6, ndiv 6, on separable evaluation; on table
+  * rrhc and tabu computed ahead (issue 17): ndim 5 and 6, ndiv 6, on separable evaluation; on table
     evaluation (a table of ndiv 6 would not fit: 9.3 GB at ndim 5) at the sizes the default
     ``table_limit`` (2M) tabulates (ndim 5 ndiv 4: 1.4M configurations; ndim 6 ndiv 3:
     531k) and at the largest that fit here (ndim 5 ndiv 5: 39M, 313 MB; ndim 6 ndiv 4: 24M,
-    193 MB); the default options and ``memory = true``. Each is the trial as it runs
+    193 MB); the default options and rrhc's ``memory = true``. Each is the trial as it runs
     unrecorded (``lookahead``) beside the same trial stepped through ask/tell as before (the
     same searcher with ``lookahead`` hidden), wall and CPU ns per cycle (CPU time moves less
     with the machine's load), the ratio, and a check that both give the same result;
@@ -48,6 +48,7 @@ from harness.specs import CellSpec, Component, Target, TrialSpec
 from harness.tables import Tables
 from harness.trial import run_trial
 from plugins.searchers.rrhc import RandomRestartHillClimbing
+from plugins.searchers.tabu import TabuSearch
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from bench_overhead import hand_written as rrhc_hand_written  # noqa: E402
@@ -175,26 +176,25 @@ def rrhc_hand(cycles: int) -> float:
     return (time.perf_counter() - t0) / cycles
 
 
-class SteppedRRHC(RandomRestartHillClimbing):
-    """rrhc as it ran before issue 17: one round through Python per sweep (no lookahead)."""
-
-    lookahead = None  # the harness offers the costs only to a callable lookahead
-
-
 def stepped_registry(registry):
-    """``registry`` with rrhc stepping: the same trials (name, options, seeds), the old path."""
+    """``registry`` with rrhc and tabu stepping as before issue 17 (one round through Python
+    per sweep: ``lookahead`` hidden): the same trials (names, options, seeds), the old path."""
     out = dataclasses.replace(registry, entries={k: dict(v) for k, v in registry.entries.items()})
-    reg = registry.get("searcher", "rrhc")
-    out.entries["searcher"]["rrhc"] = dataclasses.replace(reg, factory=SteppedRRHC)
+    for name, cls in (("rrhc", RandomRestartHillClimbing), ("tabu", TabuSearch)):
+        # the harness offers the costs only to a callable lookahead
+        stepped = type(f"Stepped{cls.__name__}", (cls,), {"lookahead": None})
+        out.entries["searcher"][name] = dataclasses.replace(
+            registry.get("searcher", name), factory=stepped
+        )
     return out
 
 
-def rrhc_ahead_vs_stepped(registry, stepped, ndim, ndiv, evaluation, options, cycles, repeats):
-    """(ns/cycle computed ahead, ns/cycle stepped): one trial each of ``cycles`` (the stepped
-    one of a tenth of them: its cost per cycle is steady), best of ``repeats``; the two give
-    the same result for the same budget (checked)."""
+def ahead_vs_stepped(registry, stepped, name, ndim, ndiv, evaluation, options, cycles, repeats):
+    """((wall, cpu) s/cycle computed ahead, (wall, cpu) stepped): trials of ``cycles`` (the
+    stepped ones of a tenth of them: their cost per cycle is steady), best of ``repeats``; the
+    two give the same result for the same budget (checked)."""
     tables = Tables(cache_dir=False, memory_bytes=1 << 30) if evaluation == "table" else None
-    searcher = Component("rrhc", options)
+    searcher = Component(name, options)
 
     def once(reg, n):
         spec = TrialSpec(cell(ndim, ndiv, n, evaluation), searcher, 0, 1)
@@ -209,12 +209,11 @@ def rrhc_ahead_vs_stepped(registry, stepped, ndim, ndiv, evaluation, options, cy
     same = [once(r, short)[1].to_json() for r in (registry, stepped)]
     for r in same:
         r.pop("wall_s")
-    assert same[0] == same[1], "computed ahead and stepped rrhc disagree"
+    assert same[0] == same[1], f"{name} computed ahead and stepped disagree"
     ahead = [once(registry, cycles)[0] for _ in range(repeats)]
     step = [once(stepped, short)[0] for _ in range(repeats)]
-    return tuple(min(t[k] for t in ahead) for k in (0, 1)), tuple(
-        min(t[k] for t in step) for k in (0, 1)
-    )
+    best = [tuple(min(t[k] for t in runs) for k in (0, 1)) for runs in (ahead, step)]
+    return best[0], best[1]
 
 
 def nevergrad_loop(cycles: int, ndim: int, ndiv: int) -> float | None:
@@ -262,10 +261,10 @@ def main() -> None:
     parser.add_argument("--rrhc-cycles", type=int, default=300_000)
     parser.add_argument("--repeats", type=int, default=3, help="best of this many runs")
     parser.add_argument(
-        "--climb-cycles", type=int, default=3_000_000, help="rrhc computed-ahead budget"
+        "--climb-cycles", type=int, default=3_000_000, help="computed-ahead climbs' budget"
     )
     parser.add_argument(
-        "--only-climbs", action="store_true", help="only the rrhc computed-ahead rows"
+        "--only-climbs", action="store_true", help="only the computed-ahead climbs' rows"
     )
     args = parser.parse_args()
     registry = load_registry()
@@ -281,12 +280,12 @@ def main() -> None:
         return value
 
     print(
-        f"rrhc computed ahead vs stepped (issue 17), Eq. 1 f 6, censored, {args.climb_cycles} "
-        f"cycles ahead, a tenth stepped (best of {r}):"
+        f"rrhc and tabu computed ahead vs stepped (issue 17), Eq. 1 f 6, censored, "
+        f"{args.climb_cycles} cycles ahead, a tenth stepped (best of {r}):"
     )
     stepped = stepped_registry(registry)
     print(
-        f"  {'':<34} {'ahead wall':>11} {'cpu':>6}  {'stepped wall':>12} {'cpu':>6}  "
+        f"  {'':<52} {'ahead wall':>11} {'cpu':>6}  {'stepped wall':>12} {'cpu':>6}  "
         f"{'ratio wall':>10} {'cpu':>6}   (ns/cycle)"
     )
     cells = (
@@ -298,17 +297,23 @@ def main() -> None:
         (6, 4, "table"),
     )
     for ndim, ndiv, evaluation in cells:
-        for options in ({}, {"memory": True}):
-            name = f"ndim {ndim} ndiv {ndiv} {'separable' if evaluation == 'auto' else 'table'}" + (
-                " memory" if options else ""
+        n_config = (2**ndiv + 1) ** ndim
+        for searcher, options in (("rrhc", {}), ("rrhc", {"memory": True}), ("tabu", {})):
+            # memory on a space the budget would nearly exhaust measures its last-resort
+            # draws (a pass over the whole space each), not climbing: a budget well below it
+            n = min(args.climb_cycles, n_config // 8) if options else args.climb_cycles
+            label = (
+                f"{searcher} ndim {ndim} ndiv {ndiv} "
+                f"{'separable' if evaluation == 'auto' else 'table'}"
+                + (f" memory ({n:.0e} cycles)" if options else "")
             )
-            ahead, step = rrhc_ahead_vs_stepped(
-                registry, stepped, ndim, ndiv, evaluation, options, args.climb_cycles, r
+            ahead, step = ahead_vs_stepped(
+                registry, stepped, searcher, ndim, ndiv, evaluation, options, n, r
             )
             (aw, ac), (sw, sc) = ahead, step
             print(
-                f"  {name:<34} {aw * 1e9:11.0f} {ac * 1e9:6.0f}  {sw * 1e9:12.0f} {sc * 1e9:6.0f}  "
-                f"{sw / aw:9.1f}x {sc / ac:5.1f}x",
+                f"  {label:<52} {aw * 1e9:11.0f} {ac * 1e9:6.0f}  {sw * 1e9:12.0f} "
+                f"{sc * 1e9:6.0f}  {sw / aw:9.1f}x {sc / ac:5.1f}x",
                 flush=True,
             )
     if args.only_climbs:
