@@ -15,18 +15,28 @@ rows measured here, in this process, one after the other:
     at a time;
   * rrhc, ndim 3, ndiv 6: the whole harness beside the hand-written RRHC of
     ``bench_overhead.py``;
+  * rrhc and tabu computed ahead (issue 17): ndim 5 and 6, ndiv 6, on separable evaluation; on table
+    evaluation (a table of ndiv 6 would not fit: 9.3 GB at ndim 5) at the sizes the default
+    ``table_limit`` (2M) tabulates (ndim 5 ndiv 4: 1.4M configurations; ndim 6 ndiv 3:
+    531k) and at the largest that fit here (ndim 5 ndiv 5: 39M, 313 MB; ndim 6 ndiv 4: 24M,
+    193 MB); the default options and rrhc's ``memory = true``. Each is the trial as it runs
+    unrecorded (``lookahead``) beside the same trial stepped through ask/tell as before (the
+    same searcher with ``lookahead`` hidden), wall and CPU ns per cycle (CPU time moves less
+    with the machine's load), the ratio, and a check that both give the same result;
   * where installed (never dependencies of hillbench): nevergrad's ``DiscreteOnePlusOne``
     through its ask/tell loop, and gradient-free-optimizers' ``HillClimbingOptimizer``, on the
     same ndim-5 landscape.
 
 Aims (issue 9): big batches <= 100 ns/cycle and within 1.5x of the hand-written table loop;
 one-at-a-time searchers <= 10 us/cycle; rrhc within 1.2x of its hand-written loop.
+Aim (issue 17): rrhc at ndim 5-6 <= 100 ns/cycle on table and separable evaluation.
 Timings on a shared machine move with its load: the load average is printed before and after.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import sys
 import time
@@ -35,7 +45,10 @@ import numpy as np
 
 from harness import load_registry
 from harness.specs import CellSpec, Component, Target, TrialSpec
+from harness.tables import Tables
 from harness.trial import run_trial
+from plugins.searchers.rrhc import RandomRestartHillClimbing
+from plugins.searchers.tabu import TabuSearch
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from bench_overhead import hand_written as rrhc_hand_written  # noqa: E402
@@ -44,7 +57,7 @@ F = 6.0
 A, W = 0.05 * F * F, 2 * np.pi * F
 
 
-def cell(ndim: int, ndiv: int, cycles: int) -> CellSpec:
+def cell(ndim: int, ndiv: int, cycles: int, evaluation: str = "auto") -> CellSpec:
     return CellSpec(
         suite="bench",
         scenario="cycles",
@@ -56,6 +69,8 @@ def cell(ndim: int, ndiv: int, cycles: int) -> CellSpec:
         targets=(Target(-1.0),),  # unreachable: a censored trial that runs its whole budget
         budget=cycles,
         stop="budget",
+        evaluation=evaluation,
+        table_limit=10**8,
     )
 
 
@@ -161,6 +176,46 @@ def rrhc_hand(cycles: int) -> float:
     return (time.perf_counter() - t0) / cycles
 
 
+def stepped_registry(registry):
+    """``registry`` with rrhc and tabu stepping as before issue 17 (one round through Python
+    per sweep: ``lookahead`` hidden): the same trials (names, options, seeds), the old path."""
+    out = dataclasses.replace(registry, entries={k: dict(v) for k, v in registry.entries.items()})
+    for name, cls in (("rrhc", RandomRestartHillClimbing), ("tabu", TabuSearch)):
+        # the harness offers the costs only to a callable lookahead
+        stepped = type(f"Stepped{cls.__name__}", (cls,), {"lookahead": None})
+        out.entries["searcher"][name] = dataclasses.replace(
+            registry.get("searcher", name), factory=stepped
+        )
+    return out
+
+
+def ahead_vs_stepped(registry, stepped, name, ndim, ndiv, evaluation, options, cycles, repeats):
+    """((wall, cpu) s/cycle computed ahead, (wall, cpu) stepped): trials of ``cycles`` (the
+    stepped ones of a tenth of them: their cost per cycle is steady), best of ``repeats``; the
+    two give the same result for the same budget (checked)."""
+    tables = Tables(cache_dir=False, memory_bytes=1 << 30) if evaluation == "table" else None
+    searcher = Component(name, options)
+
+    def once(reg, n):
+        spec = TrialSpec(cell(ndim, ndiv, n, evaluation), searcher, 0, 1)
+        t0, c0 = time.perf_counter(), time.process_time()
+        result = run_trial(spec, reg, tables=tables)
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+        assert result.error is None and result.cycles == n, result
+        return (wall / n, cpu / n), result
+
+    once(registry, 1000)  # the table (when tabulated), compiled code and caches, once
+    short = max(1, cycles // 10)
+    same = [once(r, short)[1].to_json() for r in (registry, stepped)]
+    for r in same:
+        r.pop("wall_s")
+    assert same[0] == same[1], f"{name} computed ahead and stepped disagree"
+    ahead = [once(registry, cycles)[0] for _ in range(repeats)]
+    step = [once(stepped, short)[0] for _ in range(repeats)]
+    best = [tuple(min(t[k] for t in runs) for k in (0, 1)) for runs in (ahead, step)]
+    return best[0], best[1]
+
+
 def nevergrad_loop(cycles: int, ndim: int, ndiv: int) -> float | None:
     try:
         import nevergrad as ng
@@ -205,6 +260,12 @@ def main() -> None:
     parser.add_argument("--small-cycles", type=int, default=20_000, help="one-at-a-time budget")
     parser.add_argument("--rrhc-cycles", type=int, default=300_000)
     parser.add_argument("--repeats", type=int, default=3, help="best of this many runs")
+    parser.add_argument(
+        "--climb-cycles", type=int, default=3_000_000, help="computed-ahead climbs' budget"
+    )
+    parser.add_argument(
+        "--only-climbs", action="store_true", help="only the computed-ahead climbs' rows"
+    )
     args = parser.parse_args()
     registry = load_registry()
     n, s, r = args.cycles, args.small_cycles, args.repeats
@@ -217,6 +278,47 @@ def main() -> None:
         shown = "not installed" if value is None else f"{value * 1e9:10.0f} ns/cycle"
         print(f"  {name:<58} {shown}", flush=True)
         return value
+
+    print(
+        f"rrhc and tabu computed ahead vs stepped (issue 17), Eq. 1 f 6, censored, "
+        f"{args.climb_cycles} cycles ahead, a tenth stepped (best of {r}):"
+    )
+    stepped = stepped_registry(registry)
+    print(
+        f"  {'':<52} {'ahead wall':>11} {'cpu':>6}  {'stepped wall':>12} {'cpu':>6}  "
+        f"{'ratio wall':>10} {'cpu':>6}   (ns/cycle)"
+    )
+    cells = (
+        (5, 6, "auto"),
+        (6, 6, "auto"),
+        (5, 4, "table"),
+        (6, 3, "table"),
+        (5, 5, "table"),
+        (6, 4, "table"),
+    )
+    for ndim, ndiv, evaluation in cells:
+        n_config = (2**ndiv + 1) ** ndim
+        for searcher, options in (("rrhc", {}), ("rrhc", {"memory": True}), ("tabu", {})):
+            # memory on a space the budget would nearly exhaust measures its last-resort
+            # draws (a pass over the whole space each), not climbing: a budget well below it
+            n = min(args.climb_cycles, n_config // 8) if options else args.climb_cycles
+            label = (
+                f"{searcher} ndim {ndim} ndiv {ndiv} "
+                f"{'separable' if evaluation == 'auto' else 'table'}"
+                + (f" memory ({n:.0e} cycles)" if options else "")
+            )
+            ahead, step = ahead_vs_stepped(
+                registry, stepped, searcher, ndim, ndiv, evaluation, options, n, r
+            )
+            (aw, ac), (sw, sc) = ahead, step
+            print(
+                f"  {label:<52} {aw * 1e9:11.0f} {ac * 1e9:6.0f}  {sw * 1e9:12.0f} "
+                f"{sc * 1e9:6.0f}  {sw / aw:9.1f}x {sc / ac:5.1f}x",
+                flush=True,
+            )
+    if args.only_climbs:
+        print(f"load average after: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+        return
 
     print(f"Eq. 1 ndim 5, ndiv 6, {n} cycles, censored (best of {r}):")
     h_rand = row(

@@ -61,6 +61,15 @@ class Searcher(Protocol):
     best configuration shifted by the segments the robot executed (int64 ``(ndim,)``; the
     freed last entries repeat the old last one). A searcher may start from it or ignore it.
 
+    Optional lookahead (harness/trial.py's ``SearchLoop``): ``lookahead(oracle, budget)`` is
+    called once before the first ``ask`` (after ``warm``) when the costs come without
+    simulating (a table or separable terms) and nothing records the trial. ``oracle`` is a
+    ``harness.evaluation.CostOracle`` (the cost of any configuration, as the trial loop
+    computes it, to the bit) and ``budget`` the most cycles the trial counts. A searcher may
+    then return many rounds' proposals per ``ask``; they must be exactly the rows, in the
+    same order, that stepping through ask/tell would propose (``harness.testing.
+    check_lookahead``). The harness checks, costs and counts them as any batch.
+
     Optional exact run lengths (:class:`ExactRun`): a searcher whose first proposal of any
     configuration of a set is known without proposing anything (grid refinement's fixed
     order; random search's geometric first hit) offers ``exact_visits(marked, stop_rows,

@@ -107,6 +107,7 @@ def reference() -> dict[str, str]:
         out[q] = signature_text(q, getattr(ControlSpace, meth))
     for name in (
         "check_searcher",
+        "check_lookahead",
         "check_heuristic",
         "check_simulator",
         "check_world",
