@@ -35,7 +35,7 @@ SCENARIO_KEYS = {
     "simulator": 'a name or { name = "...", options... }',
     "heuristic": 'a name or { name = "...", options... }',
     "world": 'a name or { name = "...", options... } (optional)',
-    "targets": 'a list of costs or "global"',
+    "targets": 'a list of costs, "global" or { precision = p } (p above f_opt)',
     "tol": "target tolerance (default 1e-9)",
     "budget": "cycles per trial, or { cycles = N, per_config = x } for min(N, x * n_config)",
     "stop": '"targets" (default) or "budget"',
@@ -392,7 +392,18 @@ def _check_sweep_key(key: str, i: int, loc: _Locator) -> None:
 
 
 def _check_global_target(cell: CellSpec, parts, i: int, loc: _Locator) -> None:
-    """A target "global" needs a minimum: the heuristic's analytic one, or a table."""
+    """A target "global" needs a minimum: the heuristic's analytic one, or a table; a target
+    { precision = p } needs the heuristic's continuous optimum()."""
+    if any(t.precision is not None for t in cell.targets) and not callable(
+        getattr(parts.heuristic, "optimum", None)
+    ):
+        raise loc.error(
+            i,
+            "targets",
+            f"{{ precision = p }} is measured from the heuristic's optimum(), which heuristic "
+            f'{cell.heuristic.name!r} does not have; use numbers or "global" (in the cell '
+            f"{cell.label})",
+        )
     if not any(t.value == "global" for t in cell.targets) or cell.closed_loop is not None:
         return
     if callable(getattr(parts.heuristic, "global_minimum", None)):
@@ -579,8 +590,13 @@ def _targets(raw: dict, i: int, loc: _Locator) -> tuple[Target, ...]:
     for t in targets_raw:
         if t == "global" or _is_number(t):
             targets.append(Target(t if t == "global" else float(t), float(tol)))
+        elif isinstance(t, dict) and set(t) == {"precision"}:
+            p = t["precision"]
+            if not _is_number(p) or not 0 < p < math.inf:
+                raise loc.error(i, "targets", f"precision must be a number > 0, got {p!r}")
+            targets.append(Target.above_optimum(p, float(tol)))
         else:
-            raise loc.error(i, "targets", f'{t!r} is not a number or "global"')
+            raise loc.error(i, "targets", f'{t!r} is not a number, "global" or {{ precision = p }}')
     if len({t.label for t in targets}) != len(targets):
         raise loc.error(i, "targets", "a target is listed twice")
     return tuple(targets)

@@ -133,20 +133,42 @@ class Component:
         return options_label(self.name, self.options)
 
 
+#: the value of a target measured from the heuristic's continuous optimum: "f_opt+0.01"
+PRECISION_PREFIX = "f_opt+"
+
+
+def _short(x: float) -> str:
+    short = f"{x:g}"
+    return short if float(short) == x else repr(float(x))
+
+
 @dataclass(frozen=True)
 class Target:
-    """A benchmark cost: a number, or ``"global"`` (the landscape's grid minimum)."""
+    """A benchmark cost: a number, ``"global"`` (the landscape's grid minimum), or
+    ``"f_opt+p"`` (:meth:`precision` p above the heuristic's continuous optimum, BBOB's f_opt).
+    """
 
     value: float | str
     tol: float = DEFAULT_TOL
 
+    @classmethod
+    def above_optimum(cls, precision: float, tol: float = DEFAULT_TOL) -> Target:
+        """The target ``{ precision = p }`` of a scenario file: cost <= optimum() + p."""
+        return cls(PRECISION_PREFIX + _short(float(precision)), tol)
+
+    @property
+    def precision(self) -> float | None:
+        """p of a target ``"f_opt+p"``; None for a number or ``"global"``."""
+        if isinstance(self.value, str) and self.value.startswith(PRECISION_PREFIX):
+            return float(self.value[len(PRECISION_PREFIX) :])
+        return None
+
     @property
     def label(self) -> str:
-        """``"0.05"``, ``"global"``: short, but never equal for different values."""
+        """``"0.05"``, ``"global"``, ``"f_opt+0.01"``: short, never equal for different values."""
         if isinstance(self.value, str):
             return self.value
-        short = f"{self.value:g}"
-        return short if float(short) == self.value else repr(float(self.value))
+        return _short(self.value)
 
 
 @dataclass(frozen=True)

@@ -138,6 +138,14 @@ def _resolve_targets(spec: TrialSpec, parts: TrialParts) -> list[TargetResult]:
                     f"{parts.space.n_config} configurations was not tabulated (raise table_limit "
                     f"or use a numeric target)"
                 )
+        elif t.precision is not None:
+            optimum = getattr(heuristic, "optimum", None)
+            if not callable(optimum):
+                raise PluginError(
+                    f"target {t.label!r} is measured from the heuristic's optimum(), which "
+                    f"heuristic {spec.cell.heuristic.name!r} does not have"
+                )
+            value = float(optimum()) + t.precision
         else:
             value = float(t.value)
         k = None

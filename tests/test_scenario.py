@@ -88,7 +88,7 @@ def test_budget_per_config_caps(tmp_path, registry):
         (
             "targets = [0.0, 0.05]",
             'targets = ["best"]',
-            r"s.toml:11: targets: 'best' is not a number or \"global\"",
+            r"s.toml:11: targets: 'best' is not a number, \"global\" or \{ precision = p \}",
         ),
         (
             "ndiv = 6,",

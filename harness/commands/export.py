@@ -1,8 +1,11 @@
-"""``hillbench export``: the per-trial table from the results store, as CSV, JSON lines or Parquet.
+"""``hillbench export``: the per-trial table from the results store, as CSV, JSON lines or
+Parquet, or the stored runs in the field's formats (``coco`` for cocopp, ``iohprofiler`` for
+IOHanalyzer and iohinspector: :mod:`harness.field_formats`).
 
 ``--out DIR`` is a directory, as for ``run`` and ``report``: the table goes to
-``DIR/trials.FORMAT`` (default: beside the database). ``--file PATH`` (or ``-``) names the
-file itself.
+``DIR/trials.FORMAT`` (default: beside the database), a field format to ``DIR/coco/`` or
+``DIR/iohprofiler/`` (one folder per suite, one per algorithm inside). ``--file PATH`` (or
+``-``) names the table's file itself.
 
 The fields are those of ``hillbench run --jsonl`` (one object per trial, see docs/results.md).
 CSV and Parquet are flat: the nested fields (``cell``, ``searcher_options``, ``instance``,
@@ -16,6 +19,7 @@ from pathlib import Path
 
 from harness.commands import add_db_option, nothing_stored
 from harness.errors import HillbenchError
+from harness.field_formats import FIELD_FORMATS, write_field_format
 from harness.records import FORMATS, record, write_records
 from harness.store import ResultsStore
 
@@ -25,9 +29,10 @@ def add_parser(sub) -> None:
     add_db_option(p)
     p.add_argument(
         "--format",
-        choices=FORMATS,
+        choices=FORMATS + FIELD_FORMATS,
         default=None,
-        help="csv, jsonl or parquet (default: from --file's suffix, else csv)",
+        help="csv, jsonl or parquet (default: from --file's suffix, else csv); coco or "
+        "iohprofiler: the runs as cocopp / IOHanalyzer read them, under DIR/FORMAT/",
     )
     p.add_argument(
         "--out",
@@ -61,6 +66,8 @@ def run(args) -> int:
             trials = store.load_latest(args.suite or None)
         if not trials:
             raise nothing_stored(args.db, store, args.suite, "export")
+    if args.format in FIELD_FORMATS:
+        return _field(args, trials)
     out = _destination(args)
     fmt = args.format
     if fmt is None:
@@ -77,6 +84,26 @@ def run(args) -> int:
         raise HillbenchError(f"{out}: cannot write: {err.strerror}; {fix}") from err
     if out != "-":
         print(f"wrote {len(trials)} trials to {out} ({fmt})", file=sys.stderr)
+    return 0
+
+
+def _field(args, trials) -> int:
+    if args.file is not None:
+        raise HillbenchError(
+            f"export: --format {args.format} writes a folder; pass --out DIR, not --file"
+        )
+    out = Path(_destination(args)) / args.format
+    try:
+        folders, notes = write_field_format(out, trials, args.format)
+    except OSError as err:
+        raise HillbenchError(f"{out}: cannot write: {err.strerror}; pass --out DIR") from err
+    for note in notes:
+        print(f"note: {note}", file=sys.stderr)
+    print(
+        f"wrote {len(folders)} algorithm folder(s) to {out} ({args.format}): "
+        + " ".join(str(f) for f in folders),
+        file=sys.stderr,
+    )
     return 0
 
 
