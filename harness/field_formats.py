@@ -12,7 +12,9 @@ maps onto that as follows:
 - function: the heuristic instance's ``function`` when it declares ``suite = "bbob"`` (the bbob
   heuristic does, see :func:`problem_of`); any other cell is numbered after the largest BBOB id
   of its suite, in first-seen order, and named after its scenario and cell.
-- dimension: ``space.ndim``; instance: the heuristic's ``coco_instance``, else trial index + 1.
+  (or after the instance's ``name``, as the ioh heuristic declares it).
+- dimension: ``space.ndim``; instance: the heuristic's ``coco_instance`` (or ``ioh_instance``),
+  else trial index + 1.
 - evaluations: search cycles, one per configuration the searcher proposed (repeats included).
 - the value written is ``cost - F_opt``: F_opt is the instance's continuous optimum ``f_opt``
   when the heuristic declares one (BBOB), else the trial's ``"global"`` target value (the grid's
@@ -100,7 +102,7 @@ def problem_of(trial: StoredTrial) -> tuple[int | None, int, float, str]:
     r = trial.result
     inst = r.instance or {}
     function = inst.get("function") if inst.get("suite") == "bbob" else None
-    instance = int(inst.get("coco_instance", r.trial + 1))
+    instance = int(inst.get("coco_instance", inst.get("ioh_instance", r.trial + 1)))
     if isinstance(inst.get("f_opt"), int | float):
         return function, instance, float(inst["f_opt"]), "f_opt"
     glob = r.targets.get("global")
@@ -139,7 +141,7 @@ def runs_of(trials: Iterable[StoredTrial]) -> tuple[list[Run], list[str]]:
             key = (r.suite, r.scenario, cell_label(rest))
             if key not in numbers:
                 numbers[key] = top[r.suite] + 1 + sum(1 for k in numbers if k[0] == r.suite)
-            fid, name = numbers[key], _slug(setting)
+            fid, name = numbers[key], _slug(str((r.instance or {}).get("name", setting)))
         else:
             fid, name = int(fid), BBOB_NAMES[int(fid) - 1]
         dim = int(t.config["space"]["ndim"])

@@ -145,7 +145,13 @@ def _resolve_targets(spec: TrialSpec, parts: TrialParts) -> list[TargetResult]:
                     f"target {t.label!r} is measured from the heuristic's optimum(), which "
                     f"heuristic {spec.cell.heuristic.name!r} does not have"
                 )
-            value = float(optimum()) + t.precision
+            f_opt = optimum()
+            if f_opt is None:
+                raise PluginError(
+                    f"target {t.label!r}: heuristic {spec.cell.heuristic.name!r} does not know "
+                    f'the optimum of this instance (optimum() is None); use numbers or "global"'
+                )
+            value = float(f_opt) + t.precision
         else:
             value = float(t.value)
         k = None
