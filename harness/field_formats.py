@@ -25,7 +25,8 @@ maps onto that as follows:
 What the formats cannot hold (docs/results.md names them): K, hillbench's own targets and
 tolerance, the grid (``ndiv``, ``low``/``high``), the configurations themselves (the trace keeps
 no ``x``: COCO's x columns are written as ``nan``, IOHprofiler's best ``x`` is empty), distinct
-counts, wall times, searcher events, failed trials and closed-loop drives (both left out).
+counts, wall times, searcher events; failed trials, closed-loop drives and trials with an exact
+run length (their trace is known only below the loosest target) are left out, with a note.
 """
 
 from __future__ import annotations
@@ -121,6 +122,11 @@ def runs_of(trials: Iterable[StoredTrial]) -> tuple[list[Run], list[str]]:
             skipped["failed (a plugin raised)"] += 1
         elif r.drive is not None:
             skipped["closed-loop drives (one search per control step)"] += 1
+        elif getattr(r, "run_length", "simulated") == "exact":
+            skipped[
+                "with an exact run length (their trace is known only below the loosest target; "
+                'run them with run_length = "simulate" to export)'
+            ] += 1
         elif not r.trace or r.trace[0][0] != 1:
             skipped["without an evaluation at cycle 1"] += 1
         else:

@@ -16,7 +16,7 @@ from collections import defaultdict
 
 import numpy as np
 import pytest
-from helpers import serial_run, suite, write
+from helpers import bowl, serial_run, suite, write
 
 from harness.cli import main
 from harness.stats import runtime_ecdf, target_stats
@@ -182,3 +182,74 @@ def _groups(data, pl):
         out[(key[0], int(key[1]), int(key[2]))] = sub
     assert len(out) == 3 * len(FUNCTIONS) * len(NDIMS)
     return sorted(out.items())
+
+
+def test_other_heuristics_export_with_the_grid_minimum_as_f_opt(tmp_path, capsys):
+    """Eq. 1 cells: numbered functions named after scenario and cell, F_opt = the "global"
+    target; an ndiv sweep makes the algorithm names carry the cell; exact run lengths and
+    their partial traces are left out with a note."""
+    text = suite(
+        "eq1",
+        4,
+        3,
+        bowl("sweep", targets='[0.05, "global"]', budget=200, sweep='{ "space.ndiv" = [2, 3] }'),
+        bowl(
+            "exact",
+            targets='["global"]',
+            searchers='["grid-refinement"]',
+            run_length='"exact"',
+        ),
+    )
+    db = tmp_path / "r.sqlite"
+    assert main(serial_run(write(tmp_path, text), db, "--quiet")) == 0
+    capsys.readouterr()
+    assert main(["export", "--db", str(db), "--format", "iohprofiler", "--out", str(tmp_path)]) == 0
+    err = capsys.readouterr().err
+    assert "left out 4 trial(s) with an exact run length" in err
+    data = _ioh_data_of(tmp_path / "iohprofiler" / "eq1")
+    assert sorted(set(data["algorithm_name"])) == ["random", "rrhc"]
+    # one function per cell: the ndiv sweep gives two, numbered from 1 (no BBOB id in the suite)
+    assert sorted(set(zip(data["function_id"], data["function_name"], strict=True))) == [
+        (1, "sweep_space.ndiv=2"),
+        (2, "sweep_space.ndiv=3"),
+    ]
+    assert data["raw_y"].min() == 0.0  # cost - F_opt with F_opt the grid minimum (Eq. 1: 0)
+    with ResultsStore.open(db, create=False) as store:
+        stats = {
+            (s.searcher, s.cell_label): s
+            for s in target_stats(store.load_latest())
+            if s.target == "global"
+        }
+    from iohinspector.metrics import aggregate_running_time
+
+    groups = data.group_by(["algorithm_name", "function_name", "dimension"])
+    for (alg, fname, _), sub in groups:
+        hb = stats[(alg, fname.removeprefix("sweep_"))]
+        agg = aggregate_running_time(
+            sub, f_min=1e-9, f_max=1e-9, scale_f_log=False, eval_max=200, return_as_pandas=False
+        )
+        assert int(agg["success_count"][0]) == hb.successes
+        assert float(agg["ERT"][0]) == pytest.approx(hb.ert, rel=1e-9)
+
+
+def test_bbob_cells_that_meet_as_one_problem_get_the_cell_in_the_algorithm_name(tmp_path):
+    """A sweep of ndiv gives two cells with the same function and dimension: the COCO folders
+    (and the algId cocopp reads) carry the cell, so no two cells share a file."""
+    text = suite("nd", 2, 3, BBOB.replace('"space.ndim" = [2, 3]', '"space.ndiv" = [2, 3]'))
+    db = tmp_path / "r.sqlite"
+    assert main(serial_run(write(tmp_path, text), db, "--quiet")) == 0
+    assert main(["export", "--db", str(db), "--format", "coco", "--out", str(tmp_path)]) == 0
+    folders = sorted(p.name for p in (tmp_path / "coco" / "nd").iterdir())
+    assert folders == sorted(
+        f"{alg}_bbob_space.ndiv={n}"
+        for alg in ("rrhc", "random", "grid-refinement")
+        for n in (2, 3)
+    )
+    info = (tmp_path / "coco" / "nd" / "rrhc_bbob_space.ndiv=3" / "bbobexp_f8.info").read_text()
+    assert "algId = 'rrhc bbob space.ndiv=3'" in info
+
+
+def _ioh_data_of(folder):
+    dm = iohinspector.DataManager()
+    dm.add_folder(str(folder))
+    return dm.load(monotonic=True, include_meta_data=True)
