@@ -92,6 +92,7 @@ def _whole_trial(cycles: int) -> None:
         evaluation="direct",
     )
     registry = load_registry()
+    run_trial(TrialSpec(cell, Component("random"), 0, 1), registry)  # warm: imports, compiles
     for searcher in ("random", "rrhc"):
         t0 = time.perf_counter()
         r = run_trial(TrialSpec(cell, Component(searcher), 0, 1), registry)
