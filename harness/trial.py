@@ -139,6 +139,20 @@ def _resolve_targets(spec: TrialSpec, parts: TrialParts) -> list[TargetResult]:
                     f"{parts.space.n_config} configurations was not tabulated (raise table_limit "
                     f"or use a numeric target)"
                 )
+        elif t.precision is not None:
+            optimum = getattr(heuristic, "optimum", None)
+            if not callable(optimum):
+                raise PluginError(
+                    f"target {t.label!r} is measured from the heuristic's optimum(), which "
+                    f"heuristic {spec.cell.heuristic.name!r} does not have"
+                )
+            f_opt = optimum()
+            if f_opt is None:
+                raise PluginError(
+                    f"target {t.label!r}: heuristic {spec.cell.heuristic.name!r} does not know "
+                    f'the optimum of this instance (optimum() is None); use numbers or "global"'
+                )
+            value = float(f_opt) + t.precision
         else:
             value = float(t.value)
         k = None
