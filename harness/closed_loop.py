@@ -45,7 +45,7 @@ from __future__ import annotations
 import math
 import time
 from collections import OrderedDict
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
@@ -64,6 +64,8 @@ CLOSED_LOOP_KEYS = {
     "cycles_per_step": "search cycles per control step (an integer >= 1)",
     "execute_segments": "segments of each step's best plan the robot drives (1..ndim, default 1)",
     "max_steps": "the drive's step limit (an integer >= 1, default 200)",
+    "plant": 'the simulator the robot is driven on, if not the planning one: "mujoco-drive" '
+    'or { name = "...", option = value }',
 }
 STOPS = ("end", "collision", "max_steps", "exhausted")
 _WORLD_CACHE_SIZE = 3  # a 10 m corridor's distance field is ~40 MB at 1 mm
@@ -83,6 +85,13 @@ class ClosedLoop:
     cycles_per_step: int
     execute_segments: int = 1
     max_steps: int = 200
+    # the simulator the plans are executed on, as written: {"name": ..., option: value};
+    # None: the planning simulator itself
+    plant: dict[str, Any] | None = None
+
+    @property
+    def plant_options(self) -> dict[str, Any]:
+        return {k: v for k, v in (self.plant or {}).items() if k != "name"}
 
     @property
     def budget(self) -> int:
@@ -90,7 +99,10 @@ class ClosedLoop:
         return self.cycles_per_step * self.max_steps
 
     def describe(self) -> dict:
-        return asdict(self)
+        out = asdict(self)
+        if self.plant is None:  # absent otherwise: identities of drives without one unchanged
+            del out["plant"]
+        return out
 
 
 def _is_int(x: Any) -> bool:
@@ -125,11 +137,28 @@ def parse_closed_loop(value: Any, ndim: int) -> ClosedLoop:
     steps = value.get("max_steps", 200)
     if not _is_int(steps) or steps < 1:
         raise ClosedLoopError("closed_loop.max_steps", f"must be an integer >= 1, got {steps!r}")
-    return ClosedLoop(cps, seg, steps)
+    plant = _plant(value["plant"]) if "plant" in value else None
+    return ClosedLoop(cps, seg, steps, plant)
 
 
-def check_parts(world: Any, simulator: Any, world_name: str | None, sim_name: str) -> None:
-    """Raise :class:`ClosedLoopError` when the world or simulator cannot drive a closed loop."""
+def _plant(value: Any) -> dict[str, Any]:
+    """``plant = "name"`` or ``{ name = "...", option = value }``, as a table with its name."""
+    if isinstance(value, str) and value:
+        return {"name": value}
+    if isinstance(value, dict) and isinstance(value.get("name"), str) and value["name"]:
+        return dict(value)
+    raise ClosedLoopError(
+        "closed_loop.plant",
+        f'must be a simulator name or a table with its name, e.g. plant = "mujoco-drive" or '
+        f'plant = {{ name = "mujoco-drive", friction = 0.5 }}, got {value!r}',
+    )
+
+
+def check_parts(
+    world: Any, simulator: Any, world_name: str | None, sim_name: str, plant: Any = None
+) -> None:
+    """Raise :class:`ClosedLoopError` when the world or simulator (or the plant, if any)
+    cannot drive a closed loop."""
     if world is None:
         raise ClosedLoopError(
             "world",
@@ -159,6 +188,24 @@ def check_parts(world: Any, simulator: Any, world_name: str | None, sim_name: st
             f"`advance(control, segments)`), so the robot cannot move between steps; use "
             f'simulator = "diff-drive" or add them (see docs/plugins.md), or remove closed_loop',
         )
+    if plant is None:
+        return
+    name, sim = plant
+    if getattr(sim, "start", None) is None or not callable(getattr(sim, "advance", None)):
+        raise ClosedLoopError(
+            "closed_loop.plant",
+            f"plant {name!r} has no start pose (a `start` attribute and `advance(control, "
+            f"segments)`), so the robot cannot be driven on it; use a simulator that has them",
+        )
+    try:  # each step re-seats the planning model at the plant's pose
+        simulator.start = simulator.start
+    except AttributeError as err:
+        raise ClosedLoopError(
+            "simulator",
+            f"simulator {sim_name!r} cannot be placed at the plant's pose (its `start` cannot "
+            f"be set: {err}); closed_loop.plant needs a planning simulator whose start is "
+            f"settable",
+        ) from err
 
 
 # ---------------------------------------------------------------------------- results
@@ -188,12 +235,22 @@ class StepResult:
 
 
 def drive_record(
-    loop: ClosedLoop, end: float, stop: str, steps: list[StepResult], table_s: float
+    loop: ClosedLoop,
+    end: float,
+    stop: str,
+    steps: list[StepResult],
+    table_s: float,
+    drifts: list[dict[str, Any]] | None = None,
 ) -> dict[str, Any]:
-    """The ``drive`` dict of a drive's TrialResult: per-drive metrics and every step."""
+    """The ``drive`` dict of a drive's TrialResult: per-drive metrics and every step.
+
+    With a plant (``drifts``, one per step: ``plan_end`` and ``drift``), the drive also has
+    ``plant`` (its name), ``drift_mean`` and ``drift_max`` (metres), and every step record
+    its ``plan_end`` and ``drift``; without one, none of these keys exist, so a drive
+    without a plant is recorded exactly as before plants existed."""
     regrets = [s.regret for s in steps if s.regret is not None]
     found = [s.found for s in steps if s.found is not None]
-    return {
+    record = {
         "closed_loop": loop.describe(),
         "stop": stop,
         "reached": stop == "end",
@@ -209,6 +266,14 @@ def drive_record(
         "found_rate": float(np.mean(found)) if found else None,
         "step_records": [asdict(s) for s in steps],
     }
+    if drifts is not None:
+        values = [x["drift"] for x in drifts]
+        record["plant"] = loop.plant["name"]
+        record["drift_mean"] = float(np.mean(values)) if values else None
+        record["drift_max"] = float(np.max(values)) if values else None
+        for step, x in zip(record["step_records"], drifts, strict=True):
+            step.update(x)
+    return record
 
 
 # ------------------------------------------------------------------------ the step search
@@ -331,6 +396,13 @@ class _Drive:
     tol: float  # the tolerance of "found the step's optimum"
     seeds: np.random.SeedSequence  # step k's searcher: the k-th child
     end: float
+    plant: Any = None  # the simulator the plans are driven on (None: ``simulator`` itself)
+    drifts: list[dict[str, Any]] = field(default_factory=list)  # per step, with a plant
+
+    @property
+    def robot(self) -> Any:
+        """The simulator whose state is where the robot is: the plant, if any."""
+        return self.simulator if self.plant is None else self.plant
 
     @property
     def names(self) -> tuple[str, str, str]:
@@ -347,8 +419,18 @@ def _build_drive(spec: TrialSpec, registry: Registry, tables: Tables | None) -> 
     world_rng, heuristic_rng, searcher_rng = spec.rngs()
     world = _world(spec, registry, world_rng) if cell.world is not None else None
     heuristic, simulator = build_models(cell, registry, space, world, heuristic_rng)
+    plant = None
+    if loop.plant is not None:
+        reg = registry.get("simulator", loop.plant["name"])
+        plant = build(reg, space, world, **loop.plant_options)
     try:
-        check_parts(world, simulator, cell.world.name if cell.world else None, cell.simulator.name)
+        check_parts(
+            world,
+            simulator,
+            cell.world.name if cell.world else None,
+            cell.simulator.name,
+            None if plant is None else (loop.plant["name"], plant),
+        )
     except ClosedLoopError as err:
         raise PluginError(str(err)) from err
     return _Drive(
@@ -365,6 +447,7 @@ def _build_drive(spec: TrialSpec, registry: Registry, tables: Tables | None) -> 
         tol=next((t.tol for t in cell.targets if t.value == "global"), 1e-9),
         seeds=searcher_rng.bit_generator.seed_seq,
         end=float(world.end),
+        plant=plant,
     )
 
 
@@ -421,12 +504,25 @@ def _execute(
     *,
     wall_s: float,
     table_s: float,
-) -> tuple[StepResult, Any]:
-    """Drive the first ``execute_segments`` of the step's best plan; the step's record and the
-    path driven. Progress and clearance are taken up to the first wall contact, if any."""
-    space, simulator = d.space, d.simulator
+) -> tuple[StepResult, Any, dict[str, Any] | None]:
+    """Drive the first ``execute_segments`` of the step's best plan; the step's record, the
+    path driven and, with a plant, the drift: where the planning model put the end of the
+    executed segments (``plan_end``) and how far the plant's end is from it (``drift``, m).
+    Progress and clearance are taken up to the first wall contact, if any."""
+    space, simulator, segs = d.space, d.simulator, d.loop.execute_segments
     control = space.values(res.best_row[None])[0]
-    path = _call("simulator", d.names[2], simulator.advance, control, d.loop.execute_segments)
+    drift = None
+    if d.plant is None:
+        path = _call("simulator", d.names[2], simulator.advance, control, segs)
+    else:
+        planned = _call("simulator", d.names[2], simulator.advance, control, segs)
+        path = _call("plant", d.loop.plant["name"], d.plant.advance, control, segs)
+        plan_end = np.asarray(planned.positions, dtype=np.float64)[0, -1]
+        plant_end = np.asarray(path.positions, dtype=np.float64)[0, -1]
+        drift = {
+            "plan_end": [float(v) for v in plan_end],
+            "drift": float(np.hypot(*(plant_end - plan_end))),
+        }
     pts = np.asarray(path.positions, dtype=np.float64)[0]
     clear = np.asarray(d.world.distance(pts), dtype=np.float64)
     hit = np.flatnonzero(clear <= 0.0)
@@ -443,26 +539,28 @@ def _execute(
         regret=None if optimum is None else res.best - optimum,
         found=None if optimum is None else bool(res.best <= optimum + d.tol),
         cycles_to_optimum=res.hit,
-        end_pose=[float(v) for v in simulator.start],
+        end_pose=[float(v) for v in d.robot.start],
         progress=float(d.world.progress(pts[upto])),
         clearance=float(clear[: upto + 1].min()),
         collided=bool(len(hit)),
         wall_s=wall_s,
         table_s=table_s,
     )
-    return step, path
+    return step, path, drift
 
 
 def _drive_steps(d: _Drive, listener: Any) -> tuple[list[StepResult], str, float]:
     """The receding-horizon loop: search from the current pose, execute, repeat until a stop.
     Returns the steps, why the drive stopped (:data:`STOPS`) and the seconds tabulating."""
-    s_name, h_name, _ = d.names
+    s_name, h_name, sim_name = d.names
     steps: list[StepResult] = []
     table_total = 0.0
     warm: np.ndarray | None = None
     offset = 0  # cycles so far: a recorder's cycle axis runs over the whole drive
     for k in range(d.loop.max_steps):
-        pose = [float(v) for v in d.simulator.start]
+        pose = [float(v) for v in d.robot.start]
+        if d.plant is not None:  # plan from where the robot is
+            _call("simulator", sim_name, setattr, d.simulator, "start", tuple(pose))
         optimum, evaluation, table_s = _landscape(d)
         table_total += table_s
         searcher = _step_searcher(d, warm)
@@ -477,8 +575,10 @@ def _drive_steps(d: _Drive, listener: Any) -> tuple[list[StepResult], str, float
         offset += res.cycles
         if res.best_row is None:
             return steps, "exhausted", table_total
-        step, path = _execute(d, k, pose, res, optimum, wall_s=wall_s, table_s=table_s)
+        step, path, drift = _execute(d, k, pose, res, optimum, wall_s=wall_s, table_s=table_s)
         steps.append(step)
+        if drift is not None:
+            d.drifts.append(drift)
         if listener is not None:
             listener.executed(k, step, path)
         if step.collided:
@@ -494,7 +594,7 @@ def _drive_result(
 ) -> TrialResult:
     """The drive as a trial's result: target ``end``, the mean per-step regret as
     ``best_cost`` (the mean best cost when no step was tabulated) and the ``drive`` record."""
-    drive = drive_record(d.loop, d.end, stop, steps, table_s)
+    drive = drive_record(d.loop, d.end, stop, steps, table_s, d.drifts if d.plant else None)
     regrets = [s.regret for s in steps if s.regret is not None]
     if regrets:
         best_cost = float(np.mean(regrets))

@@ -7,6 +7,13 @@ with ``IF NOT EXISTS`` on every open for writing: a store of schema version 1 ga
 it has none (written before closed loops) or keeps its own (the first closed-loop code wrote
 them under version 1), and is marked version 2 (``harness.store``); read-only, it is read as
 it is, with its drives if it has them. Columns are documented in ``docs/results.md``.
+
+Drives on a plant (``closed_loop.plant``) add a ``drive_plants`` row (the plant, the mean and
+largest plan/plant drift) and one ``drive_plant_steps`` row per step (where the planning
+model put the executed segments' end, and the plant's distance from it). They are tables of
+their own, not new columns, so a store written before plants opens unchanged (the tables
+are created on the next open for writing; read-only, a store without them has no plant
+drives) and older code reading a newer store sees the drives it knows.
 """
 
 from __future__ import annotations
@@ -55,6 +62,19 @@ CREATE TABLE IF NOT EXISTS drive_steps (
     collided          INTEGER NOT NULL,
     wall_s            REAL NOT NULL,
     table_s           REAL NOT NULL,
+    PRIMARY KEY (identity, step)
+);
+CREATE TABLE IF NOT EXISTS drive_plants (
+    identity    TEXT PRIMARY KEY,
+    plant       TEXT NOT NULL,
+    drift_mean  REAL,
+    drift_max   REAL
+);
+CREATE TABLE IF NOT EXISTS drive_plant_steps (
+    identity  TEXT NOT NULL,
+    step      INTEGER NOT NULL,
+    plan_end  TEXT NOT NULL,
+    drift     REAL NOT NULL,
     PRIMARY KEY (identity, step)
 );
 """
@@ -110,6 +130,9 @@ def put(c: sqlite3.Connection, identity: str, drive: dict[str, Any] | None) -> N
     """Replace the drive stored under ``identity`` (none: remove any old one)."""
     c.execute("DELETE FROM drives WHERE identity = ?", (identity,))
     c.execute("DELETE FROM drive_steps WHERE identity = ?", (identity,))
+    if _has_plants(c):
+        c.execute("DELETE FROM drive_plants WHERE identity = ?", (identity,))
+        c.execute("DELETE FROM drive_plant_steps WHERE identity = ?", (identity,))
     if drive is None:
         return
     loop = drive["closed_loop"]
@@ -139,6 +162,22 @@ def put(c: sqlite3.Connection, identity: str, drive: dict[str, Any] | None) -> N
             )
         )
     c.executemany(f"INSERT INTO drive_steps VALUES ({','.join('?' * (1 + len(_STEP_COLS)))})", rows)
+    if "plant" in drive:
+        c.execute(
+            "INSERT INTO drive_plants VALUES (?, ?, ?, ?)",
+            (identity, drive["plant"], _num(drive["drift_mean"]), _num(drive["drift_max"])),
+        )
+        c.executemany(
+            "INSERT INTO drive_plant_steps VALUES (?, ?, ?, ?)",
+            [
+                (identity, s["step"], json.dumps(s["plan_end"]), s["drift"])
+                for s in drive["step_records"]
+            ],
+        )
+
+
+def _has_plants(c: sqlite3.Connection) -> bool:
+    return bool(c.execute("SELECT 1 FROM sqlite_master WHERE name = 'drive_plants'").fetchone())
 
 
 def load(c: sqlite3.Connection, identities: Sequence[str]) -> dict[str, dict[str, Any]]:
@@ -177,4 +216,19 @@ def load(c: sqlite3.Connection, identities: Sequence[str]) -> dict[str, dict[str
                     v = bool(v)
                 s[k] = v
             out[ident]["step_records"].append(s)
+        if _has_plants(c):
+            _load_plants(c, chunk, marks, out)
     return out
+
+
+def _load_plants(c: sqlite3.Connection, chunk: list[str], marks: str, out: dict) -> None:
+    """Add the plant, drift and per-step drift of the drives in ``chunk`` driven on one."""
+    q = f"SELECT * FROM drive_plants WHERE identity IN ({marks})"
+    for ident, plant, mean, peak in c.execute(q, chunk):
+        if ident in out:
+            out[ident].update(plant=plant, drift_mean=mean, drift_max=peak)
+    q = f"SELECT * FROM drive_plant_steps WHERE identity IN ({marks}) ORDER BY identity, step"
+    for ident, step, plan_end, drift in c.execute(q, chunk):
+        records = out.get(ident, {}).get("step_records", [])
+        if step < len(records) and records[step]["step"] == step:
+            records[step].update(plan_end=json.loads(plan_end), drift=drift)

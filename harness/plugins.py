@@ -165,11 +165,15 @@ class Registry:
         other plugin counts, so installing an unrelated one changes nothing.
         """
         cell = spec.cell
-        return {
+        code = {
             "harness": fingerprints.harness_fingerprint(),
             "searcher": self.fingerprint("searcher", spec.searcher.name),
             **self.cell_code(cell),
         }
+        plant = (cell.closed_loop or {}).get("plant")
+        if plant is not None:  # a closed loop driven on another simulator: its code too
+            code["plant"] = self.fingerprint("simulator", plant["name"])
+        return code
 
     def trial_identity(self, spec) -> str:
         """The key a trial's result is stored under: its description and the code behind it."""

@@ -425,7 +425,7 @@ def _check_builds(
                 parts = build_parts(TrialSpec(cell, searcher, 0, 0), registry)
                 space = parts.space
                 if cell.closed_loop is not None:
-                    _check_closed_loop(cell, parts, i, loc)
+                    _check_closed_loop(cell, parts, i, loc, registry)
                 _check_global_target(cell, parts, i, loc)
             else:  # the rest of the cell is built already: only the searcher is new
                 reg = registry.get("searcher", searcher.name)
@@ -443,13 +443,24 @@ def _check_builds(
             ) from None
 
 
-def _check_closed_loop(cell: CellSpec, parts, i: int, loc: _Locator) -> None:
+def _check_closed_loop(cell: CellSpec, parts, i: int, loc: _Locator, registry: Registry) -> None:
+    plant = cell.closed_loop.get("plant")
+    if plant is not None:  # built like the simulator, so a bad option value fails here
+        options = {k: v for k, v in plant.items() if k != "name"}
+        try:
+            reg = registry.get("simulator", plant["name"])
+            plant = (plant["name"], build(reg, parts.space, parts.world, **options))
+        except PluginError as err:
+            if isinstance(err.__cause__, ImportError):
+                return  # an optional dependency: its trials fail with the install hint
+            raise loc.error(i, "closed_loop.plant", f"{err} (in the cell {cell.label})") from None
     try:
         check_parts(
             parts.world,
             parts.simulator,
             cell.world.name if cell.world else None,
             cell.simulator.name,
+            plant,
         )
     except ClosedLoopError as err:
         raise loc.error(i, err.key, f"{err} (in the cell {cell.label})") from None
