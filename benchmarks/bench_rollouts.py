@@ -12,6 +12,14 @@ Prints, for one Perlin corridor and the paper's fine space (ndim 4, ndiv 5, ±2.
 Aims (issue 3): >= 400000 rollouts/s at batch 1024 on one core; the fine table in < 3 s;
 max distance error < 1 mm. numba runs single-threaded here (no parallel loops), so every
 number is one core.
+
+Then, with the ``mujoco`` extra installed, the MuJoCo robot (``mujoco-drive``, issue 21)
+beside ``diff-drive`` on the same corridor: rollouts per second at batch 1024 for the 1.2 m
+look-ahead (ndim 4 x 0.3 m; 120 physics steps of 10 ms, one thread), without and with the
+Eq. 3 cost; the coarse table (ndiv 3, 6561 plans) by chunked direct evaluation; and a
+straight and constant-curvature plans against the exact arc, the end-point error at 1.2 m
+(tests/test_mujoco_drive.py holds these to bounds). Aim: >= 5000 MuJoCo rollouts/s.
+``--mujoco-only`` skips the first part.
 """
 
 from __future__ import annotations
@@ -68,7 +76,11 @@ def main() -> None:
     ap.add_argument("--preset", default="wide", choices=["wide", "thin"])
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--seconds", type=float, default=1.0, help="time per measurement")
+    ap.add_argument("--mujoco-only", action="store_true", help="only the MuJoCo robot")
     args = ap.parse_args()
+    if args.mujoco_only:
+        mujoco_section(args)
+        return
 
     space = ControlSpace(4, 5, -2.1, 2.1)
     t0 = time.perf_counter()
@@ -157,6 +169,68 @@ def main() -> None:
         f"inside the walls (n={walls.sum()}): max field value "
         f"{world.distance(pts[walls]).max() * 1000:.3f} mm (0 = collision)"
     )
+    mujoco_section(args)
+
+
+def mujoco_section(args) -> None:
+    """mujoco-drive beside diff-drive: rollout rate, coarse table, distance from the arcs."""
+    try:
+        from plugins.simulators.mujoco_drive import MujocoDrive
+    except ImportError as err:  # pragma: no cover - the module imports mujoco lazily
+        print(f"\nmujoco-drive: skipped ({err})")
+        return
+    try:
+        import mujoco
+    except ImportError:
+        print("\nmujoco-drive: skipped (pip install 'hillbench[mujoco]')")
+        return
+    import os
+
+    coarse = ControlSpace(4, 3, -2.1, 2.1)
+    world = PerlinCorridor(np.random.default_rng(args.seed), preset=args.preset)
+    mj, dd = MujocoDrive(coarse, world), DiffDrive(coarse, world)
+    heur = PathClearance(coarse, None, world)
+    print(
+        f"\nmujoco-drive (MuJoCo {mujoco.__version__}): {mj.steps} physics steps of "
+        f"{mj.timestep * 1000:.0f} ms per 0.3 m segment, {mj.n_points} points per path; "
+        f"load average {os.getloadavg()[0]:.1f}"
+    )
+    rng = np.random.default_rng(2)
+    batch = coarse.values(coarse.sample(rng, 1024))
+    rows = [
+        ("diff-drive rollout", lambda c: dd.rollout(c)),
+        ("mujoco-drive rollout", lambda c: mj.rollout(c)),
+        ("diff-drive rollout + Eq. 3", lambda c: heur.cost(dd.rollout(c))),
+        ("mujoco-drive rollout + Eq. 3", lambda c: heur.cost(mj.rollout(c))),
+    ]
+    rates = {name: rate(fn, batch, args.seconds) for name, fn in rows}
+    base = rates["mujoco-drive rollout"]
+    print(f"{'batch 1024, 1.2 m look-ahead':<30} {'rollouts/s':>12} {'vs mujoco':>10}")
+    for name, r in rates.items():
+        print(f"{name:<30} {r:>12,.0f} {r / base:>9,.1f}x")
+    every = coarse.unflat(np.arange(coarse.n_config))
+    t0 = time.perf_counter()
+    table = heur.cost(mj.rollout(coarse.values(every)))
+    t_mj = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    exact = heur.tabulate(coarse, dd)
+    t_dd = time.perf_counter() - t0
+    print(
+        f"coarse table ({coarse.n_config} plans): mujoco-drive {t_mj:.2f} s, diff-drive "
+        f"{t_dd * 1000:.1f} ms (fast path); same argmin: "
+        f"{int(np.argmin(table)) == int(np.argmin(exact))}, minima {table.min():.4f} vs "
+        f"{exact.min():.4f}"
+    )
+    print(f"{'plan':<28} {'mujoco end':>20} {'exact arc end':>20} {'error at 1.2 m':>15}")
+    for k in (0.0, 0.525, 1.05, 2.1, -2.1):
+        plan = np.full((1, 4), k)
+        a = mj.rollout(plan).positions[0, -1] - world.start[:2]
+        b = dd.rollout(plan).positions[0, -1] - world.start[:2]
+        label = "straight" if k == 0 else f"constant curvature {k:+.3f}"
+        print(
+            f"{label:<28} {f'({a[0]:.4f}, {a[1]:.4f})':>20} {f'({b[0]:.4f}, {b[1]:.4f})':>20} "
+            f"{np.linalg.norm(a - b) * 1000:>12.1f} mm"
+        )
 
 
 if __name__ == "__main__":
