@@ -60,13 +60,14 @@ def naive_costs(world, controls: np.ndarray, seg: float = 0.3, spacing: float = 
     return out
 
 
-def rate(fn, batch: np.ndarray, seconds: float) -> float:
+def rate(fn, batch: np.ndarray, seconds: float, clock=time.perf_counter) -> float:
+    """Rows per second of ``fn(batch)`` over at least ``seconds`` of ``clock``."""
     fn(batch[:1])  # warm (compiled kernels, caches)
-    n, t0 = 0, time.perf_counter()
+    n, t0 = 0, clock()
     while True:
         fn(batch)
         n += len(batch)
-        dt = time.perf_counter() - t0
+        dt = clock() - t0
         if dt >= seconds:
             return n / dt
 
@@ -203,11 +204,16 @@ def mujoco_section(args) -> None:
         ("diff-drive rollout + Eq. 3", lambda c: heur.cost(dd.rollout(c))),
         ("mujoco-drive rollout + Eq. 3", lambda c: heur.cost(mj.rollout(c))),
     ]
+    # wall time, and this process's CPU time: under load the second is the one-core rate
     rates = {name: rate(fn, batch, args.seconds) for name, fn in rows}
+    cpu = {name: rate(fn, batch, args.seconds, time.process_time) for name, fn in rows}
     base = rates["mujoco-drive rollout"]
-    print(f"{'batch 1024, 1.2 m look-ahead':<30} {'rollouts/s':>12} {'vs mujoco':>10}")
+    print(
+        f"{'batch 1024, 1.2 m look-ahead':<30} {'rollouts/s':>12} {'vs mujoco':>10} "
+        f"{'per CPU-second':>15}"
+    )
     for name, r in rates.items():
-        print(f"{name:<30} {r:>12,.0f} {r / base:>9,.1f}x")
+        print(f"{name:<30} {r:>12,.0f} {r / base:>9,.1f}x {cpu[name]:>15,.0f}")
     every = coarse.unflat(np.arange(coarse.n_config))
     t0 = time.perf_counter()
     table = heur.cost(mj.rollout(coarse.values(every)))
