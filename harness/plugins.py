@@ -175,6 +175,9 @@ class Registry:
         factory = self.get("searcher", spec.searcher.name).factory
         if cell.exact_for(factory, ControlSpace(**cell.space).n_config):
             code["run_length"] = "exact"  # computed, not simulated: other numbers, other key
+        plant = (cell.closed_loop or {}).get("plant")
+        if plant is not None:  # a closed loop driven on another simulator: its code too
+            code["plant"] = self.fingerprint("simulator", plant["name"])
         return code
 
     def trial_identity(self, spec) -> str:
