@@ -11,6 +11,7 @@ cell, since a redrawn bar turns a log into noise. ``quiet`` prints nothing.
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 from collections import OrderedDict
@@ -18,6 +19,31 @@ from dataclasses import dataclass
 from typing import IO, Any
 
 from harness.estimate import WorkModel, duration
+
+
+def process_start() -> float:
+    """When this process started, on the :func:`time.monotonic` clock: the one clock a run's
+    lines count from (the progress's elapsed time, the closing line's total).
+
+    Read from ``/proc`` where there is one (Python's own start-up and imports included), else
+    the first call's time."""
+    global _START
+    if _START is None:
+        _START = time.monotonic()
+        try:
+            with open("/proc/self/stat") as f:
+                fields = f.read().rsplit(")", 1)[1].split()
+            with open("/proc/uptime") as f:
+                uptime = float(f.read().split()[0])
+            age = uptime - int(fields[19]) / os.sysconf("SC_CLK_TCK")
+            if 0 <= age < 86400 * 365:
+                _START -= age
+        except (OSError, ValueError, IndexError, AttributeError):
+            pass
+    return _START
+
+
+_START: float | None = None
 
 MODES = ("auto", "rich", "plain", "quiet")
 MAX_CELL_BARS = 6  # cells shown at once; the rest wait hidden until they advance
@@ -45,8 +71,14 @@ class SuiteProgress:
     """Counts finished trials; ``advance`` after each one, ``close`` at the end."""
 
     def __init__(
-        self, mode: str = "auto", stream: IO[str] | None = None, plain_every: float = 10.0
+        self,
+        mode: str = "auto",
+        stream: IO[str] | None = None,
+        plain_every: float = 10.0,
+        t0: float | None = None,
     ) -> None:
+        """``t0``: the clock's zero (:func:`time.monotonic`), default now; ``hillbench run``
+        passes :func:`process_start`, so that its elapsed times and its closing line agree."""
         if mode not in MODES:
             raise ValueError(f"progress mode must be one of {MODES}, got {mode!r}")
         self.stream = stream or sys.stdout
@@ -54,8 +86,9 @@ class SuiteProgress:
             mode = "rich" if getattr(self.stream, "isatty", lambda: False)() else "plain"
         self.mode = mode
         self.plain_every = plain_every
-        self.t0 = time.monotonic()
-        self._last_line = self.t0
+        self.t0 = time.monotonic() if t0 is None else t0
+        self._last_line = time.monotonic()
+        self._trials_t0: float | None = None  # when the first suite was added: trials start
         self.suites: dict[str, _Count] = {}
         self.cells: dict[tuple[str, Any], _Count] = {}
         self._active: OrderedDict[tuple[str, Any], None] = OrderedDict()
@@ -72,9 +105,14 @@ class SuiteProgress:
             Progress,
             ProgressColumn,
             TextColumn,
-            TimeElapsedColumn,
         )
         from rich.text import Text
+
+        zero = self.t0
+
+        class ElapsedColumn(ProgressColumn):  # the run's clock, not the bar's
+            def render(self, task) -> Text:
+                return Text(_duration(time.monotonic() - zero), style="progress.elapsed")
 
         class RateColumn(ProgressColumn):
             def render(self, task) -> Text:
@@ -88,7 +126,7 @@ class SuiteProgress:
             BarColumn(),
             MofNCompleteColumn(),
             RateColumn(),
-            TimeElapsedColumn(),
+            ElapsedColumn(),
             TextColumn("ETA {task.fields[eta]}"),
             console=Console(file=self.stream),
             transient=False,
@@ -102,6 +140,8 @@ class SuiteProgress:
         self, name: str, total: int, done: int, cells: dict[Any, tuple[str, int, int]]
     ) -> None:
         """A suite: ``total`` trials, ``done`` stored; ``cells``: key -> (label, total, done)."""
+        if self._trials_t0 is None:
+            self._trials_t0 = time.monotonic()
         self.suites[name] = s = _Count(name, total, done, done)
         for key, (label, ctotal, cdone) in cells.items():
             self.cells[(name, key)] = _Count(label, ctotal, cdone, cdone)
@@ -147,8 +187,7 @@ class SuiteProgress:
         if self.work is not None:
             return duration(self.work.seconds_left(suite))
         new = s.done - s.start_done
-        elapsed = max(time.monotonic() - self.t0, 1e-9)
-        return _duration(left / (new / elapsed)) if new else "?"
+        return _duration(left / (new / self._trials_elapsed())) if new else "?"
 
     def tick(self) -> None:
         """Nothing finished for a while: a plain line says the run is alive (rich redraws)."""
@@ -183,7 +222,7 @@ class SuiteProgress:
         s = self.suites[suite]
         elapsed = max(time.monotonic() - self.t0, 1e-9)
         new = s.done - s.start_done
-        rate = new / elapsed
+        rate = new / self._trials_elapsed()
         pct = 100.0 * s.done / s.total if s.total else 100.0
         eta = self.eta(suite)
         tail = eta if eta == "done" else f"ETA {eta}"
@@ -191,6 +230,11 @@ class SuiteProgress:
             f"{suite}: {s.done}/{s.total} trials ({pct:.0f}%), {rate:.1f} trials/s, "
             f"elapsed {_duration(elapsed)}, {tail}"
         )
+
+    def _trials_elapsed(self) -> float:
+        """Seconds since the trials began (the rate counts from there, not from start-up)."""
+        start = self._trials_t0 if self._trials_t0 is not None else self.t0
+        return max(time.monotonic() - start, 1e-9)
 
     def log(self, message: str) -> None:
         """A line above the bars (or a plain line); nothing when quiet."""

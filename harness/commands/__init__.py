@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import argparse
+
 from harness.store import DEFAULT_DB, ResultsStore, StoreError
 
 
@@ -23,3 +25,18 @@ def nothing_stored(db, store: ResultsStore, suites: list[str], what: str) -> Sto
             f"{db}: no trials to {what} for suite(s) {', '.join(suites)} (stored suites: {known})"
         )
     return StoreError(f"{db}: no trials to {what}; run `hillbench run --db {db}` first")
+
+
+def at_least(least: int):
+    """An argparse type: an integer >= ``least`` (a bad value is the flag's fault)."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+        if value < least:
+            raise argparse.ArgumentTypeError(f"must be an integer >= {least}, got {value}")
+        return value
+
+    return parse

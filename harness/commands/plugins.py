@@ -27,17 +27,23 @@ def add_parser(sub) -> None:
         action="append",
         default=[],
         metavar="NAME",
-        help="with --check: check only these names (repeatable)",
+        help="list (with --check: check) only these names (repeatable)",
     )
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
     registry = load_registry(args.plugin)
+    only = getattr(args, "only", [])
     if getattr(args, "check", False):
-        return check(registry, getattr(args, "only", []))
+        return check(registry, only)
+    regs = [r for r in registry.all() if not only or r.name in only]
+    unknown = _unknown(registry, only)
+    if unknown:
+        print(f"hillbench: error: --only names no plugin {', '.join(unknown)}", file=sys.stderr)
+        return 2
     rows = [("kind", "name", "plugin", "distribution", "version", "description")]
-    for reg in registry.all():
+    for reg in regs:
         rows.append(
             (
                 reg.kind,
@@ -54,12 +60,16 @@ def run(args) -> int:
     return 0
 
 
+def _unknown(registry, only: list[str]) -> list[str]:
+    return sorted(set(only) - {r.name for r in registry.all()})
+
+
 def check(registry, only: list[str]) -> int:
     """Run the contract on each registration; print one verdict per plugin name."""
     from harness.testing import ContractSkipped, run_contract
 
     regs = [r for r in registry.all() if not only or r.name in only]
-    unknown = sorted(set(only) - {r.name for r in regs})
+    unknown = _unknown(registry, only)
     if unknown:
         print(f"hillbench: error: --only names no plugin {', '.join(unknown)}", file=sys.stderr)
         return 2

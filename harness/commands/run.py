@@ -7,18 +7,31 @@ module reads the flags, shows progress, prints the tables and writes the report.
 
 from __future__ import annotations
 
-import argparse
 import signal
 import sys
+import time
 from pathlib import Path
 
 from harness import __version__
+from harness.commands import at_least
 from harness.errors import OK, TRIAL_FAILED, HillbenchError
-from harness.estimate import WorkModel, estimate_suites
+from harness.estimate import (
+    CALIBRATION_S,
+    EstimateCache,
+    TimedTables,
+    WorkModel,
+    calibrate,
+    duration,
+    from_cache,
+    load_note,
+    report_seconds,
+    summarize_suites,
+    uncached,
+)
 from harness.executors import EXECUTORS
 from harness.plugins import load_registry
 from harness.pool import STOP, TrialTimedOut, WorkerDied, request_stop, run_isolated
-from harness.progress import SuiteProgress
+from harness.progress import SuiteProgress, process_start
 from harness.records import record, write_records
 from harness.scenario import ScenarioError, load_suite
 from harness.specs import cell_label
@@ -35,21 +48,6 @@ class RunError(HillbenchError):
     """A bad combination of options; the message says the fix."""
 
 
-def _at_least(least: int):
-    """An argparse type: an integer >= ``least`` (a bad value is the flag's fault)."""
-
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-        if value < least:
-            raise argparse.ArgumentTypeError(f"must be an integer >= {least}, got {value}")
-        return value
-
-    return parse
-
-
 def add_parser(sub) -> None:
     p = sub.add_parser(
         "run",
@@ -59,9 +57,9 @@ def add_parser(sub) -> None:
     )
     p.add_argument("files", nargs="*", metavar="FILE", help="scenario TOML files")
     p.add_argument(
-        "--trials", type=_at_least(1), metavar="N", help="trials per cell (overrides the file)"
+        "--trials", type=at_least(1), metavar="N", help="trials per cell (overrides the file)"
     )
-    p.add_argument("--seed", type=_at_least(0), metavar="S", help="suite seed (overrides the file)")
+    p.add_argument("--seed", type=at_least(0), metavar="S", help="suite seed (overrides the file)")
     p.add_argument(
         "--trial-timeout",
         type=float,
@@ -79,7 +77,7 @@ def add_parser(sub) -> None:
         default="process",
         help="where trials run (default: process, one worker per core)",
     )
-    p.add_argument("--jobs", type=_at_least(1), metavar="N", help="workers (default: one per core)")
+    p.add_argument("--jobs", type=at_least(1), metavar="N", help="workers (default: one per core)")
     p.add_argument(
         "--dask-scheduler",
         metavar="ADDRESS|local",
@@ -154,7 +152,7 @@ def run(args) -> int:
         if policy is not None:  # before the run is begun: a viewer that cannot start is
             policy.start()  # bad input (ViewerError, exit 2), never a run stored as error
         previous = _terminate_as_interrupt()
-        progress = SuiteProgress("quiet" if args.quiet else "auto")
+        progress = SuiteProgress("quiet" if args.quiet else "auto", t0=process_start())
         try:
             done = run_suites(
                 suites,
@@ -175,14 +173,18 @@ def run(args) -> int:
         if args.jsonl:
             write_records(args.jsonl, [record(t) for t in _all(done)], "jsonl")
         report_paths = None
+        t_report = time.monotonic()
         if not args.no_report:
             from harness.report import build_report
 
             report_paths = build_report(store, out_dir, suites=[s.name for s in suites])
+        report_s = time.monotonic() - t_report
     say("")
+    total = time.monotonic() - process_start()
     say(
-        f"ran {done.ran} trials in {done.wall_s:.1f} s ({done.failed_now} failed); "
-        f"{done.plan.resumed} resumed from the store"
+        f"ran {done.ran} trials ({done.failed_now} failed; {done.plan.resumed} resumed from the "
+        f"store) in {total:.1f} s: {max(0.0, total - done.wall_s - report_s):.1f} s start-up "
+        f"and calibration, {done.wall_s:.1f} s of trials, {report_s:.1f} s report"
     )
     say(f"results:    {db_path}  (hillbench export --db {db_path} --format csv)")
     if args.jsonl:
@@ -276,34 +278,68 @@ def _start(args, registry, suites, store, plan, executor, progress) -> None:
     say(_header(suites, store, plan, executor))
     if not plan.pending or args.no_estimate:
         return
-
     specs = [item.spec for item in plan.pending]
-    # the pilots run plugin code: in a worker process of their own, so that a plugin that
-    # crashes or hangs costs the estimate, not the run (its trials then fail in the pool)
-    limits = [s.cell.trial_timeout for s in specs if s.cell.trial_timeout]
-    limit = min([ESTIMATE_TIMEOUT_S, *(2 * t for t in limits[:1] and [max(limits)])])
-    try:
-        estimates, groups = run_isolated(_estimate, (tuple(registry.modules), specs), limit)
-    except (WorkerDied, TrialTimedOut, RuntimeError) as err:
-        say(f"estimate: skipped (the pilot trials failed: {err})", flush=True)
-        return
+    cache = EstimateCache()
+    cal = from_cache(specs, registry, cache)  # resumed: nothing to pilot, no process to start
+    startup = cache.get_fixed("startup")
+    if cal is None or startup is None:
+        n = uncached(specs, registry, cache)
+        say(
+            f"estimate: calibrating {n} searcher-and-cell group{'s' if n != 1 else ''} here "
+            f"(at most ~{CALIBRATION_S:.0f} s; --no-estimate skips this)",
+            flush=True,
+        )
+        # the pilots run plugin code: in a worker process of their own, so that a plugin that
+        # crashes or hangs costs the estimate, not the run (its trials then fail in the pool)
+        limits = [s.cell.trial_timeout for s in specs if s.cell.trial_timeout]
+        limit = min([ESTIMATE_TIMEOUT_S, *(2 * t for t in limits[:1] and [max(limits)])])
+        try:
+            cal, startup = run_isolated(
+                _estimate, (tuple(registry.modules), specs, time.monotonic()), limit
+            )
+        except (WorkerDied, TrialTimedOut, RuntimeError) as err:
+            say(f"estimate: skipped (the pilot trials failed: {err})", flush=True)
+            return
+        cache.put_fixed(startup=startup)
+    worker_start = startup + cal.warmup_s
+    estimates = summarize_suites(specs, cal)
+    jobs = executor.jobs
+    if len(estimates) == 1:
+        say(f"estimate: {estimates[0].line(jobs, worker_start)}", flush=True)
+    else:
+        for estimate in estimates:
+            say(f"estimate: {estimate.line(jobs)}", flush=True)
+        trials = sum(e.trial_wall(jobs) for e in estimates)
+        report = report_seconds(sum(e.scenarios for e in estimates))
+        say(
+            f"estimate: in all ~{duration(trials)} of trials + ~{duration(worker_start)} worker "
+            f"start-up + ~{duration(report)} report = ~{duration(trials + worker_start + report)} "
+            f"from now",
+            flush=True,
+        )
     for estimate in estimates:
-        say(f"estimate: {estimate.line(executor.jobs)}", flush=True)
-    progress.set_work(WorkModel(specs, groups, executor.jobs))
+        for failure in estimate.failed:
+            say(f"estimate: warning: {failure}", flush=True)
+    note = load_note(jobs)
+    if note:
+        say(f"estimate: {note}", flush=True)
+    progress.set_work(WorkModel(specs, cal.groups, jobs))
 
 
 #: the time-estimate's pilot trials are given up after this long
 ESTIMATE_TIMEOUT_S = 120.0
 
 
-def _estimate(plugins: tuple[str, ...], specs):
-    """The pilots, in the worker process :func:`harness.pool.run_isolated` starts."""
+def _estimate(plugins: tuple[str, ...], specs, called: float):
+    """The pilots, in the worker process :func:`harness.pool.run_isolated` starts; also how
+    long a worker takes to start (this process's start and its plugins' loading)."""
     from harness.executors import _registry
-    from harness.tables import Tables
 
-    # the workers' table cache: what the pilots tabulate, the trials then load; one pilot
-    # per searcher and cell keeps this short; the ETA then corrects itself as trials finish
-    return estimate_suites(specs, _registry(plugins), Tables(), pilots=1)
+    registry = _registry(plugins)
+    startup = time.monotonic() - called
+    # the workers' table cache: what the pilots tabulate, the trials then load
+    cal = calibrate(specs, registry, TimedTables(), cache=EstimateCache())
+    return cal, startup
 
 
 def _header(suites, store, plan, executor) -> str:

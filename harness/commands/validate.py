@@ -4,11 +4,15 @@ from __future__ import annotations
 
 import sys
 
-from harness.errors import BAD_INPUT, OK
-from harness.estimate import estimate_suites
+from harness.commands import at_least
+from harness.errors import BAD_INPUT, OK, TRIAL_FAILED
+from harness.estimate import EstimateCache, estimate_suites, load_note
 from harness.executors import default_jobs
 from harness.plugins import load_registry
 from harness.scenario import ScenarioError, load_suite
+
+#: a worker's start-up (process and plugins), when no run here has measured it yet
+STARTUP_S = 3.0
 
 
 def add_parser(sub) -> None:
@@ -21,7 +25,7 @@ def add_parser(sub) -> None:
     )
     p.add_argument(
         "--jobs",
-        type=int,
+        type=at_least(1),
         default=None,
         metavar="N",
         help="workers to estimate for (default: cores)",
@@ -31,7 +35,8 @@ def add_parser(sub) -> None:
 
 def run(args) -> int:
     registry = load_registry(args.plugin)
-    bad = 0
+    bad = failed = 0
+    jobs = args.jobs or default_jobs()
     for path in args.files:
         try:
             suite = load_suite(path, registry)
@@ -39,12 +44,28 @@ def run(args) -> int:
             print(f"hillbench: error: {err}", file=sys.stderr)
             bad += 1
             continue
-        n_trials = len(suite.trial_specs())
-        print(f"{path}: ok: suite {suite.name!r}, {len(suite.cells)} cells, {n_trials} trials")
+        specs = suite.trial_specs()
+        print(f"{path}: ok: suite {suite.name!r}, {len(suite.cells)} cells, {len(specs)} trials")
         if not args.no_estimate:
-            from harness.tables import Tables
+            from harness.estimate import TimedTables
 
-            # pilots keep their tables in memory: validating writes nothing
-            (estimate,), _ = estimate_suites(suite.trial_specs(), registry, Tables(cache_dir=False))
-            print(f"  estimate: {estimate.line(args.jobs or default_jobs())}", flush=True)
-    return BAD_INPUT if bad else OK
+            say = lambda text: print(f"  estimate: {text}", flush=True)  # noqa: E731
+            # pilots keep their tables in memory and read the estimate cache only:
+            # validating writes nothing
+            (estimate,), cal = estimate_suites(
+                specs,
+                registry,
+                TimedTables(cache_dir=False),
+                cache=EstimateCache(write=False),
+                say=say,
+            )
+            say(estimate.line(jobs, cal.warmup_s + STARTUP_S))
+            for failure in estimate.failed:
+                say(f"warning: {failure}")
+                failed += 1
+            note = load_note(jobs, own=1.0)
+            if note:
+                say(note)
+    if bad:
+        return BAD_INPUT
+    return TRIAL_FAILED if failed else OK
