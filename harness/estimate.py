@@ -360,7 +360,7 @@ def _two_factor(known: dict[GroupKey, GroupEstimate], key: GroupKey, value) -> f
     logs = {k: math.log(max(value(e), 1e-12)) for k, e in known.items()}
     cell = {k[2]: 0.0 for k in logs}
     searcher = {k[3]: 0.0 for k in logs}
-    for _ in range(10):
+    for _ in range(50):
         for c in cell:
             vals = [v - searcher[k[3]] for k, v in logs.items() if k[2] == c]
             cell[c] = sum(vals) / len(vals)

@@ -7,9 +7,18 @@ import re
 
 import pytest
 
+import harness.estimate as estimate_module
 from harness import Component, load_registry
 from harness.cli import main
-from harness.estimate import GroupEstimate, WorkModel, calibrate, group_of, summarize
+from harness.estimate import (
+    EstimateCache,
+    GroupEstimate,
+    WorkModel,
+    calibrate,
+    group_of,
+    load_note,
+    summarize,
+)
 from harness.progress import SuiteProgress
 from harness.results import TrialResult
 from harness.specs import CellSpec, Target, TrialSpec
@@ -21,14 +30,20 @@ def registry():
     return load_registry()
 
 
-def _cell(budget, ndim=2, ndiv=4, targets=(0.0,)):
+@pytest.fixture(autouse=True)
+def _own_cache(tmp_path, monkeypatch):
+    """Every test has its own estimate and table cache: nothing carries over."""
+    monkeypatch.setenv("HILLBENCH_CACHE", str(tmp_path / "cache"))
+
+
+def _cell(budget, ndim=2, ndiv=4, targets=(0.0,), f=6.0, scenario="sc"):
     return CellSpec(
         suite="s",
-        scenario="sc",
-        cell={},
+        scenario=scenario,
+        cell={"heuristic.f": f},
         space={"ndim": ndim, "ndiv": ndiv},
         simulator=Component("identity"),
-        heuristic=Component("bowl-cosine", {"f": 6.0}),
+        heuristic=Component("bowl-cosine", {"f": f}),
         world=None,
         targets=tuple(Target(t) for t in targets),
         budget=budget,
@@ -38,32 +53,109 @@ def _cell(budget, ndim=2, ndiv=4, targets=(0.0,)):
 def test_pilots_that_finish_measure_their_trials_exactly(registry):
     cell = _cell(budget=10_000)
     specs = [TrialSpec(cell, Component(n), i, 3) for n in ("rrhc", "random") for i in range(5)]
-    estimates = calibrate(specs, registry, pilots=3, group_seconds=60.0)
+    cal = calibrate(specs, registry)
     for name in ("rrhc", "random"):
-        real = [
-            run_trial(TrialSpec(cell, Component(name), i, 3), registry).cycles for i in range(3)
-        ]
-        est = estimates[("s", "sc", cell.label, name)]
-        assert est.cycles == pytest.approx(sum(real) / 3)  # the same three trials
-        assert est.capped == 0.0 and est.seconds > 0
+        real = run_trial(TrialSpec(cell, Component(name), 0, 3), registry).cycles
+        est = cal.groups[("s", "sc", cell.label, name)]
+        assert est.cycles == real  # the group's lowest trial, run to its end
+        assert est.capped == 0.0 and est.seconds > 0 and est.source == "pilot"
+    assert cal.piloted == 2 and cal.borrowed == 0
 
 
 def test_a_capped_pilot_is_extrapolated_and_says_so(registry):
-    cell = _cell(budget=3_000_000, ndim=5, ndiv=6, targets=(-1.0,))  # unreachable
+    cell = _cell(budget=3_000_000_000, ndim=5, ndiv=6, targets=(-1.0,))  # unreachable
     spec = TrialSpec(cell, Component("random"), 0, 3)
-    (est,) = calibrate([spec], registry, pilot_cycles=20_000).values()
-    assert est.capped == 1.0 and est.cycles == 3_000_000
+    (est,) = calibrate([spec], registry, budget_s=0.5).groups.values()
+    assert est.capped == 1.0 and est.cycles == 3_000_000_000
     line = summarize("s", [spec] * 4, {group_of(spec): est}, 1.0).line(2)
-    assert re.match(
-        r"s: 4 trials to run, ~1.2e\+07 cycles, ~.+ on 2 idle workers \(calibrated", line
-    )
+    assert re.match(r"s: 4 trials to run, ~1.2e\+10 cycles: ~.+ of trials on 2 idle workers", line)
     assert "100% of it extrapolated from pilots cut short, at random search's pace" in line
     # a reachable target: random search's n_config / K, here K = 1 of 65**3 = 274,625
     cell = _cell(budget=3_000_000, ndim=3, ndiv=6, targets=(0.0,))
     spec = TrialSpec(cell, Component("grid-refinement", {"batch": 1000}), 0, 3)
-    (est,) = calibrate([spec], registry, pilot_cycles=1000).values()
+    (est,) = calibrate([spec], registry, budget_s=0.05).groups.values()
     if est.capped:  # (unless the grid found d within the pilots)
         assert est.cycles == 274_625
+
+
+def test_the_calibration_is_bounded_and_borrows_for_what_it_did_not_reach(registry):
+    cells = [_cell(budget=20_000, f=f) for f in (2.0, 4.0, 6.0, 8.0)]
+    specs = [TrialSpec(c, Component(n), 0, 3) for c in cells for n in ("rrhc", "random")]
+    cal = calibrate(specs, registry, budget_s=0.0)  # no time at all: nothing piloted
+    assert cal.piloted == 0 and cal.borrowed == 8
+    est = summarize("s", specs, cal.groups, cal.seconds)
+    assert "8 of 8 searcher-and-cell groups not piloted in the time allowed" in est.line(2)
+    # a group not piloted borrows its cell's and its searcher's effects from the others
+    known = {
+        ("s", "sc", "a", "x"): GroupEstimate(10, 1.0, 0),
+        ("s", "sc", "a", "y"): GroupEstimate(10, 10.0, 0),
+        ("s", "sc", "b", "x"): GroupEstimate(10, 2.0, 0),
+    }
+    borrowed = estimate_module._borrow(("s", "sc", "b", "y"), known)
+    assert borrowed.seconds == pytest.approx(20.0, rel=1e-3) and borrowed.source == "borrowed"
+
+
+def _counting(monkeypatch, fail_after: int | None = None) -> list:
+    """Count the pilot trials run; raise KeyboardInterrupt (a kill) after ``fail_after``."""
+    calls: list = []
+    real = run_trial  # the harness's, not an earlier wrapper
+
+    def run(spec, registry, tables=None):
+        if fail_after is not None and len(calls) >= fail_after:
+            raise KeyboardInterrupt
+        calls.append(spec)
+        return real(spec, registry, tables=tables)
+
+    monkeypatch.setattr(estimate_module, "run_trial", run)
+    return calls
+
+
+def test_a_cached_calibration_pilots_nothing_and_an_interrupted_one_keeps_its_groups(
+    registry, monkeypatch, tmp_path
+):
+    cells = [_cell(budget=5_000, f=f) for f in (2.0, 4.0, 6.0)]
+    specs = [TrialSpec(c, Component(n), i, 3) for c in cells for n in ("rrhc", "random")
+             for i in range(3)]  # fmt: skip
+    cache = EstimateCache(tmp_path / "est")
+    calls = _counting(monkeypatch, fail_after=4)  # killed after 4 pilot trials
+    with pytest.raises(KeyboardInterrupt):
+        calibrate(specs, registry, cache=cache)
+    kept = len(list((tmp_path / "est").glob("*.json")))
+    assert kept >= 2  # the groups piloted before the kill are on disk
+    calls = _counting(monkeypatch)
+    first = calibrate(specs, registry, cache=cache)  # the rest only
+    assert first.cached == kept and first.piloted == 6 - kept
+    calls = _counting(monkeypatch)
+    again = calibrate(specs, registry, cache=cache)  # the same plan: nothing to pilot
+    assert calls == [] and again.cached == 6 and again.piloted == 0
+    for key, est in first.groups.items():
+        assert again.groups[key].seconds == est.seconds and again.groups[key].source == "cache"
+    # other code or options are another identity: piloted afresh
+    other = [TrialSpec(c, Component("rrhc", {"memory": True}), 0, 3) for c in cells]
+    calls = _counting(monkeypatch)
+    assert calibrate(other, registry, cache=cache).piloted == 3 and calls
+    # a read-only cache (validate) reads but writes nothing
+    ro = EstimateCache(tmp_path / "ro", write=False)
+    calibrate(specs[:1], registry, cache=ro)
+    assert not (tmp_path / "ro").exists()
+
+
+def test_a_drive_cut_short_is_extrapolated_to_the_corridor_end():
+    loop = {"cycles_per_step": 10, "execute_segments": 1, "max_steps": 40}
+    cell = CellSpec(
+        suite="s", scenario="d", cell={}, space={"ndim": 4, "ndiv": 3},
+        simulator=Component("diff-drive"), heuristic=Component("path-clearance"),
+        world=Component("perlin-corridor"), targets=(), budget=400, closed_loop=loop,
+    )  # fmt: skip
+    spec = TrialSpec(cell, Component("rrhc"), 0, 0)
+    result = _result(spec, 1.0)
+    result.drive = {"steps": 3, "progress": 0.9, "end": 6.0, "stop": "max_steps"}
+    assert estimate_module._expected_steps(spec, result) == 20  # 0.3 m a step to 6 m
+    result.drive["progress"] = 0.1  # slower than the step limit allows: the limit
+    assert estimate_module._expected_steps(spec, result) == 40
+    assert not estimate_module._finished_under(spec, result, 3)
+    result.drive["stop"] = "collision"  # ended under the cap: measured exactly
+    assert estimate_module._finished_under(spec, result, 3)
 
 
 def _result(spec, wall):
@@ -92,47 +184,115 @@ def test_the_work_left_follows_the_finished_trials_not_their_count():
     assert work.seconds_left() == pytest.approx(9 * 50.0 / 2)
 
 
-def test_progress_shows_the_work_model_eta():
+def test_groups_not_yet_measured_are_scaled_as_the_measured_ones_came_out():
+    cell = _cell(100)
+    first = [TrialSpec(cell, Component("rrhc"), i, 0) for i in range(4)]
+    later = [TrialSpec(cell, Component("random"), i, 0) for i in range(4)]
+    prior = {group_of(first[0]): GroupEstimate(1, 1.0, 0), group_of(later[0]): GroupEstimate(1, 5.0, 0)}  # fmt: skip
+    now = [0.0]
+    work = WorkModel(first + later, prior, workers=1, clock=lambda: now[0])
+    for spec in first:  # a busy machine: every trial took 3x its estimate
+        work.finished(spec, _result(spec, 3.0))
+    now[0] = 12.0
+    assert work.scale() == pytest.approx(3.0)
+    assert work.seconds_left() == pytest.approx(4 * 5.0 * 3.0)  # not 4 x 5 s
+
+
+def test_progress_shows_the_work_model_eta_on_the_run_clock():
     cell = _cell(100)
     specs = [TrialSpec(cell, Component("rrhc"), i, 0) for i in range(3)]
     out = io.StringIO()
-    p = SuiteProgress("plain", stream=out, plain_every=0)
+    import time
+
+    p = SuiteProgress("plain", stream=out, plain_every=0, t0=time.monotonic() - 100)
     p.add_suite("s", 3, 0, {"c": ("c", 3, 0)})
     prior = {group_of(specs[0]): GroupEstimate(1, 300.0, 0)}
     p.set_work(WorkModel(specs, prior, workers=1, clock=lambda: 600.0 if p.work else 0.0))
     p.finished(specs[0], _result(specs[0], 600.0))
     p.advance("s", "c")
-    assert out.getvalue().splitlines()[-1].endswith("ETA 20 min")  # 2 trials x 600 s, 1 worker
+    last = out.getvalue().splitlines()[-1]
+    assert last.endswith("ETA 20 min")  # 2 trials x 600 s, 1 worker
+    assert "elapsed 1m40s" in last  # counted from the clock's zero (the process's start)
 
 
-def _scenario(tmp_path):
+def test_load_note_says_how_busy_the_machine_is(monkeypatch):
+    monkeypatch.setattr(estimate_module.os, "getloadavg", lambda: (0.1, 0.1, 0.1))
+    monkeypatch.setattr(estimate_module.os, "sched_getaffinity", lambda pid: {0, 1})
+    assert load_note(2) == ""
+    monkeypatch.setattr(estimate_module.os, "getloadavg", lambda: (6.0, 5.0, 4.0))
+    note = load_note(2)
+    assert "load average 6.0 on 2 cores" in note and "assumes idle workers" in note
+    assert "~4.0x as long" in note  # 6 others + 2 workers on 2 cores
+
+
+def _scenario(tmp_path, searchers='["rrhc"]', name="est"):
     scenario = tmp_path / "s.toml"
     scenario.write_text(
-        '[suite]\nname = "est"\ntrials = 2\n\n[[scenario]]\nname = "b"\n'
+        f'[suite]\nname = "{name}"\ntrials = 2\n\n[[scenario]]\nname = "b"\n'
         'space = { ndim = 2, ndiv = 3 }\nsimulator = "identity"\n'
-        'heuristic = "bowl-cosine"\ntargets = [0.0]\nbudget = 1000\nsearchers = ["rrhc"]\n'
+        f'heuristic = "bowl-cosine"\ntargets = [0.0]\nbudget = 1000\nsearchers = {searchers}\n'
     )
     return scenario
 
 
-def test_validate_prints_the_estimate(tmp_path, capsys):
+def test_validate_says_what_it_does_then_prints_the_estimate(tmp_path, capsys):
     scenario = _scenario(tmp_path)
     assert main(["validate", str(scenario), "--jobs", "2"]) == 0
     out = capsys.readouterr().out
-    assert re.search(r"estimate: est: 2 trials to run, ~\d.*cycles, ~\d+ s on 2 idle workers", out)
+    assert "estimate: calibrating: piloting 1 searcher-and-cell groups here (at most ~8 s" in out
+    assert re.search(
+        r"estimate: est: 2 trials to run, ~\d.*cycles: ~\d+ s of trials on 2 idle workers "
+        r"\+ ~\d+ s worker start-up \+ ~\d+ s report = ~\d+ s from now",
+        out,
+    )
     assert main(["validate", str(scenario), "--no-estimate"]) == 0
     assert "estimate" not in capsys.readouterr().out
+    assert not (tmp_path / "cache").exists()  # validating writes nothing
 
 
-def test_run_prints_the_estimate_before_the_first_trial(tmp_path, capsys):
+def test_validate_names_a_plugin_that_fails_its_pilot(tmp_path, capsys):
+    plugin = tmp_path / "broken_searcher.py"
+    plugin.write_text(
+        "from harness import BaseSearcher, hookimpl\n\n"
+        "class Broken(BaseSearcher):\n"
+        "    def __init__(self, space, rng):\n"
+        "        raise ImportError('needs the extra: pip install broken')\n\n"
+        "@hookimpl\ndef register_searchers(register):\n    register('broken', Broken)\n"
+    )
+    scenario = _scenario(tmp_path, searchers='["rrhc", "broken"]')
+    assert main(["--plugin", str(plugin), "validate", str(scenario)]) == 1
+    out = capsys.readouterr().out
+    assert "ok: suite 'est'" in out
+    assert re.search(r"estimate: warning: searcher 'broken' in b .*pip install broken", out)
+
+
+def test_run_prints_the_estimate_before_the_first_trial_and_one_clock(tmp_path, capsys):
     scenario, db = _scenario(tmp_path), tmp_path / "r.sqlite"
     args = ["run", str(scenario), "--db", str(db), "--executor", "serial", "--record", "none"]
     assert main([*args, "--no-report"]) == 0
     out = capsys.readouterr().out.splitlines()
     header = next(i for i, line in enumerate(out) if line.startswith("hillbench "))
+    assert out[header + 1].startswith("estimate: calibrating 1 searcher-and-cell group here")
     assert re.match(
-        r"estimate: est: 2 trials to run, ~\d.*cycles, ~\d+ s on 1 idle worker \(", out[header + 1]
+        r"estimate: est: 2 trials to run, ~\d.*cycles: ~\d+ s of trials on 1 idle worker \+ "
+        r"~\d+ s worker start-up \+ ~\d+ s report = ~\d+ s from now",
+        out[header + 2],
     )
+    closing = next(line for line in out if line.startswith("ran "))
+    m = re.match(
+        r"ran 2 trials \(0 failed; 0 resumed from the store\) in ([\d.]+) s: ([\d.]+) s "
+        r"start-up and calibration, ([\d.]+) s of trials, ([\d.]+) s report$",
+        closing,
+    )
+    assert m, closing
+    total, *parts = map(float, m.groups())
+    assert sum(parts) == pytest.approx(total, abs=0.15)  # one clock: the parts add up
+    # the same plan again (a resume after more trials): the calibration is cached
+    db.unlink()
+    assert main([*args, "--no-report"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert not any("calibrating" in line for line in out)
+    assert any(line.startswith("estimate: est: 2 trials to run") for line in out)
     db.unlink()
     assert main([*args, "--no-report", "--no-estimate"]) == 0
     assert not any(line.startswith("estimate:") for line in capsys.readouterr().out.splitlines())
