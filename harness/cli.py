@@ -14,8 +14,16 @@ from harness.errors import BAD_INPUT, INTERRUPTED, PIPE_CLOSED, HillbenchError
 COMMANDS = ["run", "validate", "plugins", "export", "report", "view", "recordings"]
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse, with a bad flag told in one line (the error and where the usage is), not
+    the whole usage before it: the project's rule for bad input."""
+
+    def error(self, message: str):
+        self.exit(BAD_INPUT, f"{self.prog}: error: {message} (see `{self.prog} --help`)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="hillbench",
         description="Benchmark control-selection search algorithms (RRHC, grid refinement, ...).",
     )
@@ -76,7 +84,9 @@ def _main(argv: list[str] | None) -> int:
     try:
         return int(args.func(args) or 0)
     except HillbenchError as err:
-        print(f"hillbench: {err.kind}: {err}", file=sys.stderr)
+        # PluginError.kind names the plugin's kind (or None), not the error's
+        label = err.kind if err.kind in ("error", "interrupted") else "error"
+        print(f"hillbench: {label}: {err}", file=sys.stderr)
         return err.exit_status
     except KeyboardInterrupt:
         print("hillbench: interrupted", file=sys.stderr)

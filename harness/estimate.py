@@ -120,6 +120,10 @@ class SuiteEstimate:
     def trial_wall(self, workers: int) -> float:
         return self.seconds / max(1, workers)
 
+    def total(self, workers: int, startup_s: float) -> float:
+        """Trials, the workers' start-up and the report: the wall seconds from now."""
+        return self.trial_wall(workers) + startup_s + report_seconds(self.scenarios)
+
     def line(self, workers: int, startup_s: float | None = None) -> str:
         """``quick: 180 trials to run, ~8.4e+07 cycles: ~7 s of trials on 2 idle workers``,
         then (when ``startup_s``, the workers' start-up, is given) the fixed costs and the
@@ -133,7 +137,7 @@ class SuiteEstimate:
             report = report_seconds(self.scenarios)
             text += (
                 f" + ~{duration(startup_s)} worker start-up + ~{duration(report)} report = "
-                f"~{duration(wall + startup_s + report)} from now"
+                f"~{duration(self.total(workers, startup_s))} from now"
             )
         notes = [f"calibrated in {self.calibration_s:.1f} s"]
         share = self.bound_seconds / self.seconds if self.seconds > 0 else 0.0
@@ -642,10 +646,11 @@ def report_seconds(scenarios: int) -> float:
     return REPORT_FIXED_S + REPORT_PER_SCENARIO_S * scenarios
 
 
-def load_note(workers: int, own: float = 0.0) -> str:
+def load_note(workers: int, own: float = 0.0, seconds: float | None = None) -> str:
     """``""`` on an idle machine, else how busy it is and what that does to the estimate.
 
-    ``own``: processes of this run already counted in the load average (the calibration)."""
+    ``own``: processes of this run already counted in the load average (the calibration);
+    ``seconds``: the idle estimate, to say what the load makes of it."""
     try:
         load = os.getloadavg()[0]
         cores = len(os.sched_getaffinity(0))
@@ -658,6 +663,7 @@ def load_note(workers: int, own: float = 0.0) -> str:
     return (
         f"the machine is busy now (load average {load:.1f} on {cores} cores): this estimate "
         f"assumes idle workers; at this load expect up to ~{factor:.1f}x as long"
+        + (f" (~{duration(seconds * factor)})" if seconds is not None else "")
     )
 
 

@@ -106,8 +106,11 @@ class Registry:
             family = self._family(kind, name)
             if family is not None:
                 return family
+            close = difflib.get_close_matches(name, self.names(kind), n=1, cutoff=0.6)
+            hint = f"; did you mean {close[0]!r}?" if close else ""
             raise PluginError(
-                f"unknown {kind} {name!r}; available: {self.available(kind)}"
+                f"unknown {kind} {name!r}; available: {self.available(kind)}{hint} "
+                f"(a {kind} of your own: --plugin MODULE, or a `hillbench` entry point)"
             ) from None
 
     def _family(self, kind: str, name: str) -> Registration | None:
@@ -296,6 +299,8 @@ def _resolve_module(given: str) -> str:
     """
     if given.endswith(".py") or os.sep in given:
         path = Path(given).expanduser()
+        if path.suffix == ".py" and not path.exists():
+            raise PluginError(f"no such file (looked from {Path.cwd()})")
         if path.suffix != ".py" or not path.is_file():
             raise PluginError(f"{given!r} is not a .py file; give a module name or a file path")
         folder = str(path.resolve().parent)

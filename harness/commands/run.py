@@ -140,6 +140,11 @@ def add_parser(sub) -> None:
 def run(args) -> int:
     if args.dask_scheduler and args.executor != "dask":
         raise RunError("--dask-scheduler needs --executor dask")
+    if args.executor == "serial" and args.jobs not in (None, 1):
+        raise RunError(
+            f"--jobs {args.jobs} with --executor serial: the serial executor runs one trial at a "
+            f"time in this process; drop --jobs, or use --executor process"
+        )
     _live_mode(args)
     registry = load_registry(args.plugin)
     suites = _load_suites(args, registry)
@@ -311,16 +316,19 @@ def _start(args, registry, suites, store, plan, executor, progress) -> None:
             say(f"estimate: {estimate.line(jobs)}", flush=True)
         trials = sum(e.trial_wall(jobs) for e in estimates)
         report = report_seconds(sum(e.scenarios for e in estimates))
+        total = trials + worker_start + report
         say(
             f"estimate: in all ~{duration(trials)} of trials + ~{duration(worker_start)} worker "
-            f"start-up + ~{duration(report)} report = ~{duration(trials + worker_start + report)} "
+            f"start-up + ~{duration(report)} report = ~{duration(total)} "
             f"from now",
             flush=True,
         )
     for estimate in estimates:
         for failure in estimate.failed:
             say(f"estimate: warning: {failure}", flush=True)
-    note = load_note(jobs)
+    if len(estimates) == 1:
+        total = estimates[0].total(jobs, worker_start)
+    note = load_note(jobs, seconds=total)
     if note:
         say(f"estimate: {note}", flush=True)
     progress.set_work(WorkModel(specs, cal.groups, jobs))

@@ -6,7 +6,7 @@ import sys
 
 from harness.commands import at_least
 from harness.errors import BAD_INPUT, OK, TRIAL_FAILED
-from harness.estimate import EstimateCache, estimate_suites, load_note
+from harness.estimate import EstimateCache, TimedTables, estimate_suites, load_note
 from harness.executors import default_jobs
 from harness.plugins import load_registry
 from harness.scenario import ScenarioError, load_suite
@@ -47,23 +47,23 @@ def run(args) -> int:
         specs = suite.trial_specs()
         print(f"{path}: ok: suite {suite.name!r}, {len(suite.cells)} cells, {len(specs)} trials")
         if not args.no_estimate:
-            from harness.estimate import TimedTables
-
             say = lambda text: print(f"  estimate: {text}", flush=True)  # noqa: E731
             # pilots keep their tables in memory and read the estimate cache only:
             # validating writes nothing
+            cache = EstimateCache(write=False)
             (estimate,), cal = estimate_suites(
                 specs,
                 registry,
                 TimedTables(cache_dir=False),
-                cache=EstimateCache(write=False),
+                cache=cache,
                 say=say,
             )
-            say(estimate.line(jobs, cal.warmup_s + STARTUP_S))
+            startup = cal.warmup_s + (cache.get_fixed("startup") or STARTUP_S)
+            say(estimate.line(jobs, startup))
             for failure in estimate.failed:
                 say(f"warning: {failure}")
                 failed += 1
-            note = load_note(jobs, own=1.0)
+            note = load_note(jobs, own=1.0, seconds=estimate.total(jobs, startup))
             if note:
                 say(note)
     if bad:
