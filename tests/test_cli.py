@@ -101,3 +101,65 @@ def test_report_and_export_of_nothing_say_so_in_one_line(tmp_path, capsys, comma
     assert not (tmp_path / "out").exists()  # nothing written
     if before is not None and make not in (_empty_store, _planned_not_run):
         assert db.read_bytes() == before  # left as it was
+
+
+# ------------------------------------------------------------------ flag mistakes: one line
+
+
+@pytest.mark.parametrize(
+    "argv, says",
+    [
+        (["run", "--jobs", "0"], "hillbench run: error: argument --jobs: must be an integer >= 1"),
+        (
+            ["validate", "--jobs", "0", "scenarios/quick.toml"],
+            "hillbench validate: error: argument --jobs: must be an integer >= 1, got 0",
+        ),
+        (["run", "--bogus"], "hillbench: error: unrecognized arguments: --bogus"),
+    ],
+)
+def test_a_bad_flag_is_one_line_without_the_usage(argv, says, capsys):
+    from harness.cli import main
+
+    with pytest.raises(SystemExit) as exit_:
+        main(argv)
+    assert exit_.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(says), err
+
+
+def test_serial_with_more_than_one_job_is_refused(capsys):
+    from harness.cli import main
+
+    assert main(["run", "--executor", "serial", "--jobs", "2", "scenarios/quick.toml"]) == 2
+    err = capsys.readouterr().err
+    assert "--jobs 2 with --executor serial" in err and "--executor process" in err
+
+
+def test_plugins_only_filters_the_listing_and_refuses_unknown_names(capsys):
+    from harness.cli import main
+
+    assert main(["plugins", "--only", "rrhc"]) == 0
+    rows = capsys.readouterr().out.strip().splitlines()
+    assert len(rows) == 2 and rows[1].split()[:2] == ["searcher", "rrhc"], rows
+    assert main(["plugins", "--only", "nosuch"]) == 2
+    assert "--only names no plugin nosuch" in capsys.readouterr().err
+
+
+def test_a_missing_plugin_file_says_it_does_not_exist(tmp_path, capsys):
+    from harness.cli import main
+
+    assert main(["--plugin", str(tmp_path / "plug" / "nosuch.py"), "plugins"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("hillbench: error: cannot load plugin") and "no such file" in err, err
+    assert "not a .py file" not in err
+
+
+def test_an_unknown_searcher_suggests_the_nearest_name_and_plugin():
+    from harness import load_registry
+    from harness.plugins import PluginError
+
+    with pytest.raises(PluginError) as err:
+        load_registry().get("searcher", "rrch")
+    text = str(err.value)
+    assert text.startswith("unknown searcher 'rrch'; available: ")
+    assert "did you mean 'rrhc'?" in text and "--plugin MODULE" in text
