@@ -50,7 +50,7 @@ from typing import Any
 
 import numpy as np
 
-from harness.errors import HillbenchError
+from harness.errors import HillbenchError, raised_at
 from harness.evaluation import Evaluation
 from harness.plugins import PluginError, Registration, Registry, build
 from harness.results import TargetResult, TrialResult, trial_fields
@@ -311,7 +311,22 @@ def _call(what: str, name: str, fn, *args):
     try:
         return fn(*args)
     except Exception as err:
-        raise PluginError(f"{what} {name!r} raised {type(err).__name__}: {err}") from err
+        raise PluginError(
+            f"{what} {name!r} raised {type(err).__name__}: {err} (at {raised_at(err)})"
+        ) from err
+
+
+def _driven_path(name: str, path: Any) -> np.ndarray:
+    """The points of what ``advance()`` returned; a PluginError naming the simulator else."""
+    positions = getattr(path, "positions", None)
+    pts = None if positions is None else np.asarray(positions, dtype=np.float64)
+    if pts is None or pts.ndim != 3 or pts.shape[0] != 1 or pts.shape[2] != 2 or not len(pts[0]):
+        got = type(path).__name__ if pts is None else f"positions of shape {pts.shape}"
+        raise PluginError(
+            f"simulator {name!r} advance() returned {got}; expected a one-row Rollout with "
+            f"positions (1, points, 2)"
+        )
+    return pts[0]
 
 
 @dataclass
@@ -427,8 +442,9 @@ def _execute(
     space, simulator = d.space, d.simulator
     control = space.values(res.best_row[None])[0]
     path = _call("simulator", d.names[2], simulator.advance, control, d.loop.execute_segments)
-    pts = np.asarray(path.positions, dtype=np.float64)[0]
-    clear = np.asarray(d.world.distance(pts), dtype=np.float64)
+    pts = _driven_path(d.names[2], path)
+    world = d.spec.cell.world.name if d.spec.cell.world is not None else "world"
+    clear = np.asarray(_call("world", world, d.world.distance, pts), dtype=np.float64)
     hit = np.flatnonzero(clear <= 0.0)
     upto = int(hit[0]) if len(hit) else len(pts) - 1
     step = StepResult(
@@ -444,7 +460,7 @@ def _execute(
         found=None if optimum is None else bool(res.best <= optimum + d.tol),
         cycles_to_optimum=res.hit,
         end_pose=[float(v) for v in simulator.start],
-        progress=float(d.world.progress(pts[upto])),
+        progress=float(_call("world", world, d.world.progress, pts[upto])),
         clearance=float(clear[: upto + 1].min()),
         collided=bool(len(hit)),
         wall_s=wall_s,

@@ -50,3 +50,14 @@ class ExecutorError(HillbenchError):
     """An executor could not start or a worker could not set up; the message says how to fix it.
 
     Raised by :mod:`harness.executors` and by the process pool below it (:mod:`harness.pool`)."""
+
+
+def raised_at(err: BaseException) -> str:
+    """``file:line`` of the innermost frame ``err`` passed through: for an exception a plugin
+    raised, the plugin's own line (a message naming the plugin then says where to look)."""
+    tb = err.__traceback__
+    if tb is None:
+        return ""
+    while tb.tb_next is not None:
+        tb = tb.tb_next
+    return f"{tb.tb_frame.f_code.co_filename}:{tb.tb_lineno}"

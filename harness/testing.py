@@ -59,6 +59,7 @@ from typing import Any
 import numpy as np
 
 from harness.alarm import alarm
+from harness.errors import raised_at
 from harness.evaluation import Evaluation
 from harness.plugins import (
     FAMILY_SUFFIX,
@@ -132,7 +133,9 @@ def _call(where: str, what: str, fn: Callable, *args, **kwargs):
     except AssertionError:
         raise
     except Exception as err:
-        raise _fail(where, f"{what} raised {type(err).__name__}: {err}") from err
+        raise _fail(
+            where, f"{what} raised {type(err).__name__}: {err} (at {raised_at(err)})"
+        ) from err
 
 
 # --------------------------------------------------------------------------- landscapes
@@ -609,6 +612,7 @@ def check_heuristic(
                         f"count_at_most({t!r}) = {k!r}, but {true} configurations cost "
                         f"at most that",
                     )
+    _check_scene_of(h1, where, space.ndim)
 
 
 def _check_separable(h, space, rollout, probe, enumerate_limit: int, where: str) -> None:
@@ -729,6 +733,168 @@ def check_simulator(
                     f"Rollout.{key} of row {k} differs between a batch of 6 and alone; rows "
                     f"must be simulated independently",
                 )
+    _check_scene_of(s1, where)
+    if callable(getattr(s1, "advance", None)) and hasattr(s1, "start"):
+        _check_advance(factory, options, space, world, where)
+
+
+def _check_advance(factory: Callable, options: dict, space: ControlSpace, world, where: str):
+    """A closed-loop simulator's ``advance(control, segments)``: a one-row Rollout with
+    positions, the same for the same control from the same start, consistent with
+    ``rollout()`` (all segments end where the rollout ends; one segment ends on its path),
+    and the pose reached is the next ``start`` (the next rollout begins there)."""
+    control = space.values(space.sample(np.random.default_rng(11), 1))[0]
+
+    def fresh():
+        return _call(where, "the factory", factory, space, world, **options)
+
+    def path(sim, segments: int) -> np.ndarray:
+        got = _call(where, f"advance(control, {segments})", sim.advance, control.copy(), segments)
+        positions = getattr(got, "positions", None)
+        pts = None if positions is None else np.asarray(positions, dtype=np.float64)
+        if (
+            pts is None
+            or pts.ndim != 3
+            or pts.shape[0] != 1
+            or pts.shape[2] != 2
+            or not len(pts[0])
+        ):
+            shape = type(got).__name__ if pts is None else f"positions of shape {pts.shape}"
+            raise _fail(
+                where,
+                f"advance(control, {segments}) returned {shape}; expected a one-row Rollout "
+                f"with positions (1, points, 2)",
+            )
+        if not np.isfinite(pts).all():
+            raise _fail(where, f"advance(control, {segments}) returned non-finite positions")
+        return pts[0]
+
+    a, b = fresh(), fresh()
+    planned = _rollout_arrays(
+        _call(where, "rollout()", a.rollout, control[None].copy()), 1, space.ndim, where
+    )
+    if "positions" not in planned:
+        raise _fail(where, "advance() needs rollout() to fill positions (the planned paths)")
+    plan = planned["positions"][0]
+    whole_a, whole_b = path(a, space.ndim), path(b, space.ndim)
+    if not np.array_equal(whole_a, whole_b) or list(a.start) != list(b.start):
+        raise _fail(
+            where,
+            "not deterministic: advance() of the same control from the same "
+            "start drove different paths or reached different poses",
+        )
+    scale = max(1e-9, float(np.ptp(plan, axis=0).max()))
+    for label, got, want in (("first", whole_a[0], plan[0]), ("last", whole_a[-1], plan[-1])):
+        if not np.allclose(got, want, atol=1e-6 * scale + 1e-9):
+            raise _fail(
+                where,
+                f"advance(control, ndim)'s {label} point {got.tolist()} is not the {label} point "
+                f"of rollout(control) from the same start, {want.tolist()}",
+            )
+    after = _rollout_arrays(
+        _call(where, "rollout()", a.rollout, control[None].copy()), 1, space.ndim, where
+    )["positions"][0]
+    if not np.allclose(after[0], whole_a[-1], atol=1e-6 * scale + 1e-9):
+        raise _fail(
+            where,
+            "after advance(), rollout() does not start where the robot got to: "
+            "advance() must make the pose reached the new start",
+        )
+    one = path(fresh(), 1)
+    step = float(np.linalg.norm(np.diff(plan, axis=0), axis=1).max()) if len(plan) > 1 else 0.0
+    gap = float(np.linalg.norm(plan - one[-1], axis=1).min())
+    if gap > 0.51 * step + 1e-6 * scale:
+        raise _fail(
+            where,
+            f"advance(control, 1) ended {gap:.3g} m off the path rollout(control) "
+            f"plans: it must drive the plan's first segment",
+        )
+
+
+def _check_scene_of(obj: Any, where: str, ndim: int | None = None) -> None:
+    """A plugin's ``scene()``, when it has one: a :class:`harness.scene.Scene` the recorder
+    can draw (items of the harness's types with finite arrays of the documented shapes,
+    labels matching, colours of 0-255 ints, a frame with positive extent, a landscape over
+    existing dimensions)."""
+    method = getattr(obj, "scene", None)
+    if not callable(method):
+        return
+    from harness import scene as sc
+
+    got = _call(where, "scene()", method)
+    try:
+        sc.check_scene(got, type(obj).__name__)
+    except (TypeError, ValueError) as err:
+        raise _fail(where, str(err)) from None
+
+    def array(value, name: str, cols: tuple[int, ...]) -> np.ndarray:
+        arr = np.asarray(value, dtype=np.float64)
+        if arr.ndim != 2 or arr.shape[1] not in cols or not np.isfinite(arr).all():
+            raise _fail(
+                where,
+                f"scene() {name} has shape {arr.shape} (or non-finite values); "
+                f"expected finite (n, {' or '.join(map(str, cols))})",
+            )
+        return arr
+
+    for key, item in got.items.items():
+        name = f"item {key!r}"
+        colour = tuple(item.colour)
+        if len(colour) not in (3, 4) or not all(
+            isinstance(c, int | np.integer) and 0 <= c <= 255 for c in colour
+        ):
+            raise _fail(where, f"scene() {name} colour {colour!r} is not RGB(A) 0-255 ints")
+        if isinstance(item, sc.Mesh):
+            v = array(item.vertices, f"{name} vertices", (3,))
+            t = np.asarray(item.triangles)
+            if (
+                t.ndim != 2
+                or t.shape[1] != 3
+                or t.dtype.kind not in "iu"
+                or (t.size and (t.min() < 0 or t.max() >= len(v)))
+            ):
+                raise _fail(
+                    where,
+                    f"scene() {name} triangles must be (m, 3) indices into its {len(v)} vertices",
+                )
+            n = None
+        elif isinstance(item, sc.LineStrips):
+            for i, strip in enumerate(item.strips):
+                if len(array(strip, f"{name} strip {i}", (2, 3))) < 2:
+                    raise _fail(where, f"scene() {name} strip {i} has fewer than 2 points")
+            n = len(item.strips)
+        elif isinstance(item, sc.Points):
+            n = len(array(item.positions, f"{name} positions", (2, 3)))
+        else:
+            o = array(item.origins, f"{name} origins", (2, 3))
+            if array(item.vectors, f"{name} vectors", (2, 3)).shape != o.shape:
+                raise _fail(where, f"scene() {name} origins and vectors differ in shape")
+            n = len(o)
+        labels = getattr(item, "labels", ())
+        if n is not None and len(labels) not in (0, n):
+            raise _fail(where, f"scene() {name} has {len(labels)} labels for {n} elements")
+    if got.frame is not None:
+        x0, y0, x1, y1 = (float(v) for v in got.frame)
+        if not (math.isfinite(x0 + y0 + x1 + y1) and x1 > x0 and y1 > y0):
+            raise _fail(
+                where,
+                f"scene() frame {got.frame!r} is not (xmin, ymin, xmax, ymax) "
+                f"with xmax > xmin and ymax > ymin",
+            )
+    land = got.landscape
+    if land is not None and ndim is not None:
+        through = np.asarray(land.through, dtype=np.float64)
+        axes = tuple(land.axes)
+        if (
+            through.shape != (ndim,)
+            or not 1 <= len(axes) <= 2
+            or any(not 0 <= a < ndim for a in axes)
+        ):
+            raise _fail(
+                where,
+                f"scene() landscape: through has shape {through.shape} and axes "
+                f"{axes!r}; expected ({ndim},) and one or two of 0..{ndim - 1}",
+            )
 
 
 # --------------------------------------------------------------------------- worlds
@@ -763,6 +929,7 @@ def check_world(
             raise _fail(
                 label, "not deterministic: distance() differs between two worlds of one seed"
             )
+    _check_scene_of(w1, label)
 
 
 # --------------------------------------------------------------------------- registrations

@@ -473,3 +473,119 @@ def _broken_plugin_dir():
         "    register('broken-oob', Oob)\n"
     )
     return d
+
+
+# ------------------------------------------------ scene() and advance() (closed-loop simulators)
+
+_CL_SPACE = {"ndim": 4, "ndiv": 3, "low": -2.1, "high": 2.1}
+
+
+def _bicycle(**methods):
+    """A diff-drive with some methods replaced: the broken third-party simulators."""
+    from plugins.simulators.diff_drive import DiffDrive
+
+    return type("Bicycle", (DiffDrive,), methods)
+
+
+def _bad_advance_str(self, control, segments):
+    return "path"
+
+
+def _bad_advance_drift(self, control, segments):
+    out = DiffDriveAdvance(self, control, segments)
+    out.positions = out.positions + 0.05
+    return out
+
+
+def DiffDriveAdvance(sim, control, segments):  # noqa: N802 - the parent's method
+    from plugins.simulators.diff_drive import DiffDrive
+
+    return DiffDrive.advance(sim, control, segments)
+
+
+def _bad_advance_stays(self, control, segments):
+    start = self.start
+    out = DiffDriveAdvance(self, control, segments)
+    self.start = start
+    return out
+
+
+def _bad_scene_labels(self):
+    from harness.scene import Points, Scene
+
+    return Scene(items={"p": Points(np.zeros((3, 2)), labels=["one"])})
+
+
+def _bad_scene_raises(self):
+    return self.no_such_attribute
+
+
+@pytest.mark.parametrize(
+    "methods, says",
+    [
+        ({"advance": _bad_advance_str}, r"advance\(control, 4\) returned str; expected a one-row"),
+        ({"advance": _bad_advance_drift}, r"first point .* is not the first point of rollout"),
+        ({"advance": _bad_advance_stays}, r"advance\(\) must make the pose reached the new start"),
+        ({"scene": _bad_scene_labels}, r"scene\(\) item 'p' has 1 labels for 3 elements"),
+        ({"scene": lambda self: "a scene"}, r"scene\(\) returned str, expected a Scene"),
+        (
+            {"scene": _bad_scene_raises},
+            r"scene\(\) raised AttributeError: .*no_such_attribute' \(at .*test_contract.py:\d+\)",
+        ),
+    ],
+)
+def test_the_kit_checks_scene_and_advance_and_names_the_plugins_line(methods, says):
+    from harness.testing import check_simulator
+
+    check_simulator(_bicycle(), name="bicycle", space=_CL_SPACE)  # the unbroken one passes
+    with pytest.raises(AssertionError, match=says):
+        check_simulator(_bicycle(**methods), name="bicycle", space=_CL_SPACE)
+
+
+def test_the_kit_checks_a_world_and_a_heuristic_scene():
+    from harness.scene import Landscape, Scene
+    from harness.testing import check_heuristic, check_world
+    from plugins.heuristics.bowl_cosine import BowlCosine
+    from plugins.worlds.perlin_corridor import PerlinCorridor
+
+    check_world(PerlinCorridor, {"length": 1.0}, name="perlin-corridor")
+    flat = type("Flat", (PerlinCorridor,), {"scene": lambda self: Scene(frame=(0, 0, 0, 1))})
+    with pytest.raises(AssertionError, match=r"frame \(0, 0, 0, 1\) is not"):
+        check_world(flat, {"length": 1.0}, name="flat")
+    wrong = type(
+        "Wrong", (BowlCosine,), {"scene": lambda self: Scene(landscape=Landscape(np.zeros(2)))}
+    )
+    with pytest.raises(AssertionError, match=r"landscape: through has shape \(2,\)"):
+        check_heuristic(wrong, name="wrong", space={"ndim": 3, "ndiv": 2})
+
+
+def test_a_drive_names_a_simulator_whose_advance_returns_no_path(tmp_path):
+    from harness.closed_loop import run_drive
+    from harness.errors import HillbenchError
+    from harness.plugins import PluginError, load_registry
+
+    plugin = tmp_path / "bicycle_plugin.py"
+    plugin.write_text(
+        "from harness import hookimpl\n"
+        "from plugins.simulators.diff_drive import DiffDrive\n\n"
+        "class Bicycle(DiffDrive):\n"
+        "    def advance(self, control, segments):\n"
+        "        return 'path'\n\n"
+        "@hookimpl\ndef register_simulators(register):\n    register('bicycle', Bicycle)\n"
+    )
+    scenario = tmp_path / "s.toml"
+    scenario.write_text(
+        '[suite]\nname = "b"\ntrials = 1\nseed = 1\n\n[[scenario]]\nname = "d"\n'
+        "space = { ndim = 4, ndiv = 3, low = -2.1, high = 2.1 }\n"
+        'simulator = "bicycle"\nheuristic = "path-clearance"\n'
+        'world = { name = "perlin-corridor", length = 2.0, resolution = 0.002 }\n'
+        "closed_loop = { cycles_per_step = 10, max_steps = 3 }\n"
+        'searchers = ["random"]\n'
+    )
+    from harness.scenario import load_suite
+
+    registry = load_registry([str(plugin)])
+    (spec,) = load_suite(scenario, registry).trial_specs()
+    with pytest.raises(PluginError, match=r"simulator 'bicycle' advance\(\) returned str"):
+        run_drive(spec, registry)
+    assert issubclass(PluginError, HillbenchError)
