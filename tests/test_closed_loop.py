@@ -490,3 +490,21 @@ def test_a_recording_that_cannot_close_does_not_fail_the_drive(tmp_path, registr
     assert result.error is None and result.drive is not None
     assert recorder.error == "OSError: disk full"
     assert recorder._rec is None
+
+
+def test_the_docs_closed_loop_scenario_drives_a_meaningful_corridor(tmp_path, registry):
+    """docs/results.md, "Writing a closed-loop scenario": the file loads as written, its
+    finish lies 6.5 m out (not the default corridor's 0.7 m) and a drive goes past 0.7 m."""
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "results.md").read_text()
+    text = doc.split("### Writing a closed-loop scenario")[1].split("```toml\n")[1]
+    scenario = tmp_path / "drive.toml"
+    scenario.write_text(text.split("```")[0])
+    suite = load_suite(scenario, registry, trials=1)
+    spec = next(
+        s
+        for s in suite.trial_specs()
+        if s.cell.closed_loop["cycles_per_step"] == 100 and s.searcher.options
+    )  # warm-started rrhc, 100 cycles a step, corridor 0
+    drive = run_drive(spec, registry).drive
+    assert drive["end"] == pytest.approx(6.5)
+    assert drive["stop"] == "end" and drive["steps"] >= 20 and drive["progress"] > 6.5
