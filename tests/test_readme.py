@@ -50,3 +50,29 @@ def test_readme_notebook_example_runs(monkeypatch, tmp_path):
     assert result.targets["global"].cycles is not None
     assert result.best_cost == parts.table.minimum
     assert scope["paths"].shape[0] == 8 and scope["costs"].shape == (8,)
+
+
+def test_readme_searcher_option_steps_changes_the_walk(tmp_path, monkeypatch):
+    """The example's one option does something: a restart every `steps` moves."""
+    import numpy as np
+
+    from harness.space import ControlSpace
+
+    (block,) = [b for b in python_blocks() if "register_searchers" in b]
+    (tmp_path / "my_searchers.py").write_text(block)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    sys.modules.pop("my_searchers", None)
+    factory = load_registry(["my_searchers"]).get("searcher", "coin-flip").factory
+    space = ControlSpace(ndim=3, ndiv=6)
+
+    def walk(steps: int) -> list:
+        s = factory(space, np.random.default_rng(1), steps=steps)
+        asked = []
+        for _ in range(6):
+            batch = s.ask()
+            asked.append(batch.tolist())
+            s.tell(batch, np.zeros(len(batch)))
+        return asked
+
+    assert walk(1000) == walk(1000)
+    assert walk(2) != walk(1000)  # restarts at moves 2, 4, 6 change where it walks
