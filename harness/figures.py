@@ -202,7 +202,9 @@ def ecdf_figure(figs: Figures, suite: str, scenario: str, rows: list[TargetStats
     for cell in cells:
         crow = [r for r in rows if r.cell_label == cell]
         for group in dict.fromkeys(r.targets for r in crow):
-            boxes.append((cell, group, [r for r in crow if r.targets == group]))
+            brows = [r for r in crow if r.targets == group]
+            if any(r.trials for r in brows):  # every trial failed: no panel to draw
+                boxes.append((cell, group, brows))
     if not boxes:
         return None
     ncols = min(3, len(boxes))

@@ -305,13 +305,26 @@ Section = Callable[[ReportContext, Doc], None]
 # -- sections ---------------------------------------------------------------------------------
 
 
+def _older_note(store, shown: int) -> str:
+    """Trials stored but not shown (older runs, other suites): said, so none looks lost."""
+    stored = sum(store.count().values())
+    if stored <= shown:
+        return ""
+    return (
+        f" (the store holds {stored} trials in all: older runs and other suites are not shown "
+        f"here; `hillbench export --all` lists every one)"
+    )
+
+
 def intro_section(ctx: ReportContext, doc: Doc) -> None:
     n_ok = sum(t.ok for t in ctx.trials)
     suites = list(dict.fromkeys(t.result.suite for t in ctx.trials))
     doc.p(
         f"Generated {_dt.datetime.now(_dt.UTC).isoformat(timespec='seconds')} from "
         f"`{ctx.store.path}`: {len(ctx.trials)} trials ({n_ok} ok, {len(ctx.trials) - n_ok} "
-        f"failed) of {len(suites)} suite(s) ({', '.join(suites)}), each suite's latest run."
+        f"failed) of {len(suites)} suite(s) ({', '.join(suites)}), each suite's latest run"
+        + _older_note(ctx.store, len(ctx.trials))
+        + "."
     )
     doc.p(
         "How to read it: a **cycle** is one simulate + score of one configuration. A trial that "

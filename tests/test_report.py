@@ -400,3 +400,26 @@ def test_the_report_explains_each_suite_and_scenario_and_the_papers_claims(fille
     assert "comparable (ndim ≤ 2)" in md and "comparable (ndiv ≤ 5)" in md
     assert "rrhc faster, by less as f grows" in md
     assert re.search(r"random / rrhc, target 0: from \S+x to \S+x as f grows; ", md)
+
+
+def test_all_failed_scenarios_draw_no_empty_ecdf_and_latest_run_only_is_said(tmp_path, capsys):
+    """A scenario whose every trial failed has no ECDF panels to draw; a rerun with fewer
+    trials shows its latest run and says the rest of the store is not shown."""
+    from helpers import bowl, serial_run, suite, write
+
+    from harness.cli import main
+
+    plugins = str(Path(__file__).resolve().parent / "fake_plugins.py")
+    text = suite("mixed", 2, 1, bowl("good"), bowl("bad", searchers='["explodes"]'))
+    scen, db, out = write(tmp_path, text), tmp_path / "r.sqlite", tmp_path / "out"
+    assert main(["--plugin", plugins, *serial_run(scen, db, "--no-estimate")]) == 1
+    assert main(["--plugin", plugins, *serial_run(scen, db, "--no-estimate", "--trials", "1")])
+    capsys.readouterr()
+    assert main(["report", "--db", str(db), "--out", str(out)]) == 0
+    names = [p.name for p in (out / "figures").glob("ecdf-*.png")]
+    assert any("good" in n for n in names) and not any("bad" in n for n in names), names
+    md = (out / "report.md").read_text()
+    assert "each suite's latest run (the store holds 6 trials in all" in md
+    assert main(["export", "--db", str(db), "--out", str(tmp_path)]) == 0
+    err = capsys.readouterr().err
+    assert "wrote 3 trials" in err and "latest run only, of 6 trials stored in all" in err, err

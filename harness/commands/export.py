@@ -76,8 +76,21 @@ def run(args) -> int:
         fix = "pass --file PATH" if args.file is not None else "pass --out DIR"
         raise HillbenchError(f"{out}: cannot write: {err.strerror}; {fix}") from err
     if out != "-":
-        print(f"wrote {len(trials)} trials to {out} ({fmt})", file=sys.stderr)
+        note = "" if args.all else _latest_note(args.db, len(trials))
+        print(f"wrote {len(trials)} trials to {out} ({fmt}){note}", file=sys.stderr)
     return 0
+
+
+def _latest_note(db, shown: int) -> str:
+    """What "latest run only" left out, said where the count shows (nothing when nothing)."""
+    with ResultsStore.open(db, create=False) as store:
+        stored = sum(store.count().values())
+    if stored <= shown:
+        return ""
+    return (
+        f": each suite's latest run only, of {stored} trials stored in all (--all exports "
+        f"every one)"
+    )
 
 
 def _destination(args) -> str:
