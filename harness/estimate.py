@@ -68,6 +68,8 @@ PILOT_SECONDS = 2.0  # pass 2: the most one group's longer pilot may take (wall)
 #: measured on the shipped suites (docs/results.md, "Estimate and ETA")
 REPORT_FIXED_S = 2.5
 REPORT_PER_SCENARIO_S = 0.8
+#: pseudo-trials of its estimate that a group's measured mean is blended with (WorkModel)
+PRIOR_WEIGHT = 2.0
 _FORMAT = "estimate-2"  # part of every cache key: change it when pilots change meaning
 
 GroupKey = tuple[str, str, str, str]  # suite, scenario, cell label, searcher label
@@ -711,9 +713,16 @@ class WorkModel:
         return self.measured_wall / self.measured_prior
 
     def per_trial(self, key: GroupKey) -> float:
-        if self.done_n[key]:
-            return self.done_s[key] / self.done_n[key]
-        return self.prior.get(key, 0.0) * self.scale()
+        """A pending trial's wall seconds: the group's finished trials' mean, held towards its
+        (scaled) estimate by ``PRIOR_WEIGHT`` pseudo-trials while few have finished (the
+        first to finish are the short ones: a mean of two says little about a long tail)."""
+        prior = self.prior.get(key, 0.0) * self.scale()
+        n = self.done_n[key]
+        if not n:
+            return prior
+        if key not in self.prior:
+            return self.done_s[key] / n
+        return (self.done_s[key] + PRIOR_WEIGHT * prior) / (n + PRIOR_WEIGHT)
 
     def seconds_left(self, suite: str | None = None) -> float:
         """Wall seconds until the run (or the work of one suite) ends, at the parallelism

@@ -181,7 +181,13 @@ def test_the_work_left_follows_the_finished_trials_not_their_count():
     assert work.seconds_left() == pytest.approx(10 * 100.0)
     work.finished(dear[0], _result(dear[0], 50.0))  # measured: half the prior
     now[0] = 30.0  # 60 s of trials in 30 s: both workers busy
-    assert work.seconds_left() == pytest.approx(9 * 50.0 / 2)
+    scale = (10 * 1.0 + 50.0) / (10 * 1.0 + 100.0)  # wall over estimate, finished trials
+    w = estimate_module.PRIOR_WEIGHT
+    per = (50.0 + w * 100.0 * scale) / (1 + w)  # one measured, held towards the estimate
+    assert work.seconds_left() == pytest.approx(9 * per / 2)
+    for spec in dear[1:5]:  # more measured: the mean takes over
+        work.finished(spec, _result(spec, 50.0))
+    assert work.per_trial(group_of(dear[0])) == pytest.approx(50.0, rel=0.15)
 
 
 def test_groups_not_yet_measured_are_scaled_as_the_measured_ones_came_out():
