@@ -64,10 +64,12 @@ CALIBRATION_S = 8.0  # CPU seconds the pilots may spend (and at most 3x that in 
 FIRST_CYCLES = 500  # pass 1: cycles of an open-loop pilot (then 4x that, for a second point)
 FIRST_STEPS = 3  # pass 1: control steps of a closed-loop pilot
 PILOT_SECONDS = 2.0  # pass 2: the most one group's longer pilot may take (wall)
-#: the report's cost on one idle core: a fixed part and a part per scenario (its figures);
-#: measured on the shipped suites (docs/results.md, "Estimate and ETA")
-REPORT_FIXED_S = 2.5
-REPORT_PER_SCENARIO_S = 0.8
+#: the report's cost on one core: a fixed part (imports, the document) and a part per cell
+#: (its statistics and figures); fitted to `hillbench report` on quick (3 cells: 6.5 CPU s),
+#: hill-climbers --trials 5 (2 cells: 5.2 s) and paper-real-world --trials 5 (8 cells: 16.5 s)
+#: at load average 17 on 2 cores, where CPU seconds run about 1.5x an idle core's
+REPORT_FIXED_S = 1.5
+REPORT_PER_CELL_S = 1.2
 #: pseudo-trials of its estimate that a group's measured mean is blended with (WorkModel)
 PRIOR_WEIGHT = 2.0
 _FORMAT = "estimate-2"  # part of every cache key: change it when pilots change meaning
@@ -114,7 +116,7 @@ class SuiteEstimate:
     seconds: float
     bound_seconds: float  # of ``seconds``, the part extrapolated from pilots cut short
     calibration_s: float
-    scenarios: int = 1
+    cells: int = 1  # (scenario, cell) pairs: what the report's time goes with
     borrowed: int = 0  # groups whose estimate is a like group's
     groups: int = 0
     failed: list[str] = field(default_factory=list)  # "searcher 'x' in scenario y: error"
@@ -122,11 +124,11 @@ class SuiteEstimate:
     def trial_wall(self, workers: int) -> float:
         return self.seconds / max(1, workers)
 
-    def total(self, workers: int, startup_s: float) -> float:
+    def total(self, workers: int, startup_s: float, report: bool = True) -> float:
         """Trials, the workers' start-up and the report: the wall seconds from now."""
-        return self.trial_wall(workers) + startup_s + report_seconds(self.scenarios)
+        return self.trial_wall(workers) + startup_s + (report_seconds(self.cells) if report else 0)
 
-    def line(self, workers: int, startup_s: float | None = None) -> str:
+    def line(self, workers: int, startup_s: float | None = None, report: bool = True) -> str:
         """``quick: 180 trials to run, ~8.4e+07 cycles: ~7 s of trials on 2 idle workers``,
         then (when ``startup_s``, the workers' start-up, is given) the fixed costs and the
         total from now, and what is extrapolated or borrowed."""
@@ -136,11 +138,10 @@ class SuiteEstimate:
             f"~{duration(wall)} of trials on {workers} idle worker{'s' if workers != 1 else ''}"
         )
         if startup_s is not None:
-            report = report_seconds(self.scenarios)
-            text += (
-                f" + ~{duration(startup_s)} worker start-up + ~{duration(report)} report = "
-                f"~{duration(self.total(workers, startup_s))} from now"
-            )
+            text += f" + ~{duration(startup_s)} worker start-up"
+            if report:
+                text += f" + ~{duration(report_seconds(self.cells))} report"
+            text += f" = ~{duration(self.total(workers, startup_s, report))} from now"
         notes = [f"calibrated in {self.calibration_s:.1f} s"]
         share = self.bound_seconds / self.seconds if self.seconds > 0 else 0.0
         if share >= 0.005:
@@ -586,7 +587,7 @@ def summarize(
     calibration_s: float,
 ) -> SuiteEstimate:
     cycles = seconds = bound = 0.0
-    scenarios: set[str] = set()
+    cells: set[tuple[str, str]] = set()
     borrowed: set[GroupKey] = set()
     failed: dict[GroupKey, str] = {}
     for spec in specs:
@@ -595,7 +596,7 @@ def summarize(
         cycles += g.cycles
         seconds += g.seconds
         bound += g.seconds * g.capped
-        scenarios.add(spec.cell.scenario)
+        cells.add((spec.cell.scenario, spec.cell.label))
         if g.source == "borrowed":
             borrowed.add(key)
         if g.failed:
@@ -606,7 +607,7 @@ def summarize(
     n_groups = len({group_of(s) for s in specs})
     return SuiteEstimate(
         name, len(specs), cycles, seconds, bound, calibration_s,
-        scenarios=len(scenarios), borrowed=len(borrowed), groups=n_groups,
+        cells=len(cells), borrowed=len(borrowed), groups=n_groups,
         failed=list(failed.values()),
     )  # fmt: skip
 
@@ -643,9 +644,9 @@ def uncached(specs: Iterable[TrialSpec], registry: Registry, cache: EstimateCach
     return sum(cache.get(cache.key(s, registry)) is None for s in firsts.values())
 
 
-def report_seconds(scenarios: int) -> float:
+def report_seconds(cells: int) -> float:
     """The report's expected seconds on one idle core (a model: see ``REPORT_*``)."""
-    return REPORT_FIXED_S + REPORT_PER_SCENARIO_S * scenarios
+    return REPORT_FIXED_S + REPORT_PER_CELL_S * cells
 
 
 def load_note(workers: int, own: float = 0.0, seconds: float | None = None) -> str:

@@ -281,7 +281,7 @@ def test_run_prints_the_estimate_before_the_first_trial_and_one_clock(tmp_path, 
     assert out[header + 1].startswith("estimate: calibrating 1 searcher-and-cell group here")
     assert re.match(
         r"estimate: est: 2 trials to run, ~\d.*cycles: ~\d+ s of trials on 1 idle worker \+ "
-        r"~\d+ s worker start-up \+ ~\d+ s report = ~\d+ s from now",
+        r"~\d+ s worker start-up = ~\d+ s from now",  # --no-report: no report in it
         out[header + 2],
     )
     closing = next(line for line in out if line.startswith("ran "))

@@ -309,25 +309,27 @@ def _start(args, registry, suites, store, plan, executor, progress) -> None:
     worker_start = startup + cal.warmup_s
     estimates = summarize_suites(specs, cal)
     jobs = executor.jobs
+    report = not args.no_report
     if len(estimates) == 1:
-        say(f"estimate: {estimates[0].line(jobs, worker_start)}", flush=True)
+        say(f"estimate: {estimates[0].line(jobs, worker_start, report)}", flush=True)
     else:
         for estimate in estimates:
             say(f"estimate: {estimate.line(jobs)}", flush=True)
         trials = sum(e.trial_wall(jobs) for e in estimates)
-        report = report_seconds(sum(e.scenarios for e in estimates))
-        total = trials + worker_start + report
+        report_s = report_seconds(sum(e.cells for e in estimates)) if report else 0.0
+        total = trials + worker_start + report_s
         say(
             f"estimate: in all ~{duration(trials)} of trials + ~{duration(worker_start)} worker "
-            f"start-up + ~{duration(report)} report = ~{duration(total)} "
-            f"from now",
+            f"start-up"
+            + (f" + ~{duration(report_s)} report" if report else "")
+            + f" = ~{duration(total)} from now",
             flush=True,
         )
     for estimate in estimates:
         for failure in estimate.failed:
             say(f"estimate: warning: {failure}", flush=True)
     if len(estimates) == 1:
-        total = estimates[0].total(jobs, worker_start)
+        total = estimates[0].total(jobs, worker_start, report)
     note = load_note(jobs, seconds=total)
     if note:
         say(f"estimate: {note}", flush=True)
