@@ -70,6 +70,8 @@ PILOT_SECONDS = 2.0  # pass 2: the most one group's longer pilot may take (wall)
 #: at load average 17 on 2 cores, where CPU seconds run about 1.5x an idle core's
 REPORT_FIXED_S = 1.5
 REPORT_PER_CELL_S = 1.2
+#: a worker's start-up (its process and plugins) until a run here has measured it
+DEFAULT_STARTUP_S = 3.0
 #: pseudo-trials of its estimate that a group's measured mean is blended with (WorkModel)
 PRIOR_WEIGHT = 2.0
 _FORMAT = "estimate-2"  # part of every cache key: change it when pilots change meaning
@@ -231,10 +233,9 @@ def calibrate(
             cal.piloted += 1
             continue
         cal.piloted += 1
-        if p.finished:
-            cal.groups[k] = p.estimate(spec)
-            _put(cache, keys, k, cal)
-        else:
+        cal.groups[k] = p.estimate(spec)
+        _put(cache, keys, k, cal)  # at once, even if pass 2 refines it: a kill may come now
+        if not p.finished:
             short[k] = p
     # pass 2: what is left of the budget, for the groups still cut short, each in proportion
     # to what it weighs in the estimate (its trials times its pass-1 estimate): the pilots

@@ -302,3 +302,49 @@ def test_run_prints_the_estimate_before_the_first_trial_and_one_clock(tmp_path, 
     db.unlink()
     assert main([*args, "--no-report", "--no-estimate"]) == 0
     assert not any(line.startswith("estimate:") for line in capsys.readouterr().out.splitlines())
+
+
+WINDOW_S = 5.0
+
+
+def test_a_run_killed_every_few_seconds_still_fills_its_store(tmp_path):
+    """Issue 22's resume under repeated interruption: each `hillbench run` is SIGKILLed
+    ``WINDOW_S`` seconds into its calibration (or, when there is none, into its trials). The estimate
+    cache keeps what each calibration measured, so later runs pilot less, then nothing, and
+    reach their trials; without it every run dies calibrating and the store stays empty."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import threading
+    import time
+
+    from helpers import stored_trials
+
+    scenario = tmp_path / "kill.toml"
+    fs = ", ".join(str(1 + k / 10) for k in range(100))
+    scenario.write_text(
+        '[suite]\nname = "kill"\ntrials = 1\nseed = 1\n\n[[scenario]]\nname = "b"\n'
+        'space = { ndim = 3, ndiv = 5 }\nsimulator = "identity"\n'
+        'heuristic = "bowl-cosine"\ntargets = [-1.0]\nbudget = 20_000\n'
+        f'searchers = ["random", "rrhc"]\nsweep = {{ "heuristic.f" = [{fs}] }}\n'
+    )  # 200 groups of one short trial each: piloting them all takes longer than a window
+    db = tmp_path / "r.sqlite"
+    env = {**os.environ, "HILLBENCH_CACHE": str(tmp_path / "cache")}
+    argv = [sys.executable, "-m", "harness.cli", "run", str(scenario), "--db", str(db),
+            "--executor", "serial", "--record", "none", "--no-report"]  # fmt: skip
+    attempts = 0
+    while stored_trials(db) < 200 and attempts < 25:  # ~3 on an idle machine, ~15 at load 13
+        attempts += 1
+        proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                text=True, env=env)  # fmt: skip
+        timer = None
+        for line in proc.stdout:
+            if timer is None and (line.startswith("estimate:") or line.startswith("kill: ")):
+                timer = threading.Timer(WINDOW_S, lambda p=proc: p.send_signal(signal.SIGKILL))
+                timer.start()
+        proc.wait()
+        if timer is not None:
+            timer.cancel()
+        time.sleep(0.1)
+    assert stored_trials(db) == 200, f"{stored_trials(db)} of 200 stored after {attempts} kills"

@@ -17,6 +17,7 @@ from harness.commands import at_least
 from harness.errors import OK, TRIAL_FAILED, HillbenchError
 from harness.estimate import (
     CALIBRATION_S,
+    DEFAULT_STARTUP_S,
     EstimateCache,
     TimedTables,
     WorkModel,
@@ -286,8 +287,7 @@ def _start(args, registry, suites, store, plan, executor, progress) -> None:
     specs = [item.spec for item in plan.pending]
     cache = EstimateCache()
     cal = from_cache(specs, registry, cache)  # resumed: nothing to pilot, no process to start
-    startup = cache.get_fixed("startup")
-    if cal is None or startup is None:
+    if cal is None:
         n = uncached(specs, registry, cache)
         say(
             f"estimate: calibrating {n} searcher-and-cell group{'s' if n != 1 else ''} here "
@@ -299,14 +299,11 @@ def _start(args, registry, suites, store, plan, executor, progress) -> None:
         limits = [s.cell.trial_timeout for s in specs if s.cell.trial_timeout]
         limit = min([ESTIMATE_TIMEOUT_S, *(2 * t for t in limits[:1] and [max(limits)])])
         try:
-            cal, startup = run_isolated(
-                _estimate, (tuple(registry.modules), specs, time.monotonic()), limit
-            )
+            cal = run_isolated(_estimate, (tuple(registry.modules), specs, time.monotonic()), limit)
         except (WorkerDied, TrialTimedOut, RuntimeError) as err:
             say(f"estimate: skipped (the pilot trials failed: {err})", flush=True)
             return
-        cache.put_fixed(startup=startup)
-    worker_start = startup + cal.warmup_s
+    worker_start = (cache.get_fixed("startup") or DEFAULT_STARTUP_S) + cal.warmup_s
     estimates = summarize_suites(specs, cal)
     jobs = executor.jobs
     report = not args.no_report
@@ -346,10 +343,10 @@ def _estimate(plugins: tuple[str, ...], specs, called: float):
     from harness.executors import _registry
 
     registry = _registry(plugins)
-    startup = time.monotonic() - called
+    cache = EstimateCache()
+    cache.put_fixed(startup=time.monotonic() - called)  # at once: a kill may come any time
     # the workers' table cache: what the pilots tabulate, the trials then load
-    cal = calibrate(specs, registry, TimedTables(), cache=EstimateCache())
-    return cal, startup
+    return calibrate(specs, registry, TimedTables(), cache=cache)
 
 
 def _header(suites, store, plan, executor) -> str:

@@ -6,13 +6,16 @@ import sys
 
 from harness.commands import at_least
 from harness.errors import BAD_INPUT, OK, TRIAL_FAILED
-from harness.estimate import EstimateCache, TimedTables, estimate_suites, load_note
+from harness.estimate import (
+    DEFAULT_STARTUP_S,
+    EstimateCache,
+    TimedTables,
+    estimate_suites,
+    load_note,
+)
 from harness.executors import default_jobs
 from harness.plugins import load_registry
 from harness.scenario import ScenarioError, load_suite
-
-#: a worker's start-up (process and plugins), when no run here has measured it yet
-STARTUP_S = 3.0
 
 
 def add_parser(sub) -> None:
@@ -58,7 +61,7 @@ def run(args) -> int:
                 cache=cache,
                 say=say,
             )
-            startup = cal.warmup_s + (cache.get_fixed("startup") or STARTUP_S)
+            startup = cal.warmup_s + (cache.get_fixed("startup") or DEFAULT_STARTUP_S)
             say(estimate.line(jobs, startup))
             for failure in estimate.failed:
                 say(f"warning: {failure}")
