@@ -58,6 +58,7 @@ from harness.summary import (
     mean_text,
     median_text,
     per_config_text,
+    searcher_text,
     speedup_of,
     speedup_text,
     success_text,
@@ -562,7 +563,7 @@ def _headline(ctx: ReportContext, suite: str, scenarios: dict[str, list[TargetSt
     )
     if others:
         text += "; " + "; ".join(
-            f"{s.searcher} {speedup_text(u, ci=True)} as many" for s, u in others
+            f"{searcher_text(s)} {speedup_text(u, ci=True)} as many" for s, u in others
         )
     text += "."
     spans = []
@@ -694,6 +695,15 @@ def _scenario_section(
         doc.p(sentence)
     if any(r.same_as for r in rows) and _is_bowl(rows):
         ctx.notes.append(_dyadic_note(rows))
+    if any(r.exact for r in rows):
+        doc.p(
+            "Rows marked **(exact)** were not simulated: their cycles come from the searcher's "
+            "closed form (the scenario's run_length). Grid refinement's fixed visiting order "
+            "gives each trial's cycles exactly; random search's first hit is geometric "
+            "(p = K / n_config) with replacement and negative hypergeometric without, so its "
+            "trials are draws from the exact law. Tests hold both to simulation wherever both "
+            "fit. Figures draw these points as diamonds."
+        )
     if any(not r.K for r in rows if r.trials):
         ctx.notes.append(
             "**K unknown** in some cells: the configurations meeting the target were not "
@@ -712,16 +722,27 @@ def _claims(ctx: ReportContext, doc: Doc, key: str, rows: list[TargetStats]) -> 
     """The paper's section 3 claim for this sweep beside the measured speed-ups."""
     others = [s for s in dict.fromkeys(r.searcher for r in rows) if s != REFERENCE]
     by_value: dict[tuple, dict[str, Speedup | None]] = defaultdict(dict)
+    exact: set[tuple] = set()  # (value, target, searcher) whose run lengths were computed
     for r in rows:
         if r.searcher != REFERENCE:
             by_value[(r.cell.get(key), target_text(r))][r.searcher] = ctx.speedup(r)
+            if r.exact:
+                exact.add((r.cell.get(key), target_text(r), r.searcher))
     if not by_value or not others:
         return
     short = SWEEP_FIGURES[key][1]
     body = []
     for (v, target), ups in sorted(by_value.items(), key=lambda kv: (kv[0][0], kv[0][1])):
         body.append(
-            [str(v), target, *(speedup_text(ups.get(o), ci=True) for o in others)]
+            [
+                str(v),
+                target,
+                *(
+                    speedup_text(ups.get(o), ci=True)
+                    + (" (exact)" if (v, target, o) in exact else "")
+                    for o in others
+                ),
+            ]
             + [PAPER_CLAIMS[key](v)]
         )
     doc.p(
@@ -815,7 +836,7 @@ def _stats_table(ctx: ReportContext, rows: list[TargetStats]) -> tuple[list[str]
             [
                 r.cell_label,
                 target_text(r),
-                r.searcher,
+                searcher_text(r),
                 fmt(r.n_config),
                 K_text(r),
                 success_text(r, ci=True),
@@ -884,7 +905,7 @@ def _paper_table(ctx: ReportContext) -> tuple[list[list[Cell]], list[tuple]]:
                 [
                     preset,
                     res,
-                    s.searcher,
+                    searcher_text(s),
                     fmt(p_cycles),
                     mean_text(s, ci=True) if not s.censored else "ERT " + ert_text(s, ci=True),
                     success_text(s, ci=True),

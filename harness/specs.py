@@ -169,6 +169,10 @@ class CellSpec:
     # seconds a trial may run before its worker is stopped (not in the identity: it decides
     # whether a trial fails, not its numbers)
     trial_timeout: float | None = None
+    # "simulate", "exact" or "auto" (exact when n_config > exact_above): harness/run_length.py.
+    # Not in describe(): a trial's identity says whether *it* is computed (Registry.trial_code)
+    run_length: str = "simulate"
+    exact_above: int = 0
 
     def describe(self) -> dict:
         """Everything that determines the cell's numbers (names excluded)."""
@@ -188,6 +192,17 @@ class CellSpec:
     @property
     def label(self) -> str:
         return cell_label(self.cell)
+
+    def exact_for(self, searcher: object, n_config: int) -> bool:
+        """Whether a trial by ``searcher`` (the object or its class) gets an exact run length
+        (harness/run_length.py): the one place it is decided, for the trial and its identity.
+        ``"exact"``: whenever the searcher offers ``exact_visits``; ``"auto"``: when the space
+        has more than ``exact_above`` configurations too. Never for ``stop = "budget"``."""
+        if self.stop != "targets" or not callable(getattr(searcher, "exact_visits", None)):
+            return False
+        if self.run_length == "exact":
+            return True
+        return self.run_length == "auto" and n_config > self.exact_above
 
     def instance_describe(self) -> dict:
         """What determines a trial's world and heuristic instance (not targets or budget)."""
