@@ -185,6 +185,7 @@ def calibrate(
         elif key not in second:
             second[key] = spec
     cal = Calibration()
+    exact = {k for k, spec in groups.items() if _computed(spec, registry)}
     keys = {k: cache.key(s, registry) for k, s in groups.items()} if cache is not None else {}
     todo: list[GroupKey] = []
     for k in groups:
@@ -211,13 +212,16 @@ def calibrate(
         )
 
     short: dict[GroupKey, _Pilot] = {}  # groups whose pass-1 pilot was cut short
+    final: dict[GroupKey, _Pilot] = {}  # every group's last pilot
     warmed: set[str] = set()
     for k in _round_robin(todo):
         if left() <= 0:
             break
         spec = groups[k]
         try:
-            if spec.cell.scenario not in warmed:
+            if k in exact:  # its run length is computed: the whole trial costs what a pilot does
+                p = _pilot(spec, registry, tables, _limit(spec))
+            elif spec.cell.scenario not in warmed:
                 # the scenario's first pilot runs on another trial first (its own world and
                 # table): what that costs more than the pilot is the worker's warm-up
                 warmed.add(spec.cell.scenario)
@@ -233,6 +237,7 @@ def calibrate(
             cal.piloted += 1
             continue
         cal.piloted += 1
+        final[k] = p
         cal.groups[k] = p.estimate(spec)
         _put(cache, keys, k, cal)  # at once, even if pass 2 refines it: a kill may come now
         if not p.finished:
@@ -259,7 +264,11 @@ def calibrate(
         except Exception as err:  # noqa: BLE001
             cal.groups[k] = _failed(err)
             continue
+        final[k] = p
         cal.groups[k] = p.estimate(spec)
+        _put(cache, keys, k, cal)
+    for k, est in _own_pace(groups, final).items():
+        cal.groups[k] = est
         _put(cache, keys, k, cal)
     if cache is not None and warmups is None and warmed:
         cache.put_fixed(warmup=cal.warmup_s)
@@ -378,6 +387,18 @@ def _two_factor(known: dict[GroupKey, GroupEstimate], key: GroupKey, value) -> f
     return math.exp(cell[key[2]] + searcher[key[3]])
 
 
+def _computed(spec: TrialSpec, registry: Registry) -> bool:
+    """Whether the trial's run length is computed, not simulated (harness/run_length.py): its
+    cost does not grow with its budget, so its pilot is the whole trial."""
+    from harness.space import ControlSpace
+
+    try:
+        factory = registry.get("searcher", spec.searcher.name).factory
+        return spec.cell.exact_for(factory, ControlSpace(**spec.cell.space).n_config)
+    except Exception:  # noqa: BLE001 - a searcher that cannot be looked up pilots as usual
+        return False
+
+
 def _first_cap(spec: TrialSpec) -> int:
     return FIRST_STEPS if spec.cell.closed_loop is not None else FIRST_CYCLES
 
@@ -429,6 +450,55 @@ class _Pilot:
         cycles = _expected_cycles(self.result, int(spec.cell.budget), targets)
         # a trial that runs to its budget has known cycles: only their rate is extrapolated
         return GroupEstimate(float(cycles), self.fixed + self.per_unit * cycles, float(targets))
+
+
+def _random_pace(result: TrialResult) -> float | None:
+    """Random search's expected cycles to the hardest target, ``n_config / K`` (None when a K
+    is unknown)."""
+    ks = [t.K for t in result.targets.values()]
+    if not ks or any(k is None or k < 1 for k in ks):
+        return None
+    return result.n_config / min(ks)
+
+
+def _own_pace(groups: dict[GroupKey, TrialSpec], final: dict[GroupKey, _Pilot]) -> dict:
+    """Better guesses for searchers cut short that have a pace of their own (not random or grid
+    search): a power law ``cycles = a (n_config / K) ** b`` (0 <= b <= 1) fitted to the same
+    searcher's finished pilots in the same scenario when they differ in n_config / K, else
+    their median share of random search's pace; at least what the pilot ran, at most the
+    budget."""
+    points: dict[tuple, list[tuple[float, float]]] = defaultdict(list)
+    for k, p in final.items():
+        x = _random_pace(p.result)
+        reached = all(t.cycles is not None for t in p.result.targets.values())
+        if p.finished and x and reached and p.result.cycles > 0:
+            points[(k[0], k[1], k[3])].append((math.log(x), math.log(p.result.cycles)))
+    out = {}
+    for k, p in final.items():
+        spec = groups[k]
+        pts = points.get((k[0], k[1], k[3]), [])
+        x = _random_pace(p.result)
+        if (
+            p.finished
+            or x is None
+            or spec.cell.closed_loop is not None
+            or spec.cell.stop != "targets"
+            or spec.searcher.name in _BUDGET_BOUND
+            or not pts
+        ):
+            continue
+        mx = sum(a for a, _ in pts) / len(pts)
+        my = sum(b for _, b in pts) / len(pts)
+        sxx = sum((a - mx) ** 2 for a, _ in pts)
+        if sxx > 1e-9:
+            slope = min(1.0, max(0.0, sum((a - mx) * (b - my) for a, b in pts) / sxx))
+            cycles = math.exp(my + slope * (math.log(x) - mx))
+        else:  # one n_config / K among them: its median share of random search's pace
+            ratios = sorted(b - a for a, b in pts)
+            cycles = x * math.exp(ratios[len(ratios) // 2])
+        cycles = min(float(spec.cell.budget), max(float(p.result.cycles), cycles))
+        out[k] = GroupEstimate(cycles, p.fixed + p.per_unit * cycles, 1.0)
+    return out
 
 
 def _stable(rate: float, p: _Pilot) -> bool:

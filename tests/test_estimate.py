@@ -348,3 +348,31 @@ def test_a_run_killed_every_few_seconds_still_fills_its_store(tmp_path):
             timer.cancel()
         time.sleep(0.1)
     assert stored_trials(db) == 200, f"{stored_trials(db)} of 200 stored after {attempts} kills"
+
+
+def test_a_climber_cut_short_follows_its_own_pace_not_random_searchs():
+    """rrhc finished on small cells and was cut short on a big one: its cycles come from a
+    power law in n_config / K fitted to its finished cells, not from random search's pace."""
+    from harness.results import TargetResult
+
+    def pilot(n_config, cycles, finished, cell):
+        spec = TrialSpec(_cell(10**12, f=cell), Component("rrhc"), 0, 0)
+        reached = cycles if finished else None
+        r = _result(spec, 1.0)
+        r.n_config, r.cycles = n_config, cycles
+        r.targets = {"0": TargetResult("0", 0.0, 1e-9, reached, 1)}
+        p = estimate_module._Pilot(r, cycles, finished, 1.0, 0.0, 0.01, 1e-6)
+        return group_of(spec), spec, p
+
+    rows = [pilot(1e4, 1e3, True, 1.0), pilot(1e6, 1e4, True, 2.0), pilot(1e8, 2e5, False, 3.0)]
+    groups = {k: spec for k, spec, _ in rows}
+    final = {k: p for k, _, p in rows}
+    (key, est), = estimate_module._own_pace(groups, final).items()  # fmt: skip
+    assert key == rows[2][0]
+    assert est.cycles == 2e5  # the fit says 1e5 (10x per 100x), but the pilot already ran 2e5
+    rows[2] = pilot(1e10, 2e5, False, 3.0)
+    final = {k: p for k, _, p in rows}
+    groups = {k: spec for k, spec, _ in rows}
+    (_, est), = estimate_module._own_pace(groups, final).items()  # fmt: skip
+    assert est.cycles == pytest.approx(1e6, rel=1e-6)  # not 1e10, random search's pace
+    assert est.seconds == pytest.approx(0.01 + 1e-6 * 1e6)
