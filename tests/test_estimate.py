@@ -334,7 +334,7 @@ def test_a_run_killed_every_few_seconds_still_fills_its_store(tmp_path):
     argv = [sys.executable, "-m", "harness.cli", "run", str(scenario), "--db", str(db),
             "--executor", "serial", "--record", "none", "--no-report"]  # fmt: skip
     attempts = 0
-    while stored_trials(db) < 200 and attempts < 25:  # ~3 on an idle machine, ~15 at load 13
+    while stored_trials(db) < 200 and attempts < 40:  # a few when idle, 25+ at load 12
         attempts += 1
         proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                 text=True, env=env)  # fmt: skip
