@@ -148,8 +148,8 @@ class SuiteEstimate:
         share = self.bound_seconds / self.seconds if self.seconds > 0 else 0.0
         if share >= 0.005:
             notes.append(
-                f"{share:.0%} of it extrapolated from pilots cut short, at random search's pace "
-                f"or to the corridor's end: likely high"
+                f"{share:.0%} of it extrapolated from pilots cut short (at random search's pace, "
+                f"the searcher's own on smaller cells, or to the corridor's end): a guess"
             )
         if self.borrowed:
             notes.append(

@@ -69,7 +69,7 @@ def test_a_capped_pilot_is_extrapolated_and_says_so(registry):
     assert est.capped == 1.0 and est.cycles == 3_000_000_000
     line = summarize("s", [spec] * 4, {group_of(spec): est}, 1.0).line(2)
     assert re.match(r"s: 4 trials to run, ~1.2e\+10 cycles: ~.+ of trials on 2 idle workers", line)
-    assert "100% of it extrapolated from pilots cut short, at random search's pace" in line
+    assert "100% of it extrapolated from pilots cut short (at random search's pace" in line
     # a reachable target: random search's n_config / K, here K = 1 of 65**3 = 274,625
     cell = _cell(budget=3_000_000, ndim=3, ndiv=6, targets=(0.0,))
     spec = TrialSpec(cell, Component("grid-refinement", {"batch": 1000}), 0, 3)

@@ -299,7 +299,9 @@ def _start(args, registry, suites, store, plan, executor, progress) -> None:
         limits = [s.cell.trial_timeout for s in specs if s.cell.trial_timeout]
         limit = min([ESTIMATE_TIMEOUT_S, *(2 * t for t in limits[:1] and [max(limits)])])
         try:
-            cal = run_isolated(_estimate, (tuple(registry.modules), specs, time.monotonic()), limit)
+            cal = run_isolated(
+                _estimate, (tuple(registry.modules), specs, time.monotonic(), cache.root), limit
+            )
         except (WorkerDied, TrialTimedOut, RuntimeError) as err:
             say(f"estimate: skipped (the pilot trials failed: {err})", flush=True)
             return
@@ -337,13 +339,13 @@ def _start(args, registry, suites, store, plan, executor, progress) -> None:
 ESTIMATE_TIMEOUT_S = 120.0
 
 
-def _estimate(plugins: tuple[str, ...], specs, called: float):
+def _estimate(plugins: tuple[str, ...], specs, called: float, cache_root):
     """The pilots, in the worker process :func:`harness.pool.run_isolated` starts; also how
     long a worker takes to start (this process's start and its plugins' loading)."""
     from harness.executors import _registry
 
     registry = _registry(plugins)
-    cache = EstimateCache()
+    cache = EstimateCache(cache_root)  # the driver's (a fork server may hold an older env)
     cache.put_fixed(startup=time.monotonic() - called)  # at once: a kill may come any time
     # the workers' table cache: what the pilots tabulate, the trials then load
     return calibrate(specs, registry, TimedTables(), cache=cache)
