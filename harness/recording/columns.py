@@ -35,6 +35,37 @@ class Columns:
         return cycles, parts
 
 
+class Rows(Columns):
+    """Rows added one at a time (event lines): a cycle and one value per part each."""
+
+    __slots__ = ()
+
+    def add(self, cycle: int, **parts) -> None:  # type: ignore[override]
+        self.cycles.append(cycle)
+        self.rows += 1
+        for key, value in parts.items():
+            self.parts.setdefault(key, []).append(value)
+
+    def take(self) -> tuple[np.ndarray, dict[str, list]]:
+        cycles, parts = np.array(self.cycles, dtype=np.int64), self.parts
+        self.cycles, self.parts, self.rows = [], {}, 0
+        return cycles, parts
+
+
+def strips_array(rr, strips: np.ndarray, dims: int = 3):
+    """(n, points, dims) float32 as the Arrow array of ``n`` line strips, built in one step
+    (rerun's own conversion walks the strips in Python: 8 ms for 20,000 of them)."""
+    import pyarrow as pa
+
+    batch = rr.components.LineStrip3DBatch if dims == 3 else rr.components.LineStrip2DBatch
+    kind = batch._ARROW_DATATYPE
+    strips = np.ascontiguousarray(strips, dtype=np.float32)
+    n, points = strips.shape[0], strips.shape[1]
+    offsets = pa.array(np.arange(n + 1, dtype=np.int32) * np.int32(points))
+    inner = pa.FixedSizeListArray.from_arrays(pa.array(strips.reshape(-1)), type=kind.value_type)
+    return pa.ListArray.from_arrays(offsets, inner, type=kind)
+
+
 def send(rec, rr, timeline: str, entity: str, buf: Columns, make) -> None:
     """Send what ``buf`` holds to ``entity`` as one chunk; ``make(parts)`` builds the columns."""
     if not len(buf):

@@ -35,11 +35,13 @@ class GuardedRecording:
         try:
             fn(*args)
         except Exception as err:  # a recording problem must not fail what it records
-            self.error = f"{type(err).__name__}: {err}"
-            warnings.warn(
-                f"recording {self.path} stopped: {self.error}", RuntimeWarning, stacklevel=3
-            )
-            self._close()
+            self._stop(err)
+
+    def _stop(self, err: Exception) -> None:
+        """Stop recording after ``err`` (kept in ``error``, warned about once)."""
+        self.error = f"{type(err).__name__}: {err}"
+        warnings.warn(f"recording {self.path} stopped: {self.error}", RuntimeWarning, stacklevel=4)
+        self._close()
 
     def _close(self) -> None:
         """Flush and disconnect the stream (once); a failure here is kept in ``error`` too."""

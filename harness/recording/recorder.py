@@ -10,7 +10,6 @@ reads no other attribute of a plugin.
 
 from __future__ import annotations
 
-import contextlib
 import functools
 import importlib.metadata
 import json
@@ -22,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from harness.recording import blueprint
-from harness.recording.columns import CHUNK_ROWS, LIVE_FLUSH_S, Columns, send
+from harness.recording.columns import CHUNK_ROWS, LIVE_FLUSH_S, Columns, Rows, send, strips_array
 from harness.recording.guard import DEFAULT_MAX_CYCLES, GuardedRecording
 from harness.recording.scene import TIMELINE, log_scene, open_stream, plugin_scene
 from harness.recording.style import (
@@ -53,7 +52,7 @@ PATH_POINTS_PER_SEGMENT = 4
 PATH_QUANTUM = 1.0 / 1024
 #: Most vertices per side of a landscape mesh.
 LANDSCAPE_SIDE = 129
-ON_SURFACE = np.array([235, 235, 235, 255], dtype=np.uint8)
+ON_SURFACE = 0xEBEBEBFF  # (235, 235, 235, 255)
 #: Walls are a low relief (``harness.scene`` users choose), paths run just above them.
 WALL_HEIGHT = 0.02
 PATH_HEIGHT = 0.024
@@ -66,19 +65,24 @@ def _distributions() -> dict[str, list[str]]:
     return importlib.metadata.packages_distributions()
 
 
+@functools.lru_cache(maxsize=256)
+def _version(dist: str) -> str | None:
+    """A distribution's version, read once per process (it reads the metadata files)."""
+    try:
+        return importlib.metadata.version(dist)
+    except importlib.metadata.PackageNotFoundError:
+        return None
+
+
 def plugin_versions(objects: list[Any]) -> dict[str, str]:
     """Distribution versions of the modules that built these plugin objects, plus rerun's."""
-    out = {}
-    for obj in objects:
-        if obj is None:
-            continue
-        top = type(obj).__module__.split(".")[0]
-        for dist in _distributions().get(top, []):
-            with contextlib.suppress(importlib.metadata.PackageNotFoundError):
-                out[dist] = importlib.metadata.version(dist)
-    for dist in ("rerun-sdk", "numpy"):
-        with contextlib.suppress(importlib.metadata.PackageNotFoundError):
-            out[dist] = importlib.metadata.version(dist)
+    dists = [
+        dist
+        for obj in objects
+        if obj is not None
+        for dist in _distributions().get(type(obj).__module__.split(".")[0], [])
+    ]
+    out = {d: v for d in [*dists, "rerun-sdk", "numpy"] if (v := _version(d)) is not None}
     return dict(sorted(out.items()))
 
 
@@ -126,11 +130,17 @@ class TrialRecorder(GuardedRecording, TrialListener):
 
     def batch(self, cycle: int, batch: np.ndarray, costs: np.ndarray, rollout) -> None:
         if self._rec is not None:
-            self._guard(self._batch, cycle, batch, costs, rollout)
+            try:  # _guard inlined: this is called once per batch
+                self._batch(cycle, batch, costs, rollout)
+            except Exception as err:  # noqa: BLE001 - a recording problem must not fail a trial
+                self._stop(err)
 
     def events(self, cycle: int, events: list) -> None:
+        # Events wait for the next batch: those collected after ask() announce it (a sweep
+        # needs its rows), those collected after tell() (moves) are drawn at ``cycle``.
+        # ``pop_events()`` hands over its list (it starts a new one), so it is kept as is.
         if self._rec is not None:
-            self._guard(self._events, cycle, events)
+            self._pending.append((cycle, events))
 
     def target(self, label: str, cycle: int, cost: float) -> None:
         if self._rec is not None:
@@ -198,15 +208,16 @@ class TrialRecorder(GuardedRecording, TrialListener):
 
         self.best = math.inf
         self._best_logged_cycle = 0
-        self._current: tuple[tuple[int, ...], float] | None = None
+        self._current: tuple[list[int] | None, float] = (None, math.nan)  # the climber's
         self._pending: list[tuple[int, Any]] = []
         self._keep: dict[int, np.ndarray] = {}
         self._raw: list[tuple] = []  # (first cycle, rows, costs, decimated points or None)
         self._raw_rows = 0
         self._series_best = math.inf  # the best so far, as far as the cost/best rows go
-        self._batch_end = -1
+        self._left = self.max_cycles if self.max_cycles > 0 else math.inf  # cycles to the cap
         self._last_flush = time.perf_counter()
-        self._buf = {name: Columns() for name in _BUFFERS}
+        self._buf = {name: Rows() if name == "text" else Columns() for name in _BUFFERS}
+        self._drawn: dict[str, list] = {"restart": [], "sweep": [], "move": []}
 
         # candidates drawn on the coloured Eq. 1 surface are white, to stand out from it
         self._on_surface = self.landscape is not None and self._ndim <= 2
@@ -542,39 +553,49 @@ class TrialRecorder(GuardedRecording, TrialListener):
         return np.asarray(pos[start:stop])
 
     def _batch(self, cycle: int, batch: np.ndarray, costs: np.ndarray, rollout) -> None:
-        # Per batch only the raw rows are kept (and the path points decimated); colours,
-        # projections, the best-so-far series and table paths are computed per chunk.
+        # Per batch only the raw rows and the events announcing them are kept (and the path
+        # points decimated); colours, projections, the best-so-far series, the events' markers
+        # and table paths are computed per chunk, vectorised.
         n = len(costs)
-        costs = np.asarray(costs, dtype=np.float64)
-        room = n if self.max_cycles <= 0 else max(0, min(n, self.max_cycles - self.recorded))
-        if self._pending:
-            pending, self._pending = self._pending, []
-            for at, ev in pending:
-                self._draw_event(at, ev, cycle, batch, costs, room)
+        left = self._left
+        room = n if n <= left else max(0, int(left))
+        groups = self._pending
+        if groups:
+            self._pending = []
         if room:
-            c = costs[:room]
-            pos = getattr(rollout, "positions", None) if self.has_paths else None
-            if pos is not None:
-                pos = self._decimate(pos[:room])
-            self._raw.append((cycle + 1, np.array(batch[:room]), c, pos))
+            pos = None
+            if rollout is not None and self.has_paths:
+                pos = getattr(rollout, "positions", None)
+                if pos is not None:
+                    pos = self._decimate(pos[:room] if room < n else pos)
+            if room == n:  # the searcher may reuse its array; the costs are the loop's own
+                self._raw.append((cycle + 1, batch.copy(), costs, pos, groups or None, None))
+            else:
+                whole = (batch, np.asarray(costs, dtype=np.float64))
+                self._raw.append(
+                    (cycle + 1, batch[:room].copy(), costs[:room], pos, groups or None, whole)
+                )
             self._raw_rows += room
-            bmin = float(c.min())
-            if bmin < self.best:
-                self.best = bmin
             self.recorded += room
-            if self.max_cycles > 0 and self.recorded >= self.max_cycles and not self.capped:
+            self._left = left - room
+            if self._left <= 0 and not self.capped:
                 self.capped = True
                 self._text(
                     cycle + room,
                     f"recording capped at {self.max_cycles} cycles (best and targets go on)",
                     "WARN",
                 )
+        elif groups:  # after the cap: counted, not drawn (an exhausted searcher is still said)
+            self._process_raw()
+            self._draw_groups(groups, batch, costs, 0, -1, capped=True)
+            self._emit_drawn(None)
         if room < n:
+            self._process_raw()  # keep every entity's rows in cycle order; the best so far
+            costs = np.asarray(costs, dtype=np.float64)
             rest = costs[room:]
-            run = np.minimum.accumulate(np.concatenate(([self.best], rest)))
+            run = np.minimum.accumulate(np.concatenate(([self._series_best], rest)))
             better = np.flatnonzero(run[1:] < run[:-1])
             if len(better):
-                self._process_raw()  # keep every entity's rows in cycle order
                 k = room + int(better[-1])  # only the last improvement of the batch gets a path
                 cyc = cycle + 1 + room + better
                 self._buf["best"].add(cyc, scalars=run[1:][better])
@@ -587,47 +608,48 @@ class TrialRecorder(GuardedRecording, TrialListener):
                     self._buf["best_path"].add(
                         [cycle + 1 + k], strips=self._paths(self._decimate(pos)) + _LIFT
                     )
-                self.best = float(run[-1])
-                self._series_best = self.best
+                self._series_best = float(run[-1])
                 self._best_logged_cycle = int(cyc[-1])
-        self._batch_end = cycle + n
         if self._raw_rows >= CHUNK_ROWS or (
             self.url and time.perf_counter() - self._last_flush > LIVE_FLUSH_S
         ):
             self._flush()
 
     def _process_raw(self) -> None:
-        """Turn the buffered raw rows into entity columns, vectorised over the whole chunk."""
+        """Turn the buffered raw rows into entity columns, vectorised over the whole chunk,
+        and draw the events that announced them."""
         if not self._raw:
             return
         raw, self._raw, self._raw_rows = self._raw, [], 0
         lens = np.array([len(r[2]) for r in raw])
         starts = np.array([r[0] for r in raw])
-        cyc = np.repeat(starts - np.cumsum(lens) + lens, lens) + np.arange(int(lens.sum()))
+        first = np.cumsum(lens) - lens  # each batch's first row in the chunk
+        cyc = np.repeat(starts - first, lens) + np.arange(int(lens.sum()))
         rows = np.concatenate([r[1] for r in raw])
-        c = np.concatenate([r[2] for r in raw])
+        c = np.concatenate([r[2] for r in raw], dtype=np.float64)
         run = np.minimum.accumulate(np.concatenate(([self._series_best], c)))
         best_col = run[1:]
         better = np.flatnonzero(best_col < run[:-1])
         self._series_best = float(run[-1])
-        colours = self.scale.colours(c)
+        colours = self.scale.packed(c)
         pts = self._points(rows, c)
-        shown = np.broadcast_to(ON_SURFACE, colours.shape) if self._on_surface else colours
+        shown = np.full(len(c), ON_SURFACE, np.uint32) if self._on_surface else colours
         self._buf["candidates"].add(cyc, positions=pts, colors=shown)
         self._buf["cost"].add(cyc, scalars=c)
         self._buf["best"].add(cyc, scalars=best_col)
         if self.has_paths:
             missing = [i for i, r in enumerate(raw) if r[3] is None]
-            if missing:  # costs from a table: simulate the paths in one batch per chunk
-                sim = self._simulate_paths(np.concatenate([raw[i][1] for i in missing]))
-                start = 0
-                filled = list(raw)
-                for i in missing:
-                    m = len(raw[i][2])
-                    filled[i] = (*raw[i][:3], sim[start : start + m])
-                    start += m
-                raw = filled
-            paths = self._paths(np.concatenate([r[3] for r in raw]))
+            if len(missing) == len(raw):  # costs from a table: simulate the paths here
+                decimated = self._simulate_paths(rows)
+            else:
+                if missing:
+                    sim = self._simulate_paths(np.concatenate([raw[i][1] for i in missing]))
+                    at = np.cumsum([0] + [len(raw[i][2]) for i in missing])
+                    filled = dict(zip(missing, np.split(sim, at[1:-1]), strict=True))
+                decimated = np.concatenate(
+                    [filled[i] if r[3] is None else r[3] for i, r in enumerate(raw)]
+                )
+            paths = self._paths(decimated)
             self._buf["paths"].add(cyc, strips=paths, colors=colours)
             if len(better):
                 self._buf["best_path"].add(cyc[better], strips=paths[better] + _LIFT)
@@ -635,6 +657,11 @@ class TrialRecorder(GuardedRecording, TrialListener):
             self._buf["best_point"].add(cyc[better], positions=pts[better])
             self._best_on_slice(cyc[better], rows[better], best_col[better])
             self._best_logged_cycle = int(cyc[better[-1]])
+        for r, row0 in zip(raw, first.tolist(), strict=True):
+            if r[4]:
+                batch, costs = r[5] if r[5] is not None else (r[1], r[2])
+                self._draw_groups(r[4], batch, costs, len(r[2]), row0, capped=False)
+        self._emit_drawn(pts)
 
     def _best_on_slice(self, cycles, rows: np.ndarray, costs: np.ndarray) -> None:
         """Eq. 1: a red pin at the best configuration on the landscape (over (c1, c2) above 2
@@ -652,104 +679,118 @@ class TrialRecorder(GuardedRecording, TrialListener):
 
     # -- events --
 
-    def _events(self, at: int, events: list) -> None:
-        # Events wait for the next batch: those collected after ask() announce it (a sweep
-        # needs its rows), those collected after tell() (moves) are drawn at ``at``. In
-        # parallel coordinates a sweep is shown by the trail of candidates: only counted.
-        if self._parallel:
-            kept = [ev for ev in events if ev.kind != "sweep"]
-            if len(kept) < len(events):
-                self.counts["sweep"] = self.counts.get("sweep", 0) + len(events) - len(kept)
-            events = kept
-        self._pending.extend((at, ev) for ev in events)
-
     def _count(self, kind: str, drawn: bool) -> bool:
         bucket = self.counts if drawn else self.skipped
         bucket[kind] = bucket.get(kind, 0) + 1
         return drawn
 
-    def _draw_event(self, at: int, ev, cycle: int | None, batch, costs, room: int) -> None:
-        """Draw one event. ``batch`` is the batch the event announces (ask events), else None."""
-        kind, data = ev.kind, ev.data
-        capped = self.max_cycles > 0 and self.recorded >= self.max_cycles
-        if kind == "exhausted":
-            self._count(kind, True)
-            self._text(at, "searcher exhausted: every configuration proposed", "INFO")
-            return
-        if capped and (batch is None or room == 0):
-            self._count(kind, False)
-            return
-        # a move concludes the batch that ended at ``at``; the others announce the next one
-        t = at if kind == "move" or batch is None else at + 1
-        if kind == "restart":
-            idx = np.asarray(data.get("at", []), dtype=np.int64).reshape(1, -1)
-            cost = None
-            if batch is not None and len(batch) and np.array_equal(batch[0], idx[0]):
-                cost = float(costs[0])
-            self._current = (tuple(idx[0].tolist()), cost if cost is not None else math.nan)
-            pos = self._points(idx, np.array([cost]) if cost is not None else None)
-            self._buf["restarts"].add([t], positions=pos)
-            n = self.counts.get("restart", 0) + 1
-            extra = f", cost {cost:.4g}" if cost is not None else ""
-            self._text(t, f"restart #{n} at {_short(idx[0])}{extra}", "DEBUG")
-        elif kind == "sweep":
-            if self._parallel:  # parallel coordinates: the trail of candidates shows them
-                self._count(kind, True)
-                return
-            if batch is None:  # announced after tell(): nothing to draw it against
-                self._count(kind, False)
-                return
-            src = np.asarray(data["src"], dtype=np.int64).reshape(1, -1)
-            off, n = int(data.get("offset", 0)), int(data.get("n", 0))
-            nb = batch[off : off + n]
-            if len(nb) == 0:
-                self._count(kind, False)
-                return
-            src_cost = None
-            if self._current is not None and self._current[0] == tuple(src[0].tolist()):
-                src_cost = self._current[1]
-            a = self._points(
-                src,
-                np.array([src_cost]) if src_cost is not None and np.isfinite(src_cost) else None,
-            )
-            b = self._points(nb, costs[off : off + n])
-            strips = np.stack([np.repeat(a, len(b), axis=0), b], axis=1)
-            self._buf["sweep"].add([t + off], strips=strips, lengths=len(b))
-        elif kind == "move":
-            src = np.asarray(data["src"], dtype=np.int64).reshape(1, -1)
-            dst = np.asarray(data["dst"], dtype=np.int64).reshape(1, -1)
-            dcost = data.get("cost")
-            scost = (
-                self._current[1]
-                if (self._current is not None and self._current[0] == tuple(src[0].tolist()))
-                else None
-            )
-            a = self._points(
-                src, np.array([scost]) if scost is not None and np.isfinite(scost) else None
-            )
-            b = self._points(dst, np.array([dcost]) if dcost is not None else None)
+    def _draw_groups(self, groups, batch, costs, room: int, row0: int, capped: bool) -> None:
+        """Collect the markers of events, group by group as the searcher reported them;
+        :meth:`_emit_drawn` then computes their positions for all of them at once.
+
+        ``batch`` and ``costs``: the batch the events announce (None: no batch follows, the
+        trial ended), ``room`` of its rows recorded from row ``row0`` of the chunk (-1: not in
+        it); ``capped``: the recording was capped before that batch.
+        """
+        restarts, sweeps, moves = self._drawn["restart"], self._drawn["sweep"], self._drawn["move"]
+        counts, parallel, text = self.counts, self._parallel, self._text
+        cur, cur_cost = self._current
+        for at, events in groups:
+            for ev in events:
+                kind, data = ev.kind, ev.data
+                if kind == "sweep" and parallel:  # the trail of candidates shows them
+                    counts[kind] = counts.get(kind, 0) + 1
+                    continue
+                if kind == "exhausted":
+                    counts[kind] = counts.get(kind, 0) + 1
+                    text(at, "searcher exhausted: every configuration proposed", "INFO")
+                    continue
+                if capped and (batch is None or room == 0):
+                    self._count(kind, False)
+                    continue
+                # a move concludes the batch that ended at ``at``; the others announce the next
+                t = at if kind == "move" or batch is None else at + 1
+                if kind == "move":
+                    src, dst, dcost = _index(data["src"]), _index(data["dst"]), data.get("cost")
+                    dcost = math.nan if dcost is None else float(dcost)
+                    moves.append((t, src, cur_cost if cur == src else math.nan, dst, dcost))
+                    cur, cur_cost = dst, dcost
+                elif kind == "restart":
+                    cur, cur_cost = _index(data.get("at", [])), math.nan
+                    if batch is not None and len(batch) and batch[0].tolist() == cur:
+                        cur_cost = float(costs[0])
+                    restarts.append((t, cur, cur_cost))
+                    extra = f", cost {cur_cost:.4g}" if cur_cost == cur_cost else ""
+                    n = counts.get("restart", 0) + 1
+                    text(t, f"restart #{n} at {_short(cur)}{extra}", "DEBUG")
+                elif kind == "sweep":
+                    off, n = int(data.get("offset", 0)), int(data.get("n", 0))
+                    stop = min(off + n, len(batch)) if batch is not None else 0
+                    if stop <= off:
+                        self._count(kind, False)  # announced after tell(), or no rows
+                        continue
+                    src = _index(data["src"])
+                    if row0 >= 0 and stop <= room:  # its rows' points are the chunk's
+                        rows = (row0 + off, row0 + stop)
+                    else:
+                        rows = (batch[off:stop], costs[off:stop])
+                    sweeps.append((t + off, src, cur_cost if cur == src else math.nan, rows))
+                elif kind == "level":
+                    text(
+                        t,
+                        f"grid refinement level {data.get('level')}: "
+                        f"{data.get('divisions')} divisions, {data.get('points')} points",
+                        "INFO",
+                    )
+                else:
+                    text(t, f"{kind}: {json.dumps(data, default=str)}", "DEBUG")
+                counts[kind] = counts.get(kind, 0) + 1
+        self._current = (cur, cur_cost)
+
+    def _marks(self, rows: list, costs: list) -> np.ndarray:
+        """Control-view positions of configurations given as lists, costs NaN where unknown
+        (drawn at height 0 in 1-2 dimensions)."""
+        rows = np.asarray(rows, dtype=np.int64).reshape(len(rows), self._ndim)
+        if self._parallel or self._ndim == 3:
+            return self._points(rows, None)
+        c = np.asarray(costs, dtype=np.float64)
+        known = np.isfinite(c)
+        z = np.where(known, self.scale.height(np.where(known, c, self.scale.lo)) + 0.004, 0.0)
+        return project(self._u(rows), z)
+
+    def _emit_drawn(self, pts: np.ndarray | None) -> None:
+        """The markers :meth:`_draw_groups` collected, into their columns (``pts``: the
+        chunk's candidate points, which sweeps reuse)."""
+        drawn = self._drawn
+        restarts, sweeps, moves = drawn["restart"], drawn["sweep"], drawn["move"]
+        if restarts:
+            t, idx, cost = zip(*restarts, strict=True)
+            self._buf["restarts"].add(t, positions=self._marks(idx, cost))
+            restarts.clear()
+        if sweeps:
+            t, src, src_cost, rows = zip(*sweeps, strict=True)
+            a = self._marks(src, src_cost)
+            b = [
+                pts[r[0] : r[1]] if isinstance(r[0], int) else self._points(r[0], r[1])
+                for r in rows
+            ]
+            lens = np.array([len(x) for x in b])
+            strips = np.stack([np.repeat(a, lens, axis=0), np.concatenate(b)], axis=1)
+            self._buf["sweep"].add(t, strips=strips, lengths=lens)
+            sweeps.clear()
+        if moves:
+            t, src, scost, dst, dcost = zip(*moves, strict=True)
+            b = self._marks(dst, dcost)
             if self._parallel:  # the climber's current configuration
-                self._buf["moves"].add([t], strips=b)
+                self._buf["moves"].add(t, strips=b)
             else:
-                self._buf["moves"].add([t], origins=a, vectors=b - a)
-            self._current = (
-                tuple(dst[0].tolist()),
-                float(dcost) if dcost is not None else math.nan,
-            )
-        elif kind == "level":
-            self._text(
-                t,
-                f"grid refinement level {data.get('level')}: "
-                f"{data.get('divisions')} divisions, {data.get('points')} points",
-                "INFO",
-            )
-        else:
-            self._text(t, f"{kind}: {json.dumps(data, default=str)}", "DEBUG")
-        self._count(kind, True)
+                a = self._marks(src, scost)
+                self._buf["moves"].add(t, origins=a, vectors=b - a)
+            moves.clear()
 
     def _text(self, cycle: int, text: str, level: str) -> None:
         # the cycle leads the message: the viewer's own cycle column is too narrow to read
-        self._buf["text"].add([cycle], text=f"{cycle}: {text}", level=level)
+        self._buf["text"].add(cycle, text=f"{cycle}: {text}", level=level)
 
     def _target(self, label: str, cycle: int, cost: float) -> None:
         self._buf["reached"].add([cycle], scalars=np.array([cost]))
@@ -761,8 +802,9 @@ class TrialRecorder(GuardedRecording, TrialListener):
         self._process_raw()
         if self._pending:
             pending, self._pending = self._pending, []
-            for at, ev in pending:
-                self._draw_event(at, ev, None, None, None, 0)
+            capped = self.max_cycles > 0 and self.recorded >= self.max_cycles
+            self._draw_groups(pending, None, None, 0, -1, capped=capped)
+            self._emit_drawn(None)
         rr, rec = self._rr, self._rec
         if (
             np.isfinite(result.best_cost)
@@ -816,6 +858,9 @@ class TrialRecorder(GuardedRecording, TrialListener):
         buf = self._buf
         cat = np.concatenate
 
+        def strips(parts: list, dims: int = 3):
+            return strips_array(rr, cat(parts), dims)
+
         def out(name: str, entity: str, make) -> None:
             send(rec, rr, TIMELINE, entity, buf[name], make)
 
@@ -824,15 +869,17 @@ class TrialRecorder(GuardedRecording, TrialListener):
             def control(p, colours: bool = False):
                 if colours:
                     return rr.LineStrips2D.columns(
-                        strips=cat(p["positions"]), colors=cat(p["colors"])
+                        strips=strips(p["positions"], 2), colors=cat(p["colors"])
                     )
-                return rr.LineStrips2D.columns(strips=cat(p["positions"]))
+                return rr.LineStrips2D.columns(strips=strips(p["positions"], 2))
 
             out("candidates", "control/candidates", lambda p: control(p, True))
             out("best_point", "control/best", control)
             out("restarts", "control/restarts", control)
             out(
-                "moves", "control/moves", lambda p: rr.LineStrips2D.columns(strips=cat(p["strips"]))
+                "moves",
+                "control/moves",
+                lambda p: rr.LineStrips2D.columns(strips=strips(p["strips"], 2)),
             )
         else:
             out(
@@ -860,8 +907,8 @@ class TrialRecorder(GuardedRecording, TrialListener):
             out(
                 "sweep",
                 "control/sweep",
-                lambda p: rr.LineStrips3D.columns(strips=cat(p["strips"])).partition(
-                    np.asarray(p["lengths"])
+                lambda p: rr.LineStrips3D.columns(strips=strips(p["strips"])).partition(
+                    cat(p["lengths"])
                 ),
             )
         out("cost", "cost/candidate", lambda p: rr.Scalars.columns(scalars=cat(p["scalars"])))
@@ -870,11 +917,22 @@ class TrialRecorder(GuardedRecording, TrialListener):
         out(
             "paths",
             "world/candidates",
-            lambda p: rr.LineStrips3D.columns(strips=cat(p["strips"]), colors=cat(p["colors"])),
+            lambda p: rr.LineStrips3D.columns(strips=strips(p["strips"]), colors=cat(p["colors"])),
         )
-        out("best_path", "world/best", lambda p: rr.LineStrips3D.columns(strips=cat(p["strips"])))
-        out("land_best", "world/best", lambda p: rr.LineStrips3D.columns(strips=cat(p["strips"])))
+
+        def lines(p):
+            return rr.LineStrips3D.columns(strips=strips(p["strips"]))
+
+        out("best_path", "world/best", lines)
+        out("land_best", "world/best", lines)
         out("text", "events", lambda p: rr.TextLog.columns(text=p["text"], level=p["level"]))
+
+
+def _index(value) -> list[int]:
+    """An event's configuration as a list of ints (searchers send ``ndarray.tolist()``)."""
+    if type(value) is list:
+        return value
+    return np.asarray(value, dtype=np.int64).reshape(-1).tolist()
 
 
 def _short(index) -> str:

@@ -42,6 +42,14 @@ COST_LUT = (
     .astype(np.uint8)
 )
 
+#: The same colours packed as 0xRRGGBBAA, the form rerun stores (no conversion when sent).
+COST_RGBA = (
+    (COST_LUT[:, 0].astype(np.uint32) << 24)
+    | (COST_LUT[:, 1].astype(np.uint32) << 16)
+    | (COST_LUT[:, 2].astype(np.uint32) << 8)
+    | COST_LUT[:, 3]
+)
+
 BEST = (255, 55, 45, 255)
 SWEEP = (90, 200, 255, 255)
 MOVE = (240, 240, 240, 255)
@@ -92,6 +100,10 @@ class CostScale:
 
     def colours(self, costs: np.ndarray) -> np.ndarray:
         return COST_LUT[(self.unit(costs) * 255).astype(np.intp)]
+
+    def packed(self, costs: np.ndarray) -> np.ndarray:
+        """:meth:`colours` as uint32 0xRRGGBBAA (per-cycle columns are sent in this form)."""
+        return COST_RGBA[(self.unit(costs) * 255).astype(np.intp)]
 
     def height(self, costs: np.ndarray) -> np.ndarray:
         z = (np.asarray(costs, dtype=np.float64) - self.lo) / (self.z_hi - self.lo)
