@@ -78,6 +78,7 @@ class DriveRecorder(GuardedRecording):
 
     def end(self, result) -> None:
         self._guard(self._end, result)
+        self._report(result)
 
     # the work
     def _start(self, context: dict[str, Any]) -> None:
@@ -91,8 +92,8 @@ class DriveRecorder(GuardedRecording):
         sinks = [rr.FileSink(str(self.path))]
         if self.url:
             sinks.append(rr.GrpcSink(self.url))
+        self._opened(rec)
         rec.set_sinks(*sinks)
-        self._rec = rec
         cell = spec.cell
         rec.send_recording_name(
             f"drive {cell.scenario} {cell.label} {spec.searcher.label} trial {spec.trial}"

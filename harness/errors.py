@@ -7,7 +7,8 @@ error's :attr:`~HillbenchError.exit_status`. The statuses, in every command:
 
 ====  ==========================================================================
 0     every trial ran (or the command did what it was asked)
-1     some trial failed: a plugin raised; the other trials ran and are stored
+1     some trial failed: a plugin raised; the other trials ran and are stored; or an
+      output of the run (a recording) could not be written: named, counted, the rest kept
 2     bad input: a scenario, an option, a flag, a plugin that cannot load, a store
       or an executor that cannot be used
 130   interrupted (Ctrl-C, or SIGTERM during a run)
@@ -30,6 +31,12 @@ BAD_INPUT = 2
 INTERRUPTED = 130
 #: exit status when stdout's reader closed the pipe (128 + SIGPIPE, as a shell reports it)
 PIPE_CLOSED = 141
+
+
+def run_status(failed_trials: int, failed_writes: int = 0) -> int:
+    """A run's exit status: 1 when a trial failed or one of its outputs (a recording) could
+    not be written, else 0."""
+    return TRIAL_FAILED if failed_trials or failed_writes else OK
 
 
 class HillbenchError(Exception):

@@ -240,6 +240,8 @@ def _execute(ex, tasks, config, plan, store, run_id, progress, recording) -> tup
             for ident, r in results:
                 ran += 1
                 failed_now += r.error is not None
+                if recording is not None:  # a recording that could not be written is counted
+                    recording.note(r)
                 progress.finished(plan.unique[ident], r)
                 for suite_name, key in plan.where[ident]:
                     progress.advance(suite_name, key)

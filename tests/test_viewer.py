@@ -122,31 +122,27 @@ def recorded(registry, tmp_path_factory):
 def viewer(tmp_path):
     """A fresh headless viewer per test: the viewer keeps one blueprint per application id
     for as long as it runs, so a second kind of recording would get the first one's layout."""
-    from rerun.experimental import ViewerClient
+    import rerun as rr
 
-    log = tmp_path / "viewer.log"
-    url, proc = spawn_viewer(
-        headless=True, extra=["--window-size", "1400x860", "--hide-welcome-screen"], log=log
+    started = spawn_viewer(
+        headless=True, extra=["--window-size", "1400x860", "--hide-welcome-screen"]
     )
     try:
-        client = ViewerClient.connect(url)
+        client = rr.Viewer.connect(started.grpc_url)
         deadline = time.monotonic() + 60
         while True:  # the port opens before the viewer-control service answers
             try:
                 client.get_state()
                 break
-            except ConnectionError:
-                if proc.poll() is not None or time.monotonic() > deadline:
-                    pytest.fail(f"the headless viewer did not come up:\n{log.read_text()[-3000:]}")
+            except (ConnectionError, RuntimeError, TimeoutError):
+                if started.process.poll() is not None or time.monotonic() > deadline:
+                    pytest.fail(
+                        f"the headless viewer did not come up:\n{started.log.read_text()[-3000:]}"
+                    )
                 time.sleep(0.2)
-        yield client, url, log
+        yield client, started.grpc_url, started.log
     finally:
-        os.killpg(proc.pid, signal.SIGTERM)
-        try:
-            proc.wait(timeout=20)
-        except Exception:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
+        started.stop()
 
 
 def open_at_end(client, path: Path, cycles: int):
@@ -197,7 +193,9 @@ def not_blank(img: np.ndarray) -> None:
     assert len(colours) > 200, f"only {len(colours)} colours"
 
 
-def save_for_docs(png: bytes, name: str) -> None:
+def save_for_docs(png: bytes, name: str, docs: bool = False) -> None:
+    """``HILLBENCH_SCREENSHOTS=DIR``: every screenshot to DIR; ``=1``: the web viewer's
+    (``docs=True``) to docs/, in 128 colours (the README's ``docs/screenshot-*.png``)."""
     where = os.environ.get("HILLBENCH_SCREENSHOTS")
     if not where:
         return
@@ -205,14 +203,16 @@ def save_for_docs(png: bytes, name: str) -> None:
         Path(where).mkdir(parents=True, exist_ok=True)
         (Path(where) / name).write_bytes(png)
         return
+    if not docs:
+        return
     from PIL import Image
 
     img = Image.open(io.BytesIO(png)).convert("RGB")
-    img = img.quantize(colors=255, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
+    img = img.quantize(colors=128, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
     out = ROOT / "docs" / name
     out.parent.mkdir(exist_ok=True)
     img.save(out, optimize=True)
-    assert out.stat().st_size < 300_000, (out, out.stat().st_size)
+    assert out.stat().st_size < 250_000, (out, out.stat().st_size)
 
 
 @native
@@ -232,7 +232,7 @@ def test_robot_recording_renders(viewer, recorded):
     assert yellow.sum() > 200, f"candidate paths: {yellow.sum()} yellow pixels"
     state = client.get_state()
     check_views(state, ["World"])
-    save_for_docs(png, "screenshot-robot.png")
+    save_for_docs(png, "native-robot.png")
 
 
 @native
@@ -245,7 +245,7 @@ def test_bowl_recording_renders(viewer, recorded):
     not_blank(img)
     land, _ = screenshot(client, view_by_prefix(state, "Eq. 1").view_id)
     not_blank(land)
-    save_for_docs(png, "screenshot-bowl.png")
+    save_for_docs(png, "native-bowl.png")
 
 
 @native
@@ -306,15 +306,31 @@ def viewer_shows_recording(img: np.ndarray) -> bool:
     return img.std() > 10 and colours > 200 and red_in_world(img) > 300
 
 
-def check_in_browser(url: str, tmp_path: Path, name: str) -> None:
+def red_pin_on_landscape(img: np.ndarray) -> int:
+    """Red best-pin pixels in the Eq. 1 landscape view (the top-left panel)."""
+    h, w, _ = img.shape
+    land = img[int(0.05 * h) : int(0.6 * h), : int(0.6 * w)]
+    return int(((land[..., 0] > 200) & (land[..., 1] < 90) & (land[..., 2] < 90)).sum())
+
+
+def landscape_shown(img: np.ndarray) -> bool:
+    colours = len(np.unique(img.reshape(-1, 3) // 8, axis=0))
+    return img.std() > 10 and colours > 200 and red_pin_on_landscape(img) > 30
+
+
+def check_in_browser(url: str, tmp_path: Path, name: str, ready=None, docs: str = "") -> None:
+    ready = ready or viewer_shows_recording
     with Browser(url, log=tmp_path / "chromium.log") as browser:
-        img, png = browser.wait_for(viewer_shows_recording, timeout=240)
+        img, png = browser.wait_for(ready, timeout=240)
+        time.sleep(3)  # let the start-up notices fade, then the picture for the docs
+        img, png = browser.screenshot()
     (tmp_path / f"{name}.png").write_bytes(png)
     save_for_docs(png, f"{name}.png")
+    if docs:
+        save_for_docs(png, docs, docs=True)
     not_blank(img)
-    assert red_in_world(img) > 300, (
-        f"the web viewer shows no best path after 240 s: {red_in_world(img)} red pixels in "
-        f"the World view; screenshot {tmp_path / name}.png"
+    assert ready(img), (
+        f"the web viewer does not show the recording after 240 s; screenshot {tmp_path / name}.png"
     )
 
 
@@ -360,9 +376,29 @@ def test_view_web_in_a_browser(recorded, tmp_path):
         match = re.search(r"open (http://127\.0\.0\.1:\d+/\?url=\S+)", line)
         assert match, f"no URL printed: {line!r} {proc.stderr.read() if proc.poll() else ''}"
         assert _listening(proc.pid) == {"127.0.0.1"}  # nothing beyond loopback
-        check_in_browser(match.group(1), tmp_path, "viewer-web-view")
+        check_in_browser(match.group(1), tmp_path, "viewer-web-view", docs="screenshot-robot.png")
     finally:
         _stop(proc)
+
+
+@web
+def test_view_web_shows_eq1_in_a_browser(recorded, tmp_path):
+    """The Eq. 1 recording in the web viewer: its landscape with the red best pin (the
+    README's second screenshot)."""
+    from harness.recording import spawn_web_viewer
+
+    _spec, _result, path = recorded["bowl"]
+    viewer = spawn_web_viewer([path])
+    try:
+        check_in_browser(
+            viewer.web_url,
+            tmp_path,
+            "viewer-web-bowl",
+            ready=landscape_shown,
+            docs="screenshot-bowl.png",
+        )
+    finally:
+        viewer.stop()
 
 
 @web

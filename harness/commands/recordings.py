@@ -27,7 +27,9 @@ def _size(n: int) -> str:
 
 
 def run_list(args) -> int:
-    from harness.recording import find_recordings, read_properties
+    """The table of recordings; a damaged file is one line on stderr (what is wrong with
+    it), never ``?`` columns, and makes the exit status 1."""
+    from harness.recording.reading import check_recording, find_recordings
 
     root = Path(args.root)
     files = find_recordings(root) if root.exists() else []
@@ -35,24 +37,14 @@ def run_list(args) -> int:
         print(f"no recordings under {root}/", file=sys.stderr)
         return 1
     rows = [("scenario", "cell", "searcher", "trial", "cycles", "recorded", "size", "path")]
+    damaged: list[str] = []
     for f in sorted(files):
-        try:
-            props = read_properties(f)
-        except Exception as err:  # a damaged file is listed, not fatal
-            rows.append(
-                (
-                    "?",
-                    "?",
-                    "?",
-                    "?",
-                    "?",
-                    "?",
-                    _size(f.stat().st_size),
-                    f"{f} ({type(err).__name__})",
-                )
-            )
-            continue
+        props, problem = check_recording(f)
         meta, result = props.get("hillbench", {}), props.get("result", {})
+        if problem is not None:
+            damaged.append(f"{f}: {problem}")
+            if not meta:  # nothing to list: the line below says what is wrong
+                continue
         cycles = result.get("cycles")
         recorded = result.get("recorded_cycles")
         rec = (
@@ -60,21 +52,27 @@ def run_list(args) -> int:
             if recorded is None
             else f"{recorded}" + (" (capped)" if result.get("capped") else "")
         )
+        state = "truncated" if problem is not None else "unfinished"
         rows.append(
             (
-                str(meta.get("scenario", "?")),
-                str(meta.get("cell", "?")),
-                str(meta.get("searcher", "?")),
-                str(meta.get("trial", "?")),
-                "unfinished" if cycles is None else str(cycles),
+                str(meta.get("scenario", "-")),
+                str(meta.get("cell", "-")),
+                str(meta.get("searcher", "-")),
+                str(meta.get("trial", "-")),
+                state if cycles is None else str(cycles),
                 rec,
                 _size(f.stat().st_size),
                 str(f),
             )
         )
-    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]) - 1)]
-    for r in rows:
-        print("  ".join(c.ljust(w) for c, w in zip(r[:-1], widths, strict=True)) + "  " + r[-1])
+    if len(rows) > 1:
+        widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]) - 1)]
+        for r in rows:
+            print("  ".join(c.ljust(w) for c, w in zip(r[:-1], widths, strict=True)) + "  " + r[-1])
     total = sum(f.stat().st_size for f in files)
-    print(f"{len(files)} recordings, {_size(total)}")
-    return 0
+    bad = f", {len(damaged)} damaged" if damaged else ""
+    print(f"{len(files)} recordings{bad}, {_size(total)}")
+    sys.stdout.flush()
+    for line in damaged:
+        print(f"damaged recording: {line}", file=sys.stderr)
+    return 1 if damaged else 0

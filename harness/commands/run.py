@@ -13,7 +13,7 @@ import sys
 from pathlib import Path
 
 from harness import __version__
-from harness.errors import OK, TRIAL_FAILED, HillbenchError
+from harness.errors import HillbenchError, run_status
 from harness.estimate import WorkModel, estimate_suites
 from harness.executors import EXECUTORS
 from harness.plugins import load_registry
@@ -166,7 +166,9 @@ def run(args) -> int:
                 recording=policy,
                 argv=["hillbench", *getattr(args, "argv", [])],
                 progress=progress,
-                on_start=lambda plan, ex: _start(args, registry, suites, store, plan, ex, progress),
+                on_start=lambda plan, ex: _start(
+                    args, registry, suites, store, plan, ex, progress, policy
+                ),
             )
         finally:
             if previous is not None:
@@ -192,8 +194,10 @@ def run(args) -> int:
         say(f"figures:    {report_paths.figures}/ ({len(report_paths.images)} PNG + SVG)")
     if policy is not None:
         say(_recordings_line(policy, suites))
+        for path, why in policy.failures:  # named whatever --quiet says: the status is 1
+            print(f"recording not written: {path}: {why}", file=sys.stderr)
     # every trial that could run is stored, but a script must still see that some failed
-    return TRIAL_FAILED if done.failed else OK
+    return run_status(len(done.failed), len(policy.failures) if policy is not None else 0)
 
 
 def _load_suites(args, registry):
@@ -269,11 +273,18 @@ def _terminate_as_interrupt():
         return None
 
 
-def _start(args, registry, suites, store, plan, executor, progress) -> None:
+def _start(args, registry, suites, store, plan, executor, progress, policy=None) -> None:
     """Before the first trial: the counts, then (unless --no-estimate) what the work will cost
     on this machine, from a short calibration that also plans the progress's ETA."""
     say = (lambda *a, **k: None) if args.quiet else print
     say(_header(suites, store, plan, executor))
+    note = (
+        policy.live_note([i.spec for i in plan.pending], [s.name for s in suites])
+        if policy
+        else None
+    )
+    if note:
+        print(note, file=sys.stderr, flush=True)
     if not plan.pending or args.no_estimate:
         return
 
@@ -357,7 +368,11 @@ def _recordings_line(policy, suites) -> str:
     rrds = [f for d in dirs for f in d.glob("**/*.rrd")]
     where = dirs[0] if len(dirs) == 1 else policy.root
     root = "" if policy.root == DEFAULT_RECORDINGS else f" {policy.root}"
+    bad = {path for path, _ in policy.failures}
+    good = [f for f in rrds if str(f) not in bad]
+    failed = f", {len(bad)} of this run's could not be written (below)" if bad else ""
     return (
-        f"recordings: {where}/  ({len(rrds)} .rrd files; `hillbench recordings{root}` lists "
+        f"recordings: {where}/  ({len(good)} .rrd files{failed}; "
+        f"`hillbench recordings{root}` lists "
         f"them, `hillbench view{' --root' + root if root else ''} --latest` opens the newest)"
     )

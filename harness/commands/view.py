@@ -7,7 +7,7 @@ without ``--web`` it says so in one line and exits with status 2.
 
 from __future__ import annotations
 
-import subprocess
+import os
 import sys
 from pathlib import Path
 
@@ -72,14 +72,39 @@ def _resolve(args) -> list[Path]:
     return out
 
 
+def _check(paths: list[Path]) -> None:
+    """A file that is not a recording is an error; a truncated one is said, then opened."""
+    from harness.recording.reading import check_recording
+
+    for path in paths:
+        _props, problem = check_recording(path)
+        if problem is None:
+            continue
+        if not problem.startswith("truncated"):
+            raise HillbenchError(f"view: {path}: {problem}")
+        print(
+            f"hillbench: {path} is {problem}; the viewer shows it up to its last complete message",
+            file=sys.stderr,
+            flush=True,
+        )
+
+
 def run_view(args) -> int:
-    from harness.recording import has_display, rerun_executable
+    from harness.recording.viewers import (
+        check_address,
+        exposure_warning,
+        has_display,
+        rerun_executable,
+        run_attached,
+    )
 
     paths = _resolve(args)
+    _check(paths)
     if args.web:
         return _serve_web(args, paths)
     # the viewer also hosts a gRPC server; keep it on this machine unless told
-    cmd = [rerun_executable(), "--bind", args.bind, *[str(p) for p in paths]]
+    bind = check_address(args.bind)
+    cmd = [rerun_executable(), "--bind", bind, *[str(p) for p in paths]]
     print(" ".join(cmd))
     if args.dry_run:
         return 0
@@ -89,14 +114,14 @@ def run_view(args) -> int:
             f"to open it in a browser (served on {args.bind}), or copy {paths[0]} to a machine "
             f"with a display and run `rerun FILE` there"
         )
-    try:
-        return subprocess.call(cmd)
-    except KeyboardInterrupt:
-        return 130
+    warning = exposure_warning(bind, [9876])
+    if warning:
+        print(warning, file=sys.stderr, flush=True)
+    return run_attached(cmd)
 
 
 def _serve_web(args, paths: list[Path]) -> int:
-    from harness.recording.viewers import spawn_web_viewer, tunnel_hint, web_command
+    from harness.recording.viewers import run_attached, spawn_web_viewer, tunnel_hint, web_command
 
     if args.dry_run:
         print(" ".join(web_command(paths, args.port, args.bind)[0]))
@@ -104,13 +129,9 @@ def _serve_web(args, paths: list[Path]) -> int:
     viewer = spawn_web_viewer(paths, port=args.port, bind=args.bind, detach=False)
     print(f"web viewer: open {viewer.web_url}", flush=True)
     print(
-        f"serving {len(paths)} recording(s) on {args.bind}; {tunnel_hint(viewer)}; Ctrl-C stops it",
+        f"serving {len(paths)} recording(s) on {args.bind} (pid {viewer.pid}); "
+        f"{tunnel_hint(viewer)}; Ctrl-C or `kill {os.getpid()}` stops it",
         file=sys.stderr,
         flush=True,
     )
-    try:
-        return viewer.process.wait()
-    except KeyboardInterrupt:
-        return 130
-    finally:
-        viewer.stop()
+    return run_attached(viewer)

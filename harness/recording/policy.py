@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from harness.drive_recording import DriveRecorder
-from harness.recording.guard import DEFAULT_MAX_CYCLES
+from harness.recording.guard import DEFAULT_MAX_CYCLES, recording_failure
 from harness.recording.recorder import TrialRecorder
 from harness.recording.viewers import Viewer, start_live_viewer
 from harness.specs import TrialSpec, path_stem
@@ -88,11 +88,19 @@ class RecordingPolicy:
         self.bind = bind
         self.url: str | None = connect
         self.viewer: Viewer | None = None
+        self.failures: list[tuple[str, str]] = []  # driver side: (path, why) not written
 
     def __getstate__(self) -> dict[str, Any]:
         state = dict(self.__dict__)
         state["viewer"] = None  # the viewer process belongs to the driver
+        state["failures"] = []
         return state
+
+    def note(self, result: Any) -> None:
+        """Driver side, per result: count a recording its worker could not write."""
+        failure = recording_failure(result)
+        if failure is not None:
+            self.failures.append(failure)
 
     def __repr__(self) -> str:
         return (
@@ -131,6 +139,24 @@ class RecordingPolicy:
         say = say or (lambda text: print(text, file=sys.stderr))
         self.viewer = start_live_viewer(self.live_mode or "auto", self.port, self.bind, say)
         self.url = self.viewer.grpc_url
+
+    def live_note(self, specs: list[TrialSpec], suites: list[str]) -> str | None:
+        """Why nothing will stream live when no trial to run (``specs``) is recorded: every
+        recorded trial is already stored, so the viewer would stay empty. None otherwise."""
+        if not self.live or any(self.records(s) for s in specs):
+            return None
+        where = [self.root / safe_name(name) for name in suites]
+        shown = where[0] if len(where) == 1 else self.root
+        why = (
+            "every recorded trial of this suite is already stored (resumed), so none runs"
+            if not specs
+            else f"none of the {len(specs)} trials to run is recorded (--record {self.mode})"
+        )
+        return (
+            f"hillbench: --live: nothing to stream: {why}; the stored recordings are under "
+            f"{shown}/ (`hillbench view --web {shown}` opens the newest; --db elsewhere runs "
+            f"the suite afresh)"
+        )
 
     def listener_for(self, spec: TrialSpec, identity: str) -> TrialRecorder | None:
         """The recorder for one trial (in the worker process), or None when it is not recorded."""

@@ -149,6 +149,7 @@ class TrialRecorder(GuardedRecording, TrialListener):
     def end(self, result: TrialResult) -> None:
         if self._rec is not None:
             self._guard(self._end, result)
+        self._report(result)  # closed, checked; a failure noted on the result
 
     # -- start: stream, properties, static scene, blueprint --
 
@@ -178,7 +179,7 @@ class TrialRecorder(GuardedRecording, TrialListener):
             application_id=blueprint.application_id(self.kind),
             name=f"{cell.scenario} {cell.label} {spec.searcher.label} trial {spec.trial}",
         )
-        self._rec = rec
+        self._opened(rec)
         self.versions = plugin_versions(
             [parts.searcher, parts.heuristic, parts.simulator, parts.world]
         )
@@ -492,14 +493,26 @@ class TrialRecorder(GuardedRecording, TrialListener):
                 ),
                 static=True,
             )
-        else:
+        else:  # the cube: the marker under the best point's (smaller), its label above it
+            at = project(du[None, :])
             rec.log(
-                "control/minimum",
-                rr.Points3D(project(du[None, :]), colors=[MINIMUM], radii=0.016, labels=label),
-                static=True,
+                "control/minimum", rr.Points3D(at, colors=[MINIMUM], radii=0.011), static=True
             )
+            if label:
+                rec.log(
+                    "control/minimum/label",
+                    rr.Points3D(
+                        at + np.float32([0.0, 0.0, 0.09]),
+                        colors=[MINIMUM],
+                        radii=0.001,
+                        labels=label,
+                        show_labels=True,
+                    ),
+                    static=True,
+                )
+        # the best pin is thicker than the minimum's: a trial that ends at d still shows red
         rec.log(
-            "world/best", rr.LineStrips3D.from_fields(colors=[BEST], radii=[0.005]), static=True
+            "world/best", rr.LineStrips3D.from_fields(colors=[BEST], radii=[0.008]), static=True
         )
 
     # -- per batch --
