@@ -12,14 +12,17 @@ Prints:
   2. bytes per cycle in the .rrd file (total, and without the static scene);
   3. the wall time of one recorded trial against the same trial unrecorded (direct
      evaluation, and with the cost table, where the recorder must simulate the paths the
-     table skips); the best of --repeat runs each, interleaved so both see the same load.
-Aims (issues 5 and 13): >= 100000 cycles/s, < 600 bytes per cycle, a recorded trial <= 2x
+     table skips), and the CPU time of the process (every thread: rerun's writers too), which
+     a busy machine disturbs less; the best of --repeat runs each, interleaved so both see the
+     same load, with the load average beside them.
+Aims (issues 5, 13 and 20): >= 100000 cycles/s, < 600 bytes per cycle, a recorded trial <= 2x
 the unrecorded one, with direct and with table evaluation.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import tempfile
 import textwrap
@@ -188,7 +191,11 @@ def trial_ratios(args, registry, tmp: Path) -> None:
         f"3. one rrhc trial of {args.trial_budget} cycles (stop = budget), recorded "
         f"(cap {args.trial_budget}) vs unrecorded"
     )
-    print(f"{'evaluation':<12} {'unrecorded s':>13} {'recorded s':>11} {'ratio':>6} {'file':>10}")
+    print(f"load average (1, 5, 15 min): {', '.join(f'{x:.1f}' for x in os.getloadavg())}")
+    print(
+        f"{'evaluation':<12} {'unrecorded s':>13} {'recorded s':>11} {'ratio':>6} "
+        f"{'CPU s':>13} {'CPU ratio':>10} {'file':>10}"
+    )
     from harness.tables import Tables
 
     for evaluation in ("direct", "table"):
@@ -202,20 +209,24 @@ def trial_ratios(args, registry, tmp: Path) -> None:
         out = tmp / f"trial-{evaluation}.rrd"
         warm = TrialRecorder(tmp / "warm.rrd", spec.identity(), max_cycles=args.trial_budget)
         run_trial(spec, registry, listener=warm, tables=tables)  # imports, caches
-        plain_s, rec_s = [], []
+        plain_s, rec_s, plain_c, rec_c = [], [], [], []
         for _ in range(args.repeat):  # interleaved, so both see the same machine load
-            t0 = time.perf_counter()
+            c0, t0 = time.process_time(), time.perf_counter()
             plain = run_trial(spec, registry, tables=tables)
-            t1 = time.perf_counter()
+            c1, t1 = time.process_time(), time.perf_counter()
             recorder = TrialRecorder(out, spec.identity(), max_cycles=args.trial_budget)
             recorded = run_trial(spec, registry, listener=recorder, tables=tables)
-            t2 = time.perf_counter()
+            c2, t2 = time.process_time(), time.perf_counter()
             assert recorded.trace == plain.trace and recorder.error is None
             plain_s.append(t1 - t0)
             rec_s.append(t2 - t1)
+            plain_c.append(c1 - c0)
+            rec_c.append(c2 - c1)
         a, b = min(plain_s), min(rec_s)
+        ca, cb = min(plain_c), min(rec_c)
         print(
             f"{evaluation:<12} {a:>13.3f} {b:>11.3f} {b / a:>6.2f} "
+            f"{f'{ca:.3f} / {cb:.3f}':>13} {cb / ca:>10.2f} "
             f"{out.stat().st_size / 1e6:>8.2f} MB"
         )
 

@@ -474,17 +474,23 @@ class TrialRecorder(GuardedRecording, TrialListener):
         axes = self._land_axes
         foot = [du[axes[0]], du[axes[1]] if len(axes) > 1 else 0.0]
         pin = np.array([[foot + [zmin + 0.004], foot + [top]]], np.float32)
-        rec.log(
-            "world/minimum",
-            rr.LineStrips3D(pin, colors=[MINIMUM], radii=0.004, labels=label),
-            static=True,
-        )
+        # the label above the pin's top, never over the pins (the red best one may share d)
+        above = [[*foot, top + 0.05]]
+
+        def labelled_pin(entity: str) -> None:
+            rec.log(entity, rr.LineStrips3D(pin, colors=[MINIMUM], radii=0.004), static=True)
+            if label:
+                rec.log(
+                    f"{entity}/label",
+                    rr.Points3D(
+                        above, colors=[MINIMUM], radii=0.001, labels=label, show_labels=True
+                    ),
+                    static=True,
+                )
+
+        labelled_pin("world/minimum")
         if self._ndim <= 2:
-            rec.log(
-                "control/minimum",
-                rr.LineStrips3D(pin, colors=[MINIMUM], radii=0.004, labels=label),
-                static=True,
-            )
+            labelled_pin("control/minimum")
         elif self._parallel:
             rec.log(
                 "control/minimum",
@@ -495,9 +501,7 @@ class TrialRecorder(GuardedRecording, TrialListener):
             )
         else:  # the cube: the marker under the best point's (smaller), its label above it
             at = project(du[None, :])
-            rec.log(
-                "control/minimum", rr.Points3D(at, colors=[MINIMUM], radii=0.011), static=True
-            )
+            rec.log("control/minimum", rr.Points3D(at, colors=[MINIMUM], radii=0.011), static=True)
             if label:
                 rec.log(
                     "control/minimum/label",
