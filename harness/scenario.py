@@ -35,13 +35,14 @@ SCENARIO_KEYS = {
     "simulator": 'a name or { name = "...", options... }',
     "heuristic": 'a name or { name = "...", options... }',
     "world": 'a name or { name = "...", options... } (optional)',
-    "targets": 'a list of costs or "global"',
+    "targets": 'a list of costs, "global" or { precision = p } (p above f_opt)',
     "tol": "target tolerance (default 1e-9)",
     "budget": "cycles per trial, or { cycles = N, per_config = x } for min(N, x * n_config)",
     "stop": '"targets" (default) or "budget"',
     "evaluation": '"auto" (default), "direct" or "table"',
     "table_limit": "largest n_config to tabulate (default 2000000)",
     "trial_timeout": "seconds a trial may run before it is stopped and failed (default: none)",
+    "run_length": '"simulate" (default), "exact", or { exact_above = N }: computed run lengths',
     "searchers": "a list of names or { name = ..., options... }",
     "sweep": '{ "dotted.key" = [values, ...] }',
     "trials": "trials per cell (overrides [suite] trials)",
@@ -392,7 +393,18 @@ def _check_sweep_key(key: str, i: int, loc: _Locator) -> None:
 
 
 def _check_global_target(cell: CellSpec, parts, i: int, loc: _Locator) -> None:
-    """A target "global" needs a minimum: the heuristic's analytic one, or a table."""
+    """A target "global" needs a minimum: the heuristic's analytic one, or a table; a target
+    { precision = p } needs the heuristic's continuous optimum()."""
+    if any(t.precision is not None for t in cell.targets) and not callable(
+        getattr(parts.heuristic, "optimum", None)
+    ):
+        raise loc.error(
+            i,
+            "targets",
+            f"{{ precision = p }} is measured from the heuristic's optimum(), which heuristic "
+            f'{cell.heuristic.name!r} does not have; use numbers or "global" (in the cell '
+            f"{cell.label})",
+        )
     if not any(t.value == "global" for t in cell.targets) or cell.closed_loop is not None:
         return
     if callable(getattr(parts.heuristic, "global_minimum", None)):
@@ -425,7 +437,7 @@ def _check_builds(
                 parts = build_parts(TrialSpec(cell, searcher, 0, 0), registry)
                 space = parts.space
                 if cell.closed_loop is not None:
-                    _check_closed_loop(cell, parts, i, loc)
+                    _check_closed_loop(cell, parts, i, loc, registry)
                 _check_global_target(cell, parts, i, loc)
             else:  # the rest of the cell is built already: only the searcher is new
                 reg = registry.get("searcher", searcher.name)
@@ -443,13 +455,24 @@ def _check_builds(
             ) from None
 
 
-def _check_closed_loop(cell: CellSpec, parts, i: int, loc: _Locator) -> None:
+def _check_closed_loop(cell: CellSpec, parts, i: int, loc: _Locator, registry: Registry) -> None:
+    plant = cell.closed_loop.get("plant")
+    if plant is not None:  # built like the simulator, so a bad option value fails here
+        options = {k: v for k, v in plant.items() if k != "name"}
+        try:
+            reg = registry.get("simulator", plant["name"])
+            plant = (plant["name"], build(reg, parts.space, parts.world, **options))
+        except PluginError as err:
+            if isinstance(err.__cause__, ImportError):
+                return  # an optional dependency: its trials fail with the install hint
+            raise loc.error(i, "closed_loop.plant", f"{err} (in the cell {cell.label})") from None
     try:
         check_parts(
             parts.world,
             parts.simulator,
             cell.world.name if cell.world else None,
             cell.simulator.name,
+            plant,
         )
     except ClosedLoopError as err:
         raise loc.error(i, err.key, f"{err} (in the cell {cell.label})") from None
@@ -550,7 +573,7 @@ def _closed_loop(raw: dict, ndim: int, i: int, loc: _Locator) -> ClosedLoop:
         loop = parse_closed_loop(raw["closed_loop"], ndim)
     except ClosedLoopError as err:
         raise loc.error(i, err.key, str(err)) from None
-    for key in ("budget", "stop"):
+    for key in ("budget", "stop", "run_length"):
         if key in raw:
             raise loc.error(
                 i,
@@ -579,8 +602,13 @@ def _targets(raw: dict, i: int, loc: _Locator) -> tuple[Target, ...]:
     for t in targets_raw:
         if t == "global" or _is_number(t):
             targets.append(Target(t if t == "global" else float(t), float(tol)))
+        elif isinstance(t, dict) and set(t) == {"precision"}:
+            p = t["precision"]
+            if not _is_number(p) or not 0 < p < math.inf:
+                raise loc.error(i, "targets", f"precision must be a number > 0, got {p!r}")
+            targets.append(Target.above_optimum(p, float(tol)))
         else:
-            raise loc.error(i, "targets", f'{t!r} is not a number or "global"')
+            raise loc.error(i, "targets", f'{t!r} is not a number, "global" or {{ precision = p }}')
     if len({t.label for t in targets}) != len(targets):
         raise loc.error(i, "targets", "a target is listed twice")
     return tuple(targets)
@@ -610,7 +638,33 @@ def _run_settings(raw: dict, n_config: int, i: int, loc: _Locator) -> dict[str, 
         "evaluation": evaluation,
         "table_limit": table_limit,
         "trial_timeout": None if trial_timeout is None else float(trial_timeout),
+        **_run_length(raw, stop, i, loc),
     }
+
+
+def _run_length(raw: dict, stop: str, i: int, loc: _Locator) -> dict[str, Any]:
+    """``run_length``: how a searcher that offers exact run lengths gets its cycles."""
+    value = raw.get("run_length", "simulate")
+    fix = 'use "simulate", "exact" or { exact_above = N } (N configurations)'
+    if isinstance(value, dict):
+        if set(value) != {"exact_above"}:
+            raise loc.error(i, "run_length", f"a table takes exactly one key, exact_above; {fix}")
+        above = value["exact_above"]
+        if not _is_int(above) or above < 0:
+            raise loc.error(i, "run_length", f"exact_above must be an integer >= 0, got {above!r}")
+        mode = "auto"
+    elif value in ("simulate", "exact"):
+        mode, above = value, 0
+    else:
+        raise loc.error(i, "run_length", f"got {value!r}; {fix}")
+    if mode != "simulate" and stop != "targets":
+        raise loc.error(
+            i,
+            "run_length",
+            'an exact run length ends at the targets; it needs stop = "targets" (the cost '
+            'curve of stop = "budget" is only simulated): remove run_length or stop',
+        )
+    return {"run_length": mode, "exact_above": above}
 
 
 def _check_finite(data: Any, path: Path, text: str) -> None:

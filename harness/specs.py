@@ -133,20 +133,42 @@ class Component:
         return options_label(self.name, self.options)
 
 
+#: the value of a target measured from the heuristic's continuous optimum: "f_opt+0.01"
+PRECISION_PREFIX = "f_opt+"
+
+
+def _short(x: float) -> str:
+    short = f"{x:g}"
+    return short if float(short) == x else repr(float(x))
+
+
 @dataclass(frozen=True)
 class Target:
-    """A benchmark cost: a number, or ``"global"`` (the landscape's grid minimum)."""
+    """A benchmark cost: a number, ``"global"`` (the landscape's grid minimum), or
+    ``"f_opt+p"`` (:meth:`precision` p above the heuristic's continuous optimum, BBOB's f_opt).
+    """
 
     value: float | str
     tol: float = DEFAULT_TOL
 
+    @classmethod
+    def above_optimum(cls, precision: float, tol: float = DEFAULT_TOL) -> Target:
+        """The target ``{ precision = p }`` of a scenario file: cost <= optimum() + p."""
+        return cls(PRECISION_PREFIX + _short(float(precision)), tol)
+
+    @property
+    def precision(self) -> float | None:
+        """p of a target ``"f_opt+p"``; None for a number or ``"global"``."""
+        if isinstance(self.value, str) and self.value.startswith(PRECISION_PREFIX):
+            return float(self.value[len(PRECISION_PREFIX) :])
+        return None
+
     @property
     def label(self) -> str:
-        """``"0.05"``, ``"global"``: short, but never equal for different values."""
+        """``"0.05"``, ``"global"``, ``"f_opt+0.01"``: short, never equal for different values."""
         if isinstance(self.value, str):
             return self.value
-        short = f"{self.value:g}"
-        return short if float(short) == self.value else repr(float(self.value))
+        return _short(self.value)
 
 
 @dataclass(frozen=True)
@@ -169,6 +191,10 @@ class CellSpec:
     # seconds a trial may run before its worker is stopped (not in the identity: it decides
     # whether a trial fails, not its numbers)
     trial_timeout: float | None = None
+    # "simulate", "exact" or "auto" (exact when n_config > exact_above): harness/run_length.py.
+    # Not in describe(): a trial's identity says whether *it* is computed (Registry.trial_code)
+    run_length: str = "simulate"
+    exact_above: int = 0
 
     def describe(self) -> dict:
         """Everything that determines the cell's numbers (names excluded)."""
@@ -188,6 +214,17 @@ class CellSpec:
     @property
     def label(self) -> str:
         return cell_label(self.cell)
+
+    def exact_for(self, searcher: object, n_config: int) -> bool:
+        """Whether a trial by ``searcher`` (the object or its class) gets an exact run length
+        (harness/run_length.py): the one place it is decided, for the trial and its identity.
+        ``"exact"``: whenever the searcher offers ``exact_visits``; ``"auto"``: when the space
+        has more than ``exact_above`` configurations too. Never for ``stop = "budget"``."""
+        if self.stop != "targets" or not callable(getattr(searcher, "exact_visits", None)):
+            return False
+        if self.run_length == "exact":
+            return True
+        return self.run_length == "auto" and n_config > self.exact_above
 
     def instance_describe(self) -> dict:
         """What determines a trial's world and heuristic instance (not targets or budget)."""

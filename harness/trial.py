@@ -23,6 +23,7 @@ from harness.evaluation import Evaluation, OutsideSpace
 from harness.plugins import PluginError, Registry, build
 from harness.protocols import Event, Rollout
 from harness.results import TargetResult, TrialResult, trial_fields
+from harness.run_length import exact_trial, uses_exact
 from harness.space import ControlSpace
 from harness.specs import TrialSpec, canonical
 
@@ -138,6 +139,20 @@ def _resolve_targets(spec: TrialSpec, parts: TrialParts) -> list[TargetResult]:
                     f"{parts.space.n_config} configurations was not tabulated (raise table_limit "
                     f"or use a numeric target)"
                 )
+        elif t.precision is not None:
+            optimum = getattr(heuristic, "optimum", None)
+            if not callable(optimum):
+                raise PluginError(
+                    f"target {t.label!r} is measured from the heuristic's optimum(), which "
+                    f"heuristic {spec.cell.heuristic.name!r} does not have"
+                )
+            f_opt = optimum()
+            if f_opt is None:
+                raise PluginError(
+                    f"target {t.label!r}: heuristic {spec.cell.heuristic.name!r} does not know "
+                    f'the optimum of this instance (optimum() is None); use numbers or "global"'
+                )
+            value = float(f_opt) + t.precision
         else:
             value = float(t.value)
         k = None
@@ -164,6 +179,11 @@ def run_trial(
     t0 = time.perf_counter()
     parts = build_parts(spec, registry, tables)
     targets = _resolve_targets(spec, parts)
+    names = (spec.searcher.name, spec.cell.heuristic.name)
+    if uses_exact(spec.cell, parts.searcher, parts.space.n_config):
+        # computed, not searched: nothing to record (a recorder is never started)
+        outcome = exact_trial(parts, targets, spec.cell.budget, names)
+        return _result(spec, parts, targets, outcome, time.perf_counter() - t0, "exact")
     if listener is not None:
         listener.start({"spec": spec, "parts": parts, "targets": targets})
     loop = SearchLoop(
@@ -173,7 +193,7 @@ def run_trial(
         targets,
         spec.cell.budget,
         stop_on_targets=spec.cell.stop == "targets",
-        names=(spec.searcher.name, spec.cell.heuristic.name),
+        names=names,
         listener=listener,
     )
     loop.run()
@@ -219,8 +239,9 @@ def _instance(spec: TrialSpec, parts: TrialParts) -> dict:
 
 
 def _result(
-    spec: TrialSpec, parts: TrialParts, targets, loop: SearchLoop, wall: float
+    spec: TrialSpec, parts: TrialParts, targets, loop, wall: float, run_length: str = "simulated"
 ) -> TrialResult:
+    """The trial's record from a finished :class:`SearchLoop` or an exact run's outcome."""
     instance = _instance(spec, parts)
     return TrialResult(
         **trial_fields(spec),
@@ -230,10 +251,11 @@ def _result(
         targets={t.label: t for t in targets},
         best_cost=float(loop.best),
         cycles=loop.cycles,
-        distinct=loop.seen.count(),
+        distinct=loop.distinct if run_length == "exact" else loop.seen.count(),
         wall_s=wall,
         exhausted=loop.exhausted,
         trace=loop.trace,
+        run_length=run_length,
     )
 
 
@@ -287,6 +309,7 @@ class SearchLoop:
     # ---- the rounds
 
     def run(self) -> None:
+        self._offer_lookahead()
         while self.cycles < self.budget:
             batch = self._ask()
             if batch is None:
@@ -300,6 +323,24 @@ class SearchLoop:
             if done or self.cycles >= self.budget:  # nothing more will be asked: no tell
                 return
             self._tell(batch, costs)
+
+    def _offer_lookahead(self) -> None:
+        """Hand a searcher that takes ``lookahead(oracle, budget)`` the costs as data, once,
+        before its first ask: only when they come without simulating and nothing listens (a
+        recorder gets every round as the searcher steps it). Its batches are then checked,
+        costed and counted as any other."""
+        look = getattr(self.searcher, "lookahead", None)
+        if self.listener is not None or not callable(look):
+            return
+        oracle = self.evaluation.oracle()
+        if oracle is None:
+            return
+        try:
+            look(oracle, self.budget)
+        except Exception as err:
+            raise PluginError(
+                f"searcher {self.s_name!r} lookahead() raised {type(err).__name__}: {err}"
+            ) from err
 
     def _ask(self) -> np.ndarray | None:
         """The searcher's next batch as int64 ``(n, ndim)``, or None when it is exhausted."""
