@@ -16,9 +16,12 @@ it, with its table cache, for every task it runs.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import threading
+import time
 import traceback
+from collections import defaultdict
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -26,15 +29,19 @@ from typing import Any
 from harness.alarm import alarm
 from harness.errors import ExecutorError, HillbenchError
 from harness.plugins import PluginError, Registry, load_registry
-from harness.pool import STOP, TrialTimedOut, WorkerDied, WorkerPool
+from harness.pool import STOP, TrialTimedOut, WorkerDied, WorkerPool, run_isolated
 from harness.results import TrialResult, failed_result
 from harness.space import ControlSpace
 from harness.specs import TrialSpec
 from harness.tables import Tables, uses_table
 from harness.trial import run_trial
+from harness.usertext import clip
 
 EXECUTORS = ("serial", "process", "dask")
+#: what the serial executor cannot do, said in ``--help``, the docs and a run's first line
+NO_ISOLATION = "no crash isolation: a plugin that crashes or exits ends the run"
 IDLE_S = 5.0  # an executor with nothing finished for this long yields an empty batch
+LOST_RETRIES = 3  # a Dask task that finished but whose result was lost with its worker: reruns
 
 
 @dataclass(frozen=True)
@@ -162,19 +169,27 @@ def _tables():
 
 
 def run_one(
-    spec: TrialSpec, registry: Registry, listener=None, tables: Tables | None = None
+    spec: TrialSpec,
+    registry: Registry,
+    listener=None,
+    tables: Tables | None = None,
+    interruptible: bool = True,
 ) -> TrialResult:
     """Run a trial; a plugin that raises gives a failed result instead of an exception.
 
     Anything a plugin raises counts, ``SystemExit`` and other ``BaseException`` included (a
-    plugin must not end the process); only Ctrl-C (``KeyboardInterrupt``) goes through.
+    plugin must not end the process). Ctrl-C (``KeyboardInterrupt``) goes through when
+    ``interruptible`` (the driver's own process); in a worker, which ignores SIGINT or runs
+    off the main thread, a ``KeyboardInterrupt`` can only be a plugin's and fails its trial.
     """
     try:
         return run_trial(spec, registry, listener=listener, tables=tables)
     except HillbenchError as err:  # a plugin that raised (PluginError), or a cell it cannot run
         return failed_result(spec, err)
-    except KeyboardInterrupt:
-        raise
+    except KeyboardInterrupt as err:
+        if interruptible:
+            raise
+        return failed_result(spec, PluginError(f"a plugin raised KeyboardInterrupt: {err}"))
     except TrialTimedOut as err:
         return failed_result(spec, err)
     except Exception as err:  # a bug outside any plugin still must not sink the suite
@@ -193,7 +208,11 @@ def _worker_setup(config: WorkerConfig) -> tuple[Registry, Tables | None]:
 
 
 def run_item(
-    item: WorkItem, config: WorkerConfig, registry: Registry, tables: Tables | None
+    item: WorkItem,
+    config: WorkerConfig,
+    registry: Registry,
+    tables: Tables | None,
+    interruptible: bool = False,
 ) -> tuple[str, TrialResult]:
     """Run one trial in a worker: check its identity against this worker's code, attach its
     recorder, run it. Never raises for a plugin's fault."""
@@ -213,7 +232,7 @@ def run_item(
         except Exception as err:  # a broken recorder must not sink the suite either
             err = RuntimeError(f"recording: {type(err).__name__}: {err}")
             return item.identity, failed_result(item.spec, err)
-    return item.identity, run_one(item.spec, registry, listener, tables)
+    return item.identity, run_one(item.spec, registry, listener, tables, interruptible)
 
 
 def run_task(task: Task, config: WorkerConfig) -> list[tuple[str, TrialResult]]:
@@ -242,6 +261,51 @@ def _failed_item(task: Task, i: int, err: Exception) -> tuple[str, TrialResult]:
 
 def _split(task: Task, positions: list[int]) -> Task:
     return Task(task.index, tuple(task.items[i] for i in positions), task.cost)
+
+
+# -- plugin code run outside a task: the time estimate's pilots --------------------------
+
+#: the time-estimate's pilot trials are given up after this long
+ESTIMATE_TIMEOUT_S = 120.0
+
+
+class EstimateFailed(HillbenchError):
+    """The pilots of a time estimate crashed, hung or raised; the estimate is skipped."""
+
+
+def _pilot_estimates(plugins: tuple[str, ...], specs, pilots: int | None, cache: bool):
+    """The pilots, in the process :func:`harness.pool.run_isolated` starts."""
+    from harness.estimate import PILOTS_PER_GROUP, estimate_suites
+
+    # cache: the workers' table cache, so what the pilots tabulate the trials then load;
+    # without it the tables stay in memory (``validate`` writes nothing)
+    tables = Tables() if cache else Tables(cache_dir=False)
+    return estimate_suites(specs, _registry(plugins), tables, pilots=pilots or PILOTS_PER_GROUP)
+
+
+def isolated_estimate(
+    registry: Registry,
+    specs: Sequence[TrialSpec],
+    *,
+    pilots: int | None = None,
+    cache: bool = True,
+    limit: float | None = None,
+):
+    """:func:`harness.estimate.estimate_suites` in a process of its own, with a time limit:
+    pilots run plugin code, and a plugin that crashes, exits, hangs or cannot allocate must
+    cost the estimate, never the command (``run``'s trials then fail in their workers).
+
+    The limit is ``limit``, else :data:`ESTIMATE_TIMEOUT_S` or twice the longest
+    ``trial_timeout``, whichever is less. Raises :class:`EstimateFailed` (one line).
+    """
+    if limit is None:
+        timeouts = [s.cell.trial_timeout for s in specs if s.cell.trial_timeout]
+        limit = min([ESTIMATE_TIMEOUT_S, *([2 * max(timeouts)] if timeouts else [])])
+    args = (tuple(registry.modules), list(specs), pilots, cache)
+    try:
+        return run_isolated(_pilot_estimates, args, limit)
+    except (WorkerDied, TrialTimedOut, RuntimeError) as err:
+        raise EstimateFailed(f"the pilot trials failed: {clip(str(err))}") from None
 
 
 # -- executors ------------------------------------------------------------------------------
@@ -295,8 +359,10 @@ class SerialExecutor(Executor):
     """In this process, one trial after another: for debugging and for tiny suites.
 
     A trial timeout is enforced with ``SIGALRM`` (main thread only): it stops Python code that
-    loops or sleeps, not a hang inside native code. A crash of the process cannot be isolated
-    here; use the process pool for plugins that may crash.
+    loops or sleeps, not a hang inside native code. There is **no crash isolation**: a plugin
+    that segfaults or calls ``os._exit`` ends the whole run (what finished is stored; the run
+    is marked ``killed`` when the store is next opened). Use the process pool for plugins that
+    may crash; :data:`NO_ISOLATION` is what ``--help``, the docs and the run's first line say.
     """
 
     name = "serial"
@@ -307,9 +373,16 @@ class SerialExecutor(Executor):
             for item in task.items:
                 if STOP.is_set():
                     return
-                with _alarm(item.spec.cell.trial_timeout):
-                    out = run_item(item, config, registry, tables)
+                limit = item.spec.cell.trial_timeout
+                try:
+                    with _alarm(limit):
+                        out = run_item(item, config, registry, tables, interruptible=True)
+                except TrialTimedOut as err:  # it rang outside the trial's own handler
+                    out = item.identity, failed_result(item.spec, err)
                 yield [out]
+
+    def describe(self) -> str:
+        return f"serial (this process; {NO_ISOLATION})"
 
 
 def _alarm(seconds: float | None):
@@ -350,12 +423,23 @@ class DaskExecutor(Executor):
     """A Dask ``distributed`` cluster: an existing scheduler, or ``local`` (a LocalCluster).
 
     The local cluster listens on 127.0.0.1 only (its dashboard too, on a free port).
+
+    As safe as the process pool where Dask allows: the small :class:`WorkerConfig` travels with
+    every task (a scattered copy would be lost with the worker holding it, and every task with
+    it); a task whose worker dies is retried one trial at a time, so the trial that killed it
+    fails alone and the others are stored; a ``KeyboardInterrupt`` raised by a plugin fails its
+    trial. A Dask worker cannot stop a running task, so ``trial_timeout`` is refused here
+    (:func:`refuse`), not silently ignored.
     """
 
     name = "dask"
+    #: a local cluster's worker may die this many times under one task before the task is
+    #: failed (Dask's default is 3: a crashing trial would take down four workers)
+    ALLOWED_FAILURES = 1
 
     def __init__(self, scheduler: str = "local", jobs: int | None = None) -> None:
         try:
+            import dask
             from distributed import Client, LocalCluster
         except ImportError as err:
             raise ExecutorError(
@@ -364,15 +448,16 @@ class DaskExecutor(Executor):
         self._cluster = None
         if scheduler == "local":
             self.jobs = jobs or default_jobs()
-            self._cluster = LocalCluster(
-                n_workers=self.jobs,
-                threads_per_worker=1,
-                processes=True,
-                host="127.0.0.1",
-                dashboard_address="127.0.0.1:0",
-                scheduler_port=0,
-                silence_logs=40,
-            )
+            with dask.config.set({"distributed.scheduler.allowed-failures": self.ALLOWED_FAILURES}):
+                self._cluster = LocalCluster(
+                    n_workers=self.jobs,
+                    threads_per_worker=1,
+                    processes=True,
+                    host="127.0.0.1",
+                    dashboard_address="127.0.0.1:0",
+                    scheduler_port=0,
+                    silence_logs=50,  # a lost worker is reported per trial, not as a log flood
+                )
             self._client = Client(self._cluster)
         else:
             try:
@@ -385,65 +470,107 @@ class DaskExecutor(Executor):
             self.jobs = jobs or max(1, sum(self._client.nthreads().values()))
         self.scheduler = scheduler
 
-    def run(self, tasks, config):
-        from distributed import wait
+    def _submit(self, task: Task, config: WorkerConfig, priority: int = 0):
+        return self._client.submit(run_task, task, config, pure=False, priority=priority)
 
+    def run(self, tasks, config):
         tasks = list(tasks)
         if not tasks:
             return
-        cfg = self._client.scatter(config, broadcast=True)
         # tasks come largest first; a higher priority runs earlier
-        futures = [
-            self._client.submit(run_task, t, cfg, pure=False, priority=len(tasks) - i)
-            for i, t in enumerate(tasks)
-        ]
-        of = dict(zip(futures, tasks, strict=True))
-        pending = set(futures)
-        idle = 0.0
+        of = {self._submit(t, config, len(tasks) - i): t for i, t in enumerate(tasks)}
+        last = time.monotonic()
+        relost: dict[int, int] = defaultdict(int)
         try:
-            while pending:
+            while of:
                 if STOP.is_set():
                     return
-                try:
-                    done, pending = wait(pending, timeout=1.0, return_when="FIRST_COMPLETED")
-                except TimeoutError:
-                    idle += 1.0
-                    if idle >= IDLE_S:
-                        idle = 0.0
+                done = [f for f in of if f.status != "pending"]
+                if not done:
+                    if time.monotonic() - last >= IDLE_S:
+                        last = time.monotonic()
                         yield []
+                    time.sleep(0.1)
                     continue
-                idle = 0.0
+                last = time.monotonic()
                 for fut in done:
                     task = of.pop(fut)
-                    try:
-                        yield fut.result()
-                    except KeyboardInterrupt:
-                        raise
-                    except BaseException as err:  # a worker lost (KilledWorker, cancelled)
-                        if len(task.items) == 1:  # this trial is the one: fail it alone
-                            lost = WorkerDied(
-                                f"the Dask worker running this trial was lost: "
-                                f"{type(err).__name__}: {err}"
-                            )
-                            yield [_failed_item(task, 0, lost)]
-                            continue
-                        for i in range(len(task.items)):  # one by one, to find the culprit
-                            one = _split(task, [i])
-                            f = self._client.submit(run_task, one, cfg, pure=False)
-                            of[f] = one
-                            pending.add(f)
-                            futures.append(f)
+                    results = self._results(fut)
+                    if results is not None:
+                        yield results
+                        continue
+                    if STOP.is_set():  # a group SIGTERM killed the workers too: not their fault
+                        return
+                    if fut.status in ("lost", "finished") and relost[task.index] < LOST_RETRIES:
+                        # it ran, but the worker holding its result died before it was fetched
+                        relost[task.index] += 1
+                        of[self._submit(task, config, len(tasks) + 1)] = task
+                        continue
+                    reason = self._lost_reason(fut)
+                    if len(task.items) == 1:  # this trial is the one: fail it alone
+                        lost = WorkerDied(f"the Dask worker running this trial {reason}")
+                        yield [_failed_item(task, 0, lost)]
+                        continue
+                    for i in range(len(task.items)):  # one by one, to find the culprit
+                        one = _split(task, [i])
+                        of[self._submit(one, config, len(tasks) + 1)] = one
         finally:
-            self._client.cancel(futures)
+            with contextlib.suppress(Exception):
+                self._client.cancel(list(of))
+
+    @staticmethod
+    def _results(fut) -> list[tuple[str, TrialResult]] | None:
+        """A finished task's results; None when its worker was lost (or it was cancelled)."""
+        if fut.status == "finished":
+            try:
+                return fut.result()
+            except Exception:  # the result could not be fetched: its worker went away
+                return None
+        if fut.status == "error":
+            err = fut.exception()
+            if isinstance(err, HillbenchError):  # the worker cannot set up: say so, once
+                raise err
+        return None
+
+    @staticmethod
+    def _lost_reason(fut) -> str:
+        if fut.status == "error":
+            err = fut.exception()
+            if type(err).__name__ == "KilledWorker":  # every worker that ran it died
+                return "died each time it ran (KilledWorker): a crash in native code or an exit"
+            return f"was lost: {clip(f'{type(err).__name__}: {err}')}"
+        return f"was lost (the task was {fut.status})"
+
+    def abort(self) -> None:
+        with contextlib.suppress(Exception):
+            self.close()
 
     def close(self) -> None:
-        self._client.close()
+        # a cluster whose workers a signal already ended may complain on the way out
+        with contextlib.suppress(Exception):
+            self._client.close()
         if self._cluster is not None:
-            self._cluster.close()
+            with contextlib.suppress(Exception):
+                self._cluster.close()
 
     def describe(self) -> str:
         where = "local cluster on 127.0.0.1" if self.scheduler == "local" else self.scheduler
         return f"dask ({where}, {self.jobs} workers)"
+
+
+def refuse(executor: str, items: Iterable[WorkItem]) -> None:
+    """Raise :class:`ExecutorError` (one line) when ``executor`` cannot run these trials as
+    their cells ask; called before any executor starts."""
+    if executor != "dask":
+        return
+    for item in items:
+        limit = item.spec.cell.trial_timeout
+        if limit:
+            raise ExecutorError(
+                f"scenario {item.spec.cell.scenario!r} sets a trial timeout ({limit:g} s), which "
+                f"--executor dask cannot enforce (a Dask worker cannot stop a running task); "
+                f"use --executor process, or drop trial_timeout / --trial-timeout"
+            )
 
 
 def make_executor(

@@ -15,6 +15,7 @@ import numpy as np
 
 from harness.space import ControlSpace
 from harness.specs import TrialSpec
+from harness.usertext import ERROR_CHARS, clip
 
 
 @dataclass
@@ -97,5 +98,6 @@ def failed_result(spec: TrialSpec, err: BaseException) -> TrialResult:
         cycles=0,
         distinct=0,
         wall_s=0.0,
-        error=f"{type(err).__name__}: {err}",
+        # a plugin's message may be megabytes: each stored failure keeps its start
+        error=clip(f"{type(err).__name__}: {err}", ERROR_CHARS),
     )

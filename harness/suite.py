@@ -36,6 +36,7 @@ from harness.executors import (
     make_executor,
     make_tasks,
     prime,
+    refuse,
 )
 from harness.plugins import Registry
 from harness.pool import STOP
@@ -189,6 +190,7 @@ def run_suites(
     plan = plan_suites(suites, registry, store)
     if not plan.pending:
         executor = "serial"  # nothing to run: do not start a pool for it
+    refuse(executor, plan.pending)  # before any worker starts or any run is recorded
     with make_executor(executor, jobs, dask_scheduler) as ex:
         run_id = store.begin_run(
             argv,

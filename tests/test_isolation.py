@@ -44,6 +44,8 @@ class Fault(RandomSearch):
             raise Weird("a BaseException of the plugin's own")
         elif how == "hang":
             time.sleep(600)
+        elif how == "keyboard":
+            raise KeyboardInterrupt("a plugin's own Ctrl-C")
         elif how == "slow":
             time.sleep(0.05)
         return super().ask()
@@ -59,7 +61,7 @@ def _kind(how):
 
 @hookimpl
 def register_searchers(register):
-    for how in ("segfault", "exit", "sysexit", "base", "hang", "slow"):
+    for how in ("segfault", "exit", "sysexit", "base", "hang", "slow", "keyboard"):
         register(f"fault-{how}", _kind(how))
 '''
 

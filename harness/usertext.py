@@ -1,0 +1,66 @@
+"""Text that came from a user or a plugin (names, option values, exception messages), made safe
+for the places hillbench shows it: a one-line message, a terminal with rich markup, Markdown.
+
+One place for each rule: :func:`clip` bounds its length, :func:`control_characters` finds what a
+name must not hold (checked at validation), :func:`md_escape` and :func:`rich_escape` keep it
+text in ``report.md`` and on a terminal.
+"""
+
+from __future__ import annotations
+
+import re
+import unicodedata
+
+#: the most characters of user text one message shows
+CLIP_CHARS = 500
+#: the most characters of a plugin's error message stored with a failed trial
+ERROR_CHARS = 4000
+
+_MD_SPECIAL = re.compile(r"([\\`*_{}\[\]()<>#+\-!|~&])")
+
+
+def clip(text: str, limit: int = CLIP_CHARS) -> str:
+    """``text`` cut to ``limit`` characters, saying how much was cut."""
+    text = str(text)
+    if len(text) <= limit:
+        return text
+    return f"{text[:limit]}… ({len(text) - limit} more characters)"
+
+
+def control_characters(text: str) -> list[str]:
+    """The control and format characters in ``text`` (newlines, ESC, bidi overrides...), as
+    escapes (``'\\x1b'``), in order of appearance, each once."""
+    found: list[str] = []
+    for ch in str(text):
+        if _is_control(ch):
+            esc = ch.encode("unicode_escape").decode("ascii")
+            if esc not in found:
+                found.append(esc)
+    return found
+
+
+def _is_control(ch: str) -> bool:
+    return unicodedata.category(ch) in ("Cc", "Cf", "Zl", "Zp")
+
+
+def visible(text: str) -> str:
+    """``text`` with every control character shown as its escape (``\\n``, ``\\x1b``): a
+    terminal then prints it and nothing else (no cursor moves, no OSC links, no bell)."""
+    return "".join(
+        ch.encode("unicode_escape").decode("ascii") if _is_control(ch) else ch for ch in str(text)
+    )
+
+
+def md_escape(text: str) -> str:
+    """``text`` as literal Markdown: its special characters backslash-escaped and any line break
+    or control character shown as its escape, so it stays one line of text (no heading, no HTML)."""
+    text = visible(text)
+    return _MD_SPECIAL.sub(r"\\\1", text)
+
+
+def rich_escape(text: str) -> str:
+    """``text`` shown literally by rich (no markup, no links), control characters escaped."""
+    from rich.markup import escape
+
+    text = visible(text)
+    return escape(text)
