@@ -37,6 +37,9 @@ from harness.errors import ExecutorError
 STOP = threading.Event()
 #: how long the driver waits at most between looks at timeouts and :data:`STOP`
 TICK_S = 0.5
+#: a worker that died is not its trial's fault when a stop request follows within this long
+#: (a SIGTERM sent to the whole process group reaches the workers and the driver together)
+STOP_GRACE_S = 0.3
 #: a worker that dies this many times in a row before starting any trial is a setup failure
 START_DEATHS = 3
 
@@ -239,6 +242,8 @@ class WorkerPool:
                     while alive and w.task is not None and w.conn.poll():
                         alive = self._read(w, out)  # what it said before it died
                     if w.task is not None:
+                        if STOP.wait(STOP_GRACE_S):  # a group SIGTERM ended it with the
+                            return  # driver (`timeout`, a scheduler): not its trial's fault
                         self._died(w, out, queue)
             now = time.monotonic()
             for w in [w for w in self._workers if w.current is not None]:

@@ -246,6 +246,36 @@ def test_sigterm_stops_the_run_in_order(faults):
     assert not _alive(kids)
 
 
+def test_a_group_sigterm_is_an_interruption_not_failed_trials(faults):
+    """``timeout`` and batch schedulers signal the whole process group: workers die with it."""
+    db = faults / "r.sqlite"
+    scen = _suite(faults / "s.toml", ["fault-slow"], timeout=100.0)
+    text = scen.read_text().replace("trials = 2", "trials = 40")
+    scen.write_text(text.replace("budget = 50", "budget = 400"))
+    cmd = [sys.executable, "-m", "harness.cli", *_process_run(scen, db)]
+    env = {**os.environ, "PYTHONPATH": str(faults)}
+    driver = subprocess.Popen(
+        cmd, cwd=faults, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        start_new_session=True,
+    )  # fmt: skip
+    try:
+        _wait_for_workers(driver, 3)
+        os.killpg(driver.pid, signal.SIGTERM)
+        out, err = driver.communicate(timeout=30)
+    finally:
+        if driver.poll() is None:
+            os.killpg(driver.pid, signal.SIGKILL)
+            driver.wait(10)
+    assert driver.returncode == 130, (out, err)
+    assert "Traceback" not in err, err
+    con = sqlite3.connect(db)
+    (status,) = con.execute("SELECT status FROM runs ORDER BY run_id DESC").fetchone()
+    failed = con.execute("SELECT error FROM trials WHERE status = 'failed'").fetchall()
+    con.close()
+    assert status == "interrupted"
+    assert failed == []
+
+
 def test_a_plugin_killing_every_worker_at_import_is_one_error(tmp_path, monkeypatch, capsys):
     (tmp_path / "hb_killer.py").write_text(
         textwrap.dedent("""
