@@ -410,6 +410,23 @@ def _check_global_target(cell: CellSpec, parts, i: int, loc: _Locator) -> None:
     )
 
 
+def _check_table_fits(cell: CellSpec, parts, i: int, loc: _Locator) -> None:
+    """A cost table this machine cannot hold is refused here, not a MemoryError per trial."""
+    from harness.tables import TABLE_ENTRY_BYTES, memory_bytes
+
+    n, ram = parts.space.n_config, memory_bytes()
+    if ram is None or not uses_table(cell, parts.heuristic, n) or n * TABLE_ENTRY_BYTES <= ram:
+        return
+    fits = ram // TABLE_ENTRY_BYTES
+    raise loc.error(
+        i,
+        "table_limit",
+        f"a cost table of n_config = {n} configurations needs {n * TABLE_ENTRY_BYTES / 2**30:.0f}"
+        f" GiB, more than this machine's {ram / 2**30:.0f} GiB; lower table_limit below {fits}, "
+        f'or use evaluation = "direct" (in the cell {cell.label})',
+    )
+
+
 def _check_builds(
     cell: CellSpec, searchers: list[Component], i: int, loc: _Locator, registry: Registry
 ) -> None:
@@ -427,6 +444,7 @@ def _check_builds(
                 if cell.closed_loop is not None:
                     _check_closed_loop(cell, parts, i, loc)
                 _check_global_target(cell, parts, i, loc)
+                _check_table_fits(cell, parts, i, loc)
             else:  # the rest of the cell is built already: only the searcher is new
                 reg = registry.get("searcher", searcher.name)
                 build(reg, space, np.random.default_rng(0), **searcher.options)

@@ -87,6 +87,20 @@ class TableError(HillbenchError):
 EVALUATIONS = ("auto", "direct", "table")
 
 
+#: bytes a cost table holds per configuration (one float64 cost)
+TABLE_ENTRY_BYTES = 8
+
+
+def memory_bytes() -> int | None:
+    """This machine's physical memory (None where the platform does not say)."""
+    import os
+
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (AttributeError, ValueError, OSError):
+        return None
+
+
 def uses_table(cell: CellSpec, heuristic: object = None, n_config: int | None = None) -> bool:
     """Whether the trials of ``cell`` get an exact cost table: the one place this is decided.
 

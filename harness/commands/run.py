@@ -14,10 +14,10 @@ from pathlib import Path
 
 from harness import __version__
 from harness.errors import OK, TRIAL_FAILED, HillbenchError
-from harness.estimate import WorkModel, estimate_suites
-from harness.executors import EXECUTORS
+from harness.estimate import WorkModel
+from harness.executors import EXECUTORS, NO_ISOLATION, EstimateFailed, isolated_estimate
 from harness.plugins import load_registry
-from harness.pool import STOP, TrialTimedOut, WorkerDied, request_stop, run_isolated
+from harness.pool import STOP, request_stop
 from harness.progress import SuiteProgress
 from harness.records import record, write_records
 from harness.scenario import ScenarioError, load_suite
@@ -77,7 +77,8 @@ def add_parser(sub) -> None:
         "--executor",
         choices=EXECUTORS,
         default="process",
-        help="where trials run (default: process, one worker per core)",
+        help="where trials run (default: process, one worker per core; a crashing plugin fails "
+        f"its trial only); serial runs in this process with {NO_ISOLATION}",
     )
     p.add_argument("--jobs", type=_at_least(1), metavar="N", help="workers (default: one per core)")
     p.add_argument(
@@ -279,31 +280,16 @@ def _start(args, registry, suites, store, plan, executor, progress) -> None:
 
     specs = [item.spec for item in plan.pending]
     # the pilots run plugin code: in a worker process of their own, so that a plugin that
-    # crashes or hangs costs the estimate, not the run (its trials then fail in the pool)
-    limits = [s.cell.trial_timeout for s in specs if s.cell.trial_timeout]
-    limit = min([ESTIMATE_TIMEOUT_S, *(2 * t for t in limits[:1] and [max(limits)])])
+    # crashes or hangs costs the estimate, not the run (its trials then fail in the pool); one
+    # pilot per searcher and cell keeps this short; the ETA then corrects itself as trials finish
     try:
-        estimates, groups = run_isolated(_estimate, (tuple(registry.modules), specs), limit)
-    except (WorkerDied, TrialTimedOut, RuntimeError) as err:
-        say(f"estimate: skipped (the pilot trials failed: {err})", flush=True)
+        estimates, groups = isolated_estimate(registry, specs, pilots=1)
+    except EstimateFailed as err:
+        say(f"estimate: skipped ({err})", flush=True)
         return
     for estimate in estimates:
         say(f"estimate: {estimate.line(executor.jobs)}", flush=True)
     progress.set_work(WorkModel(specs, groups, executor.jobs))
-
-
-#: the time-estimate's pilot trials are given up after this long
-ESTIMATE_TIMEOUT_S = 120.0
-
-
-def _estimate(plugins: tuple[str, ...], specs):
-    """The pilots, in the worker process :func:`harness.pool.run_isolated` starts."""
-    from harness.executors import _registry
-    from harness.tables import Tables
-
-    # the workers' table cache: what the pilots tabulate, the trials then load; one pilot
-    # per searcher and cell keeps this short; the ETA then corrects itself as trials finish
-    return estimate_suites(specs, _registry(plugins), Tables(), pilots=1)
 
 
 def _header(suites, store, plan, executor) -> str:

@@ -5,8 +5,7 @@ from __future__ import annotations
 import sys
 
 from harness.errors import BAD_INPUT, OK
-from harness.estimate import estimate_suites
-from harness.executors import default_jobs
+from harness.executors import EstimateFailed, default_jobs, isolated_estimate
 from harness.plugins import load_registry
 from harness.scenario import ScenarioError, load_suite
 
@@ -42,9 +41,13 @@ def run(args) -> int:
         n_trials = len(suite.trial_specs())
         print(f"{path}: ok: suite {suite.name!r}, {len(suite.cells)} cells, {n_trials} trials")
         if not args.no_estimate:
-            from harness.tables import Tables
-
-            # pilots keep their tables in memory: validating writes nothing
-            (estimate,), _ = estimate_suites(suite.trial_specs(), registry, Tables(cache_dir=False))
+            # the pilots run plugin code: in a process of their own, with a time limit, as
+            # `run`'s do (a plugin that crashes, exits, hangs or cannot allocate costs the
+            # estimate, not the command); their tables stay in memory: validating writes nothing
+            try:
+                (estimate,), _ = isolated_estimate(registry, suite.trial_specs(), cache=False)
+            except EstimateFailed as err:
+                print(f"  estimate: skipped ({err})", flush=True)
+                continue
             print(f"  estimate: {estimate.line(args.jobs or default_jobs())}", flush=True)
     return BAD_INPUT if bad else OK
