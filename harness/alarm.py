@@ -8,6 +8,10 @@ import signal
 import threading
 from collections.abc import Callable, Iterator
 
+#: the longest time limit hillbench accepts (``trial_timeout``, ``--trial-timeout``): what
+#: every executor's timer holds (``setitimer``, a 32-bit ``time_t``, the pool's waits) with room
+MAX_TIMEOUT_S = 1e9
+
 
 @contextlib.contextmanager
 def alarm(seconds: float | None, expired: Callable[[], BaseException]) -> Iterator[None]:

@@ -7,8 +7,10 @@ import importlib
 import os
 import select
 import sys
+import threading
 
 from harness.errors import BAD_INPUT, INTERRUPTED, PIPE_CLOSED, HillbenchError
+from harness.usertext import clip
 
 #: Subcommand modules, each with ``add_parser(subparsers)`` that sets ``func`` on its parser.
 COMMANDS = ["run", "validate", "plugins", "export", "report", "view", "recordings"]
@@ -41,6 +43,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         status = _main(argv)
         sys.stdout.flush()  # a closed pipe shows here, not in the interpreter's exit
+        if argv is None:  # the command line, not a caller in Python: this process is ours
+            _leave_stray_threads(status)
         return status
     except BrokenPipeError:
         if not _stdout_reader_gone():
@@ -53,6 +57,22 @@ def main(argv: list[str] | None = None) -> int:
         except (OSError, ValueError):  # stdout is not a file (replaced, closed)
             pass
         return PIPE_CLOSED
+
+
+def _leave_stray_threads(status: int) -> None:
+    """End now when threads a plugin started (and did not make daemons) are still running:
+    everything is stored and said, and the interpreter would otherwise wait for them forever."""
+    stray = [t for t in threading.enumerate() if t is not threading.main_thread() and not t.daemon]
+    if not stray:
+        return
+    names = ", ".join(sorted({t.name for t in stray}))
+    print(
+        f"hillbench: warning: {len(stray)} thread(s) a plugin started are still running "
+        f"({clip(names, 120)}); exiting without waiting for them",
+        file=sys.stderr,
+    )
+    sys.stderr.flush()
+    os._exit(status)
 
 
 def _stdout_reader_gone() -> bool:

@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from harness.alarm import MAX_TIMEOUT_S
 from harness.closed_loop import ClosedLoop, ClosedLoopError, check_parts, parse_closed_loop
 from harness.errors import HillbenchError
 from harness.plugins import PluginError, Registry, build, check_options
@@ -26,6 +27,7 @@ from harness.specs import DEFAULT_TOL, CellSpec, Component, Target, TrialSpec
 from harness.suite import Suite
 from harness.tables import EVALUATIONS, TableError, uses_table
 from harness.trial import build_parts
+from harness.usertext import clip
 
 SUITE_KEYS = {"name", "trials", "seed", "description"}
 SCENARIO_KEYS = {
@@ -211,11 +213,16 @@ def _check_overrides(
             raise ScenarioError(
                 f"{what} = {value!r} (overriding {path}): must be an integer from {least} to {most}"
             )
-    if trial_timeout is not None and not (_is_number(trial_timeout) and trial_timeout > 0):
+    if trial_timeout is not None and not _timeout_ok(trial_timeout):
         raise ScenarioError(
-            f"trial timeout = {trial_timeout!r} (overriding {path}): must be a number of "
-            f"seconds > 0"
+            f"trial timeout = {clip(repr(trial_timeout), 40)} (overriding {path}): must be a "
+            f"number of seconds > 0 and at most {MAX_TIMEOUT_S:g} (what every executor's timer "
+            f"can hold)"
         )
+
+
+def _timeout_ok(seconds: Any) -> bool:
+    return _is_number(seconds) and 0 < seconds <= MAX_TIMEOUT_S
 
 
 def _read(path: Path) -> tuple[str, dict]:
@@ -618,9 +625,12 @@ def _run_settings(raw: dict, n_config: int, i: int, loc: _Locator) -> dict[str, 
     if not _is_int(table_limit) or table_limit < 0:
         raise loc.error(i, "table_limit", f"must be an integer >= 0, got {table_limit!r}")
     trial_timeout = raw.get("trial_timeout")
-    if trial_timeout is not None and not (_is_number(trial_timeout) and trial_timeout > 0):
+    if trial_timeout is not None and not _timeout_ok(trial_timeout):
         raise loc.error(
-            i, "trial_timeout", f"must be a number of seconds > 0, got {trial_timeout!r}"
+            i,
+            "trial_timeout",
+            f"must be a number of seconds > 0 and at most {MAX_TIMEOUT_S:g} (what every "
+            f"executor's timer can hold), got {clip(repr(trial_timeout), 40)}",
         )
     return {
         "budget": budget,
