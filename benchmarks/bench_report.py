@@ -55,20 +55,22 @@ _CHILD = (
     "finally:\n"
     "    peak = max(resource.getrusage(w).ru_maxrss\n"
     "               for w in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN))\n"
-    "    print(f'PEAK_KB {peak}', file=sys.stderr)\n"
+    "    cpu = sum(getattr(resource.getrusage(w), f) for w in (resource.RUSAGE_SELF,\n"
+    "              resource.RUSAGE_CHILDREN) for f in ('ru_utime', 'ru_stime'))\n"
+    "    print(f'PEAK_KB {peak} CPU_S {cpu}', file=sys.stderr)\n"
     "sys.exit(rc)\n"
 )
 
 
-def hillbench(*args: str) -> tuple[float, int, subprocess.CompletedProcess]:
-    """Run ``hillbench ARGS`` in a child; (wall s, its peak RSS in bytes, the result)."""
+def hillbench(*args: str) -> tuple[float, float, int, subprocess.CompletedProcess]:
+    """Run ``hillbench ARGS`` in a child; (wall s, CPU s, its peak RSS in bytes, the result)."""
     t0 = time.perf_counter()
     done = subprocess.run([sys.executable, "-c", _CHILD, *args], capture_output=True, text=True)
     wall = time.perf_counter() - t0
     if done.returncode not in (0, 1):
         sys.exit(f"hillbench {' '.join(args)} failed ({done.returncode}):\n{done.stderr[-3000:]}")
-    peak = int(done.stderr.rsplit("PEAK_KB ", 1)[1].split()[0]) * 1024
-    return wall, peak, done
+    tail = done.stderr.rsplit("PEAK_KB ", 1)[1].split()
+    return wall, float(tail[2]), int(tail[0]) * 1024, done
 
 
 def build(root: Path, trials: int) -> Path:
@@ -101,11 +103,13 @@ def main() -> None:
             if args.only and args.only != name:
                 continue
             out = build(root, trials)
-            wall, peak, done = hillbench("report", "--db", str(out / "results.sqlite"))
+            (out / ".report-key.json").unlink(missing_ok=True)  # draw it, even if drawn before
+            wall, cpu, peak, done = hillbench("report", "--db", str(out / "results.sqlite"))
             n = 500 * 2 * trials
             ok = "ok" if wall <= aim_s and peak <= aim_mb * 2**20 else "OVER"
             print(
-                f"report, {n} trials (500 cells): {wall:.1f} s, peak RSS {peak / 2**20:.0f} MB "
+                f"report, {n} trials (500 cells): {wall:.1f} s ({cpu:.1f} s CPU), "
+                f"peak RSS {peak / 2**20:.0f} MB "
                 f"(aim <= {aim_s} s, <= {aim_mb} MB: {ok}); {load()}",
                 flush=True,
             )
@@ -113,10 +117,16 @@ def main() -> None:
             print(f"  report.html {html.stat().st_size / 2**20:.1f} MB; "
                   f"{len(list((out / 'figures').glob('*.png')))} PNG")  # fmt: skip
             scenario = root / f"scale-{trials}.toml"
-            wall2, _, done = hillbench(
+            t_report = time.time()
+            wall2, cpu2, _, done = hillbench(
                 "run", str(scenario), "--out", str(out), "--record", "none", "--no-estimate"
             )
-            print(f"  no-op resume (report unchanged): {wall2:.1f} s; {load()}", flush=True)
+            unchanged = "unchanged" in done.stdout or html.stat().st_mtime < t_report
+            print(
+                f"  no-op resume: {wall2:.1f} s ({cpu2:.1f} s CPU), report "
+                f"{'not redrawn' if unchanged else 'REDRAWN'}; {load()}",
+                flush=True,
+            )
     finally:
         if not args.keep and not args.dir:
             shutil.rmtree(root, ignore_errors=True)

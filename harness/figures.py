@@ -32,6 +32,9 @@ SWEEP_FIGURES = {
 }
 FIGURE_PREFIXES = ("fig3-", "fig4-", "fig5-", "fig7-", "fig8-", "anytime-", "ecdf-")
 FLOAT_SAFE = 10**300  # beyond this n_config, cycles / n_config is not a plottable float
+#: a scenario with more cells than this gets one ECDF panel per target, pooled over its cells
+#: (cycles / n_config), not one per cell: a report of hundreds of cells stays readable and quick
+ECDF_CELLS = 12
 
 
 def slug(*parts: Any) -> str:
@@ -195,14 +198,20 @@ def sweep_figure(
 
 
 def ecdf_figure(figs: Figures, suite: str, scenario: str, rows: list[TargetStats]) -> Path | None:
-    """One panel per cell and target (coincident targets share one), a line per searcher."""
+    """One panel per cell and target (coincident targets share one), a line per searcher; past
+    :data:`ECDF_CELLS` cells, one panel per target over every cell of the scenario."""
     cells = list(dict.fromkeys(r.cell_label for r in rows))
     searchers = list(dict.fromkeys(r.searcher for r in rows))
     boxes = []
-    for cell in cells:
-        crow = [r for r in rows if r.cell_label == cell]
-        for group in dict.fromkeys(r.targets for r in crow):
-            boxes.append((cell, group, [r for r in crow if r.targets == group]))
+    if len(cells) > ECDF_CELLS:  # one panel per target, pooled over the cells (as COCO does)
+        for group in dict.fromkeys(r.targets for r in rows):
+            members = [r for r in rows if r.targets == group]
+            boxes.append((f"all {len(cells)} cells", group, members))
+    else:
+        for cell in cells:
+            crow = [r for r in rows if r.cell_label == cell]
+            for group in dict.fromkeys(r.targets for r in crow):
+                boxes.append((cell, group, [r for r in crow if r.targets == group]))
     if not boxes:
         return None
     ncols = min(3, len(boxes))
@@ -221,12 +230,13 @@ def ecdf_figure(figs: Figures, suite: str, scenario: str, rows: list[TargetStats
         budget_x = max(per_config(r.budget, r.n_config) if normalise else r.budget for r in brows)
         lo_x = budget_x
         for s in searchers:
-            r = next((b for b in brows if b.searcher == s), None)
-            if r is None or not r.trials:
+            mine = [b for b in brows if b.searcher == s and b.trials]
+            if not mine:
                 continue
-            e = runtime_ecdf([r], normalise=normalise)
+            e = runtime_ecdf(mine, normalise=normalise)
             c = figs.colour(s)
-            label = f"{s}: {r.successes}/{r.trials} reached"
+            reached, trials = sum(b.successes for b in mine), sum(b.trials for b in mine)
+            label = f"{s}: {reached}/{trials} reached"
             if len(e.x):
                 x = np.concatenate(([e.x[0]], e.x, [budget_x]))
                 y = np.concatenate(([0.0], e.y, [e.y[-1]]))

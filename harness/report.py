@@ -27,6 +27,7 @@ from __future__ import annotations
 import base64
 import datetime as _dt
 import html
+import json
 import math
 import os
 import re
@@ -40,6 +41,7 @@ import numpy as np
 
 from harness import drive_report
 from harness.figures import (
+    ECDF_CELLS,
     FIGURE_PREFIXES,
     SWEEP_FIGURES,
     Figures,
@@ -66,6 +68,9 @@ from harness.summary import (
 )
 
 PAPER_SEARCHERS = ("rrhc", "grid-refinement", "random")
+#: a sweep is drawn for at most this many settings of the other swept keys (spread over their
+#: range; the table has every cell): a scenario of hundreds of cells gets a few figures, not 100
+SWEEP_FIGURES_EACH = 6
 
 #: The paper's section 4 (real-world verification): mean cycles to the global minimum per
 #: searcher, and the mean minimum cost, for each corridor and control resolution.
@@ -658,7 +663,16 @@ def _scenario_section(
         combos: dict[str, list[TargetStats]] = defaultdict(list)
         for r in rows:
             combos[",".join(f"{k}={r.cell.get(k)}" for k in others)].append(r)
-        for label, crow in combos.items():
+        drawn = _spread(list(combos), SWEEP_FIGURES_EACH)
+        if len(drawn) < len(combos):
+            _fig_id, short = SWEEP_FIGURES[key]
+            doc.p(
+                f"The {short} sweep is drawn for {len(drawn)} of the {len(combos)} settings "
+                f"held fixed ({'; '.join(drawn)}), spread over their range; the table below "
+                f"has every cell."
+            )
+        for label in drawn:
+            crow = combos[label]
             fixed = _fixed_text(crow[0].config, key) + (f", {label}" if label else "")
             png = sweep_figure(ctx.figs, suite, scenario, key, label, crow, fixed)
             if png is not None:
@@ -674,7 +688,9 @@ def _scenario_section(
             _claims(ctx, doc, key, rows)
     png = ecdf_figure(ctx.figs, suite, scenario, rows)
     if png is not None:
-        placed.append((png, f"Runtime ECDFs per cell and target ({scenario})"))
+        n_cells = len({r.cell_label for r in rows})
+        what = f"pooled over its {n_cells} cells" if n_cells > ECDF_CELLS else "per cell"
+        placed.append((png, f"Runtime ECDFs {what} and target ({scenario})"))
     head, body = _stats_table(ctx, rows)
     doc.table(head, body)
     for sentence in coincidence_notes(rows):
@@ -689,6 +705,14 @@ def _scenario_section(
         )
     for png, caption in placed:
         doc.img(png, caption)
+
+
+def _spread(items: list[str], most: int) -> list[str]:
+    """At most ``most`` of ``items``, evenly spread from the first to the last."""
+    if len(items) <= most:
+        return items
+    picks = sorted({round(k * (len(items) - 1) / (most - 1)) for k in range(most)})
+    return [items[k] for k in picks]
 
 
 def _is_bowl(rows: list[TargetStats]) -> bool:
@@ -903,6 +927,12 @@ def build_report(
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     figdir = out / "figures"
+    roots = recordings or _recording_roots(store)
+    key = _report_key(store, suites, roots) if sections is None else None
+    same = _unchanged(out, key)
+    if same is not None:  # nothing it shows has changed since it was written: keep it
+        return same
+    (out / REPORT_STAMP).unlink(missing_ok=True)  # until this one is whole
     if figdir.is_dir():  # a stale figure of ours would mislead; anything else is left alone
         for old in figdir.iterdir():
             ours = (*FIGURE_PREFIXES, drive_report.FIGURE_PREFIX)
@@ -921,7 +951,7 @@ def build_report(
         ups=ups,
         drives=drives,
         figs=Figures(figdir),
-        recs=_Recordings(recordings or _recording_roots(store)),
+        recs=_Recordings(roots),
     )
     doc = Doc()
     title = "hillbench report"
@@ -932,7 +962,63 @@ def build_report(
     html_path = out / "report.html"
     md_path.write_text(_render_md(doc, out))
     html_path.write_text(_render_html(doc, out, title))
-    return ReportPaths(md_path, html_path, figdir, list(ctx.figs.png), list(ctx.figs.svg))
+    paths = ReportPaths(md_path, html_path, figdir, list(ctx.figs.png), list(ctx.figs.svg))
+    if key is not None:
+        stamp = {
+            "key": key,
+            "png": [p.name for p in paths.images],
+            "svg": [p.name for p in paths.svgs],
+        }
+        (out / REPORT_STAMP).write_text(json.dumps(stamp))
+    return paths
+
+
+#: beside report.md: what the report was drawn from, so an unchanged one is not redrawn
+REPORT_STAMP = ".report-key.json"
+#: the modules whose code shapes the report (their source is part of its key)
+_REPORT_MODULES = ("report", "figures", "summary", "stats", "drive_report", "specs", "store")
+
+
+def _report_key(store: ResultsStore, suites: list[str] | None, roots: list[Path]) -> str:
+    """A hash of everything the report shows: each suite's latest plan (names and identities,
+    not the run's number, so a resume that ran nothing keeps it), the state of each listed
+    trial, the recordings it links to, and the code that draws it."""
+    import hashlib
+    import importlib
+
+    h = hashlib.sha256()
+    for name in _REPORT_MODULES:
+        module = importlib.import_module(f"harness.{name}")
+        h.update(Path(module.__file__).read_bytes())
+    for row in store.plan_state(suites):
+        h.update(repr(row).encode())
+    for root in roots:
+        if root.is_dir():
+            for f in sorted(root.glob("*/*/*/*/*.rrd")):
+                h.update(str(f).encode())
+    return h.hexdigest()
+
+
+def _unchanged(out: Path, key: str | None) -> ReportPaths | None:
+    """The report already in ``out`` when it was drawn from ``key`` and is all there."""
+    if key is None:
+        return None
+    try:
+        stamp = json.loads((out / REPORT_STAMP).read_text())
+    except (OSError, ValueError):
+        return None
+    if not isinstance(stamp, dict) or stamp.get("key") != key:
+        return None
+    figdir = out / "figures"
+    paths = ReportPaths(
+        out / "report.md",
+        out / "report.html",
+        figdir,
+        [figdir / n for n in stamp.get("png", [])],
+        [figdir / n for n in stamp.get("svg", [])],
+    )
+    files = [paths.md, paths.html, *paths.images, *paths.svgs]
+    return paths if all(f.is_file() for f in files) else None
 
 
 def _preset(t: StoredTrial) -> str | None:

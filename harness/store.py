@@ -18,7 +18,10 @@ import dataclasses
 import datetime as _dt
 import json
 import math
+import os
+import socket
 import sqlite3
+import urllib.parse
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,14 +33,20 @@ from harness.results import TargetResult, TrialResult
 from harness.specs import TrialSpec, cell_label, options_label
 
 #: 1: runs, run_trials, trials, targets (and, from the first closed-loop code on, drives and
-#: drive_steps already); 2: drives and drive_steps always
-SCHEMA_VERSION = 2
+#: drive_steps already); 2: drives and drive_steps always; 3: runs.pid, runs.host and
+#: runs.heartbeat_at (whose driver is alive), and claims (which run is running which trial)
+SCHEMA_VERSION = 3
 #: the oldest schema this code reads (and upgrades in place when it opens a file to write)
 OLDEST_READABLE = 1
 DEFAULT_DIR = Path("hillbench-results")
 DEFAULT_DB = DEFAULT_DIR / "results.sqlite"
 _SQLITE_MAGIC = b"SQLite format 3\x00"
 _INT64 = 2**63 - 1
+#: how long a run's claims hold without a heartbeat from its driver (it beats on every stored
+#: trial and every few seconds while it waits); a run silent for longer is taken for dead
+LEASE_S = 600.0
+#: seconds to wait for another process's lock before saying the store is busy
+BUSY_TIMEOUT_S = 30.0
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS meta (
@@ -54,7 +63,10 @@ CREATE TABLE IF NOT EXISTS runs (
     jobs              INTEGER,
     hillbench_version TEXT,
     versions          TEXT NOT NULL,
-    recordings        TEXT
+    recordings        TEXT,
+    pid               INTEGER,
+    host              TEXT,
+    heartbeat_at      TEXT
 );
 CREATE TABLE IF NOT EXISTS run_trials (
     run_id   INTEGER NOT NULL REFERENCES runs(run_id),
@@ -66,6 +78,11 @@ CREATE TABLE IF NOT EXISTS run_trials (
     PRIMARY KEY (run_id, position)
 );
 CREATE INDEX IF NOT EXISTS run_trials_by_suite ON run_trials (suite, run_id);
+CREATE TABLE IF NOT EXISTS claims (
+    identity   TEXT PRIMARY KEY,
+    run_id     INTEGER NOT NULL REFERENCES runs(run_id),
+    claimed_at TEXT NOT NULL
+);
 CREATE TABLE IF NOT EXISTS trials (
     identity         TEXT PRIMARY KEY,
     suite            TEXT NOT NULL,
@@ -106,6 +123,14 @@ CREATE TABLE IF NOT EXISTS targets (
     PRIMARY KEY (identity, label)
 );
 """
+
+
+#: columns a later schema added to a table an older file already has: (table, column, type)
+_ADDED_COLUMNS = (
+    ("runs", "pid", "INTEGER"),
+    ("runs", "host", "TEXT"),
+    ("runs", "heartbeat_at", "TEXT"),
+)
 
 
 class StoreError(HillbenchError):
@@ -175,6 +200,55 @@ def _dumps(obj: Any) -> str:
     return canonical(obj)
 
 
+def _connect(path: Path, create: bool, busy_timeout: float) -> sqlite3.Connection:
+    """A connection: read-write with ``create``, else read-only, so a store in a read-only
+    folder (or on a read-only disk) still reads. There, SQLite cannot make the write-ahead
+    log's index file: when no log is pending, the file is opened as immutable (it cannot
+    change: nothing can write in that folder)."""
+    if create:
+        return sqlite3.connect(path, timeout=busy_timeout, isolation_level=None)
+    uri = f"file:{urllib.parse.quote(str(path.resolve()))}?mode=ro"
+    conn = sqlite3.connect(uri, uri=True, timeout=busy_timeout, isolation_level=None)
+    try:
+        conn.execute("SELECT 1 FROM sqlite_master LIMIT 1").fetchall()
+        return conn
+    except sqlite3.OperationalError:
+        wal = Path(f"{path}-wal")
+        if os.access(path.parent, os.W_OK) or (wal.exists() and wal.stat().st_size > 0):
+            return conn  # the real problem shows when it is used: reported there
+        conn.close()
+    return sqlite3.connect(uri + "&immutable=1", uri=True, isolation_level=None)
+
+
+def _is_busy(err: BaseException) -> bool:
+    text = str(err)
+    return "database is locked" in text or "database is busy" in text or "SQLITE_BUSY" in text
+
+
+def _busy_message(path: Path, waited: float) -> str:
+    return (
+        f"{path}: busy: another process held a lock on the results database for {waited:g} s "
+        f"(a run writing to it?); it is not damaged: wait for that process, or pass --db PATH"
+    )
+
+
+def _driver_alive(pid: int | None, host: str | None, beat: str | None, started: str) -> bool:
+    """Whether a ``running`` run's driver may still be running (see :meth:`ResultsStore._reap`)."""
+    if pid is not None and host == socket.gethostname():
+        try:
+            os.kill(int(pid), 0)
+        except ProcessLookupError:
+            return False
+        except OSError:
+            return True  # someone else's process: alive
+        return True
+    try:  # another host, or a hillbench before schema 3: alive while within its lease
+        last = _dt.datetime.fromisoformat(beat or started)
+        return (_dt.datetime.now(_dt.UTC) - last).total_seconds() <= LEASE_S
+    except (TypeError, ValueError):
+        return False
+
+
 class ResultsStore:
     """The SQLite results database. Open with :meth:`open`; one instance per driver process."""
 
@@ -185,11 +259,21 @@ class ResultsStore:
     # -- opening ---------------------------------------------------------------------------
 
     @classmethod
-    def open(cls, path: str | Path = DEFAULT_DB, *, create: bool = True) -> ResultsStore:
+    def open(
+        cls,
+        path: str | Path = DEFAULT_DB,
+        *,
+        create: bool = True,
+        busy_timeout: float = BUSY_TIMEOUT_S,
+    ) -> ResultsStore:
         """Open (and with ``create``, make) the database; raise :class:`StoreError` if unusable.
 
         Nothing is ever deleted or rewritten here: a file that is not a hillbench database is
-        left exactly as it was, and the error says how to get going again.
+        left exactly as it was, and the error says how to get going again. Without ``create``
+        the file is opened read-only (``report``, ``export``), so a store in a read-only folder
+        reads. With it, runs whose driver is gone are marked ``killed`` (:meth:`_reap`). A lock
+        another process holds for longer than ``busy_timeout`` seconds is "busy", never
+        "damaged".
         """
         path = Path(path)
         fresh = f"pass --db NEW_PATH to use another file, or move {path} aside"
@@ -223,18 +307,21 @@ class ResultsStore:
                     f"it was left untouched: {fresh}"
                 )
         try:
-            conn = sqlite3.connect(path, timeout=30.0, isolation_level=None)
+            conn = _connect(path, create, busy_timeout)
         except sqlite3.Error as err:
             raise StoreError(
                 f"{path}: cannot open the results database: {err}; "
                 f"pass --db PATH in a writable directory"
             ) from err
         store = cls(path, conn)
+        store._busy_timeout = busy_timeout
         try:
             store._prepare(create)
         except sqlite3.DatabaseError as err:
             conn.close()
             text = str(err)
+            if _is_busy(err):
+                raise StoreError(_busy_message(path, busy_timeout)) from err
             if "readonly" in text or "unable to open" in text or "disk I/O" in text:
                 raise StoreError(
                     f"{path}: cannot write the results database ({text}); "
@@ -248,7 +335,7 @@ class ResultsStore:
 
     def _prepare(self, create: bool) -> None:
         c = self._conn
-        c.execute("PRAGMA busy_timeout = 30000")
+        c.execute(f"PRAGMA busy_timeout = {int(self._busy_timeout * 1000)}")
         problems = [r[0] for r in c.execute("PRAGMA quick_check(20)")]
         if problems != ["ok"]:
             lines = [ln for p in problems for ln in str(p).splitlines() if "***" not in ln]
@@ -295,6 +382,10 @@ class ResultsStore:
                 if statement.strip():
                     c.execute(statement)
             drive_store.create(c)
+            for table, column, kind in _ADDED_COLUMNS:  # an older file's tables, extended
+                have = {r[1] for r in c.execute(f"PRAGMA table_info({table})")}
+                if column not in have:
+                    c.execute(f"ALTER TABLE {table} ADD COLUMN {column} {kind}")
             c.execute(
                 "INSERT OR IGNORE INTO meta (key, value) "
                 "VALUES ('schema_version', ?), ('created_at', ?)",
@@ -302,7 +393,8 @@ class ResultsStore:
             )
             if version < SCHEMA_VERSION:
                 # An older file, upgraded in place: every version only added tables (created
-                # above, empty), so its rows read as before. Older hillbench refuses it after.
+                # above, empty) and nullable columns, so its rows read as before. Older
+                # hillbench refuses it after.
                 c.execute(
                     "UPDATE meta SET value = ? WHERE key = 'schema_version'", (str(SCHEMA_VERSION),)
                 )
@@ -310,11 +402,31 @@ class ResultsStore:
                     "INSERT OR REPLACE INTO meta (key, value) VALUES (?, ?)",
                     (f"upgraded_from_{version}", _now()),
                 )
+            self._reap(c)
             c.execute("COMMIT")
         except BaseException:
             if c.in_transaction:
                 c.execute("ROLLBACK")
             raise
+
+    @staticmethod
+    def _reap(c: sqlite3.Connection) -> None:
+        """Mark ``killed`` every run still ``running`` whose driver is gone, and free its claims.
+
+        Gone: on this host, no process with its pid; on another host (a shared folder), no
+        heartbeat for :data:`LEASE_S`. A run of a hillbench older than schema 3 has no pid: it
+        is taken for dead once it started longer than the lease ago.
+        """
+        rows = c.execute(
+            "SELECT run_id, pid, host, heartbeat_at, started_at FROM runs WHERE status = 'running'"
+        ).fetchall()
+        dead = [run_id for run_id, *rest in rows if not _driver_alive(*rest)]
+        for run_id in dead:
+            c.execute(
+                "UPDATE runs SET status = 'killed', finished_at = ? WHERE run_id = ?",
+                (_now(), run_id),
+            )
+            c.execute("DELETE FROM claims WHERE run_id = ?", (run_id,))
 
     def close(self) -> None:
         self._conn.close()
@@ -338,6 +450,8 @@ class ResultsStore:
                     c.execute("ROLLBACK")
                 raise
         except sqlite3.Error as err:
+            if _is_busy(err):
+                raise StoreError(_busy_message(self.path, self._busy_timeout)) from err
             raise StoreError(
                 f"{self.path}: cannot write the results database: {err}; the trials committed so "
                 f"far are kept: fix the cause (disk space, permissions) and rerun to resume"
@@ -356,17 +470,22 @@ class ResultsStore:
         hillbench_version: str,
     ) -> int:
         def go(c):
+            now = _now()
             cur = c.execute(
                 "INSERT INTO runs (started_at, status, argv, executor, jobs, hillbench_version, "
-                "versions, recordings) VALUES (?, 'running', ?, ?, ?, ?, ?, ?)",
+                "versions, recordings, pid, host, heartbeat_at) "
+                "VALUES (?, 'running', ?, ?, ?, ?, ?, ?, ?, ?, ?)",
                 (
-                    _now(),
+                    now,
                     json.dumps(list(argv)),
                     executor,
                     jobs,
                     hillbench_version,
                     _dumps(versions),
                     recordings,
+                    os.getpid(),
+                    socket.gethostname(),
+                    now,
                 ),
             )
             return int(cur.lastrowid)
@@ -391,12 +510,51 @@ class ResultsStore:
         )
 
     def end_run(self, run_id: int, status: str) -> None:
-        self._write(
-            lambda c: c.execute(
+        def go(c):
+            c.execute(
                 "UPDATE runs SET finished_at = ?, status = ? WHERE run_id = ?",
                 (_now(), status, run_id),
             )
+            c.execute("DELETE FROM claims WHERE run_id = ?", (run_id,))
+
+        self._write(go)
+
+    def heartbeat(self, run_id: int) -> None:
+        """Say the run's driver is alive (its claims hold for :data:`LEASE_S` more)."""
+        self._write(
+            lambda c: c.execute(
+                "UPDATE runs SET heartbeat_at = ? WHERE run_id = ?", (_now(), run_id)
+            )
         )
+
+    def claim(self, run_id: int, identities: Iterable[str]) -> dict[str, int]:
+        """Claim the trials ``identities`` for run ``run_id``, in one transaction, so that two
+        runs sharing the store never compute a trial twice.
+
+        Returns the identities another live run has claimed (identity -> its run id): this run
+        leaves them to it. Claims of a run whose driver is gone are taken over (that run is
+        marked ``killed``); a run's claims end with it (:meth:`end_run`).
+        """
+        ids = list(identities)
+
+        def go(c):
+            self._reap(c)
+            taken: dict[str, int] = {}
+            for i in range(0, len(ids), 500):
+                chunk = ids[i : i + 500]
+                q = (
+                    "SELECT identity, run_id FROM claims WHERE run_id != ? AND identity IN "
+                    f"({','.join('?' * len(chunk))})"
+                )
+                taken.update(c.execute(q, (run_id, *chunk)).fetchall())
+            now = _now()
+            c.executemany(
+                "INSERT OR REPLACE INTO claims (identity, run_id, claimed_at) VALUES (?, ?, ?)",
+                [(i, run_id, now) for i in ids if i not in taken],
+            )
+            return taken
+
+        return self._write(go)
 
     def runs(self) -> list[dict[str, Any]]:
         cur = self._conn.execute("SELECT * FROM runs ORDER BY run_id")
@@ -431,6 +589,8 @@ class ResultsStore:
         def go(c):
             for identity, spec, result in items:
                 self._put_one(c, identity, spec, result, run_id)
+            if run_id is not None:  # its driver is alive
+                c.execute("UPDATE runs SET heartbeat_at = ? WHERE run_id = ?", (_now(), run_id))
             return len(items)
 
         return self._write(go)
@@ -612,6 +772,19 @@ class ResultsStore:
             self._conn.execute(q, (run_id, suite)).fetchone()[0]
             for suite, run_id in self.latest_runs(suites).items()
         )
+
+    def plan_state(self, suites: Sequence[str] | None = None) -> list[tuple]:
+        """Each suite's latest plan as rows of names, identity and the stored state (status,
+        attempts, when): what a report shows, without loading a trial (its cache key)."""
+        q = (
+            "SELECT r.suite, r.scenario, r.cell, r.identity, t.status, t.attempts, t.finished_at "
+            "FROM run_trials r LEFT JOIN trials t ON t.identity = r.identity "
+            "WHERE r.run_id = ? AND r.suite = ? ORDER BY r.position"
+        )
+        out: list[tuple] = []
+        for suite, run_id in self.latest_runs(suites).items():
+            out.extend(self._conn.execute(q, (run_id, suite)).fetchall())
+        return out
 
     def load_latest(self, suites: Sequence[str] | None = None) -> list[StoredTrial]:
         """Every suite's latest plan, suite after suite."""

@@ -78,6 +78,7 @@ class SuitePlan:
     done: set[str] = field(default_factory=set)  # stored ok: resumed
     retry: set[str] = field(default_factory=set)  # stored failed: run again
     pending: list[WorkItem] = field(default_factory=list)
+    elsewhere: dict[str, int] = field(default_factory=dict)  # claimed by another live run
 
     @property
     def listed(self) -> int:
@@ -202,6 +203,7 @@ def run_suites(
         )
         try:  # until _execute takes over, a failure (a closed pipe, Ctrl-C) ends the run too
             store.plan(run_id, plan.entries)
+            _leave_claimed(plan, store.claim(run_id, [item.identity for item in plan.pending]))
             if on_start is not None:
                 on_start(plan, ex)
             progress = progress or SuiteProgress("quiet")
@@ -227,6 +229,18 @@ def run_suites(
     return SuiteRun(run_id, store.path, plan, trials, ran, failed_now, wall)
 
 
+def _leave_claimed(plan: SuitePlan, taken: dict[str, int]) -> None:
+    """Trials another live run on this store is running are its to run: not run twice here.
+    The progress counts them as stored (they will be, by that run)."""
+    if not taken:
+        return
+    plan.elsewhere = taken
+    plan.pending = [item for item in plan.pending if item.identity not in taken]
+    for ident in taken:
+        for suite_name, key in plan.where[ident]:
+            plan.cells[suite_name][key][1] += 1
+
+
 def _execute(ex, tasks, config, plan, store, run_id, progress, recording) -> tuple[int, int]:
     """Run the tasks, storing each result as it arrives; mark the run done or why not."""
     ran = failed_now = 0
@@ -237,6 +251,7 @@ def _execute(ex, tasks, config, plan, store, run_id, progress, recording) -> tup
         for results in ex.run(tasks, config):
             if not results:
                 progress.tick()
+                store.heartbeat(run_id)  # alive while its trials take their time
                 continue
             store.put(((ident, plan.unique[ident], r) for ident, r in results), run_id)
             for ident, r in results:

@@ -137,7 +137,7 @@ def test_a_killed_suite_resumes_with_every_trial_exactly_once(plugin_dir):
     con.close()
     assert len(rows) == total and {r[0] for r in rows} == expected  # none lost, none extra
     assert all(r[1] == 1 and r[2] == "ok" for r in rows)  # none run twice
-    assert runs == [("running",), ("done",)]  # the killed run never closed
+    assert runs == [("killed",), ("done",)]  # the killed run, marked when the store reopened
 
 
 def test_an_edited_scenario_gets_new_trials_not_the_old_ones(tmp_path, capsys):

@@ -221,8 +221,8 @@ def test_a_new_store_has_the_schema_version_of_its_tables(tmp_path):
     with ResultsStore.open(tmp_path / "r.sqlite"):
         pass
     version, tables = _schema(tmp_path / "r.sqlite")
-    assert version == SCHEMA_VERSION == 2  # 2: the drives tables came with the closed loop
-    assert {"drives", "drive_steps"} <= tables
+    assert version == SCHEMA_VERSION == 3  # 2: the drives tables; 3: claims, runs.pid ...
+    assert {"drives", "drive_steps", "claims"} <= tables
 
 
 def test_a_version_1_store_is_read_as_it_is_and_resumed_after_an_upgrade(tmp_path, capsys):
@@ -244,7 +244,7 @@ def test_a_version_1_store_is_read_as_it_is_and_resumed_after_an_upgrade(tmp_pat
     assert main(serial_run(scen, db)) == 0
     assert "0 to run" in capsys.readouterr().out
     version, tables = _schema(db)
-    assert version == 2 and {"drives", "drive_steps"} <= tables
+    assert version == 3 and {"drives", "drive_steps"} <= tables
     with ResultsStore.open(db, create=False) as store:
         assert [record(t) for t in store.load()] == before
 
@@ -272,7 +272,7 @@ def test_a_version_1_store_with_drives_keeps_them_read_and_upgraded(tmp_path, ca
     capsys.readouterr()
     assert main(serial_run(scen, db)) == 0  # written: upgraded, nothing rerun, nothing lost
     assert "0 to run" in capsys.readouterr().out
-    assert _schema(db)[0] == 2
+    assert _schema(db)[0] == 3
     with ResultsStore.open(db, create=False) as store:
         assert [record(t) for t in store.load()] == before
 
@@ -284,7 +284,7 @@ def test_a_newer_schema_is_refused_in_one_line_naming_the_file(tmp_path, capsys)
     with ResultsStore.open(db):
         pass
     con = sqlite3.connect(db)
-    con.execute("UPDATE meta SET value = '3' WHERE key = 'schema_version'")
+    con.execute("UPDATE meta SET value = '4' WHERE key = 'schema_version'")
     con.commit()
     con.close()
     before = db.read_bytes()
@@ -296,6 +296,6 @@ def test_a_newer_schema_is_refused_in_one_line_naming_the_file(tmp_path, capsys)
         assert main(argv) == 2
         err = capsys.readouterr().err
         assert err.count("\n") == 1, err
-        assert f"{db}: results schema version 3 is newer than this hillbench reads (2)" in err
+        assert f"{db}: results schema version 4 is newer than this hillbench reads (3)" in err
         assert "upgrade hillbench" in err and "--db NEW_PATH" in err
     assert db.read_bytes() == before

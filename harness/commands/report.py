@@ -37,9 +37,10 @@ def run(args) -> int:
         out = args.out or Path(args.db).parent
         try:
             paths = build_report(store, out, suites=args.suite or None)
-        except OSError as err:
+        except OSError as err:  # ENOSPC names no file: the report's folder then
             raise HillbenchError(
-                f"{err.filename}: cannot write the report: {err.strerror}; pass --out DIR"
+                f"{err.filename or out}: cannot write the report: {err.strerror or err}; "
+                f"pass --out DIR"
             ) from err
     print(f"report:  {paths.html}  and  {paths.md}")
     print(f"figures: {paths.figures}/ ({len(paths.images)} PNG + SVG)")

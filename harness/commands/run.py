@@ -301,6 +301,12 @@ def _header(suites, store, plan, executor) -> str:
         f"{executor.describe()}"
         + (f" ({distinct} distinct: scenarios share cells)" if distinct != plan.to_run else "")
         + (f"; {len(plan.retry)} failed before and are retried" if plan.retry else "")
+        + (
+            f"; {len(plan.elsewhere)} are being run by another run on this store "
+            f"(run {', '.join(map(str, sorted(set(plan.elsewhere.values()))))}) and left to it"
+            if plan.elsewhere
+            else ""
+        )
     )
 
 
