@@ -6,6 +6,7 @@ This package is the whole API a plugin author imports::
 """
 
 from harness import closed_loop  # noqa: F401  (registers the closed-loop trial kind)
+from harness.bounds import MAX_BATCH, MAX_ELEMENTS, check_size
 from harness.hookspecs import hookimpl, hookspec
 from harness.plugins import PluginError, Registration, Registry, load_registry
 from harness.protocols import BaseSearcher, Event, Heuristic, Rollout, Searcher, Simulator, World
@@ -32,6 +33,9 @@ __all__ = [
     "TrialResult",
     "TrialSpec",
     "World",
+    "MAX_BATCH",
+    "MAX_ELEMENTS",
+    "check_size",
     "hookimpl",
     "hookspec",
     "load_registry",

@@ -37,6 +37,7 @@ from types import ModuleType
 import pluggy
 
 from harness import fingerprints, hookspecs
+from harness.bounds import check_bounds
 from harness.errors import HillbenchError
 
 KINDS = ("searcher", "heuristic", "simulator", "world")
@@ -378,6 +379,9 @@ def check_options(reg: Registration, options: dict) -> None:
                 f"accepted: {', '.join(names) or '(none)'}",
                 reg.kind,
             )
+    too_big = check_bounds(reg.kind, reg.name, reg.factory, options)
+    if too_big:
+        raise PluginError(too_big, reg.kind)
     if var_kw:
         return
     unknown = sorted(set(options) - set(names))

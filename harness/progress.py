@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from typing import IO, Any
 
 from harness.estimate import WorkModel, duration
+from harness.usertext import rich_escape, visible
 
 MODES = ("auto", "rich", "plain", "quiet")
 MAX_CELL_BARS = 6  # cells shown at once; the rest wait hidden until they advance
@@ -107,7 +108,7 @@ class SuiteProgress:
             self.cells[(name, key)] = _Count(label, ctotal, cdone, cdone)
         if self._rich is not None:
             s.task_id = self._rich.add_task(
-                f"[bold]{name}[/]", total=total, completed=done, eta=self.eta(name)
+                f"[bold]{rich_escape(name)}[/]", total=total, completed=done, eta=self.eta(name)
             )
         elif self.mode == "plain":
             self._print(f"{name}: {total} trials, {done} already stored, {total - done} to run")
@@ -165,13 +166,15 @@ class SuiteProgress:
         key = (suite, cell)
         if c.task_id is None:
             c.task_id = self._rich.add_task(
-                f"  {c.label}", total=c.total, completed=c.start_done, eta=""
+                f"  {rich_escape(c.label)}", total=c.total, completed=c.start_done, eta=""
             )
         self._rich.update(c.task_id, completed=c.done, visible=True)
         self._active.pop(key, None)
         if c.done >= c.total:
             self._rich.update(c.task_id, visible=False)
-            self._rich.console.print(f"  {suite}: cell {c.label} done ({c.total} trials)")
+            self._rich.console.print(
+                f"  {rich_escape(suite)}: cell {rich_escape(c.label)} done ({c.total} trials)"
+            )
             return
         self._active[key] = None
         while len(self._active) > MAX_CELL_BARS:
@@ -200,7 +203,7 @@ class SuiteProgress:
             self._print(message)
 
     def _print(self, text: str) -> None:
-        print(text, file=self.stream, flush=True)
+        print(visible(text), file=self.stream, flush=True)  # a name's escapes stay text
 
     def close(self) -> None:
         if self._rich is not None:

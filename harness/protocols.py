@@ -7,6 +7,8 @@ from typing import Any, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
+from harness.bounds import MAX_BATCH
+
 #: Event kinds the recorder knows how to draw. Plugins may emit others; they show in the log.
 EVENT_KINDS = ("restart", "sweep", "move", "level", "exhausted")
 
@@ -119,7 +121,13 @@ class World(Protocol):
 
 
 class BaseSearcher:
-    """Convenience base: keeps the space, the rng and the pending events."""
+    """Convenience base: keeps the space, the rng and the pending events.
+
+    ``option_bounds`` (:mod:`harness.bounds`): a ``batch`` option above
+    :data:`~harness.bounds.MAX_BATCH` is refused at validation; override to declare others.
+    """
+
+    option_bounds: dict[str, int] = {"batch": MAX_BATCH}
 
     def __init__(self, space, rng: np.random.Generator) -> None:
         self.space = space

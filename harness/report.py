@@ -66,6 +66,7 @@ from harness.summary import (
     table_rows,
     target_text,
 )
+from harness.usertext import md_escape
 
 PAPER_SEARCHERS = ("rrhc", "grid-refinement", "random")
 #: a sweep is drawn for at most this many settings of the other swept keys (spread over their
@@ -181,29 +182,33 @@ class Doc:
 
 def _md_cell(c: Cell) -> str:
     if isinstance(c, tuple):
-        return f"[{c[0]}]({c[1]})".replace("|", "\\|")
-    return str(c).replace("|", "\\|")
+        return f"[{md_escape(c[0])}]({c[1]})".replace("|", "\\|")
+    return md_escape(str(c)).replace("|", "\\|")
 
 
 def _render_md(doc: Doc, out: Path) -> str:
+    """Markdown; every text is :func:`~harness.usertext.md_escape`d: a name from a scenario
+    file (``<script>``, a newline and ``# heading``, a link) reads as the text it is."""
+    md = md_escape
     lines: list[str] = []
     for b in doc.blocks:
         if b[0] == "h":
-            lines += ["#" * b[1] + " " + b[2], ""]
+            lines += ["#" * b[1] + " " + md(b[2]), ""]
         elif b[0] == "p":
-            lines += [b[1], ""]
+            lines += [md(b[1]), ""]
         elif b[0] == "ul":
-            lines += [f"- {item}" for item in b[1]] + [""]
+            lines += [f"- {md(item)}" for item in b[1]] + [""]
         elif b[0] == "table":
             head, rows = b[1], b[2]
-            lines.append("| " + " | ".join(head) + " |")
+            lines.append("| " + " | ".join(_md_cell(h) for h in head) + " |")
             lines.append("|" + "|".join("---" for _ in head) + "|")
             lines += ["| " + " | ".join(_md_cell(c) for c in row) + " |" for row in rows]
             lines.append("")
         elif b[0] == "img":
             rel = os.path.relpath(b[1], out)
             svg = os.path.relpath(b[1].with_suffix(".svg"), out)
-            lines += [f"![{b[2]}]({rel})", "", f"*{b[2]}* ([SVG]({svg}))", ""]
+            cap = md(b[2]).replace("[", "\\[").replace("]", "\\]")
+            lines += [f"![{cap}]({rel})", "", f"*{cap}* ([SVG]({svg}))", ""]
     return "\n".join(lines)
 
 

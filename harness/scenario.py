@@ -52,6 +52,8 @@ SCENARIO_KEYS = {
 SPACE_KEYS = {"ndim", "ndiv", "low", "high"}
 #: the store keeps seeds as 64-bit integers
 MAX_SEED = 2**63 - 1
+#: the most cycles a trial may be given: its budget is stored as a 64-bit integer
+MAX_BUDGET = 2**63 - 1
 #: trials per cell: the plan of a suite holds every trial in memory
 MAX_TRIALS = 1_000_000
 #: cells one scenario's sweep may expand to, and trials one suite may hold
@@ -68,6 +70,7 @@ class _Locator:
 
     def __init__(self, path: Path, text: str) -> None:
         self.path = path
+        self.notes: list[str] = []  # what validation adjusted, said by validate and run
         self.lines = text.splitlines()
         self.headers = [
             i for i, ln in enumerate(self.lines) if re.match(r"\s*\[\[\s*scenario\s*\]\]", ln)
@@ -121,6 +124,12 @@ class _Locator:
                 if needle in code and not re.match(r"^\s*description\s*=", code):
                     return i + 1
         return start + 1
+
+    def note(self, scenario: int, key: str, message: str) -> None:
+        """Something validation adjusted (not an error): said once, with its line."""
+        text = f"{self.path}:{self.line(scenario, key)}: {key}: {message}"
+        if text not in self.notes:
+            self.notes.append(text)
 
     def error(
         self,
@@ -198,6 +207,7 @@ def load_suite(
                 cell = dataclasses.replace(cell, trial_timeout=float(trial_timeout))
             _check_builds(cell, searchers, i, loc, registry)
             suite.cells.append((cell, searchers, cell_trials))
+    suite.notes = loc.notes
     return suite
 
 
@@ -366,6 +376,9 @@ class _SweptLocator:
     def __init__(self, loc: _Locator, cellvals: dict) -> None:
         self.loc, self.cellvals = loc, cellvals
 
+    def note(self, scenario: int, key: str, message: str) -> None:
+        self.loc.note(scenario, key, message)
+
     def error(self, scenario, key, message, needle=None, at=None) -> ScenarioError:
         swept = next(
             (
@@ -514,6 +527,7 @@ def _cell(
     loop = None
     if "closed_loop" in raw:
         loop = _closed_loop(raw, cs.ndim, i, loc)
+        loop = _bounded_loop(loop, cs.n_config, i, loc)
         raw = {**raw, "targets": ["global"], "budget": loop.budget}
     cell = CellSpec(
         suite=suite,
@@ -567,6 +581,28 @@ def _components(raw: dict, i: int, loc: _Locator, registry: Registry) -> dict[st
             raise loc.error(i, kind, str(err)) from None
         comps[kind] = comp
     return comps
+
+
+def _bounded_loop(loop: ClosedLoop, n_config: int, i: int, loc: _Locator) -> ClosedLoop:
+    """A step searches the grid at most once over (``cycles_per_step`` above ``n_config`` is
+    ``n_config``, said so), and the drive's budget must fit the store's 64-bit integers."""
+    if loop.cycles_per_step > n_config:
+        loc.note(
+            i,
+            "closed_loop.cycles_per_step",
+            f"{loop.cycles_per_step} is more than the grid's n_config = {n_config}: every step "
+            f"can search the whole grid, so each step gets {n_config} cycles",
+        )
+        loop = dataclasses.replace(loop, cycles_per_step=n_config)
+    if loop.budget > MAX_BUDGET:
+        raise loc.error(
+            i,
+            "closed_loop.max_steps",
+            f"cycles_per_step x max_steps = {loop.budget:.3g} cycles is more than the store's "
+            f"64-bit integers hold ({MAX_BUDGET:.3g}); lower max_steps to at most "
+            f"{MAX_BUDGET // loop.cycles_per_step}",
+        )
+    return loop
 
 
 def _closed_loop(raw: dict, ndim: int, i: int, loc: _Locator) -> ClosedLoop:

@@ -56,6 +56,7 @@ class Suite:
     trials: int
     seed: int
     cells: list[tuple[CellSpec, list[Component], int]] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)  # what validation adjusted, with its line
 
     def trial_specs(self) -> list[TrialSpec]:
         """Every trial of the suite: cells × searchers × trial indices."""

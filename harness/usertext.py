@@ -8,15 +8,12 @@ text in ``report.md`` and on a terminal.
 
 from __future__ import annotations
 
-import re
 import unicodedata
 
 #: the most characters of user text one message shows
 CLIP_CHARS = 500
 #: the most characters of a plugin's error message stored with a failed trial
 ERROR_CHARS = 4000
-
-_MD_SPECIAL = re.compile(r"([\\`*_{}\[\]()<>#+\-!|~&])")
 
 
 def clip(text: str, limit: int = CLIP_CHARS) -> str:
@@ -52,10 +49,11 @@ def visible(text: str) -> str:
 
 
 def md_escape(text: str) -> str:
-    """``text`` as literal Markdown: its special characters backslash-escaped and any line break
-    or control character shown as its escape, so it stays one line of text (no heading, no HTML)."""
-    text = visible(text)
-    return _MD_SPECIAL.sub(r"\\\1", text)
+    """``text`` as literal Markdown text: no raw HTML (``<``, ``>``, ``&`` as entities), no line
+    break (control characters shown as escapes, so no heading or list can start), no link
+    (``](`` escaped). The report's own marks (``**bold**``, `` `code` ``) are left alone."""
+    text = visible(text).replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
+    return text.replace("](", "\\](")
 
 
 def rich_escape(text: str) -> str:

@@ -213,6 +213,8 @@ def _load_suites(args, registry):
                 f"give one of them another [suite] name"
             )
         seen[suite.name] = suite.path
+        for note in suite.notes:
+            print(f"hillbench: note: {note}", file=sys.stderr)
     return suites
 
 

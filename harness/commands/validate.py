@@ -40,6 +40,8 @@ def run(args) -> int:
             continue
         n_trials = len(suite.trial_specs())
         print(f"{path}: ok: suite {suite.name!r}, {len(suite.cells)} cells, {n_trials} trials")
+        for note in suite.notes:
+            print(f"  note: {note}")
         if not args.no_estimate:
             # the pilots run plugin code: in a process of their own, with a time limit, as
             # `run`'s do (a plugin that crashes, exits, hangs or cannot allocate costs the

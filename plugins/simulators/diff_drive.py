@@ -31,10 +31,15 @@ import math
 import numba
 import numpy as np
 
-from harness import Rollout, hookimpl
+from harness import Rollout, check_size, hookimpl
 from harness.arcs import ArcPaths, local_arcs
 
 VERSION = "1"
+
+
+#: the most sample points one rollout may have (``1 + ndim * segment_length / spacing``): a
+#: batch of rollouts holds this many per candidate
+MAX_POINTS = 100_000
 
 
 class DiffDrive:
@@ -61,10 +66,18 @@ class DiffDrive:
             raise ValueError(f"segment_length must be > 0, got {segment_length!r}")
         if not 0 < spacing <= segment_length:
             raise ValueError(f"spacing must be in (0, segment_length], got {spacing!r}")
+        steps = math.ceil(float(segment_length) / float(spacing) - 1e-9)
+        check_size(
+            "spacing",
+            spacing,
+            1 + space.ndim * steps,  # sample points of one rollout, each batch holds many
+            f"raise spacing to at least {space.ndim * segment_length / MAX_POINTS:.3g}",
+            most=MAX_POINTS,
+        )
         self.space = space
         self.ndim = space.ndim
         self.segment_length = float(segment_length)
-        self.steps = int(math.ceil(self.segment_length / float(spacing) - 1e-9))
+        self.steps = int(steps)
         self.spacing = self.segment_length / self.steps
         # linspace ends exactly at segment_length, so a segment's last point is its end pose
         self.s_local = np.linspace(0.0, self.segment_length, self.steps + 1)[1:]

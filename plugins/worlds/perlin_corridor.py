@@ -21,7 +21,7 @@ import numpy as np
 import shapely
 from scipy.ndimage import distance_transform_edt
 
-from harness import hookimpl
+from harness import check_size, hookimpl
 from harness.distance_field import DistanceField
 
 VERSION = "2"
@@ -185,6 +185,12 @@ class PerlinCorridor:
             "run_out": float(run_out),
         }
         self._check()
+        check_size(
+            "centreline_spacing",
+            centreline_spacing,
+            length / centreline_spacing,
+            "raise centreline_spacing (the outline's sample spacing, m)",
+        )
         # a rare draw bends the corridor back onto itself; draw again (still one seed, one world)
         for attempt in range(50):
             if self._generate(rng):
@@ -195,6 +201,9 @@ class PerlinCorridor:
                 "could not draw a corridor that does not cross itself in 50 attempts; "
                 "lower amplitude or length, or raise wavelength"
             )
+        x0, y0, x1, y1 = self.bounds  # the distance field's raster: refused here if too big
+        cells = math.ceil((x1 - x0) / resolution + 1) * math.ceil((y1 - y0) / resolution + 1)
+        check_size("resolution", resolution, cells, "raise resolution (the raster's spacing, m)")
         self._field: DistanceField | None = None
         self._tree = None
         # the closed loop's finish line (harness/closed_loop.py): None when no corridor is left
