@@ -39,6 +39,7 @@ import pluggy
 from harness import fingerprints, hookspecs
 from harness.bounds import check_bounds
 from harness.errors import HillbenchError
+from harness.usertext import clip
 
 KINDS = ("searcher", "heuristic", "simulator", "world")
 _HOOKS = {kind: f"register_{kind}s" for kind in KINDS}
@@ -239,9 +240,10 @@ def load_registry(extra_modules: Iterable[str] = (), entry_points: bool = True) 
             continue  # the same module named twice (entry point and --plugin) loads once
         try:
             module = importlib.import_module(module_name)
-        except Exception as err:
+        except (Exception, SystemExit) as err:  # sys.exit() at import must not end hillbench
+            what = f"SystemExit({err.code!r})" if isinstance(err, SystemExit) else clip(str(err))
             raise PluginError(
-                f"cannot load plugin {plugin_name!r} = {module_name!r}{where}: {err}"
+                f"cannot load plugin {plugin_name!r} = {module_name!r}{where}: {what}"
             ) from err
         if given.endswith(".py") and Path(module.__file__ or "").resolve() != Path(given).resolve():
             raise PluginError(

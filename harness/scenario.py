@@ -27,7 +27,7 @@ from harness.specs import DEFAULT_TOL, CellSpec, Component, Target, TrialSpec
 from harness.suite import Suite
 from harness.tables import EVALUATIONS, TableError, uses_table
 from harness.trial import build_parts
-from harness.usertext import clip
+from harness.usertext import clip, control_characters
 
 SUITE_KEYS = {"name", "trials", "seed", "description"}
 SCENARIO_KEYS = {
@@ -186,6 +186,7 @@ def load_suite(
     _check_overrides(path, trials, seed, trial_timeout)
     text, data = _read(path)
     loc = _Locator(path, text)
+    _check_text(data, loc)
     suite = _suite(data, path, loc, trials, seed)
     names: set[str] = set()
     total_trials = 0
@@ -296,6 +297,37 @@ def _suite(data: dict, path: Path, loc: _Locator, trials: int | None, seed: int 
             None, "seed", f"at most 2**63 - 1 (stored as a 64-bit integer), got {suite_seed}"
         )
     return Suite(path, str(name), n_trials, suite_seed)
+
+
+def _check_text(data: dict, loc: _Locator) -> None:
+    """No control character (a newline, ESC, a bidi override) in any name, key or value but a
+    ``description``'s newlines and tabs: names reach terminals, markup and the report."""
+
+    def walk(value: Any, key: str, scenario: int | None) -> None:
+        if isinstance(value, dict):
+            for k, v in value.items():
+                walk(k, f"{key}.{k}".strip(".") if key else str(k), scenario)
+                walk(v, f"{key}.{k}" if key else str(k), scenario)
+        elif isinstance(value, list):
+            for v in value:
+                walk(v, key, scenario)
+        elif isinstance(value, str):
+            text = value.replace("\n", "").replace("\t", "") if key == "description" else value
+            found = control_characters(text)
+            if found:
+                raise loc.error(
+                    scenario,
+                    key.split(".")[0] or None,
+                    f"{clip(repr(value), 80)} holds control characters ({', '.join(found)}); "
+                    f"names and values are shown on terminals and in the report: remove them",
+                )
+
+    for k, v in data.items():
+        if k == "scenario" and isinstance(v, list):
+            for i, raw in enumerate(v):
+                walk(raw, "", i)
+        else:
+            walk({k: v} if k != "suite" else v, "" if k == "suite" else "", None)
 
 
 def _scenario_tables(data: dict, path: Path) -> list[dict]:

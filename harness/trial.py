@@ -11,6 +11,7 @@ per call.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -120,6 +121,20 @@ def build_parts(spec: TrialSpec, registry: Registry, tables=None) -> TrialParts:
     )
 
 
+def _finite(x) -> bool:
+    try:
+        return math.isfinite(float(x))
+    except (TypeError, ValueError):
+        return False
+
+
+def _whole(x) -> bool:
+    try:
+        return int(x) == x
+    except (TypeError, ValueError, OverflowError):
+        return False
+
+
 def _resolve_targets(spec: TrialSpec, parts: TrialParts) -> list[TargetResult]:
     heuristic, table = parts.heuristic, parts.table
     out = []
@@ -129,6 +144,11 @@ def _resolve_targets(spec: TrialSpec, parts: TrialParts) -> list[TargetResult]:
                 value = table.minimum
             elif callable(getattr(heuristic, "global_minimum", None)):
                 value = heuristic.global_minimum()
+                if value is not None and not _finite(value):
+                    raise PluginError(
+                        f"heuristic {spec.cell.heuristic.name!r}: global_minimum() returned "
+                        f"{value!r}; it must be a finite number or None (unknown)"
+                    )
             else:
                 value = None
             if value is None:
@@ -145,6 +165,13 @@ def _resolve_targets(spec: TrialSpec, parts: TrialParts) -> list[TargetResult]:
             k = table.count_at_most(value + t.tol)
         elif callable(getattr(heuristic, "count_at_most", None)):
             k = heuristic.count_at_most(value + t.tol)
+            n = parts.space.n_config
+            if k is not None and not (_whole(k) and 0 <= int(k) <= n):
+                raise PluginError(
+                    f"heuristic {spec.cell.heuristic.name!r}: count_at_most({value + t.tol!r}) "
+                    f"returned {k!r}; it must be a whole number from 0 to n_config = {n}, or "
+                    f"None (unknown)"
+                )
         out.append(TargetResult(t.label, float(value), t.tol, None, None if k is None else int(k)))
     return out
 

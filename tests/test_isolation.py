@@ -111,7 +111,7 @@ def _process_run(scen: Path, db: Path, *extra: str) -> list[str]:
 
 
 def test_crashing_exiting_and_hanging_plugins_fail_only_their_trials(faults, capsys):
-    kinds = ["segfault", "exit", "sysexit", "base", "hang"]
+    kinds = ["segfault", "exit", "sysexit", "base", "hang", "keyboard"]
     # a generous timeout: a healthy first trial in a fresh worker may compile (numba) on a
     # loaded machine
     scen = _suite(faults / "s.toml", ["random", *(f"fault-{k}" for k in kinds)], timeout=8.0)
@@ -120,7 +120,7 @@ def test_crashing_exiting_and_hanging_plugins_fail_only_their_trials(faults, cap
     assert main(_process_run(scen, db)) == 1  # some trials failed; the suite completed
     took = time.monotonic() - t0
     rows = _rows(db)
-    assert len(rows) == 12, rows  # every trial is stored: none lost with a dead worker
+    assert len(rows) == 14, rows  # every trial is stored: none lost with a dead worker
     assert all(rows[("random", k)] == ("ok", None) for k in range(2))
     expect = {
         "segfault": "killed by SIGSEGV",
@@ -128,6 +128,7 @@ def test_crashing_exiting_and_hanging_plugins_fail_only_their_trials(faults, cap
         "sysexit": "SystemExit: 4",
         "base": "Weird: a BaseException of the plugin's own",
         "hang": "timed out after 8 s",
+        "keyboard": "a plugin raised KeyboardInterrupt",  # not "os._exit", no traceback
     }
     for kind, text in expect.items():
         for k in range(2):

@@ -179,7 +179,14 @@ def run(args) -> int:
         if not args.no_report:
             from harness.report import build_report
 
-            report_paths = build_report(store, out_dir, suites=[s.name for s in suites])
+            try:
+                report_paths = build_report(store, out_dir, suites=[s.name for s in suites])
+            except OSError as err:  # a full disk, a read-only folder: the results are stored
+                raise RunError(
+                    f"{err.filename or out_dir}: cannot write the report: "
+                    f"{err.strerror or err}; the trials are stored in {db_path}: free space or "
+                    f"pass --out DIR, then `hillbench report --db {db_path} --out DIR`"
+                ) from err
     say("")
     say(
         f"ran {done.ran} trials in {done.wall_s:.1f} s ({done.failed_now} failed); "
