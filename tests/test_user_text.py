@@ -63,13 +63,16 @@ def test_markdown_escape_keeps_text_on_one_line():
 
 
 def test_rich_markup_in_a_name_is_shown_as_text():
-    out = io.StringIO()
-    p = SuiteProgress("rich", stream=out)
-    p._rich.console.file = out
-    p.add_suite("[link=http://evil]s[/link]", 1, 0, {"k": ("[bold red]c[/]", 1, 0)})
-    p.close()
-    text = out.getvalue()
-    assert "\x1b]8;" not in text  # no OSC 8 hyperlink
+    from rich.text import Text
+
+    p = SuiteProgress("rich", stream=io.StringIO())
+    try:
+        p.add_suite("[link=http://evil]s[/link]", 1, 0, {"k": ("[bold red]c[/]", 1, 0)})
+        shown = [Text.from_markup(t.description) for t in p._rich.tasks]
+    finally:
+        p.close()
+    assert "[link=http://evil]s[/link]" in shown[0].plain  # the name, not a link named "s"
+    assert not any("link" in str(span.style) for t in shown for span in t.spans)
 
 
 def test_a_huge_plugin_message_is_clipped_when_stored_and_shown(tmp_path, monkeypatch, capsys):
