@@ -33,9 +33,10 @@ from harness.results import TargetResult, TrialResult
 from harness.specs import TrialSpec, cell_label, options_label
 
 #: 1: runs, run_trials, trials, targets (and, from the first closed-loop code on, drives and
-#: drive_steps already); 2: drives and drive_steps always; 3: runs.pid, runs.host and
-#: runs.heartbeat_at (whose driver is alive), and claims (which run is running which trial)
-SCHEMA_VERSION = 3
+#: drive_steps already); 2: drives and drive_steps always; 3: trials.run_length; 4: runs.pid,
+#: runs.host and runs.heartbeat_at (whose driver is alive), and claims (which run is running
+#: which trial)
+SCHEMA_VERSION = 4
 #: the oldest schema this code reads (and upgrades in place when it opens a file to write)
 OLDEST_READABLE = 1
 DEFAULT_DIR = Path("hillbench-results")
@@ -109,7 +110,8 @@ CREATE TABLE IF NOT EXISTS trials (
     trace            TEXT NOT NULL,
     attempts         INTEGER NOT NULL DEFAULT 1,
     run_id           INTEGER,
-    finished_at      TEXT NOT NULL
+    finished_at      TEXT NOT NULL,
+    run_length       TEXT NOT NULL DEFAULT 'simulated'  -- or 'exact' (computed: run_length.py)
 );
 CREATE INDEX IF NOT EXISTS trials_by_cell ON trials (suite, scenario, cell_label, searcher_label);
 CREATE TABLE IF NOT EXISTS targets (
@@ -127,6 +129,8 @@ CREATE TABLE IF NOT EXISTS targets (
 
 #: columns a later schema added to a table an older file already has: (table, column, type)
 _ADDED_COLUMNS = (
+    # version 2 and older: every trial was simulated
+    ("trials", "run_length", "TEXT NOT NULL DEFAULT 'simulated'"),
     ("runs", "pid", "INTEGER"),
     ("runs", "host", "TEXT"),
     ("runs", "heartbeat_at", "TEXT"),
@@ -393,7 +397,8 @@ class ResultsStore:
             )
             if version < SCHEMA_VERSION:
                 # An older file, upgraded in place: every version only added tables (created
-                # above, empty) and nullable columns, so its rows read as before. Older
+                # above, empty) or columns that are nullable or have a default, so its rows
+                # read as before. Older
                 # hillbench refuses it after.
                 c.execute(
                     "UPDATE meta SET value = ? WHERE key = 'schema_version'", (str(SCHEMA_VERSION),)
@@ -605,9 +610,12 @@ class ResultsStore:
             "evaluation": spec.cell.evaluation,
             "table_limit": spec.cell.table_limit,
         }
+        if spec.cell.run_length != "simulate":
+            config["run_length"] = spec.cell.run_length
+            config["exact_above"] = spec.cell.exact_above
         c.execute(
             "INSERT OR REPLACE INTO trials VALUES "
-            "(?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+            "(?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
             (
                 identity,
                 r.suite,
@@ -635,6 +643,7 @@ class ResultsStore:
                 attempts,
                 run_id,
                 _now(),
+                r.run_length,
             ),
         )
         c.executemany(
@@ -705,6 +714,7 @@ class ResultsStore:
                 trace=[(int(a), float(b)) for a, b in json.loads(r["trace"])],
                 error=r["error"],
                 drive=drives.get(r["identity"]),
+                run_length=r.get("run_length", "simulated"),  # a version 2 file read as it is
             )
             out.append(
                 StoredTrial(
