@@ -592,6 +592,21 @@ def _space(raw: dict, i: int, loc: _Locator) -> tuple[dict, ControlSpace]:
             raise loc.error(
                 i, f"space.{key}", f"unknown space key; accepted: {', '.join(sorted(SPACE_KEYS))}"
             )
+    for key in ("ndim", "ndiv"):
+        if key not in space:
+            raise loc.error(
+                i, "space", f"needs {key}: space = {{ ndim = 3, ndiv = 6, low = 0.0, high = 1.0 }}"
+            )
+    for key in ("low", "high"):
+        value = space.get(key, 0.0)
+        values = value if isinstance(value, list) else [value]
+        if not values or not all(_is_number(v) for v in values):
+            raise loc.error(
+                i,
+                f"space.{key}",
+                f"must be a number or a list of numbers (one a dimension), got "
+                f"{clip(repr(value), 40)}",
+            )
     try:
         return dict(space), ControlSpace(**space)
     except (TypeError, ValueError) as err:
