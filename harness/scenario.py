@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from harness.alarm import MAX_TIMEOUT_S
 from harness.closed_loop import ClosedLoop, ClosedLoopError, check_parts, parse_closed_loop
 from harness.errors import HillbenchError
 from harness.plugins import PluginError, Registry, build, check_options
@@ -26,6 +27,7 @@ from harness.specs import DEFAULT_TOL, CellSpec, Component, Target, TrialSpec
 from harness.suite import Suite
 from harness.tables import EVALUATIONS, TableError, uses_table
 from harness.trial import build_parts
+from harness.usertext import clip, control_characters
 
 SUITE_KEYS = {"name", "trials", "seed", "description"}
 SCENARIO_KEYS = {
@@ -51,6 +53,8 @@ SCENARIO_KEYS = {
 SPACE_KEYS = {"ndim", "ndiv", "low", "high"}
 #: the store keeps seeds as 64-bit integers
 MAX_SEED = 2**63 - 1
+#: the most cycles a trial may be given: its budget is stored as a 64-bit integer
+MAX_BUDGET = 2**63 - 1
 #: trials per cell: the plan of a suite holds every trial in memory
 MAX_TRIALS = 1_000_000
 #: cells one scenario's sweep may expand to, and trials one suite may hold
@@ -67,6 +71,7 @@ class _Locator:
 
     def __init__(self, path: Path, text: str) -> None:
         self.path = path
+        self.notes: list[str] = []  # what validation adjusted, said by validate and run
         self.lines = text.splitlines()
         self.headers = [
             i for i, ln in enumerate(self.lines) if re.match(r"\s*\[\[\s*scenario\s*\]\]", ln)
@@ -120,6 +125,12 @@ class _Locator:
                 if needle in code and not re.match(r"^\s*description\s*=", code):
                     return i + 1
         return start + 1
+
+    def note(self, scenario: int, key: str, message: str) -> None:
+        """Something validation adjusted (not an error): said once, with its line."""
+        text = f"{self.path}:{self.line(scenario, key)}: {key}: {message}"
+        if text not in self.notes:
+            self.notes.append(text)
 
     def error(
         self,
@@ -176,6 +187,7 @@ def load_suite(
     _check_overrides(path, trials, seed, trial_timeout)
     text, data = _read(path)
     loc = _Locator(path, text)
+    _check_text(data, loc)
     suite = _suite(data, path, loc, trials, seed)
     names: set[str] = set()
     total_trials = 0
@@ -197,6 +209,7 @@ def load_suite(
                 cell = dataclasses.replace(cell, trial_timeout=float(trial_timeout))
             _check_builds(cell, searchers, i, loc, registry)
             suite.cells.append((cell, searchers, cell_trials))
+    suite.notes = loc.notes
     return suite
 
 
@@ -212,11 +225,16 @@ def _check_overrides(
             raise ScenarioError(
                 f"{what} = {value!r} (overriding {path}): must be an integer from {least} to {most}"
             )
-    if trial_timeout is not None and not (_is_number(trial_timeout) and trial_timeout > 0):
+    if trial_timeout is not None and not _timeout_ok(trial_timeout):
         raise ScenarioError(
-            f"trial timeout = {trial_timeout!r} (overriding {path}): must be a number of "
-            f"seconds > 0"
+            f"trial timeout = {clip(repr(trial_timeout), 40)} (overriding {path}): must be a "
+            f"number of seconds > 0 and at most {MAX_TIMEOUT_S:g} (what every executor's timer "
+            f"can hold)"
         )
+
+
+def _timeout_ok(seconds: Any) -> bool:
+    return _is_number(seconds) and 0 < seconds <= MAX_TIMEOUT_S
 
 
 def _read(path: Path) -> tuple[str, dict]:
@@ -280,6 +298,37 @@ def _suite(data: dict, path: Path, loc: _Locator, trials: int | None, seed: int 
             None, "seed", f"at most 2**63 - 1 (stored as a 64-bit integer), got {suite_seed}"
         )
     return Suite(path, str(name), n_trials, suite_seed)
+
+
+def _check_text(data: dict, loc: _Locator) -> None:
+    """No control character (a newline, ESC, a bidi override) in any name, key or value but a
+    ``description``'s newlines and tabs: names reach terminals, markup and the report."""
+
+    def walk(value: Any, key: str, scenario: int | None) -> None:
+        if isinstance(value, dict):
+            for k, v in value.items():
+                walk(k, f"{key}.{k}".strip(".") if key else str(k), scenario)
+                walk(v, f"{key}.{k}" if key else str(k), scenario)
+        elif isinstance(value, list):
+            for v in value:
+                walk(v, key, scenario)
+        elif isinstance(value, str):
+            text = value.replace("\n", "").replace("\t", "") if key == "description" else value
+            found = control_characters(text)
+            if found:
+                raise loc.error(
+                    scenario,
+                    key.split(".")[0] or None,
+                    f"{clip(repr(value), 80)} holds control characters ({', '.join(found)}); "
+                    f"names and values are shown on terminals and in the report: remove them",
+                )
+
+    for k, v in data.items():
+        if k == "scenario" and isinstance(v, list):
+            for i, raw in enumerate(v):
+                walk(raw, "", i)
+        else:
+            walk({k: v} if k != "suite" else v, "" if k == "suite" else "", None)
 
 
 def _scenario_tables(data: dict, path: Path) -> list[dict]:
@@ -360,6 +409,9 @@ class _SweptLocator:
     def __init__(self, loc: _Locator, cellvals: dict) -> None:
         self.loc, self.cellvals = loc, cellvals
 
+    def note(self, scenario: int, key: str, message: str) -> None:
+        self.loc.note(scenario, key, message)
+
     def error(self, scenario, key, message, needle=None, at=None) -> ScenarioError:
         swept = next(
             (
@@ -422,6 +474,23 @@ def _check_global_target(cell: CellSpec, parts, i: int, loc: _Locator) -> None:
     )
 
 
+def _check_table_fits(cell: CellSpec, parts, i: int, loc: _Locator) -> None:
+    """A cost table this machine cannot hold is refused here, not a MemoryError per trial."""
+    from harness.tables import TABLE_ENTRY_BYTES, memory_bytes
+
+    n, ram = parts.space.n_config, memory_bytes()
+    if ram is None or not uses_table(cell, parts.heuristic, n) or n * TABLE_ENTRY_BYTES <= ram:
+        return
+    fits = ram // TABLE_ENTRY_BYTES
+    raise loc.error(
+        i,
+        "table_limit",
+        f"a cost table of n_config = {n} configurations needs {n * TABLE_ENTRY_BYTES / 2**30:.0f}"
+        f" GiB, more than this machine's {ram / 2**30:.0f} GiB; lower table_limit below {fits}, "
+        f'or use evaluation = "direct" (in the cell {cell.label})',
+    )
+
+
 def _check_builds(
     cell: CellSpec, searchers: list[Component], i: int, loc: _Locator, registry: Registry
 ) -> None:
@@ -439,6 +508,7 @@ def _check_builds(
                 if cell.closed_loop is not None:
                     _check_closed_loop(cell, parts, i, loc, registry)
                 _check_global_target(cell, parts, i, loc)
+                _check_table_fits(cell, parts, i, loc)
             else:  # the rest of the cell is built already: only the searcher is new
                 reg = registry.get("searcher", searcher.name)
                 build(reg, space, np.random.default_rng(0), **searcher.options)
@@ -512,6 +582,7 @@ def _cell(
     loop = None
     if "closed_loop" in raw:
         loop = _closed_loop(raw, cs.ndim, i, loc)
+        loop = _bounded_loop(loop, cs.n_config, i, loc)
         raw = {**raw, "targets": ["global"], "budget": loop.budget}
     cell = CellSpec(
         suite=suite,
@@ -543,6 +614,21 @@ def _space(raw: dict, i: int, loc: _Locator) -> tuple[dict, ControlSpace]:
             raise loc.error(
                 i, f"space.{key}", f"unknown space key; accepted: {', '.join(sorted(SPACE_KEYS))}"
             )
+    for key in ("ndim", "ndiv"):
+        if key not in space:
+            raise loc.error(
+                i, "space", f"needs {key}: space = {{ ndim = 3, ndiv = 6, low = 0.0, high = 1.0 }}"
+            )
+    for key in ("low", "high"):
+        value = space.get(key, 0.0)
+        values = value if isinstance(value, list) else [value]
+        if not values or not all(_is_number(v) for v in values):
+            raise loc.error(
+                i,
+                f"space.{key}",
+                f"must be a number or a list of numbers (one a dimension), got "
+                f"{clip(repr(value), 40)}",
+            )
     try:
         return dict(space), ControlSpace(**space)
     except (TypeError, ValueError) as err:
@@ -565,6 +651,28 @@ def _components(raw: dict, i: int, loc: _Locator, registry: Registry) -> dict[st
             raise loc.error(i, kind, str(err)) from None
         comps[kind] = comp
     return comps
+
+
+def _bounded_loop(loop: ClosedLoop, n_config: int, i: int, loc: _Locator) -> ClosedLoop:
+    """A step searches the grid at most once over (``cycles_per_step`` above ``n_config`` is
+    ``n_config``, said so), and the drive's budget must fit the store's 64-bit integers."""
+    if loop.cycles_per_step > n_config:
+        loc.note(
+            i,
+            "closed_loop.cycles_per_step",
+            f"{loop.cycles_per_step} is more than the grid's n_config = {n_config}: every step "
+            f"can search the whole grid, so each step gets {n_config} cycles",
+        )
+        loop = dataclasses.replace(loop, cycles_per_step=n_config)
+    if loop.budget > MAX_BUDGET:
+        raise loc.error(
+            i,
+            "closed_loop.max_steps",
+            f"cycles_per_step x max_steps = {loop.budget:.3g} cycles is more than the store's "
+            f"64-bit integers hold ({MAX_BUDGET:.3g}); lower max_steps to at most "
+            f"{MAX_BUDGET // loop.cycles_per_step}",
+        )
+    return loop
 
 
 def _closed_loop(raw: dict, ndim: int, i: int, loc: _Locator) -> ClosedLoop:
@@ -628,9 +736,12 @@ def _run_settings(raw: dict, n_config: int, i: int, loc: _Locator) -> dict[str, 
     if not _is_int(table_limit) or table_limit < 0:
         raise loc.error(i, "table_limit", f"must be an integer >= 0, got {table_limit!r}")
     trial_timeout = raw.get("trial_timeout")
-    if trial_timeout is not None and not (_is_number(trial_timeout) and trial_timeout > 0):
+    if trial_timeout is not None and not _timeout_ok(trial_timeout):
         raise loc.error(
-            i, "trial_timeout", f"must be a number of seconds > 0, got {trial_timeout!r}"
+            i,
+            "trial_timeout",
+            f"must be a number of seconds > 0 and at most {MAX_TIMEOUT_S:g} (what every "
+            f"executor's timer can hold), got {clip(repr(trial_timeout), 40)}",
         )
     return {
         "budget": budget,

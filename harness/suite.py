@@ -36,6 +36,7 @@ from harness.executors import (
     make_executor,
     make_tasks,
     prime,
+    refuse,
 )
 from harness.plugins import Registry
 from harness.pool import STOP
@@ -55,6 +56,7 @@ class Suite:
     trials: int
     seed: int
     cells: list[tuple[CellSpec, list[Component], int]] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)  # what validation adjusted, with its line
 
     def trial_specs(self) -> list[TrialSpec]:
         """Every trial of the suite: cells × searchers × trial indices."""
@@ -77,6 +79,7 @@ class SuitePlan:
     done: set[str] = field(default_factory=set)  # stored ok: resumed
     retry: set[str] = field(default_factory=set)  # stored failed: run again
     pending: list[WorkItem] = field(default_factory=list)
+    elsewhere: dict[str, int] = field(default_factory=dict)  # claimed by another live run
 
     @property
     def listed(self) -> int:
@@ -189,6 +192,7 @@ def run_suites(
     plan = plan_suites(suites, registry, store)
     if not plan.pending:
         executor = "serial"  # nothing to run: do not start a pool for it
+    refuse(executor, plan.pending)  # before any worker starts or any run is recorded
     with make_executor(executor, jobs, dask_scheduler) as ex:
         run_id = store.begin_run(
             argv,
@@ -200,6 +204,7 @@ def run_suites(
         )
         try:  # until _execute takes over, a failure (a closed pipe, Ctrl-C) ends the run too
             store.plan(run_id, plan.entries)
+            _leave_claimed(plan, store.claim(run_id, [item.identity for item in plan.pending]))
             if on_start is not None:
                 on_start(plan, ex)
             progress = progress or SuiteProgress("quiet")
@@ -225,6 +230,18 @@ def run_suites(
     return SuiteRun(run_id, store.path, plan, trials, ran, failed_now, wall)
 
 
+def _leave_claimed(plan: SuitePlan, taken: dict[str, int]) -> None:
+    """Trials another live run on this store is running are its to run: not run twice here.
+    The progress counts them as stored (they will be, by that run)."""
+    if not taken:
+        return
+    plan.elsewhere = taken
+    plan.pending = [item for item in plan.pending if item.identity not in taken]
+    for ident in taken:
+        for suite_name, key in plan.where[ident]:
+            plan.cells[suite_name][key][1] += 1
+
+
 def _execute(ex, tasks, config, plan, store, run_id, progress, recording) -> tuple[int, int]:
     """Run the tasks, storing each result as it arrives; mark the run done or why not."""
     ran = failed_now = 0
@@ -235,6 +252,7 @@ def _execute(ex, tasks, config, plan, store, run_id, progress, recording) -> tup
         for results in ex.run(tasks, config):
             if not results:
                 progress.tick()
+                store.heartbeat(run_id)  # alive while its trials take their time
                 continue
             store.put(((ident, plan.unique[ident], r) for ident, r in results), run_id)
             for ident, r in results:

@@ -44,6 +44,8 @@ class Fault(RandomSearch):
             raise Weird("a BaseException of the plugin's own")
         elif how == "hang":
             time.sleep(600)
+        elif how == "keyboard":
+            raise KeyboardInterrupt("a plugin's own Ctrl-C")
         elif how == "slow":
             time.sleep(0.05)
         return super().ask()
@@ -59,7 +61,7 @@ def _kind(how):
 
 @hookimpl
 def register_searchers(register):
-    for how in ("segfault", "exit", "sysexit", "base", "hang", "slow"):
+    for how in ("segfault", "exit", "sysexit", "base", "hang", "slow", "keyboard"):
         register(f"fault-{how}", _kind(how))
 '''
 
@@ -109,7 +111,7 @@ def _process_run(scen: Path, db: Path, *extra: str) -> list[str]:
 
 
 def test_crashing_exiting_and_hanging_plugins_fail_only_their_trials(faults, capsys):
-    kinds = ["segfault", "exit", "sysexit", "base", "hang"]
+    kinds = ["segfault", "exit", "sysexit", "base", "hang", "keyboard"]
     # a generous timeout: a healthy first trial in a fresh worker may compile (numba) on a
     # loaded machine
     scen = _suite(faults / "s.toml", ["random", *(f"fault-{k}" for k in kinds)], timeout=8.0)
@@ -118,7 +120,7 @@ def test_crashing_exiting_and_hanging_plugins_fail_only_their_trials(faults, cap
     assert main(_process_run(scen, db)) == 1  # some trials failed; the suite completed
     took = time.monotonic() - t0
     rows = _rows(db)
-    assert len(rows) == 12, rows  # every trial is stored: none lost with a dead worker
+    assert len(rows) == 14, rows  # every trial is stored: none lost with a dead worker
     assert all(rows[("random", k)] == ("ok", None) for k in range(2))
     expect = {
         "segfault": "killed by SIGSEGV",
@@ -126,6 +128,7 @@ def test_crashing_exiting_and_hanging_plugins_fail_only_their_trials(faults, cap
         "sysexit": "SystemExit: 4",
         "base": "Weird: a BaseException of the plugin's own",
         "hang": "timed out after 8 s",
+        "keyboard": "a plugin raised KeyboardInterrupt",  # not "os._exit", no traceback
     }
     for kind, text in expect.items():
         for k in range(2):
@@ -242,6 +245,36 @@ def test_sigterm_stops_the_run_in_order(faults):
     assert status == "interrupted"
     time.sleep(1.0)
     assert not _alive(kids)
+
+
+def test_a_group_sigterm_is_an_interruption_not_failed_trials(faults):
+    """``timeout`` and batch schedulers signal the whole process group: workers die with it."""
+    db = faults / "r.sqlite"
+    scen = _suite(faults / "s.toml", ["fault-slow"], timeout=100.0)
+    text = scen.read_text().replace("trials = 2", "trials = 40")
+    scen.write_text(text.replace("budget = 50", "budget = 400"))
+    cmd = [sys.executable, "-m", "harness.cli", *_process_run(scen, db)]
+    env = {**os.environ, "PYTHONPATH": str(faults)}
+    driver = subprocess.Popen(
+        cmd, cwd=faults, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        start_new_session=True,
+    )  # fmt: skip
+    try:
+        _wait_for_workers(driver, 3)
+        os.killpg(driver.pid, signal.SIGTERM)
+        out, err = driver.communicate(timeout=30)
+    finally:
+        if driver.poll() is None:
+            os.killpg(driver.pid, signal.SIGKILL)
+            driver.wait(10)
+    assert driver.returncode == 130, (out, err)
+    assert "Traceback" not in err, err
+    con = sqlite3.connect(db)
+    (status,) = con.execute("SELECT status FROM runs ORDER BY run_id DESC").fetchone()
+    failed = con.execute("SELECT error FROM trials WHERE status = 'failed'").fetchall()
+    con.close()
+    assert status == "interrupted"
+    assert failed == []
 
 
 def test_a_plugin_killing_every_worker_at_import_is_one_error(tmp_path, monkeypatch, capsys):

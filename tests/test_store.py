@@ -13,7 +13,7 @@ from harness.cli import main
 from harness.records import record
 from harness.results import TargetResult, TrialResult
 from harness.specs import CellSpec, Component, Target, TrialSpec
-from harness.store import PlanEntry, ResultsStore, StoreError
+from harness.store import SCHEMA_VERSION, PlanEntry, ResultsStore, StoreError
 
 SUITE = suite("st", 2, 5, bowl())
 
@@ -218,16 +218,16 @@ def _schema(db) -> tuple[int, set[str]]:
 
 
 def test_a_new_store_has_the_schema_version_of_its_tables(tmp_path):
-    from harness.store import SCHEMA_VERSION
 
     with ResultsStore.open(tmp_path / "r.sqlite"):
         pass
     version, tables = _schema(tmp_path / "r.sqlite")
-    # 2: the drives tables came with the closed loop; 3: trials.run_length
-    assert version == SCHEMA_VERSION == 3
-    assert {"drives", "drive_steps"} <= tables
+    # 2: the drives tables came with the closed loop; 3: trials.run_length; 4: claims, runs.pid
+    assert version == SCHEMA_VERSION == 4
+    assert {"drives", "drive_steps", "claims"} <= tables
     con = sqlite3.connect(tmp_path / "r.sqlite")
     assert "run_length" in {r[1] for r in con.execute("PRAGMA table_info(trials)")}
+    assert {"pid", "host", "heartbeat_at"} <= {r[1] for r in con.execute("PRAGMA table_info(runs)")}
     con.close()
 
 
@@ -250,7 +250,7 @@ def test_a_version_1_store_is_read_as_it_is_and_resumed_after_an_upgrade(tmp_pat
     assert main(serial_run(scen, db)) == 0
     assert "0 to run" in capsys.readouterr().out
     version, tables = _schema(db)
-    assert version == 3 and {"drives", "drive_steps"} <= tables
+    assert version == SCHEMA_VERSION and {"drives", "drive_steps"} <= tables
     with ResultsStore.open(db, create=False) as store:
         assert [record(t) for t in store.load()] == before
 
@@ -279,7 +279,7 @@ def test_a_version_1_store_with_drives_keeps_them_read_and_upgraded(tmp_path, ca
     capsys.readouterr()
     assert main(serial_run(scen, db)) == 0  # written: upgraded, nothing rerun, nothing lost
     assert "0 to run" in capsys.readouterr().out
-    assert _schema(db)[0] == 3
+    assert _schema(db)[0] == SCHEMA_VERSION
     with ResultsStore.open(db, create=False) as store:
         assert [record(t) for t in store.load()] == before
 

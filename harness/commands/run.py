@@ -29,7 +29,7 @@ from harness.estimate import (
     summarize_suites,
     uncached,
 )
-from harness.executors import EXECUTORS
+from harness.executors import EXECUTORS, NO_ISOLATION
 from harness.plugins import load_registry
 from harness.pool import STOP, TrialTimedOut, WorkerDied, request_stop, run_isolated
 from harness.progress import SuiteProgress, process_start
@@ -76,7 +76,8 @@ def add_parser(sub) -> None:
         "--executor",
         choices=EXECUTORS,
         default="process",
-        help="where trials run (default: process, one worker per core)",
+        help="where trials run (default: process, one worker per core; a crashing plugin fails "
+        f"its trial only); serial runs in this process with {NO_ISOLATION}",
     )
     p.add_argument("--jobs", type=at_least(1), metavar="N", help="workers (default: one per core)")
     p.add_argument(
@@ -185,7 +186,14 @@ def run(args) -> int:
         if not args.no_report:
             from harness.report import build_report
 
-            report_paths = build_report(store, out_dir, suites=[s.name for s in suites])
+            try:
+                report_paths = build_report(store, out_dir, suites=[s.name for s in suites])
+            except OSError as err:  # a full disk, a read-only folder: the results are stored
+                raise RunError(
+                    f"{err.filename or out_dir}: cannot write the report: "
+                    f"{err.strerror or err}; the trials are stored in {db_path}: free space or "
+                    f"pass --out DIR, then `hillbench report --db {db_path} --out DIR`"
+                ) from err
         report_s = time.monotonic() - t_report
     say("")
     total = time.monotonic() - process_start()
@@ -224,6 +232,8 @@ def _load_suites(args, registry):
                 f"give one of them another [suite] name"
             )
         seen[suite.name] = suite.path
+        for note in suite.notes:
+            print(f"hillbench: note: {note}", file=sys.stderr)
     return suites
 
 
@@ -371,6 +381,12 @@ def _header(suites, store, plan, executor) -> str:
         f"{executor.describe()}"
         + (f" ({distinct} distinct: scenarios share cells)" if distinct != plan.to_run else "")
         + (f"; {len(plan.retry)} failed before and are retried" if plan.retry else "")
+        + (
+            f"; {len(plan.elsewhere)} are being run by another run on this store "
+            f"(run {', '.join(map(str, sorted(set(plan.elsewhere.values()))))}) and left to it"
+            if plan.elsewhere
+            else ""
+        )
     )
 
 

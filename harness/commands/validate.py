@@ -6,14 +6,8 @@ import sys
 
 from harness.commands import at_least
 from harness.errors import BAD_INPUT, OK, TRIAL_FAILED
-from harness.estimate import (
-    DEFAULT_STARTUP_S,
-    EstimateCache,
-    TimedTables,
-    estimate_suites,
-    load_note,
-)
-from harness.executors import default_jobs
+from harness.estimate import DEFAULT_STARTUP_S, EstimateCache, load_note
+from harness.executors import EstimateFailed, default_jobs, isolated_estimate
 from harness.plugins import load_registry
 from harness.scenario import ScenarioError, load_suite
 
@@ -49,18 +43,20 @@ def run(args) -> int:
             continue
         specs = suite.trial_specs()
         print(f"{path}: ok: suite {suite.name!r}, {len(suite.cells)} cells, {len(specs)} trials")
+        for note in suite.notes:
+            print(f"  note: {note}")
         if not args.no_estimate:
             say = lambda text: print(f"  estimate: {text}", flush=True)  # noqa: E731
-            # pilots keep their tables in memory and read the estimate cache only:
-            # validating writes nothing
+            # the pilots run plugin code: in a process of their own, with a time limit, as
+            # `run`'s do (a plugin that crashes, exits, hangs or cannot allocate costs the
+            # estimate, not the command); they keep their tables in memory and read the
+            # estimate cache only: validating writes nothing
+            try:
+                (estimate,), cal = isolated_estimate(registry, specs, cache=False)
+            except EstimateFailed as err:
+                say(f"skipped ({err})")
+                continue
             cache = EstimateCache(write=False)
-            (estimate,), cal = estimate_suites(
-                specs,
-                registry,
-                TimedTables(cache_dir=False),
-                cache=cache,
-                say=say,
-            )
             startup = cal.warmup_s + (cache.get_fixed("startup") or DEFAULT_STARTUP_S)
             say(estimate.line(jobs, startup))
             for failure in estimate.failed:
