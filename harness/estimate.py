@@ -198,10 +198,7 @@ def calibrate(
     warmups = cache.get_fixed("warmup") if cache is not None else None
     cal.warmup_s = warmups or 0.0
     if todo and say is not None:
-        say(
-            f"calibrating: piloting {len(todo)} searcher-and-cell groups here (at most "
-            f"~{budget_s:.0f} s; --no-estimate skips this)"
-        )
+        say(calibrating_line(len(todo), budget_s))
 
     cpu0, wall0 = time.process_time(), time.perf_counter()
 
@@ -703,6 +700,14 @@ def summarize_suites(specs: Sequence[TrialSpec], cal: Calibration) -> list[Suite
     for spec in specs:
         by_suite[spec.cell.suite].append(spec)
     return [summarize(n, members, cal.groups, cal.seconds) for n, members in by_suite.items()]
+
+
+def calibrating_line(n: int, budget_s: float = CALIBRATION_S) -> str:
+    """What a calibration about to pilot ``n`` groups says first."""
+    return (
+        f"calibrating: piloting {n} searcher-and-cell groups here (at most ~{budget_s:.0f} s; "
+        f"--no-estimate skips this)"
+    )
 
 
 def uncached(specs: Iterable[TrialSpec], registry: Registry, cache: EstimateCache) -> int:

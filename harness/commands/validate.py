@@ -6,7 +6,13 @@ import sys
 
 from harness.commands import at_least
 from harness.errors import BAD_INPUT, OK, TRIAL_FAILED
-from harness.estimate import DEFAULT_STARTUP_S, EstimateCache, load_note
+from harness.estimate import (
+    DEFAULT_STARTUP_S,
+    EstimateCache,
+    calibrating_line,
+    load_note,
+    uncached,
+)
 from harness.executors import EstimateFailed, default_jobs, isolated_estimate
 from harness.plugins import load_registry
 from harness.scenario import ScenarioError, load_suite
@@ -51,12 +57,15 @@ def run(args) -> int:
             # `run`'s do (a plugin that crashes, exits, hangs or cannot allocate costs the
             # estimate, not the command); they keep their tables in memory and read the
             # estimate cache only: validating writes nothing
+            cache = EstimateCache(write=False)
+            n = uncached(specs, registry, cache)
+            if n:
+                say(calibrating_line(n))
             try:
                 (estimate,), cal = isolated_estimate(registry, specs, cache=False)
             except EstimateFailed as err:
                 say(f"skipped ({err})")
                 continue
-            cache = EstimateCache(write=False)
             startup = cal.warmup_s + (cache.get_fixed("startup") or DEFAULT_STARTUP_S)
             say(estimate.line(jobs, startup))
             for failure in estimate.failed:
