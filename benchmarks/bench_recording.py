@@ -193,10 +193,16 @@ def trial_ratios(args, registry, tmp: Path) -> None:
     )
     print(f"load average (1, 5, 15 min): {', '.join(f'{x:.1f}' for x in os.getloadavg())}")
     print(
-        f"{'evaluation':<12} {'unrecorded s':>13} {'recorded s':>11} {'ratio':>6} "
-        f"{'CPU s':>13} {'CPU ratio':>10} {'file':>10}"
+        "unrecorded: as a suite runs it (rrhc computes a table trial ahead, lookahead); "
+        "stepwise: the same trial stepped round by round, as a recorded one is (a listener "
+        "that does nothing)"
+    )
+    print(
+        f"{'evaluation':<11} {'unrec. s':>9} {'stepwise s':>11} {'recorded s':>11} "
+        f"{'rec/stepwise':>13} {'rec/unrec':>10} {'CPU rec/stepwise':>17} {'file':>9}"
     )
     from harness.tables import Tables
+    from harness.trial import TrialListener
 
     for evaluation in ("direct", "table"):
         tables = Tables(cache_dir=tmp / "tables") if evaluation == "table" else None
@@ -209,25 +215,28 @@ def trial_ratios(args, registry, tmp: Path) -> None:
         out = tmp / f"trial-{evaluation}.rrd"
         warm = TrialRecorder(tmp / "warm.rrd", spec.identity(), max_cycles=args.trial_budget)
         run_trial(spec, registry, listener=warm, tables=tables)  # imports, caches
-        plain_s, rec_s, plain_c, rec_c = [], [], [], []
-        for _ in range(args.repeat):  # interleaved, so both see the same machine load
-            c0, t0 = time.process_time(), time.perf_counter()
-            plain = run_trial(spec, registry, tables=tables)
-            c1, t1 = time.process_time(), time.perf_counter()
-            recorder = TrialRecorder(out, spec.identity(), max_cycles=args.trial_budget)
-            recorded = run_trial(spec, registry, listener=recorder, tables=tables)
-            c2, t2 = time.process_time(), time.perf_counter()
-            assert recorded.trace == plain.trace and recorder.error is None
-            plain_s.append(t1 - t0)
-            rec_s.append(t2 - t1)
-            plain_c.append(c1 - c0)
-            rec_c.append(c2 - c1)
-        a, b = min(plain_s), min(rec_s)
-        ca, cb = min(plain_c), min(rec_c)
+        wall: dict[str, list[float]] = {"plain": [], "step": [], "rec": []}
+        cpu: dict[str, list[float]] = {"plain": [], "step": [], "rec": []}
+        for _ in range(args.repeat):  # interleaved, so all see the same machine load
+            runs = {
+                "plain": None,
+                "step": TrialListener(),
+                "rec": TrialRecorder(out, spec.identity(), max_cycles=args.trial_budget),
+            }
+            traces = []
+            for key, listener in runs.items():
+                c0, t0 = time.process_time(), time.perf_counter()
+                result = run_trial(spec, registry, listener=listener, tables=tables)
+                wall[key].append(time.perf_counter() - t0)
+                cpu[key].append(time.process_time() - c0)
+                traces.append(result.trace)
+            assert traces[0] == traces[1] == traces[2] and runs["rec"].error is None
+        w = {k: min(v) for k, v in wall.items()}
+        c = {k: min(v) for k, v in cpu.items()}
         print(
-            f"{evaluation:<12} {a:>13.3f} {b:>11.3f} {b / a:>6.2f} "
-            f"{f'{ca:.3f} / {cb:.3f}':>13} {cb / ca:>10.2f} "
-            f"{out.stat().st_size / 1e6:>8.2f} MB"
+            f"{evaluation:<11} {w['plain']:>9.3f} {w['step']:>11.3f} {w['rec']:>11.3f} "
+            f"{w['rec'] / w['step']:>13.2f} {w['rec'] / w['plain']:>10.2f} "
+            f"{c['rec'] / c['step']:>17.2f} {out.stat().st_size / 1e6:>7.2f} MB"
         )
 
 
