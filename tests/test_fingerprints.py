@@ -256,7 +256,7 @@ def test_plugin_option_finds_a_module_in_the_current_folder_or_by_path(how, tmp_
 def test_plugin_option_with_a_bad_path_is_one_line(tmp_path, capsys):
     assert main(["--plugin", str(tmp_path / "nope.py"), "plugins"]) == 2
     err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and "nope.py" in err and "not a .py file" in err
+    assert len(err.splitlines()) == 1 and "nope.py" in err and "no such file" in err
 
 
 def test_stale_cached_source_is_not_trusted_text(tmp_path):
