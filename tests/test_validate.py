@@ -32,7 +32,7 @@ def test_a_pilot_that_crashes_exits_or_hangs_costs_the_estimate_not_validate(
     assert time.monotonic() - t0 < 60
     out, err = capsys.readouterr()
     assert f"{scen}: ok" in out
-    (line,) = [ln for ln in out.splitlines() if "estimate:" in ln]
+    (line,) = [ln for ln in out.splitlines() if "estimate:" in ln and "calibrating" not in ln]
     assert "estimate: skipped (the pilot trials failed" in line and said in line, line
     assert "Traceback" not in err
 

@@ -6,7 +6,7 @@ import sys
 
 from harness.commands import at_least
 from harness.errors import BAD_INPUT, OK, TRIAL_FAILED
-from harness.estimate import DEFAULT_STARTUP_S, EstimateCache, load_note
+from harness.estimate import CALIBRATION_S, DEFAULT_STARTUP_S, EstimateCache, load_note, uncached
 from harness.executors import EstimateFailed, default_jobs, isolated_estimate
 from harness.plugins import load_registry
 from harness.scenario import ScenarioError, load_suite
@@ -51,6 +51,12 @@ def run(args) -> int:
             # `run`'s do (a plugin that crashes, exits, hangs or cannot allocate costs the
             # estimate, not the command); they keep their tables in memory and read the
             # estimate cache only: validating writes nothing
+            n = uncached(specs, registry, EstimateCache(write=False))
+            if n:  # say what it is doing before it does it
+                say(
+                    f"calibrating: piloting {n} searcher-and-cell groups here (at most "
+                    f"~{CALIBRATION_S:.0f} s; --no-estimate skips this)"
+                )
             try:
                 (estimate,), cal = isolated_estimate(registry, specs, cache=False)
             except EstimateFailed as err:
