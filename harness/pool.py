@@ -72,8 +72,12 @@ class WorkerDied(Exception):
     """The worker process running a trial ended before the trial did."""
 
 
-class TrialTimedOut(Exception):
-    """A trial ran past its timeout; its worker was killed."""
+class TrialTimedOut(BaseException):
+    """A trial ran past its timeout (its worker was killed, or the serial alarm rang).
+
+    A ``BaseException``, as ``KeyboardInterrupt`` is: the harness's own limit passes through a
+    plugin call's ``except Exception`` instead of being blamed on the plugin it interrupted.
+    """
 
 
 def _watch_driver(lifeline: Connection) -> None:

@@ -97,3 +97,17 @@ def test_a_huge_trial_timeout_in_a_file_is_refused_at_validation(tmp_path, capsy
     assert main(["validate", "--no-estimate", str(scen)]) == 2
     err = capsys.readouterr().err
     assert "trial_timeout: must be a number of seconds > 0 and at most 1e+09" in err, err
+
+
+@pytest.mark.parametrize("executor", ["serial", "process"])
+def test_a_drive_past_its_timeout_says_the_same_on_every_executor(tmp_path, capsys, executor):
+    """The harness's own limit, not the heuristic it interrupted (it said "heuristic
+    'path-clearance' tabulate() raised TrialTimedOut" on serial)."""
+    from helpers import drive, suite
+
+    path = tmp_path / "d.toml"
+    path.write_text(suite("dr", 1, 1, drive(cycles_per_step=2000, max_steps=400, length=20.0)))
+    args = serial_run(path, tmp_path / "r.sqlite", "--no-estimate", "--executor", executor)
+    assert main([*args, "--jobs", "1", "--trial-timeout", "1"]) == 1
+    err = capsys.readouterr().err
+    assert "trial 0: TrialTimedOut: timed out after 1 s" in err and "heuristic" not in err, err
