@@ -37,6 +37,8 @@ from harness.errors import ExecutorError
 STOP = threading.Event()
 #: how long the driver waits at most between looks at timeouts and :data:`STOP`
 TICK_S = 0.5
+#: how long :func:`run_isolated` waits for its process to start before the call's limit runs
+START_S = 120.0
 #: a worker that died is not its trial's fault when a stop request follows within this long
 #: (a SIGTERM sent to the whole process group reaches the workers and the driver together)
 STOP_GRACE_S = 0.3
@@ -111,6 +113,7 @@ def _worker_main(conn: Connection, lifeline: Connection, entry: Callable) -> Non
 def _isolated_main(conn: Connection, lifeline: Connection, fn: Callable, args: tuple) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     threading.Thread(target=_watch_driver, args=(lifeline,), daemon=True).start()
+    conn.send(None)  # started: the time limit counts from here, not from the process's start
     try:
         conn.send((True, fn(*args)))
     except BaseException as err:  # noqa: BLE001 - reported to the driver, which decides
@@ -131,6 +134,11 @@ def run_isolated(fn: Callable, args: tuple, timeout: float) -> Any:
     child.close()
     lifeline_r.close()
     try:
+        try:  # a loaded machine may take long to start a process: that is not the call's time
+            if parent.poll(START_S):
+                parent.recv()
+        except (EOFError, OSError):
+            pass  # it died starting: said below
         if not parent.poll(timeout):
             raise TrialTimedOut(f"timed out after {timeout:g} s")
         try:
