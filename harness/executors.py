@@ -42,7 +42,6 @@ EXECUTORS = ("serial", "process", "dask")
 NO_ISOLATION = "no crash isolation: a plugin that crashes or exits ends the run"
 IDLE_S = 5.0  # an executor with nothing finished for this long yields an empty batch
 LOST_RETRIES = 3  # a Dask task that finished but whose result was lost with its worker: reruns
-KILLED_RETRIES = 1  # a one-trial Dask task whose workers died: resubmitted once before failing
 
 
 @dataclass(frozen=True)
@@ -449,13 +448,7 @@ class DaskExecutor(Executor):
         self._cluster = None
         if scheduler == "local":
             self.jobs = jobs or default_jobs()
-            settings = {
-                "distributed.scheduler.allowed-failures": self.ALLOWED_FAILURES,
-                # one task a worker at a time: a task merely queued on a worker that a crashing
-                # trial kills counts as a suspect too, and a healthy trial would be failed
-                "distributed.scheduler.worker-saturation": 1.0,
-            }
-            with dask.config.set(settings):
+            with dask.config.set({"distributed.scheduler.allowed-failures": self.ALLOWED_FAILURES}):
                 self._cluster = LocalCluster(
                     n_workers=self.jobs,
                     threads_per_worker=1,
@@ -487,7 +480,7 @@ class DaskExecutor(Executor):
         # tasks come largest first; a higher priority runs earlier
         of = {self._submit(t, config, len(tasks) - i): t for i, t in enumerate(tasks)}
         last = time.monotonic()
-        relost: dict[tuple, int] = defaultdict(int)  # resubmissions, by why and trials
+        relost: dict[int, int] = defaultdict(int)
         try:
             while of:
                 if STOP.is_set():
@@ -508,19 +501,12 @@ class DaskExecutor(Executor):
                         continue
                     if STOP.is_set():  # a group SIGTERM killed the workers too: not their fault
                         return
-                    ids = tuple(item.identity for item in task.items)
-                    if fut.status in ("lost", "finished") and relost[("lost", ids)] < LOST_RETRIES:
+                    if fut.status in ("lost", "finished") and relost[task.index] < LOST_RETRIES:
                         # it ran, but the worker holding its result died before it was fetched
-                        relost[("lost", ids)] += 1
+                        relost[task.index] += 1
                         of[self._submit(task, config, len(tasks) + 1)] = task
                         continue
                     reason = self._lost_reason(fut)
-                    if len(ids) == 1 and relost[("killed", ids)] < KILLED_RETRIES:
-                        # alone, and killed: its own fault, or a suspect by being queued where
-                        # another trial crashed; once more, alone, tells which
-                        relost[("killed", ids)] += 1
-                        of[self._submit(task, config, len(tasks) + 2)] = task
-                        continue
                     if len(task.items) == 1:  # this trial is the one: fail it alone
                         lost = WorkerDied(f"the Dask worker running this trial {reason}")
                         yield [_failed_item(task, 0, lost)]
