@@ -47,6 +47,7 @@ import dataclasses
 import json
 import math
 import os
+import statistics
 import time
 from collections import defaultdict
 from collections.abc import Callable, Iterable, Sequence
@@ -769,8 +770,6 @@ class WorkModel:
         self.clock = clock
         self.t0 = clock()
         self.busy = 0.0  # wall seconds of the trials finished this run, summed
-        self.measured_prior = 0.0  # the estimates of those trials, summed (where there is one)
-        self.measured_wall = 0.0  # their wall seconds
 
     def finished(self, spec: TrialSpec, result: TrialResult) -> None:
         key = group_of(spec)
@@ -779,15 +778,19 @@ class WorkModel:
         self.done_n[key] += 1
         self.done_s[key] += result.wall_s
         self.busy += result.wall_s
-        if self.prior.get(key, 0.0) > 0:
-            self.measured_prior += self.prior[key]
-            self.measured_wall += result.wall_s
 
     def scale(self) -> float:
-        """How the finished trials' wall time compared with their estimates (1 before any)."""
-        if self.measured_prior <= 0 or self.measured_wall <= 0:
-            return 1.0
-        return self.measured_wall / self.measured_prior
+        """How the finished trials' wall time compared with their estimates (1 before any):
+        the median over the groups measured so far of their mean over their estimate. A
+        median, not a ratio of sums: in a suite where one group costs 1000x the others, its
+        misestimate (a heavy-tailed run length its pilots missed) must not scale them all."""
+        ratios = [
+            self.done_s[k] / self.done_n[k] / self.prior[k]
+            for k in self.done_n
+            if self.done_n[k] and self.prior.get(k, 0.0) > 0
+        ]
+        ratios = [r for r in ratios if r > 0]
+        return statistics.median(ratios) if ratios else 1.0
 
     def per_trial(self, key: GroupKey) -> float:
         """A pending trial's wall seconds: the group's finished trials' mean, held towards its

@@ -181,7 +181,7 @@ def test_the_work_left_follows_the_finished_trials_not_their_count():
     assert work.seconds_left() == pytest.approx(10 * 100.0)
     work.finished(dear[0], _result(dear[0], 50.0))  # measured: half the prior
     now[0] = 30.0  # 60 s of trials in 30 s: both workers busy
-    scale = (10 * 1.0 + 50.0) / (10 * 1.0 + 100.0)  # wall over estimate, finished trials
+    scale = (1.0 / 1.0 + 50.0 / 100.0) / 2  # the median of the groups' wall over estimate
     w = estimate_module.PRIOR_WEIGHT
     per = (50.0 + w * 100.0 * scale) / (1 + w)  # one measured, held towards the estimate
     assert work.seconds_left() == pytest.approx(9 * per / 2)
