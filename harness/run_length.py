@@ -23,8 +23,6 @@ from harness.specs import CellSpec
 MARKED_LIMIT = 1 << 20
 #: the largest budget an exact run length takes (its cycles are int64 sums)
 MAX_EXACT_BUDGET = 2**62
-#: ``run_length`` values (a table ``{ exact_above = N }`` is ``"auto"``)
-RUN_LENGTHS = ("simulate", "exact", "auto")
 
 
 def uses_exact(cell: CellSpec, searcher: object, n_config: int) -> bool:
