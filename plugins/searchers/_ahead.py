@@ -58,6 +58,16 @@ def block_draws_match(rng: np.random.Generator, space: ControlSpace) -> bool:
     return _matches(type(rng.bit_generator), space.ndim, space.ndiv)
 
 
+def full_fits(space: ControlSpace) -> bool:
+    """Whether the full neighbourhood can be enumerated; where it cannot, a climber stays
+    stepwise, so its ask fails exactly as it always did."""
+    try:
+        space.full_neighbours(np.zeros(space.ndim, dtype=np.int64))
+    except ValueError:
+        return False
+    return True
+
+
 def draw_starts(rng: np.random.Generator, space: ControlSpace, m: int) -> np.ndarray:
     """The next ``m`` restart points, as ``m`` calls of ``space.sample(rng, 1)`` would draw."""
     if block_draws_match(rng, space):

@@ -6,6 +6,7 @@ import numpy as np
 
 from harness import BaseSearcher, hookimpl
 from harness.evaluation import CostOracle
+from plugins.searchers._ahead import full_fits
 from plugins.searchers._rrhc_kernel import Ahead
 
 
@@ -70,11 +71,8 @@ class RandomRestartHillClimbing(BaseSearcher):
 
     def lookahead(self, oracle: CostOracle, budget: int) -> None:
         """The costs as data, before the first ask: compute the climbs ahead from now on."""
-        if self._full:
-            try:  # a neighbourhood too large to enumerate fails as the stepwise ask fails
-                self.space.full_neighbours(np.zeros(self.space.ndim, dtype=np.int64))
-            except ValueError:
-                return
+        if self._full and not full_fits(self.space):
+            return
         self._ahead = Ahead(
             self.space, self.rng, oracle, budget,
             full=self._full, memory=self.memory, left_point=self._left_point,

@@ -8,6 +8,7 @@ import numpy as np
 
 from harness import hookimpl
 from harness.evaluation import CostOracle
+from plugins.searchers._ahead import full_fits
 from plugins.searchers._stepper import Search, SteppedSearcher, positive_int
 from plugins.searchers._tabu_kernel import Ahead
 
@@ -58,11 +59,8 @@ class TabuSearch(SteppedSearcher):
         """The costs as data, before the first ask: compute the rounds ahead from now on."""
         if not self.space.flat_fits:  # tabu points are compared by flat code
             return
-        if self._full:
-            try:  # a neighbourhood too large to enumerate fails as the stepwise ask fails
-                self.space.full_neighbours(np.zeros(self.space.ndim, dtype=np.int64))
-            except ValueError:
-                return
+        if self._full and not full_fits(self.space):
+            return
         self._ahead = Ahead(
             self.space, self.rng, oracle, budget,
             full=self._full, tenure=self.tenure, patience=self.patience,
