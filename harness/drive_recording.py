@@ -24,9 +24,10 @@ from typing import Any
 
 import numpy as np
 
+from harness.recording import blueprint
 from harness.recording.guard import GuardedRecording
 from harness.recording.recorder import PATH_HEIGHT, PATH_POINTS_PER_SEGMENT, WALL_HEIGHT
-from harness.recording.scene import APPLICATION_ID, WALL_TOLERANCE, wall_mesh
+from harness.recording.scene import APPLICATION_ID, WALL_TOLERANCE, open_stream, wall_mesh
 from harness.recording.style import GROUND, WALL
 from harness.specs import canonical
 
@@ -87,17 +88,15 @@ class DriveRecorder(GuardedRecording):
         self._rr = rr
         spec, world = context["spec"], context["world"]
         self.space, self.simulate = context["space"], context["simulate"]
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        rec = rr.RecordingStream(APPLICATION_ID, recording_id=self.identity)
-        sinks = [rr.FileSink(str(self.path))]
-        if self.url:
-            sinks.append(rr.GrpcSink(self.url))
-        self._opened(rec)
-        rec.set_sinks(*sinks)
         cell = spec.cell
-        rec.send_recording_name(
-            f"drive {cell.scenario} {cell.label} {spec.searcher.label} trial {spec.trial}"
+        rec = open_stream(
+            self.path,
+            self.identity,
+            self.url,
+            application_id=APPLICATION_ID,
+            name=f"drive {cell.scenario} {cell.label} {spec.searcher.label} trial {spec.trial}",
         )
+        self._opened(rec)
         rec.send_property(
             "hillbench",
             rr.AnyValues(
@@ -117,7 +116,8 @@ class DriveRecorder(GuardedRecording):
         self._step_no = 0
         import rerun.blueprint as rrb
 
-        rec.send_blueprint(
+        blueprint.send(
+            rec,
             rrb.Blueprint(
                 rrb.Horizontal(
                     rrb.Spatial3DView(
@@ -135,7 +135,7 @@ class DriveRecorder(GuardedRecording):
                     column_shares=[3, 2],
                 ),
                 collapse_panels=True,
-            )
+            ),
         )
 
     def _log_world(self, world, end: float):

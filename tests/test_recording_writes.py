@@ -3,7 +3,8 @@ read-only folder names every such recording in one line, counts it in the summar
 the exit status 1, on the process pool and serially; their streams are released.
 
 Needs ``mount -t tmpfs`` (root, as in CI's container): skipped, saying so, where mounting is
-impossible. Each run has a hang guard (the issue saw 4 of 7 pool runs hang at 99/100).
+impossible. Each run has a hang guard (the issue saw 4 of 7 pool runs hang at 99/100; a CI run
+hung in Rerun's disconnect after its file writer met the full disk, which the relay prevents).
 """
 
 from __future__ import annotations
@@ -114,6 +115,9 @@ def check_loud(proc: subprocess.CompletedProcess, root: Path, trials: int) -> li
     assert summary, proc.stdout
     assert (int(summary.group(1)), int(summary.group(2))) == (len(good), len(named))
     assert "Traceback" not in proc.stderr
+    # Rerun's own file writer never met the failure (the relay did): when it does, its
+    # flush and disconnect can block for ever, which hung a CI run
+    assert "Failed to write log stream" not in proc.stderr, proc.stderr
     return [why for _, why in named]
 
 
@@ -169,10 +173,9 @@ def test_failed_recordings_release_their_streams(tiny, registry, tmp_path):
         del dropped
     gc.collect()
     # a stream left open keeps 2 threads for the life of the process (76 more threads for
-    # these 29 streams before the fix); rerun frees most of those of closed streams (a few
-    # of the failed ones' linger): fewer than one per stream
-    streams = len(specs) + 5
-    assert _threads() - before < streams, (before, _threads(), streams)
+    # these 29 streams before the fix), and so did each layout rerun's send_blueprint builds
+    # (2 per recording, before blueprint.send): all are gone but the last sweep's
+    assert _threads() - before <= 2, (before, _threads())
     from harness.recording.reading import has_footer
 
     assert all(has_footer(tmp_path / f"dropped{i}.rrd") for i in range(5))

@@ -78,6 +78,25 @@ def gone_within(pid: int, seconds: float = 10.0) -> list[int]:
         time.sleep(0.2)
 
 
+def listeners_within(port: int, seconds: float = 10.0) -> list[str]:
+    """Who still accepts connections on ``port`` after ``seconds`` at most: [] when nobody."""
+    deadline = time.monotonic() + seconds
+    while True:
+        try:
+            socket.create_connection(("127.0.0.1", port), timeout=1).close()
+        except OSError:
+            return []
+        if time.monotonic() > deadline:
+            import psutil
+
+            return [
+                f"{c.pid}: {psutil.Process(c.pid).cmdline() if c.pid else '?'}"
+                for c in psutil.net_connections("tcp")
+                if c.laddr and c.laddr.port == port and c.status == psutil.CONN_LISTEN
+            ] or [f"something on {port}"]
+        time.sleep(0.2)
+
+
 def kill_session(pid: int) -> None:
     for p in session_of(pid):
         with contextlib.suppress(ProcessLookupError):
@@ -152,8 +171,7 @@ def test_kill_pid_printed_by_live_web_stops_everything(tmp_path):
         port = int(re.search(r"open http://127\.0\.0\.1:(\d+)/", err).group(1))
         os.kill(pid, signal.SIGTERM)
         assert gone_within(pid) == []
-        with pytest.raises(OSError):
-            socket.create_connection(("127.0.0.1", port), timeout=1).close()
+        assert listeners_within(port) == []  # and its port is free again
     finally:
         kill_session(pid)
 

@@ -177,3 +177,26 @@ def _events_view(rrb):
             text_log_columns=["LogLevel", "Body"],
         ),
     )
+
+
+def send(rec, layout) -> None:
+    """Send ``layout`` (a ``rerun.blueprint.Blueprint``) with ``rec``, as
+    ``rec.send_blueprint`` does, and then close the stream the layout was built in:
+    rerun-sdk 0.46 leaves that stream, and two threads, alive for the life of the process,
+    which a worker recording thousands of trials cannot afford."""
+    import rerun_bindings
+    from rerun.recording_stream import RecordingStream, get_application_id
+
+    stream = RecordingStream._from_native(
+        rerun_bindings.new_blueprint(
+            application_id=get_application_id(recording=rec),
+            make_default=False,
+            make_thread_default=False,
+            default_enabled=True,
+        )
+    )
+    stream.set_time("blueprint", sequence=0)
+    layout.to_blueprint()._log_to_stream(stream)
+    memory = stream.memory_recording()
+    rerun_bindings.send_blueprint(memory.storage, True, True, recording=rec.to_native())
+    stream.disconnect()

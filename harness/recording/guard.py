@@ -45,6 +45,8 @@ def _release(holder: list) -> str | None:
     a dropped stream otherwise keeps two threads for the life of the process)."""
     import rerun_bindings
 
+    from harness.recording import relay
+
     rec = holder.pop()
     error = None
     try:
@@ -53,6 +55,7 @@ def _release(holder: list) -> str | None:
         error = f"{type(err).__name__}: {err}"
     with contextlib.suppress(Exception):  # the flush said what failed
         rec.disconnect()
+    error = relay.finish(rec, FLUSH_TIMEOUT_S) or error  # the file's own failure first
     del rec
     # called from another thread, this can deadlock with the next stream's creation: here
     rerun_bindings.flush_and_cleanup_orphaned_recordings()

@@ -223,14 +223,15 @@ class TrialRecorder(GuardedRecording, TrialListener):
         # candidates drawn on the coloured Eq. 1 surface are white, to stand out from it
         self._on_surface = self.landscape is not None and self._ndim <= 2
         self._log_static()
-        rec.send_blueprint(
+        blueprint.send(
+            rec,
             blueprint.build(
                 ndim=self._ndim,
                 world_name=self._world_name(),
                 frame=self.scene.frame,
                 plot_range=self._plot_range,
                 has_landscape=self.landscape is not None,
-            )
+            ),
         )
         self._text(
             0,

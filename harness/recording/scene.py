@@ -52,16 +52,22 @@ def open_stream(
 
     The recording id is ``identity`` (the trial's, as in the results store), so a file can
     be traced to its result. Any recorder (a trial's, a closed-loop drive's) starts here.
+    The file is written through a :mod:`~harness.recording.relay` (see there why).
     """
     import rerun as rr
+
+    from harness.recording import relay
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     rec = rr.RecordingStream(application_id, recording_id=identity)
-    sinks = [rr.FileSink(str(path))]
+    sinks = [rr.FileSink(relay.sink_path(rec, path))]
     if url:
         sinks.append(rr.GrpcSink(url))
-    rec.set_sinks(*sinks)
+    try:
+        rec.set_sinks(*sinks)
+    finally:
+        relay.opened(rec)
     if name:
         rec.send_recording_name(name)
     return rec
