@@ -20,7 +20,7 @@ import threading
 import time
 
 from harness.executors import DaskExecutor, ProcessExecutor, WorkerConfig, WorkItem, make_tasks
-from harness.plugins import load_registry
+from harness.registry.registry import load_registry
 from harness.specs import CellSpec, Component, Target
 from harness.suite import Suite
 

@@ -8,7 +8,6 @@ This package is the whole API a plugin author imports::
 from harness import closed_loop  # noqa: F401  (registers the closed-loop trial kind)
 from harness.bounds import MAX_BATCH, MAX_ELEMENTS, check_size
 from harness.hookspecs import hookimpl, hookspec
-from harness.plugins import PluginError, Registration, Registry, load_registry
 from harness.protocols import (
     BaseSearcher,
     Event,
@@ -19,6 +18,7 @@ from harness.protocols import (
     Simulator,
     World,
 )
+from harness.registry.registry import PluginError, Registration, Registry, load_registry
 from harness.space import ControlSpace
 from harness.specs import CellSpec, Component, Target, TrialSpec
 from harness.trial import TrialResult, run_trial

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from harness.plugins import Registry, load_registry
+from harness.registry.registry import Registry, load_registry
 from harness.results import TrialResult
 from harness.scenario import load_suite
 from harness.specs import CellSpec, Component, TrialSpec

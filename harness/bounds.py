@@ -7,7 +7,7 @@ at validation). A plugin declares its bounds here, in the plugin API:
 
 * ``option_bounds`` on the factory (a class attribute): ``{"batch": MAX_BATCH}`` is every
   :class:`~harness.protocols.BaseSearcher`'s; :func:`check_bounds` refuses a larger value when
-  the scenario is validated (``harness.plugins.check_options``);
+  the scenario is validated (``harness.registry.check_options``);
 * :func:`check_size` in a plugin's constructor, for an option whose array size is computed
   from several (``segment_length / spacing`` points): it raises ``ValueError`` with the fix.
 """

@@ -52,7 +52,7 @@ import numpy as np
 
 from harness.errors import HillbenchError, raised_at
 from harness.evaluation import Evaluation
-from harness.plugins import PluginError, Registration, Registry, build
+from harness.registry.registry import PluginError, Registration, Registry, build
 from harness.results import TargetResult, TrialResult, trial_fields
 from harness.space import ControlSpace
 from harness.specs import TrialSpec, canonical
@@ -326,7 +326,7 @@ _WORLDS: OrderedDict[str, Any] = OrderedDict()
 
 def world_key(spec: TrialSpec, registry: Registry) -> str:
     """What a drive's world is made from: the world plugin's code (its fingerprint, as in
-    :meth:`~harness.plugins.Registry.trial_code`), its options and the trial's world seed."""
+    :meth:`~harness.registry.Registry.trial_code`), its options and the trial's world seed."""
     comp = spec.cell.world
     return canonical([registry.fingerprint("world", comp.name), comp.describe(), spec.world_seed])
 

@@ -55,7 +55,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from harness.errors import HillbenchError
-from harness.plugins import Registry
+from harness.registry.registry import Registry
 from harness.results import TrialResult
 from harness.specs import TrialSpec, digest
 from harness.tables import Tables, cache_root

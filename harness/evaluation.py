@@ -30,8 +30,8 @@ from typing import Any
 import numba
 import numpy as np
 
-from harness.plugins import PluginError
 from harness.protocols import Rollout
+from harness.registry.registry import PluginError
 from harness.space import ControlSpace
 
 _NO_TERMS = np.empty((0, 0), dtype=np.float64)

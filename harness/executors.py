@@ -28,8 +28,8 @@ from typing import Any
 
 from harness.alarm import alarm
 from harness.errors import ExecutorError, HillbenchError
-from harness.plugins import PluginError, Registry, load_registry
 from harness.pool import STOP, TrialTimedOut, WorkerDied, WorkerPool, run_isolated
+from harness.registry.registry import PluginError, Registry, load_registry
 from harness.results import TrialResult, failed_result
 from harness.space import ControlSpace
 from harness.specs import TrialSpec
@@ -345,7 +345,7 @@ class Executor:
 def _plugin_modules() -> list[str]:
     import importlib.metadata
 
-    from harness.plugins import ENTRY_POINT_GROUP
+    from harness.registry.registry import ENTRY_POINT_GROUP
 
     try:
         return sorted(

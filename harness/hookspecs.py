@@ -8,7 +8,7 @@ between trials. A name registered twice (by you or by another plugin) is an erro
 that names both plugins; names are never renamed silently.
 
 Hooks are called once per plugin module, when the harness first builds its registry
-(``harness.plugins.load_registry``), in no guaranteed order between modules. They
+(``harness.registry.load_registry``), in no guaranteed order between modules. They
 return nothing.
 
 Factory signatures (keyword-only options are the scenario's options; an option the

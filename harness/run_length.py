@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from harness.plugins import PluginError
+from harness.registry.registry import PluginError
 from harness.results import TargetResult
 from harness.specs import CellSpec
 

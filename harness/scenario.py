@@ -21,7 +21,7 @@ import numpy as np
 from harness.alarm import MAX_TIMEOUT_S
 from harness.closed_loop import ClosedLoop, ClosedLoopError, check_parts, parse_closed_loop
 from harness.errors import HillbenchError
-from harness.plugins import PluginError, Registry, build, check_options
+from harness.registry.registry import PluginError, Registry, build, check_options
 from harness.space import ControlSpace
 from harness.specs import DEFAULT_TOL, CellSpec, Component, Target, TrialSpec
 from harness.suite import Suite

@@ -275,7 +275,7 @@ class TrialSpec:
     def identity(self, code: dict[str, str | None] | None = None) -> str:
         """A hash of everything that determines this trial's result.
 
-        ``code`` is :meth:`harness.plugins.Registry.trial_code`: the fingerprints of the
+        ``code`` is :meth:`harness.registry.Registry.trial_code`: the fingerprints of the
         harness and of this trial's searcher, heuristic, simulator and world (DESIGN.md,
         Identity). Without it the hash covers the trial's description only.
         """

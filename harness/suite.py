@@ -38,9 +38,9 @@ from harness.executors import (
     prime,
     refuse,
 )
-from harness.plugins import Registry
 from harness.pool import STOP
 from harness.progress import SuiteProgress
+from harness.registry.registry import Registry
 from harness.results import TrialResult
 from harness.specs import CellSpec, Component, TrialSpec
 from harness.store import DEFAULT_DB, PlanEntry, ResultsStore, StoredTrial

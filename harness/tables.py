@@ -25,7 +25,7 @@ build time) per instance. The key hashes everything that determines the table: t
 the world's name and options, the trial's instance seed, the simulator's and heuristic's
 names and options, their plugin classes and ``version`` attributes, the fingerprints of the
 code of the world, simulator and heuristic plugins and of the harness (``code``, see
-:mod:`harness.fingerprints`), and this module's format version. Files are written to a
+:mod:`harness.registry.fingerprints`), and this module's format version. Files are written to a
 temporary name and moved into place with ``os.replace``, so worker processes racing on the
 same table each see either nothing or a whole file. A small in-process LRU cache (bounded in
 bytes) serves the searchers of one cell and trial, which share the instance seed.
@@ -58,8 +58,8 @@ from typing import Any
 import numpy as np
 
 from harness.errors import HillbenchError
-from harness.fingerprints import harness_fingerprint
-from harness.plugins import PluginError, Registry
+from harness.registry.fingerprints import harness_fingerprint
+from harness.registry.registry import PluginError, Registry
 from harness.space import ControlSpace
 from harness.specs import CellSpec, TrialSpec, digest
 
@@ -212,7 +212,7 @@ class Tables:
     def key(self, spec, space, world, heuristic, simulator, code=None) -> tuple[str, dict]:
         """The cache key (a hash) and the description it hashes.
 
-        ``code`` is :meth:`harness.plugins.Registry.cell_code`, the fingerprints of the world,
+        ``code`` is :meth:`harness.registry.Registry.cell_code`, the fingerprints of the world,
         simulator and heuristic plugins: edit one, and its tables are rebuilt.
         """
         cell = spec.cell

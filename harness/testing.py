@@ -13,7 +13,7 @@ A plugin author runs the same checks as hillbench's own contract test, from pyte
 Each ``check_*`` function raises :class:`AssertionError` with a message that names the
 plugin, its options, the space and what went wrong, and returns ``None`` when the plugin
 keeps the contract. :func:`run_contract` runs the right checks for a
-:class:`~harness.plugins.Registration` and returns the failures as strings; it is what
+:class:`~harness.registry.Registration` and returns the failures as strings; it is what
 ``hillbench plugins --check`` prints.
 
 What is checked (see ``docs/plugins.md`` for the protocols themselves):
@@ -63,7 +63,8 @@ import numpy as np
 from harness.alarm import alarm
 from harness.errors import raised_at
 from harness.evaluation import CostOracle, Evaluation
-from harness.plugins import (
+from harness.protocols import Rollout
+from harness.registry.registry import (
     FAMILY_SUFFIX,
     KINDS,
     MEMBER_KEYWORD,
@@ -72,7 +73,6 @@ from harness.plugins import (
     Registry,
     family_members,
 )
-from harness.protocols import Rollout
 from harness.space import ControlSpace
 
 #: The spaces searchers are driven on by default: tiny, so exhaustion is reachable, and

@@ -21,8 +21,8 @@ import numpy as np
 
 from harness.distinct import DistinctCounter
 from harness.evaluation import Evaluation, OutsideSpace
-from harness.plugins import PluginError, Registry, build
 from harness.protocols import Event, Rollout
+from harness.registry.registry import PluginError, Registry, build
 from harness.results import TargetResult, TrialResult, trial_fields
 from harness.run_length import exact_trial, uses_exact
 from harness.space import ControlSpace

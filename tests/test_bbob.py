@@ -9,8 +9,8 @@ import pytest
 from helpers import suite, write
 
 from harness.api import Session
-from harness.plugins import PluginError, build
 from harness.protocols import Rollout
+from harness.registry.registry import PluginError, build
 from harness.scenario import ScenarioError, load_suite
 from harness.space import ControlSpace
 from harness.specs import Target

@@ -43,7 +43,7 @@ def _planned_not_run(path):
     """A run stopped before its first trial: a plan in the store, no trials."""
     from helpers import bowl, suite
 
-    from harness.plugins import load_registry
+    from harness.registry.registry import load_registry
     from harness.scenario import load_suite
     from harness.suite import run_suite
 
@@ -156,7 +156,7 @@ def test_a_missing_plugin_file_says_it_does_not_exist(tmp_path, capsys):
 
 def test_an_unknown_searcher_suggests_the_nearest_name_and_plugin():
     from harness import load_registry
-    from harness.plugins import PluginError
+    from harness.registry.registry import PluginError
 
     with pytest.raises(PluginError) as err:
         load_registry().get("searcher", "rrch")

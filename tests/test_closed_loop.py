@@ -27,7 +27,7 @@ from harness.executors import (
     WorkItem,
     make_tasks,
 )
-from harness.plugins import load_registry
+from harness.registry.registry import load_registry
 from harness.scenario import ScenarioError, load_suite
 from harness.space import ControlSpace
 from harness.store import ResultsStore
@@ -145,7 +145,7 @@ def test_each_step_is_scored_against_its_own_exact_optimum(tmp_path, registry):
 
 
 def _world_of(spec, registry):
-    from harness.plugins import build
+    from harness.registry.registry import build
 
     world_rng, _, _ = spec.rngs()
     return build(registry.get("world", spec.cell.world.name), world_rng, **spec.cell.world.options)

@@ -8,7 +8,7 @@ import dataclasses
 import pytest
 
 from harness import closed_loop
-from harness.plugins import load_registry
+from harness.registry.registry import load_registry
 from harness.specs import CellSpec, Component, Target, TrialSpec
 
 

@@ -429,7 +429,7 @@ def test_the_kit_checks_worlds():
 
 
 def test_run_contract_reports_failures_as_strings():
-    from harness.plugins import Registration
+    from harness.registry.registry import Registration
 
     reg = Registration("searcher", "oob", OutOfBounds, "tests")
     failures = run_contract(reg)
@@ -562,7 +562,7 @@ def test_the_kit_checks_a_world_and_a_heuristic_scene():
 def test_a_drive_names_a_simulator_whose_advance_returns_no_path(tmp_path):
     from harness.closed_loop import run_drive
     from harness.errors import HillbenchError
-    from harness.plugins import PluginError, load_registry
+    from harness.registry.registry import PluginError, load_registry
 
     plugin = tmp_path / "bicycle_plugin.py"
     plugin.write_text(

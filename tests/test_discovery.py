@@ -15,7 +15,7 @@ import pytest
 
 from harness import PluginError, load_registry
 from harness.cli import main
-from harness.plugins import build, check_options
+from harness.registry.registry import build, check_options
 from harness.scenario import ScenarioError, load_suite
 
 SEARCHER = '''

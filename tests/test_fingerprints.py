@@ -13,9 +13,9 @@ from pathlib import Path
 import pytest
 from helpers import serial_run
 
-from harness import fingerprints
 from harness.cli import main
-from harness.plugins import load_registry
+from harness.registry import fingerprints
+from harness.registry.registry import load_registry
 from harness.scenario import load_suite
 
 PLUGIN = '''
@@ -166,7 +166,7 @@ def test_identities_are_the_same_in_another_process(plugin_dir):
     here = _identities(["fp_plugin"], plugin_dir / "fp.toml")
     code = (
         "import json, sys; sys.path.insert(0, '.');"
-        "from harness.plugins import load_registry; from harness.scenario import load_suite;"
+        "from harness.registry.registry import load_registry; from harness.scenario import load_suite;"
         "r = load_registry(['fp_plugin']);"
         "print(json.dumps([r.trial_identity(s) for s in load_suite('fp.toml', r).trial_specs()]))"
     )
@@ -219,7 +219,7 @@ def test_the_harness_fingerprint_follows_its_result_code(tmp_path, monkeypatch):
     modules = fingerprints.result_modules()
     # the trial loop and what it imports; not the plugin loader, not the runner or the store
     assert {"harness.trial", "harness.space", "harness.tables", "harness.specs"} <= set(modules)
-    assert not {"harness.plugins", "harness.suite", "harness.store"} & set(modules)
+    assert not {"harness.registry.registry", "harness.suite", "harness.store"} & set(modules)
     copy = tmp_path / "space.py"
     copy.write_bytes(modules["harness.space"].read_bytes())
     real = fingerprints._module_file

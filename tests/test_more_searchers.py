@@ -329,7 +329,7 @@ def test_cross_entropy_asks_whole_generations_and_restarts_when_collapsed():
     ],
 )
 def test_bad_option_values_are_named(name, options, message):
-    from harness.plugins import build
+    from harness.registry.registry import build
 
     with pytest.raises(
         PluginError, match=f"searcher '{name}' .* failed to build: ValueError: {message}"

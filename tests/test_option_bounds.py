@@ -9,7 +9,7 @@ import pytest
 from helpers import bowl, drive, suite, write
 
 from harness.cli import main
-from harness.plugins import load_registry
+from harness.registry.registry import load_registry
 from harness.scenario import load_suite
 
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from harness.closed_loop import ClosedLoopError, parse_closed_loop, run_drive
-from harness.plugins import load_registry
+from harness.registry.registry import load_registry
 from harness.scenario import ScenarioError, load_suite
 from harness.space import ControlSpace
 from harness.store import ResultsStore

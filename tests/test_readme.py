@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 from harness.cli import build_parser
-from harness.plugins import load_registry
+from harness.registry.registry import load_registry
 from harness.testing import check_searcher
 
 README = Path(__file__).parents[1] / "README.md"

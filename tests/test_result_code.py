@@ -2,7 +2,7 @@
 
 A shipped plugin's own fingerprint leaves the harness out (fingerprints.py), so every harness
 module a plugin imports to compute a number (the distance field, the arcs) must be among
-:func:`harness.fingerprints.result_modules`; otherwise an edit to it would change results
+:func:`harness.registry.fingerprints.result_modules`; otherwise an edit to it would change results
 that resume then takes from the store as unchanged. Only modules that make no number
 (loading, errors, drawing) may stay out.
 """
@@ -13,7 +13,7 @@ from pathlib import Path
 
 from test_import_graph import harness_modules, imports_of
 
-from harness import fingerprints
+from harness.registry import fingerprints
 
 REPO = Path(__file__).resolve().parents[1]
 #: harness modules a plugin may import that compute no number: the scene only draws

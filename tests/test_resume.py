@@ -17,7 +17,7 @@ import pytest
 from helpers import NDIM_1_2, bowl, serial_run, stored_trials, suite
 
 from harness.cli import main
-from harness.plugins import load_registry
+from harness.registry.registry import load_registry
 from harness.scenario import ScenarioError, load_suite
 from harness.store import ResultsStore
 

@@ -12,7 +12,7 @@ import pytest
 
 from harness import load_registry
 from harness.executors import run_one
-from harness.plugins import PluginError
+from harness.registry.registry import PluginError
 from harness.scenario import ScenarioError, load_suite
 from harness.tables import Table, TableError, Tables, cache_root
 from harness.trial import build_parts, run_trial

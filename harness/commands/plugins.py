@@ -10,7 +10,7 @@ from __future__ import annotations
 import sys
 import time
 
-from harness.plugins import load_registry
+from harness.registry.registry import load_registry
 
 
 def add_parser(sub) -> None:

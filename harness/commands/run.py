@@ -30,10 +30,10 @@ from harness.estimate import (
     uncached,
 )
 from harness.executors import EXECUTORS, NO_ISOLATION
-from harness.plugins import load_registry
 from harness.pool import STOP, TrialTimedOut, WorkerDied, request_stop, run_isolated
 from harness.progress import SuiteProgress, process_start
 from harness.records import record, write_records
+from harness.registry.registry import load_registry
 from harness.scenario import ScenarioError, load_suite
 from harness.specs import cell_label
 from harness.store import DEFAULT_DIR, ResultsStore

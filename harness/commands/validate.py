@@ -14,7 +14,7 @@ from harness.estimate import (
     uncached,
 )
 from harness.executors import EstimateFailed, default_jobs, isolated_estimate
-from harness.plugins import load_registry
+from harness.registry.registry import load_registry
 from harness.scenario import ScenarioError, load_suite
 
 
