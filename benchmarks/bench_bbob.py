@@ -76,8 +76,8 @@ def main() -> None:
 
 def _whole_trial(cycles: int) -> None:
     from harness import load_registry
+    from harness.engine.trial import run_trial
     from harness.specs import CellSpec, Component, Target, TrialSpec
-    from harness.trial import run_trial
 
     cell = CellSpec(
         suite="bench",

@@ -44,9 +44,9 @@ import time
 import numpy as np
 
 from harness import load_registry
+from harness.engine.tables import Tables
+from harness.engine.trial import run_trial
 from harness.specs import CellSpec, Component, Target, TrialSpec
-from harness.tables import Tables
-from harness.trial import run_trial
 from plugins.searchers.rrhc import RandomRestartHillClimbing
 from plugins.searchers.tabu import TabuSearch
 
@@ -134,7 +134,7 @@ def distinct_share(cycles: int) -> tuple[float, float]:
     import tracemalloc
 
     from harness import ControlSpace
-    from harness.distinct import DistinctCounter
+    from harness.engine.distinct import DistinctCounter
 
     space = ControlSpace(5, 6)
     rng = np.random.default_rng(2)

@@ -16,8 +16,8 @@ import time
 import numpy as np
 
 from harness import load_registry
+from harness.engine.trial import run_trial
 from harness.specs import CellSpec, Component, Target, TrialSpec
-from harness.trial import run_trial
 
 NDIM, NDIV, F = 3, 6, 6.0
 

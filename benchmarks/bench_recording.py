@@ -34,9 +34,9 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from harness import load_registry  # noqa: E402
+from harness.engine.trial import build_parts, run_trial  # noqa: E402
 from harness.recording import TrialRecorder  # noqa: E402
 from harness.scenario import load_suite  # noqa: E402
-from harness.trial import build_parts, run_trial  # noqa: E402
 
 SUITE = """
 [suite]
@@ -201,8 +201,8 @@ def trial_ratios(args, registry, tmp: Path) -> None:
         f"{'evaluation':<11} {'unrec. s':>9} {'stepwise s':>11} {'recorded s':>11} "
         f"{'rec/stepwise':>13} {'rec/unrec':>10} {'CPU rec/stepwise':>17} {'file':>9}"
     )
-    from harness.tables import Tables
-    from harness.trial import TrialListener
+    from harness.engine.loop import TrialListener
+    from harness.engine.tables import Tables
 
     for evaluation in ("direct", "table"):
         tables = Tables(cache_dir=tmp / "tables") if evaluation == "table" else None

@@ -11,8 +11,9 @@ import importlib
 import warnings
 
 
-def moved(old: str, new: str):
-    """Warn that module ``old`` is now ``new``; a module ``__getattr__`` that reads ``new``."""
+def moved(old: str, new: str, *more: str):
+    """Warn that module ``old`` is now ``new`` (its names split over ``new`` and ``more``); a
+    module ``__getattr__`` that finds each name in the first of them that has it."""
     warnings.warn(
         f"{old} moved to {new} in hillbench 0.2: import it from there",
         DeprecationWarning,
@@ -20,6 +21,10 @@ def moved(old: str, new: str):
     )
 
     def __getattr__(name: str):
-        return getattr(importlib.import_module(new), name)
+        for where in (new, *more):
+            module = importlib.import_module(where)
+            if hasattr(module, name):
+                return getattr(module, name)
+        raise AttributeError(f"module {old!r} (now {new!r}) has no attribute {name!r}")
 
     return __getattr__

@@ -20,13 +20,14 @@ from pathlib import Path
 
 import numpy as np
 
+from harness.engine.loop import TrialListener
+from harness.engine.tables import Tables
+from harness.engine.trial import TrialParts, build_parts, run_trial
 from harness.registry.registry import Registry, load_registry
 from harness.results import TrialResult
 from harness.scenario import load_suite
 from harness.specs import CellSpec, Component, TrialSpec
 from harness.suite import Suite
-from harness.tables import Tables
-from harness.trial import TrialListener, TrialParts, build_parts, run_trial
 
 
 class Session:

@@ -52,7 +52,7 @@ def _cost_colours(costs: np.ndarray) -> np.ndarray:
 
 
 class DriveRecorder(GuardedRecording):
-    """Records one drive (a :class:`harness.closed_loop.DriveListener`). A recording problem
+    """Records one drive (a :class:`harness.engine.drive.DriveListener`). A recording problem
     never fails the drive: it is warned about once, kept in :attr:`error`, and recording stops.
     """
 

@@ -182,7 +182,7 @@ def _has_plants(c: sqlite3.Connection) -> bool:
 
 def load(c: sqlite3.Connection, identities: Sequence[str]) -> dict[str, dict[str, Any]]:
     """The drives stored under these identities (those that are drives), as
-    :func:`harness.closed_loop.drive_record` made them."""
+    :func:`harness.engine.drive.drive_record` made them."""
     out: dict[str, dict[str, Any]] = {}
     ids = list(identities)
     if not c.execute("SELECT 1 FROM sqlite_master WHERE name = 'drives'").fetchone():

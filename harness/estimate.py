@@ -54,12 +54,12 @@ from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from harness.engine.tables import Tables, cache_root
+from harness.engine.trial import run_trial
 from harness.errors import HillbenchError
 from harness.registry.registry import Registry
 from harness.results import TrialResult
 from harness.specs import TrialSpec, digest
-from harness.tables import Tables, cache_root
-from harness.trial import run_trial
 
 CALIBRATION_S = 8.0  # CPU seconds the pilots may spend (and at most 3x that in wall time)
 FIRST_CYCLES = 500  # pass 1: cycles of an open-loop pilot (then 4x that, for a second point)
@@ -552,7 +552,7 @@ def _pilot(spec, registry, tables, cap: int, before: _Pilot | None = None) -> _P
 
 
 class TimedTables(Tables):
-    """:class:`~harness.tables.Tables` that also counts the CPU seconds spent tabulating, so
+    """:class:`~harness.engine.tables.Tables` that also counts the CPU seconds spent tabulating, so
     that a pilot's table (a cost of its cell's instance, paid once by the first searcher)
     is told apart from its search (a cost per cycle)."""
 

@@ -26,15 +26,15 @@ from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from harness.alarm import alarm
+from harness.engine.alarm import alarm
+from harness.engine.tables import Tables, uses_table
+from harness.engine.trial import run_trial
 from harness.errors import ExecutorError, HillbenchError
 from harness.pool import STOP, TrialTimedOut, WorkerDied, WorkerPool, run_isolated
 from harness.registry.registry import PluginError, Registry, load_registry
 from harness.results import TrialResult, failed_result
 from harness.space import ControlSpace
 from harness.specs import TrialSpec
-from harness.tables import Tables, uses_table
-from harness.trial import run_trial
 from harness.usertext import clip
 
 EXECUTORS = ("serial", "process", "dask")
@@ -87,7 +87,7 @@ def estimated_cycles(spec: TrialSpec) -> float:
 
 
 def _shares_table(spec: TrialSpec) -> bool:
-    """:func:`harness.tables.uses_table` without the heuristic's class (errs towards yes)."""
+    """:func:`harness.engine.tables.uses_table` without the heuristic's class (errs towards yes)."""
     return uses_table(spec.cell)
 
 
@@ -101,7 +101,7 @@ def make_tasks(
     """Group trials into tasks of about 1/(workers*per_worker) of the estimated work.
 
     The searchers of one cell and trial index stay in one task when they may share a cost
-    table (``shares_table``, e.g. :func:`harness.tables.table_predicate`); closed-loop drives
+    table (``shares_table``, e.g. :func:`harness.engine.tables.table_predicate`); closed-loop drives
     on the same world instance (every searcher and cell of a trial index) stay in one task,
     so the worker builds the corridor once (harness/closed_loop.py keeps it); other trials
     are independent units. Units are packed in suite order until a task holds its share of
@@ -406,7 +406,7 @@ class ProcessExecutor(Executor):
             _timeout_of,
             _failed_item,
             _split,
-            preload=["harness.executors", "harness.trial", *_plugin_modules()],
+            preload=["harness.executors", "harness.engine.trial", *_plugin_modules()],
         )
 
     def run(self, tasks, config):

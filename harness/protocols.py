@@ -66,7 +66,7 @@ class Searcher(Protocol):
     Optional lookahead (harness/trial.py's ``SearchLoop``): ``lookahead(oracle, budget)`` is
     called once before the first ``ask`` (after ``warm``) when the costs come without
     simulating (a table or separable terms) and nothing records the trial. ``oracle`` is a
-    ``harness.evaluation.CostOracle`` (the cost of any configuration, as the trial loop
+    ``harness.engine.evaluation.CostOracle`` (the cost of any configuration, as the trial loop
     computes it, to the bit) and ``budget`` the most cycles the trial counts. A searcher may
     then return many rounds' proposals per ``ask``; they must be exactly the rows, in the
     same order, that stepping through ask/tell would propose (``harness.testing.

@@ -18,15 +18,15 @@ from typing import Any
 
 import numpy as np
 
-from harness.alarm import MAX_TIMEOUT_S
-from harness.closed_loop import ClosedLoop, ClosedLoopError, check_parts, parse_closed_loop
+from harness.engine.alarm import MAX_TIMEOUT_S
+from harness.engine.drive import ClosedLoop, ClosedLoopError, check_parts, parse_closed_loop
+from harness.engine.tables import EVALUATIONS, TableError, uses_table
+from harness.engine.trial import build_parts
 from harness.errors import HillbenchError
 from harness.registry.registry import PluginError, Registry, build, check_options
 from harness.space import ControlSpace
 from harness.specs import DEFAULT_TOL, CellSpec, Component, Target, TrialSpec
 from harness.suite import Suite
-from harness.tables import EVALUATIONS, TableError, uses_table
-from harness.trial import build_parts
 from harness.usertext import clip, control_characters
 
 SUITE_KEYS = {"name", "trials", "seed", "description"}
@@ -476,7 +476,7 @@ def _check_global_target(cell: CellSpec, parts, i: int, loc: _Locator) -> None:
 
 def _check_table_fits(cell: CellSpec, parts, i: int, loc: _Locator) -> None:
     """A cost table this machine cannot hold is refused here, not a MemoryError per trial."""
-    from harness.tables import TABLE_ENTRY_BYTES, memory_bytes
+    from harness.engine.tables import TABLE_ENTRY_BYTES, memory_bytes
 
     n, ram = parts.space.n_config, memory_bytes()
     if ram is None or not uses_table(cell, parts.heuristic, n) or n * TABLE_ENTRY_BYTES <= ram:

@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from harness import __version__
+from harness.engine.tables import table_predicate
 from harness.errors import Interrupted
 from harness.executors import (
     Executor,
@@ -44,7 +45,6 @@ from harness.registry.registry import Registry
 from harness.results import TrialResult
 from harness.specs import CellSpec, Component, TrialSpec
 from harness.store import DEFAULT_DB, PlanEntry, ResultsStore, StoredTrial
-from harness.tables import table_predicate
 
 
 @dataclass

@@ -60,9 +60,9 @@ from typing import Any
 
 import numpy as np
 
-from harness.alarm import alarm
+from harness.engine.alarm import alarm
+from harness.engine.evaluation import CostOracle, Evaluation
 from harness.errors import raised_at
-from harness.evaluation import CostOracle, Evaluation
 from harness.protocols import Rollout
 from harness.registry.registry import (
     FAMILY_SUFFIX,
@@ -423,8 +423,8 @@ def _harness_registry(label: str, factory: Callable) -> Registry:
 def _check_through_loop(
     label: str, factory: Callable, options: dict, space: ControlSpace, seed: int
 ) -> None:
+    from harness.engine.trial import run_trial
     from harness.specs import CellSpec, Component, Target, TrialSpec
-    from harness.trial import run_trial
 
     registry = _harness_registry(label, factory)
     counted: list[ContractLandscape] = []
@@ -797,7 +797,7 @@ def check_heuristic(
 
 def _check_separable(h, space, rollout, probe, enumerate_limit: int, where: str) -> None:
     """The harness's gather-and-add over ``separable_terms()`` equals ``cost`` to the bit
-    (checked through :class:`harness.evaluation.Evaluation` itself, not a copy of it)."""
+    (checked through :class:`harness.engine.evaluation.Evaluation` itself, not a copy of it)."""
     try:
         evaluation = Evaluation(space, h, None, ("heuristic", "simulator"))
     except PluginError as err:

@@ -19,7 +19,7 @@ import pytest
 from helpers import serial_run, stored_trials
 
 from harness.cli import main
-from harness.closed_loop import run_drive, shifted_plan
+from harness.engine.drive import run_drive, shifted_plan
 from harness.executors import (
     ProcessExecutor,
     SerialExecutor,
@@ -416,8 +416,8 @@ def test_a_drive_recording_has_the_trajectory_by_step_and_candidates_by_cycle(tm
     import rerun as rr
 
     from harness.drive_recording import DriveRecorder
+    from harness.engine.trial import run_trial
     from harness.recording import RecordingPolicy, read_properties
-    from harness.trial import run_trial
 
     path = write_suite(tmp_path / "s.toml", TRIALS="1", CPS="40", SEARCHERS='["rrhc"]')
     (spec,) = load_suite(path, registry).trial_specs()
@@ -467,8 +467,8 @@ def test_a_recording_that_cannot_close_does_not_fail_the_drive(tmp_path, registr
     """The recorders share one close (recording.guard): a stream whose flush fails at the
     drive's end is kept as the recorder's error, and the drive's result stands."""
     from harness.drive_recording import DriveRecorder
+    from harness.engine.trial import run_trial
     from harness.recording import RecordingPolicy
-    from harness.trial import run_trial
 
     path = write_suite(tmp_path / "s.toml", TRIALS="1", CPS="10", SEARCHERS='["random"]')
     (spec,) = load_suite(path, registry).trial_specs()

@@ -7,7 +7,7 @@ import dataclasses
 
 import pytest
 
-from harness import closed_loop
+from harness.engine import drive as closed_loop
 from harness.registry.registry import load_registry
 from harness.specs import CellSpec, Component, Target, TrialSpec
 

@@ -560,7 +560,7 @@ def test_the_kit_checks_a_world_and_a_heuristic_scene():
 
 
 def test_a_drive_names_a_simulator_whose_advance_returns_no_path(tmp_path):
-    from harness.closed_loop import run_drive
+    from harness.engine.drive import run_drive
     from harness.errors import HillbenchError
     from harness.registry.registry import PluginError, load_registry
 

@@ -7,9 +7,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-import harness.distinct as distinct
+import harness.engine.distinct as distinct
 from harness import ControlSpace
-from harness.distinct import DistinctCounter
+from harness.engine.distinct import DistinctCounter
 
 
 @pytest.fixture

@@ -10,6 +10,7 @@ import pytest
 import harness.estimate as estimate_module
 from harness import Component, load_registry
 from harness.cli import main
+from harness.engine.trial import run_trial
 from harness.estimate import (
     EstimateCache,
     GroupEstimate,
@@ -22,7 +23,6 @@ from harness.estimate import (
 from harness.progress import SuiteProgress
 from harness.results import TrialResult
 from harness.specs import CellSpec, Target, TrialSpec
-from harness.trial import run_trial
 
 
 @pytest.fixture(scope="module")

@@ -8,13 +8,13 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import harness.trial as trial_module
+import harness.engine.loop as loop_module
 from harness import Component, ControlSpace, Rollout, load_registry
-from harness.evaluation import Evaluation
+from harness.engine.evaluation import Evaluation
+from harness.engine.tables import Tables
+from harness.engine.trial import build_parts, run_trial
 from harness.specs import CellSpec, Target, TrialSpec
-from harness.tables import Tables
 from harness.testing import check_heuristic
-from harness.trial import build_parts, run_trial
 from plugins.heuristics.bowl_cosine import BowlCosine
 
 
@@ -108,7 +108,7 @@ def test_small_and_vector_paths_give_the_same_trial(
     spec = TrialSpec(_cell(evaluation, heuristic), searcher, 2, 9)
     results = []
     for small in (0, 10**9):  # every batch through numpy, then every batch row by row
-        monkeypatch.setattr(trial_module, "SMALL_BATCH", small)
+        monkeypatch.setattr(loop_module, "SMALL_BATCH", small)
         tables = Tables(cache_dir=False) if evaluation == "table" else None
         result = run_trial(spec, registry, tables=tables).to_json()
         result.pop("wall_s")

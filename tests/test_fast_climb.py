@@ -1,6 +1,6 @@
 """rrhc and tabu computed ahead (``lookahead``) give the very trial their stepwise ask/tell gives.
 
-The harness offers the costs as data (a :class:`harness.evaluation.CostOracle`) only on table
+The harness offers the costs as data (a :class:`harness.engine.evaluation.CostOracle`) only on table
 and separable evaluation and only when nothing records; rrhc then returns many sweeps' rows
 per ask (plugins/searchers/_rrhc_kernel.py). A trial with a listener attached steps as
 before, so every comparison here is "unrecorded (fast) == recorded (stepwise)", over every
@@ -17,13 +17,14 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from harness import ControlSpace, load_registry
-from harness.closed_loop import run_drive
-from harness.evaluation import CostOracle, Evaluation
+from harness.engine.drive import run_drive
+from harness.engine.evaluation import CostOracle, Evaluation
+from harness.engine.loop import TrialListener
+from harness.engine.tables import Tables
+from harness.engine.trial import run_trial
 from harness.scenario import load_suite
 from harness.specs import CellSpec, Component, Target, TrialSpec
-from harness.tables import Tables
 from harness.testing import check_lookahead
-from harness.trial import TrialListener, run_trial
 from plugins.searchers import _ahead
 from plugins.searchers import _rrhc_kernel as kernel
 from plugins.searchers.rrhc import RandomRestartHillClimbing

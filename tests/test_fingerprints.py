@@ -218,7 +218,12 @@ def test_fixed_installs_use_their_version_editable_ones_their_source(tmp_path, m
 def test_the_harness_fingerprint_follows_its_result_code(tmp_path, monkeypatch):
     modules = fingerprints.result_modules()
     # the trial loop and what it imports; not the plugin loader, not the runner or the store
-    assert {"harness.trial", "harness.space", "harness.tables", "harness.specs"} <= set(modules)
+    assert {
+        "harness.engine.trial",
+        "harness.space",
+        "harness.engine.tables",
+        "harness.specs",
+    } <= set(modules)
     assert not {"harness.registry.registry", "harness.suite", "harness.store"} & set(modules)
     copy = tmp_path / "space.py"
     copy.write_bytes(modules["harness.space"].read_bytes())

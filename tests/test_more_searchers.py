@@ -10,9 +10,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from harness import ControlSpace, PluginError, load_registry
+from harness.engine.trial import run_trial
 from harness.specs import CellSpec, Component, Target, TrialSpec
 from harness.testing import check_searcher, space_strategy
-from harness.trial import run_trial
 
 REGISTRY = load_registry()
 CLIMBERS = [

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from harness.closed_loop import ClosedLoopError, parse_closed_loop, run_drive
+from harness.engine.drive import ClosedLoopError, parse_closed_loop, run_drive
 from harness.registry.registry import load_registry
 from harness.scenario import ScenarioError, load_suite
 from harness.space import ControlSpace
@@ -104,7 +104,7 @@ def test_a_mujoco_plant_drifts_from_the_plan_and_regret_stays_the_planning_model
     steps = d["step_records"]
     assert d["plant"] == "mujoco-drive" and len(steps) >= 3
     space = ControlSpace(**spec.cell.space)
-    from harness.closed_loop import _world
+    from harness.engine.drive import _world
 
     world = _world(spec, registry, spec.rngs()[0])
     heuristic = PathClearance(space, None, world)

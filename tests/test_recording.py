@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 from harness import hookimpl
+from harness.engine.trial import run_trial
 from harness.recording import (
     RecordingPolicy,
     TrialRecorder,
@@ -28,7 +29,6 @@ from harness.recording import (
     wait_for_port,
 )
 from harness.scenario import load_suite
-from harness.trial import run_trial
 
 rr = pytest.importorskip("rerun")
 
@@ -208,7 +208,7 @@ def test_modes_and_paths(registry, tmp_path):
 
 def test_importing_the_harness_does_not_import_rerun():
     code = (
-        "import sys, harness.trial, harness.suite, harness.recording\n"
+        "import sys, harness.engine.trial, harness.suite, harness.recording\n"
         "from harness.recording import RecordingPolicy\n"
         "p = RecordingPolicy('none')\n"
         "assert 'rerun' not in sys.modules, 'rerun imported'\n"

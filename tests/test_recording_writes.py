@@ -142,9 +142,9 @@ def _threads() -> int:
 def test_failed_recordings_release_their_streams(tiny, registry, tmp_path):
     """Each rerun stream has writer threads; recordings that fail (disk full) and recorders
     dropped without ending (their trial raised) must not leave them behind."""
+    from harness.engine.trial import run_trial
     from harness.recording import TrialRecorder
     from harness.scenario import load_suite
-    from harness.trial import run_trial
 
     (tmp_path / "s.toml").write_text(textwrap.dedent(SUITE.format(trials=12)))
     specs = load_suite(tmp_path / "s.toml", registry).trial_specs()
@@ -166,7 +166,7 @@ def test_failed_recordings_release_their_streams(tiny, registry, tmp_path):
     # a recorder dropped mid-trial (as when a plugin raises): its stream closes all the same
     for i in range(5):
         dropped = TrialRecorder(tmp_path / f"dropped{i}.rrd", f"dropped{i}")
-        from harness.trial import build_parts
+        from harness.engine.trial import build_parts
 
         parts = build_parts(specs[i], registry)
         dropped.start({"spec": specs[i], "parts": parts, "targets": []})

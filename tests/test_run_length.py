@@ -19,12 +19,12 @@ from scipy import stats
 
 from harness import ControlSpace, PluginError, load_registry
 from harness.cli import main
-from harness.run_length import uses_exact
+from harness.engine.run_length import uses_exact
+from harness.engine.trial import run_trial
 from harness.scenario import ScenarioError, load_suite
 from harness.specs import CellSpec, Component, Target, TrialSpec
 from harness.store import ResultsStore
 from harness.testing import check_searcher
-from harness.trial import run_trial
 from plugins.heuristics.bowl_cosine import BowlCosine
 from plugins.searchers.grid_refinement import GridRefinement
 from plugins.searchers.random_search import RandomSearch
@@ -94,8 +94,8 @@ def test_grid_refinement_exact_run_lengths_equal_simulation_trial_by_trial(searc
 
 def test_grid_refinement_exact_on_a_table_equals_simulation():
     """Tabulated costs (evaluation = "table") give the marked set from the table."""
-    from harness.tables import Tables
-    from harness.trial import build_parts
+    from harness.engine.tables import Tables
+    from harness.engine.trial import build_parts
 
     tables = Tables(cache_dir=False)
     c = cell(2, 4, 6.0, ["global", 0.3], evaluation="table")
@@ -203,7 +203,7 @@ def test_who_gets_exact_run_lengths():
     space = ControlSpace(**big.space)
     grid = GRIDS[0]
     spec = TrialSpec(big, grid, 0, 1)
-    from harness.trial import build_parts
+    from harness.engine.trial import build_parts
 
     parts = build_parts(spec, REGISTRY)
     assert uses_exact(big, parts.searcher, space.n_config)  # 4913 > 1000

@@ -1,4 +1,4 @@
-"""harness.tables: table lookups equal direct evaluation; policy, keys and the caches."""
+"""harness.engine.tables: table lookups equal direct evaluation; policy, keys and the caches."""
 
 from __future__ import annotations
 
@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 
 from harness import load_registry
+from harness.engine.tables import Table, TableError, Tables, cache_root
+from harness.engine.trial import build_parts, run_trial
 from harness.executors import run_one
 from harness.registry.registry import PluginError
 from harness.scenario import ScenarioError, load_suite
-from harness.tables import Table, TableError, Tables, cache_root
-from harness.trial import build_parts, run_trial
 
 ROBOT = """
 [suite]

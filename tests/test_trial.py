@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 
 from harness import Component, ControlSpace, PluginError, Rollout, load_registry
+from harness.engine.trial import build_parts, run_trial
 from harness.executors import run_one
 from harness.specs import CellSpec, Target, TrialSpec
-from harness.trial import build_parts, run_trial
 
 
 @pytest.fixture(scope="module")
@@ -223,7 +223,7 @@ def test_a_searcher_exhausted_at_once(reg):
 
 @pytest.mark.parametrize("bytemap_limit", [0, 10**6])  # sorted codes, then one byte each
 def test_distinct_count_survives_many_merges(reg, monkeypatch, bytemap_limit):
-    import harness.distinct as distinct
+    import harness.engine.distinct as distinct
 
     monkeypatch.setattr(distinct, "MERGE_AT", 50)
     monkeypatch.setattr(distinct, "BYTEMAP_FLUSH", 50)

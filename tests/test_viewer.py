@@ -34,9 +34,9 @@ import numpy as np
 import pytest
 from browser import Browser, chromium_path
 
+from harness.engine.trial import run_trial
 from harness.recording import RecordingPolicy, TrialRecorder, spawn_viewer
 from harness.scenario import load_suite
-from harness.trial import run_trial
 
 ROOT = Path(__file__).resolve().parents[1]
 

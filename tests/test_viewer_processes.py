@@ -105,9 +105,9 @@ def kill_session(pid: int) -> None:
 
 @pytest.fixture(scope="module")
 def recording(registry, tmp_path_factory) -> Path:
+    from harness.engine.trial import run_trial
     from harness.recording import TrialRecorder
     from harness.scenario import load_suite
-    from harness.trial import run_trial
 
     tmp = tmp_path_factory.mktemp("procs")
     (tmp / "s.toml").write_text(textwrap.dedent(SUITE))

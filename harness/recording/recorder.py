@@ -1,4 +1,4 @@
-"""The trial recorder: a :class:`~harness.trial.TrialListener` that writes one trial to ``.rrd``.
+"""The trial recorder: a :class:`~harness.engine.loop.TrialListener` writing a trial to ``.rrd``.
 
 Per-cycle data is buffered raw and turned into columns per chunk of CHUNK_ROWS cycles, sent with
 ``send_columns`` (never one call per cycle). After ``max_cycles`` recorded cycles the per-cycle
@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from harness.engine.loop import TrialListener
 from harness.recording import blueprint
 from harness.recording.columns import CHUNK_ROWS, LIVE_FLUSH_S, Columns, Rows, send, strips_array
 from harness.recording.guard import DEFAULT_MAX_CYCLES, GuardedRecording
@@ -40,8 +41,8 @@ from harness.recording.style import (
     project,
     target_colour,
 )
+from harness.results import TrialResult
 from harness.specs import TrialSpec, canonical, path_stem
-from harness.trial import TrialListener, TrialResult
 
 #: Random configurations evaluated once per recording to fix the colour and height scales.
 PROBE_SIZE = 256

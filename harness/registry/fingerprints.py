@@ -31,9 +31,9 @@ from pathlib import Path
 #: :data:`NOT_RESULT_MODULES`) they make the harness's fingerprint in a development install:
 #: edit one, and trials run again (tests/test_result_code.py checks the shipped plugins).
 RESULT_ROOTS = (
-    "harness.trial",
-    "harness.tables",
-    "harness.closed_loop",
+    "harness.engine.trial",
+    "harness.engine.tables",
+    "harness.engine.drive",
     "harness.distance_field",
     "harness.arcs",
 )

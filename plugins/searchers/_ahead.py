@@ -1,7 +1,7 @@
 """What the climbers that compute ahead share (``lookahead``, harness/protocols.py).
 
 A climber whose moves depend on costs alone computes, when the trial's costs are data (a
-:class:`harness.evaluation.CostOracle`), the rows it would ask stepping through ask/tell, and
+:class:`harness.engine.evaluation.CostOracle`), the rows it would ask stepping through ask/tell, and
 returns many sweeps' rows per ask. :class:`Chunks` is the Python side every such climber
 needs: chunks that grow (:data:`FIRST_CHUNK` doubling to :data:`MAX_CHUNK`) and stop at the
 budget, restart points drawn a block ahead from the searcher's own generator in the stepwise
@@ -24,7 +24,7 @@ import functools
 import numba
 import numpy as np
 
-from harness.evaluation import CostOracle
+from harness import CostOracle
 from harness.space import ControlSpace
 
 #: rows in the first chunk an ``ask`` returns, doubled each ask up to :data:`MAX_CHUNK`: a

@@ -1,7 +1,7 @@
 """rrhc's climbs computed ahead, in compiled code: the rows its ask/tell would propose.
 
 Random-restart hill climbing decides every move from costs alone, so when the trial's costs
-are data (a table or separable terms: :class:`harness.evaluation.CostOracle`) the whole
+are data (a table or separable terms: :class:`harness.engine.evaluation.CostOracle`) the whole
 climb can be computed without a round through Python per neighbour sweep. :class:`Ahead`
 does that for :class:`plugins.searchers.rrhc.RandomRestartHillClimbing` (its
 ``lookahead``): each ``ask`` returns the rows of many consecutive sweeps, exactly the rows
@@ -27,7 +27,7 @@ from collections.abc import Callable
 import numba
 import numpy as np
 
-from harness.evaluation import CostOracle, flat_code, oracle_cost
+from harness import CostOracle, flat_code, oracle_cost
 from harness.space import ControlSpace, _full_offsets
 from plugins.searchers._ahead import (
     NOUT,

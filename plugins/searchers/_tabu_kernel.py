@@ -15,7 +15,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from harness.evaluation import CostOracle, oracle_cost
+from harness import CostOracle, oracle_cost
 from harness.space import ControlSpace, _full_offsets
 from plugins.searchers._ahead import NOUT, NSTARTS, SPOS, Chunks, get_row, put_row
 

@@ -4,8 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from harness import BaseSearcher, hookimpl
-from harness.evaluation import CostOracle
+from harness import BaseSearcher, CostOracle, hookimpl
 from plugins.searchers._ahead import full_fits
 from plugins.searchers._rrhc_kernel import Ahead
 
