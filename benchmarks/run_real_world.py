@@ -21,9 +21,9 @@ from pathlib import Path
 import numpy as np
 
 from harness import load_registry
-from harness.records import record, write_records
 from harness.results import TargetResult, TrialResult
 from harness.scenario import load_suite
+from harness.store.records import record, write_records
 from harness.suite import run_suite
 from harness.summary import format_table
 

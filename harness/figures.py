@@ -25,7 +25,7 @@ import numpy as np
 
 from harness.specs import path_stem
 from harness.stats import TargetStats, anytime, cycle_grid, per_config, runtime_ecdf
-from harness.store import StoredTrial
+from harness.store.database import StoredTrial
 
 SWEEP_FIGURES = {
     "space.ndim": ("fig3", "ndim"),

@@ -51,7 +51,7 @@ from harness.figures import (
 )
 from harness.specs import corridor_preset, resolution_label, resolution_name, world_label
 from harness.stats import REFERENCE, Speedup, TargetStats, is_drive
-from harness.store import ResultsStore, StoredTrial
+from harness.store.database import ResultsStore, StoredTrial
 from harness.summary import (
     K_text,
     coincidence_notes,

@@ -44,7 +44,7 @@ from harness.progress import SuiteProgress
 from harness.registry.registry import Registry
 from harness.results import TrialResult
 from harness.specs import CellSpec, Component, TrialSpec
-from harness.store import DEFAULT_DB, PlanEntry, ResultsStore, StoredTrial
+from harness.store.database import DEFAULT_DB, PlanEntry, ResultsStore, StoredTrial
 
 
 @dataclass
@@ -169,7 +169,7 @@ def run_suites(
 
     Args:
       suites: from :func:`harness.scenario.load_suite`, loaded with ``registry``.
-      store: an open :class:`~harness.store.ResultsStore`, or the path of one (created).
+      store: an open :class:`~harness.store.database.ResultsStore`, or the path of one (created).
       executor: ``"serial"``, ``"process"`` (a local pool, ``jobs`` workers, default one per
         core) or ``"dask"`` (``dask_scheduler``: an address, or ``"local"``).
       recording: a :class:`harness.recording.RecordingPolicy`, or None to record nothing.

@@ -34,7 +34,7 @@ def test_a_broken_pipe_that_is_not_stdout_is_not_swallowed(monkeypatch, capsys):
 
 
 def _empty_store(path):
-    from harness.store import ResultsStore
+    from harness.store.database import ResultsStore
 
     ResultsStore.open(path).close()  # what a run leaves when it stored nothing
 

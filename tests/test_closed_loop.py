@@ -30,7 +30,7 @@ from harness.executors import (
 from harness.registry.registry import load_registry
 from harness.scenario import ScenarioError, load_suite
 from harness.space import ControlSpace
-from harness.store import ResultsStore
+from harness.store.database import ResultsStore
 from plugins.heuristics.path_clearance import PathClearance
 from plugins.searchers.rrhc import RandomRestartHillClimbing
 from plugins.simulators.diff_drive import DiffDrive

@@ -12,7 +12,7 @@ from helpers import drive, serial_run, suite, write
 from harness.cli import main
 from harness.results import TrialResult
 from harness.stats import wilson_ci
-from harness.store import ResultsStore
+from harness.store.database import ResultsStore
 from harness.summary import format_table
 
 DRIVES = suite(
@@ -131,7 +131,7 @@ def test_a_failed_drive_is_counted_in_the_report_s_drive_table(tmp_path, outcome
     from harness.report import build_report
     from harness.results import TargetResult
     from harness.specs import CellSpec, Component, Target, TrialSpec
-    from harness.store import PlanEntry
+    from harness.store.database import PlanEntry
 
     cell = CellSpec(
         suite="cl", scenario="d", cell={},

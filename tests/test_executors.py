@@ -19,7 +19,7 @@ from harness.executors import (
     run_task,
 )
 from harness.scenario import load_suite
-from harness.store import ResultsStore
+from harness.store.database import ResultsStore
 
 SUITE = suite(
     "ex",

@@ -68,7 +68,7 @@ def test_export_to_a_reader_that_left_ends_quietly(stores):
 
 
 def test_csv_text_that_a_spreadsheet_would_run_is_neutralised(tmp_path):
-    from harness.records import FIELDS, write_records
+    from harness.store.records import FIELDS, write_records
 
     rec = dict.fromkeys(FIELDS)
     rec.update(scenario="=HYPERLINK(\"http://x\")", searcher="@sum", error="-boom", trial=3,

@@ -20,7 +20,7 @@ from helpers import bowl, serial_run, suite, write
 
 from harness.cli import main
 from harness.stats import runtime_ecdf, target_stats
-from harness.store import ResultsStore
+from harness.store.database import ResultsStore
 
 pytest.importorskip("cocoex")
 iohinspector = pytest.importorskip("iohinspector")

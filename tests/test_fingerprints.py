@@ -224,7 +224,9 @@ def test_the_harness_fingerprint_follows_its_result_code(tmp_path, monkeypatch):
         "harness.engine.tables",
         "harness.specs",
     } <= set(modules)
-    assert not {"harness.registry.registry", "harness.suite", "harness.store"} & set(modules)
+    assert not {"harness.registry.registry", "harness.suite", "harness.store.database"} & set(
+        modules
+    )
     copy = tmp_path / "space.py"
     copy.write_bytes(modules["harness.space"].read_bytes())
     real = fingerprints._module_file

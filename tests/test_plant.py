@@ -13,7 +13,7 @@ from harness.engine.drive import ClosedLoopError, parse_closed_loop, run_drive
 from harness.registry.registry import load_registry
 from harness.scenario import ScenarioError, load_suite
 from harness.space import ControlSpace
-from harness.store import ResultsStore
+from harness.store.database import ResultsStore
 from plugins.heuristics.path_clearance import PathClearance
 from plugins.simulators.diff_drive import DiffDrive
 

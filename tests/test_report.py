@@ -17,7 +17,7 @@ from harness.cli import main
 from harness.commands import run as run_command
 from harness.results import TargetResult, TrialResult
 from harness.specs import CellSpec, Component, Target, TrialSpec
-from harness.store import PlanEntry, ResultsStore
+from harness.store.database import PlanEntry, ResultsStore
 
 DIMS = bowl(
     "dims", targets="[0.0, 0.05]", budget=800, searchers=THREE, sweep='{ "space.ndim" = [1, 2] }'

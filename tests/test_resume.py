@@ -19,7 +19,7 @@ from helpers import NDIM_1_2, bowl, serial_run, stored_trials, suite
 from harness.cli import main
 from harness.registry.registry import load_registry
 from harness.scenario import ScenarioError, load_suite
-from harness.store import ResultsStore
+from harness.store.database import ResultsStore
 
 SLOW_PLUGIN = '''
 import os

@@ -23,7 +23,7 @@ from harness.engine.run_length import uses_exact
 from harness.engine.trial import run_trial
 from harness.scenario import ScenarioError, load_suite
 from harness.specs import CellSpec, Component, Target, TrialSpec
-from harness.store import ResultsStore
+from harness.store.database import ResultsStore
 from harness.testing import check_searcher
 from plugins.heuristics.bowl_cosine import BowlCosine
 from plugins.searchers.grid_refinement import GridRefinement

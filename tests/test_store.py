@@ -10,10 +10,10 @@ import pytest
 from helpers import bowl, drive, result, serial_run, suite
 
 from harness.cli import main
-from harness.records import record
 from harness.results import TargetResult, TrialResult
 from harness.specs import CellSpec, Component, Target, TrialSpec
-from harness.store import SCHEMA_VERSION, PlanEntry, ResultsStore, StoreError
+from harness.store.database import SCHEMA_VERSION, PlanEntry, ResultsStore, StoreError
+from harness.store.records import record
 
 SUITE = suite("st", 2, 5, bowl())
 
@@ -291,7 +291,7 @@ def test_a_newer_schema_is_refused_in_one_line_naming_the_file(tmp_path, capsys)
     with ResultsStore.open(db):
         pass
     con = sqlite3.connect(db)
-    from harness.store import SCHEMA_VERSION
+    from harness.store.database import SCHEMA_VERSION
 
     con.execute(
         "UPDATE meta SET value = ? WHERE key = 'schema_version'", (str(SCHEMA_VERSION + 1),)

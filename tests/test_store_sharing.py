@@ -15,7 +15,7 @@ from helpers import serial_run
 from test_resume import SLOW_SUITE, _cli, plugin_dir  # noqa: F401
 
 from harness.cli import main
-from harness.store import ResultsStore, StoreError
+from harness.store.database import ResultsStore, StoreError
 
 SMALL = """
 [suite]

@@ -11,7 +11,7 @@ from helpers import serial_run, write
 
 from harness.cli import main
 from harness.progress import SuiteProgress
-from harness.store import ResultsStore
+from harness.store.database import ResultsStore
 from harness.usertext import clip, md_escape
 
 SUITE = """

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from harness.store import DEFAULT_DB, ResultsStore, StoreError
+from harness.store.database import DEFAULT_DB, ResultsStore, StoreError
 
 
 def add_db_option(parser) -> None:

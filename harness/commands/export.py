@@ -1,6 +1,6 @@
 """``hillbench export``: the per-trial table from the results store, as CSV, JSON lines or
 Parquet, or the stored runs in the field's formats (``coco`` for cocopp, ``iohprofiler`` for
-IOHanalyzer and iohinspector: :mod:`harness.field_formats`).
+IOHanalyzer and iohinspector: :mod:`harness.store.field_formats`).
 
 ``--out DIR`` is a directory, as for ``run`` and ``report``: the table goes to
 ``DIR/trials.FORMAT`` (default: beside the database), a field format to ``DIR/coco/`` or
@@ -19,9 +19,9 @@ from pathlib import Path
 
 from harness.commands import add_db_option, nothing_stored
 from harness.errors import HillbenchError
-from harness.field_formats import FIELD_FORMATS, write_field_format
-from harness.records import FORMATS, record, write_records
-from harness.store import ResultsStore
+from harness.store.database import ResultsStore
+from harness.store.field_formats import FIELD_FORMATS, write_field_format
+from harness.store.records import FORMATS, record, write_records
 
 
 def add_parser(sub) -> None:

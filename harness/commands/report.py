@@ -6,7 +6,7 @@ from pathlib import Path
 
 from harness.commands import add_db_option, nothing_stored
 from harness.errors import HillbenchError
-from harness.store import ResultsStore
+from harness.store.database import ResultsStore
 
 
 def add_parser(sub) -> None:

@@ -32,11 +32,11 @@ from harness.estimate import (
 from harness.executors import EXECUTORS, NO_ISOLATION
 from harness.pool import STOP, TrialTimedOut, WorkerDied, request_stop, run_isolated
 from harness.progress import SuiteProgress, process_start
-from harness.records import record, write_records
 from harness.registry.registry import load_registry
 from harness.scenario import ScenarioError, load_suite
 from harness.specs import cell_label
-from harness.store import DEFAULT_DIR, ResultsStore
+from harness.store.database import DEFAULT_DIR, ResultsStore
+from harness.store.records import record, write_records
 from harness.suite import SuiteRun, run_suites
 from harness.summary import format_table
 

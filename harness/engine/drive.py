@@ -37,7 +37,7 @@ The drive's :class:`~harness.engine.trial.TrialResult`: ``cycles`` is the drive'
 total cycles) when the robot passes the finish and censored otherwise, ``best_cost`` is the
 mean per-step regret (the mean best cost when no step could be tabulated), and ``drive``
 holds the per-drive metrics and every step (:func:`drive_record`; stored by
-harness/drive_store.py).
+harness/store/drives.py).
 """
 
 from __future__ import annotations

@@ -27,10 +27,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from harness import drive_store
 from harness.errors import HillbenchError
 from harness.results import TargetResult, TrialResult
 from harness.specs import TrialSpec, cell_label, options_label
+from harness.store import drives as drive_store
 
 #: 1: runs, run_trials, trials, targets (and, from the first closed-loop code on, drives and
 #: drive_steps already); 2: drives and drive_steps always; 3: trials.run_length; 4: runs.pid,
