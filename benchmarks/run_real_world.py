@@ -21,11 +21,11 @@ from pathlib import Path
 import numpy as np
 
 from harness import load_registry
+from harness.report.text import format_table
 from harness.results import TargetResult, TrialResult
 from harness.scenario import load_suite
 from harness.store.records import record, write_records
 from harness.suite import run_suite
-from harness.summary import format_table
 
 SCENARIO = Path(__file__).resolve().parent.parent / "scenarios" / "paper-real-world.toml"
 

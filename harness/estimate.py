@@ -386,7 +386,7 @@ def _two_factor(known: dict[GroupKey, GroupEstimate], key: GroupKey, value) -> f
 
 
 def _computed(spec: TrialSpec, registry: Registry) -> bool:
-    """Whether the trial's run length is computed, not simulated (harness/run_length.py): its
+    """Whether the trial's run length is computed, not simulated (harness/engine/run_length.py): its
     cost does not grow with its budget, so its pilot is the whole trial."""
     from harness.space import ControlSpace
 

@@ -103,7 +103,7 @@ def make_tasks(
     The searchers of one cell and trial index stay in one task when they may share a cost
     table (``shares_table``, e.g. :func:`harness.engine.tables.table_predicate`); closed-loop drives
     on the same world instance (every searcher and cell of a trial index) stay in one task,
-    so the worker builds the corridor once (harness/closed_loop.py keeps it); other trials
+    so the worker builds the corridor once (harness/engine/drive.py keeps it); other trials
     are independent units. Units are packed in suite order until a task holds its share of
     the work or ``max_items`` trials, so a heavy trial is a task of its own (its result is
     stored, and the progress moves, as soon as it is done) and light ones travel in bulk.

@@ -58,12 +58,12 @@ class Searcher(Protocol):
     then calls nothing more. ``pop_events()`` returns and clears the events emitted since
     the last call; the harness calls it after every ``ask`` and every ``tell``.
 
-    Optional warm start (closed-loop drives, harness/closed_loop.py): ``warm(plan)`` is called
+    Optional warm start (closed-loop drives, harness/engine/drive.py): ``warm(plan)`` is called
     before the first ``ask`` of every control step but the first, with the previous step's
     best configuration shifted by the segments the robot executed (int64 ``(ndim,)``; the
     freed last entries repeat the old last one). A searcher may start from it or ignore it.
 
-    Optional lookahead (harness/trial.py's ``SearchLoop``): ``lookahead(oracle, budget)`` is
+    Optional lookahead (harness/engine/trial.py's ``SearchLoop``): ``lookahead(oracle, budget)`` is
     called once before the first ``ask`` (after ``warm``) when the costs come without
     simulating (a table or separable terms) and nothing records the trial. ``oracle`` is a
     ``harness.engine.evaluation.CostOracle`` (the cost of any configuration, as the trial loop
@@ -114,7 +114,7 @@ class Simulator(Protocol):
 
     Optional: ``scene() -> harness.scene.Scene``, what a recording draws for it (a start pose).
 
-    Closed-loop drives (harness/closed_loop.py) also need ``start``, the pose every rollout
+    Closed-loop drives (harness/engine/drive.py) also need ``start``, the pose every rollout
     begins from (a tuple of floats the harness stores but never reads inside), and
     ``advance(control, segments) -> Rollout``: drive the first ``segments`` entries of one
     physical control ``(ndim,)`` from ``start``, make the pose reached the new ``start``, and

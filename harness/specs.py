@@ -187,11 +187,11 @@ class CellSpec:
     stop: str = "targets"
     evaluation: str = "auto"
     table_limit: int = 2_000_000
-    closed_loop: dict[str, Any] | None = None  # receding-horizon drives (harness/closed_loop.py)
+    closed_loop: dict[str, Any] | None = None  # receding-horizon drives (harness/engine/drive.py)
     # seconds a trial may run before its worker is stopped (not in the identity: it decides
     # whether a trial fails, not its numbers)
     trial_timeout: float | None = None
-    # "simulate", "exact" or "auto" (exact when n_config > exact_above): harness/run_length.py.
+    # "simulate", "exact" or "auto" (exact when n_config > exact_above): engine/run_length.py.
     # Not in describe(): a trial's identity says whether *it* is computed (Registry.trial_code)
     run_length: str = "simulate"
     exact_above: int = 0
@@ -217,7 +217,7 @@ class CellSpec:
 
     def exact_for(self, searcher: object, n_config: int) -> bool:
         """Whether a trial by ``searcher`` (the object or its class) gets an exact run length
-        (harness/run_length.py): the one place it is decided, for the trial and its identity.
+        (harness/engine/run_length.py): the one place it is decided, for the trial and its identity.
         ``"exact"``: whenever the searcher offers ``exact_visits``; ``"auto"``: when the space
         has more than ``exact_above`` configurations too. Never for ``stop = "budget"``."""
         if self.stop != "targets" or not callable(getattr(searcher, "exact_visits", None)):

@@ -1,5 +1,5 @@
 """Closed-loop MPC drives: the robot drives the corridor step by step, each step scored
-against its exact optimum (harness/closed_loop.py)."""
+against its exact optimum (harness/engine/drive.py)."""
 
 from __future__ import annotations
 
@@ -250,7 +250,7 @@ def test_drives_are_stored_exported_and_loaded_whole(tmp_path, registry, capsys)
     n_steps = con.execute("SELECT COUNT(*) FROM drive_steps").fetchone()[0]
     con.close()
     assert n_steps == sum(r.drive["steps"] for r in fresh.values())
-    from harness.summary import format_table
+    from harness.report.text import format_table
 
     printed = format_table(list(fresh.values()))  # what `hillbench run` prints for drives
     assert "reached the end" in printed and "mean/n_config" not in printed
@@ -375,7 +375,7 @@ def test_a_closed_loop_cell_takes_no_budget(tmp_path, registry):
 def test_the_report_has_the_closed_loop_trade_off(tmp_path, registry):
     from scipy.stats import binomtest
 
-    from harness.report import build_report
+    from harness.report.document import build_report
 
     path = write_suite(tmp_path / "s.toml", TRIALS="3", CPS="20", SEARCHERS='["rrhc", "random"]')
     text = path.read_text().replace(

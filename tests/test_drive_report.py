@@ -1,5 +1,5 @@
-"""The closed-loop tables: one engine (harness/stats.py) and one set of texts
-(harness/summary.py) for the terminal and the report."""
+"""The closed-loop tables: one engine (harness/report/stats.py) and one set of texts
+(harness/report/text.py) for the terminal and the report."""
 
 from __future__ import annotations
 
@@ -10,10 +10,10 @@ import pytest
 from helpers import drive, serial_run, suite, write
 
 from harness.cli import main
+from harness.report.stats import wilson_ci
+from harness.report.text import format_table
 from harness.results import TrialResult
-from harness.stats import wilson_ci
 from harness.store.database import ResultsStore
-from harness.summary import format_table
 
 DRIVES = suite(
     "cl",
@@ -51,7 +51,7 @@ def _result(drive: dict | None, trial: int, error: str | None = None) -> TrialRe
 
 
 def test_drive_statistics_come_from_the_one_engine():
-    from harness.stats import drive_stats
+    from harness.report.stats import drive_stats
 
     results = [
         _result(_drive(True, 3.2, [0.0, 0.5]), 0),  # past the finish: progress counts as 1
@@ -83,7 +83,7 @@ def drives_run(tmp_path_factory):
 
 
 def test_the_terminal_and_the_report_print_the_same_digits(drives_run):
-    from harness.report import build_report
+    from harness.report.document import build_report
 
     tmp, db = drives_run
     with ResultsStore.open(db, create=False) as store:
@@ -128,7 +128,7 @@ def test_a_failed_drive_is_counted_in_the_report_s_drive_table(tmp_path, outcome
     mixed into the open-loop statistics, even when every drive of the cell failed."""
     from helpers import result
 
-    from harness.report import build_report
+    from harness.report.document import build_report
     from harness.results import TargetResult
     from harness.specs import CellSpec, Component, Target, TrialSpec
     from harness.store.database import PlanEntry
@@ -180,8 +180,8 @@ def test_a_failed_drive_is_counted_in_the_report_s_drive_table(tmp_path, outcome
 
 
 def test_one_trade_off_curve_per_searcher_and_setting(drives_run, tmp_path):
-    from harness.drive_report import tradeoff_curves
-    from harness.stats import drive_stats
+    from harness.report.drives import tradeoff_curves
+    from harness.report.stats import drive_stats
 
     _, db = drives_run
     with ResultsStore.open(db, create=False) as store:
@@ -213,7 +213,7 @@ def test_one_trade_off_curve_per_searcher_and_setting(drives_run, tmp_path):
 
 
 def test_budgets_a_decade_apart_are_a_gap_in_the_curve():
-    from harness.drive_report import _stretches
+    from harness.report.drives import _stretches
 
     x = np.array([10, 30, 100, 300, 1000, 1185921], dtype=float)  # closed-loop.toml's
     assert _stretches(x) == [slice(0, 5), slice(5, 6)]

@@ -4,7 +4,7 @@ A small BBOB suite (3 functions x 2 dimensions x 3 searchers x 8 trials, budgets
 that some runs are censored) is run, exported in both formats, and loaded with cocopp (its
 ``DataSet.detERT`` and ``detEvals``) and iohinspector (``DataManager``, fixed-target running
 times per run, ``aggregate_running_time``'s ERT and success count, ``get_data_ecdf``). Their
-numbers must equal :mod:`harness.stats` on the same stored trials: ERT to relative 1e-9,
+numbers must equal :mod:`harness.report.stats` on the same stored trials: ERT to relative 1e-9,
 success counts and running times exactly.
 """
 
@@ -19,7 +19,7 @@ import pytest
 from helpers import bowl, serial_run, suite, write
 
 from harness.cli import main
-from harness.stats import runtime_ecdf, target_stats
+from harness.report.stats import runtime_ecdf, target_stats
 from harness.store.database import ResultsStore
 
 pytest.importorskip("cocoex")

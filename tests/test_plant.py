@@ -1,4 +1,4 @@
-"""Plan on one model, drive another: ``closed_loop.plant`` (harness/closed_loop.py)."""
+"""Plan on one model, drive another: ``closed_loop.plant`` (harness/engine/drive.py)."""
 
 from __future__ import annotations
 

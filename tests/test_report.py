@@ -248,7 +248,7 @@ def _store(db: Path, suite: str, cases: list[tuple[str, int, dict[str, tuple]]],
 
 
 def _report(tmp_path, cases, build=None, **kw):
-    from harness.report import build_report
+    from harness.report.document import build_report
 
     tmp_path.mkdir(parents=True, exist_ok=True)
     db = tmp_path / "r.sqlite"
@@ -297,7 +297,7 @@ def test_a_searcher_with_no_success_stays_in_the_ecdf_legend(tmp_path):
 
 
 def test_table_and_report_print_the_same_digits(tmp_path):
-    from harness.summary import format_table
+    from harness.report.text import format_table
 
     rng = np.random.default_rng(7)
     cases = [
@@ -308,7 +308,7 @@ def test_table_and_report_print_the_same_digits(tmp_path):
     _, md = _report(tmp_path, cases)
     with ResultsStore.open(tmp_path / "r.sqlite") as store:
         table = format_table(store.load_latest())
-    from harness.summary import ert_text, mean_text, per_config_text, table_rows
+    from harness.report.text import ert_text, mean_text, per_config_text, table_rows
 
     with ResultsStore.open(tmp_path / "r.sqlite") as store:
         rows, _ = table_rows(store.load_latest())
@@ -319,7 +319,7 @@ def test_table_and_report_print_the_same_digits(tmp_path):
 
 
 def test_a_section_can_be_appended(tmp_path):
-    from harness.report import SECTIONS
+    from harness.report.document import SECTIONS
 
     def closed_loop(ctx, doc):
         doc.h(2, "Closed loop")
@@ -383,7 +383,7 @@ def test_recording_sizes_are_labelled_in_binary_units():
 
 
 def test_the_report_explains_each_suite_and_scenario_and_the_papers_claims(filled):
-    from harness.report import build_report
+    from harness.report.document import build_report
 
     tmp, db = filled
     with ResultsStore.open(db) as store:

@@ -1,4 +1,4 @@
-"""Exact run lengths (harness/run_length.py) held to simulation wherever both fit.
+"""Exact run lengths (harness/engine/run_length.py) held to simulation wherever both fit.
 
 Grid refinement's run is a fixed order, so its exact run length must equal the simulated one
 trial by trial; random search's is drawn from the first-hit law, so the two must agree in

@@ -8,9 +8,7 @@ import numpy as np
 import pytest
 
 from harness.executors import run_one
-from harness.results import TargetResult, TrialResult
-from harness.specs import CellSpec, Component, Target, TrialSpec
-from harness.stats import (
+from harness.report.stats import (
     anytime,
     best_so_far,
     bootstrap_ci,
@@ -24,6 +22,8 @@ from harness.stats import (
     target_stats,
     wilson_ci,
 )
+from harness.results import TargetResult, TrialResult
+from harness.specs import CellSpec, Component, Target, TrialSpec
 from harness.suite import Suite
 
 

@@ -1,4 +1,4 @@
-"""The run table: a formatter over harness/stats.py, its numbers, censoring and coincident targets."""
+"""The run table: a formatter over harness/report/stats.py, its numbers, censoring and coincident targets."""
 
 from __future__ import annotations
 
@@ -6,9 +6,9 @@ import math
 
 import pytest
 
+from harness.report.stats import target_stats
+from harness.report.text import fmt, fmt_log10, format_table, table_rows
 from harness.results import TargetResult, TrialResult
-from harness.stats import target_stats
-from harness.summary import fmt, fmt_log10, format_table, table_rows
 
 
 def result(

@@ -29,7 +29,7 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
-    from harness.report import build_report
+    from harness.report.document import build_report
 
     with ResultsStore.open(args.db, create=False) as store:
         if not store.has_latest(args.suite or None):  # trials, not plans, as export asks

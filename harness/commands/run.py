@@ -33,12 +33,12 @@ from harness.executors import EXECUTORS, NO_ISOLATION
 from harness.pool import STOP, TrialTimedOut, WorkerDied, request_stop, run_isolated
 from harness.progress import SuiteProgress, process_start
 from harness.registry.registry import load_registry
+from harness.report.text import format_table
 from harness.scenario import ScenarioError, load_suite
 from harness.specs import cell_label
 from harness.store.database import DEFAULT_DIR, ResultsStore
 from harness.store.records import record, write_records
 from harness.suite import SuiteRun, run_suites
-from harness.summary import format_table
 
 DEFAULT_SCENARIO = Path(__file__).resolve().parents[2] / "scenarios" / "quick.toml"
 DEFAULT_RECORDINGS = Path("recordings")
@@ -184,7 +184,7 @@ def run(args) -> int:
         report_paths = None
         t_report = time.monotonic()
         if not args.no_report:
-            from harness.report import build_report
+            from harness.report.document import build_report
 
             try:
                 report_paths = build_report(store, out_dir, suites=[s.name for s in suites])

@@ -74,7 +74,7 @@ class BowlCosine:
         """The configurations costing at most ``threshold`` (and perhaps a few more, within
         rounding: the harness keeps those its own costs put at most the threshold),
         ``(K, ndim)`` grid indices in no order, or None past ``limit`` (exact run lengths use
-        them: harness/run_length.py)."""
+        them: harness/engine/run_length.py)."""
         return tuples_at_most(self._terms, self._orders, threshold, limit)
 
     def scene(self):

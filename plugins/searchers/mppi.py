@@ -28,7 +28,7 @@ drives it); MPPI's own answer would be the nominal.
 
 Warm start: ``warm(plan)`` (closed loop) makes the shifted previous plan the first nominal:
 MPPI's receding-horizon shift (pytorch_mppi rolls the sequence left and fills the end with
-``u_init``; hillbench's shift repeats the last entry, see harness/closed_loop.py). Without
+``u_init``; hillbench's shift repeats the last entry, see harness/engine/drive.py). Without
 it the first nominal is the centre of the grid (straight ahead for the robot: pytorch_mppi's
 zero ``u_init``) or, with ``init = "random"``, a uniformly random configuration.
 """

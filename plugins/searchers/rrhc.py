@@ -23,7 +23,7 @@ class RandomRestartHillClimbing(BaseSearcher):
         already evaluated and reuses their costs (needs a flat index that fits int64).
       warm_start: false (the paper: every climb starts at random); true makes the first
         climb of a closed-loop control step start at the plan given by ``warm(plan)``
-        (the previous step's best plan, shifted; see harness/closed_loop.py) instead.
+        (the previous step's best plan, shifted; see harness/engine/drive.py) instead.
 
     Batches: a restart asks for the new point together with its neighbours (the next
     thing the climb would evaluate anyway, so cycle counts are unchanged); each later

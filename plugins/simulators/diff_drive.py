@@ -51,7 +51,7 @@ class DiffDrive:
         module docstring for why 5 mm (no 1 cm stretch is skipped).
 
     The start pose is ``world.start`` (x, y, heading), or (0, 0, 0) with no world; the
-    closed loop (harness/closed_loop.py) moves it with :meth:`advance`, so every rollout
+    closed loop (harness/engine/drive.py) moves it with :meth:`advance`, so every rollout
     after that starts from the robot's current pose.
     Rollout: ``positions`` (b, m, 2), ``headings`` (b, m), ``travel`` (m,) with
     m = 1 + ndim * ceil(segment_length / spacing); point 0 is the start.

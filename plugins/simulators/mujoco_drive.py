@@ -4,7 +4,7 @@ The same control as ``diff-drive``: ``ndim`` curvatures in rad/m, each held for
 ``segment_length`` metres. Why curvatures and not wheel speeds: every heuristic, world,
 scenario and searcher of the paper's robot then works unchanged, the grid means the same
 thing on both robots, and a plan found on one model can be driven on the other (the closed
-loop's ``plant``, harness/closed_loop.py), which is the comparison this plugin exists for.
+loop's ``plant``, harness/engine/drive.py), which is the comparison this plugin exists for.
 A curvature k is turned into wheel-speed set points at the commanded speed v,
 
     omega_left = v (1 - k track / 2) / r,   omega_right = v (1 + k track / 2) / r,
@@ -25,7 +25,7 @@ velocities, actuator state), not from a pose. The first start is the robot drivi
 at speed v, settled (:func:`_cruise`: 2 s ramped up from rest, then placed at the world's
 start pose), so no plan pays for accelerating from rest; the closed loop's ``advance`` keeps
 the whole state, velocities included. Setting ``start`` to a pose (x, y, heading) places the
-cruising robot there (what a plant does to its planning model: see harness/closed_loop.py).
+cruising robot there (what a plant does to its planning model: see harness/engine/drive.py).
 
 Rollouts: batched through ``mujoco.rollout.rollout`` from the current state, single-threaded
 (the suite runs one worker per core), in chunks of 512 rows (its state output is 18 floats

@@ -206,7 +206,7 @@ class PerlinCorridor:
         check_size("resolution", resolution, cells, "raise resolution (the raster's spacing, m)")
         self._field: DistanceField | None = None
         self._tree = None
-        # the closed loop's finish line (harness/closed_loop.py): None when no corridor is left
+        # the closed loop's finish line (harness/engine/drive.py): None when no corridor is left
         q = self.params
         finish = q["length"] - q["lead_in"] - q["run_out"]
         self.end: float | None = finish if finish > 0 else None

@@ -14,8 +14,8 @@ others. In order:
 - per suite, a headline (what was compared, the main result with its interval), then per
   scenario what it is (landscape or world, f, ndim, ndiv, budget, targets, K), the paper's claim
   beside the measured speed-ups where the scenario is one of its systematic sweeps, the table of
-  statistics (``harness/summary.py`` texts: the same digits as the terminal) and its figures
-  (``harness/figures.py``);
+  statistics (``harness/report/text.py`` texts: the same digits as the terminal) and its figures
+  (``harness/report/figures.py``);
 - best cost against cycles for ``stop = "budget"`` cells (the paper's Fig. 7 and 8);
 - the paper's real-world numbers (its section 4) beside the measured ones, for robot cells
   matching them (world preset wide/thin, ndim 4, ndiv 3 or 5), every rrhc variant its own row;
@@ -39,8 +39,8 @@ from typing import Any
 
 import numpy as np
 
-from harness import drive_report
-from harness.figures import (
+from harness.report import drives as drive_report
+from harness.report.figures import (
     ECDF_CELLS,
     FIGURE_PREFIXES,
     SWEEP_FIGURES,
@@ -49,10 +49,8 @@ from harness.figures import (
     ecdf_figure,
     sweep_figure,
 )
-from harness.specs import corridor_preset, resolution_label, resolution_name, world_label
-from harness.stats import REFERENCE, Speedup, TargetStats, is_drive
-from harness.store.database import ResultsStore, StoredTrial
-from harness.summary import (
+from harness.report.stats import REFERENCE, Speedup, TargetStats, is_drive
+from harness.report.text import (
     K_text,
     coincidence_notes,
     ert_text,
@@ -67,6 +65,8 @@ from harness.summary import (
     table_rows,
     target_text,
 )
+from harness.specs import corridor_preset, resolution_label, resolution_name, world_label
+from harness.store.database import ResultsStore, StoredTrial
 from harness.usertext import md_escape
 
 PAPER_SEARCHERS = ("rrhc", "grid-refinement", "random")
@@ -403,7 +403,7 @@ def anytime_section(ctx: ReportContext, doc: Doc) -> None:
 
 
 def drive_section(ctx: ReportContext, doc: Doc) -> None:
-    """Closed-loop drives (``harness/drive_report.py``)."""
+    """Closed-loop drives (``harness/report/drives.py``)."""
     drive_report.add_section(doc, ctx.figs, ctx.drives)
 
 
@@ -1015,7 +1015,15 @@ def build_report(
 #: beside report.md: what the report was drawn from, so an unchanged one is not redrawn
 REPORT_STAMP = ".report-key.json"
 #: the modules whose code shapes the report (their source is part of its key)
-_REPORT_MODULES = ("report", "figures", "summary", "stats", "drive_report", "specs", "store")
+_REPORT_MODULES = (
+    "report.document",
+    "report.figures",
+    "report.text",
+    "report.stats",
+    "report.drives",
+    "specs",
+    "store.database",
+)
 
 
 def _report_key(store: ResultsStore, suites: list[str] | None, roots: list[Path]) -> str:
