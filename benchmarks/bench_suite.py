@@ -19,10 +19,16 @@ import os
 import threading
 import time
 
-from harness.executors import DaskExecutor, ProcessExecutor, WorkerConfig, WorkItem, make_tasks
 from harness.registry.registry import load_registry
 from harness.specs import CellSpec, Component, Target
-from harness.suite import Suite
+from harness.suite.executors import (
+    DaskExecutor,
+    ProcessExecutor,
+    WorkerConfig,
+    WorkItem,
+    make_tasks,
+)
+from harness.suite.run import Suite
 
 
 def _suite(trials: int) -> Suite:

@@ -25,7 +25,7 @@ from harness.report.text import format_table
 from harness.results import TargetResult, TrialResult
 from harness.scenario import load_suite
 from harness.store.records import record, write_records
-from harness.suite import run_suite
+from harness.suite.run import run_suite
 
 SCENARIO = Path(__file__).resolve().parent.parent / "scenarios" / "paper-real-world.toml"
 

@@ -27,7 +27,7 @@ from harness.registry.registry import Registry, load_registry
 from harness.results import TrialResult
 from harness.scenario import load_suite
 from harness.specs import CellSpec, Component, TrialSpec
-from harness.suite import Suite
+from harness.suite.run import Suite
 
 
 class Session:

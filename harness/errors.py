@@ -56,7 +56,7 @@ class Interrupted(HillbenchError):
 class ExecutorError(HillbenchError):
     """An executor could not start or a worker could not set up; the message says how to fix it.
 
-    Raised by :mod:`harness.executors` and by the process pool below it (:mod:`harness.pool`)."""
+    Raised by :mod:`harness.suite.executors` and its process pool (:mod:`harness.suite.pool`)."""
 
 
 def raised_at(err: BaseException) -> str:

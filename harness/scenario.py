@@ -25,8 +25,7 @@ from harness.engine.trial import build_parts
 from harness.errors import HillbenchError
 from harness.registry.registry import PluginError, Registry, build, check_options
 from harness.space import ControlSpace
-from harness.specs import DEFAULT_TOL, CellSpec, Component, Target, TrialSpec
-from harness.suite import Suite
+from harness.specs import DEFAULT_TOL, CellSpec, Component, Suite, Target, TrialSpec
 from harness.usertext import clip, control_characters
 
 SUITE_KEYS = {"name", "trials", "seed", "description"}

@@ -6,6 +6,7 @@ import hashlib
 import json
 import re
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -289,3 +290,24 @@ class TrialSpec:
             },
             24,
         )
+
+
+@dataclass
+class Suite:
+    """A scenario file, validated: its cells, each with its searchers and number of trials."""
+
+    path: Path
+    name: str
+    trials: int
+    seed: int
+    cells: list[tuple[CellSpec, list[Component], int]] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)  # what validation adjusted, with its line
+
+    def trial_specs(self) -> list[TrialSpec]:
+        """Every trial of the suite: cells × searchers × trial indices."""
+        out = []
+        for cell, searchers, trials in self.cells:
+            for searcher in searchers:
+                for k in range(trials):
+                    out.append(TrialSpec(cell, searcher, k, self.seed))
+        return out

@@ -8,7 +8,7 @@ from helpers import bowl, suite
 
 from harness import Rollout
 from harness.api import Session
-from harness.suite import run_suite
+from harness.suite.run import run_suite
 
 QUICK = Path(__file__).parents[1] / "scenarios" / "quick.toml"
 

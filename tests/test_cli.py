@@ -45,7 +45,7 @@ def _planned_not_run(path):
 
     from harness.registry.registry import load_registry
     from harness.scenario import load_suite
-    from harness.suite import run_suite
+    from harness.suite.run import run_suite
 
     scen = path.parent / "s.toml"
     scen.write_text(suite("s", 2, 1, bowl("b", f=2, budget=100)))

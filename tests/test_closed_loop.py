@@ -20,17 +20,17 @@ from helpers import serial_run, stored_trials
 
 from harness.cli import main
 from harness.engine.drive import run_drive, shifted_plan
-from harness.executors import (
+from harness.registry.registry import load_registry
+from harness.scenario import ScenarioError, load_suite
+from harness.space import ControlSpace
+from harness.store.database import ResultsStore
+from harness.suite.executors import (
     ProcessExecutor,
     SerialExecutor,
     WorkerConfig,
     WorkItem,
     make_tasks,
 )
-from harness.registry.registry import load_registry
-from harness.scenario import ScenarioError, load_suite
-from harness.space import ControlSpace
-from harness.store.database import ResultsStore
 from plugins.heuristics.path_clearance import PathClearance
 from plugins.searchers.rrhc import RandomRestartHillClimbing
 from plugins.simulators.diff_drive import DiffDrive

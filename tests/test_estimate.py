@@ -7,11 +7,13 @@ import re
 
 import pytest
 
-import harness.estimate as estimate_module
+import harness.suite.estimate as estimate_module
 from harness import Component, load_registry
 from harness.cli import main
 from harness.engine.trial import run_trial
-from harness.estimate import (
+from harness.results import TrialResult
+from harness.specs import CellSpec, Target, TrialSpec
+from harness.suite.estimate import (
     EstimateCache,
     GroupEstimate,
     WorkModel,
@@ -20,9 +22,7 @@ from harness.estimate import (
     load_note,
     summarize,
 )
-from harness.progress import SuiteProgress
-from harness.results import TrialResult
-from harness.specs import CellSpec, Target, TrialSpec
+from harness.suite.progress import SuiteProgress
 
 
 @pytest.fixture(scope="module")

@@ -8,9 +8,11 @@ import textwrap
 import pytest
 from helpers import NDIM_2_3, THREE, bowl, suite
 
-from harness import executors
 from harness.cli import main
-from harness.executors import (
+from harness.scenario import load_suite
+from harness.store.database import ResultsStore
+from harness.suite import executors
+from harness.suite.executors import (
     ProcessExecutor,
     SerialExecutor,
     WorkerConfig,
@@ -18,8 +20,6 @@ from harness.executors import (
     make_tasks,
     run_task,
 )
-from harness.scenario import load_suite
-from harness.store.database import ResultsStore
 
 SUITE = suite(
     "ex",
@@ -110,7 +110,7 @@ def test_serial_process_and_dask_give_identical_trials(suite_file, registry):
     pool = _numbers(_run_all(ProcessExecutor(2), make_tasks(items, 2), config))
     assert pool == serial
     pytest.importorskip("distributed")
-    from harness.executors import DaskExecutor
+    from harness.suite.executors import DaskExecutor
 
     dask = _numbers(_run_all(DaskExecutor("local", 2), make_tasks(items, 2, per_worker=3), config))
     assert dask == serial
@@ -197,7 +197,7 @@ def test_process_workers_see_the_drivers_plugins(how, tmp_path, monkeypatch, cap
 def test_plain_progress_lines_when_not_on_a_terminal():
     import io
 
-    from harness.progress import SuiteProgress
+    from harness.suite.progress import SuiteProgress
 
     out = io.StringIO()  # not a terminal: plain lines, never a redrawn bar
     p = SuiteProgress("auto", stream=out, plain_every=3600)

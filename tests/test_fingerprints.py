@@ -224,7 +224,7 @@ def test_the_harness_fingerprint_follows_its_result_code(tmp_path, monkeypatch):
         "harness.engine.tables",
         "harness.specs",
     } <= set(modules)
-    assert not {"harness.registry.registry", "harness.suite", "harness.store.database"} & set(
+    assert not {"harness.registry.registry", "harness.suite.run", "harness.store.database"} & set(
         modules
     )
     copy = tmp_path / "space.py"

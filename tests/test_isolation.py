@@ -15,7 +15,7 @@ import pytest
 from helpers import serial_run
 
 from harness.cli import main
-from harness.pool import death_reason
+from harness.suite.pool import death_reason
 
 FAULTS = '''
 import ctypes

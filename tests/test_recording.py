@@ -208,7 +208,7 @@ def test_modes_and_paths(registry, tmp_path):
 
 def test_importing_the_harness_does_not_import_rerun():
     code = (
-        "import sys, harness.engine.trial, harness.suite, harness.recording\n"
+        "import sys, harness.engine.trial, harness.suite.run, harness.recording\n"
         "from harness.recording import RecordingPolicy\n"
         "p = RecordingPolicy('none')\n"
         "assert 'rerun' not in sys.modules, 'rerun imported'\n"

@@ -7,7 +7,6 @@ import math
 import numpy as np
 import pytest
 
-from harness.executors import run_one
 from harness.report.stats import (
     anytime,
     best_so_far,
@@ -24,7 +23,8 @@ from harness.report.stats import (
 )
 from harness.results import TargetResult, TrialResult
 from harness.specs import CellSpec, Component, Target, TrialSpec
-from harness.suite import Suite
+from harness.suite.executors import run_one
+from harness.suite.run import Suite
 
 
 def _result(

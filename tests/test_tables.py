@@ -13,9 +13,9 @@ import pytest
 from harness import load_registry
 from harness.engine.tables import Table, TableError, Tables, cache_root
 from harness.engine.trial import build_parts, run_trial
-from harness.executors import run_one
 from harness.registry.registry import PluginError
 from harness.scenario import ScenarioError, load_suite
+from harness.suite.executors import run_one
 
 ROBOT = """
 [suite]

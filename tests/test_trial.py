@@ -6,8 +6,8 @@ import pytest
 
 from harness import Component, ControlSpace, PluginError, Rollout, load_registry
 from harness.engine.trial import build_parts, run_trial
-from harness.executors import run_one
 from harness.specs import CellSpec, Target, TrialSpec
+from harness.suite.executors import run_one
 
 
 @pytest.fixture(scope="module")

@@ -10,8 +10,8 @@ import textwrap
 from helpers import serial_run, write
 
 from harness.cli import main
-from harness.progress import SuiteProgress
 from harness.store.database import ResultsStore
+from harness.suite.progress import SuiteProgress
 from harness.usertext import clip, md_escape
 
 SUITE = """

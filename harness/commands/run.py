@@ -1,7 +1,7 @@
 """``hillbench run [FILE...]``: run scenario suites into the results store, then report.
 
 With no file it runs ``scenarios/quick.toml``: the README's first command. The running
-itself is :func:`harness.suite.run_suites` (the Python entry point does exactly this); this
+itself is :func:`harness.suite.run.run_suites` (the Python entry point does exactly this); this
 module reads the flags, shows progress, prints the tables and writes the report.
 """
 
@@ -15,7 +15,13 @@ from pathlib import Path
 from harness import __version__
 from harness.commands import at_least
 from harness.errors import HillbenchError, run_status
-from harness.estimate import (
+from harness.registry.registry import load_registry
+from harness.report.text import format_table
+from harness.scenario import ScenarioError, load_suite
+from harness.specs import cell_label
+from harness.store.database import DEFAULT_DIR, ResultsStore
+from harness.store.records import record, write_records
+from harness.suite.estimate import (
     CALIBRATION_S,
     DEFAULT_STARTUP_S,
     EstimateCache,
@@ -29,16 +35,10 @@ from harness.estimate import (
     summarize_suites,
     uncached,
 )
-from harness.executors import EXECUTORS, NO_ISOLATION
-from harness.pool import STOP, TrialTimedOut, WorkerDied, request_stop, run_isolated
-from harness.progress import SuiteProgress, process_start
-from harness.registry.registry import load_registry
-from harness.report.text import format_table
-from harness.scenario import ScenarioError, load_suite
-from harness.specs import cell_label
-from harness.store.database import DEFAULT_DIR, ResultsStore
-from harness.store.records import record, write_records
-from harness.suite import SuiteRun, run_suites
+from harness.suite.executors import EXECUTORS, NO_ISOLATION
+from harness.suite.pool import STOP, TrialTimedOut, WorkerDied, request_stop, run_isolated
+from harness.suite.progress import SuiteProgress, process_start
+from harness.suite.run import SuiteRun, run_suites
 
 DEFAULT_SCENARIO = Path(__file__).resolve().parents[2] / "scenarios" / "quick.toml"
 DEFAULT_RECORDINGS = Path("recordings")
@@ -361,9 +361,9 @@ ESTIMATE_TIMEOUT_S = 120.0
 
 
 def _estimate(plugins: tuple[str, ...], specs, called: float, cache_root):
-    """The pilots, in the worker process :func:`harness.pool.run_isolated` starts; also how
+    """The pilots, in the worker process :func:`harness.suite.pool.run_isolated` starts; also how
     long a worker takes to start (this process's start and its plugins' loading)."""
-    from harness.executors import _registry
+    from harness.suite.executors import _registry
 
     registry = _registry(plugins)
     cache = EstimateCache(cache_root)  # the driver's (a fork server may hold an older env)

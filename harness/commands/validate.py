@@ -6,16 +6,16 @@ import sys
 
 from harness.commands import at_least
 from harness.errors import BAD_INPUT, OK, TRIAL_FAILED
-from harness.estimate import (
+from harness.registry.registry import load_registry
+from harness.scenario import ScenarioError, load_suite
+from harness.suite.estimate import (
     DEFAULT_STARTUP_S,
     EstimateCache,
     calibrating_line,
     load_note,
     uncached,
 )
-from harness.executors import EstimateFailed, default_jobs, isolated_estimate
-from harness.registry.registry import load_registry
-from harness.scenario import ScenarioError, load_suite
+from harness.suite.executors import EstimateFailed, default_jobs, isolated_estimate
 
 
 def add_parser(sub) -> None:

@@ -37,7 +37,7 @@ ignored and rebuilt (``stats["rejected"]``). A cache write that fails (a full di
 folder) costs only the cache: the trial uses the table it computed (``stats["write_failed"]``).
 
 Worker processes: a :class:`Tables` object pickles without its in-memory cache; each worker
-keeps one (see :mod:`harness.executors`) and they share the disk cache.
+keeps one (see :mod:`harness.suite.executors`) and they share the disk cache.
 """
 
 from __future__ import annotations

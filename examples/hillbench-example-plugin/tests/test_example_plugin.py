@@ -8,7 +8,7 @@ from hillbench_example.plugin import ExampleSphere, ExampleWalk
 
 from harness import load_registry
 from harness.scenario import load_suite
-from harness.suite import run_suite
+from harness.suite.run import run_suite
 from harness.testing import check_heuristic, check_searcher
 
 SCENARIO = Path(__file__).resolve().parents[1] / "scenario.toml"

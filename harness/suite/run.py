@@ -5,7 +5,7 @@ thin layer over it) or from Python::
 
     from harness import load_registry
     from harness.scenario import load_suite
-    from harness.suite import run_suite
+    from harness.suite.run import run_suite
 
     registry = load_registry()
     suite = load_suite("scenarios/quick.toml", registry)
@@ -30,7 +30,11 @@ from typing import Any
 from harness import __version__
 from harness.engine.tables import table_predicate
 from harness.errors import Interrupted
-from harness.executors import (
+from harness.registry.registry import Registry
+from harness.results import TrialResult
+from harness.specs import Suite, TrialSpec
+from harness.store.database import DEFAULT_DB, PlanEntry, ResultsStore, StoredTrial
+from harness.suite.executors import (
     Executor,
     WorkerConfig,
     WorkItem,
@@ -39,33 +43,8 @@ from harness.executors import (
     prime,
     refuse,
 )
-from harness.pool import STOP
-from harness.progress import SuiteProgress
-from harness.registry.registry import Registry
-from harness.results import TrialResult
-from harness.specs import CellSpec, Component, TrialSpec
-from harness.store.database import DEFAULT_DB, PlanEntry, ResultsStore, StoredTrial
-
-
-@dataclass
-class Suite:
-    """A scenario file, validated: its cells, each with its searchers and number of trials."""
-
-    path: Path
-    name: str
-    trials: int
-    seed: int
-    cells: list[tuple[CellSpec, list[Component], int]] = field(default_factory=list)
-    notes: list[str] = field(default_factory=list)  # what validation adjusted, with its line
-
-    def trial_specs(self) -> list[TrialSpec]:
-        """Every trial of the suite: cells × searchers × trial indices."""
-        out = []
-        for cell, searchers, trials in self.cells:
-            for searcher in searchers:
-                for k in range(trials):
-                    out.append(TrialSpec(cell, searcher, k, self.seed))
-        return out
+from harness.suite.pool import STOP
+from harness.suite.progress import SuiteProgress
 
 
 @dataclass
@@ -178,7 +157,7 @@ def run_suites(
       on_start: called with the plan and the executor once the run is begun, before any trial.
 
     Raises :class:`~harness.errors.Interrupted` on Ctrl-C (the run is marked interrupted; what
-    finished is stored) and :class:`~harness.executors.ExecutorError` when the executor fails.
+    finished is stored) and :class:`~harness.suite.executors.ExecutorError` when the executor fails.
     A trial whose plugin raises does not raise: it is stored as failed (see ``SuiteRun.failed``).
     """
     if not isinstance(store, ResultsStore):

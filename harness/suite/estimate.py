@@ -1,0 +1,829 @@
+"""What a suite will cost before it runs, and how much of it is left while it runs.
+
+**Calibration** (:func:`calibrate`): a short pilot of every searcher in every cell (a
+*group*), run here, within one time budget for the whole calibration (``CALIBRATION_S``:
+``validate`` answers in about ten seconds whatever the file). Pass 1 gives every group a short
+pilot (``FIRST_CYCLES`` cycles; a closed-loop drive ``FIRST_STEPS`` control steps); pass 2
+shares what is left of the budget among the groups still cut short, for a longer pilot at the
+rate pass 1 saw. Two pilots of one trial give its fixed cost and its cost per cycle (or per
+control step), so the estimate stays right whether a searcher simulates its cycles or knows its
+run length in closed form (a computed run costs the same at any budget: the fit sees that).
+
+- A pilot that ends under its cap (targets reached, budget spent, drive ended) measured its
+  trial exactly.
+- A pilot cut short is extrapolated: an open-loop trial to random search's expected cycles,
+  ``n_config / K`` for its hardest target (its budget when K is unknown or it runs to its
+  budget), high for a searcher better than random search; a drive to the steps its pace along
+  the corridor needs to reach the end (at most ``max_steps``). The line says how much of the
+  estimate is extrapolated.
+- Groups the budget did not reach borrow the estimate of a like group (the same searcher in
+  the same scenario, else the scenario's mean); the line says how many.
+- The first pilot of each scenario is preceded by the same pilot on the group's next trial
+  (its own world and table): what that costs more than the pilot is the worker's one-off
+  warm-up (compiled code loading), a fixed cost of each worker, not of each trial.
+
+Pilots are timed in CPU seconds, so the estimate is what the work costs on workers that each
+have a core, however busy the machine is while it calibrates; :func:`load_note` says how busy
+it is. The pilots are real trials (the same specs, seeds and tables), so a cell's tables
+computed for them are reused by the run through the disk cache.
+
+**The estimate cache.** Every group's estimate is written as soon as it is known, keyed by the
+pilot trial's identity (its cell, searcher, options, seed and the plugins' code: edit one and it
+is piloted again), under ``hillbench-cache/estimates/``. A run that resumes, or one killed during
+its calibration, pilots only what is not cached, so a run killed every few seconds still
+reaches its trials.
+
+**Remaining work** (:class:`WorkModel`): the run's progress asks it for the seconds left.
+Every pending trial is worth its group's estimate, replaced by the mean wall time of the
+group's trials finished so far as soon as there is one; groups not yet measured are scaled by
+how the measured ones compared with their estimates (load, a pessimistic extrapolation); the
+seconds left are divided by the parallelism actually seen (the wall time of finished trials per
+second of the run), not by the number of workers.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import statistics
+import time
+from collections import defaultdict
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from harness.engine.tables import Tables, cache_root
+from harness.engine.trial import run_trial
+from harness.errors import HillbenchError
+from harness.registry.registry import Registry
+from harness.results import TrialResult
+from harness.specs import TrialSpec, digest
+
+CALIBRATION_S = 8.0  # CPU seconds the pilots may spend (and at most 3x that in wall time)
+FIRST_CYCLES = 500  # pass 1: cycles of an open-loop pilot (then 4x that, for a second point)
+FIRST_STEPS = 3  # pass 1: control steps of a closed-loop pilot
+PILOT_SECONDS = 2.0  # pass 2: the most one group's longer pilot may take (wall)
+#: the report's cost on one core: a fixed part (imports, the document) and a part per cell
+#: (its statistics and figures); fitted to `hillbench report` on quick (3 cells: 6.5 CPU s),
+#: hill-climbers --trials 5 (2 cells: 5.2 s) and paper-real-world --trials 5 (8 cells: 16.5 s)
+#: at load average 17 on 2 cores, where CPU seconds run about 1.5x an idle core's
+REPORT_FIXED_S = 1.5
+REPORT_PER_CELL_S = 1.2
+#: a worker's start-up (its process and plugins) until a run here has measured it
+DEFAULT_STARTUP_S = 3.0
+#: pseudo-trials of its estimate that a group's measured mean is blended with (WorkModel)
+PRIOR_WEIGHT = 2.0
+_FORMAT = "estimate-2"  # part of every cache key: change it when pilots change meaning
+
+GroupKey = tuple[str, str, str, str]  # suite, scenario, cell label, searcher label
+
+
+def group_of(spec: TrialSpec) -> GroupKey:
+    cell = spec.cell
+    return (cell.suite, cell.scenario, cell.label, spec.searcher.label)
+
+
+@dataclass
+class GroupEstimate:
+    """The expected cost of one trial of a group, from its pilots."""
+
+    cycles: float  # expected cycles per trial
+    seconds: float  # expected CPU seconds per trial (one idle worker)
+    capped: float  # share of the estimate extrapolated from a pilot cut short (0..1)
+    failed: bool = False  # a pilot's plugin raised: the group's trials will fail fast
+    error: str = ""  # what the failed pilot raised
+    source: str = "pilot"  # "pilot", "cache" (an earlier calibration), "borrowed" (a like group)
+
+
+@dataclass
+class Calibration:
+    """Every group's estimate and what calibrating cost."""
+
+    groups: dict[GroupKey, GroupEstimate] = field(default_factory=dict)
+    warmup_s: float = 0.0  # one worker's one-off warm-up (compiled code), CPU seconds
+    seconds: float = 0.0  # wall seconds the calibration took
+    piloted: int = 0  # groups piloted now
+    cached: int = 0  # groups read from the estimate cache
+    borrowed: int = 0  # groups the budget did not reach
+
+
+@dataclass
+class SuiteEstimate:
+    """A suite's expected cycles and CPU seconds, and how much of them is extrapolated."""
+
+    name: str
+    trials: int
+    cycles: float
+    seconds: float
+    bound_seconds: float  # of ``seconds``, the part extrapolated from pilots cut short
+    calibration_s: float
+    cells: int = 1  # (scenario, cell) pairs: what the report's time goes with
+    borrowed: int = 0  # groups whose estimate is a like group's
+    groups: int = 0
+    failed: list[str] = field(default_factory=list)  # "searcher 'x' in scenario y: error"
+
+    def trial_wall(self, workers: int) -> float:
+        return self.seconds / max(1, workers)
+
+    def total(self, workers: int, startup_s: float, report: bool = True) -> float:
+        """Trials, the workers' start-up and the report: the wall seconds from now."""
+        return self.trial_wall(workers) + startup_s + (report_seconds(self.cells) if report else 0)
+
+    def line(self, workers: int, startup_s: float | None = None, report: bool = True) -> str:
+        """``quick: 180 trials to run, ~8.4e+07 cycles: ~7 s of trials on 2 idle workers``,
+        then (when ``startup_s``, the workers' start-up, is given) the fixed costs and the
+        total from now, and what is extrapolated or borrowed."""
+        wall = self.trial_wall(workers)
+        text = (
+            f"{self.name}: {self.trials} trials to run, ~{self.cycles:.2g} cycles: "
+            f"~{duration(wall)} of trials on {workers} idle worker{'s' if workers != 1 else ''}"
+        )
+        if startup_s is not None:
+            text += f" + ~{duration(startup_s)} worker start-up"
+            if report:
+                text += f" + ~{duration(report_seconds(self.cells))} report"
+            text += f" = ~{duration(self.total(workers, startup_s, report))} from now"
+        notes = [f"calibrated in {self.calibration_s:.1f} s"]
+        share = self.bound_seconds / self.seconds if self.seconds > 0 else 0.0
+        if share >= 0.005:
+            notes.append(
+                f"{share:.0%} of it extrapolated from pilots cut short (at random search's pace, "
+                f"the searcher's own on smaller cells, or to the corridor's end): a guess"
+            )
+        if self.borrowed:
+            notes.append(
+                f"{self.borrowed} of {self.groups} searcher-and-cell groups not piloted in the "
+                f"time allowed, estimated from like groups"
+            )
+        return f"{text} ({'; '.join(notes)})"
+
+
+# -------------------------------------------------------------------------- calibrating
+
+
+def calibrate(
+    specs: Iterable[TrialSpec],
+    registry: Registry,
+    tables: Tables | None = None,
+    *,
+    budget_s: float = CALIBRATION_S,
+    cache: EstimateCache | None = None,
+    say: Callable[[str], None] | None = None,
+) -> Calibration:
+    """Pilot every group of ``specs`` here within about ``budget_s`` wall seconds (see the
+    module); ``cache`` keeps and serves group estimates; ``say`` is told what is being done."""
+    t_start = time.perf_counter()
+    groups: dict[GroupKey, TrialSpec] = {}
+    second: dict[GroupKey, TrialSpec] = {}  # the group's next trial: a scenario's warm-up
+    sizes: dict[GroupKey, int] = defaultdict(int)
+    for spec in sorted(specs, key=lambda s: s.trial):
+        key = group_of(spec)
+        sizes[key] += 1
+        if key not in groups:
+            groups[key] = spec  # the pilot is the group's lowest trial index
+        elif key not in second:
+            second[key] = spec
+    cal = Calibration()
+    exact = {k for k, spec in groups.items() if _computed(spec, registry)}
+    keys = {k: cache.key(s, registry) for k, s in groups.items()} if cache is not None else {}
+    todo: list[GroupKey] = []
+    for k in groups:
+        hit = cache.get(keys[k]) if cache is not None else None
+        if hit is not None:
+            cal.groups[k] = dataclasses.replace(hit, source="cache")
+            cal.cached += 1
+        else:
+            todo.append(k)
+    warmups = cache.get_fixed("warmup") if cache is not None else None
+    cal.warmup_s = warmups or 0.0
+    if todo and say is not None:
+        say(calibrating_line(len(todo), budget_s))
+
+    cpu0, wall0 = time.process_time(), time.perf_counter()
+
+    def left() -> float:  # CPU seconds (what the pilots cost), and never past 3x in wall
+        return min(
+            budget_s - (time.process_time() - cpu0),
+            3 * budget_s - (time.perf_counter() - wall0),
+        )
+
+    short: dict[GroupKey, _Pilot] = {}  # groups whose pass-1 pilot was cut short
+    final: dict[GroupKey, _Pilot] = {}  # every group's last pilot
+    warmed: set[str] = set()
+    for k in _round_robin(todo):
+        if left() <= 0:
+            break
+        spec = groups[k]
+        try:
+            if k in exact:  # its run length is computed: the whole trial costs what a pilot does
+                p = _pilot(spec, registry, tables, _limit(spec))
+            elif spec.cell.scenario not in warmed:
+                # the scenario's first pilot runs on another trial first (its own world and
+                # table): what that costs more than the pilot is the worker's warm-up
+                warmed.add(spec.cell.scenario)
+                w0 = _pilot(second.get(k, spec), registry, tables, _first_cap(spec))
+                p = _pilot(spec, registry, tables, _first_cap(spec))
+                cal.warmup_s += max(0.0, w0.cost - p.cost)
+            else:
+                p = _pilot(spec, registry, tables, _first_cap(spec))
+            if not p.finished and spec.cell.closed_loop is None:  # a second point, 4x the cycles
+                p = _pilot(spec, registry, tables, 4 * _first_cap(spec), before=p)
+        except Exception as err:  # noqa: BLE001 - a plugin's failure is the group's estimate
+            cal.groups[k] = _failed(err)
+            cal.piloted += 1
+            continue
+        cal.piloted += 1
+        final[k] = p
+        cal.groups[k] = p.estimate(spec)
+        _put(cache, keys, k, cal)  # at once, even if pass 2 refines it: a kill may come now
+        if not p.finished:
+            short[k] = p
+    # pass 2: what is left of the budget, for the groups still cut short, each in proportion
+    # to what it weighs in the estimate (its trials times its pass-1 estimate): the pilots
+    # grow 4x at a time until they finish or their share is spent
+    weight = {k: sizes[k] * max(p.estimate(groups[k]).seconds, 1e-9) for k, p in short.items()}
+    total = sum(weight.values())
+    for k in sorted(short, key=weight.__getitem__, reverse=True):
+        spec, p = groups[k], short[k]
+        share = min(PILOT_SECONDS, max(0.0, left()) * weight[k] / max(total, 1e-12))
+        total -= weight[k]
+        t_group = time.process_time()
+        try:
+            while not p.finished and p.cap < _limit(spec):
+                cap = min(_limit(spec), 4 * p.cap)
+                spent = time.process_time() - t_group
+                if spent + p.per_unit * cap > share or left() <= 0:
+                    break
+                rate, p = p.per_unit, _pilot(spec, registry, tables, cap, before=p)
+                if _stable(rate, p) and not _may_finish(spec, p):
+                    break  # its cost per cycle is known and it runs to its budget anyway
+        except Exception as err:  # noqa: BLE001
+            cal.groups[k] = _failed(err)
+            continue
+        final[k] = p
+        cal.groups[k] = p.estimate(spec)
+        _put(cache, keys, k, cal)
+    for k, est in _own_pace(groups, final).items():
+        cal.groups[k] = est
+        _put(cache, keys, k, cal)
+    if cache is not None and warmups is None and warmed:
+        cache.put_fixed(warmup=cal.warmup_s)
+    for k in groups:
+        if k not in cal.groups:
+            cal.groups[k] = _borrow(k, cal.groups)
+            cal.borrowed += 1
+    cal.seconds = time.perf_counter() - t_start
+    return cal
+
+
+def from_cache(
+    specs: Iterable[TrialSpec], registry: Registry, cache: EstimateCache
+) -> Calibration | None:
+    """The calibration of ``specs`` when every group is in ``cache`` (nothing to pilot:
+    no process to start), else None."""
+    groups: dict[GroupKey, TrialSpec] = {}
+    for spec in specs:
+        key = group_of(spec)
+        if key not in groups or spec.trial < groups[key].trial:
+            groups[key] = spec
+    cal = Calibration(warmup_s=cache.get_fixed("warmup") or 0.0)
+    for k, spec in groups.items():
+        hit = cache.get(cache.key(spec, registry))
+        if hit is None:
+            return None
+        cal.groups[k] = dataclasses.replace(hit, source="cache")
+    cal.cached = len(groups)
+    return cal
+
+
+def _failed(err: Exception) -> GroupEstimate:
+    text = str(err) if isinstance(err, HillbenchError) else f"{type(err).__name__}: {err}"
+    return GroupEstimate(0.0, 0.0, 0.0, failed=True, error=text.splitlines()[0] if text else "")
+
+
+def _put(cache, keys, k, cal) -> None:
+    if cache is not None and k in cal.groups:
+        cache.put(keys[k], cal.groups[k])
+
+
+def _round_robin(keys: list[GroupKey]) -> list[GroupKey]:
+    """The order groups are piloted in: one group of each scenario in turn, and within a
+    scenario every cell and every searcher early (cell j's r-th group is searcher j + r), so
+    that a budget that runs out leaves measured groups of every cell and searcher to borrow
+    from."""
+    by_scenario: dict[tuple[str, str], list[GroupKey]] = defaultdict(list)
+    for k in keys:
+        by_scenario[k[:2]].append(k)
+    lists = []
+    for members in by_scenario.values():
+        cells = list(dict.fromkeys(k[2] for k in members))
+        searchers = list(dict.fromkeys(k[3] for k in members))
+        rank = {
+            k: (
+                (searchers.index(k[3]) - cells.index(k[2])) % len(searchers),
+                cells.index(k[2]),
+            )
+            for k in members
+        }
+        lists.append(sorted(members, key=rank.__getitem__))
+    out: list[GroupKey] = []
+    for i in range(max((len(v) for v in lists), default=0)):
+        out.extend(v[i] for v in lists if i < len(v))
+    return out
+
+
+def _borrow(key: GroupKey, known: dict[GroupKey, GroupEstimate]) -> GroupEstimate:
+    """A group not piloted, from the piloted groups of its scenario: a cell effect times a
+    searcher effect (fitted on the logarithms) when its cell and its searcher were both
+    piloted elsewhere; else the mean of its searcher's groups, of its cell's, of its
+    scenario's, of everything piloted."""
+    mine = {
+        k: e
+        for k, e in known.items()
+        if k[:2] == key[:2] and not e.failed and e.source != "borrowed" and e.seconds > 0
+    }
+    cells = {k[2] for k in mine}
+    searchers = {k[3] for k in mine}
+    if key[2] in cells and key[3] in searchers and len(mine) >= 3:
+        seconds = _two_factor(mine, key, lambda e: e.seconds)
+        cycles = _two_factor(mine, key, lambda e: max(e.cycles, 1.0))
+        capped = sum(e.capped for e in mine.values()) / len(mine)
+        return GroupEstimate(cycles, seconds, capped, source="borrowed")
+    everything = [e for e in known.values() if not e.failed and e.source != "borrowed"]
+    for ests in (
+        [e for k, e in mine.items() if k[3] == key[3]],
+        [e for k, e in mine.items() if k[2] == key[2]],
+        list(mine.values()),
+        everything,
+    ):
+        if ests:
+            n = len(ests)
+            return GroupEstimate(
+                sum(e.cycles for e in ests) / n,
+                sum(e.seconds for e in ests) / n,
+                sum(e.capped for e in ests) / n,
+                source="borrowed",
+            )
+    return GroupEstimate(0.0, 0.0, 0.0, source="borrowed")
+
+
+def _two_factor(known: dict[GroupKey, GroupEstimate], key: GroupKey, value) -> float:
+    """``exp(cell effect + searcher effect)`` fitted to ``log(value)`` of the known groups by a
+    few rounds of alternating means."""
+    logs = {k: math.log(max(value(e), 1e-12)) for k, e in known.items()}
+    cell = {k[2]: 0.0 for k in logs}
+    searcher = {k[3]: 0.0 for k in logs}
+    for _ in range(50):
+        for c in cell:
+            vals = [v - searcher[k[3]] for k, v in logs.items() if k[2] == c]
+            cell[c] = sum(vals) / len(vals)
+        for s in searcher:
+            vals = [v - cell[k[2]] for k, v in logs.items() if k[3] == s]
+            searcher[s] = sum(vals) / len(vals)
+    return math.exp(cell[key[2]] + searcher[key[3]])
+
+
+def _computed(spec: TrialSpec, registry: Registry) -> bool:
+    """Whether the trial's run length is computed, not simulated (harness/engine/run_length.py): its
+    cost does not grow with its budget, so its pilot is the whole trial."""
+    from harness.space import ControlSpace
+
+    try:
+        factory = registry.get("searcher", spec.searcher.name).factory
+        return spec.cell.exact_for(factory, ControlSpace(**spec.cell.space).n_config)
+    except Exception:  # noqa: BLE001 - a searcher that cannot be looked up pilots as usual
+        return False
+
+
+def _first_cap(spec: TrialSpec) -> int:
+    return FIRST_STEPS if spec.cell.closed_loop is not None else FIRST_CYCLES
+
+
+def _limit(spec: TrialSpec) -> int:
+    """The most a pilot can be given: the trial's budget (cycles), or its step limit."""
+    loop = spec.cell.closed_loop
+    if loop is not None:
+        return int(loop.get("max_steps", 200))
+    return int(spec.cell.budget)
+
+
+def _units(spec: TrialSpec, result: TrialResult) -> int:
+    """What a pilot's cost is proportional to: cycles, or a drive's control steps."""
+    if spec.cell.closed_loop is not None:
+        return int((result.drive or {}).get("steps", 0))
+    return int(result.cycles)
+
+
+def _capped_spec(spec: TrialSpec, cap: int) -> TrialSpec:
+    cell = spec.cell
+    if cell.closed_loop is not None:
+        loop = {**cell.closed_loop, "max_steps": min(cap, _limit(spec))}
+        return dataclasses.replace(spec, cell=dataclasses.replace(cell, closed_loop=loop))
+    return dataclasses.replace(spec, cell=dataclasses.replace(cell, budget=min(cap, cell.budget)))
+
+
+@dataclass
+class _Pilot:
+    """What a group's pilots measured: the last one's result, cap and costs, and a fit of
+    its trial's cost as ``fixed + per_unit * units`` (units: cycles, or a drive's steps)."""
+
+    result: TrialResult
+    cap: int
+    finished: bool  # the last pilot ran its trial exactly as the real one will
+    cost: float  # CPU seconds of the last pilot, its table included
+    table: float  # of which tabulating (once per instance: the first searcher's)
+    fixed: float  # CPU seconds of a trial besides its units (its table included)
+    per_unit: float
+
+    def estimate(self, spec: TrialSpec) -> GroupEstimate:
+        if self.finished:
+            return GroupEstimate(float(self.result.cycles), self.cost, 0.0)
+        if spec.cell.closed_loop is not None:
+            steps = _expected_steps(spec, self.result)
+            cycles = steps * self.result.cycles / max(1, _units(spec, self.result))
+            return GroupEstimate(cycles, self.fixed + self.per_unit * steps, 1.0)
+        targets = spec.cell.stop == "targets"
+        cycles = _expected_cycles(self.result, int(spec.cell.budget), targets)
+        # a trial that runs to its budget has known cycles: only their rate is extrapolated
+        return GroupEstimate(float(cycles), self.fixed + self.per_unit * cycles, float(targets))
+
+
+def _random_pace(result: TrialResult) -> float | None:
+    """Random search's expected cycles to the hardest target, ``n_config / K`` (None when a K
+    is unknown)."""
+    ks = [t.K for t in result.targets.values()]
+    if not ks or any(k is None or k < 1 for k in ks):
+        return None
+    return result.n_config / min(ks)
+
+
+def _own_pace(groups: dict[GroupKey, TrialSpec], final: dict[GroupKey, _Pilot]) -> dict:
+    """Better guesses for searchers cut short that have a pace of their own (not random or grid
+    search): a power law ``cycles = a (n_config / K) ** b`` (0 <= b <= 1) fitted to the same
+    searcher's finished pilots in the same scenario when they differ in n_config / K, else
+    their median share of random search's pace; at least what the pilot ran, at most the
+    budget."""
+    points: dict[tuple, list[tuple[float, float]]] = defaultdict(list)
+    for k, p in final.items():
+        x = _random_pace(p.result)
+        reached = all(t.cycles is not None for t in p.result.targets.values())
+        if p.finished and x and reached and p.result.cycles > 0:
+            points[(k[0], k[1], k[3])].append((math.log(x), math.log(p.result.cycles)))
+    out = {}
+    for k, p in final.items():
+        spec = groups[k]
+        pts = points.get((k[0], k[1], k[3]), [])
+        x = _random_pace(p.result)
+        if (
+            p.finished
+            or x is None
+            or spec.cell.closed_loop is not None
+            or spec.cell.stop != "targets"
+            or spec.searcher.name in _BUDGET_BOUND
+            or not pts
+        ):
+            continue
+        mx = sum(a for a, _ in pts) / len(pts)
+        my = sum(b for _, b in pts) / len(pts)
+        sxx = sum((a - mx) ** 2 for a, _ in pts)
+        if sxx > 1e-9:
+            slope = min(1.0, max(0.0, sum((a - mx) * (b - my) for a, b in pts) / sxx))
+            cycles = math.exp(my + slope * (math.log(x) - mx))
+        else:  # one n_config / K among them: its median share of random search's pace
+            ratios = sorted(b - a for a, b in pts)
+            cycles = x * math.exp(ratios[len(ratios) // 2])
+        cycles = min(float(spec.cell.budget), max(float(p.result.cycles), cycles))
+        out[k] = GroupEstimate(cycles, p.fixed + p.per_unit * cycles, 1.0)
+    return out
+
+
+def _stable(rate: float, p: _Pilot) -> bool:
+    """The cost per unit barely moved with 4x the units."""
+    return p.cap >= 64 * FIRST_CYCLES and abs(p.per_unit - rate) <= 0.15 * max(rate, 1e-12)
+
+
+def _may_finish(spec: TrialSpec, p: _Pilot) -> bool:
+    """Whether a longer pilot might end the trial: it stops at targets, and random search's
+    pace would reach them within the budget (else it is a random or grid search bound to run
+    to its budget, whose cycles are known)."""
+    if spec.cell.closed_loop is not None or spec.cell.stop != "targets":
+        return spec.cell.closed_loop is not None
+    return spec.searcher.name not in _BUDGET_BOUND or (
+        _expected_cycles(p.result, int(spec.cell.budget), True) < spec.cell.budget
+    )
+
+
+#: searchers whose cycles to a target are those of sampling (random) or of a fixed order
+#: (grid refinement): a pilot cut short predicts them from K and n_config, not from its length
+_BUDGET_BOUND = ("random", "grid-refinement")
+
+
+def _pilot(spec, registry, tables, cap: int, before: _Pilot | None = None) -> _Pilot:
+    """Run ``spec`` capped at ``cap`` (cycles, or steps of a drive) and fit its cost: from
+    this pilot and ``before`` (a pilot of the same trial at a lower cap), or for a drive from
+    its own steps (the first step of a drive builds the corridor's lazy parts: its later
+    steps are the cost of a step)."""
+    t0, w0 = time.process_time(), time.perf_counter()
+    tab0 = tables.cpu_s if isinstance(tables, TimedTables) else 0.0
+    result = run_trial(_capped_spec(spec, cap), registry, tables=tables)
+    cpu, wall = time.process_time() - t0, time.perf_counter() - w0
+    table = (tables.cpu_s if isinstance(tables, TimedTables) else 0.0) - tab0
+    units = max(1, _units(spec, result))
+    finished = _finished_under(spec, result, cap)
+    search = max(0.0, cpu - table)
+    if spec.cell.closed_loop is not None:
+        steps = [r["wall_s"] + r["table_s"] for r in (result.drive or {}).get("step_records", [])]
+        later = sorted(steps[1:]) or steps or [wall]
+        step_wall = later[len(later) // 2]
+        per_unit = step_wall * (cpu / wall if wall > 0 else 1.0)
+        fixed = max(0.0, cpu - per_unit * units)
+        return _Pilot(result, cap, finished, cpu, table, fixed, per_unit)
+    if before is not None:
+        table = before.table  # tabulated by the first pilot; the instance's cost
+        b_search = max(0.0, before.cost - before.table)
+        b_units = max(1, _units(spec, before.result))
+        if units > b_units and search > b_search:
+            per_unit = (search - b_search) / (units - b_units)
+            fixed = max(0.0, search - per_unit * units) + table
+            return _Pilot(result, cap, finished, cpu + table, table, fixed, per_unit)
+    return _Pilot(result, cap, finished, cpu, table, table, search / units)
+
+
+class TimedTables(Tables):
+    """:class:`~harness.engine.tables.Tables` that also counts the CPU seconds spent tabulating, so
+    that a pilot's table (a cost of its cell's instance, paid once by the first searcher)
+    is told apart from its search (a cost per cycle)."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.cpu_s = 0.0
+
+    def compute(self, *args, **kwargs):
+        t0 = time.process_time()
+        try:
+            return super().compute(*args, **kwargs)
+        finally:
+            self.cpu_s += time.process_time() - t0
+
+
+def _finished_under(spec: TrialSpec, result: TrialResult, cap: int) -> bool:
+    """Whether a pilot capped at ``cap`` ran its trial exactly as the real one would."""
+    if spec.cell.closed_loop is not None:
+        drive = result.drive or {}
+        return cap >= _limit(spec) or drive.get("stop") != "max_steps"
+    return cap >= spec.cell.budget or result.exhausted or result.cycles < cap
+
+
+def _expected_steps(spec: TrialSpec, result: TrialResult) -> int:
+    """A drive cut short: the steps its pace along the corridor needs to reach the end."""
+    drive = result.drive or {}
+    steps, progress, end = drive.get("steps", 0), drive.get("progress", 0.0), drive.get("end")
+    limit = _limit(spec)
+    if not steps or not end or progress <= 0:
+        return limit
+    return int(min(limit, max(steps, math.ceil(steps * end / progress))))
+
+
+def _expected_cycles(result: TrialResult, budget: int, stops_at_targets: bool) -> int:
+    """A capped pilot's guess at its trial's cycles: random search's expectation,
+    ``n_config / K`` for the hardest target (at least what the pilot already ran, at most
+    the budget), when the trial stops at its targets and every K is known; else the budget."""
+    ks = [t.K for t in result.targets.values()]
+    if not stops_at_targets or not ks or any(k is None or k < 1 for k in ks):
+        return budget
+    return int(min(budget, max(result.cycles, result.n_config / min(ks))))
+
+
+class EstimateCache:
+    """Group estimates on disk, one small JSON file each (atomic; concurrent runs are safe).
+
+    ``root`` None: ``hillbench-cache/estimates/`` (or under ``HILLBENCH_CACHE``); ``write``
+    False reads only (``validate`` writes nothing)."""
+
+    def __init__(self, root: str | Path | None = None, write: bool = True) -> None:
+        self.root = Path(root) if root is not None else cache_root().parent / "estimates"
+        self.write = write
+
+    @staticmethod
+    def key(spec: TrialSpec, registry: Registry) -> str:
+        return digest({"format": _FORMAT, "trial": registry.trial_identity(spec)}, 24)
+
+    def get(self, key: str) -> GroupEstimate | None:
+        try:
+            data = json.loads((self.root / f"{key}.json").read_text())
+            return GroupEstimate(**data)
+        except (OSError, ValueError, TypeError):
+            return None
+
+    def put(self, key: str, est: GroupEstimate) -> None:
+        self._write(f"{key}.json", dataclasses.asdict(est))
+
+    def get_fixed(self, what: str) -> float | None:
+        """A worker's fixed cost measured before: ``"warmup"`` or ``"startup"`` seconds."""
+        try:
+            return float(json.loads((self.root / "fixed.json").read_text())[what])
+        except (OSError, ValueError, TypeError, KeyError):
+            return None
+
+    def put_fixed(self, **seconds: float) -> None:
+        try:
+            data = json.loads((self.root / "fixed.json").read_text())
+        except (OSError, ValueError):
+            data = {}
+        self._write("fixed.json", {**data, **seconds})
+
+    def _write(self, name: str, data: dict) -> None:
+        if not self.write:
+            return
+        try:
+            self.root.mkdir(parents=True, exist_ok=True)
+            tmp = self.root / f".{name}.{os.getpid()}.tmp"
+            tmp.write_text(json.dumps(data))
+            os.replace(tmp, self.root / name)
+        except OSError:  # an unwritable cache costs the next run its calibration, nothing else
+            pass
+
+
+# -------------------------------------------------------------------------- summaries
+
+
+def summarize(
+    name: str,
+    specs: Sequence[TrialSpec],
+    estimates: dict[GroupKey, GroupEstimate],
+    calibration_s: float,
+) -> SuiteEstimate:
+    cycles = seconds = bound = 0.0
+    cells: set[tuple[str, str]] = set()
+    borrowed: set[GroupKey] = set()
+    failed: dict[GroupKey, str] = {}
+    for spec in specs:
+        key = group_of(spec)
+        g = estimates[key]
+        cycles += g.cycles
+        seconds += g.seconds
+        bound += g.seconds * g.capped
+        cells.add((spec.cell.scenario, spec.cell.label))
+        if g.source == "borrowed":
+            borrowed.add(key)
+        if g.failed:
+            failed[key] = (
+                f"searcher {spec.searcher.label!r} in {spec.cell.scenario} "
+                f"{spec.cell.label}: {g.error}"
+            )
+    n_groups = len({group_of(s) for s in specs})
+    return SuiteEstimate(
+        name, len(specs), cycles, seconds, bound, calibration_s,
+        cells=len(cells), borrowed=len(borrowed), groups=n_groups,
+        failed=list(failed.values()),
+    )  # fmt: skip
+
+
+def estimate_suites(
+    specs: Sequence[TrialSpec],
+    registry: Registry,
+    tables: Tables | None = None,
+    *,
+    budget_s: float = CALIBRATION_S,
+    cache: EstimateCache | None = None,
+    say: Callable[[str], None] | None = None,
+) -> tuple[list[SuiteEstimate], Calibration]:
+    """Calibrate ``specs`` (one budget for all) and summarize them suite by suite."""
+    cal = calibrate(specs, registry, tables, budget_s=budget_s, cache=cache, say=say)
+    return summarize_suites(specs, cal), cal
+
+
+def summarize_suites(specs: Sequence[TrialSpec], cal: Calibration) -> list[SuiteEstimate]:
+    """One :class:`SuiteEstimate` per suite of ``specs``, from a calibration."""
+    by_suite: dict[str, list[TrialSpec]] = defaultdict(list)
+    for spec in specs:
+        by_suite[spec.cell.suite].append(spec)
+    return [summarize(n, members, cal.groups, cal.seconds) for n, members in by_suite.items()]
+
+
+def calibrating_line(n: int, budget_s: float = CALIBRATION_S) -> str:
+    """What a calibration about to pilot ``n`` groups says first."""
+    return (
+        f"calibrating: piloting {n} searcher-and-cell groups here (at most ~{budget_s:.0f} s; "
+        f"--no-estimate skips this)"
+    )
+
+
+def uncached(specs: Iterable[TrialSpec], registry: Registry, cache: EstimateCache) -> int:
+    """How many groups of ``specs`` a calibration would pilot (not in ``cache``)."""
+    firsts: dict[GroupKey, TrialSpec] = {}
+    for spec in specs:
+        key = group_of(spec)
+        if key not in firsts or spec.trial < firsts[key].trial:
+            firsts[key] = spec
+    return sum(cache.get(cache.key(s, registry)) is None for s in firsts.values())
+
+
+def report_seconds(cells: int) -> float:
+    """The report's expected seconds on one idle core (a model: see ``REPORT_*``)."""
+    return REPORT_FIXED_S + REPORT_PER_CELL_S * cells
+
+
+def load_note(workers: int, own: float = 0.0, seconds: float | None = None) -> str:
+    """``""`` on an idle machine, else how busy it is and what that does to the estimate.
+
+    ``own``: processes of this run already counted in the load average (the calibration);
+    ``seconds``: the idle estimate, to say what the load makes of it."""
+    try:
+        load = os.getloadavg()[0]
+        cores = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return ""
+    others = max(0.0, load - own)
+    factor = max(1.0, (others + workers) / cores)
+    if factor < 1.3:
+        return ""
+    return (
+        f"the machine is busy now (load average {load:.1f} on {cores} cores): this estimate "
+        f"assumes idle workers; at this load expect up to ~{factor:.1f}x as long"
+        + (f" (~{duration(seconds * factor)})" if seconds is not None else "")
+    )
+
+
+# -------------------------------------------------------------------------- during the run
+
+
+class WorkModel:
+    """The seconds of work left in a run, re-estimated as its trials finish."""
+
+    def __init__(
+        self,
+        pending: Iterable[TrialSpec],
+        estimates: dict[GroupKey, GroupEstimate],
+        workers: int,
+        clock=time.monotonic,
+    ) -> None:
+        self.left: dict[GroupKey, int] = defaultdict(int)
+        for spec in pending:
+            self.left[group_of(spec)] += 1
+        self.prior = {k: estimates[k].seconds for k in self.left if k in estimates}
+        self.done_n: dict[GroupKey, int] = defaultdict(int)
+        self.done_s: dict[GroupKey, float] = defaultdict(float)
+        self.workers = max(1, workers)
+        self.clock = clock
+        self.t0 = clock()
+        self.busy = 0.0  # wall seconds of the trials finished this run, summed
+
+    def finished(self, spec: TrialSpec, result: TrialResult) -> None:
+        key = group_of(spec)
+        if self.left[key] > 0:
+            self.left[key] -= 1
+        self.done_n[key] += 1
+        self.done_s[key] += result.wall_s
+        self.busy += result.wall_s
+
+    def scale(self) -> float:
+        """How the finished trials' wall time compared with their estimates (1 before any):
+        the median over the groups measured so far of their mean over their estimate. A
+        median, not a ratio of sums: in a suite where one group costs 1000x the others, its
+        misestimate (a heavy-tailed run length its pilots missed) must not scale them all."""
+        ratios = [
+            self.done_s[k] / self.done_n[k] / self.prior[k]
+            for k in self.done_n
+            if self.done_n[k] and self.prior.get(k, 0.0) > 0
+        ]
+        ratios = [r for r in ratios if r > 0]
+        return statistics.median(ratios) if ratios else 1.0
+
+    def per_trial(self, key: GroupKey) -> float:
+        """A pending trial's wall seconds: the group's finished trials' mean, held towards its
+        (scaled) estimate by ``PRIOR_WEIGHT`` pseudo-trials while few have finished (the
+        first to finish are the short ones: a mean of two says little about a long tail)."""
+        prior = self.prior.get(key, 0.0) * self.scale()
+        n = self.done_n[key]
+        if not n:
+            return prior
+        if key not in self.prior:
+            return self.done_s[key] / n
+        return (self.done_s[key] + PRIOR_WEIGHT * prior) / (n + PRIOR_WEIGHT)
+
+    def seconds_left(self, suite: str | None = None) -> float:
+        """Wall seconds until the run (or the work of one suite) ends, at the parallelism
+        seen so far."""
+        work = sum(
+            n * self.per_trial(k)
+            for k, n in self.left.items()
+            if n and (suite is None or k[0] == suite)
+        )
+        elapsed = self.clock() - self.t0
+        # before a worker has finished much, assume every worker busy
+        parallel = self.busy / elapsed if self.busy > 2 * self.workers else self.workers
+        return work / max(parallel, 1e-3)
+
+
+def duration(seconds: float) -> str:
+    """``12 min``, ``1.3 h``, ``40 s``: a rough span for an estimate."""
+    if not math.isfinite(seconds):
+        return "?"
+    if seconds < 90:
+        return f"{max(1, round(seconds))} s"
+    if seconds < 5400:
+        return f"{round(seconds / 60)} min"
+    return f"{seconds / 3600:.1f} h"

@@ -1,0 +1,586 @@
+"""Where trials run: in this process, in a local process pool, or on a Dask cluster.
+
+Every executor runs the same function, :func:`run_task`, on the same :class:`Task` objects,
+and every trial takes its seeds from its :class:`~harness.specs.TrialSpec`, never from the
+order or the place it runs in: so the three executors give the same numbers.
+
+Trials are grouped into tasks (:func:`make_tasks`) so that the cost of shipping a task to a
+worker stays small beside the work in it. The trials of one cell and trial index (all its
+searchers) share one world instance, so they go into the same task: the worker's
+precomputed cost table for that instance is then reused instead of rebuilt per searcher.
+
+Each worker process loads the plugin registry once (the ``--plugin`` modules and
+``HILLBENCH_PLUGINS``, passed explicitly so a remote Dask worker sees the same list) and keeps
+it, with its table cache, for every task it runs.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import threading
+import time
+import traceback
+from collections import defaultdict
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+from harness.engine.alarm import alarm
+from harness.engine.tables import Tables, uses_table
+from harness.engine.trial import run_trial
+from harness.errors import ExecutorError, HillbenchError
+from harness.registry.registry import PluginError, Registry, load_registry
+from harness.results import TrialResult, failed_result
+from harness.space import ControlSpace
+from harness.specs import TrialSpec
+from harness.suite.pool import STOP, TrialTimedOut, WorkerDied, WorkerPool, run_isolated
+from harness.usertext import clip
+
+EXECUTORS = ("serial", "process", "dask")
+#: what the serial executor cannot do, said in ``--help``, the docs and a run's first line
+NO_ISOLATION = "no crash isolation: a plugin that crashes or exits ends the run"
+IDLE_S = 5.0  # an executor with nothing finished for this long yields an empty batch
+LOST_RETRIES = 3  # a Dask task that finished but whose result was lost with its worker: reruns
+
+
+@dataclass(frozen=True)
+class WorkItem:
+    spec: TrialSpec
+    identity: str
+
+
+@dataclass(frozen=True)
+class Task:
+    """A group of trials run together by one worker, in order."""
+
+    index: int
+    items: tuple[WorkItem, ...]
+    cost: float = 0.0  # estimated cycles, for ordering (largest first)
+
+
+@dataclass(frozen=True)
+class WorkerConfig:
+    """What every worker needs besides the task: sent with each task (it is small)."""
+
+    plugins: tuple[str, ...] = ()
+    versions: dict[str, str] = field(default_factory=dict)
+    recording: Any = None  # a harness.recording.RecordingPolicy, or None
+    tables: bool = True
+
+
+def default_jobs() -> int:
+    """One worker per core this process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+# -- task sizing ----------------------------------------------------------------------------
+
+
+def estimated_cycles(spec: TrialSpec) -> float:
+    """A rough cost: a trial runs at most its budget and rarely much past n_config."""
+    n_config = ControlSpace(**spec.cell.space).n_config
+    return float(min(spec.cell.budget, n_config)) + 50.0  # + fixed cost of building a trial
+
+
+def _shares_table(spec: TrialSpec) -> bool:
+    """:func:`harness.engine.tables.uses_table` without the heuristic's class (errs towards yes)."""
+    return uses_table(spec.cell)
+
+
+def make_tasks(
+    items: Sequence[WorkItem],
+    workers: int,
+    per_worker: int = 32,
+    max_items: int = 64,
+    shares_table: Callable[[TrialSpec], bool] = _shares_table,
+) -> list[Task]:
+    """Group trials into tasks of about 1/(workers*per_worker) of the estimated work.
+
+    The searchers of one cell and trial index stay in one task when they may share a cost
+    table (``shares_table``, e.g. :func:`harness.engine.tables.table_predicate`); closed-loop drives
+    on the same world instance (every searcher and cell of a trial index) stay in one task,
+    so the worker builds the corridor once (harness/engine/drive.py keeps it); other trials
+    are independent units. Units are packed in suite order until a task holds its share of
+    the work or ``max_items`` trials, so a heavy trial is a task of its own (its result is
+    stored, and the progress moves, as soon as it is done) and light ones travel in bulk.
+    Tasks come largest first: the long ones start early and the short ones fill the gaps at
+    the end.
+    """
+    units: dict[tuple, list[WorkItem]] = {}
+    for n, item in enumerate(items):
+        if item.spec.cell.closed_loop is not None:  # every drive on one corridor builds it once
+            key = ("drives", item.spec.world_seed)
+        else:
+            key = (id(item.spec.cell), item.spec.trial) if shares_table(item.spec) else (n,)
+        units.setdefault(key, []).append(item)
+    costs = [sum(estimated_cycles(i.spec) for i in g) for g in units.values()]
+    total = sum(costs)
+    chunk = total / max(1, workers * per_worker)
+    tasks: list[Task] = []
+    current: list[WorkItem] = []
+    cost = 0.0
+    for unit, ucost in zip(units.values(), costs, strict=True):
+        if current and (cost + ucost > chunk or len(current) + len(unit) > max_items):
+            tasks.append(Task(len(tasks), tuple(current), cost))
+            current, cost = [], 0.0
+        current.extend(unit)
+        cost += ucost
+    if current:
+        tasks.append(Task(len(tasks), tuple(current), cost))
+    return sorted(tasks, key=lambda t: (-t.cost, t.index))
+
+
+# -- the worker side ------------------------------------------------------------------------
+
+_STATE = threading.local()
+_REGISTRIES: dict[tuple[str, ...], Registry] = {}
+_LOCK = threading.Lock()
+
+
+def _registry(plugins: tuple[str, ...]) -> Registry:
+    with _LOCK:
+        reg = _REGISTRIES.get(plugins)
+        if reg is None:
+            reg = _REGISTRIES[plugins] = load_registry(plugins)
+        return reg
+
+
+def prime(plugins: Sequence[str], registry: Registry) -> None:
+    """Hand this process's already loaded registry to in-process workers (serial executor)."""
+    with _LOCK:
+        _REGISTRIES[tuple(plugins)] = registry  # the latest: a registry loaded before may be stale
+
+
+def _tables():
+    """This thread's cost-table cache (one per worker process when single-threaded).
+
+    The searchers of one cell and trial index share an instance, and so a table: they run in
+    the same task, so the in-memory cache serves all but the first. The disk cache
+    (``hillbench-cache/``) is shared by every worker.
+    """
+    cache = getattr(_STATE, "tables", None)
+    if cache is None:
+        cache = _STATE.tables = Tables()
+    return cache
+
+
+def run_one(
+    spec: TrialSpec,
+    registry: Registry,
+    listener=None,
+    tables: Tables | None = None,
+    interruptible: bool = True,
+) -> TrialResult:
+    """Run a trial; a plugin that raises gives a failed result instead of an exception.
+
+    Anything a plugin raises counts, ``SystemExit`` and other ``BaseException`` included (a
+    plugin must not end the process). Ctrl-C (``KeyboardInterrupt``) goes through when
+    ``interruptible`` (the driver's own process); in a worker, which ignores SIGINT or runs
+    off the main thread, a ``KeyboardInterrupt`` can only be a plugin's and fails its trial.
+    """
+    try:
+        return run_trial(spec, registry, listener=listener, tables=tables)
+    except HillbenchError as err:  # a plugin that raised (PluginError), or a cell it cannot run
+        return failed_result(spec, err)
+    except KeyboardInterrupt as err:
+        if interruptible:
+            raise
+        return failed_result(spec, PluginError(f"a plugin raised KeyboardInterrupt: {err}"))
+    except TrialTimedOut as err:
+        return failed_result(spec, err)
+    except Exception as err:  # a bug outside any plugin still must not sink the suite
+        tb = traceback.format_exception_only(type(err), err)[-1].strip()
+        return failed_result(spec, RuntimeError(f"harness error: {tb}"))
+    except BaseException as err:  # SystemExit, GeneratorExit, a plugin's own BaseException
+        return failed_result(spec, PluginError(f"a plugin raised {type(err).__name__}: {err}"))
+
+
+def _worker_setup(config: WorkerConfig) -> tuple[Registry, Tables | None]:
+    try:
+        registry = _registry(config.plugins)
+    except PluginError as err:
+        raise ExecutorError(f"worker (pid {os.getpid()}) cannot load the plugins: {err}") from err
+    return registry, (_tables() if config.tables else None)
+
+
+def run_item(
+    item: WorkItem,
+    config: WorkerConfig,
+    registry: Registry,
+    tables: Tables | None,
+    interruptible: bool = False,
+) -> tuple[str, TrialResult]:
+    """Run one trial in a worker: check its identity against this worker's code, attach its
+    recorder, run it. Never raises for a plugin's fault."""
+    mine = registry.trial_identity(item.spec)
+    if mine != item.identity:  # other code here than where the trial was planned
+        code = registry.trial_code(item.spec)
+        err = PluginError(
+            f"worker (pid {os.getpid()}) has other code for this trial than the driver "
+            f"(here {code}); install the same plugins and versions on every worker, and do "
+            f"not edit plugin sources during a run"
+        )
+        return item.identity, failed_result(item.spec, err)
+    listener = None
+    if config.recording is not None:
+        try:
+            listener = config.recording.listener_for(item.spec, item.identity)
+        except Exception as err:  # a broken recorder must not sink the suite either
+            err = RuntimeError(f"recording: {type(err).__name__}: {err}")
+            return item.identity, failed_result(item.spec, err)
+    return item.identity, run_one(item.spec, registry, listener, tables, interruptible)
+
+
+def run_task(task: Task, config: WorkerConfig) -> list[tuple[str, TrialResult]]:
+    """Run a task's trials in order; what a worker executes. Never raises for a plugin's fault."""
+    registry, tables = _worker_setup(config)
+    return [run_item(item, config, registry, tables) for item in task.items]
+
+
+def _pool_entry(task: Task, config: WorkerConfig, started) -> Iterator[tuple[str, TrialResult]]:
+    """What a :class:`~harness.suite.pool.WorkerPool` worker runs: one result per trial, each
+    announced (``started(i)``) so that a crash or a timeout is pinned on its trial."""
+    registry, tables = _worker_setup(config)
+    for i, item in enumerate(task.items):
+        started(i)
+        yield run_item(item, config, registry, tables)
+
+
+def _timeout_of(task: Task, i: int) -> float | None:
+    return task.items[i].spec.cell.trial_timeout
+
+
+def _failed_item(task: Task, i: int, err: Exception) -> tuple[str, TrialResult]:
+    item = task.items[i]
+    return item.identity, failed_result(item.spec, err)
+
+
+def _split(task: Task, positions: list[int]) -> Task:
+    return Task(task.index, tuple(task.items[i] for i in positions), task.cost)
+
+
+# -- plugin code run outside a task: the time estimate's pilots --------------------------
+
+#: the time-estimate's pilot trials are given up after this long
+ESTIMATE_TIMEOUT_S = 120.0
+
+
+class EstimateFailed(HillbenchError):
+    """The pilots of a time estimate crashed, hung or raised; the estimate is skipped."""
+
+
+def _pilot_estimates(plugins: tuple[str, ...], specs, cache: bool):
+    """The pilots, in the process :func:`harness.suite.pool.run_isolated` starts."""
+    from harness.suite.estimate import EstimateCache, TimedTables, estimate_suites
+
+    # cache: the workers' table cache, so what the pilots tabulate the trials then load;
+    # without it the tables stay in memory and the estimate cache is only read (``validate``
+    # writes nothing)
+    tables = TimedTables() if cache else TimedTables(cache_dir=False)
+    return estimate_suites(specs, _registry(plugins), tables, cache=EstimateCache(write=cache))
+
+
+def isolated_estimate(
+    registry: Registry,
+    specs: Sequence[TrialSpec],
+    *,
+    cache: bool = True,
+    limit: float | None = None,
+):
+    """:func:`harness.suite.estimate.estimate_suites` in a process of its own, with a time limit:
+    pilots run plugin code, and a plugin that crashes, exits, hangs or cannot allocate must
+    cost the estimate, never the command (``run``'s trials then fail in their workers).
+
+    The limit is ``limit``, else :data:`ESTIMATE_TIMEOUT_S` or twice the longest
+    ``trial_timeout``, whichever is less. Raises :class:`EstimateFailed` (one line).
+    """
+    if limit is None:
+        timeouts = [s.cell.trial_timeout for s in specs if s.cell.trial_timeout]
+        limit = min([ESTIMATE_TIMEOUT_S, *([2 * max(timeouts)] if timeouts else [])])
+    args = (tuple(registry.modules), list(specs), cache)
+    try:
+        return run_isolated(_pilot_estimates, args, limit)
+    except (WorkerDied, TrialTimedOut, RuntimeError) as err:
+        raise EstimateFailed(f"the pilot trials failed: {clip(str(err))}") from None
+
+
+# -- executors ------------------------------------------------------------------------------
+
+
+class Executor:
+    """Runs tasks and yields each task's results as soon as it finishes (any order).
+
+    An empty list now and then means "still working" (nothing finished for ``IDLE_S``).
+    """
+
+    name = "base"
+    jobs = 1
+
+    def run(
+        self, tasks: Iterable[Task], config: WorkerConfig
+    ) -> Iterator[list[tuple[str, TrialResult]]]:
+        raise NotImplementedError
+
+    def close(self) -> None:
+        pass
+
+    def abort(self) -> None:
+        """Stop now: cancel what has not started and end the workers (Ctrl-C)."""
+        self.close()
+
+    def __enter__(self) -> Executor:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def describe(self) -> str:
+        return f"{self.name} ({self.jobs} worker{'s' if self.jobs != 1 else ''})"
+
+
+def _plugin_modules() -> list[str]:
+    import importlib.metadata
+
+    from harness.registry.registry import ENTRY_POINT_GROUP
+
+    try:
+        return sorted(
+            {ep.module for ep in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP)}
+        )
+    except Exception:  # a broken distribution: the workers will say so when they load it
+        return []
+
+
+class SerialExecutor(Executor):
+    """In this process, one trial after another: for debugging and for tiny suites.
+
+    A trial timeout is enforced with ``SIGALRM`` (main thread only): it stops Python code that
+    loops or sleeps, not a hang inside native code. There is **no crash isolation**: a plugin
+    that segfaults or calls ``os._exit`` ends the whole run (what finished is stored; the run
+    is marked ``killed`` when the store is next opened). Use the process pool for plugins that
+    may crash; :data:`NO_ISOLATION` is what ``--help``, the docs and the run's first line say.
+    """
+
+    name = "serial"
+
+    def run(self, tasks, config):
+        for task in tasks:
+            registry, tables = _worker_setup(config)
+            for item in task.items:
+                if STOP.is_set():
+                    return
+                limit = item.spec.cell.trial_timeout
+                try:
+                    with _alarm(limit):
+                        out = run_item(item, config, registry, tables, interruptible=True)
+                except TrialTimedOut as err:  # it rang outside the trial's own handler
+                    out = item.identity, failed_result(item.spec, err)
+                yield [out]
+
+    def describe(self) -> str:
+        return f"serial (this process; {NO_ISOLATION})"
+
+
+def _alarm(seconds: float | None):
+    """Raise :class:`TrialTimedOut` in this (main) thread after ``seconds``."""
+    return alarm(seconds, lambda: TrialTimedOut(f"timed out after {seconds:g} s"))
+
+
+class ProcessExecutor(Executor):
+    """A local process pool (:class:`harness.suite.pool.WorkerPool`): a worker that crashes or hangs
+    fails the trial it was running, and is replaced; the other trials go on."""
+
+    name = "process"
+
+    def __init__(self, jobs: int | None = None) -> None:
+        self.jobs = jobs or default_jobs()
+        # the fork server imports the harness and the installed plugins once; every worker
+        # forks from it with them loaded (a module that fails here is simply imported later)
+        self._pool = WorkerPool(
+            self.jobs,
+            _pool_entry,
+            _timeout_of,
+            _failed_item,
+            _split,
+            preload=["harness.suite.executors", "harness.engine.trial", *_plugin_modules()],
+        )
+
+    def run(self, tasks, config):
+        yield from self._pool.run(tasks, config, IDLE_S)
+
+    def close(self) -> None:
+        self._pool.close()
+
+    def abort(self) -> None:
+        self._pool.abort()
+
+
+class DaskExecutor(Executor):
+    """A Dask ``distributed`` cluster: an existing scheduler, or ``local`` (a LocalCluster).
+
+    The local cluster listens on 127.0.0.1 only (its dashboard too, on a free port).
+
+    As safe as the process pool where Dask allows: the small :class:`WorkerConfig` travels with
+    every task (a scattered copy would be lost with the worker holding it, and every task with
+    it); a task whose worker dies is retried one trial at a time, so the trial that killed it
+    fails alone and the others are stored; a ``KeyboardInterrupt`` raised by a plugin fails its
+    trial. A Dask worker cannot stop a running task, so ``trial_timeout`` is refused here
+    (:func:`refuse`), not silently ignored.
+    """
+
+    name = "dask"
+    #: a local cluster's worker may die this many times under one task before the task is
+    #: failed (Dask's default is 3: a crashing trial would take down four workers)
+    ALLOWED_FAILURES = 1
+
+    def __init__(self, scheduler: str = "local", jobs: int | None = None) -> None:
+        try:
+            import dask
+            from distributed import Client, LocalCluster
+        except ImportError as err:
+            raise ExecutorError(
+                "--executor dask needs the 'distributed' package: pip install 'hillbench[dask]'"
+            ) from err
+        self._cluster = None
+        if scheduler == "local":
+            self.jobs = jobs or default_jobs()
+            with dask.config.set({"distributed.scheduler.allowed-failures": self.ALLOWED_FAILURES}):
+                self._cluster = LocalCluster(
+                    n_workers=self.jobs,
+                    threads_per_worker=1,
+                    processes=True,
+                    host="127.0.0.1",
+                    dashboard_address="127.0.0.1:0",
+                    scheduler_port=0,
+                    silence_logs=50,  # a lost worker is reported per trial, not as a log flood
+                )
+            self._client = Client(self._cluster)
+        else:
+            try:
+                self._client = Client(scheduler, timeout=30)
+            except OSError as err:
+                raise ExecutorError(
+                    f"cannot reach the Dask scheduler at {scheduler!r}: {err}; check the address "
+                    f"(tcp://HOST:8786) or use --dask-scheduler local"
+                ) from err
+            self.jobs = jobs or max(1, sum(self._client.nthreads().values()))
+        self.scheduler = scheduler
+
+    def _submit(self, task: Task, config: WorkerConfig, priority: int = 0):
+        return self._client.submit(run_task, task, config, pure=False, priority=priority)
+
+    def run(self, tasks, config):
+        tasks = list(tasks)
+        if not tasks:
+            return
+        # tasks come largest first; a higher priority runs earlier
+        of = {self._submit(t, config, len(tasks) - i): t for i, t in enumerate(tasks)}
+        last = time.monotonic()
+        relost: dict[int, int] = defaultdict(int)
+        try:
+            while of:
+                if STOP.is_set():
+                    return
+                done = [f for f in of if f.status != "pending"]
+                if not done:
+                    if time.monotonic() - last >= IDLE_S:
+                        last = time.monotonic()
+                        yield []
+                    time.sleep(0.1)
+                    continue
+                last = time.monotonic()
+                for fut in done:
+                    task = of.pop(fut)
+                    results = self._results(fut)
+                    if results is not None:
+                        yield results
+                        continue
+                    if STOP.is_set():  # a group SIGTERM killed the workers too: not their fault
+                        return
+                    if fut.status in ("lost", "finished") and relost[task.index] < LOST_RETRIES:
+                        # it ran, but the worker holding its result died before it was fetched
+                        relost[task.index] += 1
+                        of[self._submit(task, config, len(tasks) + 1)] = task
+                        continue
+                    reason = self._lost_reason(fut)
+                    if len(task.items) == 1:  # this trial is the one: fail it alone
+                        lost = WorkerDied(f"the Dask worker running this trial {reason}")
+                        yield [_failed_item(task, 0, lost)]
+                        continue
+                    for i in range(len(task.items)):  # one by one, to find the culprit
+                        one = _split(task, [i])
+                        of[self._submit(one, config, len(tasks) + 1)] = one
+        finally:
+            with contextlib.suppress(Exception):
+                self._client.cancel(list(of))
+
+    @staticmethod
+    def _results(fut) -> list[tuple[str, TrialResult]] | None:
+        """A finished task's results; None when its worker was lost (or it was cancelled)."""
+        if fut.status == "finished":
+            try:
+                return fut.result()
+            except Exception:  # the result could not be fetched: its worker went away
+                return None
+        if fut.status == "error":
+            err = fut.exception()
+            if isinstance(err, HillbenchError):  # the worker cannot set up: say so, once
+                raise err
+        return None
+
+    @staticmethod
+    def _lost_reason(fut) -> str:
+        if fut.status == "error":
+            err = fut.exception()
+            if type(err).__name__ == "KilledWorker":  # every worker that ran it died
+                return "died each time it ran (KilledWorker): a crash in native code or an exit"
+            return f"was lost: {clip(f'{type(err).__name__}: {err}')}"
+        return f"was lost (the task was {fut.status})"
+
+    def abort(self) -> None:
+        with contextlib.suppress(Exception):
+            self.close()
+
+    def close(self) -> None:
+        # a cluster whose workers a signal already ended may complain on the way out
+        with contextlib.suppress(Exception):
+            self._client.close()
+        if self._cluster is not None:
+            with contextlib.suppress(Exception):
+                self._cluster.close()
+
+    def describe(self) -> str:
+        where = "local cluster on 127.0.0.1" if self.scheduler == "local" else self.scheduler
+        return f"dask ({where}, {self.jobs} workers)"
+
+
+def refuse(executor: str, items: Iterable[WorkItem]) -> None:
+    """Raise :class:`ExecutorError` (one line) when ``executor`` cannot run these trials as
+    their cells ask; called before any executor starts."""
+    if executor != "dask":
+        return
+    for item in items:
+        limit = item.spec.cell.trial_timeout
+        if limit:
+            raise ExecutorError(
+                f"scenario {item.spec.cell.scenario!r} sets a trial timeout ({limit:g} s), which "
+                f"--executor dask cannot enforce (a Dask worker cannot stop a running task); "
+                f"use --executor process, or drop trial_timeout / --trial-timeout"
+            )
+
+
+def make_executor(
+    name: str, jobs: int | None = None, dask_scheduler: str | None = None
+) -> Executor:
+    """The executor a ``--executor`` name asks for."""
+    if name == "serial":
+        return SerialExecutor()
+    if name == "process":
+        return ProcessExecutor(jobs)
+    if name == "dask":
+        return DaskExecutor(dask_scheduler or "local", jobs)
+    raise ExecutorError(f"unknown executor {name!r}; choose one of {', '.join(EXECUTORS)}")
