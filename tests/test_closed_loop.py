@@ -415,9 +415,9 @@ def test_a_drive_recording_has_the_trajectory_by_step_and_candidates_by_cycle(tm
 
     import rerun as rr
 
-    from harness.drive_recording import DriveRecorder
     from harness.engine.trial import run_trial
     from harness.recording import RecordingPolicy, read_properties
+    from harness.recording.drive import DriveRecorder
 
     path = write_suite(tmp_path / "s.toml", TRIALS="1", CPS="40", SEARCHERS='["rrhc"]')
     (spec,) = load_suite(path, registry).trial_specs()
@@ -466,9 +466,9 @@ def test_a_drive_recording_has_the_trajectory_by_step_and_candidates_by_cycle(tm
 def test_a_recording_that_cannot_close_does_not_fail_the_drive(tmp_path, registry, monkeypatch):
     """The recorders share one close (recording.guard): a stream whose flush fails at the
     drive's end is kept as the recorder's error, and the drive's result stands."""
-    from harness.drive_recording import DriveRecorder
     from harness.engine.trial import run_trial
     from harness.recording import RecordingPolicy
+    from harness.recording.drive import DriveRecorder
 
     path = write_suite(tmp_path / "s.toml", TRIALS="1", CPS="10", SEARCHERS='["random"]')
     (spec,) = load_suite(path, registry).trial_specs()

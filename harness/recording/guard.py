@@ -82,7 +82,7 @@ def _why_incomplete(path: Path) -> str | None:
 
 class GuardedRecording:
     """Base of :class:`~harness.recording.recorder.TrialRecorder` and
-    :class:`~harness.drive_recording.DriveRecorder`: they set ``_rec`` (a Rerun stream) when
+    :class:`~harness.recording.drive.DriveRecorder`: they set ``_rec`` (a Rerun stream) when
     they start (through :meth:`_opened`), and :meth:`_close` ends it."""
 
     def __init__(

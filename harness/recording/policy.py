@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from harness.drive_recording import DriveRecorder
+from harness.recording.drive import DriveRecorder
 from harness.recording.guard import DEFAULT_MAX_CYCLES, recording_failure
 from harness.recording.recorder import TrialRecorder
 from harness.recording.viewers import Viewer, start_live_viewer

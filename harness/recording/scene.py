@@ -147,7 +147,7 @@ def log_scene(rec, scene: Scene, prefix: str = "world") -> list[str]:
 def wall_mesh(walls, height: float, tolerance: float = WALL_TOLERANCE):
     """Shapely wall polygons extruded to ``height``, with ``vertices``, ``faces`` and
     ``vertex_normals`` (None when empty): for recorders that draw a world without its
-    ``scene()`` (harness.drive_recording)."""
+    ``scene()`` (harness.recording.drive)."""
     if walls is None:
         return None
     mesh = extrude(walls, height, tolerance=tolerance)

@@ -1,0 +1,339 @@
+"""Rerun recordings of closed-loop drives (part of the recording layer, with recording.py).
+
+One ``.rrd`` per drive, at the path :class:`harness.recording.RecordingPolicy` gives the trial.
+Two timelines:
+
+- ``step`` (one tick per control step): ``drive/trajectory``, the driven path so far (it grows
+  step by step); ``drive/robot``, the pose the step starts from; ``drive/plan``, the step's best
+  plan (all its segments, the executed ones first); scalars ``step/best_cost``,
+  ``step/optimum``, ``step/regret`` and ``progress/centreline``; a line per step in ``events``.
+- ``cycle`` (search cycles counted over the whole drive, with ``step`` alongside): every
+  candidate's predicted path in ``world/candidates`` (coloured by cost, up to ``max_cycles``
+  cycles in all) and its cost in ``cost/candidate``. Scrub ``step`` to watch the drive; select
+  a step's cycles to drill into that one decision.
+
+Static: the corridor walls (the same mesh as trial recordings), the ground, the centreline,
+the start and the finish line. Properties ``hillbench`` (names, seed, identity) and
+``result`` (stop, reached, progress, steps, cycles, mean regret).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from harness.recording import blueprint
+from harness.recording.guard import GuardedRecording
+from harness.recording.recorder import PATH_HEIGHT, PATH_POINTS_PER_SEGMENT, WALL_HEIGHT
+from harness.recording.scene import APPLICATION_ID, WALL_TOLERANCE, open_stream, wall_mesh
+from harness.recording.style import GROUND, WALL
+from harness.specs import canonical
+
+STEP = "step"
+CYCLE = "cycle"
+TRAJECTORY = (80, 200, 255, 255)
+PLAN = (255, 200, 60, 255)
+
+
+def _cost_colours(costs: np.ndarray) -> np.ndarray:
+    """Low cost green, high red, on a log scale of the step's own range."""
+    c = np.asarray(costs, dtype=np.float64)
+    lo, hi = np.nanmin(c), np.nanmax(c)
+    u = np.zeros_like(c) if hi <= lo else (np.log1p(c - lo) / np.log1p(hi - lo))
+    u = np.clip(u, 0.0, 1.0)
+    out = np.empty((len(c), 4), dtype=np.uint8)
+    out[:, 0] = (60 + 195 * u).astype(np.uint8)
+    out[:, 1] = (220 - 170 * u).astype(np.uint8)
+    out[:, 2] = 70
+    out[:, 3] = 160
+    return out
+
+
+class DriveRecorder(GuardedRecording):
+    """Records one drive (a :class:`harness.engine.drive.DriveListener`). A recording problem
+    never fails the drive: it is warned about once, kept in :attr:`error`, and recording stops.
+    """
+
+    def _guard(self, fn, *args, starting: bool = False) -> None:
+        if self._rec is None and not starting:
+            return  # not started, or stopped after a problem
+        super()._guard(fn, *args)
+
+    # the listener hooks
+    def drive_start(self, context: dict[str, Any]) -> None:
+        self._guard(self._start, context, starting=True)
+
+    def step(self, step: int, pose: list[float], cycle: int) -> None:
+        self._guard(self._step, step, pose, cycle)
+
+    def batch(self, cycle: int, batch: np.ndarray, costs: np.ndarray, rollout) -> None:
+        self._guard(self._batch, cycle, batch, costs, rollout)
+
+    def events(self, cycle: int, events: list) -> None:
+        pass  # searcher events are drawn by trial recordings; a drive shows its steps
+
+    def executed(self, step: int, result, path) -> None:
+        self._guard(self._executed, step, result, path)
+
+    def end(self, result) -> None:
+        self._guard(self._end, result)
+        self._report(result)
+
+    # the work
+    def _start(self, context: dict[str, Any]) -> None:
+        import rerun as rr
+
+        self._rr = rr
+        spec, world = context["spec"], context["world"]
+        self.space, self.simulate = context["space"], context["simulate"]
+        cell = spec.cell
+        rec = open_stream(
+            self.path,
+            self.identity,
+            self.url,
+            application_id=APPLICATION_ID,
+            name=f"drive {cell.scenario} {cell.label} {spec.searcher.label} trial {spec.trial}",
+        )
+        self._opened(rec)
+        rec.send_property(
+            "hillbench",
+            rr.AnyValues(
+                suite=cell.suite,
+                scenario=cell.scenario,
+                cell=cell.label,
+                searcher=spec.searcher.label,
+                trial=spec.trial,
+                seed=str(spec.seed),
+                identity=self.identity,
+                closed_loop=canonical(cell.closed_loop),
+                max_cycles=self.max_cycles,
+            ),
+        )
+        eye = self._log_world(world, float(context["end"]))
+        self._driven: list[np.ndarray] = []
+        self._step_no = 0
+        import rerun.blueprint as rrb
+
+        blueprint.send(
+            rec,
+            rrb.Blueprint(
+                rrb.Horizontal(
+                    rrb.Spatial3DView(
+                        name="Drive",
+                        origin="/",
+                        contents=["world/**", "drive/**"],
+                        eye_controls=eye,
+                    ),
+                    rrb.Vertical(
+                        rrb.TimeSeriesView(name="Steps: cost, optimum, regret", origin="step"),
+                        rrb.TimeSeriesView(name="Progress (m)", origin="progress"),
+                        rrb.TimeSeriesView(name="Candidates", origin="cost"),
+                        rrb.TextLogView(name="Events", origin="events"),
+                    ),
+                    column_shares=[3, 2],
+                ),
+                collapse_panels=True,
+            ),
+        )
+
+    def _log_world(self, world, end: float):
+        """The corridor, static: walls, ground, centreline, finish, and an empty candidates
+        entity. Returns the camera on the whole ground (None when the world has no bounds)."""
+        rr, rec = self._rr, self._rec
+        self._log_walls(world)
+        eye = self._log_ground(world)
+        centre = getattr(world, "centreline", None)
+        if centre is not None and len(centre) > 1:
+            self._log_course(world, np.asarray(centre)[:, :2], end)
+        rec.log(
+            "world/candidates",
+            rr.LineStrips3D.from_fields(radii=[0.0015]),
+            static=True,
+        )
+        return eye
+
+    def _log_walls(self, world) -> None:
+        if not hasattr(world, "walls"):
+            return
+        mesh = wall_mesh(getattr(world, "walls", None), WALL_HEIGHT)
+        if mesh is None:
+            return
+        self._rec.log(
+            "world/walls",
+            self._rr.Mesh3D(
+                vertex_positions=mesh.vertices.astype(np.float32),
+                triangle_indices=mesh.faces.astype(np.uint32),
+                vertex_normals=mesh.vertex_normals.astype(np.float32),
+                albedo_factor=WALL,
+            ),
+            static=True,
+        )
+
+    def _log_ground(self, world):
+        """The ground rectangle of the world's ``bounds``, and a camera on all of it."""
+        bounds = getattr(world, "bounds", None)
+        if bounds is None:
+            return None
+        import rerun.blueprint as rrb
+
+        x0, y0, x1, y1 = (float(v) for v in bounds)
+        cx, cy, span = (x0 + x1) / 2, (y0 + y1) / 2, max(x1 - x0, y1 - y0)
+        eye = rrb.EyeControls3D(  # the whole corridor from above, a little from the side
+            position=(cx, cy - 0.25 * span, 0.75 * span),
+            look_target=(cx, cy, 0.0),
+            eye_up=(0, 0, 1),
+        )
+        quad = np.array([[x0, y0, 0], [x1, y0, 0], [x1, y1, 0], [x0, y1, 0]], np.float32)
+        self._rec.log(
+            "world/ground",
+            self._rr.Mesh3D(
+                vertex_positions=quad,
+                triangle_indices=[[0, 1, 2], [0, 2, 3]],
+                vertex_normals=[[0, 0, 1]] * 4,
+                albedo_factor=GROUND,
+            ),
+            static=True,
+        )
+        return eye
+
+    def _log_course(self, world, centre: np.ndarray, end: float) -> None:
+        """The centreline (simplified), and the finish: its first sample ``end`` along it."""
+        import shapely
+
+        rr, rec = self._rr, self._rec
+        c = np.asarray(shapely.LineString(centre).simplify(WALL_TOLERANCE).coords, dtype=np.float32)
+        line = np.concatenate([c, np.full((len(c), 1), 0.001, np.float32)], axis=1)
+        rec.log(
+            "world/centreline",
+            rr.LineStrips3D([line], colors=[(90, 90, 100, 255)], radii=0.0015),
+            static=True,
+        )
+        at = np.flatnonzero(np.asarray(world.progress(centre)) >= end)
+        if len(at):
+            p = centre[at[0]]
+            rec.log(
+                "world/finish",
+                rr.Points3D(
+                    [[p[0], p[1], PATH_HEIGHT]],
+                    radii=0.02,
+                    colors=[(255, 255, 255, 255)],
+                    labels=[f"finish ({end:.2f} m)"],
+                ),
+                static=True,
+            )
+
+    def _path3(self, positions: np.ndarray, every: int) -> np.ndarray:
+        pts = np.asarray(positions, dtype=np.float32)
+        if every > 1:
+            idx = np.unique(np.r_[np.arange(0, pts.shape[-2], every), pts.shape[-2] - 1])
+            pts = pts[..., idx, :]
+        z = np.full(pts.shape[:-1] + (1,), PATH_HEIGHT, np.float32)
+        return np.concatenate([pts, z], axis=-1)
+
+    def _step(self, step: int, pose: list[float], cycle: int) -> None:
+        rr, rec = self._rr, self._rec
+        self._step_no = step
+        rec.set_time(STEP, sequence=step)
+        rec.set_time(CYCLE, sequence=cycle)
+        x, y = pose[0], pose[1]
+        heading = pose[2] if len(pose) > 2 else 0.0
+        rec.log(
+            "drive/robot",
+            rr.Arrows3D(
+                origins=[[x, y, PATH_HEIGHT]],
+                vectors=[[0.1 * math.cos(heading), 0.1 * math.sin(heading), 0]],
+                colors=[TRAJECTORY],
+                radii=0.006,
+            ),
+        )
+
+    def _batch(self, cycle: int, batch: np.ndarray, costs: np.ndarray, rollout) -> None:
+        room = self.max_cycles - self.recorded if self.max_cycles else len(batch)
+        if room <= 0:
+            return
+        batch, costs = batch[:room], costs[:room]
+        if rollout is None or rollout.positions is None:
+            rollout = self.simulate(batch)
+        if rollout.positions is None:
+            return
+        pos = np.asarray(rollout.positions)[: len(batch)]
+        m = pos.shape[1]
+        every = max(1, (m - 1) // (self.space.ndim * PATH_POINTS_PER_SEGMENT))
+        strips = self._path3(pos, every)
+        rr = self._rr
+        n = len(batch)
+        cycles = cycle + 1 + np.arange(n)
+        steps = np.full(n, self._step_no)
+        idx = [rr.TimeColumn(CYCLE, sequence=cycles), rr.TimeColumn(STEP, sequence=steps)]
+        self._rec.send_columns(
+            "world/candidates",
+            idx,
+            rr.LineStrips3D.columns(strips=strips, colors=_cost_colours(costs)),
+        )
+        self._rec.send_columns(
+            "cost/candidate", idx, rr.Scalars.columns(scalars=np.asarray(costs, np.float64))
+        )
+        self.recorded += n
+
+    def _executed(self, step: int, result, path) -> None:
+        rr, rec = self._rr, self._rec
+        rec.set_time(STEP, sequence=step)
+        pts = np.asarray(path.positions)[0]
+        self._driven.append(pts if not self._driven else pts[1:])
+        driven = np.concatenate(self._driven)
+        rec.log(
+            "drive/trajectory",
+            rr.LineStrips3D([self._path3(driven, 4)], colors=[TRAJECTORY], radii=0.004),
+        )
+        plan = self.simulate(np.asarray([result.plan], dtype=np.int64))
+        if plan.positions is not None:
+            rec.log(
+                "drive/plan",
+                rr.LineStrips3D(
+                    [self._path3(np.asarray(plan.positions)[0], 4)], colors=[PLAN], radii=0.003
+                ),
+            )
+        rec.log("step/best_cost", rr.Scalars(result.best_cost))
+        if result.optimum is not None:
+            rec.log("step/optimum", rr.Scalars(result.optimum))
+            rec.log("step/regret", rr.Scalars(result.regret))
+        rec.log("progress/centreline", rr.Scalars(result.progress))
+        found = "" if result.found is None else (" optimum found" if result.found else "")
+        rec.log(
+            "events",
+            rr.TextLog(
+                f"step {step}: best {result.best_cost:.4g}"
+                + ("" if result.optimum is None else f", optimum {result.optimum:.4g}")
+                + f"{found}; progress {result.progress:.3f} m, clearance "
+                f"{1000 * result.clearance:.1f} mm" + (" COLLISION" if result.collided else ""),
+                level="WARN" if result.collided else "INFO",
+            ),
+        )
+
+    def _end(self, result) -> None:
+        rr, rec = self._rr, self._rec
+        d = result.drive
+        rec.log(
+            "events",
+            rr.TextLog(
+                f"drive ended ({d['stop']}): progress {d['progress']:.3f} of {d['end']:.3f} m "
+                f"in {d['steps']} steps, {d['cycles']} cycles",
+                level="INFO",
+            ),
+        )
+        rec.send_property(
+            "result",
+            rr.AnyValues(
+                stop=d["stop"],
+                reached=bool(d["reached"]),
+                progress=float(d["progress"]),
+                end=float(d["end"]),
+                steps=int(d["steps"]),
+                cycles=int(d["cycles"]),
+                recorded_cycles=int(self.recorded),
+                mean_regret=float("nan") if d["mean_regret"] is None else d["mean_regret"],
+            ),
+        )
+        self._close()
