@@ -217,7 +217,7 @@ def test_declared_exhaustive_repeats_are_named():
 
 
 def test_an_endless_loop_fails_instead_of_hanging(monkeypatch):
-    monkeypatch.setattr(kit, "TIMEOUT_S", 0.2)
+    monkeypatch.setattr(kit.common, "TIMEOUT_S", 0.2)  # read at each call
     with pytest.raises(AssertionError, match=r"did not return within 0.2 s"):
         check_searcher(Hangs, landscapes=("plateau",), through_loop=False)
 
@@ -315,7 +315,7 @@ HEURISTICS = [
 
 def test_two_unseeded_instances_never_coincide():
     """The Unseeded fixture must differ every time, or its test fails one run in n_config."""
-    space = kit._as_space(None)  # the space check_heuristic uses by default
+    space = kit.simulator._as_space(None)  # the space check_heuristic uses by default
     probe = Rollout(controls=space.values(space.sample(np.random.default_rng(0), 16)))
     for _ in range(2000):
         a, b = (Unseeded(space, np.random.default_rng(0)) for _ in range(2))
