@@ -5,6 +5,7 @@ This package is the whole API a plugin author imports::
     from harness import hookimpl, BaseSearcher, ControlSpace, Rollout, Event
 """
 
+from harness import _moved
 from harness.bounds import MAX_BATCH, MAX_ELEMENTS, check_size
 from harness.hookspecs import hookimpl, hookspec
 from harness.protocols import (
@@ -23,6 +24,8 @@ from harness.space import ControlSpace
 from harness.specs import CellSpec, Component, Target, TrialSpec
 
 __version__ = "0.2.0"
+
+_moved.install()  # the module paths of hillbench 0.1 still import, with a warning
 
 #: Names of the engine, imported when first used: ``import harness`` (every plugin does) loads
 #: the plugin API and the registry, not the trial loop.

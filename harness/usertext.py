@@ -2,8 +2,8 @@
 for the places hillbench shows it: a one-line message, a terminal with rich markup, Markdown.
 
 One place for each rule: :func:`clip` bounds its length, :func:`control_characters` finds what a
-name must not hold (checked at validation), :func:`md_escape` and :func:`rich_escape` keep it
-text in ``report.md`` and on a terminal.
+name must not hold (checked at validation), :func:`md_escape` keeps it
+text in ``report.md`` (``suite/progress.rich_escape`` on a terminal, where rich lives).
 """
 
 from __future__ import annotations
@@ -55,10 +55,3 @@ def md_escape(text: str) -> str:
     text = visible(text).replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
     return text.replace("](", "\\](")
 
-
-def rich_escape(text: str) -> str:
-    """``text`` shown literally by rich (no markup, no links), control characters escaped."""
-    from rich.markup import escape
-
-    text = visible(text)
-    return escape(text)

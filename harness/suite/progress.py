@@ -19,7 +19,7 @@ from dataclasses import dataclass
 from typing import IO, Any
 
 from harness.suite.estimate import WorkModel, duration
-from harness.usertext import rich_escape, visible
+from harness.usertext import visible
 
 
 def process_start() -> float:
@@ -259,3 +259,11 @@ class SuiteProgress:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def rich_escape(text: str) -> str:
+    """``text`` shown literally by rich (no markup, no links), control characters escaped."""
+    from rich.markup import escape
+
+    text = visible(text)
+    return escape(text)
