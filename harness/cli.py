@@ -9,7 +9,7 @@ import select
 import sys
 import threading
 
-from harness.errors import BAD_INPUT, INTERRUPTED, PIPE_CLOSED, HillbenchError
+from harness.errors import BAD_INPUT, INTERRUPTED, PIPE_CLOSED, HillbenchError, message
 from harness.usertext import clip
 
 #: Subcommand modules, each with ``add_parser(subparsers)`` that sets ``func`` on its parser.
@@ -104,9 +104,7 @@ def _main(argv: list[str] | None) -> int:
     try:
         return int(args.func(args) or 0)
     except HillbenchError as err:
-        # PluginError.kind names the plugin's kind (or None), not the error's
-        label = err.kind if err.kind in ("error", "interrupted") else "error"
-        print(f"hillbench: {label}: {err}", file=sys.stderr)
+        print(message(err), file=sys.stderr)
         return err.exit_status
     except KeyboardInterrupt:
         print("hillbench: interrupted", file=sys.stderr)

@@ -33,6 +33,11 @@ INTERRUPTED = 130
 PIPE_CLOSED = 141
 
 
+def message(err: HillbenchError) -> str:
+    """How ``hillbench`` prints ``err``: ``hillbench: <label>: <message>`` (the one place)."""
+    return f"hillbench: {err.label}: {err}"
+
+
 def run_status(failed_trials: int, failed_writes: int = 0) -> int:
     """A run's exit status: 1 when a trial failed or one of its outputs (a recording) could
     not be written, else 0."""
@@ -43,14 +48,15 @@ class HillbenchError(Exception):
     """Bad input, said in one line: what, where, and the fix. Exit status 2."""
 
     exit_status = BAD_INPUT
-    kind = "error"
+    #: what ``hillbench`` prints before the message: ``hillbench: <label>: <message>``
+    label = "error"
 
 
 class Interrupted(HillbenchError):
     """The user stopped the command; the message says what was kept. Exit status 130."""
 
     exit_status = INTERRUPTED
-    kind = "interrupted"
+    label = "interrupted"
 
 
 class ExecutorError(HillbenchError):

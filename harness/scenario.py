@@ -514,7 +514,7 @@ def _check_builds(
         except PluginError as err:
             if isinstance(err.__cause__, ImportError):
                 continue
-            kind = err.kind or "searcher"  # not said: point at the searchers line
+            kind = err.plugin_kind or "searcher"  # not said: point at the searchers line
             key = "searchers" if kind == "searcher" else kind
             raise loc.error(
                 i,

@@ -54,4 +54,3 @@ def md_escape(text: str) -> str:
     (``](`` escaped). The report's own marks (``**bold**``, `` `code` ``) are left alone."""
     text = visible(text).replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
     return text.replace("](", "\\](")
-

@@ -163,3 +163,23 @@ def test_an_unknown_searcher_suggests_the_nearest_name_and_plugin():
     text = str(err.value)
     assert text.startswith("unknown searcher 'rrch'; available: ")
     assert "did you mean 'rrhc'?" in text and "--plugin MODULE" in text
+
+
+def test_a_plugin_error_is_labelled_as_an_error(capsys):
+    """PluginError once overwrote the label hillbench prints with its plugin kind:
+    ``hillbench: None: cannot load plugin ...``."""
+    from harness import cli
+    from harness.errors import BAD_INPUT
+
+    assert cli.main(["--plugin", "no_such_mod", "plugins"]) == BAD_INPUT
+    err = capsys.readouterr().err
+    assert err.startswith("hillbench: error: cannot load plugin 'no_such_mod'"), err
+
+
+def test_no_recordings_is_bad_input_not_a_failed_trial(tmp_path, capsys):
+    from harness import cli
+    from harness.errors import BAD_INPUT
+
+    assert cli.main(["recordings", str(tmp_path)]) == BAD_INPUT
+    err = capsys.readouterr().err
+    assert err.startswith(f"hillbench: error: --root {tmp_path}/: no recordings there;"), err

@@ -7,9 +7,9 @@ each; the exit status is 1 when any plugin fails.
 
 from __future__ import annotations
 
-import sys
 import time
 
+from harness.errors import OK, TRIAL_FAILED, HillbenchError
 from harness.registry.registry import load_registry
 
 
@@ -35,13 +35,14 @@ def add_parser(sub) -> None:
 def run(args) -> int:
     registry = load_registry(args.plugin)
     only = getattr(args, "only", [])
+    unknown = _unknown(registry, only)
+    if unknown:
+        raise HillbenchError(
+            f"--only names no plugin {', '.join(unknown)}; `hillbench plugins` lists them"
+        )
     if getattr(args, "check", False):
         return check(registry, only)
     regs = [r for r in registry.all() if not only or r.name in only]
-    unknown = _unknown(registry, only)
-    if unknown:
-        print(f"hillbench: error: --only names no plugin {', '.join(unknown)}", file=sys.stderr)
-        return 2
     rows = [("kind", "name", "plugin", "distribution", "version", "description")]
     for reg in regs:
         rows.append(
@@ -69,10 +70,6 @@ def check(registry, only: list[str]) -> int:
     from harness.testing import ContractSkipped, run_contract
 
     regs = [r for r in registry.all() if not only or r.name in only]
-    unknown = _unknown(registry, only)
-    if unknown:
-        print(f"hillbench: error: --only names no plugin {', '.join(unknown)}", file=sys.stderr)
-        return 2
     width = max((len(f"{r.kind} {r.name}") for r in regs), default=0)
     failed = skipped = 0
     for reg in regs:
@@ -96,4 +93,4 @@ def check(registry, only: list[str]) -> int:
             print(f"ok    {head}  {took:.1f} s", flush=True)
     passed = len(regs) - failed - skipped
     print(f"{passed} passed, {failed} failed, {skipped} skipped")
-    return 1 if failed else 0
+    return TRIAL_FAILED if failed else OK  # a plugin failing its contract, as a trial

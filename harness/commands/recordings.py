@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 from harness.commands.view import DEFAULT_ROOT
+from harness.errors import HillbenchError, run_status
 
 
 def add_parser(sub) -> None:
@@ -34,8 +35,10 @@ def run_list(args) -> int:
     root = Path(args.root)
     files = find_recordings(root) if root.exists() else []
     if not files:
-        print(f"no recordings under {root}/", file=sys.stderr)
-        return 1
+        raise HillbenchError(
+            f"--root {root}/: no recordings there; record some with `hillbench run --record "
+            "all`, or give the folder they are in"
+        )
     rows = [("scenario", "cell", "searcher", "trial", "cycles", "recorded", "size", "path")]
     damaged: list[str] = []
     for f in sorted(files):
@@ -75,4 +78,4 @@ def run_list(args) -> int:
     sys.stdout.flush()
     for line in damaged:
         print(f"damaged recording: {line}", file=sys.stderr)
-    return 1 if damaged else 0
+    return run_status(0, failed_writes=len(damaged))  # a damaged file: as an unwritten one

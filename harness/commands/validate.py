@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 
 from harness.commands import at_least
-from harness.errors import BAD_INPUT, OK, TRIAL_FAILED
+from harness.errors import BAD_INPUT, OK, TRIAL_FAILED, message
 from harness.registry.registry import load_registry
 from harness.scenario import ScenarioError, load_suite
 from harness.suite.estimate import (
@@ -44,7 +44,7 @@ def run(args) -> int:
         try:
             suite = load_suite(path, registry)
         except ScenarioError as err:
-            print(f"hillbench: error: {err}", file=sys.stderr)
+            print(message(err), file=sys.stderr)  # and go on with the next file
             bad += 1
             continue
         specs = suite.trial_specs()

@@ -32,7 +32,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from urllib.parse import quote
 
-from harness.errors import HillbenchError
+from harness.errors import INTERRUPTED, HillbenchError
 
 LOOPBACK = "127.0.0.1"
 _WILDCARD = ("0.0.0.0", "::", "")
@@ -445,7 +445,7 @@ def run_attached(viewer_or_cmd) -> int:
     try:
         return process.wait()
     except KeyboardInterrupt:
-        return 130
+        return INTERRUPTED
     finally:
         if isinstance(viewer_or_cmd, Viewer):
             viewer_or_cmd.stop()

@@ -53,12 +53,12 @@ MEMBER_KEYWORD = "member"
 class PluginError(HillbenchError):
     """A plugin could not be loaded, registered, built or run.
 
-    ``kind`` is the kind of plugin at fault (``"searcher"``, ...) when known.
+    ``plugin_kind`` is the kind of plugin at fault (``"searcher"``, ...) when known.
     """
 
-    def __init__(self, message: str, kind: str | None = None) -> None:
+    def __init__(self, message: str, plugin_kind: str | None = None) -> None:
         super().__init__(message)
-        self.kind = kind
+        self.plugin_kind = plugin_kind
 
 
 @dataclass(frozen=True)
