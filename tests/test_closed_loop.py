@@ -68,10 +68,6 @@ def write_suite(path: Path, **kw) -> Path:
     return path
 
 
-@pytest.fixture(scope="module")
-def registry():
-    return load_registry()
-
 
 def _drives(suite, registry):
     return [(spec, run_drive(spec, registry)) for spec in suite.trial_specs()]

@@ -5,16 +5,9 @@ from __future__ import annotations
 
 import dataclasses
 
-import pytest
-
 from harness.engine import drive as closed_loop
 from harness.registry.registry import load_registry
 from harness.specs import CellSpec, Component, Target, TrialSpec
-
-
-@pytest.fixture(scope="module")
-def registry():
-    return load_registry()
 
 
 def drive_spec(trial: int = 0, **world) -> TrialSpec:

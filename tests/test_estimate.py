@@ -8,7 +8,7 @@ import re
 import pytest
 
 import harness.suite.estimate as estimate_module
-from harness import Component, load_registry
+from harness import Component
 from harness.cli import main
 from harness.engine.trial import run_trial
 from harness.results import TrialResult
@@ -23,11 +23,6 @@ from harness.suite.estimate import (
     summarize,
 )
 from harness.suite.progress import SuiteProgress
-
-
-@pytest.fixture(scope="module")
-def registry():
-    return load_registry()
 
 
 @pytest.fixture(autouse=True)

@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import harness.engine.loop as loop_module
-from harness import Component, ControlSpace, Rollout, load_registry
+from harness import Component, ControlSpace, Rollout
 from harness.engine.evaluation import Evaluation
 from harness.engine.tables import Tables
 from harness.engine.trial import build_parts, run_trial
@@ -91,10 +91,6 @@ SEARCHERS = [
 ]
 
 
-@pytest.fixture(scope="module")
-def registry():
-    return load_registry(["fake_plugins"])
-
 
 @pytest.mark.parametrize("searcher", SEARCHERS, ids=lambda c: c.label)
 @pytest.mark.parametrize(
@@ -103,14 +99,14 @@ def registry():
     ids=["separable", "direct", "table"],
 )
 def test_small_and_vector_paths_give_the_same_trial(
-    registry, monkeypatch, searcher, evaluation, heuristic
+    fake_registry, monkeypatch, searcher, evaluation, heuristic
 ):
     spec = TrialSpec(_cell(evaluation, heuristic), searcher, 2, 9)
     results = []
     for small in (0, 10**9):  # every batch through numpy, then every batch row by row
         monkeypatch.setattr(loop_module, "SMALL_BATCH", small)
         tables = Tables(cache_dir=False) if evaluation == "table" else None
-        result = run_trial(spec, registry, tables=tables).to_json()
+        result = run_trial(spec, fake_registry, tables=tables).to_json()
         result.pop("wall_s")
         results.append(result)
     assert results[0] == results[1]
@@ -118,14 +114,14 @@ def test_small_and_vector_paths_give_the_same_trial(
 
 
 @pytest.mark.parametrize("ndim", [3, 9])  # under and over numpy's 8-way pairwise blocks
-def test_separable_and_direct_evaluation_give_the_same_trial(registry, monkeypatch, ndim):
+def test_separable_and_direct_evaluation_give_the_same_trial(fake_registry, monkeypatch, ndim):
     spec = TrialSpec(_cell("auto", "bowl-cosine", ndim=ndim, ndiv=3), Component("rrhc"), 1, 4)
     results = []
     for terms in (BowlCosine.separable_terms, None):  # None: simulate and call cost()
         monkeypatch.setattr(BowlCosine, "separable_terms", terms)
-        mode = build_parts(spec, registry).evaluation.mode
+        mode = build_parts(spec, fake_registry).evaluation.mode
         assert mode == ("separable" if terms else "direct")
-        result = run_trial(spec, registry).to_json()
+        result = run_trial(spec, fake_registry).to_json()
         result.pop("wall_s")
         results.append(result)
     assert results[0] == results[1]

@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 
 from harness.engine.drive import ClosedLoopError, parse_closed_loop, run_drive
-from harness.registry.registry import load_registry
 from harness.scenario import ScenarioError, load_suite
 from harness.space import ControlSpace
 from harness.store.database import ResultsStore
@@ -37,10 +36,6 @@ closed_loop = { cycles_per_step = 40, max_steps = 12 PLANT}
 searchers = [{ name = "rrhc", warm_start = true }, "random"]
 """
 
-
-@pytest.fixture(scope="module")
-def registry():
-    return load_registry()
 
 
 def _suite(tmp_path: Path, registry, plant: str = "", name: str = "s.toml"):

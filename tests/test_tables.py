@@ -10,7 +10,6 @@ import pickle
 import numpy as np
 import pytest
 
-from harness import load_registry
 from harness.engine.tables import Table, TableError, Tables, cache_root
 from harness.engine.trial import build_parts, run_trial
 from harness.registry.registry import PluginError
@@ -52,10 +51,6 @@ evaluation = "EVAL"
 searchers = ["random"]
 """
 
-
-@pytest.fixture(scope="module")
-def registry():
-    return load_registry()
 
 
 def _specs(

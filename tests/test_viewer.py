@@ -38,6 +38,9 @@ from harness.engine.trial import run_trial
 from harness.recording import RecordingPolicy, TrialRecorder, spawn_viewer
 from harness.scenario import load_suite
 
+#: the real Rerun viewer (Vulkan) and Chromium: `pytest -m "not viewer"` leaves them out
+pytestmark = pytest.mark.viewer
+
 ROOT = Path(__file__).resolve().parents[1]
 
 SUITE = """
