@@ -1,5 +1,5 @@
 """Headless Chromium driven over the DevTools protocol: open a page, screenshot it until it shows
-what a test waits for. Used by tests/test_viewer.py for Rerun's web viewer.
+what a test waits for. Used by tests/recording/test_viewer.py for Rerun's web viewer.
 
 Debian's ``chromium`` renders WebGL on the CPU with SwiftShader (``--use-angle=swiftshader
 --enable-unsafe-swiftshader``), so no GPU and no display are needed. ``--screenshot`` alone

@@ -12,6 +12,10 @@ from harness.results import TargetResult, TrialResult, trial_fields
 from harness.space import ControlSpace
 from harness.specs import TrialSpec
 
+#: this folder (tests/), and the repository's root
+TESTS = Path(__file__).resolve().parent
+REPO = TESTS.parent
+
 
 def serial_run(scenario: Path, db: Path, *extra: str) -> list[str]:
     """``hillbench run`` in this process, nothing recorded, no report: a store-only run."""

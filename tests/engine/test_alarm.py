@@ -9,6 +9,7 @@ import textwrap
 from pathlib import Path
 
 import pytest
+from helpers import REPO
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -16,7 +17,7 @@ from harness.cli import main
 from harness.errors import HillbenchError
 from harness.scenario import load_suite
 
-SCENARIOS = sorted((Path(__file__).resolve().parents[1] / "scenarios").glob("*.toml"))
+SCENARIOS = sorted((REPO / "scenarios").glob("*.toml"))
 
 BASE = """
 [suite]

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import TESTS
 
 from harness.engine.drive import ClosedLoopError, parse_closed_loop, run_drive
 from harness.scenario import ScenarioError, load_suite
@@ -16,7 +17,7 @@ from harness.store.database import ResultsStore
 from plugins.heuristics.path_clearance import PathClearance
 from plugins.simulators.diff_drive import DiffDrive
 
-DATA = Path(__file__).parent / "data"
+DATA = TESTS / "data"
 
 # the suite tests/data/closed_loop_before_plants.json was recorded from, with the code of
 # the commit before plants existed (2eb5b74)
@@ -35,7 +36,6 @@ world = { name = "perlin-corridor", preset = "wide", length = 3.5, resolution = 
 closed_loop = { cycles_per_step = 40, max_steps = 12 PLANT}
 searchers = [{ name = "rrhc", warm_start = true }, "random"]
 """
-
 
 
 def _suite(tmp_path: Path, registry, plant: str = "", name: str = "s.toml"):
@@ -117,7 +117,7 @@ def test_a_mujoco_plant_drifts_from_the_plan_and_regret_stays_the_planning_model
             float(np.hypot(*(np.array(s["end_pose"][:2]) - planned)))
         )
     drifts = [s["drift"] for s in steps]
-    # the two models part by millimetres a 0.3 m segment (tests/test_mujoco_drive.py bounds it)
+    # the two models part by millimetres a 0.3 m segment (tests/builtins/test_mujoco_drive.py bounds it)
     assert d["drift_mean"] == pytest.approx(np.mean(drifts))
     assert 1e-4 < d["drift_mean"] < 0.03
     assert d["drift_max"] == max(drifts)

@@ -11,7 +11,7 @@ Web: ``hillbench view --web`` and ``hillbench run --live web`` serve the web vie
 recording (the red best path in the World view). Skips only when chromium is not installed
 and ``HILLBENCH_REQUIRE_BROWSER`` is unset; CI (.ci/run) installs it and sets that.
 
-``HILLBENCH_SCREENSHOTS=DIR pytest tests/test_viewer.py`` also writes every screenshot to DIR
+``HILLBENCH_SCREENSHOTS=DIR pytest tests/recording/test_viewer.py`` also writes every screenshot to DIR
 (``=1``: the README's ``docs/screenshot-robot.png`` and ``docs/screenshot-bowl.png``).
 """
 
@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from browser import Browser, chromium_path
+from helpers import REPO
 
 from harness.engine.trial import run_trial
 from harness.recording import RecordingPolicy, TrialRecorder, spawn_viewer
@@ -41,7 +42,7 @@ from harness.scenario import load_suite
 #: the real Rerun viewer (Vulkan) and Chromium: `pytest -m "not viewer"` leaves them out
 pytestmark = pytest.mark.viewer
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = REPO
 
 SUITE = """
 [suite]

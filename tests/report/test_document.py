@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import THREE, bowl, result, serial_run, suite
+from helpers import REPO, TESTS, THREE, bowl, result, serial_run, suite
 
 from harness.cli import main
 from harness.commands import run as run_command
@@ -331,7 +331,7 @@ def test_a_section_can_be_appended(tmp_path):
 
 
 def test_the_results_doc_runs_a_suite_from_python_with_its_tables(tmp_path, monkeypatch, capsys):
-    doc = (Path(__file__).parents[1] / "docs" / "results.md").read_text()
+    doc = (REPO / "docs" / "results.md").read_text()
     blocks = re.findall(r"```python\n(.*?)```", doc, flags=re.S)
     (block,) = [textwrap.dedent(b) for b in blocks if "run_suite" in b]
     monkeypatch.chdir(tmp_path)  # from any folder
@@ -409,7 +409,7 @@ def test_all_failed_scenarios_draw_no_empty_ecdf_and_latest_run_only_is_said(tmp
 
     from harness.cli import main
 
-    plugins = str(Path(__file__).resolve().parent / "fake_plugins.py")
+    plugins = str(TESTS / "fake_plugins.py")
     text = suite("mixed", 2, 1, bowl("good"), bowl("bad", searchers='["explodes"]'))
     scen, db, out = write(tmp_path, text), tmp_path / "r.sqlite", tmp_path / "out"
     assert main(["--plugin", plugins, *serial_run(scen, db, "--no-estimate")]) == 1

@@ -91,7 +91,6 @@ SEARCHERS = [
 ]
 
 
-
 @pytest.mark.parametrize("searcher", SEARCHERS, ids=lambda c: c.label)
 @pytest.mark.parametrize(
     "evaluation, heuristic",

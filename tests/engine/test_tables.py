@@ -52,7 +52,6 @@ searchers = ["random"]
 """
 
 
-
 def _specs(
     tmp_path,
     registry,

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import serial_run, stored_trials
+from helpers import REPO, serial_run, stored_trials
 
 from harness.cli import main
 from harness.engine.drive import run_drive, shifted_plan
@@ -66,7 +66,6 @@ def write_suite(path: Path, **kw) -> Path:
         text = text.replace(key, value)
     path.write_text(text)
     return path
-
 
 
 def _drives(suite, registry):
@@ -491,7 +490,7 @@ def test_a_recording_that_cannot_close_does_not_fail_the_drive(tmp_path, registr
 def test_the_docs_closed_loop_scenario_drives_a_meaningful_corridor(tmp_path, registry):
     """docs/results.md, "Writing a closed-loop scenario": the file loads as written, its
     finish lies 6.5 m out (not the default corridor's 0.7 m) and a drive goes past 0.7 m."""
-    doc = (Path(__file__).resolve().parents[1] / "docs" / "results.md").read_text()
+    doc = (REPO / "docs" / "results.md").read_text()
     text = doc.split("### Writing a closed-loop scenario")[1].split("```toml\n")[1]
     scenario = tmp_path / "drive.toml"
     scenario.write_text(text.split("```")[0])

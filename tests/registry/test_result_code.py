@@ -9,13 +9,14 @@ that resume then takes from the store as unchanged. Only modules that make no nu
 
 from __future__ import annotations
 
+from helpers import REPO
+
 from pathlib import Path
 
 from test_import_graph import harness_modules, imports_of
 
 from harness.registry import fingerprints
 
-REPO = Path(__file__).resolve().parents[1]
 #: harness modules a plugin may import that compute no number: the scene only draws
 NO_NUMBERS = fingerprints.NOT_RESULT_MODULES | {"harness.scene"}
 
