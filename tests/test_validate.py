@@ -6,7 +6,7 @@ from __future__ import annotations
 import time
 
 import pytest
-from test_isolation import _suite, faults  # noqa: F401
+from test_pool import _suite, faults  # noqa: F401
 
 from harness.cli import main
 

@@ -9,10 +9,9 @@ that resume then takes from the store as unchanged. Only modules that make no nu
 
 from __future__ import annotations
 
-from helpers import REPO
-
 from pathlib import Path
 
+from helpers import REPO
 from test_import_graph import harness_modules, imports_of
 
 from harness.registry import fingerprints

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 from helpers import serial_run
-from test_resume import SLOW_SUITE, _cli, plugin_dir  # noqa: F401
+from test_run import SLOW_SUITE, _cli, plugin_dir  # noqa: F401
 
 from harness.cli import main
 from harness.store.database import ResultsStore, StoreError

@@ -14,7 +14,7 @@ import time
 
 import pytest
 from helpers import serial_run, stored_trials
-from test_isolation import _alive, _descendants, _rows, _suite, faults  # noqa: F401
+from test_pool import _alive, _descendants, _rows, _suite, faults  # noqa: F401
 
 from harness.cli import main
 
