@@ -30,7 +30,14 @@ def _jsonable(obj: Any):
 
 
 def digest(obj: Any, n: int = 16) -> str:
+    """The first ``n`` hex digits of the sha256 of ``obj``'s canonical JSON."""
     return hashlib.sha256(canonical(obj).encode()).hexdigest()[:n]
+
+
+def seed_of(obj: Any) -> int:
+    """A 60-bit seed from a stable hash of ``obj``: independent of run order, process and
+    machine. Every seed taken from a hash comes from here."""
+    return int(digest(obj, 15), 16)
 
 
 _UNSAFE = re.compile(r"[^A-Za-z0-9._,=+-]+")
@@ -50,11 +57,6 @@ def path_stem(text: Any, limit: int = 80) -> str:
         return text
     keep = max(1, limit - 9)
     return f"{(clean or '_')[:keep]}-{digest(text, 8)}"
-
-
-def _seed(obj: Any) -> int:
-    """A 60-bit seed from a stable hash: independent of run order, process and machine."""
-    return int(digest(obj, 15), 16)
 
 
 def options_label(name: str, options: dict[str, Any]) -> str:
@@ -252,7 +254,7 @@ class TrialSpec:
 
         It draws the heuristic's instance (Eq. 1's ``d``) and keys cost tables.
         """
-        return _seed([self.suite_seed, self.cell.instance_describe(), self.trial])
+        return seed_of([self.suite_seed, self.cell.instance_describe(), self.trial])
 
     @property
     def world_seed(self) -> int:
@@ -262,11 +264,11 @@ class TrialSpec:
         control resolution (the paper's coarse and fine control) meet the same corridors.
         """
         world = self.cell.world.describe() if self.cell.world else None
-        return _seed([self.suite_seed, world, self.trial])
+        return seed_of([self.suite_seed, world, self.trial])
 
     def rngs(self) -> tuple[np.random.Generator, np.random.Generator, np.random.Generator]:
         """Generators for the world, the heuristic instance and the searcher."""
-        searcher_key = int(digest(self.searcher.describe(), 15), 16)
+        searcher_key = seed_of(self.searcher.describe())
         return (
             np.random.default_rng(np.random.SeedSequence(self.world_seed)),
             np.random.default_rng(np.random.SeedSequence([self.seed, 0])),

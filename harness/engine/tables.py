@@ -61,7 +61,7 @@ from harness.errors import HillbenchError
 from harness.registry.fingerprints import harness_fingerprint
 from harness.registry.registry import PluginError, Registry
 from harness.space import ControlSpace
-from harness.specs import CellSpec, TrialSpec, digest
+from harness.specs import CellSpec, TrialSpec, digest, seed_of
 
 FORMAT = "2"  # 2: the .json holds the costs' sha256
 DEFAULT_DIR = "hillbench-cache"
@@ -320,7 +320,7 @@ class Tables:
         return bool(np.allclose(table.costs[flat], direct, rtol=_CHECK_RTOL, atol=0.0))
 
     def _check(self, spec, space, costs, evaluate_direct, key: str) -> None:
-        rng = np.random.default_rng(int(key[:15], 16) if key else 0)
+        rng = np.random.default_rng(seed_of(key) if key else 0)
         flat = rng.integers(0, space.n_config, size=min(_CHECK_SAMPLE, space.n_config))
         direct, _ = evaluate_direct(space.unflat(flat))
         looked = costs[flat]

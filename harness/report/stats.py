@@ -50,7 +50,7 @@ import numpy as np
 
 from harness.results import TrialResult
 from harness.specs import cell_label as _cell_label
-from harness.specs import corridor_label, digest, resolution_label
+from harness.specs import corridor_label, resolution_label, seed_of
 from harness.specs import options_label as _searcher_label
 
 CONFIDENCE = 0.95
@@ -110,17 +110,13 @@ def censored_median(runtimes: Sequence[float], hits: Sequence[bool]) -> float:
     return float((lo + hi) / 2) if np.isfinite(hi) else math.inf
 
 
-def _seed(key: Any) -> int:
-    return int(digest(key, 15), 16)
-
-
 def _rng(key: Any) -> dict:
     """scipy >= 1.15 takes ``rng``; older releases ``random_state``: the same seeded generator."""
     import inspect
 
     from scipy import stats
 
-    gen = np.random.default_rng(_seed(key))
+    gen = np.random.default_rng(seed_of(key))
     if "rng" in inspect.signature(stats.bootstrap).parameters:
         return {"rng": gen}
     return {"random_state": gen}
@@ -237,7 +233,7 @@ def ert_ci(
         return NAN_PAIR
     budget = np.broadcast_to(np.asarray(budgets, dtype=float), rt.shape)
     spent = np.where(h, np.minimum(rt, budget), budget)
-    idx = np.random.default_rng(_seed(key)).integers(0, rt.size, size=(n_resamples, rt.size))
+    idx = np.random.default_rng(seed_of(key)).integers(0, rt.size, size=(n_resamples, rt.size))
     return _percentiles(_ert_of_resamples(spent, h, idx), confidence)
 
 
@@ -456,7 +452,7 @@ def _ert_ratio_ci(a, b, key, confidence, n_resamples) -> tuple[float, float]:
         return NAN_PAIR
     sa = np.where(ha, np.minimum(ra, ba), ba)
     sb = np.where(hb, np.minimum(rb, bb), bb)
-    idx = np.random.default_rng(_seed(key)).integers(0, ra.size, size=(n_resamples, ra.size))
+    idx = np.random.default_rng(seed_of(key)).integers(0, ra.size, size=(n_resamples, ra.size))
     ea = _ert_of_resamples(sa, ha, idx)
     eb = _ert_of_resamples(sb, hb, idx)
     with np.errstate(invalid="ignore", divide="ignore"):
