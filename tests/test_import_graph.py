@@ -138,6 +138,7 @@ LAYERS: dict[str, int] = {
             "harness.distance_field",
             "harness.specs",
             "harness.results",
+            "harness.paths",
         ],
         0,
     ),

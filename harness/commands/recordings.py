@@ -5,8 +5,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from harness.commands.view import DEFAULT_ROOT
 from harness.errors import HillbenchError, run_status
+from harness.paths import RECORDINGS_DIR
 
 
 def add_parser(sub) -> None:
@@ -14,7 +14,7 @@ def add_parser(sub) -> None:
         "recordings", help="list the Rerun recordings with scenario, searcher, trial, cycles, size"
     )
     q.add_argument(
-        "root", nargs="?", default=str(DEFAULT_ROOT), help="directory (default: %(default)s)"
+        "root", nargs="?", default=str(RECORDINGS_DIR), help="directory (default: %(default)s)"
     )
     q.set_defaults(func=run_list)
 

@@ -15,11 +15,12 @@ from pathlib import Path
 from harness import __version__
 from harness.commands import at_least
 from harness.errors import HillbenchError, run_status
+from harness.paths import RECORDINGS_DIR, RESULTS_DB, RESULTS_DIR
 from harness.registry.registry import load_registry
 from harness.report.text import format_table
 from harness.scenario import ScenarioError, load_suite
 from harness.specs import cell_label
-from harness.store.database import DEFAULT_DIR, ResultsStore
+from harness.store.database import ResultsStore
 from harness.store.records import record, write_records
 from harness.suite.estimate import (
     CALIBRATION_S,
@@ -41,7 +42,6 @@ from harness.suite.progress import SuiteProgress, process_start
 from harness.suite.run import SuiteRun, run_suites
 
 DEFAULT_SCENARIO = Path(__file__).resolve().parents[2] / "scenarios" / "quick.toml"
-DEFAULT_RECORDINGS = Path("recordings")
 SHOWN_FAILURES = 10
 
 
@@ -91,7 +91,7 @@ def add_parser(sub) -> None:
         "--out",
         metavar="DIR",
         default=None,
-        help=f"results directory: database and report (default: {DEFAULT_DIR})",
+        help=f"results directory: database and report (default: {RESULTS_DIR})",
     )
     p.add_argument(
         "--db", metavar="PATH", default=None, help="results database (default: DIR/results.sqlite)"
@@ -150,10 +150,10 @@ def run(args) -> int:
     _live_mode(args)
     registry = load_registry(args.plugin)
     suites = _load_suites(args, registry)
-    out_dir = Path(args.out) if args.out else DEFAULT_DIR
+    out_dir = Path(args.out) if args.out else RESULTS_DIR
     # recordings belong to the run's results directory when one is given
-    policy = _recording_policy(args, out_dir / "recordings" if args.out else DEFAULT_RECORDINGS)
-    db_path = Path(args.db) if args.db else out_dir / "results.sqlite"
+    policy = _recording_policy(args, out_dir / RECORDINGS_DIR if args.out else RECORDINGS_DIR)
+    db_path = Path(args.db) if args.db else out_dir / RESULTS_DB.name
     say = (lambda *a, **k: None) if args.quiet else print
     with ResultsStore.open(db_path) as store:  # fails here, before any work, if unusable
         if policy is not None:  # before the run is begun: a viewer that cannot start is
@@ -248,7 +248,7 @@ def _live_mode(args) -> None:
         args.live = "auto"
 
 
-def _recording_policy(args, root: Path = DEFAULT_RECORDINGS):
+def _recording_policy(args, root: Path = RECORDINGS_DIR):
     from harness.recording import RecordingPolicy
 
     mode = args.record or "first"
@@ -428,7 +428,7 @@ def _recordings_line(policy, suites) -> str:
     dirs = [policy.root / safe_name(s.name) for s in suites]
     rrds = [f for d in dirs for f in d.glob("**/*.rrd")]
     where = dirs[0] if len(dirs) == 1 else policy.root
-    root = "" if policy.root == DEFAULT_RECORDINGS else f" {policy.root}"
+    root = "" if policy.root == RECORDINGS_DIR else f" {policy.root}"
     bad = {path for path, _ in policy.failures}
     good = [f for f in rrds if str(f) not in bad]
     failed = f", {len(bad)} of this run's could not be written (below)" if bad else ""

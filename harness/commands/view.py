@@ -12,8 +12,7 @@ import sys
 from pathlib import Path
 
 from harness.errors import HillbenchError
-
-DEFAULT_ROOT = Path("recordings")
+from harness.paths import RECORDINGS_DIR
 
 
 def add_parser(sub) -> None:
@@ -21,7 +20,7 @@ def add_parser(sub) -> None:
     p.add_argument("paths", nargs="*", metavar="PATH", help=".rrd files or directories of them")
     p.add_argument("--latest", action="store_true", help="the newest recording under --root")
     p.add_argument(
-        "--root", default=str(DEFAULT_ROOT), help="where recordings are (default: %(default)s)"
+        "--root", default=str(RECORDINGS_DIR), help="where recordings are (default: %(default)s)"
     )
     p.add_argument(
         "--web",

@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from harness.paths import RECORDINGS_DIR
 from harness.recording.drive import DriveRecorder
 from harness.recording.guard import DEFAULT_MAX_CYCLES, recording_failure
 from harness.recording.recorder import TrialRecorder
@@ -63,7 +64,7 @@ class RecordingPolicy:
         self,
         mode: str | int = "first",
         max_cycles: int = DEFAULT_MAX_CYCLES,
-        root: str | Path = "recordings",
+        root: str | Path = RECORDINGS_DIR,
         live: bool | str = False,
         connect: str | None = None,
         port: int | None = None,

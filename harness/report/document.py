@@ -39,6 +39,7 @@ from typing import Any
 
 import numpy as np
 
+from harness.paths import RECORDINGS_DIR
 from harness.report import drives as drive_report
 from harness.report.figures import (
     ECDF_CELLS,
@@ -151,7 +152,7 @@ class _Recordings:
 
 
 def _recording_roots(store: ResultsStore) -> list[Path]:
-    roots = {Path("recordings")}
+    roots = {RECORDINGS_DIR}
     for run in store.runs():
         if run.get("recordings"):
             roots.add(Path(run["recordings"]))

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from harness import paths
 from harness.errors import HillbenchError
 from harness.results import TargetResult, TrialResult
 from harness.specs import TrialSpec, cell_label, options_label
@@ -39,8 +40,7 @@ from harness.store import drives as drive_store
 SCHEMA_VERSION = 4
 #: the oldest schema this code reads (and upgrades in place when it opens a file to write)
 OLDEST_READABLE = 1
-DEFAULT_DIR = Path("hillbench-results")
-DEFAULT_DB = DEFAULT_DIR / "results.sqlite"
+DEFAULT_DIR, DEFAULT_DB = paths.RESULTS_DIR, paths.RESULTS_DB
 _SQLITE_MAGIC = b"SQLite format 3\x00"
 _INT64 = 2**63 - 1
 #: how long a run's claims hold without a heartbeat from its driver (it beats on every stored
