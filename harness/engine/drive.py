@@ -53,8 +53,8 @@ import numpy as np
 from harness.engine.evaluation import Evaluation
 from harness.engine.loop import SearchLoop, build_models
 from harness.engine.tables import Tables, uses_table
-from harness.errors import HillbenchError, raised_at
-from harness.registry.registry import PluginError, Registration, Registry, build
+from harness.errors import HillbenchError
+from harness.registry.registry import PluginError, Registration, Registry, build, plugin_call
 from harness.results import TargetResult, TrialResult, trial_fields
 from harness.space import ControlSpace
 from harness.specs import TrialSpec, canonical
@@ -371,16 +371,6 @@ class DriveListener:
     def end(self, result: TrialResult) -> None: ...
 
 
-def _call(what: str, name: str, fn, *args):
-    """``fn(*args)``, a plugin's method: what it raises comes out as a PluginError naming it."""
-    try:
-        return fn(*args)
-    except Exception as err:
-        raise PluginError(
-            f"{what} {name!r} raised {type(err).__name__}: {err} (at {raised_at(err)})"
-        ) from err
-
-
 def _driven_path(name: str, path: Any) -> np.ndarray:
     """The points of what ``advance()`` returned; a PluginError naming the simulator else."""
     positions = getattr(path, "positions", None)
@@ -506,7 +496,7 @@ def _step_searcher(d: _Drive, warm: np.ndarray | None) -> Any:
         d.searcher, d.space, np.random.default_rng(d.seeds.spawn(1)[0]), **d.spec.searcher.options
     )
     if warm is not None and callable(getattr(searcher, "warm", None)):
-        _call("searcher", d.names[0], searcher.warm, warm.copy())
+        plugin_call(f"searcher {d.names[0]!r} warm()", searcher.warm, warm.copy(), kind="searcher")
     return searcher
 
 
@@ -526,13 +516,20 @@ def _execute(
     Progress and clearance are taken up to the first wall contact, if any."""
     space, simulator, segs = d.space, d.simulator, d.loop.execute_segments
     control = space.values(res.best_row[None])[0]
+    advance = f"simulator {d.names[2]!r} advance()"
     drift = None
     if d.plant is None:
-        path = _call("simulator", d.names[2], simulator.advance, control, segs)
+        path = plugin_call(advance, simulator.advance, control, segs, kind="simulator")
         pts = _driven_path(d.names[2], path)
     else:
-        planned = _call("simulator", d.names[2], simulator.advance, control, segs)
-        path = _call("plant", d.loop.plant["name"], d.plant.advance, control, segs)
+        planned = plugin_call(advance, simulator.advance, control, segs, kind="simulator")
+        path = plugin_call(
+            f"plant {d.loop.plant['name']!r} advance()",
+            d.plant.advance,
+            control,
+            segs,
+            kind="simulator",
+        )
         plan_end = _driven_path(d.names[2], planned)[-1]
         pts = _driven_path(d.loop.plant["name"], path)
         drift = {
@@ -540,7 +537,8 @@ def _execute(
             "drift": float(np.hypot(*(pts[-1] - plan_end))),
         }
     world = d.spec.cell.world.name if d.spec.cell.world is not None else "world"
-    clear = np.asarray(_call("world", world, d.world.distance, pts), dtype=np.float64)
+    clear = plugin_call(f"world {world!r} distance()", d.world.distance, pts, kind="world")
+    clear = np.asarray(clear, dtype=np.float64)
     hit = np.flatnonzero(clear <= 0.0)
     upto = int(hit[0]) if len(hit) else len(pts) - 1
     step = StepResult(
@@ -556,7 +554,9 @@ def _execute(
         found=None if optimum is None else bool(res.best <= optimum + d.tol),
         cycles_to_optimum=res.hit,
         end_pose=[float(v) for v in d.robot.start],
-        progress=float(_call("world", world, d.world.progress, pts[upto])),
+        progress=float(
+            plugin_call(f"world {world!r} progress()", d.world.progress, pts[upto], kind="world")
+        ),
         clearance=float(clear[: upto + 1].min()),
         collided=bool(len(hit)),
         wall_s=wall_s,
@@ -576,7 +576,8 @@ def _drive_steps(d: _Drive, listener: Any) -> tuple[list[StepResult], str, float
     for k in range(d.loop.max_steps):
         pose = [float(v) for v in d.robot.start]
         if d.plant is not None:  # plan from where the robot is
-            _call("simulator", sim_name, setattr, d.simulator, "start", tuple(pose))
+            what = f"simulator {sim_name!r} start (set)"
+            plugin_call(what, setattr, d.simulator, "start", tuple(pose), kind="simulator")
         optimum, evaluation, table_s = _landscape(d)
         table_total += table_s
         searcher = _step_searcher(d, warm)
@@ -618,10 +619,18 @@ def _drive_result(
         best_cost = float(np.mean([s.best_cost for s in steps]))
     else:
         best_cost = math.inf
-    heuristic, world = d.heuristic, d.world
-    instance = heuristic.instance() if callable(getattr(heuristic, "instance", None)) else {}
+    (_, h_name, _), heuristic, world = d.names, d.heuristic, d.world
+    instance = {}
+    if callable(getattr(heuristic, "instance", None)):
+        instance = plugin_call(
+            f"heuristic {h_name!r} instance()", heuristic.instance, kind="heuristic"
+        )
     if callable(getattr(world, "describe", None)):
-        instance = {**instance, "world": world.describe()}
+        w_name = d.spec.cell.world.name
+        instance = {
+            **instance,
+            "world": plugin_call(f"world {w_name!r} describe()", world.describe, kind="world"),
+        }
     reached_at = drive["cycles"] if drive["reached"] else None
     return TrialResult(
         **trial_fields(d.spec),

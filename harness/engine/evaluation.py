@@ -31,7 +31,7 @@ import numba
 import numpy as np
 
 from harness.protocols import Rollout
-from harness.registry.registry import PluginError
+from harness.registry.registry import PluginError, plugin_call
 from harness.space import ControlSpace
 
 _NO_TERMS = np.empty((0, 0), dtype=np.float64)
@@ -86,6 +86,8 @@ class Evaluation:
         self.heuristic = heuristic
         self.simulator = simulator
         self.h_name, self.s_name = names
+        self._rollout = f"simulator {self.s_name!r} rollout()"  # what the guard says, made once
+        self._cost = f"heuristic {self.h_name!r} cost()"
         self.table_costs = table_costs
         self.terms: np.ndarray | None = None
         if table_costs is not None:
@@ -102,12 +104,11 @@ class Evaluation:
 
     def _separable_terms(self) -> np.ndarray:
         space = self.space
-        try:
-            terms = self.heuristic.separable_terms()
-        except Exception as err:
-            raise PluginError(
-                f"heuristic {self.h_name!r} separable_terms() raised {type(err).__name__}: {err}"
-            ) from err
+        terms = plugin_call(
+            f"heuristic {self.h_name!r} separable_terms()",
+            self.heuristic.separable_terms,
+            kind="heuristic",
+        )
         terms = np.asarray(terms, dtype=np.float64)
         if terms.shape != (space.ndim, space.n_per_dim):
             raise PluginError(
@@ -153,23 +154,14 @@ class Evaluation:
         return costs, rollout
 
     def simulate(self, batch: np.ndarray) -> Rollout:
-        try:
-            return self.simulator.rollout(self.space.values(batch))
-        except Exception as err:
-            raise PluginError(
-                f"simulator {self.s_name!r} raised {type(err).__name__}: {err}"
-            ) from err
+        controls = self.space.values(batch)
+        return plugin_call(self._rollout, self.simulator.rollout, controls, kind="simulator")
 
     def direct(self, batch: np.ndarray):
         """Simulate and score, whatever the mode (tables are built and checked with this)."""
         rollout = self.simulate(batch)
-        try:
-            costs = np.asarray(self.heuristic.cost(rollout), dtype=np.float64)
-        except Exception as err:
-            raise PluginError(
-                f"heuristic {self.h_name!r} raised {type(err).__name__}: {err}"
-            ) from err
-        return costs, rollout
+        costs = plugin_call(self._cost, self.heuristic.cost, rollout, kind="heuristic")
+        return np.asarray(costs, dtype=np.float64), rollout
 
 
 @numba.njit(inline="always")

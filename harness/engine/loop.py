@@ -19,13 +19,14 @@ import numpy as np
 from harness.engine.distinct import DistinctCounter
 from harness.engine.evaluation import Evaluation, OutsideSpace
 from harness.protocols import Event, Rollout
-from harness.registry.registry import PluginError, Registry, build
+from harness.registry.registry import PluginError, Registry, build, plugin_call
 from harness.results import TargetResult, TrialResult
 from harness.space import ControlSpace
 
 #: Batches of at most this many rows are accounted for on Python lists: below it, numpy's
 #: fixed cost per call (about 1 us, several calls per round) outweighs the arithmetic.
 SMALL_BATCH = 16
+_SEARCHER_CALLS = ("lookahead", "ask", "tell", "pop_events")
 
 #: ``evaluate(batch) -> (costs, rollout or None)``: None when costs came without simulating
 Evaluate = Callable[[np.ndarray], tuple[np.ndarray, Rollout | None]]
@@ -93,6 +94,8 @@ class SearchLoop:
         self.offset = offset
         self._on_target = getattr(listener, "target", None)
         self.s_name, self.h_name = names
+        # what the guard says of each searcher call, made once (a round calls three)
+        self._calls = {m: f"searcher {self.s_name!r} {m}()" for m in _SEARCHER_CALLS}
         self.budget = int(budget)
         self.stop_on_targets = stop_on_targets
         self.targets = targets
@@ -139,21 +142,11 @@ class SearchLoop:
         oracle = self.evaluation.oracle()
         if oracle is None:
             return
-        try:
-            look(oracle, self.budget)
-        except Exception as err:
-            raise PluginError(
-                f"searcher {self.s_name!r} lookahead() raised {type(err).__name__}: {err}"
-            ) from err
+        plugin_call(self._calls["lookahead"], look, oracle, self.budget, kind="searcher")
 
     def _ask(self) -> np.ndarray | None:
         """The searcher's next batch as int64 ``(n, ndim)``, or None when it is exhausted."""
-        try:
-            batch = self.searcher.ask()
-        except Exception as err:
-            raise PluginError(
-                f"searcher {self.s_name!r} ask() raised {type(err).__name__}: {err}"
-            ) from err
+        batch = plugin_call(self._calls["ask"], self.searcher.ask, kind="searcher")
         if self.listener is not None:  # unrecorded trials drain once per round, after tell
             self._events()
         if not isinstance(batch, np.ndarray) or batch.dtype.kind not in "iu" or batch.ndim != 2:
@@ -171,21 +164,11 @@ class SearchLoop:
         return batch if batch.dtype == np.int64 else batch.astype(np.int64)
 
     def _tell(self, batch: np.ndarray, costs: np.ndarray) -> None:
-        try:
-            self.searcher.tell(batch, costs)
-        except Exception as err:
-            raise PluginError(
-                f"searcher {self.s_name!r} tell() raised {type(err).__name__}: {err}"
-            ) from err
+        plugin_call(self._calls["tell"], self.searcher.tell, batch, costs, kind="searcher")
         self._events()
 
     def _events(self) -> None:
-        try:
-            events = self.searcher.pop_events()
-        except Exception as err:
-            raise PluginError(
-                f"searcher {self.s_name!r} pop_events() raised {type(err).__name__}: {err}"
-            ) from err
+        events = plugin_call(self._calls["pop_events"], self.searcher.pop_events, kind="searcher")
         if events and self.listener is not None:
             self.listener.events(self.offset + self.cycles, events)
 

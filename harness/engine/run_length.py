@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from harness.registry.registry import PluginError
+from harness.registry.registry import PluginError, plugin_call
 from harness.results import TargetResult
 from harness.specs import CellSpec
 
@@ -68,12 +68,13 @@ def marked(parts, thresholds: list[float], where: str) -> tuple[np.ndarray, np.n
             f"space was not tabulated and the heuristic has no configurations_at_most(); "
             f'use run_length = "simulate"'
         )
-    try:
-        rows = enumerate_(loosest, MARKED_LIMIT)
-    except Exception as err:
-        raise PluginError(
-            f"{where}: heuristic configurations_at_most() raised {type(err).__name__}: {err}"
-        ) from err
+    rows = plugin_call(
+        f"{where}: heuristic configurations_at_most()",
+        enumerate_,
+        loosest,
+        MARKED_LIMIT,
+        kind="heuristic",
+    )
     if rows is None:
         raise _too_many(where, None)
     rows = np.asarray(rows, dtype=np.int64).reshape(-1, space.ndim)
@@ -113,11 +114,15 @@ def exact_trial(parts, targets: list[TargetResult], budget: int, names: tuple[st
             f"{where}: an exact run length counts cycles in int64; the budget {budget} is "
             f"over 2**62: lower it"
         )
-    try:
-        # a target nothing meets (K = 0) never stops the run: it ends at the budget
-        run = parts.searcher.exact_visits(rows, min(counts), int(budget))
-    except Exception as err:
-        raise PluginError(f"{where} exact_visits() raised {type(err).__name__}: {err}") from err
+    # a target nothing meets (K = 0) never stops the run: it ends at the budget
+    run = plugin_call(
+        f"{where} exact_visits()",
+        parts.searcher.exact_visits,
+        rows,
+        min(counts),
+        int(budget),
+        kind="searcher",
+    )
     cycles = np.asarray(run.cycles, dtype=np.int64)
     visited = np.asarray(run.rows, dtype=np.int64)
     end = int(run.end)

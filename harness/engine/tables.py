@@ -59,7 +59,7 @@ import numpy as np
 
 from harness.errors import HillbenchError
 from harness.registry.fingerprints import harness_fingerprint
-from harness.registry.registry import PluginError, Registry
+from harness.registry.registry import PluginError, Registry, plugin_call
 from harness.space import ControlSpace
 from harness.specs import CellSpec, TrialSpec, digest, seed_of
 
@@ -271,12 +271,8 @@ class Tables:
         costs = None
         tab = getattr(heuristic, "tabulate", None)
         if callable(tab):
-            try:
-                costs = tab(space, simulator)
-            except Exception as err:
-                raise PluginError(
-                    f"heuristic {h_name!r} tabulate() raised {type(err).__name__}: {err}"
-                ) from err
+            what = f"heuristic {h_name!r} tabulate()"
+            costs = plugin_call(what, tab, space, simulator, kind="heuristic")
         fast = costs is not None
         if fast:
             costs = np.asarray(costs, dtype=np.float64)

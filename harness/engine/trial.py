@@ -12,7 +12,7 @@ from harness.engine.drive import run_drive
 from harness.engine.evaluation import Evaluation
 from harness.engine.loop import Evaluate, SearchLoop, Simulate, TrialListener, build_models
 from harness.engine.run_length import exact_trial, uses_exact
-from harness.registry.registry import PluginError, Registry, build
+from harness.registry.registry import PluginError, Registry, build, plugin_call
 from harness.results import TargetResult, TrialResult, trial_fields
 from harness.space import ControlSpace
 from harness.specs import TrialSpec, canonical
@@ -82,13 +82,18 @@ def _whole(x) -> bool:
 
 def _resolve_targets(spec: TrialSpec, parts: TrialParts) -> list[TargetResult]:
     heuristic, table = parts.heuristic, parts.table
+    h_name = spec.cell.heuristic.name
     out = []
     for t in spec.cell.targets:
         if t.value == "global":
             if table is not None:
                 value = table.minimum
             elif callable(getattr(heuristic, "global_minimum", None)):
-                value = heuristic.global_minimum()
+                value = plugin_call(
+                    f"heuristic {h_name!r} global_minimum()",
+                    heuristic.global_minimum,
+                    kind="heuristic",
+                )
                 if value is not None and not _finite(value):
                     raise PluginError(
                         f"heuristic {spec.cell.heuristic.name!r}: global_minimum() returned "
@@ -110,7 +115,7 @@ def _resolve_targets(spec: TrialSpec, parts: TrialParts) -> list[TargetResult]:
                     f"target {t.label!r} is measured from the heuristic's optimum(), which "
                     f"heuristic {spec.cell.heuristic.name!r} does not have"
                 )
-            f_opt = optimum()
+            f_opt = plugin_call(f"heuristic {h_name!r} optimum()", optimum, kind="heuristic")
             if f_opt is None:
                 raise PluginError(
                     f"target {t.label!r}: heuristic {spec.cell.heuristic.name!r} does not know "
@@ -123,7 +128,8 @@ def _resolve_targets(spec: TrialSpec, parts: TrialParts) -> list[TargetResult]:
         if table is not None:
             k = table.count_at_most(value + t.tol)
         elif callable(getattr(heuristic, "count_at_most", None)):
-            k = heuristic.count_at_most(value + t.tol)
+            what = f"heuristic {h_name!r} count_at_most()"
+            k = plugin_call(what, heuristic.count_at_most, value + t.tol, kind="heuristic")
             n = parts.space.n_config
             if k is not None and not (_whole(k) and 0 <= int(k) <= n):
                 raise PluginError(
@@ -186,17 +192,13 @@ def _instance(spec: TrialSpec, parts: TrialParts) -> dict:
         if not callable(call):
             continue
         name = getattr(spec.cell, kind).name
+        value = plugin_call(f"{kind} {name!r} {method}()", call, kind=kind)
         try:
-            value = call()
             canonical(value)
         except (TypeError, ValueError) as err:
             raise PluginError(
                 f"{kind} {name!r} {method}() returned something that is not JSON "
                 f"(numbers, strings, lists, dicts): {err}"
-            ) from err
-        except Exception as err:
-            raise PluginError(
-                f"{kind} {name!r} {method}() raised {type(err).__name__}: {err}"
             ) from err
         if kind == "heuristic":
             if not isinstance(value, dict):

@@ -31,14 +31,16 @@ import os
 import sys
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from types import ModuleType
+from typing import Any, TypeVar
 
 import pluggy
 
 from harness import hookspecs
 from harness.bounds import check_bounds
-from harness.errors import HillbenchError
+from harness.errors import HillbenchError, raised_at
 from harness.registry import fingerprints
 from harness.usertext import clip
 
@@ -48,6 +50,7 @@ ENTRY_POINT_GROUP = "hillbench"
 FAMILY_SUFFIX = ":*"
 #: the keyword through which a family factory receives its member name
 MEMBER_KEYWORD = "member"
+R = TypeVar("R")
 
 
 class PluginError(HillbenchError):
@@ -59,6 +62,32 @@ class PluginError(HillbenchError):
     def __init__(self, message: str, plugin_kind: str | None = None) -> None:
         super().__init__(message)
         self.plugin_kind = plugin_kind
+
+
+def plugin_call(
+    what: str,
+    fn: Callable[..., R],
+    /,
+    *args: Any,
+    kind: str | None = None,
+    fails: str = "raised",
+) -> R:
+    """``fn(*args)``, a call into a plugin's code: the one guard around every such call.
+
+    What it raises comes out as a :class:`PluginError` (``kind`` its ``plugin_kind``) saying
+    ``<what> <fails> <Type>: <message> (at <file>:<line>)``, e.g. ``searcher 'rrhc' ask()
+    raised KeyError: 3 (at /src/my_pkg/search.py:41)``, the exception as its cause. A
+    PluginError passes as it is (it names its plugin already), and so does what is not an
+    ``Exception``: Ctrl-C and the harness's own time limit.
+    """
+    try:
+        return fn(*args)
+    except PluginError:
+        raise
+    except Exception as err:
+        raise PluginError(
+            f"{what} {fails} {type(err).__name__}: {err} (at {raised_at(err)})", kind
+        ) from err
 
 
 @dataclass(frozen=True)
@@ -293,14 +322,9 @@ def load_registry(extra_modules: Iterable[str] = (), entry_points: bool = True) 
             ) -> None:
                 _add(registry, Registration(_k, name, factory, _p, _d, _v, module=_m))
 
-            try:
-                impl.function(register=register)
-            except PluginError:
-                raise
-            except Exception as err:
-                raise PluginError(
-                    f"plugin {plugin_name!r}: {_HOOKS[kind]} raised {type(err).__name__}: {err}"
-                ) from err
+            plugin_call(
+                f"plugin {plugin_name!r}: {_HOOKS[kind]}", partial(impl.function, register=register)
+            )
     return registry
 
 
@@ -422,15 +446,12 @@ def build(reg: Registration, *args, **options):
             f"{reg.name[: -len(FAMILY_SUFFIX)]}:<member>",
             reg.kind,
         )
-    try:
-        return reg.factory(*args, **options)
-    except PluginError:
-        raise
-    except Exception as err:
-        raise PluginError(
-            f"{reg.kind} {reg.name!r} ({reg.origin}) failed to build: {type(err).__name__}: {err}",
-            reg.kind,
-        ) from err
+    return plugin_call(
+        f"{reg.kind} {reg.name!r} ({reg.origin})",
+        partial(reg.factory, *args, **options),
+        kind=reg.kind,
+        fails="failed to build:",
+    )
 
 
 def family_members(reg: Registration) -> list[str] | None:
@@ -438,12 +459,9 @@ def family_members(reg: Registration) -> list[str] | None:
     lister = getattr(reg.factory, "members", None)
     if not callable(lister):
         return None
-    try:
-        return [str(m) for m in lister()]
-    except PluginError:
-        raise
-    except Exception as err:
-        raise PluginError(
-            f"{reg.kind} family {reg.name!r} ({reg.origin}) cannot list its members: "
-            f"{type(err).__name__}: {err}"
-        ) from err
+    return plugin_call(
+        f"{reg.kind} family {reg.name!r} ({reg.origin})",
+        lambda: [str(m) for m in lister()],
+        kind=reg.kind,
+        fails="cannot list its members:",
+    )

@@ -129,9 +129,9 @@ def test_a_hook_that_raises_is_wrapped_with_the_plugin_name(site):
     make_dist(site, "raises", "0.1", {"raiser": mod}, {mod: source})
     with pytest.raises(PluginError) as info:
         load_registry()
-    assert (
-        str(info.value)
-        == "plugin 'raiser': register_heuristics raised RuntimeError: no licence file"
+    where = f"{site / (mod + '.py')}:4"  # the plugin's own line
+    assert str(info.value) == (
+        f"plugin 'raiser': register_heuristics raised RuntimeError: no licence file (at {where})"
     )
     assert isinstance(info.value.__cause__, RuntimeError)
 
