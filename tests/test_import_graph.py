@@ -138,6 +138,7 @@ LAYERS: dict[str, int] = {
             "harness.distance_field",
             "harness.specs",
             "harness.results",
+            "harness.stepper",
         ],
         0,
     ),
@@ -281,6 +282,7 @@ PLUGIN_API = (
     "harness.protocols",
     "harness.errors",
     "harness.testing",
+    "harness.stepper",
 )
 REPO = ROOT.parent
 

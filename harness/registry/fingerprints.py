@@ -29,13 +29,14 @@ from pathlib import Path
 #: the closed-loop drive, and the services plugins compute with (a plugin's own fingerprint
 #: leaves the harness out). With every harness module they import (transitively, except
 #: :data:`NOT_RESULT_MODULES`) they make the harness's fingerprint in a development install:
-#: edit one, and trials run again (tests/test_result_code.py checks the shipped plugins).
+#: edit one, and trials run again (tests/registry/test_result_code.py checks the shipped plugins).
 RESULT_ROOTS = (
     "harness.engine.trial",
     "harness.engine.tables",
     "harness.engine.drive",
     "harness.distance_field",
     "harness.arcs",
+    "harness.stepper",
 )
 #: Imported by that code but making no number: plugin loading, errors, this module.
 NOT_RESULT_MODULES = frozenset(

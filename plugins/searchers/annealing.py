@@ -7,7 +7,7 @@ import math
 import numpy as np
 
 from harness import hookimpl
-from plugins.searchers._stepper import Search, SteppedSearcher, positive_float, positive_int
+from harness.stepper import Search, SteppedSearcher, positive_float, positive_int
 
 
 class SimulatedAnnealing(SteppedSearcher):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from harness import hookimpl
-from plugins.searchers._stepper import Search, SteppedSearcher
+from harness.stepper import Search, SteppedSearcher
 
 
 class CoordinateDescent(SteppedSearcher):

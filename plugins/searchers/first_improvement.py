@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from harness import hookimpl
-from plugins.searchers._stepper import Search, SteppedSearcher, positive_int
+from harness.stepper import Search, SteppedSearcher, positive_int
 
 
 class FirstImprovement(SteppedSearcher):

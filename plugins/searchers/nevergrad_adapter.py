@@ -7,7 +7,7 @@ import warnings
 import numpy as np
 
 from harness import hookimpl
-from plugins.searchers._stepper import Search, SteppedSearcher, positive_int
+from harness.stepper import Search, SteppedSearcher, positive_int
 
 INSTALL_HINT = "nevergrad is not installed; install it with: pip install 'hillbench[nevergrad]'"
 _CHOICE_LIMIT = 4096  # values per dimension above which the categorical forms are refused

@@ -7,8 +7,8 @@ from collections import deque
 import numpy as np
 
 from harness import CostOracle, hookimpl
+from harness.stepper import Search, SteppedSearcher, positive_int
 from plugins.searchers._ahead import full_fits
-from plugins.searchers._stepper import Search, SteppedSearcher, positive_int
 from plugins.searchers._tabu_kernel import Ahead
 
 

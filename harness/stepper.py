@@ -14,7 +14,7 @@ from collections.abc import Generator
 
 import numpy as np
 
-from harness import BaseSearcher
+from harness.protocols import BaseSearcher
 
 Search = Generator[np.ndarray, np.ndarray, None]
 
