@@ -18,7 +18,7 @@ beside ``diff-drive`` on the same corridor: rollouts per second at batch 1024 fo
 look-ahead (ndim 4 x 0.3 m; 120 physics steps of 10 ms, one thread), without and with the
 Eq. 3 cost; the coarse table (ndiv 3, 6561 plans) by chunked direct evaluation; and a
 straight and constant-curvature plans against the exact arc, the end-point error at 1.2 m
-(tests/test_mujoco_drive.py holds these to bounds). Aim: >= 5000 MuJoCo rollouts/s.
+(tests/builtins/test_mujoco_drive.py holds these to bounds). Aim: >= 5000 MuJoCo rollouts/s.
 ``--mujoco-only`` skips the first part.
 """
 

@@ -37,7 +37,6 @@ MOVED: dict[str, tuple[str, ...]] = {
     "harness.estimate": ("harness.suite.estimate",),
     "harness.progress": ("harness.suite.progress",),
     "harness.drive_recording": ("harness.recording.drive",),
-    "plugins.searchers._stepper": ("harness.stepper",),
 }
 
 
