@@ -139,6 +139,7 @@ LAYERS: dict[str, int] = {
             "harness.specs",
             "harness.results",
             "harness.paths",
+            "harness.stepper",
         ],
         0,
     ),
@@ -282,6 +283,7 @@ PLUGIN_API = (
     "harness.protocols",
     "harness.errors",
     "harness.testing",
+    "harness.stepper",
 )
 REPO = ROOT.parent
 
