@@ -71,23 +71,23 @@ def plugin_call(
     *args: Any,
     kind: str | None = None,
     fails: str = "raised",
+    at: bool = True,
 ) -> R:
     """``fn(*args)``, a call into a plugin's code: the one guard around every such call.
 
     What it raises comes out as a :class:`PluginError` (``kind`` its ``plugin_kind``) saying
     ``<what> <fails> <Type>: <message> (at <file>:<line>)``, e.g. ``searcher 'rrhc' ask()
-    raised KeyError: 3 (at /src/my_pkg/search.py:41)``, the exception as its cause. A
-    PluginError passes as it is (it names its plugin already), and so does what is not an
-    ``Exception``: Ctrl-C and the harness's own time limit.
+    raised KeyError: 3 (at /src/my_pkg/search.py:41)``, the exception as its cause; without
+    ``at``, no line. A PluginError passes as it is (it names its plugin already), and so does
+    what is not an ``Exception``: Ctrl-C and the harness's own time limit.
     """
     try:
         return fn(*args)
     except PluginError:
         raise
     except Exception as err:
-        raise PluginError(
-            f"{what} {fails} {type(err).__name__}: {err} (at {raised_at(err)})", kind
-        ) from err
+        line = f" (at {raised_at(err)})" if at else ""
+        raise PluginError(f"{what} {fails} {type(err).__name__}: {err}{line}", kind) from err
 
 
 @dataclass(frozen=True)
@@ -451,6 +451,7 @@ def build(reg: Registration, *args, **options):
         partial(reg.factory, *args, **options),
         kind=reg.kind,
         fails="failed to build:",
+        at=False,  # most often an option refused: the scenario's line is where to fix it
     )
 
 
