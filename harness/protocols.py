@@ -126,11 +126,14 @@ class Simulator(Protocol):
 
 class World(Protocol):
     """One environment instance. Any object; ``describe() -> dict`` is used when present, and
-    ``scene() -> harness.scene.Scene`` draws it in recordings (walls, ground, frame).
+    ``scene() -> harness.scene.Scene`` draws it in recordings, trials' and drives' alike
+    (walls, ground, frame).
 
     Closed-loop drives also need ``end`` (the finish line, metres along the course from the
     start), ``progress(points) -> ndarray`` (metres along the course of each point ``(..., 2)``)
     and ``distance(points) -> ndarray`` (clearance to the nearest wall, 0 inside one).
+    Optional: ``centreline``, the course as points ``(n, 2)`` from the start; a drive recording
+    marks the finish at its first point ``end`` along the course (no marker without it).
     """
 
 

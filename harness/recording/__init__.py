@@ -47,13 +47,11 @@ from harness.recording.recorder import (
 from harness.recording.scene import (
     APPLICATION_ID,
     TIMELINE,
-    WALL_TOLERANCE,
     log_scene,
     open_stream,
     plugin_scene,
-    wall_mesh,
 )
-from harness.recording.style import GROUND, WALL, CostScale, polylines, project
+from harness.recording.style import CostScale, polylines, project
 from harness.recording.viewers import (
     Viewer,
     ViewerError,
@@ -67,11 +65,8 @@ from harness.recording.viewers import (
 
 __all__ = [
     "APPLICATION_ID",
-    "GROUND",
     "PATH_HEIGHT",
     "PATH_POINTS_PER_SEGMENT",
-    "WALL",
-    "WALL_TOLERANCE",
     "WALL_HEIGHT",
     "CostScale",
     "DEFAULT_MAX_CYCLES",
@@ -98,5 +93,4 @@ __all__ = [
     "spawn_viewer",
     "spawn_web_viewer",
     "wait_for_port",
-    "wall_mesh",
 ]

@@ -1,4 +1,4 @@
-"""Rerun recordings of closed-loop drives (part of the recording layer, with recording.py).
+"""Rerun recordings of closed-loop drives (the trial recorder's sibling, recorder.py).
 
 One ``.rrd`` per drive, at the path :class:`harness.recording.RecordingPolicy` gives the trial.
 Two timelines:
@@ -12,23 +12,24 @@ Two timelines:
   cycles in all) and its cost in ``cost/candidate``. Scrub ``step`` to watch the drive; select
   a step's cycles to drill into that one decision.
 
-Static: the corridor walls (the same mesh as trial recordings), the ground, the centreline,
-the start and the finish line. Properties ``hillbench`` (names, seed, identity) and
+Static: the world's ``scene()`` as trial recordings draw it (the corridor's walls, ground and
+centreline), framed by the same camera rule (``blueprint.frame_eye``), and the finish on the
+world's ``centreline`` when it has one. Properties ``hillbench`` (names, seed, identity) and
 ``result`` (stop, reached, progress, steps, cycles, mean regret).
 """
 
 from __future__ import annotations
 
 import math
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
 
 from harness.recording import blueprint
 from harness.recording.guard import GuardedRecording
-from harness.recording.recorder import PATH_HEIGHT, PATH_POINTS_PER_SEGMENT, WALL_HEIGHT
-from harness.recording.scene import APPLICATION_ID, WALL_TOLERANCE, open_stream, wall_mesh
-from harness.recording.style import GROUND, WALL
+from harness.recording.recorder import PATH_HEIGHT, PATH_POINTS_PER_SEGMENT
+from harness.recording.scene import APPLICATION_ID, log_scene, open_stream, plugin_scene
 from harness.specs import canonical
 
 STEP = "step"
@@ -88,6 +89,8 @@ class DriveRecorder(GuardedRecording):
         self._rr = rr
         spec, world = context["spec"], context["world"]
         self.space, self.simulate = context["space"], context["simulate"]
+        problems: list[str] = []
+        self.scene = plugin_scene(SimpleNamespace(world=world), problems)
         cell = spec.cell
         rec = open_stream(
             self.path,
@@ -111,13 +114,23 @@ class DriveRecorder(GuardedRecording):
                 max_cycles=self.max_cycles,
             ),
         )
-        eye = self._log_world(world, float(context["end"]))
+        self._log_world(world, float(context["end"]))
+        if problems:  # a world whose scene() failed: said at the first step
+            rec.set_time(STEP, sequence=0)
+            for text in problems:
+                rec.log("events", rr.TextLog(text, level="WARN"))
         self._driven: list[np.ndarray] = []
         self._step_no = 0
+        self._send_layout()
+
+    def _send_layout(self) -> None:
+        """The drive's views; the camera by the trial recordings' rule, on the scene's frame."""
         import rerun.blueprint as rrb
 
+        frame = self.scene.frame
+        eye = None if frame is None else blueprint.frame_eye(rrb, frame)
         blueprint.send(
-            rec,
+            self._rec,
             rrb.Blueprint(
                 rrb.Horizontal(
                     rrb.Spatial3DView(
@@ -138,91 +151,39 @@ class DriveRecorder(GuardedRecording):
             ),
         )
 
-    def _log_world(self, world, end: float):
-        """The corridor, static: walls, ground, centreline, finish, and an empty candidates
-        entity. Returns the camera on the whole ground (None when the world has no bounds)."""
+    def _log_world(self, world, end: float) -> None:
+        """Static: the world's ``scene()`` (walls, ground, course: what a trial recording
+        draws of it), the finish, and an empty candidates entity."""
         rr, rec = self._rr, self._rec
-        self._log_walls(world)
-        eye = self._log_ground(world)
-        centre = getattr(world, "centreline", None)
-        if centre is not None and len(centre) > 1:
-            self._log_course(world, np.asarray(centre)[:, :2], end)
+        log_scene(rec, self.scene, "world")
+        self._log_finish(world, end)
         rec.log(
             "world/candidates",
             rr.LineStrips3D.from_fields(radii=[0.0015]),
             static=True,
         )
-        return eye
 
-    def _log_walls(self, world) -> None:
-        if not hasattr(world, "walls"):
+    def _log_finish(self, world, end: float) -> None:
+        """The finish: the first point of the world's ``centreline`` (optional, see
+        :class:`harness.protocols.World`) ``end`` metres along the course; none without it."""
+        centre = getattr(world, "centreline", None)
+        if centre is None or len(centre) < 2:
             return
-        mesh = wall_mesh(getattr(world, "walls", None), WALL_HEIGHT)
-        if mesh is None:
-            return
-        self._rec.log(
-            "world/walls",
-            self._rr.Mesh3D(
-                vertex_positions=mesh.vertices.astype(np.float32),
-                triangle_indices=mesh.faces.astype(np.uint32),
-                vertex_normals=mesh.vertex_normals.astype(np.float32),
-                albedo_factor=WALL,
-            ),
-            static=True,
-        )
-
-    def _log_ground(self, world):
-        """The ground rectangle of the world's ``bounds``, and a camera on all of it."""
-        bounds = getattr(world, "bounds", None)
-        if bounds is None:
-            return None
-        import rerun.blueprint as rrb
-
-        x0, y0, x1, y1 = (float(v) for v in bounds)
-        cx, cy, span = (x0 + x1) / 2, (y0 + y1) / 2, max(x1 - x0, y1 - y0)
-        eye = rrb.EyeControls3D(  # the whole corridor from above, a little from the side
-            position=(cx, cy - 0.25 * span, 0.75 * span),
-            look_target=(cx, cy, 0.0),
-            eye_up=(0, 0, 1),
-        )
-        quad = np.array([[x0, y0, 0], [x1, y0, 0], [x1, y1, 0], [x0, y1, 0]], np.float32)
-        self._rec.log(
-            "world/ground",
-            self._rr.Mesh3D(
-                vertex_positions=quad,
-                triangle_indices=[[0, 1, 2], [0, 2, 3]],
-                vertex_normals=[[0, 0, 1]] * 4,
-                albedo_factor=GROUND,
-            ),
-            static=True,
-        )
-        return eye
-
-    def _log_course(self, world, centre: np.ndarray, end: float) -> None:
-        """The centreline (simplified), and the finish: its first sample ``end`` along it."""
-        import shapely
-
-        rr, rec = self._rr, self._rec
-        c = np.asarray(shapely.LineString(centre).simplify(WALL_TOLERANCE).coords, dtype=np.float32)
-        line = np.concatenate([c, np.full((len(c), 1), 0.001, np.float32)], axis=1)
-        rec.log(
-            "world/centreline",
-            rr.LineStrips3D([line], colors=[(90, 90, 100, 255)], radii=0.0015),
-            static=True,
-        )
+        centre = np.asarray(centre, dtype=np.float64)[:, :2]
         at = np.flatnonzero(np.asarray(world.progress(centre)) >= end)
-        if len(at):
-            p = centre[at[0]]
-            rec.log(
-                "world/finish",
-                rr.Points3D(
-                    [[p[0], p[1], PATH_HEIGHT]],
-                    radii=0.02,
-                    colors=[(255, 255, 255, 255)],
-                    labels=[f"finish ({end:.2f} m)"],
-                ),
-                static=True,
-            )
+        if not len(at):
+            return
+        p = centre[at[0]]
+        self._rec.log(
+            "world/finish",
+            self._rr.Points3D(
+                [[p[0], p[1], PATH_HEIGHT]],
+                radii=0.02,
+                colors=[(255, 255, 255, 255)],
+                labels=[f"finish ({end:.2f} m)"],
+            ),
+            static=True,
+        )
 
     def _path3(self, positions: np.ndarray, every: int) -> np.ndarray:
         pts = np.asarray(positions, dtype=np.float32)

@@ -4,17 +4,14 @@ from __future__ import annotations
 
 import warnings
 from pathlib import Path
-from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
 
-from harness.scene import Arrows, LineStrips, Mesh, Points, Scene, check_scene, extrude
+from harness.scene import Arrows, LineStrips, Mesh, Points, Scene, check_scene
 
 APPLICATION_ID = "hillbench"
 TIMELINE = "cycle"
-#: Wall outlines are simplified within this many metres before they are meshed.
-WALL_TOLERANCE = 5e-4
 
 
 def plugin_scene(parts: Any, problems: list[str] | None = None) -> Scene:
@@ -142,16 +139,3 @@ def log_scene(rec, scene: Scene, prefix: str = "world") -> list[str]:
         rec.log(entity, archetype(rr, item), static=True)
         out.append(entity)
     return out
-
-
-def wall_mesh(walls, height: float, tolerance: float = WALL_TOLERANCE):
-    """Shapely wall polygons extruded to ``height``, with ``vertices``, ``faces`` and
-    ``vertex_normals`` (None when empty): for recorders that draw a world without its
-    ``scene()`` (harness.recording.drive)."""
-    if walls is None:
-        return None
-    mesh = extrude(walls, height, tolerance=tolerance)
-    if mesh is None:
-        return None
-    verts, faces = np.asarray(mesh.vertices), np.asarray(mesh.triangles)
-    return SimpleNamespace(vertices=verts, faces=faces, vertex_normals=vertex_normals(verts, faces))
