@@ -132,20 +132,21 @@ class DriveRecorder(GuardedRecording):
         blueprint.send(
             self._rec,
             rrb.Blueprint(
-                rrb.Horizontal(
+                rrb.Vertical(  # a corridor is long: the Drive view as wide as the window
                     rrb.Spatial3DView(
                         name="Drive",
                         origin="/",
                         contents=["world/**", "drive/**"],
                         eye_controls=eye,
                     ),
-                    rrb.Vertical(
+                    rrb.Horizontal(
                         rrb.TimeSeriesView(name="Steps: cost, optimum, regret", origin="step"),
                         rrb.TimeSeriesView(name="Progress (m)", origin="progress"),
                         rrb.TimeSeriesView(name="Candidates", origin="cost"),
                         rrb.TextLogView(name="Events", origin="events"),
+                        column_shares=[2, 2, 2, 3],
                     ),
-                    column_shares=[3, 2],
+                    row_shares=[3, 2],
                 ),
                 collapse_panels=True,
             ),
