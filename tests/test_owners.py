@@ -107,11 +107,11 @@ def seed_spellings(trees: dict[str, ast.Module]) -> list[str]:
 def test_the_plugin_call_guard_is_spelled_once():
     found = guard_spellings(sources())
     home = [f for f in found if f.startswith("harness/registry/registry.py:")]
-    # the guard, and the import of a plugin module ("cannot load plugin", SystemExit too):
-    # loading is not a call, and the line an import failed at is importlib's
+    # the guard's message (plugin_call, and the loop's per-round calls, raise plugin_error),
+    # and the import of a plugin module ("cannot load plugin", SystemExit too): loading is
+    # not a call, and the line an import failed at is importlib's
     assert [f.split(" ", 1)[1] for f in home] == [
-        "(plugin_call) raises a PluginError it caught",
-        "(plugin_call) calls raised_at",
+        "(plugin_error) calls raised_at",
         "(load_registry) raises a PluginError it caught",
     ], found
     others = [f for f in found if f not in home]

@@ -19,7 +19,7 @@ import numpy as np
 from harness.engine.distinct import DistinctCounter
 from harness.engine.evaluation import Evaluation, OutsideSpace
 from harness.protocols import Event, Rollout
-from harness.registry.registry import PluginError, Registry, build, plugin_call
+from harness.registry.registry import PluginError, Registry, build, plugin_call, plugin_error
 from harness.results import TargetResult, TrialResult
 from harness.space import ControlSpace
 
@@ -146,7 +146,12 @@ class SearchLoop:
 
     def _ask(self) -> np.ndarray | None:
         """The searcher's next batch as int64 ``(n, ndim)``, or None when it is exhausted."""
-        batch = plugin_call(self._calls["ask"], self.searcher.ask, kind="searcher")
+        try:
+            batch = self.searcher.ask()
+        except PluginError:
+            raise
+        except Exception as err:
+            raise plugin_error(self._calls["ask"], err, "searcher") from err
         if self.listener is not None:  # unrecorded trials drain once per round, after tell
             self._events()
         if not isinstance(batch, np.ndarray) or batch.dtype.kind not in "iu" or batch.ndim != 2:
@@ -164,11 +169,21 @@ class SearchLoop:
         return batch if batch.dtype == np.int64 else batch.astype(np.int64)
 
     def _tell(self, batch: np.ndarray, costs: np.ndarray) -> None:
-        plugin_call(self._calls["tell"], self.searcher.tell, batch, costs, kind="searcher")
+        try:
+            self.searcher.tell(batch, costs)
+        except PluginError:
+            raise
+        except Exception as err:
+            raise plugin_error(self._calls["tell"], err, "searcher") from err
         self._events()
 
     def _events(self) -> None:
-        events = plugin_call(self._calls["pop_events"], self.searcher.pop_events, kind="searcher")
+        try:
+            events = self.searcher.pop_events()
+        except PluginError:
+            raise
+        except Exception as err:
+            raise plugin_error(self._calls["pop_events"], err, "searcher") from err
         if events and self.listener is not None:
             self.listener.events(self.offset + self.cycles, events)
 

@@ -86,8 +86,17 @@ def plugin_call(
     except PluginError:
         raise
     except Exception as err:
-        line = f" (at {raised_at(err)})" if at else ""
-        raise PluginError(f"{what} {fails} {type(err).__name__}: {err}{line}", kind) from err
+        raise plugin_error(what, err, kind, fails, at) from err
+
+
+def plugin_error(
+    what: str, err: Exception, kind: str | None = None, fails: str = "raised", at: bool = True
+) -> PluginError:
+    """The :class:`PluginError` :func:`plugin_call` raises for ``err``. The loop's calls made
+    every round (``ask``, ``tell``, ``pop_events``) spell the ``try`` inline and raise this
+    from it: a function call more per round costs batch-of-one searchers about 5%."""
+    line = f" (at {raised_at(err)})" if at else ""
+    return PluginError(f"{what} {fails} {type(err).__name__}: {err}{line}", kind)
 
 
 @dataclass(frozen=True)
