@@ -42,6 +42,9 @@ EXECUTORS = ("serial", "process", "dask")
 NO_ISOLATION = "no crash isolation: a plugin that crashes or exits ends the run"
 IDLE_S = 5.0  # an executor with nothing finished for this long yields an empty batch
 LOST_RETRIES = 3  # a Dask task that finished but whose result was lost with its worker: reruns
+#: seconds a finished task's result (or error) may take to fetch before its worker counts as
+#: lost and the task is run again (up to LOST_RETRIES times)
+FETCH_TIMEOUT_S = 60.0
 
 
 @dataclass(frozen=True)
@@ -522,12 +525,15 @@ class DaskExecutor(Executor):
     def _results(fut) -> list[tuple[str, TrialResult]] | None:
         """A finished task's results; None when its worker was lost (or it was cancelled)."""
         if fut.status == "finished":
-            try:
-                return fut.result()
+            try:  # bounded: fetching from a worker that died waits for ever (a CI run hung so)
+                return fut.result(timeout=FETCH_TIMEOUT_S)
             except Exception:  # the result could not be fetched: its worker went away
                 return None
         if fut.status == "error":
-            err = fut.exception()
+            try:
+                err = fut.exception(timeout=FETCH_TIMEOUT_S)
+            except Exception:  # the same: treated as lost
+                return None
             if isinstance(err, HillbenchError):  # the worker cannot set up: say so, once
                 raise err
         return None

@@ -114,3 +114,22 @@ def test_a_group_sigterm_is_an_interruption(faults):  # noqa: F811
     assert failed == 0  # workers ended by the signal are not trials' faults
     time.sleep(2.0)
     assert not _alive(kids), "left running"
+
+
+def test_a_result_that_cannot_be_fetched_counts_as_lost_not_a_hang():
+    """A finished task whose worker died before its result was fetched: the fetch is bounded
+    (unbounded, it hung a CI run for 15 minutes under load), and the task counts as lost, so
+    it runs again."""
+    from harness.suite.executors import FETCH_TIMEOUT_S, DaskExecutor
+
+    class WorkerGone:
+        status = "finished"
+        waited: list = []
+
+        def result(self, timeout=None):
+            self.waited.append(timeout)
+            raise TimeoutError("the worker holding the result is gone")
+
+    fut = WorkerGone()
+    assert DaskExecutor._results(fut) is None
+    assert fut.waited == [FETCH_TIMEOUT_S]
