@@ -6,11 +6,16 @@ import os
 import sqlite3
 import subprocess
 import sys
+import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import TypeVar
 
 from harness.results import TargetResult, TrialResult, trial_fields
 from harness.space import ControlSpace
 from harness.specs import TrialSpec
+
+T = TypeVar("T")
 
 #: this folder (tests/), and the repository's root
 TESTS = Path(__file__).resolve().parent
@@ -39,11 +44,39 @@ def stored_trials(db: Path) -> int:
         return 0
 
 
+def scenario(name: str, **fields: str | None) -> str:
+    """A ``[[scenario]]`` table: its name, then one ``key = value`` line a field, in the order
+    given (values as TOML text; a field set to None is left out)."""
+    lines = ["[[scenario]]", f'name = "{name}"']
+    lines += [f"{key} = {value}" for key, value in fields.items() if value is not None]
+    return "\n".join(lines) + "\n"
+
+
+def space(
+    ndim: int | str, ndiv: int | str, low: float | str | None = 0.0, high: float | str | None = 1.0
+) -> str:
+    """A control space as TOML text; ``low=None, high=None`` leave the bounds to their default."""
+    bounds = "".join(f", {k} = {v}" for k, v in (("low", low), ("high", high)) if v is not None)
+    return f"{{ ndim = {ndim}, ndiv = {ndiv}{bounds} }}"
+
+
+def wait_until(condition: Callable[[], T], seconds: float, what: str, every: float = 0.2) -> T:
+    """Poll ``condition`` until it returns something true, and return that; fail naming
+    ``what`` after ``seconds`` (a deadline that guards a hang, never a timing)."""
+    deadline = time.monotonic() + seconds
+    while not (value := condition()):
+        assert time.monotonic() < deadline, f"no {what} in {seconds} s"
+        time.sleep(every)
+    return value
+
+
 def bowl(
     name: str = "bowl",
     *,
-    ndim: int = 2,
-    ndiv: int = 3,
+    ndim: int | str = 2,
+    ndiv: int | str = 3,
+    low: float | str | None = 0.0,
+    high: float | str | None = 1.0,
     f: int | str | None = 2,
     targets: str = "[0.0]",
     budget: int | str = 400,
@@ -51,55 +84,76 @@ def bowl(
     sweep: str | None = None,
     **more: str,
 ) -> str:
-    """A ``[[scenario]]`` of Eq. 1 on the identity simulator; ``more`` adds ``key = value``
-    lines (values as TOML text), ``f=None`` leaves the heuristic's default frequency."""
+    """Eq. 1 on the identity simulator; ``more`` adds fields (values as TOML text) before the
+    searchers, ``f=None`` leaves the heuristic's default frequency."""
     heuristic = '"bowl-cosine"' if f is None else f'{{ name = "bowl-cosine", f = {f} }}'
-    lines = [
-        "[[scenario]]",
-        f'name = "{name}"',
-        f"space = {{ ndim = {ndim}, ndiv = {ndiv}, low = 0.0, high = 1.0 }}",
-        'simulator = "identity"',
-        f"heuristic = {heuristic}",
-        f"targets = {targets}",
-        f"budget = {budget}",
-        *(f"{k} = {v}" for k, v in more.items()),
-        f"searchers = {searchers}",
-    ]
-    if sweep is not None:
-        lines.append(f"sweep = {sweep}")
-    return "\n".join(lines) + "\n"
+    return scenario(
+        name, space=space(ndim, ndiv, low, high), simulator='"identity"', heuristic=heuristic,
+        targets=targets, budget=str(budget), **more, searchers=searchers, sweep=sweep,
+    )  # fmt: skip
+
+
+#: the open-loop robot's control space and world: four coarse controls in a wide corridor
+ROBOT_SPACE = space(4, 3, -2.1, 2.1)
+WIDE = '{ name = "perlin-corridor", preset = "wide" }'
+
+
+def corridor(preset: str | None = "wide", **more: float) -> str:
+    """A Perlin corridor world as TOML text: its preset (None: none), then ``more`` options."""
+    opts = ([f'preset = "{preset}"'] if preset else []) + [f"{k} = {v}" for k, v in more.items()]
+    return "{ " + ", ".join(['name = "perlin-corridor"', *opts]) + " }"
+
+
+def robot(
+    name: str = "robot",
+    *,
+    space: str = ROBOT_SPACE,
+    simulator: str = '"diff-drive"',
+    heuristic: str = '"path-clearance"',
+    world: str = WIDE,
+    targets: str = "[0.5]",
+    budget: int | str = 700,
+    searchers: str = '["rrhc"]',
+    **more: str,
+) -> str:
+    """The robot among walls, open loop (one trajectory a candidate); ``more`` adds fields
+    (values as TOML text) before the searchers."""
+    return scenario(
+        name, space=space, simulator=simulator, heuristic=heuristic, world=world,
+        targets=targets, budget=str(budget), **more, searchers=searchers,
+    )  # fmt: skip
 
 
 def drive(
     name: str = "drive",
     *,
-    cycles_per_step: int = 20,
+    cycles_per_step: int | str = 20,
     max_steps: int = 10,
+    simulator: str = '"diff-drive"',
     heuristic: str = '"path-clearance"',
     searchers: str = '["random"]',
     sweep: str | None = None,
     length: float = 3.0,
+    world: str | None = None,
+    plant: str | None = None,
 ) -> str:
-    """A closed-loop ``[[scenario]]``: the robot in a short wide corridor, coarse control."""
-    lines = [
-        "[[scenario]]",
-        f'name = "{name}"',
-        "space = { ndim = 4, ndiv = 3, low = -2.1, high = 2.1 }",
-        'simulator = "diff-drive"',
-        f"heuristic = {heuristic}",
-        'world = { name = "perlin-corridor", preset = "wide", '
-        f"length = {length}, resolution = 0.001 }}",
-        f"closed_loop = {{ cycles_per_step = {cycles_per_step}, max_steps = {max_steps} }}",
-        f"searchers = {searchers}",
-    ]
-    if sweep is not None:
-        lines.append(f"sweep = {sweep}")
-    return "\n".join(lines) + "\n"
+    """A closed-loop ``[[scenario]]``: the robot in a short wide corridor, coarse control;
+    ``world`` replaces the corridor, ``plant`` is the closed loop's plant (TOML text)."""
+    loop = f"cycles_per_step = {cycles_per_step}, max_steps = {max_steps}"
+    return scenario(
+        name, space=ROBOT_SPACE, simulator=simulator, heuristic=heuristic,
+        world=world or corridor(length=length, resolution=0.001),
+        closed_loop=f"{{ {loop}{'' if plant is None else f', plant = {plant}'} }}",
+        searchers=searchers, sweep=sweep,
+    )  # fmt: skip
 
 
-def suite(name: str, trials: int, seed: int, *scenarios: str) -> str:
-    """A scenario file: the ``[suite]`` table, then the scenarios."""
-    head = f'[suite]\nname = "{name}"\ntrials = {trials}\nseed = {seed}\n'
+def suite(name: str, trials: int | str, seed: int | None, *scenarios: str) -> str:
+    """A scenario file: the ``[suite]`` table (``seed=None`` leaves the default), then the
+    scenarios."""
+    head = f'[suite]\nname = "{name}"\ntrials = {trials}\n'
+    if seed is not None:
+        head += f"seed = {seed}\n"
     return "\n".join([head, *scenarios])
 
 

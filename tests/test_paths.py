@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 
+from helpers import bowl, suite
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -11,29 +12,13 @@ from harness.recording import RecordingPolicy
 from harness.scenario import load_suite
 from harness.specs import path_stem
 
-SUITE = """
-[suite]
-name = "paths"
-trials = 1
 
-[[scenario]]
-name = "NAME_A"
-space = { ndim = 2, ndiv = 2, low = 0.0, high = 1.0 }
-simulator = "identity"
-heuristic = "bowl-cosine"
-targets = [0.0]
-budget = 10
-searchers = ["random"]
-
-[[scenario]]
-name = "NAME_B"
-space = { ndim = 2, ndiv = 2, low = 0.0, high = 1.0 }
-simulator = "identity"
-heuristic = "bowl-cosine"
-targets = [0.0]
-budget = 10
-searchers = ["random"]
-"""
+def _two(a: str, b: str) -> str:
+    """A suite of two scenarios named ``a`` and ``b``, the same otherwise."""
+    return suite(
+        "paths", 1, None,
+        *(bowl(n, ndiv=2, f=None, budget=10, searchers='["random"]') for n in (a, b)),
+    )  # fmt: skip
 
 
 def test_names_differing_only_in_punctuation_get_distinct_stems():
@@ -54,7 +39,7 @@ def test_distinct_names_never_share_a_stem(a, b):
 
 def test_recordings_of_colliding_scenario_names_go_to_distinct_files(tmp_path, registry):
     path = tmp_path / "s.toml"
-    path.write_text(SUITE.replace("NAME_A", "x/y").replace("NAME_B", "x_y"))
+    path.write_text(_two("x/y", "x_y"))
     specs = load_suite(path, registry).trial_specs()
     policy = RecordingPolicy(mode="first", root=str(tmp_path / "rec"))
     paths = [policy.path_for(s) for s in specs]

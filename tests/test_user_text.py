@@ -7,46 +7,34 @@ import io
 import sqlite3
 import textwrap
 
-from helpers import serial_run, write
+from helpers import bowl, scenario, serial_run, space, suite, write
 
 from harness.cli import main
 from harness.store.database import ResultsStore
 from harness.suite.progress import SuiteProgress
 from harness.usertext import clip, md_escape
 
-SUITE = """
-[suite]
-name = "names"
-trials = 1
-[[scenario]]
-name = NAME
-space = { ndim = 2, ndiv = 3 }
-simulator = "identity"
-heuristic = "bowl-cosine"
-targets = [0.0]
-budget = 100
-searchers = SEARCHERS
-"""
 
-
-def _file(tmp_path, name: str, searchers: str = '["rrhc"]'):
-    return write(tmp_path, SUITE.replace("NAME", name).replace("SEARCHERS", searchers))
+def _file(tmp_path, name: str, searchers: str = '["rrhc"]', **more: str):
+    """A one-trial suite of Eq. 1 named ``name`` (TOML string escapes work)."""
+    scen = bowl(name, low=None, high=None, f=None, budget=100, **more, searchers=searchers)
+    return write(tmp_path, suite("names", 1, None, scen))
 
 
 def test_names_with_control_characters_are_refused_at_validation(tmp_path, capsys):
-    for name in ['"a\\nb"', '"x\\u001b]8;;http://evil\\u0007click"', '"r\\u202eevil"']:
+    for name in ["a\\nb", "x\\u001b]8;;http://evil\\u0007click", "r\\u202eevil"]:
         assert main(["validate", "--no-estimate", str(_file(tmp_path, name))]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and "holds control characters" in err[0] and ":6: name:" in err[0]
 
 
 def test_a_description_may_have_lines(tmp_path, capsys):
-    path = _file(tmp_path, '"ok"\ndescription = """two\nlines"""')
+    path = _file(tmp_path, "ok", description='"""two\nlines"""')
     assert main(["validate", "--no-estimate", str(path)]) == 0
 
 
 def test_names_reach_report_md_as_text(tmp_path, capsys):
-    path = _file(tmp_path, '"<script>alert(1)</script> [x](http://evil) # h"')
+    path = _file(tmp_path, "<script>alert(1)</script> [x](http://evil) # h")
     db = tmp_path / "r.sqlite"
     assert main([*serial_run(path, db), "--no-estimate", "--quiet"]) == 0
     assert main(["report", "--db", str(db), "--out", str(tmp_path / "rep")]) == 0
@@ -91,7 +79,7 @@ def test_a_huge_plugin_message_is_clipped_when_stored_and_shown(tmp_path, monkey
         """)
     )
     monkeypatch.syspath_prepend(str(tmp_path))
-    path = _file(tmp_path, '"b"', '["loud"]')
+    path = _file(tmp_path, "b", '["loud"]')
     db = tmp_path / "r.sqlite"
     assert main(["--plugin", "hb_loud", *serial_run(path, db), "--no-estimate", "--quiet"]) == 1
     out, err = capsys.readouterr()
@@ -140,9 +128,12 @@ def test_a_nan_minimum_or_a_negative_count_fails_the_trial(tmp_path, monkeypatch
         ("nan-min", '"global"', "global_minimum() returned nan"),
         ("neg-count", "0.0", "returned -5; it must be a whole number"),
     ]:
-        text = SUITE.replace("NAME", f'"{heuristic}"').replace("SEARCHERS", '["rrhc"]')
-        text = text.replace('"bowl-cosine"', f'"{heuristic}"').replace("[0.0]", f"[{target}]")
-        path = write(tmp_path, text + 'evaluation = "direct"\n', f"{heuristic}.toml")
+        scen = scenario(
+            heuristic, space=space(2, 3, None, None), simulator='"identity"',
+            heuristic=f'"{heuristic}"', targets=f"[{target}]", budget="100",
+            searchers='["rrhc"]', evaluation='"direct"',
+        )  # fmt: skip
+        path = write(tmp_path, suite("names", 1, None, scen), f"{heuristic}.toml")
         db = tmp_path / f"{heuristic}.sqlite"
         assert main(["--plugin", "hb_liar", *serial_run(path, db), "--no-estimate", "--quiet"]) == 1
         with ResultsStore.open(db, create=False) as store:

@@ -6,7 +6,7 @@ import sys
 
 import numpy as np
 import pytest
-from helpers import suite, write
+from helpers import scenario, space, suite, write
 
 from harness.api import Session
 from harness.protocols import Rollout
@@ -23,18 +23,11 @@ SPACE = ControlSpace(3, 4, -5.0, 5.0)
 
 
 def _scenario(heuristic: str = '{ name = "bbob", function = 8 }', targets: str = "", **kw) -> str:
-    targets = targets or '[{ precision = 10 }, { precision = 1 }, "global"]'
-    extra = "".join(f"{k} = {v}\n" for k, v in kw.items())
-    return f"""
-[[scenario]]
-name = "b"
-space = {{ ndim = 2, ndiv = 4, low = -5.0, high = 5.0 }}
-simulator = "identity"
-heuristic = {heuristic}
-targets = {targets}
-budget = 200
-searchers = ["rrhc", "random"]
-{extra}"""
+    return scenario(
+        "b", space=space(2, 4, -5.0, 5.0), simulator='"identity"', heuristic=heuristic,
+        targets=targets or '[{ precision = 10 }, { precision = 1 }, "global"]', budget="200",
+        searchers='["rrhc", "random"]', **kw,
+    )  # fmt: skip
 
 
 @pytest.mark.parametrize("function", [1, 2, 8, 15, 21, 24])

@@ -13,6 +13,7 @@ import itertools
 
 import numpy as np
 import pytest
+from helpers import drive, suite
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -236,21 +237,12 @@ def test_the_contract_kit_checks_tabu_lookahead(options):
     check_lookahead(TabuSearch, options, name="tabu")
 
 
-DRIVE = """
-[suite]
-name = "fast"
-trials = 1
-seed = 3
-
-[[scenario]]
-name = "drive"
-space = { ndim = 4, ndiv = 3, low = -2.1, high = 2.1 }
-simulator = "diff-drive"
-heuristic = "path-clearance"
-world = { name = "perlin-corridor", preset = "wide", length = 3.5, resolution = 0.001 }
-closed_loop = { cycles_per_step = 60, max_steps = 3 }
-searchers = [{ name = "rrhc", warm_start = true }, "rrhc", { name = "rrhc", memory = true }, "tabu"]
-"""
+DRIVE = suite(
+    "fast", 1, 3,
+    drive(cycles_per_step=60, max_steps=3, length=3.5, searchers=(
+        '[{ name = "rrhc", warm_start = true }, "rrhc", { name = "rrhc", memory = true }, "tabu"]'
+    )),
+)  # fmt: skip
 
 
 def _no_times(value):

@@ -6,7 +6,7 @@ import sys
 
 import numpy as np
 import pytest
-from helpers import suite, write
+from helpers import scenario, space, suite, write
 
 from harness.api import Session
 from harness.protocols import Rollout
@@ -52,16 +52,10 @@ def test_bbob_through_ioh_equals_cocoex():
 
 
 def test_a_precision_target_without_a_known_optimum_fails_its_trial(registry, tmp_path):
-    text = """
-[[scenario]]
-name = "star"
-space = { ndim = 2, ndiv = 3, low = 0.0, high = 1.0 }
-simulator = "identity"
-heuristic = { name = "ioh", problem = 30 }
-targets = [{ precision = 0.1 }]
-budget = 50
-searchers = ["random"]
-"""
+    text = scenario(
+        "star", space=space(2, 3), simulator='"identity"', heuristic='{ name = "ioh", problem = 30 }',
+        targets="[{ precision = 0.1 }]", budget="50", searchers='["random"]',
+    )  # fmt: skip
     s = Session(write(tmp_path, suite("i", 1, 1, text)), trials=1)
     with pytest.raises(PluginError, match=r"does not know the optimum of this instance"):
         s.run(s.trial(s.cells[0], "random", 0))

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import helpers
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -387,12 +388,9 @@ def test_nevergrad_unknown_optimiser_lists_available_ones(tmp_path):
         "unknown searcher 'nevergrad:NGOptt': family 'nevergrad:*' has no member 'NGOptt'; available: nevergrad:NGOpt"
     )
     assert "more)" in msg
-    path = tmp_path / "ng.toml"
-    path.write_text(
-        '[[scenario]]\nname = "x"\nspace = { ndim = 2, ndiv = 2 }\nsimulator = "identity"\n'
-        'heuristic = "bowl-cosine"\ntargets = [0.0]\nbudget = 10\n'
-        'searchers = ["nevergrad:NGOpt", { name = "nevergrad:CMA", batch = 2 }]\n'
-    )
+    ng = '["nevergrad:NGOpt", { name = "nevergrad:CMA", batch = 2 }]'
+    scen = helpers.bowl("x", ndiv=2, low=None, high=None, f=None, budget=10, searchers=ng)
+    path = helpers.write(tmp_path, scen, "ng.toml")
     from harness.scenario import load_suite
 
     assert len(load_suite(path, REGISTRY).cells[0][1]) == 2

@@ -9,6 +9,7 @@ import sys
 
 import numpy as np
 import pytest
+from helpers import robot, space, suite, write
 
 from harness.scene import Scene, check_scene
 from harness.space import ControlSpace
@@ -122,25 +123,12 @@ def test_an_exact_table_gives_global_and_k(tmp_path):
     a small space here, the 6561-plan coarse grid in benchmarks/bench_rollouts.py."""
     from harness.api import Session
 
-    path = tmp_path / "s.toml"
-    path.write_text(
-        """
-[suite]
-name = "mj"
-trials = 1
-seed = 1
-
-[[scenario]]
-name = "open"
-space = { ndim = 2, ndiv = 3, low = -2.1, high = 2.1 }
-simulator = { name = "mujoco-drive", segment_length = 0.3 }
-heuristic = "path-clearance"
-world = { name = "perlin-corridor", preset = "wide" }
-targets = ["global"]
-budget = 400
-searchers = ["rrhc", "mppi"]
-"""
-    )
+    scen = robot(
+        "open", space=space(2, 3, -2.1, 2.1),
+        simulator='{ name = "mujoco-drive", segment_length = 0.3 }', targets='["global"]',
+        budget=400, searchers='["rrhc", "mppi"]',
+    )  # fmt: skip
+    path = write(tmp_path, suite("mj", 1, 1, scen), "s.toml")
     s = Session(path, trials=1)
     (cell,) = s.cells
     for name in ("rrhc", "mppi"):

@@ -9,7 +9,7 @@ import textwrap
 from pathlib import Path
 
 import pytest
-from helpers import REPO
+from helpers import REPO, bowl, robot, space, suite, write
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -19,46 +19,39 @@ from harness.scenario import load_suite
 
 SCENARIOS = sorted((REPO / "scenarios").glob("*.toml"))
 
-BASE = """
-[suite]
-name = "limits"
-trials = TRIALS
 
-[[scenario]]
-name = "s"
-space = { ndim = NDIM, ndiv = NDIV, low = LOW, high = HIGH }
-simulator = "identity"
-heuristic = { name = "bowl-cosine", f = F }
-targets = TARGETS
-budget = 100
-evaluation = "EVAL"
-searchers = ["random"]
-SWEEP
-"""
-
-
-def _write(path: Path, **kw) -> Path:
-    text = BASE
-    defaults = dict(TRIALS="2", NDIM="2", NDIV="3", LOW="0.0", HIGH="1.0", F="6", TARGETS="[0.0]",
-                    EVAL="auto", SWEEP="")  # fmt: skip
-    for k, v in {**defaults, **kw}.items():
-        text = text.replace(k, v)
-    path.write_text(text)
-    return path
+def _write(
+    path: Path,
+    *,
+    trials: str = "2",
+    ndim: str = "2",
+    ndiv: str = "3",
+    low: str = "0.0",
+    high: str = "1.0",
+    f: str = "6",
+    targets: str = "[0.0]",
+    evaluation: str = "auto",
+    sweep: str | None = None,
+) -> Path:
+    scen = bowl(
+        "s", ndim=ndim, ndiv=ndiv, low=low, high=high, f=f, targets=targets, budget=100,
+        evaluation=f'"{evaluation}"', searchers='["random"]', sweep=sweep,
+    )  # fmt: skip
+    return write(path.parent, suite("limits", trials, None, scen), path.name)
 
 
 CASES = {
-    "ndiv 30": ({"NDIV": "30"}, "ndiv must be an integer from 0 to 20"),
-    "ndim 20000": ({"NDIM": "20000"}, "ndim must be at most 256"),
-    "ndim 3000": ({"NDIM": "3000"}, "ndim must be at most 256"),
-    "trials 10**9": ({"TRIALS": str(10**9)}, "at most 1000000"),
+    "ndiv 30": ({"ndiv": "30"}, "ndiv must be an integer from 0 to 20"),
+    "ndim 20000": ({"ndim": "20000"}, "ndim must be at most 256"),
+    "ndim 3000": ({"ndim": "3000"}, "ndim must be at most 256"),
+    "trials 10**9": ({"trials": str(10**9)}, "at most 1000000"),
     "trials 10**6 x 3 cells": (
-        {"TRIALS": str(10**6), "SWEEP": 'sweep = { "space.ndim" = [1, 2, 3] }'},
+        {"trials": str(10**6), "sweep": '{ "space.ndim" = [1, 2, 3] }'},
         "would hold 3000000 trials",
     ),
     "sweep of 3.2M cells": (
         {
-            "SWEEP": 'sweep = { "space.ndim" = [1, 2], "heuristic.f" = ['
+            "sweep": '{ "space.ndim" = [1, 2], "heuristic.f" = ['
             + ", ".join(str(k) for k in range(1, 1601))
             + '], "tol" = ['
             + ", ".join(f"{k}e-9" for k in range(1, 1001))
@@ -67,11 +60,11 @@ CASES = {
         "3200000 cells",
     ),  # fmt: skip
     "global, direct, no minimum": (
-        {"TARGETS": '["global"]', "EVAL": "direct"},
+        {"targets": '["global"]', "evaluation": "direct"},
         None,  # bowl-cosine knows its minimum: this one must pass (see the next test)
     ),
-    "f = nan": ({"F": "nan"}, "nan is not a number"),
-    "bounds of 1e308": ({"LOW": "-1e308", "HIGH": "1e308"}, "need finite low < high"),
+    "f = nan": ({"f": "nan"}, "nan is not a number"),
+    "bounds of 1e308": ({"low": "-1e308", "high": "1e308"}, "need finite low < high"),
 }
 
 
@@ -89,13 +82,11 @@ def test_validate_refuses_what_cannot_run_in_one_line(case, tmp_path, capsys):
 
 
 def test_global_target_without_a_minimum_or_a_table_is_refused(tmp_path, capsys):
-    path = _write(tmp_path / "s.toml", TARGETS='["global"]', EVAL="direct")
-    text = path.read_text().replace('{ name = "bowl-cosine", f = 6 }', '"path-clearance"')
-    text = text.replace(
-        'simulator = "identity"', 'simulator = "diff-drive"\nworld = "perlin-corridor"'
-    )
-    path.write_text(text.replace("low = 0.0, high = 1.0", "low = -2.1, high = 2.1"))
-    assert "path-clearance" in path.read_text() and "low = -2.1" in path.read_text()
+    scen = robot(
+        "s", space=space(2, 3, -2.1, 2.1), world='"perlin-corridor"', targets='["global"]',
+        budget=100, evaluation='"direct"', searchers='["random"]',
+    )  # fmt: skip
+    path = write(tmp_path, suite("limits", 2, None, scen), "s.toml")
     assert main(["validate", str(path)]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and '"global" needs' in err and "s.toml:" in err, err

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import REPO, serial_run, stored_trials
+from helpers import REPO, drive, serial_run, stored_trials, suite, write
 
 from harness.cli import main
 from harness.engine.drive import run_drive, shifted_plan
@@ -35,37 +35,25 @@ from plugins.heuristics.path_clearance import PathClearance
 from plugins.searchers.rrhc import RandomRestartHillClimbing
 from plugins.simulators.diff_drive import DiffDrive
 
-SUITE = """
-[suite]
-name = "cl"
-trials = TRIALS
-seed = 5
 
-[[scenario]]
-name = "drive"
-space = { ndim = 4, ndiv = 3, low = -2.1, high = 2.1 }
-simulator = "diff-drive"
-heuristic = "path-clearance"
-world = { name = "perlin-corridor", preset = "PRESET", length = LENGTH, resolution = 0.001 WORLD }
-closed_loop = { cycles_per_step = CPS, max_steps = 40 }
-searchers = SEARCHERS
-"""
-
-
-def write_suite(path: Path, **kw) -> Path:
-    text = SUITE
-    defaults = {
-        "TRIALS": "2",
-        "PRESET": "wide",
-        "LENGTH": "3.5",
-        "WORLD": "",
-        "CPS": "200",
-        "SEARCHERS": '["rrhc", { name = "rrhc", warm_start = true }, "random"]',
-    }
-    for key, value in {**defaults, **kw}.items():
-        text = text.replace(key, value)
-    path.write_text(text)
-    return path
+def write_suite(
+    path: Path,
+    *,
+    trials: str = "2",
+    preset: str = "wide",
+    length: str = "3.5",
+    world: str = "",
+    cps: str = "200",
+    searchers: str = '["rrhc", { name = "rrhc", warm_start = true }, "random"]',
+) -> Path:
+    """The closed-loop suite (seed 5, 40 steps); ``world`` adds options to the corridor's
+    (TOML text, from its leading comma)."""
+    corridor = (
+        f'{{ name = "perlin-corridor", preset = "{preset}", length = {length}, '
+        f"resolution = 0.001{world} }}"
+    )
+    scen = drive(cycles_per_step=cps, max_steps=40, world=corridor, searchers=searchers)
+    return write(path.parent, suite("cl", trials, 5, scen), path.name)
 
 
 def _drives(suite, registry):
@@ -89,11 +77,11 @@ def test_every_searcher_with_a_generous_budget_drives_a_straight_wide_corridor(t
     # amplitude 0: a straight centreline; the wide preset's 5 cm gaps remain
     path = write_suite(
         tmp_path / "s.toml",
-        TRIALS="1",
-        WORLD=", amplitude = 0.0",
-        CPS="3000",
-        SEARCHERS=searchers,
-        LENGTH="4.0",
+        trials="1",
+        world=", amplitude = 0.0",
+        cps="3000",
+        searchers=searchers,
+        length="4.0",
     )
     suite = load_suite(path, registry)
     for spec, r in _drives(suite, registry):
@@ -108,7 +96,7 @@ def test_one_cycle_per_step_fails_measurably_more_often_than_a_thousand(tmp_path
     reached = {}
     for cps in (1, 1000):
         path = write_suite(
-            tmp_path / f"s{cps}.toml", TRIALS="8", CPS=str(cps), SEARCHERS='["random"]'
+            tmp_path / f"s{cps}.toml", trials="8", cps=str(cps), searchers='["random"]'
         )
         suite = load_suite(path, registry)
         reached[cps] = sum(r.drive["reached"] for _, r in _drives(suite, registry))
@@ -117,7 +105,7 @@ def test_one_cycle_per_step_fails_measurably_more_often_than_a_thousand(tmp_path
 
 
 def test_each_step_is_scored_against_its_own_exact_optimum(tmp_path, registry):
-    path = write_suite(tmp_path / "s.toml", TRIALS="1", CPS="30")
+    path = write_suite(tmp_path / "s.toml", trials="1", cps="30")
     suite = load_suite(path, registry)
     (spec, r), *_ = _drives(suite, registry)
     steps = r.drive["step_records"]
@@ -147,7 +135,7 @@ def _world_of(spec, registry):
 
 
 def test_step_and_drive_metrics_agree_with_the_driven_trajectory(tmp_path, registry):
-    path = write_suite(tmp_path / "s.toml", TRIALS="2", CPS="10", PRESET="thin")
+    path = write_suite(tmp_path / "s.toml", trials="2", cps="10", preset="thin")
     suite = load_suite(path, registry)
     drives = _drives(suite, registry)
     stops = set()
@@ -183,7 +171,7 @@ def test_step_and_drive_metrics_agree_with_the_driven_trajectory(tmp_path, regis
 
 
 def test_a_drive_is_the_same_per_seed_and_on_serial_and_process_executors(tmp_path, registry):
-    path = write_suite(tmp_path / "s.toml", TRIALS="2", CPS="50")
+    path = write_suite(tmp_path / "s.toml", trials="2", cps="50")
     suite = load_suite(path, registry)
     items = [WorkItem(s, registry.trial_identity(s)) for s in suite.trial_specs()]
     config = WorkerConfig()
@@ -216,7 +204,7 @@ def test_warm_start_shifts_the_plan_and_rrhc_starts_from_it():
 
 
 def test_warm_rrhc_regrets_less_than_cold_with_a_small_budget(tmp_path, registry):
-    path = write_suite(tmp_path / "s.toml", TRIALS="3", CPS="30", LENGTH="4.0")
+    path = write_suite(tmp_path / "s.toml", trials="3", cps="30", length="4.0")
     suite = load_suite(path, registry)
     regret: dict[str, list[float]] = {}
     for spec, r in _drives(suite, registry):
@@ -228,7 +216,7 @@ def test_warm_rrhc_regrets_less_than_cold_with_a_small_budget(tmp_path, registry
 
 
 def test_drives_are_stored_exported_and_loaded_whole(tmp_path, registry, capsys):
-    path = write_suite(tmp_path / "s.toml", TRIALS="1", CPS="20")
+    path = write_suite(tmp_path / "s.toml", trials="1", cps="20")
     db = tmp_path / "r.sqlite"
     assert main(serial_run(path, db, "--quiet")) == 0
     suite = load_suite(path, registry)
@@ -286,9 +274,9 @@ def test_a_killed_closed_loop_suite_resumes_to_exactly_the_expected_drives(tmp_p
     (tmp_path / "hb_slow_cl.py").write_text(SLOW_PLUGIN)
     scen = write_suite(
         tmp_path / "s.toml",
-        TRIALS="6",
-        CPS="8",
-        SEARCHERS='[{ name = "slow-random", batch = 4 }, "rrhc"]',
+        trials="6",
+        cps="8",
+        searchers='[{ name = "slow-random", batch = 4 }, "rrhc"]',
     )
     db = tmp_path / "r.sqlite"
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), *sys.path])}
@@ -334,8 +322,8 @@ def test_a_killed_closed_loop_suite_resumes_to_exactly_the_expected_drives(tmp_p
 @pytest.mark.parametrize(
     "change, line, words",
     [
-        ({"LENGTH": "1.2"}, 12, ["world 'perlin-corridor' has no end", "raise length"]),
-        ({"CPS": "0"}, 13, ["closed_loop.cycles_per_step: must be an integer >= 1"]),
+        ({"length": "1.2"}, 11, ["world 'perlin-corridor' has no end", "raise length"]),
+        ({"cps": "0"}, 12, ["closed_loop.cycles_per_step: must be an integer >= 1"]),
     ],
 )
 def test_bad_closed_loop_input_names_file_line_and_fix(tmp_path, registry, change, line, words):
@@ -372,7 +360,7 @@ def test_the_report_has_the_closed_loop_trade_off(tmp_path, registry):
 
     from harness.report.document import build_report
 
-    path = write_suite(tmp_path / "s.toml", TRIALS="3", CPS="20", SEARCHERS='["rrhc", "random"]')
+    path = write_suite(tmp_path / "s.toml", trials="3", cps="20", searchers='["rrhc", "random"]')
     text = path.read_text().replace(
         "closed_loop = { cycles_per_step = 20, max_steps = 40 }",
         "closed_loop = { cycles_per_step = 20, max_steps = 40 }\n"
@@ -414,7 +402,7 @@ def test_a_drive_recording_has_the_trajectory_by_step_and_candidates_by_cycle(tm
     from harness.recording import RecordingPolicy, read_properties
     from harness.recording.drive import DriveRecorder
 
-    path = write_suite(tmp_path / "s.toml", TRIALS="1", CPS="40", SEARCHERS='["rrhc"]')
+    path = write_suite(tmp_path / "s.toml", trials="1", cps="40", searchers='["rrhc"]')
     (spec,) = load_suite(path, registry).trial_specs()
     policy = RecordingPolicy("first", max_cycles=150, root=tmp_path / "recordings")
     recorder = policy.listener_for(spec, spec.identity())
@@ -465,7 +453,7 @@ def test_a_recording_that_cannot_close_does_not_fail_the_drive(tmp_path, registr
     from harness.recording import RecordingPolicy
     from harness.recording.drive import DriveRecorder
 
-    path = write_suite(tmp_path / "s.toml", TRIALS="1", CPS="10", SEARCHERS='["random"]')
+    path = write_suite(tmp_path / "s.toml", trials="1", cps="10", searchers='["random"]')
     (spec,) = load_suite(path, registry).trial_specs()
     policy = RecordingPolicy("first", max_cycles=50, root=tmp_path / "recordings")
     recorder = policy.listener_for(spec, spec.identity())

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import TESTS
+from helpers import TESTS, drive, suite, write
 
 from harness.engine.drive import ClosedLoopError, parse_closed_loop, run_drive
 from harness.scenario import ScenarioError, load_suite
@@ -19,29 +19,16 @@ from plugins.simulators.diff_drive import DiffDrive
 
 DATA = TESTS / "data"
 
-# the suite tests/data/closed_loop_before_plants.json was recorded from, with the code of
-# the commit before plants existed (2eb5b74)
-SUITE = """
-[suite]
-name = "golden"
-trials = 2
-seed = 5
-
-[[scenario]]
-name = "drive"
-space = { ndim = 4, ndiv = 3, low = -2.1, high = 2.1 }
-simulator = "diff-drive"
-heuristic = "path-clearance"
-world = { name = "perlin-corridor", preset = "wide", length = 3.5, resolution = 0.001 }
-closed_loop = { cycles_per_step = 40, max_steps = 12 PLANT}
-searchers = [{ name = "rrhc", warm_start = true }, "random"]
-"""
-
 
 def _suite(tmp_path: Path, registry, plant: str = "", name: str = "s.toml"):
-    path = tmp_path / name
-    path.write_text(SUITE.replace("PLANT", f", plant = {plant}" if plant else ""))
-    return load_suite(path, registry)
+    """The suite tests/data/closed_loop_before_plants.json was recorded from, with the code of
+    the commit before plants existed (2eb5b74); ``plant`` (TOML text) joins its closed loop."""
+    text = suite(
+        "golden", 2, 5,
+        drive(cycles_per_step=40, max_steps=12, length=3.5, plant=plant or None,
+              searchers='[{ name = "rrhc", warm_start = true }, "random"]'),
+    )  # fmt: skip
+    return load_suite(write(tmp_path, text, name), registry)
 
 
 def _record(spec, r) -> dict:

@@ -9,6 +9,7 @@ import pickle
 
 import numpy as np
 import pytest
+from helpers import bowl, corridor, robot, space, suite, write
 
 from harness.engine.tables import Table, TableError, Tables, cache_root
 from harness.engine.trial import build_parts, run_trial
@@ -16,40 +17,10 @@ from harness.registry.registry import PluginError
 from harness.scenario import ScenarioError, load_suite
 from harness.suite.executors import run_one
 
-ROBOT = """
-[suite]
-name = "t"
-trials = 2
-seed = 7
 
-[[scenario]]
-name = "robot"
-space = {{ ndim = 4, ndiv = {ndiv}, low = -2.1, high = 2.1 }}
-simulator = "diff-drive"
-heuristic = "path-clearance"
-world = {{ name = "perlin-corridor", preset = "{preset}", resolution = 0.001 }}
-targets = {targets}
-budget = 3000
-evaluation = "{evaluation}"
-table_limit = {limit}
-searchers = ["rrhc", "random"]
-"""
-
-BOWL = """
-[suite]
-name = "b"
-trials = 1
-
-[[scenario]]
-name = "bowl"
-space = { ndim = 3, ndiv = 3, low = 0.0, high = 1.0 }
-simulator = "identity"
-heuristic = { name = "bowl-cosine", f = 3 }
-targets = [0.0]
-budget = 100
-evaluation = "EVAL"
-searchers = ["random"]
-"""
+def _bowl(evaluation: str) -> str:
+    return suite("b", 1, None, bowl(ndim=3, f=3, budget=100, evaluation=f'"{evaluation}"',
+                                    searchers='["random"]'))  # fmt: skip
 
 
 def _specs(
@@ -63,15 +34,14 @@ def _specs(
     limit=2_000_000,
     text=None,
 ):
-    path = tmp_path / "s.toml"
-    path.write_text(
-        text
-        if text is not None
-        else ROBOT.format(
-            ndiv=ndiv, preset=preset, targets=targets, evaluation=evaluation, limit=limit
-        )
-    )
-    return load_suite(path, registry).trial_specs()
+    if text is None:
+        scen = robot(
+            space=space(4, ndiv, -2.1, 2.1), world=corridor(preset, resolution=0.001),
+            targets=targets, budget=3000, evaluation=f'"{evaluation}"', table_limit=str(limit),
+            searchers='["rrhc", "random"]',
+        )  # fmt: skip
+        text = suite("t", 2, 7, scen)
+    return load_suite(write(tmp_path, text, "s.toml"), registry).trial_specs()
 
 
 def _table(tables, spec, registry):
@@ -95,7 +65,7 @@ def test_table_lookups_equal_direct_evaluation_on_a_sample(tmp_path, registry):
 
 
 def test_chunked_fallback_equals_direct(tmp_path, registry):
-    spec = _specs(tmp_path, registry, text=BOWL.replace("EVAL", "table"))[0]
+    spec = _specs(tmp_path, registry, text=_bowl("table"))[0]
     tables = Tables(cache_dir=False, chunk=100)  # bowl-cosine has no tabulate(): chunks
     parts, table = _table(tables, spec, registry)
     assert not table.fast_path and len(table.costs) == 9**3
@@ -119,7 +89,7 @@ def test_policy(tmp_path, registry):
     auto_over = _specs(tmp_path, registry, evaluation="auto", limit=100, targets="[0.5]")[0]
     assert _table(t, auto_over, registry)[1] is None
     # a heuristic that knows its minimum needs no table under "auto"
-    bowl = _specs(tmp_path, registry, text=BOWL.replace("EVAL", "auto"))[0]
+    bowl = _specs(tmp_path, registry, text=_bowl("auto"))[0]
     assert _table(t, bowl, registry)[1] is None
     # the failure reaches the trial as a failed result naming the limit, not a crash
     assert "table_limit" in run_one(over, registry, tables=t).error

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import bowl, robot, space, suite
 
 from harness import hookimpl
 from harness.engine.trial import run_trial
@@ -32,41 +33,19 @@ from harness.scenario import load_suite
 
 rr = pytest.importorskip("rerun")
 
-ROBOT = """
-[suite]
-name = "rec test"
-trials = 2
-seed = 11
+ROBOT = suite(
+    "rec test", 2, 11,
+    robot(
+        stop='"budget"', evaluation='"direct"',
+        searchers='["rrhc", "grid-refinement", { name = "rrhc", memory = true }]',
+    ),
+)  # fmt: skip
 
-[[scenario]]
-name = "robot"
-space = { ndim = 4, ndiv = 3, low = -2.1, high = 2.1 }
-simulator = "diff-drive"
-heuristic = "path-clearance"
-world = { name = "perlin-corridor", preset = "wide" }
-targets = [0.5]
-budget = 700
-stop = "budget"
-evaluation = "direct"
-searchers = ["rrhc", "grid-refinement", { name = "rrhc", memory = true }]
-"""
-
-BOWL = """
-[suite]
-name = "bowl"
-trials = 1
-seed = 5
-
-[[scenario]]
-name = "eq1"
-space = { ndim = 2, ndiv = 5, low = 0.0, high = 1.0 }
-simulator = "identity"
-heuristic = { name = "bowl-cosine", f = 6 }
-targets = [0.0, 0.05]
-budget = 5000
-searchers = ["rrhc", "grid-refinement"]
-sweep = { "space.ndim" = [2, 3, 5] }
-"""
+BOWL = suite(
+    "bowl", 1, 5,
+    bowl("eq1", ndiv=5, f=6, targets="[0.0, 0.05]", budget=5000,
+         searchers='["rrhc", "grid-refinement"]', sweep='{ "space.ndim" = [2, 3, 5] }'),
+)  # fmt: skip
 
 
 class Tee(TrialRecorder):
@@ -220,7 +199,7 @@ def test_importing_the_harness_does_not_import_rerun():
 
 
 @pytest.fixture(scope="module")
-def robot(registry, tmp_path_factory):
+def robot_runs(registry, tmp_path_factory):
     tmp = tmp_path_factory.mktemp("robot")
     suite = suite_from(ROBOT, tmp, registry)
     out = {}
@@ -246,8 +225,8 @@ ROBOT_ENTITIES = [
 
 
 @pytest.mark.parametrize("searcher", ["rrhc", "grid-refinement"])
-def test_robot_recording(robot, searcher):
-    spec, result, tee, path = robot[searcher]
+def test_robot_recording(robot_runs, searcher):
+    spec, result, tee, path = robot_runs[searcher]
     rec = Recording(path)
     assert rec.application_id == "hillbench-world-parallel"  # its own layout in a viewer
     assert rec.recording_id == spec.identity()
@@ -474,10 +453,10 @@ def test_live_stream_to_a_local_server(registry, tmp_path):
 # --------------------------------------------------------------------------- commands
 
 
-def test_recordings_and_view_commands(robot, capsys):
+def test_recordings_and_view_commands(robot_runs, capsys):
     from harness.cli import main
 
-    _spec, result, _tee, path = robot["rrhc"]
+    _spec, result, _tee, path = robot_runs["rrhc"]
     root = path.parents[3]
     assert main(["recordings", str(root)]) == 0
     out = capsys.readouterr().out
@@ -495,13 +474,13 @@ def test_recordings_and_view_commands(robot, capsys):
     assert "no such file" in capsys.readouterr().err
 
 
-def test_view_without_a_display_names_the_fix(robot, capsys, monkeypatch):
+def test_view_without_a_display_names_the_fix(robot_runs, capsys, monkeypatch):
     from harness.cli import main
 
     for var in ("DISPLAY", "WAYLAND_DISPLAY", "WAYLAND_SOCKET"):
         monkeypatch.delenv(var, raising=False)
     monkeypatch.setattr("harness.recording.viewers.sys.platform", "linux")
-    _spec, _result, _tee, path = robot["rrhc"]
+    _spec, _result, _tee, path = robot_runs["rrhc"]
     assert main(["view", str(path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "no display" in err[0] and "--web" in err[0] and str(path) in err[0]
@@ -555,23 +534,11 @@ def register_worlds(register):
     register("test-broken-scene", BrokenSceneWorld)
 
 
-SCENE = """
-[suite]
-name = "scene"
-trials = 1
-seed = 4
-
-[[scenario]]
-name = "beacons"
-space = { ndim = 2, ndiv = 3, low = -2.1, high = 2.1 }
-simulator = "diff-drive"
-heuristic = { name = "bowl-cosine", f = 6 }
-world = "WORLD"
-targets = [0.0]
-budget = 60
-stop = "budget"
-searchers = ["random"]
-"""
+SCENE = suite(
+    "scene", 1, 4,
+    robot("beacons", space=space(2, 3, -2.1, 2.1), heuristic='{ name = "bowl-cosine", f = 6 }',
+          world='"WORLD"', targets="[0.0]", budget=60, stop='"budget"', searchers='["random"]'),
+)  # fmt: skip
 
 
 def test_a_third_party_world_draws_itself(tmp_path):

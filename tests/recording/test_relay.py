@@ -14,28 +14,17 @@ import os
 import re
 import subprocess
 import sys
-import textwrap
 import uuid
 from pathlib import Path
 
 import pytest
+from helpers import bowl, suite, write
 
-SUITE = """
-[suite]
-name = "full"
-trials = {trials}
-seed = 5
 
-[[scenario]]
-name = "eq1"
-space = {{ ndim = 2, ndiv = 5, low = 0.0, high = 1.0 }}
-simulator = "identity"
-heuristic = {{ name = "bowl-cosine", f = 6 }}
-targets = [0.0]
-budget = 2000
-stop = "budget"
-searchers = ["rrhc", "random"]
-"""
+def _text(trials: int) -> str:
+    scen = bowl("eq1", ndiv=5, f=6, budget=2000, stop='"budget"')
+    return suite("full", trials, 5, scen)
+
 
 #: a run that takes longer than this has hung (it takes ~15 s on 2 loaded cores)
 HANG_GUARD_S = 400
@@ -81,7 +70,7 @@ def read_only(tmp_path):
 
 
 def run_suite(tmp_path: Path, executor: str, trials: int = 20) -> subprocess.CompletedProcess:
-    (tmp_path / "s.toml").write_text(textwrap.dedent(SUITE.format(trials=trials)))
+    write(tmp_path, _text(trials), "s.toml")
     cmd = [sys.executable, "-m", "harness.cli", "run", "s.toml", "--record", "all"]
     cmd += ["--executor", executor, "--no-report", "--no-estimate"]
     cmd += ["--db", str(tmp_path / f"{uuid.uuid4().hex}.sqlite")]
@@ -146,7 +135,7 @@ def test_failed_recordings_release_their_streams(tiny, registry, tmp_path):
     from harness.recording import TrialRecorder
     from harness.scenario import load_suite
 
-    (tmp_path / "s.toml").write_text(textwrap.dedent(SUITE.format(trials=12)))
+    write(tmp_path, _text(12), "s.toml")
     specs = load_suite(tmp_path / "s.toml", registry).trial_specs()
     # warm up: the first recorder starts rerun's process-wide threads
     warm = TrialRecorder(tmp_path / "warm.rrd", "warm")

@@ -26,14 +26,13 @@ import re
 import signal
 import subprocess
 import sys
-import textwrap
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 from browser import Browser, chromium_path
-from helpers import REPO
+from helpers import REPO, bowl, robot, suite, write
 
 from harness.engine.trial import run_trial
 from harness.recording import RecordingPolicy, TrialRecorder, spawn_viewer
@@ -44,33 +43,11 @@ pytestmark = pytest.mark.viewer
 
 ROOT = REPO
 
-SUITE = """
-[suite]
-name = "viewer"
-trials = 1
-seed = 3
-
-[[scenario]]
-name = "robot"
-space = { ndim = 4, ndiv = 3, low = -2.1, high = 2.1 }
-simulator = "diff-drive"
-heuristic = "path-clearance"
-world = { name = "perlin-corridor", preset = "wide" }
-targets = [0.2]
-budget = 1500
-stop = "budget"
-evaluation = "direct"
-searchers = ["rrhc"]
-
-[[scenario]]
-name = "bowl"
-space = { ndim = 2, ndiv = 6, low = 0.0, high = 1.0 }
-simulator = "identity"
-heuristic = { name = "bowl-cosine", f = 6 }
-targets = [0.0, 0.05]
-budget = 20000
-searchers = ["rrhc"]
-"""
+ROBOT = robot(targets="[0.2]", budget=1500, stop='"budget"', evaluation='"direct"')
+SUITE = suite(
+    "viewer", 1, 3, ROBOT,
+    bowl(ndiv=6, f=6, targets="[0.0, 0.05]", budget=20000, searchers='["rrhc"]'),
+)  # fmt: skip
 
 
 def vulkan_missing() -> str | None:
@@ -110,7 +87,7 @@ web = pytest.mark.skipif(browser_missing() is not None, reason=str(browser_missi
 @pytest.fixture(scope="module")
 def recorded(registry, tmp_path_factory):
     tmp = tmp_path_factory.mktemp("viewer")
-    (tmp / "suite.toml").write_text(textwrap.dedent(SUITE))
+    write(tmp, SUITE)
     suite = load_suite(tmp / "suite.toml", registry)
     policy = RecordingPolicy("first", root=tmp / "recordings")
     out = {}
@@ -256,7 +233,7 @@ def test_bowl_recording_renders(viewer, recorded):
 def test_live_stream_into_the_viewer(viewer, registry, tmp_path):
     """--connect: a worker streams a recorded trial into the running viewer while it runs."""
     client, url, _log = viewer
-    (tmp_path / "suite.toml").write_text(textwrap.dedent(SUITE))
+    write(tmp_path, SUITE)
     spec = next(
         s
         for s in load_suite(tmp_path / "suite.toml", registry).trial_specs()
@@ -409,16 +386,14 @@ def test_view_web_shows_eq1_in_a_browser(recorded, tmp_path):
 def test_run_live_web_streams_to_a_browser(tmp_path):
     """`hillbench run FILE --live web`: the trials stream to the web viewer as they run, its
     URL is printed, the run is stored as done; the page in Chromium shows the recording."""
-    suite = tmp_path / "live.toml"
-    text = textwrap.dedent(SUITE)
-    suite.write_text(text[: text.index('[[scenario]]\nname = "bowl"')])
+    live = write(tmp_path, suite("viewer", 1, 3, ROBOT), "live.toml")
     proc = subprocess.run(
         [
             sys.executable,
             "-m",
             "harness.cli",
             "run",
-            str(suite),
+            str(live),
             "--live",
             "web",
             "--executor",

@@ -15,32 +15,18 @@ import socket
 import stat
 import subprocess
 import sys
-import textwrap
 import time
 from pathlib import Path
 
 import pytest
+from helpers import bowl, suite, write
 
 from harness.recording import viewers
 from harness.recording.viewers import ViewerError
 
 psutil = pytest.importorskip("psutil")
 
-SUITE = """
-[suite]
-name = "procs"
-trials = 1
-seed = 5
-
-[[scenario]]
-name = "eq1"
-space = { ndim = 2, ndiv = 4, low = 0.0, high = 1.0 }
-simulator = "identity"
-heuristic = { name = "bowl-cosine", f = 6 }
-targets = [0.0]
-budget = 300
-searchers = ["rrhc"]
-"""
+SUITE = suite("procs", 1, 5, bowl("eq1", ndiv=4, f=6, budget=300, searchers='["rrhc"]'))
 
 NO_DISPLAY = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
 
@@ -110,7 +96,7 @@ def recording(registry, tmp_path_factory) -> Path:
     from harness.scenario import load_suite
 
     tmp = tmp_path_factory.mktemp("procs")
-    (tmp / "s.toml").write_text(textwrap.dedent(SUITE))
+    write(tmp, SUITE, "s.toml")
     spec = load_suite(tmp / "s.toml", registry).trial_specs()[0]
     path = tmp / "good.rrd"
     recorder = TrialRecorder(path, spec.identity())
@@ -150,7 +136,7 @@ def test_stopping_view_web_stops_the_whole_viewer(recording, sig):
 
 def test_kill_pid_printed_by_live_web_stops_everything(tmp_path):
     """`hillbench run --live web` prints `kill PID`; that stops every viewer process."""
-    (tmp_path / "s.toml").write_text(textwrap.dedent(SUITE))
+    write(tmp_path, SUITE, "s.toml")
     proc = hillbench(
         "run",
         str(tmp_path / "s.toml"),
@@ -177,7 +163,7 @@ def test_kill_pid_printed_by_live_web_stops_everything(tmp_path):
 
 
 def test_live_on_a_stored_suite_says_why_nothing_streams(tmp_path):
-    (tmp_path / "s.toml").write_text(textwrap.dedent(SUITE))
+    write(tmp_path, SUITE, "s.toml")
     base = ["run", str(tmp_path / "s.toml"), "--executor", "serial", "--no-report"]
     base += ["--no-estimate", "--out", str(tmp_path / "out")]
     first = hillbench(*base)

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import REPO, TESTS, THREE, bowl, result, serial_run, suite
+from helpers import REPO, TESTS, THREE, bowl, result, robot, serial_run, space, suite
 
 from harness.cli import main
 from harness.commands import run as run_command
@@ -350,22 +350,11 @@ def test_the_results_doc_runs_a_suite_from_python_with_its_tables(tmp_path, monk
     assert (tmp_path / "hillbench-results" / "report.html").is_file()
 
 
-ROBOT_GLOBAL = """
-[suite]
-name = "doc"
-trials = 2
-seed = 1
-
-[[scenario]]
-name = "wide"
-space = { ndim = 3, ndiv = 2, low = -2.1, high = 2.1 }
-simulator = "diff-drive"
-heuristic = "path-clearance"
-world = { name = "perlin-corridor", preset = "wide" }
-targets = ["global"]
-budget = 2000
-searchers = ["rrhc", "grid-refinement"]
-"""
+ROBOT_GLOBAL = suite(
+    "doc", 2, 1,
+    robot("wide", space=space(3, 2, -2.1, 2.1), targets='["global"]', budget=2000,
+          searchers='["rrhc", "grid-refinement"]'),
+)  # fmt: skip
 
 
 def test_a_cell_label_keeps_the_scenario_order_of_its_keys(tmp_path):

@@ -11,25 +11,13 @@ import sys
 from pathlib import Path
 
 import pytest
-from helpers import serial_run
+from helpers import bowl, serial_run, suite
 from test_run import SLOW_SUITE, _cli, plugin_dir  # noqa: F401
 
 from harness.cli import main
 from harness.store.database import ResultsStore, StoreError
 
-SMALL = """
-[suite]
-name = "share"
-trials = 2
-[[scenario]]
-name = "b"
-space = { ndim = 2, ndiv = 3 }
-simulator = "identity"
-heuristic = "bowl-cosine"
-targets = [0.0]
-budget = 200
-searchers = ["rrhc", "random"]
-"""
+SMALL = suite("share", 2, None, bowl("b", low=None, high=None, f=None, budget=200))
 
 
 def test_the_same_suite_run_twice_at_once_computes_each_trial_once(plugin_dir):  # noqa: F811

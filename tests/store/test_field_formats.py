@@ -16,7 +16,7 @@ from collections import defaultdict
 
 import numpy as np
 import pytest
-from helpers import bowl, serial_run, suite, write
+from helpers import bowl, scenario, serial_run, space, suite, write
 
 from harness.cli import main
 from harness.report.stats import runtime_ecdf, target_stats
@@ -32,17 +32,13 @@ FUNCTIONS = (1, 8, 15)
 NDIMS = (2, 3)
 BUDGET = 150  # below n_config (289, 4913): no searcher exhausts its space before the budget
 
-BBOB = f"""
-[[scenario]]
-name = "bbob"
-space = {{ ndim = 2, ndiv = 4, low = -5.0, high = 5.0 }}
-simulator = "identity"
-heuristic = {{ name = "bbob", function = 1 }}
-targets = [{", ".join(f"{{ precision = {p} }}" for p in PRECISIONS)}, "global"]
-budget = {BUDGET}
-searchers = ["rrhc", "random", "grid-refinement"]
-sweep = {{ "heuristic.function" = {list(FUNCTIONS)}, "space.ndim" = {list(NDIMS)} }}
-"""
+BBOB = scenario(
+    "bbob", space=space(2, 4, -5.0, 5.0), simulator='"identity"',
+    heuristic='{ name = "bbob", function = 1 }',
+    targets=f'[{", ".join(f"{{ precision = {p} }}" for p in PRECISIONS)}, "global"]',
+    budget=str(BUDGET), searchers='["rrhc", "random", "grid-refinement"]',
+    sweep=f'{{ "heuristic.function" = {list(FUNCTIONS)}, "space.ndim" = {list(NDIMS)} }}',
+)  # fmt: skip
 
 
 def _cocopp():

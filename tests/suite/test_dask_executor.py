@@ -10,11 +10,10 @@ import os
 import signal
 import subprocess
 import sys
-import time
 
 import pytest
-from helpers import serial_run, stored_trials
-from test_pool import _alive, _descendants, _rows, _suite, faults  # noqa: F401
+from helpers import serial_run, stored_trials, wait_until
+from test_pool import _alive, _descendants, _gone, _rows, _suite, faults  # noqa: F401
 
 from harness.cli import main
 
@@ -27,18 +26,9 @@ def _dask_run(scen, db, *extra: str) -> list[str]:
     return ["--plugin", "hb_faults", *args, "--jobs", "2", "--no-estimate"]
 
 
-def _no_timeout(scen):
-    scen.write_text(
-        "\n".join(ln for ln in scen.read_text().splitlines() if "trial_timeout" not in ln)
-    )
-    return scen
-
-
 def test_a_crashing_trial_fails_alone_and_the_others_are_stored(faults, capsys):  # noqa: F811
     kinds = ["segfault", "exit", "keyboard", "sysexit"]
-    scen = _no_timeout(
-        _suite(faults / "s.toml", ["random", "rrhc", *(f"fault-{k}" for k in kinds)])
-    )
+    scen = _suite(faults / "s.toml", ["random", "rrhc", *(f"fault-{k}" for k in kinds)], None)
     db = faults / "r.sqlite"
     assert main(_dask_run(scen, db)) == 1  # some trials failed; the suite completed
     rows = _rows(db)
@@ -64,25 +54,23 @@ def test_a_crashing_trial_fails_alone_and_the_others_are_stored(faults, capsys):
     assert "Traceback" not in err and "FuturesCancelled" not in err, err
 
 
-def test_a_trial_timeout_is_refused_on_dask_in_one_line(faults, capsys):  # noqa: F811
+def test_a_trial_timeout_is_refused_on_dask_in_one_line(faults, capsys, monkeypatch):  # noqa: F811
+    import distributed
+
+    def no_cluster(*args, **kw):
+        raise AssertionError("a cluster started: the timeout is refused only after")
+
+    monkeypatch.setattr(distributed, "LocalCluster", no_cluster)  # refused before any starts
     scen = _suite(faults / "s.toml", ["random"], timeout=5.0)
     db = faults / "r.sqlite"
-    t0 = time.monotonic()
     assert main(_dask_run(scen, db)) == 2
-    assert time.monotonic() - t0 < 10  # refused before any cluster starts
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--executor dask cannot enforce" in err[0], err
     assert stored_trials(db) == 0
 
 
 def test_a_group_sigterm_is_an_interruption(faults):  # noqa: F811
-    scen = _no_timeout(_suite(faults / "s.toml", ["fault-slow"]))
-    text = (
-        scen.read_text()
-        .replace("trials = 2", "trials = 200")
-        .replace("budget = 50", "budget = 400")
-    )
-    scen.write_text(text)
+    scen = _suite(faults / "s.toml", ["fault-slow"], None, trials=200, budget=400)
     db = faults / "r.sqlite"
     cmd = [sys.executable, "-m", "harness.cli", *_dask_run(scen, db)]
     env = {**os.environ, "PYTHONPATH": str(faults)}
@@ -91,9 +79,7 @@ def test_a_group_sigterm_is_an_interruption(faults):  # noqa: F811
         start_new_session=True,  # its own process group, as `timeout` and schedulers see it
     )  # fmt: skip
     try:
-        deadline = time.monotonic() + 90
-        while stored_trials(db) < 2 and time.monotonic() < deadline and driver.poll() is None:
-            time.sleep(0.2)
+        wait_until(lambda: stored_trials(db) >= 2 or driver.poll() is not None, 90, "2 trials")
         assert stored_trials(db) >= 2, driver.communicate(timeout=5)
         kids = _alive(_descendants(driver.pid))
         os.killpg(driver.pid, signal.SIGTERM)  # every process of the group: driver and workers
@@ -112,5 +98,4 @@ def test_a_group_sigterm_is_an_interruption(faults):  # noqa: F811
     con.close()
     assert status == "interrupted"
     assert failed == 0  # workers ended by the signal are not trials' faults
-    time.sleep(2.0)
-    assert not _alive(kids), "left running"
+    _gone(kids)

@@ -6,6 +6,7 @@ import io
 import re
 
 import pytest
+from helpers import bowl, stored_trials, suite, write
 
 import harness.suite.estimate as estimate_module
 from harness import Component
@@ -227,13 +228,8 @@ def test_load_note_says_how_busy_the_machine_is(monkeypatch):
 
 
 def _scenario(tmp_path, searchers='["rrhc"]', name="est"):
-    scenario = tmp_path / "s.toml"
-    scenario.write_text(
-        f'[suite]\nname = "{name}"\ntrials = 2\n\n[[scenario]]\nname = "b"\n'
-        'space = { ndim = 2, ndiv = 3 }\nsimulator = "identity"\n'
-        f'heuristic = "bowl-cosine"\ntargets = [0.0]\nbudget = 1000\nsearchers = {searchers}\n'
-    )
-    return scenario
+    scen = bowl("b", low=None, high=None, f=None, budget=1000, searchers=searchers)
+    return write(tmp_path, suite(name, 2, None, scen), "s.toml")
 
 
 def test_validate_says_what_it_does_then_prints_the_estimate(tmp_path, capsys):
@@ -314,16 +310,13 @@ def test_a_run_killed_every_few_seconds_still_fills_its_store(tmp_path):
     import threading
     import time
 
-    from helpers import stored_trials
-
-    scenario = tmp_path / "kill.toml"
     fs = ", ".join(str(1 + k / 10) for k in range(100))
-    scenario.write_text(
-        '[suite]\nname = "kill"\ntrials = 1\nseed = 1\n\n[[scenario]]\nname = "b"\n'
-        'space = { ndim = 3, ndiv = 5 }\nsimulator = "identity"\n'
-        'heuristic = "bowl-cosine"\ntargets = [-1.0]\nbudget = 20_000\n'
-        f'searchers = ["random", "rrhc"]\nsweep = {{ "heuristic.f" = [{fs}] }}\n'
-    )  # 200 groups of one short trial each: piloting them all takes longer than a window
+    kill = bowl(
+        "b", ndim=3, ndiv=5, low=None, high=None, f=None, targets="[-1.0]", budget="20_000",
+        searchers='["random", "rrhc"]', sweep=f'{{ "heuristic.f" = [{fs}] }}',
+    )  # fmt: skip
+    # 200 groups of one short trial each: piloting them all takes longer than a window
+    scenario = write(tmp_path, suite("kill", 1, 1, kill), "kill.toml")
     db = tmp_path / "r.sqlite"
     env = {**os.environ, "HILLBENCH_CACHE": str(tmp_path / "cache")}
     argv = [sys.executable, "-m", "harness.cli", "run", str(scenario), "--db", str(db),

@@ -3,10 +3,9 @@
 from __future__ import annotations
 
 import re
-import textwrap
 
 import pytest
-from helpers import NDIM_2_3, THREE, bowl, suite
+from helpers import NDIM_2_3, THREE, bowl, suite, write
 
 from harness.cli import main
 from harness.scenario import load_suite
@@ -147,22 +146,8 @@ def test_worker_with_other_code_fails_those_trials(suite_file, registry):
 def test_process_workers_see_the_drivers_plugins(how, tmp_path, monkeypatch, capsys):
     (tmp_path / "hb_extra_plugin.py").write_text(EXTRA_PLUGIN)
     monkeypatch.syspath_prepend(str(tmp_path))
-    scen = tmp_path / "extra.toml"
-    scen.write_text(
-        textwrap.dedent("""
-        [suite]
-        name = "extra"
-        trials = 3
-        [[scenario]]
-        name = "bowl"
-        space = { ndim = 2, ndiv = 3, low = 0.0, high = 1.0 }
-        simulator = "identity"
-        heuristic = "bowl-cosine"
-        targets = [0.0]
-        budget = 500
-        searchers = ["extra-random", "random"]
-    """)
-    )
+    extra = bowl(f=None, budget=500, searchers='["extra-random", "random"]')
+    scen = write(tmp_path, suite("extra", 3, None, extra), "extra.toml")
     pre = []
     if how == "--plugin":
         pre = ["--plugin", "hb_extra_plugin"]

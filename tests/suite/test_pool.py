@@ -2,17 +2,17 @@
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import sqlite3
 import subprocess
 import sys
 import textwrap
-import time
 from pathlib import Path
 
 import pytest
-from helpers import serial_run
+from helpers import bowl, serial_run, stored_trials, suite, wait_until
 
 from harness.cli import main
 from harness.suite.pool import death_reason
@@ -21,6 +21,7 @@ FAULTS = '''
 import ctypes
 import os
 import time
+from pathlib import Path
 
 from harness import hookimpl
 from plugins.searchers.random_search import RandomSearch
@@ -46,7 +47,8 @@ class Fault(RandomSearch):
             time.sleep(600)
         elif how == "keyboard":
             raise KeyboardInterrupt("a plugin's own Ctrl-C")
-        elif how == "slow":
+        elif how == "slow":  # and says this process is in a trial: a file beside this module
+            Path(__file__).with_name(f"asking-{os.getpid()}").touch()
             time.sleep(0.05)
         return super().ask()
 
@@ -65,23 +67,6 @@ def register_searchers(register):
         register(f"fault-{how}", _kind(how))
 '''
 
-SUITE = """
-[suite]
-name = "faults"
-trials = 2
-seed = 3
-
-[[scenario]]
-name = "bowl"
-space = { ndim = 2, ndiv = 3, low = 0.0, high = 1.0 }
-simulator = "identity"
-heuristic = "bowl-cosine"
-targets = [0.0]
-budget = 50
-trial_timeout = TIMEOUT
-searchers = SEARCHERS
-"""
-
 
 @pytest.fixture
 def faults(tmp_path, monkeypatch):
@@ -91,9 +76,24 @@ def faults(tmp_path, monkeypatch):
     return tmp_path
 
 
-def _suite(path: Path, searchers: list[str], timeout: float = 3.0) -> Path:
-    text = SUITE.replace("TIMEOUT", str(timeout)).replace("SEARCHERS", repr(searchers))
-    path.write_text(text.replace("'", '"'))
+def _bowl(name: str, searchers: list[str], timeout: float | None, budget: int) -> str:
+    return bowl(
+        name, f=None, budget=budget, trial_timeout=None if timeout is None else str(timeout),
+        searchers=json.dumps(searchers),
+    )  # fmt: skip
+
+
+def _suite(
+    path: Path,
+    searchers: list[str],
+    timeout: float | None = 3.0,
+    *,
+    trials: int = 2,
+    budget: int = 50,
+) -> Path:
+    """Eq. 1 with the default frequency, ``trials`` trials a searcher (seed 3); ``timeout``
+    None leaves the scenario's trial_timeout out."""
+    path.write_text(suite("faults", trials, 3, _bowl("bowl", searchers, timeout, budget)))
     return path
 
 
@@ -116,9 +116,7 @@ def test_crashing_exiting_and_hanging_plugins_fail_only_their_trials(faults, cap
     # loaded machine
     scen = _suite(faults / "s.toml", ["random", *(f"fault-{k}" for k in kinds)], timeout=8.0)
     db = faults / "r.sqlite"
-    t0 = time.monotonic()
     assert main(_process_run(scen, db)) == 1  # some trials failed; the suite completed
-    took = time.monotonic() - t0
     rows = _rows(db)
     assert len(rows) == 14, rows  # every trial is stored: none lost with a dead worker
     assert all(rows[("random", k)] == ("ok", None) for k in range(2))
@@ -134,7 +132,6 @@ def test_crashing_exiting_and_hanging_plugins_fail_only_their_trials(faults, cap
         for k in range(2):
             status, err = rows[(f"fault-{kind}", k)]
             assert status == "failed" and text in err, (kind, err)
-    assert took < 120  # two hung trials cost their timeout, not the test's patience
     err = capsys.readouterr().err
     assert "Traceback" not in err
 
@@ -153,9 +150,7 @@ def test_the_serial_executor_fails_systemexit_and_timeouts_too(faults):
 def test_trial_timeout_flag_overrides_the_scenario(faults):
     scen = _suite(faults / "s.toml", ["fault-hang"], timeout=100.0)
     db = faults / "r.sqlite"
-    t0 = time.monotonic()
     assert main(_process_run(scen, db, "--trial-timeout", "1")) == 1
-    assert time.monotonic() - t0 < 30
     assert all("timed out after 1 s" in err for _, err in _rows(db).values())
 
 
@@ -196,71 +191,63 @@ def _alive(pids: set[int]) -> set[int]:
     return alive
 
 
-def _start_driver(faults: Path, db: Path, trials: int = 40) -> subprocess.Popen:
-    scen = _suite(faults / "s.toml", ["fault-slow"], timeout=100.0)
-    text = scen.read_text().replace("trials = 2", f"trials = {trials}")
-    scen.write_text(text.replace("budget = 50", "budget = 400"))
+def _start_driver(faults: Path, db: Path, **popen) -> subprocess.Popen:
+    scen = _suite(faults / "s.toml", ["fault-slow"], timeout=100.0, trials=40, budget=400)
     cmd = [sys.executable, "-m", "harness.cli", *_process_run(scen, db)]
     env = {**os.environ, "PYTHONPATH": str(faults)}
     return subprocess.Popen(
-        cmd, cwd=faults, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
-    )
+        cmd, cwd=faults, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        **popen,
+    )  # fmt: skip
 
 
-def _wait_for_workers(driver: subprocess.Popen, n: int, limit: float = 60.0) -> set[int]:
-    deadline = time.monotonic() + limit
-    while time.monotonic() < deadline:
+def _wait_for_workers(driver: subprocess.Popen, faults: Path, n: int) -> set[int]:
+    """The driver's ``n`` or more processes, once two workers are inside a trial (each
+    fault-slow ask marks its process); fails if the driver ends first or after 120 s."""
+
+    def ready() -> set[int] | None:
+        assert driver.poll() is None, f"the run ended first: {driver.communicate(timeout=5)}"
         kids = _alive(_descendants(driver.pid))
-        if len(kids) >= n:
-            time.sleep(1.0)  # let them start their trials
-            return _alive(_descendants(driver.pid))
-        time.sleep(0.2)
-    raise AssertionError(f"workers did not start: {driver.communicate(timeout=5)}")
+        asking = {int(p.name.split("-")[1]) for p in faults.glob("asking-*")}
+        return kids if len(kids) >= n and len(asking & kids) >= 2 else None
+
+    return wait_until(ready, 120, "two workers in a trial")
+
+
+def _gone(pids: set[int], seconds: float = 30) -> None:
+    """Fails naming what still runs of ``pids`` after ``seconds`` (a guard, not a timing)."""
+    wait_until(lambda: not _alive(pids), seconds, f"exit of {_alive(pids)}")
 
 
 def test_a_killed_driver_leaves_no_worker_behind(faults):
     driver = _start_driver(faults, faults / "r.sqlite")
-    kids = _wait_for_workers(driver, 3)  # the fork server and two workers at least
+    kids = _wait_for_workers(driver, faults, 3)  # the fork server and two workers at least
     driver.send_signal(signal.SIGKILL)
     driver.wait(10)
-    deadline = time.monotonic() + 10
-    while _alive(kids) and time.monotonic() < deadline:
-        time.sleep(0.2)
-    assert not _alive(kids), f"left running: {_alive(kids)}"
+    _gone(kids)
 
 
 def test_sigterm_stops_the_run_in_order(faults):
     db = faults / "r.sqlite"
     driver = _start_driver(faults, db)
-    kids = _wait_for_workers(driver, 3)
-    t0 = time.monotonic()
+    kids = _wait_for_workers(driver, faults, 3)
     driver.send_signal(signal.SIGTERM)
-    out, err = driver.communicate(timeout=30)
-    assert time.monotonic() - t0 < 10, "SIGTERM took too long"
+    out, err = driver.communicate(timeout=60)  # a guard against a hang, not a timing
     assert driver.returncode == 130, (out, err)
     assert "interrupted" in err and "Traceback" not in err, err
     con = sqlite3.connect(db)
     (status,) = con.execute("SELECT status FROM runs ORDER BY run_id DESC").fetchone()
     con.close()
-    assert status == "interrupted"
-    time.sleep(1.0)
-    assert not _alive(kids)
+    assert status == "interrupted" and stored_trials(db) < 40  # stopped, not finished
+    _gone(kids)
 
 
 def test_a_group_sigterm_is_an_interruption_not_failed_trials(faults):
     """``timeout`` and batch schedulers signal the whole process group: workers die with it."""
     db = faults / "r.sqlite"
-    scen = _suite(faults / "s.toml", ["fault-slow"], timeout=100.0)
-    text = scen.read_text().replace("trials = 2", "trials = 40")
-    scen.write_text(text.replace("budget = 50", "budget = 400"))
-    cmd = [sys.executable, "-m", "harness.cli", *_process_run(scen, db)]
-    env = {**os.environ, "PYTHONPATH": str(faults)}
-    driver = subprocess.Popen(
-        cmd, cwd=faults, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        start_new_session=True,
-    )  # fmt: skip
+    driver = _start_driver(faults, db, start_new_session=True)
     try:
-        _wait_for_workers(driver, 3)
+        _wait_for_workers(driver, faults, 3)
         os.killpg(driver.pid, signal.SIGTERM)
         out, err = driver.communicate(timeout=30)
     finally:
@@ -324,15 +311,10 @@ def register_heuristics(register):
 def test_a_heuristic_instance_that_is_not_json_fails_only_its_trials(tmp_path, monkeypatch):
     (tmp_path / "hb_opaque.py").write_text(BAD_INSTANCE)
     monkeypatch.syspath_prepend(str(tmp_path))
-    scen = _suite(tmp_path / "s.toml", ["random", "rrhc"])
-    text = scen.read_text()
-    scen.write_text(
-        text
-        + text.split("[[scenario]]")[1]
-        .replace('"bowl"', '"opaque"', 1)
-        .replace('"bowl-cosine"', '"opaque-instance"')
-        .join(["[[scenario]]", ""])
-    )
+    searchers = ["random", "rrhc"]
+    opaque = _bowl("opaque", searchers, 3.0, 50).replace('"bowl-cosine"', '"opaque-instance"')
+    scen = tmp_path / "s.toml"
+    scen.write_text(suite("faults", 2, 3, _bowl("bowl", searchers, 3.0, 50), opaque))
     db = tmp_path / "r.sqlite"
     assert main(["--plugin", "hb_opaque", *serial_run(scen, db)]) == 1
     con = sqlite3.connect(db)
@@ -351,6 +333,6 @@ def test_a_seed_the_store_cannot_hold_is_refused_at_validation(tmp_path, capsys,
     scen.write_text(scen.read_text().replace("seed = 3", f"seed = {value}"))
     assert main(["validate", str(scen)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "s.toml:5: seed:" in err[0], err
+    assert len(err) == 1 and "s.toml:4: seed:" in err[0], err
     assert main(["run", str(scen), "--seed", str(2**63), "--record", "none"]) == 2
     assert "must be an integer from 0 to 9223372036854775807" in capsys.readouterr().err

@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 import time
 
 import pytest
-from helpers import serial_run
+from helpers import bowl, serial_run, suite, write
 
 from harness.cli import main
 
@@ -30,25 +31,10 @@ def register_searchers(register):
     register("leaves-a-thread", LeavesAThread)
 """
 
-SUITE = """
-[suite]
-name = "serial"
-trials = 2
-[[scenario]]
-name = "b"
-space = { ndim = 2, ndiv = 3 }
-simulator = "identity"
-heuristic = "bowl-cosine"
-targets = [0.0]
-budget = 200
-searchers = SEARCHERS
-"""
-
 
 def _scenario(tmp_path, searchers):
-    path = tmp_path / "s.toml"
-    path.write_text(SUITE.replace("SEARCHERS", repr(searchers).replace("'", '"')))
-    return path
+    scen = bowl("b", low=None, high=None, f=None, budget=200, searchers=json.dumps(searchers))
+    return write(tmp_path, suite("serial", 2, None, scen), "s.toml")
 
 
 def test_a_thread_a_plugin_leaves_does_not_keep_the_driver_alive(tmp_path):

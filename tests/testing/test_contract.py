@@ -6,6 +6,7 @@ import re
 
 import numpy as np
 import pytest
+from helpers import corridor, drive, suite, write
 
 from harness import BaseSearcher, Rollout, load_registry
 from harness import testing as kit
@@ -573,15 +574,9 @@ def test_a_drive_names_a_simulator_whose_advance_returns_no_path(tmp_path):
         "        return 'path'\n\n"
         "@hookimpl\ndef register_simulators(register):\n    register('bicycle', Bicycle)\n"
     )
-    scenario = tmp_path / "s.toml"
-    scenario.write_text(
-        '[suite]\nname = "b"\ntrials = 1\nseed = 1\n\n[[scenario]]\nname = "d"\n'
-        "space = { ndim = 4, ndiv = 3, low = -2.1, high = 2.1 }\n"
-        'simulator = "bicycle"\nheuristic = "path-clearance"\n'
-        'world = { name = "perlin-corridor", length = 2.0, resolution = 0.002 }\n'
-        "closed_loop = { cycles_per_step = 10, max_steps = 3 }\n"
-        'searchers = ["random"]\n'
-    )
+    world = corridor(None, length=2.0, resolution=0.002)
+    bicycle = drive("d", cycles_per_step=10, max_steps=3, simulator='"bicycle"', world=world)
+    scenario = write(tmp_path, suite("b", 1, 1, bicycle), "s.toml")
     from harness.scenario import load_suite
 
     registry = load_registry([str(plugin)])
