@@ -7,13 +7,13 @@ import sqlite3
 import subprocess
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from pathlib import Path
-from typing import TypeVar
+from typing import Any, TypeVar
 
 from harness.results import TargetResult, TrialResult, trial_fields
 from harness.space import ControlSpace
-from harness.specs import TrialSpec
+from harness.specs import CellSpec, Component, Target, TrialSpec
 
 T = TypeVar("T")
 
@@ -161,6 +161,47 @@ def write(directory: Path, text: str, filename: str = "suite.toml") -> Path:
     path = directory / filename
     path.write_text(text)
     return path
+
+
+def bowl_cell(
+    ndim: int,
+    ndiv: int,
+    *,
+    f: float | None = 6.0,
+    heuristic: str = "bowl-cosine",
+    bounds: bool = True,
+    targets: Iterable = (0.0,),
+    budget: int = 400,
+    **fields: Any,
+) -> CellSpec:
+    """A cell of Eq. 1 (or another ``heuristic`` of frequency ``f``; None: no options) on the
+    identity simulator, in the unit box (``bounds=False``: the space's defaults); ``fields``
+    set the rest (suite, scenario, cell, stop, ...)."""
+    space = {"ndim": ndim, "ndiv": ndiv, **({"low": 0.0, "high": 1.0} if bounds else {})}
+    return CellSpec(**{
+        "suite": "t", "scenario": "s", "cell": {}, "space": space,
+        "simulator": Component("identity"),
+        "heuristic": Component(heuristic, {} if f is None else {"f": f}), "world": None,
+        "targets": tuple(Target(t) for t in targets), "budget": budget, **fields,
+    })  # fmt: skip
+
+
+def robot_cell(
+    *,
+    world: dict | None = None,
+    targets: Iterable = ("global",),
+    budget: int = 100,
+    **fields: Any,
+) -> CellSpec:
+    """A cell of the robot at coarse control (6561 configurations) in a Perlin corridor of
+    options ``world`` (default: the wide preset); ``fields`` set the rest."""
+    return CellSpec(**{
+        "suite": "t", "scenario": "robot", "cell": {},
+        "space": {"ndim": 4, "ndiv": 3, "low": -2.1, "high": 2.1},
+        "simulator": Component("diff-drive"), "heuristic": Component("path-clearance"),
+        "world": Component("perlin-corridor", {"preset": "wide"} if world is None else world),
+        "targets": tuple(Target(t) for t in targets), "budget": budget, **fields,
+    })  # fmt: skip
 
 
 def result(spec: TrialSpec, **fields) -> TrialResult:

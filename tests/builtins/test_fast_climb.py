@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import itertools
 
+import helpers
 import numpy as np
 import pytest
 from helpers import drive, suite
@@ -24,7 +25,7 @@ from harness.engine.loop import TrialListener
 from harness.engine.tables import Tables
 from harness.engine.trial import run_trial
 from harness.scenario import load_suite
-from harness.specs import CellSpec, Component, Target, TrialSpec
+from harness.specs import Component, TrialSpec
 from harness.testing import check_lookahead
 from plugins.searchers import _ahead
 from plugins.searchers import _rrhc_kernel as kernel
@@ -80,35 +81,18 @@ def lookaheads(monkeypatch):
 
 
 def bowl_cell(ndim, ndiv, *, f=3, targets=("global",), budget=400, stop="targets", table=False):
-    return CellSpec(
-        suite="fast",
-        scenario="fast",
-        cell={},
-        space={"ndim": ndim, "ndiv": ndiv, "low": 0.0, "high": 1.0},
-        simulator=Component("identity"),
-        heuristic=Component("bowl-cosine", {"f": f}),
-        world=None,
-        targets=tuple(Target(t) for t in targets),
-        budget=budget,
-        stop=stop,
-        evaluation="table" if table else "auto",
-    )
+    return helpers.bowl_cell(
+        ndim, ndiv, f=f, targets=targets, budget=budget, suite="fast", scenario="fast",
+        stop=stop, evaluation="table" if table else "auto",
+    )  # fmt: skip
 
 
 def robot_cell(budget, stop="targets"):
     """The robot in a corridor at coarse control (6561 configurations): tabulated."""
-    return CellSpec(
-        suite="fast",
-        scenario="robot",
-        cell={},
-        space={"ndim": 4, "ndiv": 3, "low": -2.1, "high": 2.1},
-        simulator=Component("diff-drive"),
-        heuristic=Component("path-clearance"),
-        world=Component("perlin-corridor", {"preset": "wide", "length": 3.0, "resolution": 0.001}),
-        targets=(Target("global"), Target(0.5)),
-        budget=budget,
-        stop=stop,
-    )
+    return helpers.robot_cell(
+        world={"preset": "wide", "length": 3.0, "resolution": 0.001},
+        targets=("global", 0.5), budget=budget, suite="fast", stop=stop,
+    )  # fmt: skip
 
 
 def both(spec: TrialSpec, tables=None) -> tuple[dict, dict]:

@@ -5,25 +5,19 @@ from __future__ import annotations
 
 import dataclasses
 
+from helpers import robot_cell
+
 from harness.engine import drive as closed_loop
 from harness.registry.registry import load_registry
-from harness.specs import CellSpec, Component, Target, TrialSpec
+from harness.specs import Component, TrialSpec
 
 
 def drive_spec(trial: int = 0, **world) -> TrialSpec:
     options = {"preset": "wide", "length": 3.5, "resolution": 0.002, **world}
-    cell = CellSpec(
-        suite="w",
-        scenario="drive",
-        cell={},
-        space={"ndim": 4, "ndiv": 3, "low": -2.1, "high": 2.1},
-        simulator=Component("diff-drive"),
-        heuristic=Component("path-clearance"),
-        world=Component("perlin-corridor", options),
-        targets=(Target("global"),),
-        budget=100,
+    cell = robot_cell(
+        world=options, suite="w", scenario="drive",
         closed_loop={"cycles_per_step": 5, "max_steps": 2},
-    )
+    )  # fmt: skip
     return TrialSpec(cell, Component("random"), trial, 3)
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from helpers import bowl_cell
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -13,7 +14,7 @@ from harness import Component, ControlSpace, Rollout
 from harness.engine.evaluation import Evaluation
 from harness.engine.tables import Tables
 from harness.engine.trial import build_parts, run_trial
-from harness.specs import CellSpec, Target, TrialSpec
+from harness.specs import TrialSpec
 from harness.testing import check_heuristic
 from plugins.heuristics.bowl_cosine import BowlCosine
 
@@ -66,18 +67,10 @@ def test_the_contract_kit_accepts_bowl_cosine_and_refuses_a_different_order():
 
 
 def _cell(evaluation="auto", heuristic="bowl-cosine", ndim=3, ndiv=4):
-    return CellSpec(
-        suite="t",
-        scenario="s",
-        cell={},
-        space={"ndim": ndim, "ndiv": ndiv},
-        simulator=Component("identity"),
-        heuristic=Component(heuristic, {"f": 6.0}),
-        world=None,
-        targets=(Target(0.0), Target(0.05), Target(1.0)),
-        budget=30_000,
+    return bowl_cell(
+        ndim, ndiv, heuristic=heuristic, bounds=False, targets=(0.0, 0.05, 1.0), budget=30_000,
         evaluation=evaluation,
-    )
+    )  # fmt: skip
 
 
 SEARCHERS = [

@@ -12,7 +12,7 @@ import itertools
 
 import numpy as np
 import pytest
-from helpers import bowl, serial_run, suite, write
+from helpers import bowl, bowl_cell, serial_run, suite, write
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy import stats
@@ -22,7 +22,7 @@ from harness.cli import main
 from harness.engine.run_length import uses_exact
 from harness.engine.trial import run_trial
 from harness.scenario import ScenarioError, load_suite
-from harness.specs import CellSpec, Component, Target, TrialSpec
+from harness.specs import CellSpec, Component, TrialSpec
 from harness.store.database import ResultsStore
 from harness.testing import check_searcher
 from plugins.heuristics.bowl_cosine import BowlCosine
@@ -37,19 +37,10 @@ GRIDS = [
 
 
 def cell(ndim, ndiv, f, targets, budget=10**7, run_length="simulate", **more) -> CellSpec:
-    return CellSpec(
-        suite="s",
-        scenario="c",
-        cell={"ndim": ndim, "ndiv": ndiv, "f": f},
-        space={"ndim": ndim, "ndiv": ndiv, "low": 0.0, "high": 1.0},
-        simulator=Component("identity"),
-        heuristic=Component("bowl-cosine", {"f": f}),
-        world=None,
-        targets=tuple(Target(t) for t in targets),
-        budget=budget,
-        run_length=run_length,
-        **more,
-    )
+    return bowl_cell(
+        ndim, ndiv, f=f, targets=targets, budget=budget, suite="s", scenario="c",
+        cell={"ndim": ndim, "ndiv": ndiv, "f": f}, run_length=run_length, **more,
+    )  # fmt: skip
 
 
 def both(spec: TrialSpec, tables=None):

@@ -3,10 +3,11 @@ from __future__ import annotations
 import fake_plugins
 import numpy as np
 import pytest
+from helpers import bowl_cell
 
 from harness import Component, ControlSpace, PluginError, Rollout, load_registry
 from harness.engine.trial import build_parts, run_trial
-from harness.specs import CellSpec, Target, TrialSpec
+from harness.specs import TrialSpec
 from harness.suite.executors import run_one
 
 
@@ -18,18 +19,10 @@ def reg():
 def cell(
     ndim=2, ndiv=4, targets=(0.0,), budget=100_000, stop="targets", heuristic="counting-bowl", f=6.0
 ):
-    return CellSpec(
-        suite="t",
-        scenario="s",
-        cell={},
-        space={"ndim": ndim, "ndiv": ndiv},
-        simulator=Component("identity"),
-        heuristic=Component(heuristic, {"f": f} if "bowl" in heuristic else {}),
-        world=None,
-        targets=tuple(Target(t) for t in targets),
-        budget=budget,
-        stop=stop,
-    )
+    return bowl_cell(
+        ndim, ndiv, f=f if "bowl" in heuristic else None, heuristic=heuristic, bounds=False,
+        targets=targets, budget=budget, stop=stop,
+    )  # fmt: skip
 
 
 def evaluated_rows() -> np.ndarray:

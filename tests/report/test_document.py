@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import REPO, TESTS, THREE, bowl, result, robot, serial_run, space, suite
+from helpers import REPO, TESTS, THREE, bowl, result, robot, robot_cell, serial_run, space, suite
 
 from harness.cli import main
 from harness.commands import run as run_command
@@ -42,18 +42,7 @@ SUITE = suite(
 
 def _robot_trials(store: ResultsStore) -> None:
     """Stand-ins for the robot suite (wide corridor, coarse control): the paper table's input."""
-    cell = CellSpec(
-        suite="paper-rw",
-        scenario="wide-coarse",
-        cell={},
-        space={"ndim": 4, "ndiv": 3, "low": -2.1, "high": 2.1},
-        simulator=Component("diff-drive"),
-        heuristic=Component("path-clearance"),
-        world=Component("perlin-corridor", {"preset": "wide"}),
-        targets=(Target("global"),),
-        budget=5000,
-        stop="budget",
-    )
+    cell = robot_cell(budget=5000, suite="paper-rw", scenario="wide-coarse", stop="budget")
     rng = np.random.default_rng(0)
     entries = []
     items = []
