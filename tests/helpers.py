@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import signal
 import sqlite3
 import subprocess
 import sys
@@ -68,6 +69,20 @@ def wait_until(condition: Callable[[], T], seconds: float, what: str, every: flo
         assert time.monotonic() < deadline, f"no {what} in {seconds} s"
         time.sleep(every)
     return value
+
+
+def stop_group(
+    proc: subprocess.Popen, sig: int = signal.SIGTERM, seconds: float = 20
+) -> tuple[str | None, str | None]:
+    """Send ``sig`` to the process group ``proc`` leads (unless it has ended), SIGKILL the group
+    if it has not ended ``seconds`` later; what it wrote to its pipes."""
+    if proc.poll() is None:
+        os.killpg(proc.pid, sig)
+    try:
+        return proc.communicate(timeout=seconds)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        return proc.communicate()
 
 
 def bowl(

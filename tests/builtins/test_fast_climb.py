@@ -80,6 +80,17 @@ def lookaheads(monkeypatch):
     return calls
 
 
+#: the bowl trials the computed-ahead climbers are checked on
+BOWL_TRIALS = given(
+    ndim=st.integers(1, 4),
+    ndiv=st.integers(0, 4),
+    f=st.sampled_from([1, 3, 6]),
+    budget=st.integers(1, 3000),
+    stop=st.sampled_from(["targets", "budget"]),
+    seed=st.integers(0, 2**16),
+)
+
+
 def bowl_cell(ndim, ndiv, *, f=3, targets=("global",), budget=400, stop="targets", table=False):
     return helpers.bowl_cell(
         ndim, ndiv, f=f, targets=targets, budget=budget, suite="fast", scenario="fast",
@@ -111,14 +122,7 @@ def both(spec: TrialSpec, tables=None) -> tuple[dict, dict]:
 )
 @pytest.mark.parametrize("table", [False, True], ids=["separable", "table"])
 @SETTINGS
-@given(
-    ndim=st.integers(1, 4),
-    ndiv=st.integers(0, 4),
-    f=st.sampled_from([1, 3, 6]),
-    budget=st.integers(1, 3000),
-    stop=st.sampled_from(["targets", "budget"]),
-    seed=st.integers(0, 2**16),
-)
+@BOWL_TRIALS
 def test_computed_ahead_is_the_stepwise_trial(
     lookaheads, options, table, ndim, ndiv, f, budget, stop, seed
 ):
@@ -178,14 +182,7 @@ TABU_OPTIONS = [
 @pytest.mark.parametrize("options", TABU_OPTIONS, ids=str)
 @pytest.mark.parametrize("table", [False, True], ids=["separable", "table"])
 @SETTINGS
-@given(
-    ndim=st.integers(1, 4),
-    ndiv=st.integers(0, 4),
-    f=st.sampled_from([1, 3, 6]),
-    budget=st.integers(1, 3000),
-    stop=st.sampled_from(["targets", "budget"]),
-    seed=st.integers(0, 2**16),
-)
+@BOWL_TRIALS
 def test_tabu_computed_ahead_is_the_stepwise_trial(
     lookaheads, options, table, ndim, ndiv, f, budget, stop, seed
 ):

@@ -20,24 +20,10 @@ from harness.scenario import load_suite
 SCENARIOS = sorted((REPO / "scenarios").glob("*.toml"))
 
 
-def _write(
-    path: Path,
-    *,
-    trials: str = "2",
-    ndim: str = "2",
-    ndiv: str = "3",
-    low: str = "0.0",
-    high: str = "1.0",
-    f: str = "6",
-    targets: str = "[0.0]",
-    evaluation: str = "auto",
-    sweep: str | None = None,
-) -> Path:
-    scen = bowl(
-        "s", ndim=ndim, ndiv=ndiv, low=low, high=high, f=f, targets=targets, budget=100,
-        evaluation=f'"{evaluation}"', searchers='["random"]', sweep=sweep,
-    )  # fmt: skip
-    return write(path.parent, suite("limits", trials, None, scen), path.name)
+def _write(path: Path, trials: str = "2", **kw: str) -> Path:
+    """A one-scenario suite of Eq. 1; ``kw`` are ``helpers.bowl``'s (values as TOML text)."""
+    kw = {"f": "6", "budget": 100, "evaluation": '"auto"', "searchers": '["random"]', **kw}
+    return write(path.parent, suite("limits", trials, None, bowl("s", **kw)), path.name)
 
 
 CASES = {
@@ -60,7 +46,7 @@ CASES = {
         "3200000 cells",
     ),  # fmt: skip
     "global, direct, no minimum": (
-        {"targets": '["global"]', "evaluation": "direct"},
+        {"targets": '["global"]', "evaluation": '"direct"'},
         None,  # bowl-cosine knows its minimum: this one must pass (see the next test)
     ),
     "f = nan": ({"f": "nan"}, "nan is not a number"),

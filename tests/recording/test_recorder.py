@@ -8,14 +8,13 @@ import signal
 import subprocess
 import sys
 import textwrap
-import time
 import warnings
 from collections import Counter, defaultdict
 from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import bowl, robot, space, suite
+from helpers import bowl, robot, space, stop_group, suite, wait_until
 
 from harness import hookimpl
 from harness.engine.trial import run_trial
@@ -425,24 +424,19 @@ def test_live_stream_to_a_local_server(registry, tmp_path):
         assert listener.url == url
         result = run_trial(spec, registry, listener=listener)
         assert listener.error is None, listener.error
+
         # the server writes what it receives as it arrives; wait for the last rows
-        deadline = time.monotonic() + 20
-        while True:
+        def arrived() -> Recording | None:
             try:
                 streamed = Recording(received) if received.exists() else None
             except RuntimeError:  # caught mid-write: the last frame is incomplete
-                streamed = None
-            if streamed and streamed.cycles["cost/candidate"][-1:] == [result.cycles]:
-                break
-            assert time.monotonic() < deadline, "the streamed rows did not all arrive"
-            time.sleep(0.2)
+                return None
+            done = streamed and streamed.cycles["cost/candidate"][-1:] == [result.cycles]
+            return streamed if done else None
+
+        streamed = wait_until(arrived, 60, "last streamed row")
     finally:
-        os.killpg(server.pid, signal.SIGINT)
-        try:
-            server.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            os.killpg(server.pid, signal.SIGKILL)
-            server.wait()
+        stop_group(server, signal.SIGINT)
     saved = Recording(policy.path_for(spec))
     assert streamed.recording_id == spec.identity()
     assert streamed.cycles["cost/candidate"] == list(range(1, result.cycles + 1))

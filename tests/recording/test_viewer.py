@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from browser import Browser, chromium_path
-from helpers import REPO, bowl, robot, suite, write
+from helpers import REPO, bowl, robot, stop_group, suite, write
 
 from harness.engine.trial import run_trial
 from harness.recording import RecordingPolicy, TrialRecorder, spawn_viewer
@@ -316,13 +316,7 @@ def check_in_browser(url: str, tmp_path: Path, name: str, ready=None, docs: str 
 
 
 def _stop(proc: subprocess.Popen) -> None:
-    if proc.poll() is None:
-        os.killpg(proc.pid, signal.SIGTERM)
-        try:
-            proc.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
+    stop_group(proc)
 
 
 def _listening(pid: int) -> set[str]:

@@ -12,7 +12,7 @@ import subprocess
 import sys
 
 import pytest
-from helpers import serial_run, stored_trials, wait_until
+from helpers import serial_run, stop_group, stored_trials, wait_until
 from test_pool import _alive, _descendants, _gone, _rows, _suite, faults  # noqa: F401
 
 from harness.cli import main
@@ -82,12 +82,8 @@ def test_a_group_sigterm_is_an_interruption(faults):  # noqa: F811
         wait_until(lambda: stored_trials(db) >= 2 or driver.poll() is not None, 90, "2 trials")
         assert stored_trials(db) >= 2, driver.communicate(timeout=5)
         kids = _alive(_descendants(driver.pid))
-        os.killpg(driver.pid, signal.SIGTERM)  # every process of the group: driver and workers
-        out, err = driver.communicate(timeout=60)
-    finally:
-        if driver.poll() is None:
-            os.killpg(driver.pid, signal.SIGKILL)
-            driver.wait(10)
+    finally:  # every process of the group: driver and workers (60 s: a guard, not a timing)
+        out, err = stop_group(driver, signal.SIGTERM, 60)
     assert driver.returncode == 130, (out, err)
     assert "interrupted" in err and "Traceback" not in err, err
     import sqlite3

@@ -12,7 +12,7 @@ import textwrap
 from pathlib import Path
 
 import pytest
-from helpers import bowl, serial_run, stored_trials, suite, wait_until
+from helpers import bowl, serial_run, stop_group, stored_trials, suite, wait_until
 
 from harness.cli import main
 from harness.suite.pool import death_reason
@@ -248,12 +248,8 @@ def test_a_group_sigterm_is_an_interruption_not_failed_trials(faults):
     driver = _start_driver(faults, db, start_new_session=True)
     try:
         _wait_for_workers(driver, faults, 3)
-        os.killpg(driver.pid, signal.SIGTERM)
-        out, err = driver.communicate(timeout=30)
     finally:
-        if driver.poll() is None:
-            os.killpg(driver.pid, signal.SIGKILL)
-            driver.wait(10)
+        out, err = stop_group(driver, signal.SIGTERM, 60)  # the group: driver and workers
     assert driver.returncode == 130, (out, err)
     assert "Traceback" not in err, err
     con = sqlite3.connect(db)
