@@ -12,6 +12,8 @@ from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any, TypeVar
 
+import numpy as np
+
 from harness.results import TargetResult, TrialResult, trial_fields
 from harness.space import ControlSpace
 from harness.specs import CellSpec, Component, Target, TrialSpec
@@ -217,6 +219,25 @@ def robot_cell(
         "world": Component("perlin-corridor", {"preset": "wide"} if world is None else world),
         "targets": tuple(Target(t) for t in targets), "budget": budget, **fields,
     })  # fmt: skip
+
+
+def ask_tell(searcher, cost: Callable, cycles: int, *, empty_round: bool = False) -> list[tuple]:
+    """Ask/tell ``searcher`` on ``cost`` until ``cycles`` evaluations or an empty batch:
+    [(batch, costs, events)] a round (``empty_round``: the empty batch's round too)."""
+    rounds, used = [], 0
+    while used < cycles:
+        batch = searcher.ask()
+        events = list(searcher.pop_events())
+        if len(batch) == 0:
+            if empty_round:
+                rounds.append((batch, np.empty(0), events))
+            break
+        costs = cost(batch)
+        searcher.tell(batch, costs)
+        events += searcher.pop_events()
+        rounds.append((batch, costs, events))
+        used += len(batch)
+    return rounds
 
 
 def result(spec: TrialSpec, **fields) -> TrialResult:

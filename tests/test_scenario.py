@@ -114,10 +114,14 @@ def test_budget_per_config_caps(tmp_path, registry):
     ],
 )
 def test_mistakes_name_file_line_key_and_fix(tmp_path, registry, old, new, message):
-    assert old in GOOD
-    path = write(tmp_path, GOOD.replace(old, new))
     with pytest.raises(ScenarioError, match=message):
-        load_suite(path, registry)
+        load_suite(_good_but(tmp_path, old, new), registry)
+
+
+def _good_but(tmp_path, old: str, new: str):
+    """GOOD with ``old`` (which it holds) replaced by ``new``, written to s.toml."""
+    assert old in GOOD
+    return write(tmp_path, GOOD.replace(old, new))
 
 
 def test_invalid_toml_and_missing_file(tmp_path, registry):
@@ -192,8 +196,7 @@ def test_shipped_scenarios_validate(path, registry):
     ],
 )
 def test_more_mistakes(tmp_path, registry, old, new, message):
-    assert old in GOOD
-    path = write(tmp_path, GOOD.replace(old, new))
+    path = _good_but(tmp_path, old, new)
     if message is None:  # accepted: distinct labels, exact budget arithmetic on huge spaces
         suite = load_suite(path, registry)
         cell = suite.cells[-1][0]

@@ -126,17 +126,26 @@ def both(spec: TrialSpec, tables=None) -> tuple[dict, dict]:
 def test_computed_ahead_is_the_stepwise_trial(
     lookaheads, options, table, ndim, ndiv, f, budget, stop, seed
 ):
-    if options["neighbourhood"] == "full" and ndim > 3:
+    cell = (ndim, ndiv, f, budget, stop, table)
+    fast = fast_is_stepwise(lookaheads, Component("rrhc", options), cell, seed)
+    assert fast["cycles"] >= 1 and fast["trace"]
+
+
+def fast_is_stepwise(lookaheads, searcher: Component, cell: tuple, seed: int) -> dict:
+    """The bowl ``cell`` (ndim, ndiv, f, budget, stop, table) computed ahead and stepwise by
+    ``searcher``: the fast path ran and gave the stepwise trial; that trial."""
+    ndim, ndiv, f, budget, stop, table = cell
+    if searcher.options.get("neighbourhood") == "full" and ndim > 3:
         ndim = 3
     cell = bowl_cell(
         ndim, ndiv, f=f, targets=("global", 0.5), budget=budget, stop=stop, table=table
     )
-    spec = TrialSpec(cell, Component("rrhc", options), seed % 7, seed)
+    spec = TrialSpec(cell, searcher, seed % 7, seed)
     before = len(lookaheads)
     fast, stepwise = both(spec, Tables(cache_dir=False) if table else None)
     assert lookaheads[before:] == ["table" if table else "separable"]  # the fast path ran
     assert fast == stepwise
-    assert fast["cycles"] >= 1 and fast["trace"]
+    return fast
 
 
 @pytest.mark.parametrize("memory", [False, True])
@@ -186,16 +195,9 @@ TABU_OPTIONS = [
 def test_tabu_computed_ahead_is_the_stepwise_trial(
     lookaheads, options, table, ndim, ndiv, f, budget, stop, seed
 ):
-    if options.get("neighbourhood") == "full" and ndim > 3:
-        ndim = 3
-    cell = bowl_cell(
-        ndim, ndiv, f=f, targets=("global", 0.5), budget=budget, stop=stop, table=table
+    fast_is_stepwise(
+        lookaheads, Component("tabu", options), (ndim, ndiv, f, budget, stop, table), seed
     )
-    spec = TrialSpec(cell, Component("tabu", options), seed % 7, seed)
-    before = len(lookaheads)
-    fast, stepwise = both(spec, Tables(cache_dir=False) if table else None)
-    assert lookaheads[before:] == ["table" if table else "separable"]
-    assert fast == stepwise
 
 
 @pytest.mark.parametrize("ndim", [5, 6])

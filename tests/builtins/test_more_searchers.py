@@ -37,20 +37,7 @@ def bowl(centre):
 
 
 def drive(searcher, cost, cycles):
-    """Ask/tell until ``cycles`` evaluations; return [(batch, costs, events)] per round."""
-    rounds, used = [], 0
-    while used < cycles:
-        batch = searcher.ask()
-        events = searcher.pop_events()
-        if len(batch) == 0:
-            rounds.append((batch, np.empty(0), events))
-            break
-        costs = cost(batch)
-        searcher.tell(batch, costs)
-        events += searcher.pop_events()
-        rounds.append((batch, costs, events))
-        used += len(batch)
-    return rounds
+    return helpers.ask_tell(searcher, cost, cycles, empty_round=True)
 
 
 def events_of(rounds, kind=None):

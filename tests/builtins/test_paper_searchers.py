@@ -6,6 +6,7 @@ import itertools
 
 import numpy as np
 import pytest
+from helpers import ask_tell
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -23,19 +24,7 @@ def make(name, space, seed, **options):
 
 
 def drive(searcher, cost, cycles):
-    """Ask/tell until ``cycles`` evaluations or exhaustion: (batches, costs, events per round)."""
-    rounds, used = [], 0
-    while used < cycles:
-        batch = searcher.ask()
-        events = list(searcher.pop_events())
-        if len(batch) == 0:
-            break
-        costs = cost(batch)
-        searcher.tell(batch, costs)
-        events += searcher.pop_events()
-        rounds.append((batch, costs, events))
-        used += len(batch)
-    return rounds
+    return ask_tell(searcher, cost, cycles, empty_round=False)
 
 
 VARIANTS = [

@@ -5,9 +5,10 @@ from __future__ import annotations
 import json
 import math
 import sqlite3
+from pathlib import Path
 
 import pytest
-from helpers import bowl, drive, result, serial_run, suite
+from helpers import bowl, drive, result, serial_run, suite, write
 
 from harness.cli import main
 from harness.results import TargetResult, TrialResult
@@ -231,13 +232,16 @@ def test_a_new_store_has_the_schema_version_of_its_tables(tmp_path):
     con.close()
 
 
-def test_a_version_1_store_is_read_as_it_is_and_resumed_after_an_upgrade(tmp_path, capsys):
-    scen = tmp_path / "st.toml"
-    scen.write_text(SUITE)
-    db = tmp_path / "r.sqlite"
+def _run_and_read(tmp_path: Path, text: str, filename: str) -> tuple[Path, Path, list[dict]]:
+    """The suite ``text`` run serially into a new store: its file, the store and its records."""
+    scen, db = write(tmp_path, text, filename), tmp_path / "r.sqlite"
     assert main(serial_run(scen, db, "--quiet")) == 0
     with ResultsStore.open(db, create=False) as store:
-        before = [record(t) for t in store.load()]
+        return scen, db, [record(t) for t in store.load()]
+
+
+def test_a_version_1_store_is_read_as_it_is_and_resumed_after_an_upgrade(tmp_path, capsys):
+    scen, db, before = _run_and_read(tmp_path, SUITE, "st.toml")
     _as_schema_1(db)
     # read (report, export): the file is left a version 1 file
     assert main(["report", "--db", str(db), "--out", str(tmp_path / "rep")]) == 0
@@ -261,12 +265,7 @@ DRIVE_SUITE = suite("cl1", 2, 3, drive("d", max_steps=4))
 def test_a_version_1_store_with_drives_keeps_them_read_and_upgraded(tmp_path, capsys):
     """The first closed-loop code wrote its drive tables under version 1: read as they are,
     and kept, row for row, when a run upgrades the file."""
-    scen = tmp_path / "cl.toml"
-    scen.write_text(DRIVE_SUITE)
-    db = tmp_path / "r.sqlite"
-    assert main(serial_run(scen, db, "--quiet")) == 0
-    with ResultsStore.open(db, create=False) as store:
-        before = [record(t) for t in store.load()]
+    scen, db, before = _run_and_read(tmp_path, DRIVE_SUITE, "cl.toml")
     assert len(before) == 2 and all(r["drive"]["steps"] >= 1 for r in before)
     con = sqlite3.connect(db)
     con.execute("UPDATE meta SET value = '1' WHERE key = 'schema_version'")  # tables stay
