@@ -17,15 +17,6 @@ from pathlib import Path
 import pytest
 
 from harness import hookspecs, protocols, testing
-from harness.protocols import (
-    BaseSearcher,
-    Event,
-    ExactRun,
-    Heuristic,
-    Rollout,
-    Searcher,
-    Simulator,
-)
 from harness.space import ControlSpace
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "plugins.md"
@@ -96,11 +87,12 @@ def reference() -> dict[str, str]:
     for name, fn in vars(hookspecs).items():
         if inspect.isfunction(fn) and hasattr(fn, "hillbench_spec"):
             out[name] = signature_text(name, fn)
-    for cls in (Searcher, Heuristic, Simulator, BaseSearcher):
+    p = protocols
+    for cls in (p.Searcher, p.Heuristic, p.Simulator, p.BaseSearcher):
         for meth in _own_methods(cls):
             q = f"{cls.__name__}.{meth}"
             out[q] = signature_text(q, getattr(cls, meth))
-    for cls in (BaseSearcher, Event, Rollout, ExactRun, ControlSpace):
+    for cls in (p.BaseSearcher, p.Event, p.Rollout, p.ExactRun, ControlSpace):
         out[cls.__name__] = signature_text(cls.__name__, cls)
     for meth in _own_methods(ControlSpace):
         q = f"ControlSpace.{meth}"

@@ -196,14 +196,21 @@ def save_for_docs(png: bytes, name: str, docs: bool = False) -> None:
     assert out.stat().st_size < 250_000, (out, out.stat().st_size)
 
 
-@native
-def test_robot_recording_renders(viewer, recorded):
+def _rendered(viewer, recorded, name: str, first_view: str):
+    """The viewer at the end of the ``name`` recording, its four views there, its screenshot
+    not blank: the client, its state and the PNG."""
     client, _url, _log = viewer
-    _spec, result, path = recorded["robot"]
+    _spec, result, path = recorded[name]
     state = open_at_end(client, path, result.cycles)
-    check_views(state, ["World", "Control space", "Cost per cycle", "Events"])
+    check_views(state, [first_view, "Control space", "Cost per cycle", "Events"])
     img, png = screenshot(client, max_size=1400)
     not_blank(img)
+    return client, state, png
+
+
+@native
+def test_robot_recording_renders(viewer, recorded):
+    client, state, png = _rendered(viewer, recorded, "robot", "World")
     # the world view draws the best path in red over the corridor
     world, _ = screenshot(client, view_by_prefix(state, "World").view_id)
     red = (world[..., 0] > 200) & (world[..., 1] < 90) & (world[..., 2] < 90)
@@ -218,12 +225,7 @@ def test_robot_recording_renders(viewer, recorded):
 
 @native
 def test_bowl_recording_renders(viewer, recorded):
-    client, _url, _log = viewer
-    _spec, result, path = recorded["bowl"]
-    state = open_at_end(client, path, result.cycles)
-    check_views(state, ["Eq. 1 cost landscape", "Control space", "Cost per cycle", "Events"])
-    img, png = screenshot(client, max_size=1400)
-    not_blank(img)
+    client, state, png = _rendered(viewer, recorded, "bowl", "Eq. 1 cost landscape")
     land, _ = screenshot(client, view_by_prefix(state, "Eq. 1").view_id)
     not_blank(land)
     save_for_docs(png, "native-bowl.png")

@@ -174,6 +174,11 @@ class Hangs(Good):
                 pass
 
 
+def broken(cases: list[tuple[type, str]]):
+    """A test a (broken plugin class, the kit's message) case, named after the class."""
+    return pytest.mark.parametrize(("cls", "message"), cases, ids=[c.__name__ for c, _ in cases])
+
+
 BROKEN = [
     (OutOfBounds, r"ask\(\) proposed \[\d+(, \d+)*\] \(row 0\), outside the space"),
     (FloatBatch, r"ask\(\) returned dtype float64; expected int64"),
@@ -197,7 +202,7 @@ BROKEN = [
 ]
 
 
-@pytest.mark.parametrize(("cls", "message"), BROKEN, ids=[c.__name__ for c, _ in BROKEN])
+@broken(BROKEN)
 def test_the_kit_names_what_a_broken_searcher_does(cls, message):
     with pytest.raises(AssertionError, match=message) as info:
         check_searcher(cls, through_loop=False)
@@ -339,7 +344,7 @@ def test_an_instance_that_matches_its_twin_by_chance_is_still_caught():
         check_heuristic(SometimesSame)
 
 
-@pytest.mark.parametrize(("cls", "message"), HEURISTICS, ids=[c.__name__ for c, _ in HEURISTICS])
+@broken(HEURISTICS)
 def test_the_kit_names_what_a_broken_heuristic_does(cls, message):
     check_heuristic(Sphere)
     with pytest.raises(AssertionError, match=message):
@@ -393,7 +398,7 @@ SIMULATORS = [
 ]
 
 
-@pytest.mark.parametrize(("cls", "message"), SIMULATORS, ids=[c.__name__ for c, _ in SIMULATORS])
+@broken(SIMULATORS)
 def test_the_kit_names_what_a_broken_simulator_does(cls, message):
     check_simulator(Line)
     with pytest.raises(AssertionError, match=message):
