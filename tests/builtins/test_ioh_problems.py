@@ -53,8 +53,9 @@ def test_bbob_through_ioh_equals_cocoex():
 
 def test_a_precision_target_without_a_known_optimum_fails_its_trial(registry, tmp_path):
     text = scenario(
-        "star", space=space(2, 3), simulator='"identity"', heuristic='{ name = "ioh", problem = 30 }',
-        targets="[{ precision = 0.1 }]", budget="50", searchers='["random"]',
+        "star", space=space(2, 3), simulator='"identity"',
+        heuristic='{ name = "ioh", problem = 30 }', targets="[{ precision = 0.1 }]", budget="50",
+        searchers='["random"]',
     )  # fmt: skip
     s = Session(write(tmp_path, suite("i", 1, 1, text)), trials=1)
     with pytest.raises(PluginError, match=r"does not know the optimum of this instance"):

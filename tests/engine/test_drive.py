@@ -11,12 +11,11 @@ import signal
 import sqlite3
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import REPO, drive, serial_run, stored_trials, suite, write
+from helpers import REPO, drive, serial_run, stored_trials, suite, wait_until, write
 
 from harness.cli import main
 from harness.engine.drive import run_drive, shifted_plan
@@ -288,9 +287,7 @@ def test_a_killed_closed_loop_suite_resumes_to_exactly_the_expected_drives(tmp_p
         args, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True
     )
     try:
-        deadline = time.monotonic() + 600  # a guard against a hang, not a timing
-        while stored_trials(db) < 3 and proc.poll() is None and time.monotonic() < deadline:
-            time.sleep(0.05)
+        wait_until(lambda: stored_trials(db) >= 3 or proc.poll() is not None, 600, "3 drives", 0.05)
         assert proc.poll() is None, "the suite finished before it could be killed"
         assert stored_trials(db) >= 3, "no 3 drives stored in 600 s: the run hangs"
         os.kill(proc.pid, signal.SIGKILL)

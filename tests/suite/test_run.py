@@ -10,11 +10,10 @@ import signal
 import sqlite3
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
-from helpers import NDIM_1_2, bowl, serial_run, stored_trials, suite
+from helpers import NDIM_1_2, bowl, serial_run, stored_trials, suite, wait_until
 
 from harness.cli import main
 from harness.registry.registry import load_registry
@@ -103,9 +102,7 @@ def _slow_run(plugin_dir: Path, stored: int):
     )
     # a guard against a hung run, not a timing: under load (28 on 2 cores, seen) starting the
     # pool and storing 6 trials took over a minute, the old deadline, and the kill found none
-    deadline = time.monotonic() + 600
-    while stored_trials(db) < stored and proc.poll() is None and time.monotonic() < deadline:
-        time.sleep(0.05)
+    wait_until(lambda: stored_trials(db) >= stored or proc.poll() is not None, 600, "trials", 0.05)
     assert proc.poll() is None, "the suite finished before it could be stopped"
     assert stored_trials(db) >= stored, f"no {stored} trials stored in 600 s: the run hangs"
     return proc, scen, db, args, env

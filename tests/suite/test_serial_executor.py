@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-import time
 
 import pytest
 from helpers import bowl, serial_run, suite, write
@@ -42,12 +41,10 @@ def test_a_thread_a_plugin_leaves_does_not_keep_the_driver_alive(tmp_path):
     scen = _scenario(tmp_path, ["leaves-a-thread"])
     cmd = [sys.executable, "-m", "harness.cli", "--plugin", "hb_threads",
            *serial_run(scen, tmp_path / "r.sqlite"), "--no-estimate", "--quiet"]  # fmt: skip
-    t0 = time.monotonic()
-    done = subprocess.run(
+    done = subprocess.run(  # the plugin's thread sleeps 600 s: waiting for it would time out
         cmd, cwd=tmp_path, env={"PYTHONPATH": str(tmp_path), "PATH": "/usr/bin:/bin"},
         capture_output=True, text=True, timeout=120,
     )  # fmt: skip
-    assert time.monotonic() - t0 < 60
     assert done.returncode == 0, done.stderr
     assert "thread(s) a plugin started are still running (plugin-sleeper)" in done.stderr
 
