@@ -174,11 +174,6 @@ class Hangs(Good):
                 pass
 
 
-def broken(cases: list[tuple[type, str]]):
-    """A test a (broken plugin class, the kit's message) case, named after the class."""
-    return pytest.mark.parametrize(("cls", "message"), cases, ids=[c.__name__ for c, _ in cases])
-
-
 BROKEN = [
     (OutOfBounds, r"ask\(\) proposed \[\d+(, \d+)*\] \(row 0\), outside the space"),
     (FloatBatch, r"ask\(\) returned dtype float64; expected int64"),
@@ -202,7 +197,7 @@ BROKEN = [
 ]
 
 
-@broken(BROKEN)
+@pytest.mark.parametrize(("cls", "message"), BROKEN, ids=[c.__name__ for c, _ in BROKEN])
 def test_the_kit_names_what_a_broken_searcher_does(cls, message):
     with pytest.raises(AssertionError, match=message) as info:
         check_searcher(cls, through_loop=False)
@@ -344,13 +339,6 @@ def test_an_instance_that_matches_its_twin_by_chance_is_still_caught():
         check_heuristic(SometimesSame)
 
 
-@broken(HEURISTICS)
-def test_the_kit_names_what_a_broken_heuristic_does(cls, message):
-    check_heuristic(Sphere)
-    with pytest.raises(AssertionError, match=message):
-        check_heuristic(cls)
-
-
 # --------------------------------------------------------------------- simulators and worlds
 
 
@@ -398,11 +386,18 @@ SIMULATORS = [
 ]
 
 
-@broken(SIMULATORS)
-def test_the_kit_names_what_a_broken_simulator_does(cls, message):
-    check_simulator(Line)
+@pytest.mark.parametrize(
+    ("check", "good", "cls", "message"),
+    [(check_heuristic, Sphere, *case) for case in HEURISTICS]
+    + [(check_simulator, Line, *case) for case in SIMULATORS],
+    ids=[c.__name__ for c, _ in HEURISTICS + SIMULATORS],
+)
+def test_the_kit_passes_the_good_heuristic_or_simulator_and_names_the_broken(
+    check, good, cls, message
+):
+    check(good)
     with pytest.raises(AssertionError, match=message):
-        check_simulator(cls)
+        check(cls)
 
 
 class World:
