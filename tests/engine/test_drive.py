@@ -341,7 +341,7 @@ def test_a_simulator_without_a_start_pose_is_refused_with_its_line(tmp_path, reg
     with pytest.raises(ScenarioError) as err:
         load_suite(path, registry)
     msg = str(err.value)
-    assert msg.startswith(f"{path}:10: simulator: simulator 'identity' has no start pose"), msg
+    assert msg.startswith(f"{path}:9: simulator: simulator 'identity' has no start pose"), msg
     assert "diff-drive" in msg and "\n" not in msg
 
 
