@@ -1,4 +1,4 @@
-"""What the suite-runner, store and report tests share: scenario text, command lines, results."""
+"""What the tests share: scenario text and cell builders, command lines, deadlines, results."""
 
 from __future__ import annotations
 
