@@ -11,8 +11,10 @@ from __future__ import annotations
 
 import itertools
 
+import helpers
 import numpy as np
 import pytest
+from helpers import drive, suite
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -23,7 +25,7 @@ from harness.engine.loop import TrialListener
 from harness.engine.tables import Tables
 from harness.engine.trial import run_trial
 from harness.scenario import load_suite
-from harness.specs import CellSpec, Component, Target, TrialSpec
+from harness.specs import Component, TrialSpec
 from harness.testing import check_lookahead
 from plugins.searchers import _ahead
 from plugins.searchers import _rrhc_kernel as kernel
@@ -78,36 +80,30 @@ def lookaheads(monkeypatch):
     return calls
 
 
+#: the bowl trials the computed-ahead climbers are checked on
+BOWL_TRIALS = given(
+    ndim=st.integers(1, 4),
+    ndiv=st.integers(0, 4),
+    f=st.sampled_from([1, 3, 6]),
+    budget=st.integers(1, 3000),
+    stop=st.sampled_from(["targets", "budget"]),
+    seed=st.integers(0, 2**16),
+)
+
+
 def bowl_cell(ndim, ndiv, *, f=3, targets=("global",), budget=400, stop="targets", table=False):
-    return CellSpec(
-        suite="fast",
-        scenario="fast",
-        cell={},
-        space={"ndim": ndim, "ndiv": ndiv, "low": 0.0, "high": 1.0},
-        simulator=Component("identity"),
-        heuristic=Component("bowl-cosine", {"f": f}),
-        world=None,
-        targets=tuple(Target(t) for t in targets),
-        budget=budget,
-        stop=stop,
-        evaluation="table" if table else "auto",
-    )
+    return helpers.bowl_cell(
+        ndim, ndiv, f=f, targets=targets, budget=budget, suite="fast", scenario="fast",
+        stop=stop, evaluation="table" if table else "auto",
+    )  # fmt: skip
 
 
 def robot_cell(budget, stop="targets"):
     """The robot in a corridor at coarse control (6561 configurations): tabulated."""
-    return CellSpec(
-        suite="fast",
-        scenario="robot",
-        cell={},
-        space={"ndim": 4, "ndiv": 3, "low": -2.1, "high": 2.1},
-        simulator=Component("diff-drive"),
-        heuristic=Component("path-clearance"),
-        world=Component("perlin-corridor", {"preset": "wide", "length": 3.0, "resolution": 0.001}),
-        targets=(Target("global"), Target(0.5)),
-        budget=budget,
-        stop=stop,
-    )
+    return helpers.robot_cell(
+        world={"preset": "wide", "length": 3.0, "resolution": 0.001},
+        targets=("global", 0.5), budget=budget, suite="fast", stop=stop,
+    )  # fmt: skip
 
 
 def both(spec: TrialSpec, tables=None) -> tuple[dict, dict]:
@@ -126,28 +122,30 @@ def both(spec: TrialSpec, tables=None) -> tuple[dict, dict]:
 )
 @pytest.mark.parametrize("table", [False, True], ids=["separable", "table"])
 @SETTINGS
-@given(
-    ndim=st.integers(1, 4),
-    ndiv=st.integers(0, 4),
-    f=st.sampled_from([1, 3, 6]),
-    budget=st.integers(1, 3000),
-    stop=st.sampled_from(["targets", "budget"]),
-    seed=st.integers(0, 2**16),
-)
+@BOWL_TRIALS
 def test_computed_ahead_is_the_stepwise_trial(
     lookaheads, options, table, ndim, ndiv, f, budget, stop, seed
 ):
-    if options["neighbourhood"] == "full" and ndim > 3:
+    cell = (ndim, ndiv, f, budget, stop, table)
+    fast = fast_is_stepwise(lookaheads, Component("rrhc", options), cell, seed)
+    assert fast["cycles"] >= 1 and fast["trace"]
+
+
+def fast_is_stepwise(lookaheads, searcher: Component, cell: tuple, seed: int) -> dict:
+    """The bowl ``cell`` (ndim, ndiv, f, budget, stop, table) computed ahead and stepwise by
+    ``searcher``: the fast path ran and gave the stepwise trial; that trial."""
+    ndim, ndiv, f, budget, stop, table = cell
+    if searcher.options.get("neighbourhood") == "full" and ndim > 3:
         ndim = 3
     cell = bowl_cell(
         ndim, ndiv, f=f, targets=("global", 0.5), budget=budget, stop=stop, table=table
     )
-    spec = TrialSpec(cell, Component("rrhc", options), seed % 7, seed)
+    spec = TrialSpec(cell, searcher, seed % 7, seed)
     before = len(lookaheads)
     fast, stepwise = both(spec, Tables(cache_dir=False) if table else None)
     assert lookaheads[before:] == ["table" if table else "separable"]  # the fast path ran
     assert fast == stepwise
-    assert fast["cycles"] >= 1 and fast["trace"]
+    return fast
 
 
 @pytest.mark.parametrize("memory", [False, True])
@@ -193,27 +191,13 @@ TABU_OPTIONS = [
 @pytest.mark.parametrize("options", TABU_OPTIONS, ids=str)
 @pytest.mark.parametrize("table", [False, True], ids=["separable", "table"])
 @SETTINGS
-@given(
-    ndim=st.integers(1, 4),
-    ndiv=st.integers(0, 4),
-    f=st.sampled_from([1, 3, 6]),
-    budget=st.integers(1, 3000),
-    stop=st.sampled_from(["targets", "budget"]),
-    seed=st.integers(0, 2**16),
-)
+@BOWL_TRIALS
 def test_tabu_computed_ahead_is_the_stepwise_trial(
     lookaheads, options, table, ndim, ndiv, f, budget, stop, seed
 ):
-    if options.get("neighbourhood") == "full" and ndim > 3:
-        ndim = 3
-    cell = bowl_cell(
-        ndim, ndiv, f=f, targets=("global", 0.5), budget=budget, stop=stop, table=table
+    fast_is_stepwise(
+        lookaheads, Component("tabu", options), (ndim, ndiv, f, budget, stop, table), seed
     )
-    spec = TrialSpec(cell, Component("tabu", options), seed % 7, seed)
-    before = len(lookaheads)
-    fast, stepwise = both(spec, Tables(cache_dir=False) if table else None)
-    assert lookaheads[before:] == ["table" if table else "separable"]
-    assert fast == stepwise
 
 
 @pytest.mark.parametrize("ndim", [5, 6])
@@ -236,21 +220,12 @@ def test_the_contract_kit_checks_tabu_lookahead(options):
     check_lookahead(TabuSearch, options, name="tabu")
 
 
-DRIVE = """
-[suite]
-name = "fast"
-trials = 1
-seed = 3
-
-[[scenario]]
-name = "drive"
-space = { ndim = 4, ndiv = 3, low = -2.1, high = 2.1 }
-simulator = "diff-drive"
-heuristic = "path-clearance"
-world = { name = "perlin-corridor", preset = "wide", length = 3.5, resolution = 0.001 }
-closed_loop = { cycles_per_step = 60, max_steps = 3 }
-searchers = [{ name = "rrhc", warm_start = true }, "rrhc", { name = "rrhc", memory = true }, "tabu"]
-"""
+DRIVE = suite(
+    "fast", 1, 3,
+    drive(cycles_per_step=60, max_steps=3, length=3.5, searchers=(
+        '[{ name = "rrhc", warm_start = true }, "rrhc", { name = "rrhc", memory = true }, "tabu"]'
+    )),
+)  # fmt: skip
 
 
 def _no_times(value):

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import helpers
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -36,20 +37,7 @@ def bowl(centre):
 
 
 def drive(searcher, cost, cycles):
-    """Ask/tell until ``cycles`` evaluations; return [(batch, costs, events)] per round."""
-    rounds, used = [], 0
-    while used < cycles:
-        batch = searcher.ask()
-        events = searcher.pop_events()
-        if len(batch) == 0:
-            rounds.append((batch, np.empty(0), events))
-            break
-        costs = cost(batch)
-        searcher.tell(batch, costs)
-        events += searcher.pop_events()
-        rounds.append((batch, costs, events))
-        used += len(batch)
-    return rounds
+    return helpers.ask_tell(searcher, cost, cycles, empty_round=True)
 
 
 def events_of(rounds, kind=None):
@@ -387,12 +375,9 @@ def test_nevergrad_unknown_optimiser_lists_available_ones(tmp_path):
         "unknown searcher 'nevergrad:NGOptt': family 'nevergrad:*' has no member 'NGOptt'; available: nevergrad:NGOpt"
     )
     assert "more)" in msg
-    path = tmp_path / "ng.toml"
-    path.write_text(
-        '[[scenario]]\nname = "x"\nspace = { ndim = 2, ndiv = 2 }\nsimulator = "identity"\n'
-        'heuristic = "bowl-cosine"\ntargets = [0.0]\nbudget = 10\n'
-        'searchers = ["nevergrad:NGOpt", { name = "nevergrad:CMA", batch = 2 }]\n'
-    )
+    ng = '["nevergrad:NGOpt", { name = "nevergrad:CMA", batch = 2 }]'
+    scen = helpers.bowl("x", ndiv=2, low=None, high=None, f=None, budget=10, searchers=ng)
+    path = helpers.write(tmp_path, scen, "ng.toml")
     from harness.scenario import load_suite
 
     assert len(load_suite(path, REGISTRY).cells[0][1]) == 2

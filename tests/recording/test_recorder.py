@@ -8,13 +8,13 @@ import signal
 import subprocess
 import sys
 import textwrap
-import time
 import warnings
 from collections import Counter, defaultdict
 from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import bowl, robot, space, stop_group, suite, wait_until
 
 from harness import hookimpl
 from harness.engine.trial import run_trial
@@ -32,41 +32,19 @@ from harness.scenario import load_suite
 
 rr = pytest.importorskip("rerun")
 
-ROBOT = """
-[suite]
-name = "rec test"
-trials = 2
-seed = 11
+ROBOT = suite(
+    "rec test", 2, 11,
+    robot(
+        stop='"budget"', evaluation='"direct"',
+        searchers='["rrhc", "grid-refinement", { name = "rrhc", memory = true }]',
+    ),
+)  # fmt: skip
 
-[[scenario]]
-name = "robot"
-space = { ndim = 4, ndiv = 3, low = -2.1, high = 2.1 }
-simulator = "diff-drive"
-heuristic = "path-clearance"
-world = { name = "perlin-corridor", preset = "wide" }
-targets = [0.5]
-budget = 700
-stop = "budget"
-evaluation = "direct"
-searchers = ["rrhc", "grid-refinement", { name = "rrhc", memory = true }]
-"""
-
-BOWL = """
-[suite]
-name = "bowl"
-trials = 1
-seed = 5
-
-[[scenario]]
-name = "eq1"
-space = { ndim = 2, ndiv = 5, low = 0.0, high = 1.0 }
-simulator = "identity"
-heuristic = { name = "bowl-cosine", f = 6 }
-targets = [0.0, 0.05]
-budget = 5000
-searchers = ["rrhc", "grid-refinement"]
-sweep = { "space.ndim" = [2, 3, 5] }
-"""
+BOWL = suite(
+    "bowl", 1, 5,
+    bowl("eq1", ndiv=5, f=6, targets="[0.0, 0.05]", budget=5000,
+         searchers='["rrhc", "grid-refinement"]', sweep='{ "space.ndim" = [2, 3, 5] }'),
+)  # fmt: skip
 
 
 class Tee(TrialRecorder):
@@ -220,7 +198,7 @@ def test_importing_the_harness_does_not_import_rerun():
 
 
 @pytest.fixture(scope="module")
-def robot(registry, tmp_path_factory):
+def robot_runs(registry, tmp_path_factory):
     tmp = tmp_path_factory.mktemp("robot")
     suite = suite_from(ROBOT, tmp, registry)
     out = {}
@@ -246,8 +224,8 @@ ROBOT_ENTITIES = [
 
 
 @pytest.mark.parametrize("searcher", ["rrhc", "grid-refinement"])
-def test_robot_recording(robot, searcher):
-    spec, result, tee, path = robot[searcher]
+def test_robot_recording(robot_runs, searcher):
+    spec, result, tee, path = robot_runs[searcher]
     rec = Recording(path)
     assert rec.application_id == "hillbench-world-parallel"  # its own layout in a viewer
     assert rec.recording_id == spec.identity()
@@ -446,24 +424,19 @@ def test_live_stream_to_a_local_server(registry, tmp_path):
         assert listener.url == url
         result = run_trial(spec, registry, listener=listener)
         assert listener.error is None, listener.error
+
         # the server writes what it receives as it arrives; wait for the last rows
-        deadline = time.monotonic() + 20
-        while True:
+        def arrived() -> Recording | None:
             try:
                 streamed = Recording(received) if received.exists() else None
             except RuntimeError:  # caught mid-write: the last frame is incomplete
-                streamed = None
-            if streamed and streamed.cycles["cost/candidate"][-1:] == [result.cycles]:
-                break
-            assert time.monotonic() < deadline, "the streamed rows did not all arrive"
-            time.sleep(0.2)
+                return None
+            done = streamed and streamed.cycles["cost/candidate"][-1:] == [result.cycles]
+            return streamed if done else None
+
+        streamed = wait_until(arrived, 60, "last streamed row")
     finally:
-        os.killpg(server.pid, signal.SIGINT)
-        try:
-            server.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            os.killpg(server.pid, signal.SIGKILL)
-            server.wait()
+        stop_group(server, signal.SIGINT)
     saved = Recording(policy.path_for(spec))
     assert streamed.recording_id == spec.identity()
     assert streamed.cycles["cost/candidate"] == list(range(1, result.cycles + 1))
@@ -474,10 +447,10 @@ def test_live_stream_to_a_local_server(registry, tmp_path):
 # --------------------------------------------------------------------------- commands
 
 
-def test_recordings_and_view_commands(robot, capsys):
+def test_recordings_and_view_commands(robot_runs, capsys):
     from harness.cli import main
 
-    _spec, result, _tee, path = robot["rrhc"]
+    _spec, result, _tee, path = robot_runs["rrhc"]
     root = path.parents[3]
     assert main(["recordings", str(root)]) == 0
     out = capsys.readouterr().out
@@ -495,13 +468,13 @@ def test_recordings_and_view_commands(robot, capsys):
     assert "no such file" in capsys.readouterr().err
 
 
-def test_view_without_a_display_names_the_fix(robot, capsys, monkeypatch):
+def test_view_without_a_display_names_the_fix(robot_runs, capsys, monkeypatch):
     from harness.cli import main
 
     for var in ("DISPLAY", "WAYLAND_DISPLAY", "WAYLAND_SOCKET"):
         monkeypatch.delenv(var, raising=False)
     monkeypatch.setattr("harness.recording.viewers.sys.platform", "linux")
-    _spec, _result, _tee, path = robot["rrhc"]
+    _spec, _result, _tee, path = robot_runs["rrhc"]
     assert main(["view", str(path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "no display" in err[0] and "--web" in err[0] and str(path) in err[0]
@@ -555,23 +528,11 @@ def register_worlds(register):
     register("test-broken-scene", BrokenSceneWorld)
 
 
-SCENE = """
-[suite]
-name = "scene"
-trials = 1
-seed = 4
-
-[[scenario]]
-name = "beacons"
-space = { ndim = 2, ndiv = 3, low = -2.1, high = 2.1 }
-simulator = "diff-drive"
-heuristic = { name = "bowl-cosine", f = 6 }
-world = "WORLD"
-targets = [0.0]
-budget = 60
-stop = "budget"
-searchers = ["random"]
-"""
+SCENE = suite(
+    "scene", 1, 4,
+    robot("beacons", space=space(2, 3, -2.1, 2.1), heuristic='{ name = "bowl-cosine", f = 6 }',
+          world='"WORLD"', targets="[0.0]", budget=60, stop='"budget"', searchers='["random"]'),
+)  # fmt: skip
 
 
 def test_a_third_party_world_draws_itself(tmp_path):

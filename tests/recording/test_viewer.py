@@ -26,14 +26,13 @@ import re
 import signal
 import subprocess
 import sys
-import textwrap
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 from browser import Browser, chromium_path
-from helpers import REPO
+from helpers import REPO, bowl, robot, stop_group, suite, write
 
 from harness.engine.trial import run_trial
 from harness.recording import RecordingPolicy, TrialRecorder, spawn_viewer
@@ -44,33 +43,11 @@ pytestmark = pytest.mark.viewer
 
 ROOT = REPO
 
-SUITE = """
-[suite]
-name = "viewer"
-trials = 1
-seed = 3
-
-[[scenario]]
-name = "robot"
-space = { ndim = 4, ndiv = 3, low = -2.1, high = 2.1 }
-simulator = "diff-drive"
-heuristic = "path-clearance"
-world = { name = "perlin-corridor", preset = "wide" }
-targets = [0.2]
-budget = 1500
-stop = "budget"
-evaluation = "direct"
-searchers = ["rrhc"]
-
-[[scenario]]
-name = "bowl"
-space = { ndim = 2, ndiv = 6, low = 0.0, high = 1.0 }
-simulator = "identity"
-heuristic = { name = "bowl-cosine", f = 6 }
-targets = [0.0, 0.05]
-budget = 20000
-searchers = ["rrhc"]
-"""
+ROBOT = robot(targets="[0.2]", budget=1500, stop='"budget"', evaluation='"direct"')
+SUITE = suite(
+    "viewer", 1, 3, ROBOT,
+    bowl(ndiv=6, f=6, targets="[0.0, 0.05]", budget=20000, searchers='["rrhc"]'),
+)  # fmt: skip
 
 
 def vulkan_missing() -> str | None:
@@ -110,7 +87,7 @@ web = pytest.mark.skipif(browser_missing() is not None, reason=str(browser_missi
 @pytest.fixture(scope="module")
 def recorded(registry, tmp_path_factory):
     tmp = tmp_path_factory.mktemp("viewer")
-    (tmp / "suite.toml").write_text(textwrap.dedent(SUITE))
+    write(tmp, SUITE)
     suite = load_suite(tmp / "suite.toml", registry)
     policy = RecordingPolicy("first", root=tmp / "recordings")
     out = {}
@@ -219,14 +196,21 @@ def save_for_docs(png: bytes, name: str, docs: bool = False) -> None:
     assert out.stat().st_size < 250_000, (out, out.stat().st_size)
 
 
-@native
-def test_robot_recording_renders(viewer, recorded):
+def _rendered(viewer, recorded, name: str, first_view: str):
+    """The viewer at the end of the ``name`` recording, its four views there, its screenshot
+    not blank: the client, its state and the PNG."""
     client, _url, _log = viewer
-    _spec, result, path = recorded["robot"]
+    _spec, result, path = recorded[name]
     state = open_at_end(client, path, result.cycles)
-    check_views(state, ["World", "Control space", "Cost per cycle", "Events"])
+    check_views(state, [first_view, "Control space", "Cost per cycle", "Events"])
     img, png = screenshot(client, max_size=1400)
     not_blank(img)
+    return client, state, png
+
+
+@native
+def test_robot_recording_renders(viewer, recorded):
+    client, state, png = _rendered(viewer, recorded, "robot", "World")
     # the world view draws the best path in red over the corridor
     world, _ = screenshot(client, view_by_prefix(state, "World").view_id)
     red = (world[..., 0] > 200) & (world[..., 1] < 90) & (world[..., 2] < 90)
@@ -241,12 +225,7 @@ def test_robot_recording_renders(viewer, recorded):
 
 @native
 def test_bowl_recording_renders(viewer, recorded):
-    client, _url, _log = viewer
-    _spec, result, path = recorded["bowl"]
-    state = open_at_end(client, path, result.cycles)
-    check_views(state, ["Eq. 1 cost landscape", "Control space", "Cost per cycle", "Events"])
-    img, png = screenshot(client, max_size=1400)
-    not_blank(img)
+    client, state, png = _rendered(viewer, recorded, "bowl", "Eq. 1 cost landscape")
     land, _ = screenshot(client, view_by_prefix(state, "Eq. 1").view_id)
     not_blank(land)
     save_for_docs(png, "native-bowl.png")
@@ -256,7 +235,7 @@ def test_bowl_recording_renders(viewer, recorded):
 def test_live_stream_into_the_viewer(viewer, registry, tmp_path):
     """--connect: a worker streams a recorded trial into the running viewer while it runs."""
     client, url, _log = viewer
-    (tmp_path / "suite.toml").write_text(textwrap.dedent(SUITE))
+    write(tmp_path, SUITE)
     spec = next(
         s
         for s in load_suite(tmp_path / "suite.toml", registry).trial_specs()
@@ -339,13 +318,7 @@ def check_in_browser(url: str, tmp_path: Path, name: str, ready=None, docs: str 
 
 
 def _stop(proc: subprocess.Popen) -> None:
-    if proc.poll() is None:
-        os.killpg(proc.pid, signal.SIGTERM)
-        try:
-            proc.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
+    stop_group(proc)
 
 
 def _listening(pid: int) -> set[str]:
@@ -409,16 +382,14 @@ def test_view_web_shows_eq1_in_a_browser(recorded, tmp_path):
 def test_run_live_web_streams_to_a_browser(tmp_path):
     """`hillbench run FILE --live web`: the trials stream to the web viewer as they run, its
     URL is printed, the run is stored as done; the page in Chromium shows the recording."""
-    suite = tmp_path / "live.toml"
-    text = textwrap.dedent(SUITE)
-    suite.write_text(text[: text.index('[[scenario]]\nname = "bowl"')])
+    live = write(tmp_path, suite("viewer", 1, 3, ROBOT), "live.toml")
     proc = subprocess.run(
         [
             sys.executable,
             "-m",
             "harness.cli",
             "run",
-            str(suite),
+            str(live),
             "--live",
             "web",
             "--executor",

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import REPO, TESTS, THREE, bowl, result, serial_run, suite
+from helpers import REPO, TESTS, THREE, bowl, result, robot, robot_cell, serial_run, space, suite
 
 from harness.cli import main
 from harness.commands import run as run_command
@@ -42,18 +42,7 @@ SUITE = suite(
 
 def _robot_trials(store: ResultsStore) -> None:
     """Stand-ins for the robot suite (wide corridor, coarse control): the paper table's input."""
-    cell = CellSpec(
-        suite="paper-rw",
-        scenario="wide-coarse",
-        cell={},
-        space={"ndim": 4, "ndiv": 3, "low": -2.1, "high": 2.1},
-        simulator=Component("diff-drive"),
-        heuristic=Component("path-clearance"),
-        world=Component("perlin-corridor", {"preset": "wide"}),
-        targets=(Target("global"),),
-        budget=5000,
-        stop="budget",
-    )
+    cell = robot_cell(budget=5000, suite="paper-rw", scenario="wide-coarse", stop="budget")
     rng = np.random.default_rng(0)
     entries = []
     items = []
@@ -350,22 +339,11 @@ def test_the_results_doc_runs_a_suite_from_python_with_its_tables(tmp_path, monk
     assert (tmp_path / "hillbench-results" / "report.html").is_file()
 
 
-ROBOT_GLOBAL = """
-[suite]
-name = "doc"
-trials = 2
-seed = 1
-
-[[scenario]]
-name = "wide"
-space = { ndim = 3, ndiv = 2, low = -2.1, high = 2.1 }
-simulator = "diff-drive"
-heuristic = "path-clearance"
-world = { name = "perlin-corridor", preset = "wide" }
-targets = ["global"]
-budget = 2000
-searchers = ["rrhc", "grid-refinement"]
-"""
+ROBOT_GLOBAL = suite(
+    "doc", 2, 1,
+    robot("wide", space=space(3, 2, -2.1, 2.1), targets='["global"]', budget=2000,
+          searchers='["rrhc", "grid-refinement"]'),
+)  # fmt: skip
 
 
 def test_a_cell_label_keeps_the_scenario_order_of_its_keys(tmp_path):

@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
-import time
 
 import pytest
-from helpers import serial_run
+from helpers import bowl, serial_run, suite, write
 
 from harness.cli import main
 
@@ -30,25 +30,10 @@ def register_searchers(register):
     register("leaves-a-thread", LeavesAThread)
 """
 
-SUITE = """
-[suite]
-name = "serial"
-trials = 2
-[[scenario]]
-name = "b"
-space = { ndim = 2, ndiv = 3 }
-simulator = "identity"
-heuristic = "bowl-cosine"
-targets = [0.0]
-budget = 200
-searchers = SEARCHERS
-"""
-
 
 def _scenario(tmp_path, searchers):
-    path = tmp_path / "s.toml"
-    path.write_text(SUITE.replace("SEARCHERS", repr(searchers).replace("'", '"')))
-    return path
+    scen = bowl("b", low=None, high=None, f=None, budget=200, searchers=json.dumps(searchers))
+    return write(tmp_path, suite("serial", 2, None, scen), "s.toml")
 
 
 def test_a_thread_a_plugin_leaves_does_not_keep_the_driver_alive(tmp_path):
@@ -56,12 +41,10 @@ def test_a_thread_a_plugin_leaves_does_not_keep_the_driver_alive(tmp_path):
     scen = _scenario(tmp_path, ["leaves-a-thread"])
     cmd = [sys.executable, "-m", "harness.cli", "--plugin", "hb_threads",
            *serial_run(scen, tmp_path / "r.sqlite"), "--no-estimate", "--quiet"]  # fmt: skip
-    t0 = time.monotonic()
-    done = subprocess.run(
+    done = subprocess.run(  # the plugin's thread sleeps 600 s: waiting for it would time out
         cmd, cwd=tmp_path, env={"PYTHONPATH": str(tmp_path), "PATH": "/usr/bin:/bin"},
         capture_output=True, text=True, timeout=120,
     )  # fmt: skip
-    assert time.monotonic() - t0 < 60
     assert done.returncode == 0, done.stderr
     assert "thread(s) a plugin started are still running (plugin-sleeper)" in done.stderr
 

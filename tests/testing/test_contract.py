@@ -6,6 +6,7 @@ import re
 
 import numpy as np
 import pytest
+from helpers import corridor, drive, suite, write
 
 from harness import BaseSearcher, Rollout, load_registry
 from harness import testing as kit
@@ -338,13 +339,6 @@ def test_an_instance_that_matches_its_twin_by_chance_is_still_caught():
         check_heuristic(SometimesSame)
 
 
-@pytest.mark.parametrize(("cls", "message"), HEURISTICS, ids=[c.__name__ for c, _ in HEURISTICS])
-def test_the_kit_names_what_a_broken_heuristic_does(cls, message):
-    check_heuristic(Sphere)
-    with pytest.raises(AssertionError, match=message):
-        check_heuristic(cls)
-
-
 # --------------------------------------------------------------------- simulators and worlds
 
 
@@ -392,11 +386,18 @@ SIMULATORS = [
 ]
 
 
-@pytest.mark.parametrize(("cls", "message"), SIMULATORS, ids=[c.__name__ for c, _ in SIMULATORS])
-def test_the_kit_names_what_a_broken_simulator_does(cls, message):
-    check_simulator(Line)
+@pytest.mark.parametrize(
+    ("check", "good", "cls", "message"),
+    [(check_heuristic, Sphere, *case) for case in HEURISTICS]
+    + [(check_simulator, Line, *case) for case in SIMULATORS],
+    ids=[c.__name__ for c, _ in HEURISTICS + SIMULATORS],
+)
+def test_the_kit_passes_the_good_heuristic_or_simulator_and_names_the_broken(
+    check, good, cls, message
+):
+    check(good)
     with pytest.raises(AssertionError, match=message):
-        check_simulator(cls)
+        check(cls)
 
 
 class World:
@@ -573,15 +574,9 @@ def test_a_drive_names_a_simulator_whose_advance_returns_no_path(tmp_path):
         "        return 'path'\n\n"
         "@hookimpl\ndef register_simulators(register):\n    register('bicycle', Bicycle)\n"
     )
-    scenario = tmp_path / "s.toml"
-    scenario.write_text(
-        '[suite]\nname = "b"\ntrials = 1\nseed = 1\n\n[[scenario]]\nname = "d"\n'
-        "space = { ndim = 4, ndiv = 3, low = -2.1, high = 2.1 }\n"
-        'simulator = "bicycle"\nheuristic = "path-clearance"\n'
-        'world = { name = "perlin-corridor", length = 2.0, resolution = 0.002 }\n'
-        "closed_loop = { cycles_per_step = 10, max_steps = 3 }\n"
-        'searchers = ["random"]\n'
-    )
+    world = corridor(None, length=2.0, resolution=0.002)
+    bicycle = drive("d", cycles_per_step=10, max_steps=3, simulator='"bicycle"', world=world)
+    scenario = write(tmp_path, suite("b", 1, 1, bicycle), "s.toml")
     from harness.scenario import load_suite
 
     registry = load_registry([str(plugin)])
