@@ -184,6 +184,24 @@ class TrialRecorder(GuardedRecording, TrialListener):
         self.versions = plugin_versions(
             [parts.searcher, parts.heuristic, parts.simulator, parts.world]
         )
+        self._send_properties(rec, spec)
+        self._reset_state()
+        # candidates drawn on the coloured Eq. 1 surface are white, to stand out from it
+        self._on_surface = self.landscape is not None and self._ndim <= 2
+        self._log_static()
+        self._send_blueprint(rec)
+        self._text(
+            0,
+            f"{spec.searcher.label} trial {spec.trial}, seed {spec.seed}: "
+            f"{self.space.n_config} configurations, budget {cell.budget}",
+            "INFO",
+        )
+        for text in problems:
+            self._text(0, text, "WARN")
+
+    def _send_properties(self, rec, spec: TrialSpec) -> None:
+        """The trial's identity as the recording's ``hillbench`` property."""
+        rr, cell = self._rr, spec.cell
         rec.send_property(
             "hillbench",
             rr.AnyValues(
@@ -208,6 +226,8 @@ class TrialRecorder(GuardedRecording, TrialListener):
             ),
         )
 
+    def _reset_state(self) -> None:
+        """The per-trial drawing state: best so far, pending events, buffers, cap."""
         self.best = math.inf
         self._best_logged_cycle = 0
         self._current: tuple[list[int] | None, float] = (None, math.nan)  # the climber's
@@ -221,9 +241,7 @@ class TrialRecorder(GuardedRecording, TrialListener):
         self._buf = {name: Rows() if name == "text" else Columns() for name in _BUFFERS}
         self._drawn: dict[str, list] = {"restart": [], "sweep": [], "move": []}
 
-        # candidates drawn on the coloured Eq. 1 surface are white, to stand out from it
-        self._on_surface = self.landscape is not None and self._ndim <= 2
-        self._log_static()
+    def _send_blueprint(self, rec) -> None:
         blueprint.send(
             rec,
             blueprint.build(
@@ -234,14 +252,6 @@ class TrialRecorder(GuardedRecording, TrialListener):
                 has_landscape=self.landscape is not None,
             ),
         )
-        self._text(
-            0,
-            f"{spec.searcher.label} trial {spec.trial}, seed {spec.seed}: "
-            f"{self.space.n_config} configurations, budget {cell.budget}",
-            "INFO",
-        )
-        for text in problems:
-            self._text(0, text, "WARN")
 
     def _world_name(self) -> str:
         if self.scene.items:
@@ -327,43 +337,50 @@ class TrialRecorder(GuardedRecording, TrialListener):
         if self._parallel:
             self._log_parallel_axes()
         else:
-            rec.log("control", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-            if self._ndim == 3:
-                rec.log(
-                    "control/bounds",
-                    rr.Boxes3D(
-                        centers=[0.5, 0.5, 0.5], half_sizes=[0.5] * 3, colors=[AXIS], radii=0.002
-                    ),
-                    static=True,
-                )
-            elif self._ndim == 1:
-                rec.log(
-                    "control/axis",
-                    rr.LineStrips3D([[[0, 0, 0], [1, 0, 0]]], colors=[AXIS], radii=0.002),
-                    static=True,
-                )
-            rec.log("control/candidates", rr.Points3D.from_fields(radii=[0.005]), static=True)
-            rec.log(
-                "control/sweep",
-                rr.LineStrips3D.from_fields(colors=[SWEEP], radii=[0.002]),
-                static=True,
-            )
-            rec.log(
-                "control/moves",
-                rr.Arrows3D.from_fields(colors=[MOVE], radii=[0.0025]),
-                static=True,
-            )
-            rec.log(
-                "control/restarts",
-                rr.Points3D.from_fields(colors=[RESTART], radii=[0.012]),
-                static=True,
-            )
-            rec.log(
-                "control/best", rr.Points3D.from_fields(colors=[BEST], radii=[0.018]), static=True
-            )
+            self._log_control_space()
         if self.landscape is not None:
             self._log_landscape()
-        # cost plot styling
+        self._log_cost_styles()
+
+    def _log_control_space(self) -> None:
+        """The control space as a 1-3D box: its bounds, and the styles of what is drawn in it."""
+        rr, rec = self._rr, self._rec
+        rec.log("control", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        if self._ndim == 3:
+            rec.log(
+                "control/bounds",
+                rr.Boxes3D(
+                    centers=[0.5, 0.5, 0.5], half_sizes=[0.5] * 3, colors=[AXIS], radii=0.002
+                ),
+                static=True,
+            )
+        elif self._ndim == 1:
+            rec.log(
+                "control/axis",
+                rr.LineStrips3D([[[0, 0, 0], [1, 0, 0]]], colors=[AXIS], radii=0.002),
+                static=True,
+            )
+        rec.log("control/candidates", rr.Points3D.from_fields(radii=[0.005]), static=True)
+        rec.log(
+            "control/sweep",
+            rr.LineStrips3D.from_fields(colors=[SWEEP], radii=[0.002]),
+            static=True,
+        )
+        rec.log(
+            "control/moves",
+            rr.Arrows3D.from_fields(colors=[MOVE], radii=[0.0025]),
+            static=True,
+        )
+        rec.log(
+            "control/restarts",
+            rr.Points3D.from_fields(colors=[RESTART], radii=[0.012]),
+            static=True,
+        )
+        rec.log("control/best", rr.Points3D.from_fields(colors=[BEST], radii=[0.018]), static=True)
+
+    def _log_cost_styles(self) -> None:
+        """The cost plot's series styles, and one line per target."""
+        rr, rec = self._rr, self._rec
         rec.log(
             "cost/candidate",
             rr.SeriesPoints(
@@ -468,6 +485,12 @@ class TrialRecorder(GuardedRecording, TrialListener):
                 rr.Mesh3D(vertex_positions=verts, triangle_indices=tris, vertex_colors=colours),
                 static=True,
             )
+        self._log_landscape_point()
+
+    def _log_landscape_point(self) -> None:
+        """The landscape's marked point (``Scene.landscape.through``): a labelled pin on the
+        surface, and its marker in the control view."""
+        rr, rec = self._rr, self._rec
         du = self._through_u
         zmin = float(self.scale.height(np.array([self._through_cost]))[0])
         label = [self.scene.landscape.label] if self.scene.landscape.label else None
@@ -609,30 +632,34 @@ class TrialRecorder(GuardedRecording, TrialListener):
             self._draw_groups(groups, batch, costs, 0, -1, capped=True)
             self._emit_drawn(None)
         if room < n:
-            self._process_raw()  # keep every entity's rows in cycle order; the best so far
-            costs = np.asarray(costs, dtype=np.float64)
-            rest = costs[room:]
-            run = np.minimum.accumulate(np.concatenate(([self._series_best], rest)))
-            better = np.flatnonzero(run[1:] < run[:-1])
-            if len(better):
-                k = room + int(better[-1])  # only the last improvement of the batch gets a path
-                cyc = cycle + 1 + room + better
-                self._buf["best"].add(cyc, scalars=run[1:][better])
-                self._buf["best_point"].add(
-                    [cycle + 1 + k], positions=self._points(batch[k : k + 1], costs[k : k + 1])
-                )
-                self._best_on_slice([cycle + 1 + k], batch[k : k + 1], costs[k : k + 1])
-                if self.has_paths:
-                    pos = self._positions(batch, rollout, k, k + 1)
-                    self._buf["best_path"].add(
-                        [cycle + 1 + k], strips=self._paths(self._decimate(pos)) + _LIFT
-                    )
-                self._series_best = float(run[-1])
-                self._best_logged_cycle = int(cyc[-1])
+            self._best_past_cap(cycle, batch, costs, rollout, room)
         if self._raw_rows >= CHUNK_ROWS or (
             self.url and time.perf_counter() - self._last_flush > LIVE_FLUSH_S
         ):
             self._flush()
+
+    def _best_past_cap(self, cycle: int, batch: np.ndarray, costs, rollout, room: int) -> None:
+        """The rows of a batch past the cap: not drawn, but the best so far goes on."""
+        self._process_raw()  # keep every entity's rows in cycle order; the best so far
+        costs = np.asarray(costs, dtype=np.float64)
+        rest = costs[room:]
+        run = np.minimum.accumulate(np.concatenate(([self._series_best], rest)))
+        better = np.flatnonzero(run[1:] < run[:-1])
+        if len(better):
+            k = room + int(better[-1])  # only the last improvement of the batch gets a path
+            cyc = cycle + 1 + room + better
+            self._buf["best"].add(cyc, scalars=run[1:][better])
+            self._buf["best_point"].add(
+                [cycle + 1 + k], positions=self._points(batch[k : k + 1], costs[k : k + 1])
+            )
+            self._best_on_slice([cycle + 1 + k], batch[k : k + 1], costs[k : k + 1])
+            if self.has_paths:
+                pos = self._positions(batch, rollout, k, k + 1)
+                self._buf["best_path"].add(
+                    [cycle + 1 + k], strips=self._paths(self._decimate(pos)) + _LIFT
+                )
+            self._series_best = float(run[-1])
+            self._best_logged_cycle = int(cyc[-1])
 
     def _process_raw(self) -> None:
         """Turn the buffered raw rows into entity columns, vectorised over the whole chunk,
@@ -711,60 +738,67 @@ class TrialRecorder(GuardedRecording, TrialListener):
         trial ended), ``room`` of its rows recorded from row ``row0`` of the chunk (-1: not in
         it); ``capped``: the recording was capped before that batch.
         """
-        restarts, sweeps, moves = self._drawn["restart"], self._drawn["sweep"], self._drawn["move"]
-        counts, parallel, text = self.counts, self._parallel, self._text
-        cur, cur_cost = self._current
+        state = self._current
         for at, events in groups:
             for ev in events:
-                kind, data = ev.kind, ev.data
-                if kind == "sweep" and parallel:  # the trail of candidates shows them
-                    counts[kind] = counts.get(kind, 0) + 1
-                    continue
-                if kind == "exhausted":
-                    counts[kind] = counts.get(kind, 0) + 1
-                    text(at, "searcher exhausted: every configuration proposed", "INFO")
-                    continue
-                if capped and (batch is None or room == 0):
-                    self._count(kind, False)
-                    continue
-                # a move concludes the batch that ended at ``at``; the others announce the next
-                t = at if kind == "move" or batch is None else at + 1
-                if kind == "move":
-                    src, dst, dcost = _index(data["src"]), _index(data["dst"]), data.get("cost")
-                    dcost = math.nan if dcost is None else float(dcost)
-                    moves.append((t, src, cur_cost if cur == src else math.nan, dst, dcost))
-                    cur, cur_cost = dst, dcost
-                elif kind == "restart":
-                    cur, cur_cost = _index(data.get("at", [])), math.nan
-                    if batch is not None and len(batch) and batch[0].tolist() == cur:
-                        cur_cost = float(costs[0])
-                    restarts.append((t, cur, cur_cost))
-                    extra = f", cost {cur_cost:.4g}" if cur_cost == cur_cost else ""
-                    n = counts.get("restart", 0) + 1
-                    text(t, f"restart #{n} at {_short(cur)}{extra}", "DEBUG")
-                elif kind == "sweep":
-                    off, n = int(data.get("offset", 0)), int(data.get("n", 0))
-                    stop = min(off + n, len(batch)) if batch is not None else 0
-                    if stop <= off:
-                        self._count(kind, False)  # announced after tell(), or no rows
-                        continue
-                    src = _index(data["src"])
-                    if row0 >= 0 and stop <= room:  # its rows' points are the chunk's
-                        rows = (row0 + off, row0 + stop)
-                    else:
-                        rows = (batch[off:stop], costs[off:stop])
-                    sweeps.append((t + off, src, cur_cost if cur == src else math.nan, rows))
-                elif kind == "level":
-                    text(
-                        t,
-                        f"grid refinement level {data.get('level')}: "
-                        f"{data.get('divisions')} divisions, {data.get('points')} points",
-                        "INFO",
-                    )
-                else:
-                    text(t, f"{kind}: {json.dumps(data, default=str)}", "DEBUG")
-                counts[kind] = counts.get(kind, 0) + 1
-        self._current = (cur, cur_cost)
+                state = self._draw_event(at, ev, batch, costs, room, row0, capped, state)
+        self._current = state
+
+    def _draw_event(self, at: int, ev, batch, costs, room: int, row0: int, capped: bool, state):
+        """Collect one event's marker or text (see :meth:`_draw_groups`); ``state`` is the
+        climber's (index, cost) before it, returned as it is after it."""
+        counts, text = self.counts, self._text
+        cur, cur_cost = state
+        kind, data = ev.kind, ev.data
+        if kind == "sweep" and self._parallel:  # the trail of candidates shows them
+            counts[kind] = counts.get(kind, 0) + 1
+            return state
+        if kind == "exhausted":
+            counts[kind] = counts.get(kind, 0) + 1
+            text(at, "searcher exhausted: every configuration proposed", "INFO")
+            return state
+        if capped and (batch is None or room == 0):
+            self._count(kind, False)
+            return state
+        # a move concludes the batch that ended at ``at``; the others announce the next
+        t = at if kind == "move" or batch is None else at + 1
+        if kind == "move":
+            src, dst, dcost = _index(data["src"]), _index(data["dst"]), data.get("cost")
+            dcost = math.nan if dcost is None else float(dcost)
+            self._drawn["move"].append((t, src, cur_cost if cur == src else math.nan, dst, dcost))
+            cur, cur_cost = dst, dcost
+        elif kind == "restart":
+            cur, cur_cost = _index(data.get("at", [])), math.nan
+            if batch is not None and len(batch) and batch[0].tolist() == cur:
+                cur_cost = float(costs[0])
+            self._drawn["restart"].append((t, cur, cur_cost))
+            extra = f", cost {cur_cost:.4g}" if cur_cost == cur_cost else ""
+            n = counts.get("restart", 0) + 1
+            text(t, f"restart #{n} at {_short(cur)}{extra}", "DEBUG")
+        elif kind == "sweep":
+            off, n = int(data.get("offset", 0)), int(data.get("n", 0))
+            stop = min(off + n, len(batch)) if batch is not None else 0
+            if stop <= off:
+                self._count(kind, False)  # announced after tell(), or no rows
+                return state
+            src = _index(data["src"])
+            if row0 >= 0 and stop <= room:  # its rows' points are the chunk's
+                rows = (row0 + off, row0 + stop)
+            else:
+                rows = (batch[off:stop], costs[off:stop])
+            cost = cur_cost if cur == src else math.nan
+            self._drawn["sweep"].append((t + off, src, cost, rows))
+        elif kind == "level":
+            text(
+                t,
+                f"grid refinement level {data.get('level')}: "
+                f"{data.get('divisions')} divisions, {data.get('points')} points",
+                "INFO",
+            )
+        else:
+            text(t, f"{kind}: {json.dumps(data, default=str)}", "DEBUG")
+        counts[kind] = counts.get(kind, 0) + 1
+        return cur, cur_cost
 
     def _marks(self, rows: list, costs: list) -> np.ndarray:
         """Control-view positions of configurations given as lists, costs NaN where unknown
@@ -871,65 +905,14 @@ class TrialRecorder(GuardedRecording, TrialListener):
     # -- sending --
 
     def _flush(self) -> None:
-        rr, rec = self._rr, self._rec
+        rr = self._rr
         self._last_flush = time.perf_counter()
         self._process_raw()
-        buf = self._buf
-        cat = np.concatenate
-
-        def strips(parts: list, dims: int = 3):
-            return strips_array(rr, cat(parts), dims)
-
-        def out(name: str, entity: str, make) -> None:
-            send(rec, rr, TIMELINE, entity, buf[name], make)
-
+        cat, out, strips = np.concatenate, self._out, self._strips
         if self._parallel:  # control-space rows are polylines (parallel coordinates)
-
-            def control(p, colours: bool = False):
-                if colours:
-                    return rr.LineStrips2D.columns(
-                        strips=strips(p["positions"], 2), colors=cat(p["colors"])
-                    )
-                return rr.LineStrips2D.columns(strips=strips(p["positions"], 2))
-
-            out("candidates", "control/candidates", lambda p: control(p, True))
-            out("best_point", "control/best", control)
-            out("restarts", "control/restarts", control)
-            out(
-                "moves",
-                "control/moves",
-                lambda p: rr.LineStrips2D.columns(strips=strips(p["strips"], 2)),
-            )
+            self._flush_parallel()
         else:
-            out(
-                "candidates",
-                "control/candidates",
-                lambda p: rr.Points3D.columns(
-                    positions=cat(p["positions"]), colors=cat(p["colors"])
-                ),
-            )
-            out(
-                "best_point",
-                "control/best",
-                lambda p: rr.Points3D.columns(positions=cat(p["positions"])),
-            )
-            out(
-                "restarts",
-                "control/restarts",
-                lambda p: rr.Points3D.columns(positions=cat(p["positions"])),
-            )
-            out(
-                "moves",
-                "control/moves",
-                lambda p: rr.Arrows3D.columns(origins=cat(p["origins"]), vectors=cat(p["vectors"])),
-            )
-            out(
-                "sweep",
-                "control/sweep",
-                lambda p: rr.LineStrips3D.columns(strips=strips(p["strips"])).partition(
-                    cat(p["lengths"])
-                ),
-            )
+            self._flush_cube()
         out("cost", "cost/candidate", lambda p: rr.Scalars.columns(scalars=cat(p["scalars"])))
         out("best", "cost/best", lambda p: rr.Scalars.columns(scalars=cat(p["scalars"])))
         out("reached", "cost/reached", lambda p: rr.Scalars.columns(scalars=cat(p["scalars"])))
@@ -945,6 +928,64 @@ class TrialRecorder(GuardedRecording, TrialListener):
         out("best_path", "world/best", lines)
         out("land_best", "world/best", lines)
         out("text", "events", lambda p: rr.TextLog.columns(text=p["text"], level=p["level"]))
+
+    def _strips(self, parts: list, dims: int = 3):
+        return strips_array(self._rr, np.concatenate(parts), dims)
+
+    def _out(self, name: str, entity: str, make) -> None:
+        """Send buffer ``name`` to ``entity``, its columns made by ``make``."""
+        send(self._rec, self._rr, TIMELINE, entity, self._buf[name], make)
+
+    def _flush_parallel(self) -> None:
+        """The control-space buffers as parallel-coordinate polylines."""
+        rr, cat, out, strips = self._rr, np.concatenate, self._out, self._strips
+
+        def control(p, colours: bool = False):
+            if colours:
+                return rr.LineStrips2D.columns(
+                    strips=strips(p["positions"], 2), colors=cat(p["colors"])
+                )
+            return rr.LineStrips2D.columns(strips=strips(p["positions"], 2))
+
+        out("candidates", "control/candidates", lambda p: control(p, True))
+        out("best_point", "control/best", control)
+        out("restarts", "control/restarts", control)
+        out(
+            "moves",
+            "control/moves",
+            lambda p: rr.LineStrips2D.columns(strips=strips(p["strips"], 2)),
+        )
+
+    def _flush_cube(self) -> None:
+        """The control-space buffers as points, arrows and strips in the unit cube."""
+        rr, cat, out, strips = self._rr, np.concatenate, self._out, self._strips
+        out(
+            "candidates",
+            "control/candidates",
+            lambda p: rr.Points3D.columns(positions=cat(p["positions"]), colors=cat(p["colors"])),
+        )
+        out(
+            "best_point",
+            "control/best",
+            lambda p: rr.Points3D.columns(positions=cat(p["positions"])),
+        )
+        out(
+            "restarts",
+            "control/restarts",
+            lambda p: rr.Points3D.columns(positions=cat(p["positions"])),
+        )
+        out(
+            "moves",
+            "control/moves",
+            lambda p: rr.Arrows3D.columns(origins=cat(p["origins"]), vectors=cat(p["vectors"])),
+        )
+        out(
+            "sweep",
+            "control/sweep",
+            lambda p: rr.LineStrips3D.columns(strips=strips(p["strips"])).partition(
+                cat(p["lengths"])
+            ),
+        )
 
 
 def _index(value) -> list[int]:
