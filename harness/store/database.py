@@ -253,6 +253,63 @@ def _driver_alive(pid: int | None, host: str | None, beat: str | None, started: 
         return False
 
 
+def _check_path(path: Path, create: bool, fresh: str) -> None:
+    """Raise :class:`StoreError` for a path no store can open (a folder, a missing file without
+    ``create``, an uncreatable folder, a file that is not SQLite); touch nothing."""
+    if path.is_dir():
+        raise StoreError(
+            f"{path}: is a directory, not a results database; pass --db {path}/results.sqlite"
+        )
+    if not path.exists():
+        if not create:
+            raise StoreError(
+                f"{path}: no results database here; run `hillbench run` first or pass --db PATH"
+            )
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as err:
+            raise StoreError(
+                f"{path}: cannot create the directory {path.parent}: {err.strerror}; "
+                f"pass --db PATH in a writable directory"
+            ) from err
+    else:
+        try:
+            with path.open("rb") as fh:
+                head = fh.read(len(_SQLITE_MAGIC))
+        except OSError as err:
+            raise StoreError(f"{path}: cannot read the results database: {err.strerror}") from err
+        if head and head != _SQLITE_MAGIC:
+            raise StoreError(
+                f"{path}: not a SQLite database (another file, or damaged beyond its header); "
+                f"it was left untouched: {fresh}"
+            )
+
+
+def _unusable(path: Path, err: sqlite3.DatabaseError, busy_timeout: float, fresh: str):
+    """The :class:`StoreError` for a database that opened but could not be prepared."""
+    text = str(err)
+    if _is_busy(err):
+        return StoreError(_busy_message(path, busy_timeout))
+    if "readonly" in text or "unable to open" in text or "disk I/O" in text:
+        return StoreError(
+            f"{path}: cannot write the results database ({text}); "
+            f"pass --db PATH in a writable directory"
+        )
+    return StoreError(
+        f"{path}: the results database is damaged (sqlite: {text}); it was left untouched: "
+        f"salvage it with `sqlite3 {path} .recover | sqlite3 recovered.sqlite`, or {fresh}"
+    )
+
+
+def _check_integrity(c: sqlite3.Connection) -> None:
+    """Raise ``sqlite3.DatabaseError`` naming the first problem SQLite's quick check finds."""
+    problems = [r[0] for r in c.execute("PRAGMA quick_check(20)")]
+    if problems != ["ok"]:
+        lines = [ln for p in problems for ln in str(p).splitlines() if "***" not in ln]
+        more = f" and {len(lines) - 1} more problems" if len(lines) > 1 else ""
+        raise sqlite3.DatabaseError(f"integrity check failed: {lines[0] if lines else '?'}{more}")
+
+
 class ResultsStore:
     """The SQLite results database. Open with :meth:`open`; one instance per driver process."""
 
@@ -281,35 +338,7 @@ class ResultsStore:
         """
         path = Path(path)
         fresh = f"pass --db NEW_PATH to use another file, or move {path} aside"
-        if path.is_dir():
-            raise StoreError(
-                f"{path}: is a directory, not a results database; pass --db {path}/results.sqlite"
-            )
-        if not path.exists():
-            if not create:
-                raise StoreError(
-                    f"{path}: no results database here; run `hillbench run` first or pass --db PATH"
-                )
-            try:
-                path.parent.mkdir(parents=True, exist_ok=True)
-            except OSError as err:
-                raise StoreError(
-                    f"{path}: cannot create the directory {path.parent}: {err.strerror}; "
-                    f"pass --db PATH in a writable directory"
-                ) from err
-        else:
-            try:
-                with path.open("rb") as fh:
-                    head = fh.read(len(_SQLITE_MAGIC))
-            except OSError as err:
-                raise StoreError(
-                    f"{path}: cannot read the results database: {err.strerror}"
-                ) from err
-            if head and head != _SQLITE_MAGIC:
-                raise StoreError(
-                    f"{path}: not a SQLite database (another file, or damaged beyond its header); "
-                    f"it was left untouched: {fresh}"
-                )
+        _check_path(path, create, fresh)
         try:
             conn = _connect(path, create, busy_timeout)
         except sqlite3.Error as err:
@@ -323,36 +352,32 @@ class ResultsStore:
             store._prepare(create)
         except sqlite3.DatabaseError as err:
             conn.close()
-            text = str(err)
-            if _is_busy(err):
-                raise StoreError(_busy_message(path, busy_timeout)) from err
-            if "readonly" in text or "unable to open" in text or "disk I/O" in text:
-                raise StoreError(
-                    f"{path}: cannot write the results database ({text}); "
-                    f"pass --db PATH in a writable directory"
-                ) from err
-            raise StoreError(
-                f"{path}: the results database is damaged (sqlite: {text}); it was left untouched: "
-                f"salvage it with `sqlite3 {path} .recover | sqlite3 recovered.sqlite`, or {fresh}"
-            ) from err
+            raise _unusable(path, err, busy_timeout, fresh) from err
         return store
 
     def _prepare(self, create: bool) -> None:
         c = self._conn
         c.execute(f"PRAGMA busy_timeout = {int(self._busy_timeout * 1000)}")
-        problems = [r[0] for r in c.execute("PRAGMA quick_check(20)")]
-        if problems != ["ok"]:
-            lines = [ln for p in problems for ln in str(p).splitlines() if "***" not in ln]
-            more = f" and {len(lines) - 1} more problems" if len(lines) > 1 else ""
-            raise sqlite3.DatabaseError(
-                f"integrity check failed: {lines[0] if lines else '?'}{more}"
-            )
+        _check_integrity(c)
         tables = {r[0] for r in c.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
         if tables and "meta" not in tables:
             raise StoreError(
                 f"{self.path}: a SQLite database, but not a hillbench results database "
                 f"(tables: {', '.join(sorted(tables))}); it was left untouched: pass --db NEW_PATH"
             )
+        version = self._schema_version(c, tables)
+        if not tables and not create:
+            raise StoreError(
+                f"{self.path}: an empty file, not a results database yet; run "
+                f"`hillbench run --db {self.path}` to fill it, or pass --db PATH"
+            )
+        if not create:
+            return  # read as it is: an older file lacks only tables that would be empty
+        self._create_or_upgrade(c, version)
+
+    def _schema_version(self, c: sqlite3.Connection, tables: set[str]) -> int:
+        """The file's schema version (this hillbench's for a new file); raise when this
+        hillbench cannot read it."""
         version = SCHEMA_VERSION
         if "meta" in tables:
             row = c.execute("SELECT value FROM meta WHERE key = 'schema_version'").fetchone()
@@ -369,13 +394,10 @@ class ResultsStore:
                     f"versions {OLDEST_READABLE} to {SCHEMA_VERSION}; use the hillbench that "
                     f"wrote it, or pass --db NEW_PATH"
                 )
-        if not tables and not create:
-            raise StoreError(
-                f"{self.path}: an empty file, not a results database yet; run "
-                f"`hillbench run --db {self.path}` to fill it, or pass --db PATH"
-            )
-        if not create:
-            return  # read as it is: an older file lacks only tables that would be empty
+        return version
+
+    def _create_or_upgrade(self, c: sqlite3.Connection, version: int) -> None:
+        """Create the tables a file of ``version`` lacks, in one transaction, and reap."""
         # WAL keeps readers (hillbench report) working while a run writes; a killed process
         # loses at most the transaction it was in.
         c.execute("PRAGMA journal_mode = WAL")

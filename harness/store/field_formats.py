@@ -114,23 +114,7 @@ def problem_of(trial: StoredTrial) -> tuple[int | None, int, float, str]:
 
 def runs_of(trials: Iterable[StoredTrial]) -> tuple[list[Run], list[str]]:
     """The exportable runs, and a note per kind of trial left out (failed ones, drives)."""
-    kept: list[tuple[StoredTrial, int | None, int, float, str]] = []
-    skipped: dict[str, int] = defaultdict(int)
-    for t in trials:
-        r = t.result
-        if not t.ok or r.error is not None:
-            skipped["failed (a plugin raised)"] += 1
-        elif r.drive is not None:
-            skipped["closed-loop drives (one search per control step)"] += 1
-        elif getattr(r, "run_length", "simulated") == "exact":
-            skipped[
-                "with an exact run length (their trace is known only below the loosest target; "
-                'run them with run_length = "simulate" to export)'
-            ] += 1
-        elif not r.trace or r.trace[0][0] != 1:
-            skipped["without an evaluation at cycle 1"] += 1
-        else:
-            kept.append((t, *problem_of(t)))
+    kept, skipped = _exportable(trials)
     # non-BBOB cells: numbered after the suite's largest BBOB id, in first-seen order
     numbers: dict[tuple[str, str, str], int] = {}
     top: dict[str, int] = defaultdict(int)
@@ -177,6 +161,29 @@ def runs_of(trials: Iterable[StoredTrial]) -> tuple[list[Run], list[str]]:
         )
     notes = [f"left out {n} trial(s) {why}" for why, n in skipped.items()]
     return runs, notes
+
+
+def _exportable(trials: Iterable[StoredTrial]):
+    """The trials a run can be made of, with their problem (BBOB id, instance, f_opt, its
+    source), and how many were left out, by why."""
+    kept: list[tuple[StoredTrial, int | None, int, float, str]] = []
+    skipped: dict[str, int] = defaultdict(int)
+    for t in trials:
+        r = t.result
+        if not t.ok or r.error is not None:
+            skipped["failed (a plugin raised)"] += 1
+        elif r.drive is not None:
+            skipped["closed-loop drives (one search per control step)"] += 1
+        elif getattr(r, "run_length", "simulated") == "exact":
+            skipped[
+                "with an exact run length (their trace is known only below the loosest target; "
+                'run them with run_length = "simulate" to export)'
+            ] += 1
+        elif not r.trace or r.trace[0][0] != 1:
+            skipped["without an evaluation at cycle 1"] += 1
+        else:
+            kept.append((t, *problem_of(t)))
+    return kept, skipped
 
 
 def _slug(text: str) -> str:

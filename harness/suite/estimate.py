@@ -175,16 +175,7 @@ def calibrate(
     """Pilot every group of ``specs`` here within about ``budget_s`` wall seconds (see the
     module); ``cache`` keeps and serves group estimates; ``say`` is told what is being done."""
     t_start = time.perf_counter()
-    groups: dict[GroupKey, TrialSpec] = {}
-    second: dict[GroupKey, TrialSpec] = {}  # the group's next trial: a scenario's warm-up
-    sizes: dict[GroupKey, int] = defaultdict(int)
-    for spec in sorted(specs, key=lambda s: s.trial):
-        key = group_of(spec)
-        sizes[key] += 1
-        if key not in groups:
-            groups[key] = spec  # the pilot is the group's lowest trial index
-        elif key not in second:
-            second[key] = spec
+    groups, second, sizes = _groups(specs)
     cal = Calibration()
     exact = {k for k, spec in groups.items() if _computed(spec, registry)}
     keys = {k: cache.key(s, registry) for k, s in groups.items()} if cache is not None else {}
@@ -209,9 +200,46 @@ def calibrate(
             3 * budget_s - (time.perf_counter() - wall0),
         )
 
-    short: dict[GroupKey, _Pilot] = {}  # groups whose pass-1 pilot was cut short
+    def put(k: GroupKey) -> None:
+        _put(cache, keys, k, cal)
+
     final: dict[GroupKey, _Pilot] = {}  # every group's last pilot
     warmed: set[str] = set()
+    short = _pass_one(todo, groups, second, exact, registry, tables, cal, final, warmed, left, put)
+    _pass_two(short, groups, sizes, registry, tables, cal, final, left, put)
+    for k, est in _own_pace(groups, final).items():
+        cal.groups[k] = est
+        put(k)
+    if cache is not None and warmups is None and warmed:
+        cache.put_fixed(warmup=cal.warmup_s)
+    for k in groups:
+        if k not in cal.groups:
+            cal.groups[k] = _borrow(k, cal.groups)
+            cal.borrowed += 1
+    cal.seconds = time.perf_counter() - t_start
+    return cal
+
+
+def _groups(specs: Iterable[TrialSpec]):
+    """The specs by group: each group's pilot (its lowest trial), its next trial (a scenario's
+    warm-up), and its number of trials."""
+    groups: dict[GroupKey, TrialSpec] = {}
+    second: dict[GroupKey, TrialSpec] = {}  # the group's next trial: a scenario's warm-up
+    sizes: dict[GroupKey, int] = defaultdict(int)
+    for spec in sorted(specs, key=lambda s: s.trial):
+        key = group_of(spec)
+        sizes[key] += 1
+        if key not in groups:
+            groups[key] = spec  # the pilot is the group's lowest trial index
+        elif key not in second:
+            second[key] = spec
+    return groups, second, sizes
+
+
+def _pass_one(todo, groups, second, exact, registry, tables, cal, final, warmed, left, put):
+    """One pilot per group, round robin while the budget lasts (a second, 4x longer, for one
+    cut short); returns the groups whose pilot was still cut short."""
+    short: dict[GroupKey, _Pilot] = {}  # groups whose pass-1 pilot was cut short
     for k in _round_robin(todo):
         if left() <= 0:
             break
@@ -237,12 +265,16 @@ def calibrate(
         cal.piloted += 1
         final[k] = p
         cal.groups[k] = p.estimate(spec)
-        _put(cache, keys, k, cal)  # at once, even if pass 2 refines it: a kill may come now
+        put(k)  # at once, even if pass 2 refines it: a kill may come now
         if not p.finished:
             short[k] = p
-    # pass 2: what is left of the budget, for the groups still cut short, each in proportion
-    # to what it weighs in the estimate (its trials times its pass-1 estimate): the pilots
-    # grow 4x at a time until they finish or their share is spent
+    return short
+
+
+def _pass_two(short, groups, sizes, registry, tables, cal, final, left, put) -> None:
+    """What is left of the budget, for the groups still cut short, each in proportion to what
+    it weighs in the estimate (its trials times its pass-1 estimate): the pilots grow 4x at a
+    time until they finish or their share is spent."""
     weight = {k: sizes[k] * max(p.estimate(groups[k]).seconds, 1e-9) for k, p in short.items()}
     total = sum(weight.values())
     for k in sorted(short, key=weight.__getitem__, reverse=True):
@@ -264,18 +296,7 @@ def calibrate(
             continue
         final[k] = p
         cal.groups[k] = p.estimate(spec)
-        _put(cache, keys, k, cal)
-    for k, est in _own_pace(groups, final).items():
-        cal.groups[k] = est
-        _put(cache, keys, k, cal)
-    if cache is not None and warmups is None and warmed:
-        cache.put_fixed(warmup=cal.warmup_s)
-    for k in groups:
-        if k not in cal.groups:
-            cal.groups[k] = _borrow(k, cal.groups)
-            cal.borrowed += 1
-    cal.seconds = time.perf_counter() - t_start
-    return cal
+        put(k)
 
 
 def from_cache(

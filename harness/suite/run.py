@@ -173,40 +173,54 @@ def run_suites(
         executor = "serial"  # nothing to run: do not start a pool for it
     refuse(executor, plan.pending)  # before any worker starts or any run is recorded
     with make_executor(executor, jobs, dask_scheduler) as ex:
-        run_id = store.begin_run(
-            argv,
-            ex.name,
-            ex.jobs,
-            versions,
-            str(recording.root) if recording is not None else None,
-            __version__,
+        run_id, progress, config, tasks = _begin(
+            suites, registry, store, plan, ex, versions, recording, argv, progress, on_start
         )
-        try:  # until _execute takes over, a failure (a closed pipe, Ctrl-C) ends the run too
-            store.plan(run_id, plan.entries)
-            _leave_claimed(plan, store.claim(run_id, [item.identity for item in plan.pending]))
-            if on_start is not None:
-                on_start(plan, ex)
-            progress = progress or SuiteProgress("quiet")
-            for suite in suites:
-                sc = plan.cells[suite.name]
-                progress.add_suite(
-                    suite.name,
-                    sum(v[0] for v in sc.values()),
-                    sum(v[1] for v in sc.values()),
-                    {key: (f"{key[0]} {key[1]}", v[0], v[1]) for key, v in sc.items()},
-                )
-            plugins = tuple(registry.modules)
-            prime(plugins, registry)  # the serial executor runs here: no second registry load
-            config = WorkerConfig(plugins=plugins, versions=versions, recording=recording)
-            tasks = make_tasks(plan.pending, ex.jobs, shares_table=table_predicate(registry))
-        except BaseException as err:
-            store.end_run(run_id, "interrupted" if isinstance(err, KeyboardInterrupt) else "error")
-            raise
         t0 = time.perf_counter()
         ran, failed_now = _execute(ex, tasks, config, plan, store, run_id, progress, recording)
         wall = time.perf_counter() - t0
     trials = {suite.name: store.load_plan(run_id, suite.name) for suite in suites}
     return SuiteRun(run_id, store.path, plan, trials, ran, failed_now, wall)
+
+
+def _begin(suites, registry, store, plan, ex, versions, recording, argv, progress, on_start):
+    """Record the run and its plan, claim its trials, and make the tasks: (run id, progress,
+    worker config, tasks). A failure here ends the run as interrupted or failed."""
+    run_id = store.begin_run(
+        argv,
+        ex.name,
+        ex.jobs,
+        versions,
+        str(recording.root) if recording is not None else None,
+        __version__,
+    )
+    try:  # until _execute takes over, a failure (a closed pipe, Ctrl-C) ends the run too
+        store.plan(run_id, plan.entries)
+        _leave_claimed(plan, store.claim(run_id, [item.identity for item in plan.pending]))
+        if on_start is not None:
+            on_start(plan, ex)
+        progress = progress or SuiteProgress("quiet")
+        _add_suites(progress, suites, plan)
+        plugins = tuple(registry.modules)
+        prime(plugins, registry)  # the serial executor runs here: no second registry load
+        config = WorkerConfig(plugins=plugins, versions=versions, recording=recording)
+        tasks = make_tasks(plan.pending, ex.jobs, shares_table=table_predicate(registry))
+    except BaseException as err:
+        store.end_run(run_id, "interrupted" if isinstance(err, KeyboardInterrupt) else "error")
+        raise
+    return run_id, progress, config, tasks
+
+
+def _add_suites(progress: SuiteProgress, suites: Sequence[Suite], plan: SuitePlan) -> None:
+    """Tell the progress each suite's trial counts, and its cells'."""
+    for suite in suites:
+        sc = plan.cells[suite.name]
+        progress.add_suite(
+            suite.name,
+            sum(v[0] for v in sc.values()),
+            sum(v[1] for v in sc.values()),
+            {key: (f"{key[0]} {key[1]}", v[0], v[1]) for key, v in sc.items()},
+        )
 
 
 def _leave_claimed(plan: SuitePlan, taken: dict[str, int]) -> None:

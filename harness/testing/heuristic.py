@@ -78,6 +78,18 @@ def check_heuristic(
     if not callable(getattr(h1, "cost", None)):
         raise _fail(where, "the heuristic has no cost(rollout) method")
     probe = space.sample(np.random.default_rng([seed, 99]), 16)
+    _check_batches(h1, same_seed, rollout, probe, where)
+    if callable(getattr(h1, "instance", None)):
+        _jsonable(_call(where, "instance()", h1.instance), "instance()", where)
+    if callable(getattr(h1, "separable_terms", None)):
+        _check_separable(h1, space, rollout, probe, enumerate_limit, where)
+    _check_exact(h1, space, rollout, enumerate_limit, where)
+    _check_scene_of(h1, where, space.ndim)
+
+
+def _check_batches(h1, same_seed: list, rollout, probe: np.ndarray, where: str) -> None:
+    """Batches of 1, 3 and 16: the same costs twice, from every same-seed instance, and
+    each row's cost alone."""
     for n in (1, 3, 16):
         batch = probe[:n]
         ro = rollout(batch)
@@ -100,10 +112,11 @@ def check_heuristic(
                         f"row {k} of a batch of {n} costs {c1[k]!r}, alone it costs {alone!r}; "
                         f"each rollout must be scored independently",
                     )
-    if callable(getattr(h1, "instance", None)):
-        _jsonable(_call(where, "instance()", h1.instance), "instance()", where)
-    if callable(getattr(h1, "separable_terms", None)):
-        _check_separable(h1, space, rollout, probe, enumerate_limit, where)
+
+
+def _check_exact(h1, space: ControlSpace, rollout, enumerate_limit: int, where: str) -> None:
+    """``global_minimum()`` and ``count_at_most()`` against the grid, when it is small enough
+    to enumerate."""
     has_min = callable(getattr(h1, "global_minimum", None))
     has_count = callable(getattr(h1, "count_at_most", None))
     if (has_min or has_count) and space.n_config <= enumerate_limit:
@@ -129,7 +142,6 @@ def check_heuristic(
                         f"count_at_most({t!r}) = {k!r}, but {true} configurations cost "
                         f"at most that",
                     )
-    _check_scene_of(h1, where, space.ndim)
 
 
 def _check_separable(h, space, rollout, probe, enumerate_limit: int, where: str) -> None:

@@ -113,6 +113,23 @@ def check_simulator(
         _check_advance(factory, options, space, world, where)
 
 
+def _advance_path(sim, control: np.ndarray, segments: int, where: str) -> np.ndarray:
+    """The path ``advance(control, segments)`` drove, checked: a finite one-row Rollout."""
+    got = _call(where, f"advance(control, {segments})", sim.advance, control.copy(), segments)
+    positions = getattr(got, "positions", None)
+    pts = None if positions is None else np.asarray(positions, dtype=np.float64)
+    if pts is None or pts.ndim != 3 or pts.shape[0] != 1 or pts.shape[2] != 2 or not len(pts[0]):
+        shape = type(got).__name__ if pts is None else f"positions of shape {pts.shape}"
+        raise _fail(
+            where,
+            f"advance(control, {segments}) returned {shape}; expected a one-row Rollout "
+            f"with positions (1, points, 2)",
+        )
+    if not np.isfinite(pts).all():
+        raise _fail(where, f"advance(control, {segments}) returned non-finite positions")
+    return pts[0]
+
+
 def _check_advance(factory: Callable, options: dict, space: ControlSpace, world, where: str):
     """A closed-loop simulator's ``advance(control, segments)``: a one-row Rollout with
     positions, the same for the same control from the same start, consistent with
@@ -123,27 +140,6 @@ def _check_advance(factory: Callable, options: dict, space: ControlSpace, world,
     def fresh():
         return _call(where, "the factory", factory, space, world, **options)
 
-    def path(sim, segments: int) -> np.ndarray:
-        got = _call(where, f"advance(control, {segments})", sim.advance, control.copy(), segments)
-        positions = getattr(got, "positions", None)
-        pts = None if positions is None else np.asarray(positions, dtype=np.float64)
-        if (
-            pts is None
-            or pts.ndim != 3
-            or pts.shape[0] != 1
-            or pts.shape[2] != 2
-            or not len(pts[0])
-        ):
-            shape = type(got).__name__ if pts is None else f"positions of shape {pts.shape}"
-            raise _fail(
-                where,
-                f"advance(control, {segments}) returned {shape}; expected a one-row Rollout "
-                f"with positions (1, points, 2)",
-            )
-        if not np.isfinite(pts).all():
-            raise _fail(where, f"advance(control, {segments}) returned non-finite positions")
-        return pts[0]
-
     a, b = fresh(), fresh()
     planned = _rollout_arrays(
         _call(where, "rollout()", a.rollout, control[None].copy()), 1, space.ndim, where
@@ -151,7 +147,8 @@ def _check_advance(factory: Callable, options: dict, space: ControlSpace, world,
     if "positions" not in planned:
         raise _fail(where, "advance() needs rollout() to fill positions (the planned paths)")
     plan = planned["positions"][0]
-    whole_a, whole_b = path(a, space.ndim), path(b, space.ndim)
+    whole_a = _advance_path(a, control, space.ndim, where)
+    whole_b = _advance_path(b, control, space.ndim, where)
     if not np.array_equal(whole_a, whole_b) or list(a.start) != list(b.start):
         raise _fail(
             where,
@@ -175,7 +172,7 @@ def _check_advance(factory: Callable, options: dict, space: ControlSpace, world,
             "after advance(), rollout() does not start where the robot got to: "
             "advance() must make the pose reached the new start",
         )
-    one = path(fresh(), 1)
+    one = _advance_path(fresh(), control, 1, where)
     step = float(np.linalg.norm(np.diff(plan, axis=0), axis=1).max()) if len(plan) > 1 else 0.0
     gap = float(np.linalg.norm(plan - one[-1], axis=1).min())
     if gap > 0.51 * step + 1e-6 * scale:

@@ -27,53 +27,64 @@ def _check_scene_of(obj: Any, where: str, ndim: int | None = None) -> None:
         sc.check_scene(got, type(obj).__name__)
     except (TypeError, ValueError) as err:
         raise _fail(where, str(err)) from None
+    for key, item in got.items.items():
+        _check_item(sc, key, item, where)
+    _check_frame_and_landscape(got, where, ndim)
 
-    def array(value, name: str, cols: tuple[int, ...]) -> np.ndarray:
-        arr = np.asarray(value, dtype=np.float64)
-        if arr.ndim != 2 or arr.shape[1] not in cols or not np.isfinite(arr).all():
+
+def _scene_array(value, name: str, cols: tuple[int, ...], where: str) -> np.ndarray:
+    """A scene array as float64, checked finite and of shape (n, one of cols)."""
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.ndim != 2 or arr.shape[1] not in cols or not np.isfinite(arr).all():
+        raise _fail(
+            where,
+            f"scene() {name} has shape {arr.shape} (or non-finite values); "
+            f"expected finite (n, {' or '.join(map(str, cols))})",
+        )
+    return arr
+
+
+def _check_item(sc, key, item, where: str) -> None:
+    """One scene item: its colour, its arrays' shapes, as many labels as elements."""
+    name = f"item {key!r}"
+    colour = tuple(item.colour)
+    if len(colour) not in (3, 4) or not all(
+        isinstance(c, int | np.integer) and 0 <= c <= 255 for c in colour
+    ):
+        raise _fail(where, f"scene() {name} colour {colour!r} is not RGB(A) 0-255 ints")
+    if isinstance(item, sc.Mesh):
+        v = _scene_array(item.vertices, f"{name} vertices", (3,), where)
+        t = np.asarray(item.triangles)
+        if (
+            t.ndim != 2
+            or t.shape[1] != 3
+            or t.dtype.kind not in "iu"
+            or (t.size and (t.min() < 0 or t.max() >= len(v)))
+        ):
             raise _fail(
                 where,
-                f"scene() {name} has shape {arr.shape} (or non-finite values); "
-                f"expected finite (n, {' or '.join(map(str, cols))})",
+                f"scene() {name} triangles must be (m, 3) indices into its {len(v)} vertices",
             )
-        return arr
+        n = None
+    elif isinstance(item, sc.LineStrips):
+        for i, strip in enumerate(item.strips):
+            if len(_scene_array(strip, f"{name} strip {i}", (2, 3), where)) < 2:
+                raise _fail(where, f"scene() {name} strip {i} has fewer than 2 points")
+        n = len(item.strips)
+    elif isinstance(item, sc.Points):
+        n = len(_scene_array(item.positions, f"{name} positions", (2, 3), where))
+    else:
+        o = _scene_array(item.origins, f"{name} origins", (2, 3), where)
+        if _scene_array(item.vectors, f"{name} vectors", (2, 3), where).shape != o.shape:
+            raise _fail(where, f"scene() {name} origins and vectors differ in shape")
+        n = len(o)
+    labels = getattr(item, "labels", ())
+    if n is not None and len(labels) not in (0, n):
+        raise _fail(where, f"scene() {name} has {len(labels)} labels for {n} elements")
 
-    for key, item in got.items.items():
-        name = f"item {key!r}"
-        colour = tuple(item.colour)
-        if len(colour) not in (3, 4) or not all(
-            isinstance(c, int | np.integer) and 0 <= c <= 255 for c in colour
-        ):
-            raise _fail(where, f"scene() {name} colour {colour!r} is not RGB(A) 0-255 ints")
-        if isinstance(item, sc.Mesh):
-            v = array(item.vertices, f"{name} vertices", (3,))
-            t = np.asarray(item.triangles)
-            if (
-                t.ndim != 2
-                or t.shape[1] != 3
-                or t.dtype.kind not in "iu"
-                or (t.size and (t.min() < 0 or t.max() >= len(v)))
-            ):
-                raise _fail(
-                    where,
-                    f"scene() {name} triangles must be (m, 3) indices into its {len(v)} vertices",
-                )
-            n = None
-        elif isinstance(item, sc.LineStrips):
-            for i, strip in enumerate(item.strips):
-                if len(array(strip, f"{name} strip {i}", (2, 3))) < 2:
-                    raise _fail(where, f"scene() {name} strip {i} has fewer than 2 points")
-            n = len(item.strips)
-        elif isinstance(item, sc.Points):
-            n = len(array(item.positions, f"{name} positions", (2, 3)))
-        else:
-            o = array(item.origins, f"{name} origins", (2, 3))
-            if array(item.vectors, f"{name} vectors", (2, 3)).shape != o.shape:
-                raise _fail(where, f"scene() {name} origins and vectors differ in shape")
-            n = len(o)
-        labels = getattr(item, "labels", ())
-        if n is not None and len(labels) not in (0, n):
-            raise _fail(where, f"scene() {name} has {len(labels)} labels for {n} elements")
+
+def _check_frame_and_landscape(got, where: str, ndim: int | None) -> None:
+    """The scene's frame has positive extent; its landscape lies over existing dimensions."""
     if got.frame is not None:
         x0, y0, x1, y1 = (float(v) for v in got.frame)
         if not (math.isfinite(x0 + y0 + x1 + y1) and x1 > x0 and y1 > y0):
