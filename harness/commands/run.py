@@ -181,20 +181,34 @@ def run(args) -> int:
         _print_suites(done, suites, args.quiet)
         if args.jsonl:
             write_records(args.jsonl, [record(t) for t in _all(done)], "jsonl")
-        report_paths = None
         t_report = time.monotonic()
-        if not args.no_report:
-            from harness.report.document import build_report
-
-            try:
-                report_paths = build_report(store, out_dir, suites=[s.name for s in suites])
-            except OSError as err:  # a full disk, a read-only folder: the results are stored
-                raise RunError(
-                    f"{err.filename or out_dir}: cannot write the report: "
-                    f"{err.strerror or err}; the trials are stored in {db_path}: free space or "
-                    f"pass --out DIR, then `hillbench report --db {db_path} --out DIR`"
-                ) from err
+        report_paths = _write_report(args, store, out_dir, suites, db_path)
         report_s = time.monotonic() - t_report
+    _say_done(say, args, done, db_path, report_paths, report_s, policy, suites)
+    # every trial that could run is stored, but a script must still see that some failed
+    return run_status(len(done.failed), len(policy.failures) if policy is not None else 0)
+
+
+def _write_report(args, store: ResultsStore, out_dir: Path, suites, db_path: Path):
+    """The report of the run's suites (None with --no-report); a folder that cannot take it
+    is a RunError naming the way to write it later."""
+    if args.no_report:
+        return None
+    from harness.report.document import build_report
+
+    try:
+        return build_report(store, out_dir, suites=[s.name for s in suites])
+    except OSError as err:  # a full disk, a read-only folder: the results are stored
+        raise RunError(
+            f"{err.filename or out_dir}: cannot write the report: "
+            f"{err.strerror or err}; the trials are stored in {db_path}: free space or "
+            f"pass --out DIR, then `hillbench report --db {db_path} --out DIR`"
+        ) from err
+
+
+def _say_done(say, args, done: SuiteRun, db_path: Path, report_paths, report_s: float, policy,
+              suites) -> None:  # fmt: skip
+    """The closing lines: counts and times, where the results, report and recordings are."""
     say("")
     total = time.monotonic() - process_start()
     say(
@@ -212,8 +226,6 @@ def run(args) -> int:
         say(_recordings_line(policy, suites))
         for path, why in policy.failures:  # named whatever --quiet says: the status is 1
             print(f"recording not written: {path}: {why}", file=sys.stderr)
-    # every trial that could run is stored, but a script must still see that some failed
-    return run_status(len(done.failed), len(policy.failures) if policy is not None else 0)
 
 
 def _load_suites(args, registry):
@@ -309,22 +321,8 @@ def _start(args, registry, suites, store, plan, executor, progress, policy=None)
     cache = EstimateCache()
     cal = from_cache(specs, registry, cache)  # resumed: nothing to pilot, no process to start
     if cal is None:
-        n = uncached(specs, registry, cache)
-        say(
-            f"estimate: calibrating {n} searcher-and-cell group{'s' if n != 1 else ''} here "
-            f"(at most ~{CALIBRATION_S:.0f} s; --no-estimate skips this)",
-            flush=True,
-        )
-        # the pilots run plugin code: in a worker process of their own, so that a plugin that
-        # crashes or hangs costs the estimate, not the run (its trials then fail in the pool)
-        limits = [s.cell.trial_timeout for s in specs if s.cell.trial_timeout]
-        limit = min([ESTIMATE_TIMEOUT_S, *(2 * t for t in limits[:1] and [max(limits)])])
-        try:
-            cal = run_isolated(
-                _estimate, (tuple(registry.modules), specs, time.monotonic(), cache.root), limit
-            )
-        except (WorkerDied, TrialTimedOut, RuntimeError) as err:
-            say(f"estimate: skipped (the pilot trials failed: {err})", flush=True)
+        cal = _calibrate(say, registry, specs, cache)
+        if cal is None:
             return
     worker_start = (cache.get_fixed("startup") or DEFAULT_STARTUP_S) + cal.warmup_s
     estimates = summarize_suites(specs, cal)
@@ -354,6 +352,27 @@ def _start(args, registry, suites, store, plan, executor, progress, policy=None)
     if note:
         say(f"estimate: {note}", flush=True)
     progress.set_work(WorkModel(specs, cal.groups, jobs))
+
+
+def _calibrate(say, registry, specs: list, cache: EstimateCache):
+    """Pilot the groups not in ``cache`` in a worker process (None when the pilots fail)."""
+    n = uncached(specs, registry, cache)
+    say(
+        f"estimate: calibrating {n} searcher-and-cell group{'s' if n != 1 else ''} here "
+        f"(at most ~{CALIBRATION_S:.0f} s; --no-estimate skips this)",
+        flush=True,
+    )
+    # the pilots run plugin code: in a worker process of their own, so that a plugin that
+    # crashes or hangs costs the estimate, not the run (its trials then fail in the pool)
+    limits = [s.cell.trial_timeout for s in specs if s.cell.trial_timeout]
+    limit = min([ESTIMATE_TIMEOUT_S, *(2 * t for t in limits[:1] and [max(limits)])])
+    try:
+        return run_isolated(
+            _estimate, (tuple(registry.modules), specs, time.monotonic(), cache.root), limit
+        )
+    except (WorkerDied, TrialTimedOut, RuntimeError) as err:
+        say(f"estimate: skipped (the pilot trials failed: {err})", flush=True)
+        return None
 
 
 #: the time-estimate's pilot trials are given up after this long

@@ -676,35 +676,7 @@ def _scenario_section(
     swept = list(dict.fromkeys(k for r in rows for k in r.cell))
     placed: list[tuple[Path, str]] = []
     for key in swept:
-        if key not in SWEEP_FIGURES or len({r.cell.get(key) for r in rows}) < 2:
-            continue
-        others = [k for k in swept if k != key]
-        combos: dict[str, list[TargetStats]] = defaultdict(list)
-        for r in rows:
-            combos[",".join(f"{k}={r.cell.get(k)}" for k in others)].append(r)
-        drawn = _spread(list(combos), SWEEP_FIGURES_EACH)
-        if len(drawn) < len(combos):
-            _fig_id, short = SWEEP_FIGURES[key]
-            doc.p(
-                f"The {short} sweep is drawn for {len(drawn)} of the {len(combos)} settings "
-                f"held fixed ({'; '.join(drawn)}), spread over their range; the table below "
-                f"has every cell."
-            )
-        for label in drawn:
-            crow = combos[label]
-            fixed = _fixed_text(crow[0].config, key) + (f", {label}" if label else "")
-            png = sweep_figure(ctx.figs, suite, scenario, key, label, crow, fixed)
-            if png is not None:
-                fig_id, short = SWEEP_FIGURES[key]
-                placed.append(
-                    (
-                        png,
-                        f"{fig_id.replace('fig', 'Fig. ')} analogue: mean cycles / n_config "
-                        f"against {short} ({scenario}{', ' + label if label else ''})",
-                    )
-                )
-        if _is_bowl(rows) and key in PAPER_CLAIMS:
-            _claims(ctx, doc, key, rows)
+        _sweep_section(ctx, doc, suite, scenario, rows, key, swept, placed)
     png = ecdf_figure(ctx.figs, suite, scenario, rows)
     if png is not None:
         n_cells = len({r.cell_label for r in rows})
@@ -733,6 +705,49 @@ def _scenario_section(
         )
     for png, caption in placed:
         doc.img(png, caption)
+
+
+def _sweep_section(
+    ctx: ReportContext,
+    doc: Doc,
+    suite: str,
+    scenario: str,
+    rows: list[TargetStats],
+    key: str,
+    swept: list[str],
+    placed: list[tuple[Path, str]],
+) -> None:
+    """The figures of a scenario's sweep of ``key`` (added to ``placed``, drawn after its
+    table), with the paper's claims about it on the bowl."""
+    if key not in SWEEP_FIGURES or len({r.cell.get(key) for r in rows}) < 2:
+        return
+    others = [k for k in swept if k != key]
+    combos: dict[str, list[TargetStats]] = defaultdict(list)
+    for r in rows:
+        combos[",".join(f"{k}={r.cell.get(k)}" for k in others)].append(r)
+    drawn = _spread(list(combos), SWEEP_FIGURES_EACH)
+    if len(drawn) < len(combos):
+        _fig_id, short = SWEEP_FIGURES[key]
+        doc.p(
+            f"The {short} sweep is drawn for {len(drawn)} of the {len(combos)} settings "
+            f"held fixed ({'; '.join(drawn)}), spread over their range; the table below "
+            f"has every cell."
+        )
+    for label in drawn:
+        crow = combos[label]
+        fixed = _fixed_text(crow[0].config, key) + (f", {label}" if label else "")
+        png = sweep_figure(ctx.figs, suite, scenario, key, label, crow, fixed)
+        if png is not None:
+            fig_id, short = SWEEP_FIGURES[key]
+            placed.append(
+                (
+                    png,
+                    f"{fig_id.replace('fig', 'Fig. ')} analogue: mean cycles / n_config "
+                    f"against {short} ({scenario}{', ' + label if label else ''})",
+                )
+            )
+    if _is_bowl(rows) and key in PAPER_CLAIMS:
+        _claims(ctx, doc, key, rows)
 
 
 def _spread(items: list[str], most: int) -> list[str]:

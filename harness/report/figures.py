@@ -301,36 +301,41 @@ def ecdf_figure(figs: Figures, suite: str, scenario: str, rows: list[TargetStats
     for ax in axes.flat[len(boxes) :]:
         ax.set_visible(False)
     for ax, (cell, group, brows) in zip(axes.flat, boxes, strict=False):
-        normalise = all(r.n_config < FLOAT_SAFE for r in brows)
-        budget_x = max(per_config(r.budget, r.n_config) if normalise else r.budget for r in brows)
-        lo_x = budget_x
-        for s in searchers:
-            mine = [b for b in brows if b.searcher == s and b.trials]
-            if not mine:
-                continue
-            e = runtime_ecdf(mine, normalise=normalise)
-            c = figs.colour(s)
-            reached, trials = sum(b.successes for b in mine), sum(b.trials for b in mine)
-            label = f"{s}: {reached}/{trials} reached"
-            if len(e.x):
-                x = np.concatenate(([e.x[0]], e.x, [budget_x]))
-                y = np.concatenate(([0.0], e.y, [e.y[-1]]))
-                ax.step(x, y, where="post", color=c, label=label)
-                lo_x = min(lo_x, float(e.x[0]))
-            else:
-                ax.plot([], [], color=c, label=label)
-        ax.axvline(budget_x, color="0.45", ls="--", lw=1, label="budget")
-        ax.set_xscale("log")
-        ax.set_xlim(lo_x / 2, budget_x * 1.6)
-        figs.plain_log_ticks(ax, "x")
-        ax.set_ylim(-0.02, 1.02)
-        ax.set_xlabel("cycles / n_config" if normalise else "cycles")
-        ax.set_ylabel("fraction of trials")
-        ax.set_title(f"{cell}, target {' = '.join(group)}", fontsize=9)
-        ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=7, loc="best")
+        _ecdf_panel(figs, ax, cell, group, brows, searchers)
     fig.suptitle(f"{scenario}: trials that reached the target within x cycles", fontsize=10)
     return figs.save(fig, slug("ecdf", suite, scenario))
+
+
+def _ecdf_panel(figs: Figures, ax, cell: str, group, brows: list[TargetStats], searchers) -> None:
+    """One ECDF panel: a step line per searcher, the budget dashed."""
+    normalise = all(r.n_config < FLOAT_SAFE for r in brows)
+    budget_x = max(per_config(r.budget, r.n_config) if normalise else r.budget for r in brows)
+    lo_x = budget_x
+    for s in searchers:
+        mine = [b for b in brows if b.searcher == s and b.trials]
+        if not mine:
+            continue
+        e = runtime_ecdf(mine, normalise=normalise)
+        c = figs.colour(s)
+        reached, trials = sum(b.successes for b in mine), sum(b.trials for b in mine)
+        label = f"{s}: {reached}/{trials} reached"
+        if len(e.x):
+            x = np.concatenate(([e.x[0]], e.x, [budget_x]))
+            y = np.concatenate(([0.0], e.y, [e.y[-1]]))
+            ax.step(x, y, where="post", color=c, label=label)
+            lo_x = min(lo_x, float(e.x[0]))
+        else:
+            ax.plot([], [], color=c, label=label)
+    ax.axvline(budget_x, color="0.45", ls="--", lw=1, label="budget")
+    ax.set_xscale("log")
+    ax.set_xlim(lo_x / 2, budget_x * 1.6)
+    figs.plain_log_ticks(ax, "x")
+    ax.set_ylim(-0.02, 1.02)
+    ax.set_xlabel("cycles / n_config" if normalise else "cycles")
+    ax.set_ylabel("fraction of trials")
+    ax.set_title(f"{cell}, target {' = '.join(group)}", fontsize=9)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=7, loc="best")
 
 
 def anytime_figure(

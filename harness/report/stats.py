@@ -484,52 +484,54 @@ def target_stats(
             key = (r.suite, r.scenario, clabel, slabel, label)
             groups[key].append((r, ok))
             meta.setdefault(key, (r, config))
-    out = []
-    for key, members in groups.items():
-        suite, scenario, clabel, slabel, label = key
-        first, config = meta[key]
-        ok = [r for r, good in members if good]
-        rt = np.array(
-            [
-                r.targets[label].cycles if r.targets[label].cycles is not None else r.budget
-                for r in ok
-            ],
-            dtype=float,
-        )
-        hits = np.array([r.targets[label].cycles is not None for r in ok], dtype=bool)
-        budgets = np.array([r.budget for r in ok], dtype=float)
-        ks = sorted({int(r.targets[label].K) for r in ok if r.targets[label].K is not None})
-        if any(r.targets[label].K is None for r in ok):
-            ks = []  # unknown for some trial: the range would claim more than is known
-        out.append(
-            TargetStats(
-                suite=suite,
-                scenario=scenario,
-                cell=dict(first.cell),
-                cell_label=clabel,
-                searcher=slabel,
-                target=label,
-                n_config=int(first.n_config),
-                budget=int(first.budget),
-                config=config,
-                trials=len(ok),
-                failed=len(members) - len(ok),
-                successes=int(hits.sum()),
-                mean=float(rt.mean()) if rt.size else float("nan"),
-                median=censored_median(rt, hits),
-                ert=ert(rt, hits, budgets),
-                K=ks,
-                target_values=np.array([r.targets[label].value for r in ok], dtype=float),
-                runtimes=rt,
-                hits=hits,
-                trial_index=np.array([r.trial for r in ok], dtype=int),
-                budgets=budgets,
-                confidence=confidence,
-                n_resamples=n_resamples,
-                exact=sum(getattr(r, "run_length", "simulated") == "exact" for r in ok),
-            )
-        )
-    return out
+    return [
+        _target_stats(key, members, *meta[key], confidence, n_resamples)
+        for key, members in groups.items()
+    ]
+
+
+def _target_stats(
+    key: tuple, members: list, first, config, confidence: float, n_resamples: int
+) -> TargetStats:
+    """One (suite, scenario, cell, searcher, target) group's statistics; ``members`` are its
+    (result, stored as ok) pairs, ``first`` and ``config`` its first trial's."""
+    suite, scenario, clabel, slabel, label = key
+    ok = [r for r, good in members if good]
+    rt = np.array(
+        [r.targets[label].cycles if r.targets[label].cycles is not None else r.budget for r in ok],
+        dtype=float,
+    )
+    hits = np.array([r.targets[label].cycles is not None for r in ok], dtype=bool)
+    budgets = np.array([r.budget for r in ok], dtype=float)
+    ks = sorted({int(r.targets[label].K) for r in ok if r.targets[label].K is not None})
+    if any(r.targets[label].K is None for r in ok):
+        ks = []  # unknown for some trial: the range would claim more than is known
+    return TargetStats(
+        suite=suite,
+        scenario=scenario,
+        cell=dict(first.cell),
+        cell_label=clabel,
+        searcher=slabel,
+        target=label,
+        n_config=int(first.n_config),
+        budget=int(first.budget),
+        config=config,
+        trials=len(ok),
+        failed=len(members) - len(ok),
+        successes=int(hits.sum()),
+        mean=float(rt.mean()) if rt.size else float("nan"),
+        median=censored_median(rt, hits),
+        ert=ert(rt, hits, budgets),
+        K=ks,
+        target_values=np.array([r.targets[label].value for r in ok], dtype=float),
+        runtimes=rt,
+        hits=hits,
+        trial_index=np.array([r.trial for r in ok], dtype=int),
+        budgets=budgets,
+        confidence=confidence,
+        n_resamples=n_resamples,
+        exact=sum(getattr(r, "run_length", "simulated") == "exact" for r in ok),
+    )
 
 
 def _same_result(a: TargetStats, b: TargetStats) -> bool:
