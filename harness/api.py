@@ -1,16 +1,6 @@
 """A small Python API for notebooks: everything the CLI does for one trial, without the CLI.
 
-Example::
-
-    from harness.api import Session
-
-    s = Session("scenarios/quick.toml")
-    cell = s.cell("bowl-cosine", **{"space.ndim": 3})
-    trial = s.trial(cell, "rrhc", index=0)
-    parts = s.build(trial)                       # world, heuristic, simulator, searcher, space
-    batch = parts.space.sample(np.random.default_rng(0), 8)
-    costs, rollout = s.evaluate(trial, batch)
-    result = s.run(trial)                        # a TrialResult, as the CLI stores it
+Design notes: docs/design-notes.md, `harness.api`.
 """
 
 from __future__ import annotations

@@ -1,15 +1,6 @@
 """Bounds on plugin options that size arrays, declared once and checked at validation.
 
-An option such as a searcher's ``batch``, the diff-drive's ``spacing`` or the corridor's
-``resolution`` decides how large an array the plugin allocates: a value past what any machine
-holds would pass validation and then fail every trial with ``MemoryError`` (or exhaust memory
-at validation). A plugin declares its bounds here, in the plugin API:
-
-* ``option_bounds`` on the factory (a class attribute): ``{"batch": MAX_BATCH}`` is every
-  :class:`~harness.protocols.BaseSearcher`'s; :func:`check_bounds` refuses a larger value when
-  the scenario is validated (``harness.registry.check_options``);
-* :func:`check_size` in a plugin's constructor, for an option whose array size is computed
-  from several (``segment_length / spacing`` points): it raises ``ValueError`` with the fix.
+Design notes: docs/design-notes.md, `harness.bounds`.
 """
 
 from __future__ import annotations

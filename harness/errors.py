@@ -1,22 +1,6 @@
 """The one family of errors hillbench reports to a user, and the exit status of each kind.
 
-Every error the harness raises on purpose is a :class:`HillbenchError`: its message is one
-line naming the file (or flag), the field and the fix. ``hillbench`` catches the family once,
-in :func:`harness.cli.main`, prints ``hillbench: error: <message>`` and exits with the
-error's :attr:`~HillbenchError.exit_status`. The statuses, in every command:
-
-====  ==========================================================================
-0     every trial ran (or the command did what it was asked)
-1     some trial failed: a plugin raised; the other trials ran and are stored; or an
-      output of the run (a recording) could not be written: named, counted, the rest kept
-2     bad input: a scenario, an option, a flag, a plugin that cannot load, a store
-      or an executor that cannot be used
-130   interrupted (Ctrl-C, or SIGTERM during a run)
-141   the output's reader went away (``hillbench recordings | head``): 128 + SIGPIPE, as
-      a command killed by the signal; nothing is printed
-====  ==========================================================================
-
-A failed trial is not an exception: it is stored with its error and the command returns 1.
+Design notes: docs/design-notes.md, `harness.errors`.
 """
 
 from __future__ import annotations

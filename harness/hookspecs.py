@@ -1,27 +1,6 @@
 """The hooks a hillbench plugin implements: one per plugin kind.
 
-Every hook receives a single argument, ``register``, a callable
-``register(name: str, factory: Callable[..., object]) -> None``. Call it once for each
-plugin object your module provides. Register factories (usually classes), never
-instances: the harness builds a fresh object for every trial, so no state leaks
-between trials. A name registered twice (by you or by another plugin) is an error
-that names both plugins; names are never renamed silently.
-
-Hooks are called once per plugin module, when the harness first builds its registry
-(``harness.registry.load_registry``), in no guaranteed order between modules. They
-return nothing.
-
-Factory signatures (keyword-only options are the scenario's options; an option the
-factory does not accept is an error listing the accepted ones):
-
-- searcher:  ``factory(space: ControlSpace, rng: numpy.random.Generator, **options) -> Searcher``
-- heuristic: ``factory(space: ControlSpace, rng: numpy.random.Generator, world, **options)
-  -> Heuristic``
-- simulator: ``factory(space: ControlSpace, world, **options) -> Simulator``
-- world:     ``factory(rng: numpy.random.Generator, **options) -> World``
-
-The first line of a factory's docstring is the one-line description that
-``hillbench plugins`` prints.
+Design notes: docs/design-notes.md, `harness.hookspecs`.
 """
 
 from __future__ import annotations

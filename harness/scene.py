@@ -6,18 +6,7 @@ viewer's archetypes. A plugin without ``scene()`` is still recorded: the generic
 per cycle, control space, events) and the predicted paths (``Rollout.positions``) need
 nothing from it.
 
-Coordinates are the world's: metres, x and y in the ground plane, z up; 2-D arrays
-(``(n, 2)``) lie on the ground (z = 0). Colours are RGB or RGBA tuples of 0-255 ints.
-
-- :class:`Mesh`, :class:`LineStrips`, :class:`Points`, :class:`Arrows`: static geometry,
-  drawn under ``world/<name>`` in the World view, ``name`` being the key in ``Scene.items``.
-- ``Scene.frame``: the ground rectangle ``(xmin, ymin, xmax, ymax)`` the World view opens
-  on (a corridor's extent), so that candidates far outside it do not shrink the scene.
-- ``Scene.landscape``: a heuristic's cost surface over one or two control dimensions, every
-  other dimension held at ``through``; the recorder evaluates it through the simulator and
-  the heuristic and draws it as the World view of a scenario without a world.
-
-:func:`extrude` makes a :class:`Mesh` from shapely polygons (walls as a low relief).
+Design notes: docs/design-notes.md, `harness.scene`.
 """
 
 from __future__ import annotations

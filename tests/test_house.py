@@ -1,4 +1,5 @@
-"""Rooms a newcomer can read (issue 18 item 5): no long function in harness/.
+"""Rooms a newcomer can read (issue 18 item 5): no long function and no long module
+docstring in harness/.
 
 Every function and method under harness/ is at most MAX_LINES long, counted from its `def` line
 to the last line of its body (docstring and nested functions included; decorators not). Two
@@ -11,6 +12,9 @@ kinds are exempt, each by a rule rather than by name:
 - numba kernels (decorated with `njit` or `jit`, bare or called): splitting a compiled loop costs
   speed or clarity.
 
+Every harness module has a docstring of at most MAX_DOC_LINES lines (from its opening to its
+closing quotes) saying what the module holds; the reasons behind it go to docs/design-notes.md.
+
 plugins/ is not checked here: the built-ins are plugin code, held to the plugin author's habits.
 """
 
@@ -21,12 +25,21 @@ from helpers import REPO
 
 HARNESS = REPO / "harness"
 MAX_LINES = 60
+MAX_DOC_LINES = 10
 
 # Long functions in modules another piece of work owns while this rule landed; each names why.
 # Remove an entry when its function is split (the test fails on a stale entry).
 KNOWN_LONG = {
     # the plugin-call guard is being moved into harness/registry/registry.py by another change
     "harness/registry/registry.py::load_registry",
+}
+
+# Long module docstrings in modules another piece of work owns while this rule landed.
+KNOWN_LONG_DOCS = {
+    "harness/engine/drive.py",  # the closed loop, being moved inside the layers
+    "harness/engine/evaluation.py",  # the plugin-call guard is being moved
+    "harness/recording/drive.py",  # the drive recorder, being moved onto open_stream
+    "harness/registry/registry.py",  # the plugin-call guard is being moved
 }
 
 # What a parser declaration calls: argparse's methods, and the commands' shared option helpers.
@@ -114,7 +127,7 @@ def test_no_function_is_longer_than_sixty_lines():
 def test_known_long_functions_are_still_long():
     """An entry of KNOWN_LONG whose function was split, renamed or removed is stale."""
     still = {row[0] for row in long_functions()}
-    assert KNOWN_LONG <= still, f"stale KNOWN_LONG entries: {sorted(KNOWN_LONG - still)}"
+    assert still >= KNOWN_LONG, f"stale KNOWN_LONG entries: {sorted(KNOWN_LONG - still)}"
 
 
 def test_the_rules_exempt_exactly_argparse_declarations_and_numba_kernels(tmp_path):
@@ -136,3 +149,48 @@ def test_the_rules_exempt_exactly_argparse_declarations_and_numba_kernels(tmp_pa
     assert exempt == {"add_parser": True, "run": False, "_kernel": True, "_plain": False}
     # the same declaration outside harness/commands/ is not exempt
     assert not _is_argparse_declaration(HARNESS / "suite" / "made_up.py", tree.body[0])
+
+
+def module_docstrings(root: Path = HARNESS) -> dict[str, int | None]:
+    """Every module under root: its docstring's length in source lines (None: it has none)."""
+    found: dict[str, int | None] = {}
+    for path in sorted(root.rglob("*.py")):
+        tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+        first = tree.body[0] if tree.body else None
+        has = isinstance(first, ast.Expr) and isinstance(first.value, ast.Constant)
+        has = has and isinstance(first.value.value, str)
+        length = first.end_lineno - first.lineno + 1 if has else None
+        found[path.relative_to(REPO).as_posix()] = length
+    return found
+
+
+def test_every_module_says_what_it_holds_in_at_most_ten_lines():
+    docs = module_docstrings()
+    missing = [path for path, n in docs.items() if n is None]
+    long = [
+        f"  {path}: {n} lines"
+        for path, n in docs.items()
+        if n is not None and n > MAX_DOC_LINES and path not in KNOWN_LONG_DOCS
+    ]
+    assert not missing, f"modules without a docstring: {missing}"
+    assert not long, (
+        f"module docstrings over {MAX_DOC_LINES} lines (keep what the module holds, move the "
+        f"design notes to docs/design-notes.md):\n" + "\n".join(long)
+    )
+
+
+def test_known_long_docstrings_are_still_long():
+    docs = module_docstrings()
+    stale = sorted(p for p in KNOWN_LONG_DOCS if (docs.get(p) or 0) <= MAX_DOC_LINES)
+    assert not stale, f"stale KNOWN_LONG_DOCS entries: {stale}"
+
+
+def test_each_design_note_names_a_module_that_exists():
+    """docs/design-notes.md has one section per module, headed by its dotted name."""
+    notes = (REPO / "docs" / "design-notes.md").read_text(encoding="utf-8")
+    named = [line[4:-1] for line in notes.splitlines() if line.startswith("## `")]
+    modules = {
+        ".".join(Path(path).with_suffix("").parts).removesuffix(".__init__")
+        for path in module_docstrings()
+    }
+    assert named and not [m for m in named if m not in modules], named

@@ -2,14 +2,7 @@
 Parquet, or the stored runs in the field's formats (``coco`` for cocopp, ``iohprofiler`` for
 IOHanalyzer and iohinspector: :mod:`harness.store.field_formats`).
 
-``--out DIR`` is a directory, as for ``run`` and ``report``: the table goes to
-``DIR/trials.FORMAT`` (default: beside the database), a field format to ``DIR/coco/`` or
-``DIR/iohprofiler/`` (one folder per suite, one per algorithm inside). ``--file PATH`` (or
-``-``) names the table's file itself.
-
-The fields are those of ``hillbench run --jsonl`` (one object per trial, see docs/results.md).
-CSV and Parquet are flat: the nested fields (``cell``, ``searcher_options``, ``instance``,
-``targets``, ``trace``) are written as JSON text in their column.
+Design notes: docs/design-notes.md, `harness.commands.export`.
 """
 
 from __future__ import annotations

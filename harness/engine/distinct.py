@@ -1,23 +1,6 @@
 """How many different configurations a trial proposed: exact, at sort speed, in bounded memory.
 
-Every cycle counts, repeats included; ``distinct`` is the number of different configurations
-among them. Configurations arrive as flat C-order codes (``ControlSpace.flat``) whenever the
-space has them, and are counted three ways, by size:
-
-* a space of at most ``BYTEMAP_LIMIT`` configurations keeps one byte per configuration
-  (allocated at the first flush, so a short trial never pays for it): memory is bounded by
-  the space, whatever the budget;
-* a larger space keeps the sorted distinct codes (``uint32`` when the space has at most 2**32
-  configurations: that sort is twice as fast as ``int64``). Codes wait in a buffer until it
-  holds ``MERGE_AT`` codes and at least as many as the sorted set, then are sorted and merged
-  into it (a stable sort of two sorted runs is a linear merge). The set at least doubles
-  between merges, so the work is O(n log n) and the memory at most twice the distinct codes
-  plus the buffer;
-* a space without flat codes (over 2**62 configurations) keeps whole rows, merged the same
-  way with ``np.unique(axis=0)``.
-
-``np.unique`` is avoided for codes: on numpy 2.4 it costs ~5 us per row at 10M rows (a hash
-table), against ~6-12 ns per row for sort-and-compare.
+Design notes: docs/design-notes.md, `harness.engine.distinct`.
 """
 
 from __future__ import annotations

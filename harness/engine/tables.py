@@ -5,39 +5,7 @@ evaluated once per world/heuristic instance. The table then gives the exact glob
 ``K`` (how many configurations meet a target) and lets every searcher of that trial look
 costs up instead of re-simulating. Lookups change no count: every proposal is still a cycle.
 
-Policy, from the cell's ``evaluation``, decided by :func:`uses_table` alone (the loader, the
-task grouping and the trial all ask it):
-  * ``"direct"``: never tabulate.
-  * ``"table"``: always; ``n_config > table_limit`` is an error (``validate`` refuses it).
-  * ``"auto"`` (default): tabulate when ``n_config <= table_limit`` and the heuristic has no
-    ``global_minimum()`` (one that knows its minimum analytically, like Eq. 1, needs no table).
-
-Fast path: a heuristic may define ``tabulate(space, simulator) -> ndarray | None`` returning
-every cost in flat C order (``space.flat``), e.g. by sharing the common path prefixes of
-configurations (path-clearance with diff-drive does). None means "no fast path here"; the
-table is then built by direct evaluation in chunks of ``chunk`` configurations. Either way a
-sample of configurations is re-evaluated directly and must agree (relative 1e-9), so a wrong
-fast path is an error naming the heuristic, never a silently wrong ground truth.
-
-Caching: on disk under ``$HILLBENCH_CACHE/tables/`` (default ``hillbench-cache/tables/``),
-one ``<key>.npy`` (float64 costs) and ``<key>.json`` (what the key stands for, minimum,
-build time) per instance. The key hashes everything that determines the table: the space,
-the world's name and options, the trial's instance seed, the simulator's and heuristic's
-names and options, their plugin classes and ``version`` attributes, the fingerprints of the
-code of the world, simulator and heuristic plugins and of the harness (``code``, see
-:mod:`harness.registry.fingerprints`), and this module's format version. Files are written to a
-temporary name and moved into place with ``os.replace``, so worker processes racing on the
-same table each see either nothing or a whole file. A small in-process LRU cache (bounded in
-bytes) serves the searchers of one cell and trial, which share the instance seed.
-
-A cached table is never trusted blindly: on load its costs must match the SHA-256 in its
-``.json`` and the key it was written under, and a few configurations (the minimum among them)
-are evaluated directly and must agree as when the table was built. A file that fails either is
-ignored and rebuilt (``stats["rejected"]``). A cache write that fails (a full disk, a read-only
-folder) costs only the cache: the trial uses the table it computed (``stats["write_failed"]``).
-
-Worker processes: a :class:`Tables` object pickles without its in-memory cache; each worker
-keeps one (see :mod:`harness.suite.executors`) and they share the disk cache.
+Design notes: docs/design-notes.md, `harness.engine.tables`.
 """
 
 from __future__ import annotations

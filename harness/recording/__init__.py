@@ -5,27 +5,7 @@ and where the files go; it is small and picklable, so the suite runner sends it 
 and Dask workers, and each worker asks it for a :class:`TrialRecorder` per trial. A trial that is
 not recorded gets ``None`` and pays nothing: the trial loop skips every listener call.
 
-The modules, one seam each:
-
-- ``policy``: which trials, which files, which live viewer (``RecordingPolicy``).
-- ``viewers``: the viewer processes, native or web, bound to 127.0.0.1 unless told otherwise.
-- ``scene``: the plugins' ``scene()`` (``harness.scene``) as Rerun archetypes, and
-  :func:`open_stream`, where every recording starts.
-- ``style``: colours, the cost scale, the control-space projections.
-- ``columns``: per-cycle rows buffered and sent as columns.
-- ``blueprint``: the layout, one application id per kind of layout.
-- ``recorder``: :class:`TrialRecorder`, the trial listener that puts them together.
-- ``reading``: reading recordings back (``hillbench recordings``, ``hillbench view``).
-
-Another recorder (a closed-loop drive, say) builds on :func:`open_stream`,
-:func:`plugin_scene` and :func:`log_scene` and puts its own timelines next to ``cycle``.
-
-What a trial recording holds (timeline ``cycle``; the user guide is ``docs/recordings.md``):
-``world/**`` the plugins' scenes, the predicted path of every candidate coloured by cost and the
-best path so far, or a heuristic's landscape; ``control/**`` the control space (up to 3
-dimensions as points, above 3 in parallel coordinates); ``cost/**`` the candidate cost, the
-best so far, one line per target and a marker where each was reached; ``events`` the search
-events and a summary; properties ``hillbench`` and ``result``.
+Design notes: docs/design-notes.md, `harness.recording`.
 """
 
 from harness.recording.policy import (

@@ -1,13 +1,7 @@
 """What every recorder shares: where it writes, and that a recording problem never fails
 the trial or drive it records, yet is never silent either.
 
-The first problem is warned about, kept in ``error``, and recording stops. Closing is bounded
-(a full or stalled disk cannot hang a worker: the last flush waits at most
-:data:`FLUSH_TIMEOUT_S`),
-and the file is checked once closed (a file sink that fails as it ends logs the failure but
-does not raise: the file then has no footer). A recorder that ends with an error notes it on
-the result it recorded (:func:`note_failure`), which the driver counts (``RecordingPolicy``).
-A recorder that is dropped without ending (its trial raised) still closes its stream.
+Design notes: docs/design-notes.md, `harness.recording.guard`.
 """
 
 from __future__ import annotations

@@ -1,17 +1,6 @@
 """Viewer processes: the native Rerun viewer, or the web viewer with its gRPC server.
 
-Both are the ``rerun`` binary of this environment (the one the ``rerun`` script of
-rerun-sdk wraps, started directly so the process hillbench names is the whole viewer: ``kill
-PID`` stops it), in a session of its own, listening on ``--bind`` (127.0.0.1 unless the user
-passes another address), so nothing listens beyond this machine by default. The web viewer
-(``rerun --serve-web``) serves the viewer's HTML and Wasm on one port and a gRPC proxy on
-another; the browser page connects to the proxy, and hillbench's workers stream to it. The
-proxy buffers what it receives (up to 1 GiB), so a page opened late still sees everything.
-
-Before anything starts, the address and ports are checked here (an IP address of this machine,
-ports free): a port another program holds is an error, never a URL that opens that program's
-server. A viewer that does not come up is stopped, with every process of its session, and its
-error is quoted from its log, which is written to a private folder (``mkdtemp``).
+Design notes: docs/design-notes.md, `harness.recording.viewers`.
 """
 
 from __future__ import annotations

@@ -1,17 +1,6 @@
 """Fingerprints of the code behind a number: what a stored result and a cached table are keyed by.
 
-DESIGN.md (Identity): a result is keyed by the code of the plugins involved. A plugin installed
-from a distribution (a wheel, not editable) is fingerprinted by its distribution's name and
-version. A plugin whose source can change in place (an editable install, a ``--plugin`` module, a
-module on ``HILLBENCH_PLUGINS``, a source checkout) is fingerprinted by a hash of its source:
-the module that registered it, the module its factory is defined in, and every module those
-import, transitively, from the same source tree (not the harness, not the standard library, not
-site-packages). The harness is fingerprinted the same way: its version when installed from a
-wheel, else a hash of :func:`result_modules`, the harness code that computes a result.
-
-Only the plugins a trial uses count, so installing an unrelated plugin changes no identity. A
-fingerprint depends on file contents only (no paths, times or process state): every process
-and every executor computes the same one from the same files.
+Design notes: docs/design-notes.md, `harness.registry.fingerprints`.
 """
 
 from __future__ import annotations

@@ -5,21 +5,7 @@
 ``figures/``). It reads each suite's latest run, so an edited scenario's old trials do not mix
 into its tables.
 
-The document is a list of sections (:data:`SECTIONS`), each a function of the shared
-:class:`ReportContext` that appends blocks to the document; a new kind of result adds its own
-section function (``build_report(..., sections=[*SECTIONS, my_section])``) without touching the
-others. In order:
-
-- an introduction: where the numbers come from and how to read them;
-- per suite, a headline (what was compared, the main result with its interval), then per
-  scenario what it is (landscape or world, f, ndim, ndiv, budget, targets, K), the paper's claim
-  beside the measured speed-ups where the scenario is one of its systematic sweeps, the table of
-  statistics (``harness/report/text.py`` texts: the same digits as the terminal) and its figures
-  (``harness/report/figures.py``);
-- best cost against cycles for ``stop = "budget"`` cells (the paper's Fig. 7 and 8);
-- the paper's real-world numbers (its section 4) beside the measured ones, for robot cells
-  matching them (world preset wide/thin, ndim 4, ndiv 3 or 5), every rrhc variant its own row;
-- notes (definitions, the 0.05 benchmark on dyadic grids, unknown K), failed trials, figures.
+Design notes: docs/design-notes.md, `harness.report.document`.
 """
 
 from __future__ import annotations

@@ -1,20 +1,6 @@
 """The report's closed-loop section: what a user of MPC chooses from.
 
-A formatter over :func:`harness.report.stats.drive_stats` (the numbers) in the texts of
-:mod:`harness.report.text` (the digits ``hillbench run`` prints too). For each corridor (the world's
-``preset``, else its label) and control resolution, one curve per searcher against cycles per
-step:
-
-- **success rate** (drives that reached the end) with its Wilson 95% interval
-  (:func:`harness.report.stats.wilson_ci`);
-- **mean progress**: where the drive stopped along the centreline, as a fraction of the finish
-  distance (1 = reached), and in metres;
-- the **per-step regret** distribution (best cost found - the step's exact optimum): median
-  and interquartile band in the figure, median and 90th percentile in the table, over every
-  step of every drive, and the fraction of steps that found their optimum.
-
-Called by :func:`harness.report.document.build_report` with the drives of the store (trials whose
-``result.drive`` is set) and its document and figure helpers.
+Design notes: docs/design-notes.md, `harness.report.drives`.
 """
 
 from __future__ import annotations

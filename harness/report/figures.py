@@ -1,18 +1,6 @@
 """The report's figures (matplotlib, Agg): the paper's Fig. 3-5 and 7-8 analogues and ECDFs.
 
-Every figure is saved as PNG and SVG under the report's ``figures/``. Conventions:
-
-- sweep figures (``fig3-*``, ``fig4-*``, ``fig5-*``): mean cycles / n_config against the swept
-  value, one panel per target (targets that coincide in every cell share one), one line per
-  searcher. A filled circle with its bootstrap 95% CI is a measured mean (a diamond when the
-  run lengths were computed: exact); the line joins measured means only. A cell with runs
-  censored at the budget is no point of the curve: its ERT with its interval (an open square)
-  when some run succeeded, else an upward arrow from the budget (the mean is at least there).
-  Searchers are offset sideways so no marker hides another.
-- ECDFs (``ecdf-*``): per cell and target, the fraction of *trials* that reached the target
-  within x cycles / n_config; the budget is a vertical line, and a searcher that never
-  reached it stays in the legend (``0/20 reached``).
-- anytime curves (``fig7-*``, ``fig8-*``, ``anytime-*``): best-so-far cost against cycles.
+Design notes: docs/design-notes.md, `harness.report.figures`.
 """
 
 from __future__ import annotations

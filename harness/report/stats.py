@@ -1,38 +1,6 @@
 """Statistics of stored trials: the paper's metric and the censoring-aware companions it lacks.
 
-Per cell, searcher and target (a :class:`TargetStats`):
-
-- ``mean`` / ``median`` cycles to the target. A run that never reached it is *censored* at its
-  budget. The mean counts it at the budget, so with any censored run it is only a lower bound
-  (``censored``): no interval is given around it. The median counts it as +inf, so it is a
-  number only while the middle run succeeded.
-- ``normalised``: mean cycles / n_config, the paper's plotted metric (Eq. 2), exact in ``log10``
-  for spaces too large for a float.
-- ``success_rate`` with its Wilson score interval (``success_ci``).
-- ``ert``: expected running time, sum over runs of min(RT, budget) divided by the number of
-  successes (Hansen et al., COCO): the cycles spent per success, failed runs included. It is
-  an estimate, not a bound, censored or not; ``ert_ci`` is its bootstrap percentile interval
-  (resampled runs; the upper end is +inf when a resample holds no success).
-- ``mean_ci``: a bootstrap 95% interval for the mean (BCa), only when no run is censored.
-- ``K``: how many configurations meet the target (ties); empty when unknown.
-
-Intervals are computed on first use and seeded from the group's names, so the same data always
-give the same interval.
-
-Between searchers (:func:`speedups`): ``other / reference`` of the mean cycles with a paired
-bootstrap interval when neither side is censored; of the ERTs (paired percentile bootstrap)
-when one is. Trials of one cell and index share the world and heuristic instance, so they are
-resampled together.
-
-Targets that coincide (:func:`collapse_coincident`): two targets of a cell with the same K and
-the same first hit in every trial of every searcher are one result, shown once.
-
-Closed-loop drives (:func:`drive_stats`, a :class:`DriveStats` per cell and searcher): drives
-that reached the end with the Wilson interval, mean progress, and the per-step regret
-distribution over every step of every drive.
-
-Curves: runtime ECDFs (the fraction of trials that reached a target by x cycles) and anytime
-curves (mean, median and quartiles of the best-so-far cost against cycles) from the traces.
+Design notes: docs/design-notes.md, `harness.report.stats`.
 """
 
 from __future__ import annotations

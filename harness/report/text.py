@@ -6,13 +6,7 @@ terminal and the report print the same digits for the same statistic. The number
 come from ``harness/report/stats.py``; the labels (searcher, cell, corridor, resolution) from
 ``harness/store/database.py``.
 
-Conventions, the same everywhere:
-
-- numbers carry four significant digits: ``83.33``, ``8930``, ``1.887e6``, ``2.5e-4``; an exact
-  count (n_config, a budget) is rounded the same way from the integer, so any size prints;
-- a figure from censored runs is a lower bound, marked ``≥``, with the budget beside it; no
-  interval is put around it;
-- ``∞`` is an ERT with no success; ``unknown`` a K that was not counted.
+Design notes: docs/design-notes.md, `harness.report.text`.
 """
 
 from __future__ import annotations

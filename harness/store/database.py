@@ -4,12 +4,7 @@ Why SQLite: it is embedded (no server to start), survives a killed process (a co
 disk or it is not), and anyone can query it with ``sqlite3`` or pandas. The schema is
 documented in ``docs/results.md``; :data:`SCHEMA_VERSION` changes whenever it does.
 
-A trial's key is its identity (:meth:`harness.specs.TrialSpec.identity`): a hash of the
-resolved cell configuration, the searcher and its options, the plugin versions, the trial
-index and the suite seed. Rerunning a suite asks :meth:`ResultsStore.finished` which keys are
-already there and runs only the rest, so an interrupted run resumes and an edited scenario
-gets new keys instead of the old numbers. A failed trial (a plugin raised) is stored with
-``status = 'failed'`` and is run again on the next run.
+Design notes: docs/design-notes.md, `harness.store.database`.
 """
 
 from __future__ import annotations

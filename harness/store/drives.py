@@ -1,19 +1,7 @@
 """The results store's closed-loop tables: one ``drives`` row per drive (a drive is a trial,
 keyed by the trial's identity) and one ``drive_steps`` row per control step.
 
-Called by :class:`harness.store.database.ResultsStore` inside its own transactions, so a drive and
-its steps are committed together with the trial row or not at all. The tables are created
-with ``IF NOT EXISTS`` on every open for writing: a store of schema version 1 gains them if
-it has none (written before closed loops) or keeps its own (the first closed-loop code wrote
-them under version 1), and is marked version 2 (``store.database``); read-only, it is read as
-it is, with its drives if it has them. Columns are documented in ``docs/results.md``.
-
-Drives on a plant (``closed_loop.plant``) add a ``drive_plants`` row (the plant, the mean and
-largest plan/plant drift) and one ``drive_plant_steps`` row per step (where the planning
-model put the executed segments' end, and the plant's distance from it). They are tables of
-their own, not new columns, so a store written before plants opens unchanged (the tables
-are created on the next open for writing; read-only, a store without them has no plant
-drives) and older code reading a newer store sees the drives it knows.
+Design notes: docs/design-notes.md, `harness.store.drives`.
 """
 
 from __future__ import annotations

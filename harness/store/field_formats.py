@@ -1,32 +1,7 @@
 """The field's data formats, written from the results store: COCO's (cocopp) and IOHprofiler's
 (IOHanalyzer, iohinspector).
 
-Both describe runs of an *algorithm* on a *problem* (function, dimension, instance) as the
-best-so-far value against evaluations, recorded at every improvement. hillbench's stored trial
-maps onto that as follows:
-
-- algorithm: the searcher and its options (``rrhc[memory=True]``). When one suite holds two
-  cells that would meet as the same (algorithm, function, dimension), for instance a sweep of
-  ``space.ndiv``, every algorithm name of that suite gets the cell's other settings appended
-  (``rrhc bbob-2d space.ndiv=4``), so no two cells share a file.
-- function: the heuristic instance's ``function`` when it declares ``suite = "bbob"`` (the bbob
-  heuristic does, see :func:`problem_of`); any other cell is numbered after the largest BBOB id
-  of its suite, in first-seen order, and named after its scenario and cell.
-  (or after the instance's ``name``, as the ioh heuristic declares it).
-- dimension: ``space.ndim``; instance: the heuristic's ``coco_instance`` (or ``ioh_instance``),
-  else trial index + 1.
-- evaluations: search cycles, one per configuration the searcher proposed (repeats included).
-- the value written is ``cost - F_opt``: F_opt is the instance's continuous optimum ``f_opt``
-  when the heuristic declares one (BBOB), else the trial's ``"global"`` target value (the grid's
-  minimum), else 0.
-- one line per improvement of the stored best-so-far ``trace`` (every trial keeps it), and a last
-  line at the trial's final cycle count, so both readers see the evaluations it spent.
-
-What the formats cannot hold (docs/results.md names them): K, hillbench's own targets and
-tolerance, the grid (``ndiv``, ``low``/``high``), the configurations themselves (the trace keeps
-no ``x``: COCO's x columns are written as ``nan``, IOHprofiler's best ``x`` is empty), distinct
-counts, wall times, searcher events; failed trials, closed-loop drives and trials with an exact
-run length (their trace is known only below the loosest target) are left out, with a note.
+Design notes: docs/design-notes.md, `harness.store.field_formats`.
 """
 
 from __future__ import annotations

@@ -1,44 +1,6 @@
 """What a suite will cost before it runs, and how much of it is left while it runs.
 
-**Calibration** (:func:`calibrate`): a short pilot of every searcher in every cell (a
-*group*), run here, within one time budget for the whole calibration (``CALIBRATION_S``:
-``validate`` answers in about ten seconds whatever the file). Pass 1 gives every group a short
-pilot (``FIRST_CYCLES`` cycles; a closed-loop drive ``FIRST_STEPS`` control steps); pass 2
-shares what is left of the budget among the groups still cut short, for a longer pilot at the
-rate pass 1 saw. Two pilots of one trial give its fixed cost and its cost per cycle (or per
-control step), so the estimate stays right whether a searcher simulates its cycles or knows its
-run length in closed form (a computed run costs the same at any budget: the fit sees that).
-
-- A pilot that ends under its cap (targets reached, budget spent, drive ended) measured its
-  trial exactly.
-- A pilot cut short is extrapolated: an open-loop trial to random search's expected cycles,
-  ``n_config / K`` for its hardest target (its budget when K is unknown or it runs to its
-  budget), high for a searcher better than random search; a drive to the steps its pace along
-  the corridor needs to reach the end (at most ``max_steps``). The line says how much of the
-  estimate is extrapolated.
-- Groups the budget did not reach borrow the estimate of a like group (the same searcher in
-  the same scenario, else the scenario's mean); the line says how many.
-- The first pilot of each scenario is preceded by the same pilot on the group's next trial
-  (its own world and table): what that costs more than the pilot is the worker's one-off
-  warm-up (compiled code loading), a fixed cost of each worker, not of each trial.
-
-Pilots are timed in CPU seconds, so the estimate is what the work costs on workers that each
-have a core, however busy the machine is while it calibrates; :func:`load_note` says how busy
-it is. The pilots are real trials (the same specs, seeds and tables), so a cell's tables
-computed for them are reused by the run through the disk cache.
-
-**The estimate cache.** Every group's estimate is written as soon as it is known, keyed by the
-pilot trial's identity (its cell, searcher, options, seed and the plugins' code: edit one and it
-is piloted again), under ``hillbench-cache/estimates/``. A run that resumes, or one killed during
-its calibration, pilots only what is not cached, so a run killed every few seconds still
-reaches its trials.
-
-**Remaining work** (:class:`WorkModel`): the run's progress asks it for the seconds left.
-Every pending trial is worth its group's estimate, replaced by the mean wall time of the
-group's trials finished so far as soon as there is one; groups not yet measured are scaled by
-how the measured ones compared with their estimates (load, a pessimistic extrapolation); the
-seconds left are divided by the parallelism actually seen (the wall time of finished trials per
-second of the run), not by the number of workers.
+Design notes: docs/design-notes.md, `harness.suite.estimate`.
 """
 
 from __future__ import annotations

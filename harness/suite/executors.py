@@ -4,14 +4,7 @@ Every executor runs the same function, :func:`run_task`, on the same :class:`Tas
 and every trial takes its seeds from its :class:`~harness.specs.TrialSpec`, never from the
 order or the place it runs in: so the three executors give the same numbers.
 
-Trials are grouped into tasks (:func:`make_tasks`) so that the cost of shipping a task to a
-worker stays small beside the work in it. The trials of one cell and trial index (all its
-searchers) share one world instance, so they go into the same task: the worker's
-precomputed cost table for that instance is then reused instead of rebuilt per searcher.
-
-Each worker process loads the plugin registry once (the ``--plugin`` modules and
-``HILLBENCH_PLUGINS``, passed explicitly so a remote Dask worker sees the same list) and keeps
-it, with its table cache, for every task it runs.
+Design notes: docs/design-notes.md, `harness.suite.executors`.
 """
 
 from __future__ import annotations

@@ -1,21 +1,6 @@
 """A local process pool in which a plugin that crashes, hangs or exits fails only its own trial.
 
-:class:`concurrent.futures.ProcessPoolExecutor` breaks as a whole when one worker dies (a
-segfault, ``os._exit``, the OOM killer): every pending task fails with ``BrokenProcessPool``
-and nothing says which trial did it. This pool keeps one pipe per worker and hears from the
-worker before each trial starts, so the driver always knows which trial a worker is running:
-
-* a worker that dies fails the trial it was running, stored with the reason (the signal or
-  the exit status); the trials of its task it had not started go back to the queue, and a
-  fresh worker takes the dead one's place;
-* a trial that runs past its timeout (``trial_timeout`` of its scenario, or ``--trial-timeout``)
-  has its worker killed, is failed with "timed out after N s", and the worker is replaced;
-* a worker ends within about a second of the driver's death (even ``kill -9``): it watches a
-  pipe only the driver holds open;
-* :func:`request_stop` (the SIGTERM handler) makes :meth:`WorkerPool.run` return at once.
-
-Workers fork from a fork server that imported the harness once (the driver may run threads,
-which a plain fork would copy in an unsafe state).
+Design notes: docs/design-notes.md, `harness.suite.pool`.
 """
 
 from __future__ import annotations

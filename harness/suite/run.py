@@ -1,20 +1,6 @@
 """A suite, and running it: every trial of every cell, on an executor, into the results store.
 
-:func:`run_suites` is the one way a suite runs, from the command line (``hillbench run`` is a
-thin layer over it) or from Python::
-
-    from harness import load_registry
-    from harness.scenario import load_suite
-    from harness.suite.run import run_suite
-
-    registry = load_registry()
-    suite = load_suite("scenarios/quick.toml", registry)
-    done = run_suite(suite, registry, "hillbench-results/results.sqlite", executor="serial")
-    done.results                  # one TrialResult per trial, in suite order
-
-Trials already stored are resumed, failed ones retried; exact cost tables are built and
-cached as the scenario asks (so a ``"global"`` target works); every trial's result is
-committed as it arrives.
+Design notes: docs/design-notes.md, `harness.suite.run`.
 """
 
 from __future__ import annotations
