@@ -5,21 +5,7 @@
 ``figures/``). It reads each suite's latest run, so an edited scenario's old trials do not mix
 into its tables.
 
-The document is a list of sections (:data:`SECTIONS`), each a function of the shared
-:class:`ReportContext` that appends blocks to the document; a new kind of result adds its own
-section function (``build_report(..., sections=[*SECTIONS, my_section])``) without touching the
-others. In order:
-
-- an introduction: where the numbers come from and how to read them;
-- per suite, a headline (what was compared, the main result with its interval), then per
-  scenario what it is (landscape or world, f, ndim, ndiv, budget, targets, K), the paper's claim
-  beside the measured speed-ups where the scenario is one of its systematic sweeps, the table of
-  statistics (``harness/report/text.py`` texts: the same digits as the terminal) and its figures
-  (``harness/report/figures.py``);
-- best cost against cycles for ``stop = "budget"`` cells (the paper's Fig. 7 and 8);
-- the paper's real-world numbers (its section 4) beside the measured ones, for robot cells
-  matching them (world preset wide/thin, ndim 4, ndiv 3 or 5), every rrhc variant its own row;
-- notes (definitions, the 0.05 benchmark on dyadic grids, unknown K), failed trials, figures.
+Design notes: docs/design-notes.md, `harness.report.document`.
 """
 
 from __future__ import annotations
@@ -677,35 +663,7 @@ def _scenario_section(
     swept = list(dict.fromkeys(k for r in rows for k in r.cell))
     placed: list[tuple[Path, str]] = []
     for key in swept:
-        if key not in SWEEP_FIGURES or len({r.cell.get(key) for r in rows}) < 2:
-            continue
-        others = [k for k in swept if k != key]
-        combos: dict[str, list[TargetStats]] = defaultdict(list)
-        for r in rows:
-            combos[",".join(f"{k}={r.cell.get(k)}" for k in others)].append(r)
-        drawn = _spread(list(combos), SWEEP_FIGURES_EACH)
-        if len(drawn) < len(combos):
-            _fig_id, short = SWEEP_FIGURES[key]
-            doc.p(
-                f"The {short} sweep is drawn for {len(drawn)} of the {len(combos)} settings "
-                f"held fixed ({'; '.join(drawn)}), spread over their range; the table below "
-                f"has every cell."
-            )
-        for label in drawn:
-            crow = combos[label]
-            fixed = _fixed_text(crow[0].config, key) + (f", {label}" if label else "")
-            png = sweep_figure(ctx.figs, suite, scenario, key, label, crow, fixed)
-            if png is not None:
-                fig_id, short = SWEEP_FIGURES[key]
-                placed.append(
-                    (
-                        png,
-                        f"{fig_id.replace('fig', 'Fig. ')} analogue: mean cycles / n_config "
-                        f"against {short} ({scenario}{', ' + label if label else ''})",
-                    )
-                )
-        if _is_bowl(rows) and key in PAPER_CLAIMS:
-            _claims(ctx, doc, key, rows)
+        _sweep_section(ctx, doc, suite, scenario, rows, key, swept, placed)
     png = ecdf_figure(ctx.figs, suite, scenario, rows)
     if png is not None:
         n_cells = len({r.cell_label for r in rows})
@@ -734,6 +692,49 @@ def _scenario_section(
         )
     for png, caption in placed:
         doc.img(png, caption)
+
+
+def _sweep_section(
+    ctx: ReportContext,
+    doc: Doc,
+    suite: str,
+    scenario: str,
+    rows: list[TargetStats],
+    key: str,
+    swept: list[str],
+    placed: list[tuple[Path, str]],
+) -> None:
+    """The figures of a scenario's sweep of ``key`` (added to ``placed``, drawn after its
+    table), with the paper's claims about it on the bowl."""
+    if key not in SWEEP_FIGURES or len({r.cell.get(key) for r in rows}) < 2:
+        return
+    others = [k for k in swept if k != key]
+    combos: dict[str, list[TargetStats]] = defaultdict(list)
+    for r in rows:
+        combos[",".join(f"{k}={r.cell.get(k)}" for k in others)].append(r)
+    drawn = _spread(list(combos), SWEEP_FIGURES_EACH)
+    if len(drawn) < len(combos):
+        _fig_id, short = SWEEP_FIGURES[key]
+        doc.p(
+            f"The {short} sweep is drawn for {len(drawn)} of the {len(combos)} settings "
+            f"held fixed ({'; '.join(drawn)}), spread over their range; the table below "
+            f"has every cell."
+        )
+    for label in drawn:
+        crow = combos[label]
+        fixed = _fixed_text(crow[0].config, key) + (f", {label}" if label else "")
+        png = sweep_figure(ctx.figs, suite, scenario, key, label, crow, fixed)
+        if png is not None:
+            fig_id, short = SWEEP_FIGURES[key]
+            placed.append(
+                (
+                    png,
+                    f"{fig_id.replace('fig', 'Fig. ')} analogue: mean cycles / n_config "
+                    f"against {short} ({scenario}{', ' + label if label else ''})",
+                )
+            )
+    if _is_bowl(rows) and key in PAPER_CLAIMS:
+        _claims(ctx, doc, key, rows)
 
 
 def _spread(items: list[str], most: int) -> list[str]:

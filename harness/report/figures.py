@@ -1,18 +1,6 @@
 """The report's figures (matplotlib, Agg): the paper's Fig. 3-5 and 7-8 analogues and ECDFs.
 
-Every figure is saved as PNG and SVG under the report's ``figures/``. Conventions:
-
-- sweep figures (``fig3-*``, ``fig4-*``, ``fig5-*``): mean cycles / n_config against the swept
-  value, one panel per target (targets that coincide in every cell share one), one line per
-  searcher. A filled circle with its bootstrap 95% CI is a measured mean (a diamond when the
-  run lengths were computed: exact); the line joins measured means only. A cell with runs
-  censored at the budget is no point of the curve: its ERT with its interval (an open square)
-  when some run succeeded, else an upward arrow from the budget (the mean is at least there).
-  Searchers are offset sideways so no marker hides another.
-- ECDFs (``ecdf-*``): per cell and target, the fraction of *trials* that reached the target
-  within x cycles / n_config; the budget is a vertical line, and a searcher that never
-  reached it stays in the legend (``0/20 reached``).
-- anytime curves (``fig7-*``, ``fig8-*``, ``anytime-*``): best-so-far cost against cycles.
+Design notes: docs/design-notes.md, `harness.report.figures`.
 """
 
 from __future__ import annotations
@@ -301,36 +289,41 @@ def ecdf_figure(figs: Figures, suite: str, scenario: str, rows: list[TargetStats
     for ax in axes.flat[len(boxes) :]:
         ax.set_visible(False)
     for ax, (cell, group, brows) in zip(axes.flat, boxes, strict=False):
-        normalise = all(r.n_config < FLOAT_SAFE for r in brows)
-        budget_x = max(per_config(r.budget, r.n_config) if normalise else r.budget for r in brows)
-        lo_x = budget_x
-        for s in searchers:
-            mine = [b for b in brows if b.searcher == s and b.trials]
-            if not mine:
-                continue
-            e = runtime_ecdf(mine, normalise=normalise)
-            c = figs.colour(s)
-            reached, trials = sum(b.successes for b in mine), sum(b.trials for b in mine)
-            label = f"{s}: {reached}/{trials} reached"
-            if len(e.x):
-                x = np.concatenate(([e.x[0]], e.x, [budget_x]))
-                y = np.concatenate(([0.0], e.y, [e.y[-1]]))
-                ax.step(x, y, where="post", color=c, label=label)
-                lo_x = min(lo_x, float(e.x[0]))
-            else:
-                ax.plot([], [], color=c, label=label)
-        ax.axvline(budget_x, color="0.45", ls="--", lw=1, label="budget")
-        ax.set_xscale("log")
-        ax.set_xlim(lo_x / 2, budget_x * 1.6)
-        figs.plain_log_ticks(ax, "x")
-        ax.set_ylim(-0.02, 1.02)
-        ax.set_xlabel("cycles / n_config" if normalise else "cycles")
-        ax.set_ylabel("fraction of trials")
-        ax.set_title(f"{cell}, target {' = '.join(group)}", fontsize=9)
-        ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=7, loc="best")
+        _ecdf_panel(figs, ax, cell, group, brows, searchers)
     fig.suptitle(f"{scenario}: trials that reached the target within x cycles", fontsize=10)
     return figs.save(fig, slug("ecdf", suite, scenario))
+
+
+def _ecdf_panel(figs: Figures, ax, cell: str, group, brows: list[TargetStats], searchers) -> None:
+    """One ECDF panel: a step line per searcher, the budget dashed."""
+    normalise = all(r.n_config < FLOAT_SAFE for r in brows)
+    budget_x = max(per_config(r.budget, r.n_config) if normalise else r.budget for r in brows)
+    lo_x = budget_x
+    for s in searchers:
+        mine = [b for b in brows if b.searcher == s and b.trials]
+        if not mine:
+            continue
+        e = runtime_ecdf(mine, normalise=normalise)
+        c = figs.colour(s)
+        reached, trials = sum(b.successes for b in mine), sum(b.trials for b in mine)
+        label = f"{s}: {reached}/{trials} reached"
+        if len(e.x):
+            x = np.concatenate(([e.x[0]], e.x, [budget_x]))
+            y = np.concatenate(([0.0], e.y, [e.y[-1]]))
+            ax.step(x, y, where="post", color=c, label=label)
+            lo_x = min(lo_x, float(e.x[0]))
+        else:
+            ax.plot([], [], color=c, label=label)
+    ax.axvline(budget_x, color="0.45", ls="--", lw=1, label="budget")
+    ax.set_xscale("log")
+    ax.set_xlim(lo_x / 2, budget_x * 1.6)
+    figs.plain_log_ticks(ax, "x")
+    ax.set_ylim(-0.02, 1.02)
+    ax.set_xlabel("cycles / n_config" if normalise else "cycles")
+    ax.set_ylabel("fraction of trials")
+    ax.set_title(f"{cell}, target {' = '.join(group)}", fontsize=9)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=7, loc="best")
 
 
 def anytime_figure(

@@ -1,44 +1,6 @@
 """What a suite will cost before it runs, and how much of it is left while it runs.
 
-**Calibration** (:func:`calibrate`): a short pilot of every searcher in every cell (a
-*group*), run here, within one time budget for the whole calibration (``CALIBRATION_S``:
-``validate`` answers in about ten seconds whatever the file). Pass 1 gives every group a short
-pilot (``FIRST_CYCLES`` cycles; a closed-loop drive ``FIRST_STEPS`` control steps); pass 2
-shares what is left of the budget among the groups still cut short, for a longer pilot at the
-rate pass 1 saw. Two pilots of one trial give its fixed cost and its cost per cycle (or per
-control step), so the estimate stays right whether a searcher simulates its cycles or knows its
-run length in closed form (a computed run costs the same at any budget: the fit sees that).
-
-- A pilot that ends under its cap (targets reached, budget spent, drive ended) measured its
-  trial exactly.
-- A pilot cut short is extrapolated: an open-loop trial to random search's expected cycles,
-  ``n_config / K`` for its hardest target (its budget when K is unknown or it runs to its
-  budget), high for a searcher better than random search; a drive to the steps its pace along
-  the corridor needs to reach the end (at most ``max_steps``). The line says how much of the
-  estimate is extrapolated.
-- Groups the budget did not reach borrow the estimate of a like group (the same searcher in
-  the same scenario, else the scenario's mean); the line says how many.
-- The first pilot of each scenario is preceded by the same pilot on the group's next trial
-  (its own world and table): what that costs more than the pilot is the worker's one-off
-  warm-up (compiled code loading), a fixed cost of each worker, not of each trial.
-
-Pilots are timed in CPU seconds, so the estimate is what the work costs on workers that each
-have a core, however busy the machine is while it calibrates; :func:`load_note` says how busy
-it is. The pilots are real trials (the same specs, seeds and tables), so a cell's tables
-computed for them are reused by the run through the disk cache.
-
-**The estimate cache.** Every group's estimate is written as soon as it is known, keyed by the
-pilot trial's identity (its cell, searcher, options, seed and the plugins' code: edit one and it
-is piloted again), under ``hillbench-cache/estimates/``. A run that resumes, or one killed during
-its calibration, pilots only what is not cached, so a run killed every few seconds still
-reaches its trials.
-
-**Remaining work** (:class:`WorkModel`): the run's progress asks it for the seconds left.
-Every pending trial is worth its group's estimate, replaced by the mean wall time of the
-group's trials finished so far as soon as there is one; groups not yet measured are scaled by
-how the measured ones compared with their estimates (load, a pessimistic extrapolation); the
-seconds left are divided by the parallelism actually seen (the wall time of finished trials per
-second of the run), not by the number of workers.
+Design notes: docs/design-notes.md, `harness.suite.estimate`.
 """
 
 from __future__ import annotations
@@ -175,16 +137,7 @@ def calibrate(
     """Pilot every group of ``specs`` here within about ``budget_s`` wall seconds (see the
     module); ``cache`` keeps and serves group estimates; ``say`` is told what is being done."""
     t_start = time.perf_counter()
-    groups: dict[GroupKey, TrialSpec] = {}
-    second: dict[GroupKey, TrialSpec] = {}  # the group's next trial: a scenario's warm-up
-    sizes: dict[GroupKey, int] = defaultdict(int)
-    for spec in sorted(specs, key=lambda s: s.trial):
-        key = group_of(spec)
-        sizes[key] += 1
-        if key not in groups:
-            groups[key] = spec  # the pilot is the group's lowest trial index
-        elif key not in second:
-            second[key] = spec
+    groups, second, sizes = _groups(specs)
     cal = Calibration()
     exact = {k for k, spec in groups.items() if _computed(spec, registry)}
     keys = {k: cache.key(s, registry) for k, s in groups.items()} if cache is not None else {}
@@ -209,9 +162,46 @@ def calibrate(
             3 * budget_s - (time.perf_counter() - wall0),
         )
 
-    short: dict[GroupKey, _Pilot] = {}  # groups whose pass-1 pilot was cut short
+    def put(k: GroupKey) -> None:
+        _put(cache, keys, k, cal)
+
     final: dict[GroupKey, _Pilot] = {}  # every group's last pilot
     warmed: set[str] = set()
+    short = _pass_one(todo, groups, second, exact, registry, tables, cal, final, warmed, left, put)
+    _pass_two(short, groups, sizes, registry, tables, cal, final, left, put)
+    for k, est in _own_pace(groups, final).items():
+        cal.groups[k] = est
+        put(k)
+    if cache is not None and warmups is None and warmed:
+        cache.put_fixed(warmup=cal.warmup_s)
+    for k in groups:
+        if k not in cal.groups:
+            cal.groups[k] = _borrow(k, cal.groups)
+            cal.borrowed += 1
+    cal.seconds = time.perf_counter() - t_start
+    return cal
+
+
+def _groups(specs: Iterable[TrialSpec]):
+    """The specs by group: each group's pilot (its lowest trial), its next trial (a scenario's
+    warm-up), and its number of trials."""
+    groups: dict[GroupKey, TrialSpec] = {}
+    second: dict[GroupKey, TrialSpec] = {}  # the group's next trial: a scenario's warm-up
+    sizes: dict[GroupKey, int] = defaultdict(int)
+    for spec in sorted(specs, key=lambda s: s.trial):
+        key = group_of(spec)
+        sizes[key] += 1
+        if key not in groups:
+            groups[key] = spec  # the pilot is the group's lowest trial index
+        elif key not in second:
+            second[key] = spec
+    return groups, second, sizes
+
+
+def _pass_one(todo, groups, second, exact, registry, tables, cal, final, warmed, left, put):
+    """One pilot per group, round robin while the budget lasts (a second, 4x longer, for one
+    cut short); returns the groups whose pilot was still cut short."""
+    short: dict[GroupKey, _Pilot] = {}  # groups whose pass-1 pilot was cut short
     for k in _round_robin(todo):
         if left() <= 0:
             break
@@ -237,12 +227,16 @@ def calibrate(
         cal.piloted += 1
         final[k] = p
         cal.groups[k] = p.estimate(spec)
-        _put(cache, keys, k, cal)  # at once, even if pass 2 refines it: a kill may come now
+        put(k)  # at once, even if pass 2 refines it: a kill may come now
         if not p.finished:
             short[k] = p
-    # pass 2: what is left of the budget, for the groups still cut short, each in proportion
-    # to what it weighs in the estimate (its trials times its pass-1 estimate): the pilots
-    # grow 4x at a time until they finish or their share is spent
+    return short
+
+
+def _pass_two(short, groups, sizes, registry, tables, cal, final, left, put) -> None:
+    """What is left of the budget, for the groups still cut short, each in proportion to what
+    it weighs in the estimate (its trials times its pass-1 estimate): the pilots grow 4x at a
+    time until they finish or their share is spent."""
     weight = {k: sizes[k] * max(p.estimate(groups[k]).seconds, 1e-9) for k, p in short.items()}
     total = sum(weight.values())
     for k in sorted(short, key=weight.__getitem__, reverse=True):
@@ -264,18 +258,7 @@ def calibrate(
             continue
         final[k] = p
         cal.groups[k] = p.estimate(spec)
-        _put(cache, keys, k, cal)
-    for k, est in _own_pace(groups, final).items():
-        cal.groups[k] = est
-        _put(cache, keys, k, cal)
-    if cache is not None and warmups is None and warmed:
-        cache.put_fixed(warmup=cal.warmup_s)
-    for k in groups:
-        if k not in cal.groups:
-            cal.groups[k] = _borrow(k, cal.groups)
-            cal.borrowed += 1
-    cal.seconds = time.perf_counter() - t_start
-    return cal
+        put(k)
 
 
 def from_cache(
