@@ -500,6 +500,31 @@ def _step_searcher(d: _Drive, warm: np.ndarray | None) -> Any:
     return searcher
 
 
+def _advance(d: _Drive, control) -> tuple[Any, np.ndarray, dict[str, Any] | None]:
+    """Execute ``control``'s first segments: the path driven, its points and, with a plant,
+    the drift (the plant drives; the planning model says where the plan would have ended)."""
+    segs = d.loop.execute_segments
+    advance = f"simulator {d.names[2]!r} advance()"
+    if d.plant is None:
+        path = plugin_call(advance, d.simulator.advance, control, segs, kind="simulator")
+        return path, _driven_path(d.names[2], path), None
+    planned = plugin_call(advance, d.simulator.advance, control, segs, kind="simulator")
+    path = plugin_call(
+        f"plant {d.loop.plant['name']!r} advance()",
+        d.plant.advance,
+        control,
+        segs,
+        kind="simulator",
+    )
+    plan_end = _driven_path(d.names[2], planned)[-1]
+    pts = _driven_path(d.loop.plant["name"], path)
+    drift = {
+        "plan_end": [float(v) for v in plan_end],
+        "drift": float(np.hypot(*(pts[-1] - plan_end))),
+    }
+    return path, pts, drift
+
+
 def _execute(
     d: _Drive,
     k: int,
@@ -514,28 +539,8 @@ def _execute(
     path driven and, with a plant, the drift: where the planning model put the end of the
     executed segments (``plan_end``) and how far the plant's end is from it (``drift``, m).
     Progress and clearance are taken up to the first wall contact, if any."""
-    space, simulator, segs = d.space, d.simulator, d.loop.execute_segments
-    control = space.values(res.best_row[None])[0]
-    advance = f"simulator {d.names[2]!r} advance()"
-    drift = None
-    if d.plant is None:
-        path = plugin_call(advance, simulator.advance, control, segs, kind="simulator")
-        pts = _driven_path(d.names[2], path)
-    else:
-        planned = plugin_call(advance, simulator.advance, control, segs, kind="simulator")
-        path = plugin_call(
-            f"plant {d.loop.plant['name']!r} advance()",
-            d.plant.advance,
-            control,
-            segs,
-            kind="simulator",
-        )
-        plan_end = _driven_path(d.names[2], planned)[-1]
-        pts = _driven_path(d.loop.plant["name"], path)
-        drift = {
-            "plan_end": [float(v) for v in plan_end],
-            "drift": float(np.hypot(*(pts[-1] - plan_end))),
-        }
+    control = d.space.values(res.best_row[None])[0]
+    path, pts, drift = _advance(d, control)
     world = d.spec.cell.world.name if d.spec.cell.world is not None else "world"
     clear = plugin_call(f"world {world!r} distance()", d.world.distance, pts, kind="world")
     clear = np.asarray(clear, dtype=np.float64)
