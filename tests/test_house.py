@@ -29,18 +29,10 @@ MAX_DOC_LINES = 10
 
 # Long functions in modules another piece of work owns while this rule landed; each names why.
 # Remove an entry when its function is split (the test fails on a stale entry).
-KNOWN_LONG = {
-    # the plugin-call guard is being moved into harness/registry/registry.py by another change
-    "harness/registry/registry.py::load_registry",
-}
+KNOWN_LONG: set[str] = set()  # 'path::Qualified.name' of a function allowed to be longer
 
 # Long module docstrings in modules another piece of work owns while this rule landed.
-KNOWN_LONG_DOCS = {
-    "harness/engine/drive.py",  # the closed loop, being moved inside the layers
-    "harness/engine/evaluation.py",  # the plugin-call guard is being moved
-    "harness/recording/drive.py",  # the drive recorder, being moved onto open_stream
-    "harness/registry/registry.py",  # the plugin-call guard is being moved
-}
+KNOWN_LONG_DOCS: set[str] = set()  # modules allowed a longer docstring
 
 # What a parser declaration calls: argparse's methods, and the commands' shared option helpers.
 ARGPARSE_METHODS = {

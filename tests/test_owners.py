@@ -112,7 +112,7 @@ def test_the_plugin_call_guard_is_spelled_once():
     # not a call, and the line an import failed at is importlib's
     assert [f.split(" ", 1)[1] for f in home] == [
         "(plugin_error) calls raised_at",
-        "(load_registry) raises a PluginError it caught",
+        "(_import_plugin) raises a PluginError it caught",
     ], found
     others = [f for f in found if f not in home]
     assert not others, "use harness.registry.registry.plugin_call:\n" + "\n".join(others)

@@ -1,43 +1,6 @@
 """Closed-loop (receding-horizon) MPC: the robot drives the whole corridor.
 
-A cell with ``closed_loop = { cycles_per_step = N, execute_segments = 1, max_steps = 200 }``
-runs *drives* instead of single control selections. A drive is one trial (one world
-instance, one searcher, one seed): at every control step the searcher gets a fresh budget
-of ``N`` cycles from the robot's current pose, the robot executes the first
-``execute_segments`` segments of the best plan found, and the next step starts from the pose
-reached. The drive ends when the robot passes the world's ``end`` (``stop = "end"``), touches
-a wall on the executed path (``"collision"``), runs out of steps (``"max_steps"``) or the
-searcher proposes nothing (``"exhausted"``).
-
-What the parts must offer (documented in harness/protocols.py and docs/plugins.md): the
-simulator ``start`` (the pose) and ``advance(control, segments)``; the world ``end``,
-``progress(points)`` and ``distance(points)``. The harness never reads inside a pose, so a
-third-party simulator that offers these two members drives unchanged.
-
-Per step the whole control space is tabulated at the current pose (when the cell's
-``evaluation`` and ``table_limit`` allow: path-clearance with diff-drive has a fast path,
-31 ms for the fine 1,185,921-configuration space), which gives the step's exact optimum,
-the regret (best found - optimum) and whether the step found the optimum within its budget;
-the searcher's costs are then looked up in that table (bit-identical to direct evaluation,
-checked on a sample every step). Every proposal is a cycle; a step always spends its whole
-budget (the searcher cannot know it has found the optimum). ``wall_s`` of a step is the
-search (ask, evaluate, tell), ``table_s`` the tabulation.
-
-Seeds: the world, heuristic and searcher streams are the trial's (:meth:`TrialSpec.rngs`);
-step ``k``'s searcher is a fresh instance seeded by the ``k``-th child of the trial's
-searcher seed sequence. Nothing depends on the executor or on order.
-
-Warm starts: a searcher with ``warm(plan)`` gets, before every step but the first, the
-previous step's best configuration shifted left by the executed segments, **the freed
-entries repeating the old last entry** (``[u1, u2, u3, u4]`` after one executed segment
-becomes ``[u2, u3, u4, u4]``: keep turning as planned rather than go straight).
-
-The drive's :class:`~harness.engine.trial.TrialResult`: ``cycles`` is the drive's total,
-``budget`` is ``cycles_per_step * max_steps``, target ``"end"`` is reached (at the drive's
-total cycles) when the robot passes the finish and censored otherwise, ``best_cost`` is the
-mean per-step regret (the mean best cost when no step could be tabulated), and ``drive``
-holds the per-drive metrics and every step (:func:`drive_record`; stored by
-harness/store/drives.py).
+Design notes: docs/design-notes.md, `harness.engine.drive`.
 """
 
 from __future__ import annotations

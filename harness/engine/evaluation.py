@@ -1,25 +1,6 @@
 """How a batch of configurations becomes costs: from a table, from separable terms, or directly.
 
-Three paths, chosen once per trial, every one counting the same cycles:
-
-* **table**: the cell's exact cost table (``harness.engine.tables``) is indexed by flat codes;
-* **separable**: a heuristic that declares ``separable_terms()`` (see ``harness.protocols``)
-  is a sum of per-dimension terms of the controls, so a batch costs a gather and an add per
-  dimension, added left to right exactly as the heuristic's own ``cost`` adds them: the costs
-  equal the elementwise formula to the bit, which targets and ``K`` depend on;
-* **direct**: the simulator predicts the rollouts and the heuristic scores them.
-
-The table and separable paths never call the simulator (the rollout is ``None``; a recorder
-simulates the paths it draws itself). One compiled pass over a batch (numba) checks its
-bounds, computes its flat codes and, on the table and separable paths, its costs: a round of
-a one-at-a-time searcher then costs one call instead of a dozen numpy calls, and a big batch
-one pass instead of several. The pass adds in the same order as the heuristic's ``cost``, in
-IEEE double arithmetic (no fast-math), so the numbers are the same to the bit.
-
-On the table and separable paths the costs are pure data the harness already holds: a
-:class:`CostOracle` hands them to a searcher that can compute its proposals ahead
-(``lookahead``, see ``harness.protocols.Searcher``); its compiled code costs a row with
-:func:`oracle_cost`, the same additions as the pass below.
+Design notes: docs/design-notes.md, `harness.engine.evaluation`.
 """
 
 from __future__ import annotations

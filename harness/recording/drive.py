@@ -1,21 +1,6 @@
 """Rerun recordings of closed-loop drives (the trial recorder's sibling, recorder.py).
 
-One ``.rrd`` per drive, at the path :class:`harness.recording.RecordingPolicy` gives the trial.
-Two timelines:
-
-- ``step`` (one tick per control step): ``drive/trajectory``, the driven path so far (it grows
-  step by step); ``drive/robot``, the pose the step starts from; ``drive/plan``, the step's best
-  plan (all its segments, the executed ones first); scalars ``step/best_cost``,
-  ``step/optimum``, ``step/regret`` and ``progress/centreline``; a line per step in ``events``.
-- ``cycle`` (search cycles counted over the whole drive, with ``step`` alongside): every
-  candidate's predicted path in ``world/candidates`` (coloured by cost, up to ``max_cycles``
-  cycles in all) and its cost in ``cost/candidate``. Scrub ``step`` to watch the drive; select
-  a step's cycles to drill into that one decision.
-
-Static: the world's ``scene()`` as trial recordings draw it (the corridor's walls, ground and
-centreline), framed by the same camera rule (``blueprint.frame_eye``), and the finish on the
-world's ``centreline`` when it has one. Properties ``hillbench`` (names, seed, identity) and
-``result`` (stop, reached, progress, steps, cycles, mean regret).
+Design notes: docs/design-notes.md, `harness.recording.drive`.
 """
 
 from __future__ import annotations

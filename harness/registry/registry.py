@@ -1,22 +1,12 @@
 """Plugin discovery and the registry of searchers, heuristics, simulators and worlds.
 
-Plugins are modules that implement the hooks in :mod:`harness.hookspecs`. They come
-from the ``hillbench`` entry-point group (the built-ins are listed there too), from
-module names given with ``--plugin MODULE``, and from the ``HILLBENCH_PLUGINS``
-environment variable (comma-separated module names). A ``--plugin`` name is found on
-``sys.path`` and, failing that, in the current folder; a path to a ``.py`` file imports that
-file (its folder is put on ``sys.path``, so it may import its siblings).
+Plugins are modules that implement the hooks in :mod:`harness.hookspecs`, from the
+``hillbench`` entry-point group (the built-ins too), ``--plugin MODULE`` and the
+``HILLBENCH_PLUGINS`` variable (comma-separated). A ``--plugin`` name is found on
+``sys.path``, else in the current folder; a ``.py`` path imports that file (its folder goes
+on ``sys.path``, so it may import its siblings).
 
-Every registration knows the module that registered it and its distribution, so that
-:meth:`Registry.fingerprint` can key results by the code that produced them (see
-:mod:`harness.registry.fingerprints`).
-
-A name ending in ``:*`` registers a *family*: ``register("nevergrad:*", factory)``
-makes every ``nevergrad:<member>`` a valid name. :meth:`Registry.get` resolves
-``nevergrad:NGOpt`` to that factory, and :func:`build` calls it with the keyword
-``member="NGOpt"``. A family factory that has a ``members()`` callable (returning the
-accepted member names) gets unknown members refused with a list of close and
-available ones.
+Design notes: docs/design-notes.md, `harness.registry.registry`.
 """
 
 from __future__ import annotations
@@ -277,43 +267,54 @@ def load_registry(extra_modules: Iterable[str] = (), entry_points: bool = True) 
         sources.extend(_entry_point_modules())
     for module in [*extra_modules, *_env_modules()]:
         sources.append((module, module, None))
-
     origins: dict[str, tuple[str, str | None, str | None]] = {}
     for plugin_name, given, distribution in sources:
-        dist = distribution.metadata["Name"] if distribution is not None else None
-        version = distribution.version if distribution is not None else None
-        where = f" (from {dist} {version})" if dist else ""
-        try:
-            module_name = _resolve_module(given)
-        except PluginError as err:
-            raise PluginError(f"cannot load plugin {plugin_name!r}: {err}") from None
-        if module_name in registry.modules:
-            continue  # the same module named twice (entry point and --plugin) loads once
-        try:
-            module = importlib.import_module(module_name)
-        except (Exception, SystemExit) as err:  # sys.exit() at import must not end hillbench
-            what = f"SystemExit({err.code!r})" if isinstance(err, SystemExit) else clip(str(err))
-            raise PluginError(
-                f"cannot load plugin {plugin_name!r} = {module_name!r}{where}: {what}"
-            ) from err
-        if given.endswith(".py") and Path(module.__file__ or "").resolve() != Path(given).resolve():
-            raise PluginError(
-                f"cannot load plugin {given!r}: a module {module_name!r} is already importable "
-                f"from {module.__file__}; rename the file"
-            )
-        registry.modules[module_name] = module
-        registry.dists[module_name] = distribution
-        try:
-            pm.register(module, name=module_name)
-            # a hook spelled wrong (register_searcher) would otherwise register nothing, silently
-            pm.check_pending()
-        except pluggy.PluginValidationError as err:
-            raise PluginError(
-                f"plugin {plugin_name!r} = {module_name!r}{where} has a bad hook: {err}; "
-                f"the hooks are {', '.join(_HOOKS.values())}, each taking (register)"
-            ) from err
-        origins[module_name] = (plugin_name, dist, version)
+        _import_plugin(pm, registry, origins, plugin_name, given, distribution)
+    _call_hooks(pm, registry, origins)
+    return registry
 
+
+def _import_plugin(pm, registry: Registry, origins: dict, plugin_name: str, given: str,
+                   distribution) -> None:  # fmt: skip
+    """Import one plugin module and register its hooks with ``pm`` (once per module); its
+    origin (plugin name, distribution, version) goes in ``origins``."""
+    dist = distribution.metadata["Name"] if distribution is not None else None
+    version = distribution.version if distribution is not None else None
+    where = f" (from {dist} {version})" if dist else ""
+    try:
+        module_name = _resolve_module(given)
+    except PluginError as err:
+        raise PluginError(f"cannot load plugin {plugin_name!r}: {err}") from None
+    if module_name in registry.modules:
+        return  # the same module named twice (entry point and --plugin) loads once
+    try:
+        module = importlib.import_module(module_name)
+    except (Exception, SystemExit) as err:  # sys.exit() at import must not end hillbench
+        what = f"SystemExit({err.code!r})" if isinstance(err, SystemExit) else clip(str(err))
+        raise PluginError(
+            f"cannot load plugin {plugin_name!r} = {module_name!r}{where}: {what}"
+        ) from err
+    if given.endswith(".py") and Path(module.__file__ or "").resolve() != Path(given).resolve():
+        raise PluginError(
+            f"cannot load plugin {given!r}: a module {module_name!r} is already importable "
+            f"from {module.__file__}; rename the file"
+        )
+    registry.modules[module_name] = module
+    registry.dists[module_name] = distribution
+    try:
+        pm.register(module, name=module_name)
+        # a hook spelled wrong (register_searcher) would otherwise register nothing, silently
+        pm.check_pending()
+    except pluggy.PluginValidationError as err:
+        raise PluginError(
+            f"plugin {plugin_name!r} = {module_name!r}{where} has a bad hook: {err}; "
+            f"the hooks are {', '.join(_HOOKS.values())}, each taking (register)"
+        ) from err
+    origins[module_name] = (plugin_name, dist, version)
+
+
+def _call_hooks(pm, registry: Registry, origins: dict) -> None:
+    """Call every registered module's hooks, kind by kind, adding what they register."""
     for kind in KINDS:
         hook = getattr(pm.hook, _HOOKS[kind])
         for impl in hook.get_hookimpls():
@@ -334,7 +335,6 @@ def load_registry(extra_modules: Iterable[str] = (), entry_points: bool = True) 
             plugin_call(
                 f"plugin {plugin_name!r}: {_HOOKS[kind]}", partial(impl.function, register=register)
             )
-    return registry
 
 
 def _resolve_module(given: str) -> str:
