@@ -11,7 +11,7 @@ import sys
 from pathlib import Path
 
 from harness.commands import add_db_option, nothing_stored
-from harness.errors import HillbenchError
+from harness.errors import OK, HillbenchError
 from harness.store.database import ResultsStore
 from harness.store.field_formats import FIELD_FORMATS, write_field_format
 from harness.store.records import FORMATS, record, write_records
@@ -78,7 +78,7 @@ def run(args) -> int:
     if out != "-":
         note = "" if args.all else _latest_note(args.db, len(trials))
         print(f"wrote {len(trials)} trials to {out} ({fmt}){note}", file=sys.stderr)
-    return 0
+    return OK
 
 
 def _field(args, trials) -> int:
@@ -98,7 +98,7 @@ def _field(args, trials) -> int:
         + " ".join(str(f) for f in folders),
         file=sys.stderr,
     )
-    return 0
+    return OK
 
 
 def _latest_note(db, shown: int) -> str:

@@ -58,7 +58,7 @@ def run(args) -> int:
     widths = [max(len(r[i]) for r in rows) for i in range(5)]
     for row in rows:
         print("  ".join(c.ljust(w) for c, w in zip(row[:5], widths, strict=True)) + "  " + row[5])
-    return 0
+    return OK
 
 
 def _unknown(registry, only: list[str]) -> list[str]:

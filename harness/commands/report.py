@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from harness.commands import add_db_option, nothing_stored
-from harness.errors import HillbenchError
+from harness.errors import OK, HillbenchError
 from harness.store.database import ResultsStore
 
 
@@ -44,4 +44,4 @@ def run(args) -> int:
             ) from err
     print(f"report:  {paths.html}  and  {paths.md}")
     print(f"figures: {paths.figures}/ ({len(paths.images)} PNG + SVG)")
-    return 0
+    return OK

@@ -11,7 +11,7 @@ import os
 import sys
 from pathlib import Path
 
-from harness.errors import HillbenchError
+from harness.errors import OK, HillbenchError
 from harness.paths import RECORDINGS_DIR
 
 
@@ -106,7 +106,7 @@ def run_view(args) -> int:
     cmd = [rerun_executable(), "--bind", bind, *[str(p) for p in paths]]
     print(" ".join(cmd))
     if args.dry_run:
-        return 0
+        return OK
     if not has_display():
         raise HillbenchError(
             f"view: no display here (neither DISPLAY nor WAYLAND_DISPLAY is set): pass --web "
@@ -124,7 +124,7 @@ def _serve_web(args, paths: list[Path]) -> int:
 
     if args.dry_run:
         print(" ".join(web_command(paths, args.port, args.bind)[0]))
-        return 0
+        return OK
     viewer = spawn_web_viewer(paths, port=args.port, bind=args.bind, detach=False)
     print(f"web viewer: open {viewer.web_url}", flush=True)
     print(
