@@ -101,7 +101,6 @@ def bootstrap_ci(
 
     Fewer than two values give (nan, nan); identical values give (x, x).
     """
-    from scipy import stats
 
     x = np.asarray(x, dtype=float)
     if x.size < 2 or not np.all(np.isfinite(x)):
@@ -109,17 +108,28 @@ def bootstrap_ci(
     if np.ptp(x) == 0:
         v = float(statistic(x))
         return (v, v)
+    return _bootstrap((x,), statistic, key, confidence, n_resamples)
+
+
+def _bootstrap(
+    data: tuple, statistic: Callable, key: Any, confidence: float, n_resamples: int, **options
+) -> tuple[float, float]:
+    """scipy's bootstrap CI of ``statistic`` over ``data``, seeded by ``key``: BCa, else the
+    percentile interval where BCa is undefined, else (nan, nan)."""
+    from scipy import stats
+
     for method in ("BCa", "percentile"):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             res = stats.bootstrap(
-                (x,),
+                data,
                 statistic,
                 vectorized=True,
                 axis=-1,
                 confidence_level=confidence,
                 n_resamples=n_resamples,
                 method=method,
+                **options,
                 **_rng(key),
             )
         lo, hi = float(res.confidence_interval.low), float(res.confidence_interval.high)
@@ -141,7 +151,6 @@ def ratio_ci(
     n_resamples: int = N_RESAMPLES,
 ) -> tuple[float, tuple[float, float]]:
     """``mean(a) / mean(b)`` and its bootstrap CI; ``paired`` resamples (a_i, b_i) together."""
-    from scipy import stats
 
     a = np.asarray(a, dtype=float)
     b = np.asarray(b, dtype=float)
@@ -150,24 +159,7 @@ def ratio_ci(
     ratio = float(a.mean() / b.mean())
     if min(a.size, b.size) < 2 or (np.ptp(a) == 0 and np.ptp(b) == 0):
         return ratio, ((ratio, ratio) if a.size >= 2 else NAN_PAIR)
-    for method in ("BCa", "percentile"):
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            res = stats.bootstrap(
-                (a, b),
-                _ratio_of_means,
-                vectorized=True,
-                paired=paired,
-                axis=-1,
-                confidence_level=confidence,
-                n_resamples=n_resamples,
-                method=method,
-                **_rng(key),
-            )
-        lo, hi = float(res.confidence_interval.low), float(res.confidence_interval.high)
-        if np.isfinite(lo) and np.isfinite(hi):
-            return ratio, (lo, hi)
-    return ratio, NAN_PAIR
+    return ratio, _bootstrap((a, b), _ratio_of_means, key, confidence, n_resamples, paired=paired)
 
 
 def _ert_of_resamples(spent: np.ndarray, hits: np.ndarray, idx: np.ndarray) -> np.ndarray:
