@@ -88,15 +88,7 @@ class DriveRecorder(GuardedRecording):
         rec.send_property(
             "hillbench",
             rr.AnyValues(
-                suite=cell.suite,
-                scenario=cell.scenario,
-                cell=cell.label,
-                searcher=spec.searcher.label,
-                trial=spec.trial,
-                seed=str(spec.seed),
-                identity=self.identity,
-                closed_loop=canonical(cell.closed_loop),
-                max_cycles=self.max_cycles,
+                **self._identity_properties(spec), closed_loop=canonical(cell.closed_loop)
             ),
         )
         self._log_world(world, float(context["end"]))

@@ -106,6 +106,21 @@ class GuardedRecording:
         self._finalizer = weakref.finalize(self, _release, [rec])
         return rec
 
+    def _identity_properties(self, spec) -> dict:
+        """What every recorder says of its trial in the ``hillbench`` recording property (a
+        TrialSpec's names, seed and identity); each recorder adds its own fields."""
+        cell = spec.cell
+        return {
+            "suite": cell.suite,
+            "scenario": cell.scenario,
+            "cell": cell.label,
+            "searcher": spec.searcher.label,
+            "trial": spec.trial,
+            "seed": str(spec.seed),
+            "identity": self.identity,
+            "max_cycles": self.max_cycles,
+        }
+
     def _guard(self, fn, *args) -> None:
         try:
             fn(*args)
