@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from harness.engine.evaluation import Evaluation
+from harness.engine.jit import TrialClock
 from harness.engine.loop import SearchLoop, build_models
 from harness.engine.tables import Tables, uses_table
 from harness.errors import HillbenchError
@@ -575,7 +576,7 @@ def _drive_steps(d: _Drive, listener: Any) -> tuple[list[StepResult], str, float
 
 
 def _drive_result(
-    d: _Drive, steps: list[StepResult], stop: str, table_s: float, t0: float
+    d: _Drive, steps: list[StepResult], stop: str, table_s: float, clock: TrialClock
 ) -> TrialResult:
     """The drive as a trial's result: target ``end``, the mean per-step regret as
     ``best_cost`` (the mean best cost when no step was tabulated) and the ``drive`` record."""
@@ -609,7 +610,7 @@ def _drive_result(
         best_cost=best_cost,
         cycles=drive["cycles"],
         distinct=int(sum(s.distinct for s in steps)),
-        wall_s=time.perf_counter() - t0,
+        wall_s=clock.seconds(),
         exhausted=stop == "exhausted",
         trace=[],
         drive=drive,
@@ -623,11 +624,11 @@ def run_drive(
 
     ``listener`` is a :class:`DriveListener` (anything without ``drive_start`` is ignored).
     Exceptions raised inside a plugin come out as :class:`PluginError` naming the plugin."""
-    t0 = time.perf_counter()
+    clock = TrialClock()  # numba's one-off compiling is the worker's, not the drive's
     d = _build_drive(spec, registry, tables)
     listener = _drive_listener(listener, d)
     steps, stop, table_s = _drive_steps(d, listener)
-    result = _drive_result(d, steps, stop, table_s, t0)
+    result = _drive_result(d, steps, stop, table_s, clock)
     if listener is not None:
         listener.end(result)
     return result

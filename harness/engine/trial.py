@@ -4,12 +4,12 @@ closed-loop cell, one receding-horizon drive: :mod:`harness.engine.drive`), and 
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import dataclass
 from typing import Any
 
 from harness.engine.drive import run_drive
 from harness.engine.evaluation import Evaluation
+from harness.engine.jit import TrialClock
 from harness.engine.loop import Evaluate, SearchLoop, Simulate, TrialListener, build_models
 from harness.engine.run_length import exact_trial, uses_exact
 from harness.registry.registry import PluginError, Registry, build, plugin_call
@@ -153,14 +153,14 @@ def run_trial(
     """
     if spec.cell.closed_loop is not None:  # a receding-horizon drive, not one selection
         return run_drive(spec, registry, listener, tables)
-    t0 = time.perf_counter()
+    clock = TrialClock()  # numba's one-off compiling is the worker's cost, not the trial's
     parts = build_parts(spec, registry, tables)
     targets = _resolve_targets(spec, parts)
     names = (spec.searcher.name, spec.cell.heuristic.name)
     if uses_exact(spec.cell, parts.searcher, parts.space.n_config):
         # computed, not searched: nothing to record (a recorder is never started)
         outcome = exact_trial(parts, targets, spec.cell.budget, names)
-        return _result(spec, parts, targets, outcome, time.perf_counter() - t0, "exact")
+        return _result(spec, parts, targets, outcome, clock, "exact")
     if listener is not None:
         listener.start({"spec": spec, "parts": parts, "targets": targets})
     loop = SearchLoop(
@@ -174,7 +174,7 @@ def run_trial(
         listener=listener,
     )
     loop.run()
-    result = _result(spec, parts, targets, loop, time.perf_counter() - t0)
+    result = _result(spec, parts, targets, loop, clock)
     if listener is not None:
         listener.end(result)
     return result
@@ -212,10 +212,17 @@ def _instance(spec: TrialSpec, parts: TrialParts) -> dict:
 
 
 def _result(
-    spec: TrialSpec, parts: TrialParts, targets, loop, wall: float, run_length: str = "simulated"
+    spec: TrialSpec,
+    parts: TrialParts,
+    targets,
+    loop,
+    clock: TrialClock,
+    run_length: str = "simulated",
 ) -> TrialResult:
-    """The trial's record from a finished :class:`SearchLoop` or an exact run's outcome."""
+    """The trial's record from a finished :class:`SearchLoop` or an exact run's outcome; its
+    ``wall_s`` is read from ``clock`` last, so that it counts the distinct configurations too."""
     instance = _instance(spec, parts)
+    distinct = loop.distinct if run_length == "exact" else loop.seen.count()
     return TrialResult(
         **trial_fields(spec),
         n_config=parts.space.n_config,
@@ -224,8 +231,8 @@ def _result(
         targets={t.label: t for t in targets},
         best_cost=float(loop.best),
         cycles=loop.cycles,
-        distinct=loop.distinct if run_length == "exact" else loop.seen.count(),
-        wall_s=wall,
+        distinct=distinct,
+        wall_s=clock.seconds(),
         exhausted=loop.exhausted,
         trace=loop.trace,
         run_length=run_length,

@@ -37,6 +37,9 @@ REPORT_PER_CELL_S = 1.2
 DEFAULT_STARTUP_S = 3.0
 #: pseudo-trials of its estimate that a group's measured mean is blended with (WorkModel)
 PRIOR_WEIGHT = 2.0
+#: the share of the finished trials, and the least number, a trial's overhead is measured on
+OVERHEAD_WINDOW = 0.25
+OVERHEAD_MIN = 20
 _FORMAT = "estimate-2"  # part of every cache key: change it when pilots change meaning
 
 GroupKey = tuple[str, str, str, str]  # suite, scenario, cell label, searcher label
@@ -734,7 +737,12 @@ def load_note(workers: int, own: float = 0.0, seconds: float | None = None) -> s
 
 
 class WorkModel:
-    """The seconds of work left in a run, re-estimated as its trials finish."""
+    """The seconds of work left in a run, re-estimated as its trials finish.
+
+    A pending trial is worth its group's measured mean wall time (held towards the group's
+    scaled estimate while few have finished), plus the time a trial costs outside its own
+    wall time (shipping it and its result, storing it), measured over the recent trials; the
+    sum is shared by the workers."""
 
     def __init__(
         self,
@@ -751,8 +759,8 @@ class WorkModel:
         self.done_s: dict[GroupKey, float] = defaultdict(float)
         self.workers = max(1, workers)
         self.clock = clock
-        self.t0 = clock()
         self.busy = 0.0  # wall seconds of the trials finished this run, summed
+        self._marks: list[tuple[float, float]] = []  # (when, busy) as each trial finished
 
     def finished(self, spec: TrialSpec, result: TrialResult) -> None:
         key = group_of(spec)
@@ -760,7 +768,10 @@ class WorkModel:
             self.left[key] -= 1
         self.done_n[key] += 1
         self.done_s[key] += result.wall_s
+        if not self._marks:  # the trials began when the first one did
+            self._marks.append((self.clock() - result.wall_s, 0.0))
         self.busy += result.wall_s
+        self._marks.append((self.clock(), self.busy))
 
     def scale(self) -> float:
         """How the finished trials' wall time compared with their estimates (1 before any):
@@ -775,11 +786,12 @@ class WorkModel:
         ratios = [r for r in ratios if r > 0]
         return statistics.median(ratios) if ratios else 1.0
 
-    def per_trial(self, key: GroupKey) -> float:
+    def per_trial(self, key: GroupKey, scale: float | None = None) -> float:
         """A pending trial's wall seconds: the group's finished trials' mean, held towards its
         (scaled) estimate by ``PRIOR_WEIGHT`` pseudo-trials while few have finished (the
-        first to finish are the short ones: a mean of two says little about a long tail)."""
-        prior = self.prior.get(key, 0.0) * self.scale()
+        first to finish are the short ones: a mean of two says little about a long tail).
+        ``scale``: :meth:`scale`, when the caller has it already."""
+        prior = self.prior.get(key, 0.0) * (self.scale() if scale is None else scale)
         n = self.done_n[key]
         if not n:
             return prior
@@ -787,18 +799,25 @@ class WorkModel:
             return self.done_s[key] / n
         return (self.done_s[key] + PRIOR_WEIGHT * prior) / (n + PRIOR_WEIGHT)
 
+    def overhead(self) -> float:
+        """Worker seconds a trial costs beyond its own wall time, from the last
+        ``OVERHEAD_WINDOW`` share of the finished trials (at least ``OVERHEAD_MIN`` of them):
+        the workers' time in that stretch not spent inside a trial, per trial. Thousands of
+        millisecond trials are paced by it, not by their wall times."""
+        n = len(self._marks) - 1
+        if n < OVERHEAD_MIN:
+            return 0.0
+        back = max(OVERHEAD_MIN, int(OVERHEAD_WINDOW * n))
+        (t0, b0), (t1, b1) = self._marks[-1 - back], self._marks[-1]
+        return max(0.0, self.workers * (t1 - t0) - (b1 - b0)) / back
+
     def seconds_left(self, suite: str | None = None) -> float:
-        """Wall seconds until the run (or the work of one suite) ends, at the parallelism
-        seen so far."""
-        work = sum(
-            n * self.per_trial(k)
-            for k, n in self.left.items()
-            if n and (suite is None or k[0] == suite)
-        )
-        elapsed = self.clock() - self.t0
-        # before a worker has finished much, assume every worker busy
-        parallel = self.busy / elapsed if self.busy > 2 * self.workers else self.workers
-        return work / max(parallel, 1e-3)
+        """Wall seconds until the run (or the work of one suite) ends, every worker busy."""
+        mine = [(k, n) for k, n in self.left.items() if n and (suite is None or k[0] == suite)]
+        scale = self.scale()  # once: the progress asks after every trial
+        work = sum(n * self.per_trial(k, scale) for k, n in mine)
+        trials = sum(n for _, n in mine)
+        return (work + trials * self.overhead()) / min(self.workers, max(1, trials))
 
 
 def duration(seconds: float) -> str:

@@ -27,6 +27,7 @@ from harness.registry.registry import PluginError, Registry, load_registry
 from harness.results import TrialResult, failed_result
 from harness.space import ControlSpace
 from harness.specs import TrialSpec
+from harness.suite.estimate import group_of
 from harness.suite.pool import STOP, TrialTimedOut, WorkerDied, WorkerPool, run_isolated
 from harness.usertext import clip
 
@@ -104,7 +105,9 @@ def make_tasks(
     the work or ``max_items`` trials, so a heavy trial is a task of its own (its result is
     stored, and the progress moves, as soon as it is done) and light ones travel in bulk.
     Tasks come largest first: the long ones start early and the short ones fill the gaps at
-    the end.
+    the end; but before them, each searcher-and-cell group's first unit is a task of its own
+    (a probe), so that the run's ETA has measured every group once it is about 1% done,
+    instead of guessing the groups it reaches last from the ones it did first.
     """
     units: dict[tuple, list[WorkItem]] = {}
     for n, item in enumerate(items):
@@ -116,18 +119,28 @@ def make_tasks(
     costs = [sum(estimated_cycles(i.spec) for i in g) for g in units.values()]
     total = sum(costs)
     chunk = total / max(1, workers * per_worker)
+    probes: list[Task] = []
+    rest: list[tuple[list[WorkItem], float]] = []
+    seen: set[tuple] = set()
+    for unit, ucost in zip(units.values(), costs, strict=True):
+        groups = {group_of(i.spec) for i in unit}
+        if groups <= seen:
+            rest.append((unit, ucost))
+        else:  # a group's first unit: a probe
+            seen |= groups
+            probes.append(Task(len(probes), tuple(unit), ucost))
     tasks: list[Task] = []
     current: list[WorkItem] = []
     cost = 0.0
-    for unit, ucost in zip(units.values(), costs, strict=True):
+    for unit, ucost in rest:
         if current and (cost + ucost > chunk or len(current) + len(unit) > max_items):
-            tasks.append(Task(len(tasks), tuple(current), cost))
+            tasks.append(Task(len(probes) + len(tasks), tuple(current), cost))
             current, cost = [], 0.0
         current.extend(unit)
         cost += ucost
     if current:
-        tasks.append(Task(len(tasks), tuple(current), cost))
-    return sorted(tasks, key=lambda t: (-t.cost, t.index))
+        tasks.append(Task(len(probes) + len(tasks), tuple(current), cost))
+    return probes + sorted(tasks, key=lambda t: (-t.cost, t.index))
 
 
 # -- the worker side ------------------------------------------------------------------------

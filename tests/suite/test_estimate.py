@@ -172,11 +172,10 @@ def test_the_work_left_follows_the_finished_trials_not_their_count():
     work = WorkModel(cheap + dear, prior, workers=2, clock=lambda: now[0])
     assert work.seconds_left() == pytest.approx((10 * 1.0 + 10 * 100.0) / 2)  # both busy
     for spec in cheap:  # half the trials done, 1% of the work: the time left barely moves
+        now[0] += 0.5
         work.finished(spec, _result(spec, 1.0))
-    now[0] = 10.0  # 10 s of trials in 10 s: one worker's worth of throughput seen
-    assert work.seconds_left() == pytest.approx(10 * 100.0)
+    assert work.seconds_left() == pytest.approx(10 * 100.0 / 2)
     work.finished(dear[0], _result(dear[0], 50.0))  # measured: half the prior
-    now[0] = 30.0  # 60 s of trials in 30 s: both workers busy
     scale = (1.0 / 1.0 + 50.0 / 100.0) / 2  # the median of the groups' wall over estimate
     w = estimate_module.PRIOR_WEIGHT
     per = (50.0 + w * 100.0 * scale) / (1 + w)  # one measured, held towards the estimate
@@ -184,6 +183,29 @@ def test_the_work_left_follows_the_finished_trials_not_their_count():
     for spec in dear[1:5]:  # more measured: the mean takes over
         work.finished(spec, _result(spec, 50.0))
     assert work.per_trial(group_of(dear[0])) == pytest.approx(50.0, rel=0.15)
+    for spec in dear[5:]:  # one left: one worker can work on it
+        work.finished(spec, _result(spec, 50.0))
+    work.left[group_of(dear[0])] = 1
+    assert work.seconds_left() == pytest.approx(work.per_trial(group_of(dear[0])))
+
+
+def test_the_time_a_trial_costs_outside_its_own_wall_time_is_counted():
+    """Thousands of millisecond trials are paced by shipping and storing each, not by their
+    wall times: what the workers' time went to besides the trials is counted per trial."""
+    cell = _cell(100)
+    specs = [TrialSpec(cell, Component("rrhc"), i, 0) for i in range(200)]
+    prior = {group_of(specs[0]): GroupEstimate(1, 0.001, 0)}
+    now = [0.0]
+    work = WorkModel(specs, prior, workers=2, clock=lambda: now[0])
+    for spec in specs[:100]:  # 1 ms inside each trial, 10 ms of two workers' time apart
+        now[0] += 0.005
+        work.finished(spec, _result(spec, 0.001))
+    assert work.overhead() == pytest.approx(0.009)
+    assert work.seconds_left() == pytest.approx(100 * 0.010 / 2)  # not 100 x 1 ms / 2
+    for spec in specs[100:150]:  # the machine got faster: the recent trials decide
+        now[0] += 0.001
+        work.finished(spec, _result(spec, 0.001))
+    assert work.overhead() == pytest.approx(0.001)
 
 
 def test_groups_not_yet_measured_are_scaled_as_the_measured_ones_came_out():

@@ -11,6 +11,7 @@ from harness.cli import main
 from harness.scenario import load_suite
 from harness.store.database import ResultsStore
 from harness.suite import executors
+from harness.suite.estimate import group_of
 from harness.suite.executors import (
     ProcessExecutor,
     SerialExecutor,
@@ -85,8 +86,17 @@ def test_make_tasks_keeps_each_cell_and_trial_together(suite_file, registry):
         for i in t.items:
             key = (id(i.spec.cell), i.spec.trial)
             assert home.setdefault(key, t.index) == t.index  # a group never splits
-    assert 1 < len(tasks) <= 2 * 8 + 1
-    assert [t.cost for t in tasks] == sorted((t.cost for t in tasks), reverse=True)
+    # every group's first unit first, on its own (the ETA measures every group early) ...
+    groups, seen, probes = {group_of(i.spec) for i in items}, set(), 0
+    while seen != groups:
+        new = {group_of(i.spec) for i in tasks[probes].items}
+        assert not new <= seen and len({i.spec.trial for i in tasks[probes].items}) == 1
+        seen |= new
+        probes += 1
+    assert probes < len(groups) and 1 < len(tasks) - probes <= 2 * 8 + 1
+    # ... then the largest first
+    rest = [t.cost for t in tasks[probes:]]
+    assert rest == sorted(rest, reverse=True)
     assert len(make_tasks(items, workers=1, max_items=3)) >= len(items) // 3
 
 

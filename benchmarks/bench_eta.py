@@ -1,0 +1,108 @@
+"""How far the progress's ETA is from the time the trials really took, as a run goes.
+
+Run: python benchmarks/bench_eta.py SCENARIO.toml [--trials N] [--jobs J] [--executor E]
+
+Runs ``hillbench run SCENARIO --record none --no-report`` in this process (the process pool's
+workers as usual) into a throw-away store, prints the estimate it made before its trials
+beside the seconds they then took (from the estimate's line to the last trial), and after
+every finished trial notes the ETA's
+seconds (the unrounded :meth:`WorkModel.seconds_left` behind the ``ETA`` the user sees). When
+the trials are done, the time that really remained at each point is known, so the table
+prints, at 10%, 20%, ... 90% of the trials done, the ETA, the time left and their error
+(``+48%``: the ETA said 1.48x the time left). Aim (issues #17 item 5, #20 item 1): within 30%
+once 10% is done. The load average is printed before and after: under a changing load the
+time left changes with it, and no ETA can foresee that.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import io
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from harness import cli
+from harness.suite.progress import SuiteProgress
+
+
+def _watch() -> list[tuple[float, int, float]]:
+    """Wrap :meth:`SuiteProgress.finished`: (time, trials done, ETA seconds) per trial."""
+    points: list[tuple[float, int, float]] = []
+    finished = SuiteProgress.finished
+
+    def spy(self, spec, result):
+        finished(self, spec, result)
+        if self.work is not None:
+            points.append((time.monotonic(), len(points) + 1, self.work.seconds_left()))
+
+    SuiteProgress.finished = spy
+    return points
+
+
+class _Lines(io.TextIOBase):
+    """The run's output, each line with the time it was written."""
+
+    def __init__(self) -> None:
+        self.lines: list[tuple[float, str]] = []
+
+    def write(self, text: str) -> int:
+        self.lines += [(time.monotonic(), line) for line in text.splitlines() if line]
+        return len(text)
+
+
+def _table(points: list[tuple[float, int, float]]) -> list[tuple[int, float, float, float]]:
+    """(percent, ETA, time left, error) at each tenth of the trials done."""
+    end = points[-1][0]
+    total = points[-1][1]
+    rows = []
+    for tenth in range(1, 10):
+        t, done, eta = next(p for p in points if p[1] >= total * tenth / 10)
+        left = end - t
+        rows.append((round(100 * done / total), eta, left, eta / left - 1 if left > 0 else 0.0))
+    return rows
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("scenario")
+    parser.add_argument("--trials", type=int)
+    parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--executor", default="process")
+    args = parser.parse_args()
+    print(f"load average before: {os.getloadavg()}")
+    points = _watch()
+    with tempfile.TemporaryDirectory() as tmp:
+        argv = ["run", args.scenario, "--db", str(Path(tmp) / "eta.sqlite"), "--record", "none"]
+        argv += ["--no-report", "--jobs", str(args.jobs), "--executor", args.executor]
+        if args.trials:
+            argv += ["--trials", str(args.trials)]
+        out = _Lines()
+        t0 = time.monotonic()
+        with contextlib.redirect_stdout(out):
+            status = cli.main(argv)
+        wall = time.monotonic() - t0
+    print(f"load average after: {os.getloadavg()}")
+    if not points:
+        print("no ETA was shown (nothing to run, or --no-estimate)", file=sys.stderr)
+        return 1
+    print(f"run: {wall:.1f} s wall, {points[-1][1]} trials, exit {status}")
+    said = [(t, line) for t, line in out.lines if line.startswith("estimate:") and "~" in line]
+    if said:
+        t_said, line = said[-1]
+        print(line)
+        print(f"then {points[-1][0] - t_said:.1f} s until the last trial finished")
+    print(f"{'done':>5} {'ETA s':>8} {'left s':>8} {'error':>7}")
+    worst = 0.0
+    for pct, eta, left, err in _table(points):
+        print(f"{pct:>4}% {eta:>8.1f} {left:>8.1f} {err:>+7.0%}")
+        worst = max(worst, abs(err))
+    print(f"worst |error| from 10% on: {worst:.0%} (aim <= 30%)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
