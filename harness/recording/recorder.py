@@ -22,8 +22,16 @@ import numpy as np
 
 from harness.engine.loop import TrialListener
 from harness.recording import blueprint
-from harness.recording.columns import CHUNK_ROWS, LIVE_FLUSH_S, Columns, Rows, send, strips_array
+from harness.recording.columns import CHUNK_ROWS, LIVE_FLUSH_S, Columns, Rows, column, send
 from harness.recording.guard import DEFAULT_MAX_CYCLES, GuardedRecording
+from harness.recording.paths import (  # the path constants are re-exported (drive.py)
+    PATH_HEIGHT,  # noqa: F401
+    PATH_POINTS_PER_SEGMENT,  # noqa: F401
+    arc_points,
+    exact_arcs,
+    kept_points,
+    quantised,
+)
 from harness.recording.scene import TIMELINE, log_scene, open_stream, plugin_scene
 from harness.recording.style import (
     AXIS,
@@ -46,17 +54,11 @@ from harness.specs import TrialSpec, canonical, path_stem
 
 #: Random configurations evaluated once per recording to fix the colour and height scales.
 PROBE_SIZE = 256
-#: Path points kept per control segment (plus the start): arcs of at most 2.1 rad/m over
-#: 0.3/4 m chords deviate from their chords by at most kappa c^2 / 8 = 1.5 mm.
-PATH_POINTS_PER_SEGMENT = 4
-#: Path coordinates are rounded to this grid (metres) so the chunks compress well.
-PATH_QUANTUM = 1.0 / 1024
 #: Most vertices per side of a landscape mesh.
 LANDSCAPE_SIDE = 129
 ON_SURFACE = 0xEBEBEBFF  # (235, 235, 235, 255)
 #: Walls are a low relief (``harness.scene`` users choose), paths run just above them.
 WALL_HEIGHT = 0.02
-PATH_HEIGHT = 0.024
 #: The best path is drawn a little above the candidates' paths.
 _LIFT = np.array([0.0, 0.0, 0.008], dtype=np.float32)
 
@@ -271,6 +273,7 @@ class TrialRecorder(GuardedRecording, TrialListener):
         if rollout is None:
             rollout = self.parts.simulate(probe[:1])
         self.has_paths = getattr(rollout, "positions", None) is not None
+        self._arcs = exact_arcs(self.parts.simulator, self._ndim) if self.has_paths else None
         known = [t.value for t in self.targets if np.isfinite(t.value)]
         self.landscape = self._landscape_values()
         lo = min([float(costs.min()), *known])
@@ -553,8 +556,9 @@ class TrialRecorder(GuardedRecording, TrialListener):
         return project(self._u(rows), z)
 
     def _simulate_paths(self, rows: np.ndarray) -> np.ndarray:
-        """Decimated paths of rows the trial did not simulate (table or separable costs): each
-        distinct configuration of the chunk once (a hill climber revisits many)."""
+        """Drawn paths (:meth:`_paths`) of rows the trial did not simulate (table or separable
+        costs): each distinct configuration of the chunk once (a hill climber revisits many),
+        placed by the simulator's exact arcs when it declares them, else simulated."""
         if self.space.flat_fits:
             _, first, inverse = np.unique(
                 self.space.flat(rows), return_index=True, return_inverse=True
@@ -562,24 +566,27 @@ class TrialRecorder(GuardedRecording, TrialListener):
             distinct = rows[first]
         else:
             distinct, inverse = np.unique(rows, axis=0, return_inverse=True)
-        paths = self._decimate(np.asarray(self.parts.simulate(distinct).positions))
-        return paths[inverse.reshape(-1)]
+        if self._arcs is not None:
+            keep = self._kept(len(self._arcs.travel))
+            points = arc_points(self._arcs, self.space.values(distinct), keep)
+        else:
+            points = self._decimate(np.asarray(self.parts.simulate(distinct).positions))
+        return self._paths(points)[inverse.reshape(-1)]
+
+    def _kept(self, n: int) -> np.ndarray:
+        """The drawn points of a rollout of ``n`` points (:func:`paths.kept_points`)."""
+        keep = self._keep.get(n)
+        if keep is None:
+            keep = self._keep[n] = kept_points(n, self._ndim)
+        return keep
 
     def _decimate(self, positions: np.ndarray) -> np.ndarray:
         """Keep PATH_POINTS_PER_SEGMENT points per control segment (plus the start)."""
-        n = positions.shape[1]
-        keep = self._keep.get(n)
-        if keep is None:
-            p = min(n, PATH_POINTS_PER_SEGMENT * self._ndim + 1)
-            keep = self._keep[n] = np.unique(np.round(np.linspace(0, n - 1, p)).astype(np.intp))
-        return positions[:, keep, :2]
+        return positions[:, self._kept(positions.shape[1]), :2]
 
     def _paths(self, points: np.ndarray) -> np.ndarray:
         """3D paths (m, P, 3) float32 from decimated (m, P, 2) points, quantised."""
-        out = np.empty((len(points), points.shape[1], 3), dtype=np.float32)
-        out[..., :2] = np.round(points / PATH_QUANTUM) * PATH_QUANTUM
-        out[..., 2] = PATH_HEIGHT
-        return out
+        return quantised(points)
 
     def _positions(self, rows: np.ndarray, rollout, start: int, stop: int) -> np.ndarray:
         pos = getattr(rollout, "positions", None) if rollout is not None else None
@@ -678,17 +685,18 @@ class TrialRecorder(GuardedRecording, TrialListener):
         self._buf["best"].add(cyc, scalars=best_col)
         if self.has_paths:
             missing = [i for i, r in enumerate(raw) if r[3] is None]
-            if len(missing) == len(raw):  # costs from a table: simulate the paths here
-                decimated = self._simulate_paths(rows)
+            if len(missing) == len(raw):  # costs from a table: the paths are made here
+                paths = self._simulate_paths(rows)
+            elif not missing:
+                paths = self._paths(np.concatenate([r[3] for r in raw]))
             else:
                 if missing:
                     sim = self._simulate_paths(np.concatenate([raw[i][1] for i in missing]))
                     at = np.cumsum([0] + [len(raw[i][2]) for i in missing])
                     filled = dict(zip(missing, np.split(sim, at[1:-1]), strict=True))
-                decimated = np.concatenate(
-                    [filled[i] if r[3] is None else r[3] for i, r in enumerate(raw)]
+                paths = np.concatenate(
+                    [filled[i] if r[3] is None else self._paths(r[3]) for i, r in enumerate(raw)]
                 )
-            paths = self._paths(decimated)
             self._buf["paths"].add(cyc, strips=paths, colors=colours)
             if len(better):
                 self._buf["best_path"].add(cyc[better], strips=paths[better] + _LIFT)
@@ -730,22 +738,47 @@ class TrialRecorder(GuardedRecording, TrialListener):
         ``batch`` and ``costs``: the batch the events announce (None: no batch follows, the
         trial ended), ``room`` of its rows recorded from row ``row0`` of the chunk (-1: not in
         it); ``capped``: the recording was capped before that batch.
+
+        The two events a hill climber reports every round are handled here, in the loop: a
+        sweep drawn in parallel coordinates (only counted: the trail of candidates shows it)
+        and a move (an arrow, or the climber's configuration); the others one by one
+        (:meth:`_draw_event`).
         """
-        state = self._current
+        cur, cur_cost = self._current  # the climber's configuration and its cost
+        count_sweeps = self._parallel
+        draw_moves = not (capped and (batch is None or room == 0))
+        moves = self._drawn["move"]
+        nan = math.nan
+        swept = moved = 0
         for at, events in groups:
             for ev in events:
-                state = self._draw_event(at, ev, batch, costs, room, row0, capped, state)
-        self._current = state
+                kind = ev.kind
+                if kind == "sweep" and count_sweeps:
+                    swept += 1
+                elif kind == "move" and draw_moves:  # it concludes the batch that ended at ``at``
+                    data = ev.data
+                    src, dst, dcost = _index(data["src"]), _index(data["dst"]), data.get("cost")
+                    dcost = nan if dcost is None else float(dcost)
+                    moves.append((at, src, cur_cost if cur == src else nan, dst, dcost))
+                    cur, cur_cost = dst, dcost
+                    moved += 1
+                else:
+                    cur, cur_cost = self._draw_event(
+                        at, ev, batch, costs, room, row0, capped, (cur, cur_cost)
+                    )
+        self._current = (cur, cur_cost)
+        counts = self.counts
+        if swept:
+            counts["sweep"] = counts.get("sweep", 0) + swept
+        if moved:
+            counts["move"] = counts.get("move", 0) + moved
 
     def _draw_event(self, at: int, ev, batch, costs, room: int, row0: int, capped: bool, state):
-        """Collect one event's marker or text (see :meth:`_draw_groups`); ``state`` is the
-        climber's (index, cost) before it, returned as it is after it."""
+        """Collect one event's marker or text (see :meth:`_draw_groups`, which draws moves);
+        ``state`` is the climber's (index, cost) before it, returned as it is after it."""
         counts, text = self.counts, self._text
         cur, cur_cost = state
         kind, data = ev.kind, ev.data
-        if kind == "sweep" and self._parallel:  # the trail of candidates shows them
-            counts[kind] = counts.get(kind, 0) + 1
-            return state
         if kind == "exhausted":
             counts[kind] = counts.get(kind, 0) + 1
             text(at, "searcher exhausted: every configuration proposed", "INFO")
@@ -753,14 +786,9 @@ class TrialRecorder(GuardedRecording, TrialListener):
         if capped and (batch is None or room == 0):
             self._count(kind, False)
             return state
-        # a move concludes the batch that ended at ``at``; the others announce the next
-        t = at if kind == "move" or batch is None else at + 1
-        if kind == "move":
-            src, dst, dcost = _index(data["src"]), _index(data["dst"]), data.get("cost")
-            dcost = math.nan if dcost is None else float(dcost)
-            self._drawn["move"].append((t, src, cur_cost if cur == src else math.nan, dst, dcost))
-            cur, cur_cost = dst, dcost
-        elif kind == "restart":
+        # the others announce the next batch
+        t = at if batch is None else at + 1
+        if kind == "restart":
             cur, cur_cost = _index(data.get("at", [])), math.nan
             if batch is not None and len(batch) and batch[0].tolist() == cur:
                 cur_cost = float(costs[0])
@@ -898,32 +926,38 @@ class TrialRecorder(GuardedRecording, TrialListener):
     # -- sending --
 
     def _flush(self) -> None:
-        rr = self._rr
         self._last_flush = time.perf_counter()
         self._process_raw()
-        cat, out, strips = np.concatenate, self._out, self._strips
+        cat, out, col = np.concatenate, self._out, self._column
         if self._parallel:  # control-space rows are polylines (parallel coordinates)
             self._flush_parallel()
         else:
             self._flush_cube()
-        out("cost", "cost/candidate", lambda p: rr.Scalars.columns(scalars=cat(p["scalars"])))
-        out("best", "cost/best", lambda p: rr.Scalars.columns(scalars=cat(p["scalars"])))
-        out("reached", "cost/reached", lambda p: rr.Scalars.columns(scalars=cat(p["scalars"])))
+        for name, entity in (("cost", "cost/candidate"), ("best", "cost/best")):
+            out(name, entity, lambda p: [col("Scalars", "scalars", cat(p["scalars"]))])
+        out("reached", "cost/reached", lambda p: [col("Scalars", "scalars", cat(p["scalars"]))])
         out(
             "paths",
             "world/candidates",
-            lambda p: rr.LineStrips3D.columns(strips=strips(p["strips"]), colors=cat(p["colors"])),
+            lambda p: [
+                col("LineStrips3D", "strips", cat(p["strips"])),
+                col("LineStrips3D", "colors", cat(p["colors"])),
+            ],
         )
 
         def lines(p):
-            return rr.LineStrips3D.columns(strips=strips(p["strips"]))
+            return [col("LineStrips3D", "strips", cat(p["strips"]))]
 
         out("best_path", "world/best", lines)
         out("land_best", "world/best", lines)
-        out("text", "events", lambda p: rr.TextLog.columns(text=p["text"], level=p["level"]))
+        out(
+            "text",
+            "events",
+            lambda p: [col("TextLog", "text", p["text"]), col("TextLog", "level", p["level"])],
+        )
 
-    def _strips(self, parts: list, dims: int = 3):
-        return strips_array(self._rr, np.concatenate(parts), dims)
+    def _column(self, archetype: str, field: str, values, lengths=None):
+        return column(self._rr, archetype, field, values, lengths)
 
     def _out(self, name: str, entity: str, make) -> None:
         """Send buffer ``name`` to ``entity``, its columns made by ``make``."""
@@ -931,53 +965,44 @@ class TrialRecorder(GuardedRecording, TrialListener):
 
     def _flush_parallel(self) -> None:
         """The control-space buffers as parallel-coordinate polylines."""
-        rr, cat, out, strips = self._rr, np.concatenate, self._out, self._strips
+        cat, out, col = np.concatenate, self._out, self._column
 
         def control(p, colours: bool = False):
+            strips = [col("LineStrips2D", "strips", cat(p["positions"]))]
             if colours:
-                return rr.LineStrips2D.columns(
-                    strips=strips(p["positions"], 2), colors=cat(p["colors"])
-                )
-            return rr.LineStrips2D.columns(strips=strips(p["positions"], 2))
+                strips.append(col("LineStrips2D", "colors", cat(p["colors"])))
+            return strips
 
         out("candidates", "control/candidates", lambda p: control(p, True))
         out("best_point", "control/best", control)
         out("restarts", "control/restarts", control)
-        out(
-            "moves",
-            "control/moves",
-            lambda p: rr.LineStrips2D.columns(strips=strips(p["strips"], 2)),
-        )
+        out("moves", "control/moves", lambda p: [col("LineStrips2D", "strips", cat(p["strips"]))])
 
     def _flush_cube(self) -> None:
         """The control-space buffers as points, arrows and strips in the unit cube."""
-        rr, cat, out, strips = self._rr, np.concatenate, self._out, self._strips
-        out(
-            "candidates",
-            "control/candidates",
-            lambda p: rr.Points3D.columns(positions=cat(p["positions"]), colors=cat(p["colors"])),
-        )
-        out(
-            "best_point",
-            "control/best",
-            lambda p: rr.Points3D.columns(positions=cat(p["positions"])),
-        )
-        out(
-            "restarts",
-            "control/restarts",
-            lambda p: rr.Points3D.columns(positions=cat(p["positions"])),
-        )
+        cat, out, col = np.concatenate, self._out, self._column
+
+        def points(p, colours: bool = False):
+            cols = [col("Points3D", "positions", cat(p["positions"]))]
+            if colours:
+                cols.append(col("Points3D", "colors", cat(p["colors"])))
+            return cols
+
+        out("candidates", "control/candidates", lambda p: points(p, True))
+        out("best_point", "control/best", points)
+        out("restarts", "control/restarts", points)
         out(
             "moves",
             "control/moves",
-            lambda p: rr.Arrows3D.columns(origins=cat(p["origins"]), vectors=cat(p["vectors"])),
+            lambda p: [
+                col("Arrows3D", "origins", cat(p["origins"])),
+                col("Arrows3D", "vectors", cat(p["vectors"])),
+            ],
         )
         out(
             "sweep",
             "control/sweep",
-            lambda p: rr.LineStrips3D.columns(strips=strips(p["strips"])).partition(
-                cat(p["lengths"])
-            ),
+            lambda p: [col("LineStrips3D", "strips", cat(p["strips"]), lengths=cat(p["lengths"]))],
         )
 
 
