@@ -612,3 +612,81 @@ def test_a_live_viewer_that_cannot_start_is_bad_input_not_a_failed_run(tmp_path,
     with sqlite3.connect(out / "results.sqlite") as db:
         assert db.execute("SELECT count(*) FROM runs").fetchone()[0] == 0  # nothing begun
     assert not (out / "recordings").exists()
+
+
+@pytest.mark.parametrize(
+    ("ndim", "ndiv", "start", "segment_length", "spacing"),
+    [
+        (4, 5, (0.0, 0.0, 0.0), 0.3, 0.005),
+        (2, 3, (1.5, -0.7, 2.4), 0.3, 0.005),
+        (3, 4, (-3.0, 2.0, -1.1), 0.45, 0.02),
+        (1, 2, (0.2, 0.1, 0.5), 0.3, 0.3),
+    ],
+)
+def test_arc_points_are_the_rollouts_points(ndim, ndiv, start, segment_length, spacing):
+    """A table trial's drawn paths come from the simulator's declared arcs, only at the drawn
+    points: they must be the rollout's points there, to the bit, for any batch."""
+    from types import SimpleNamespace
+
+    from harness.recording.paths import arc_points, exact_arcs, kept_points
+    from harness.space import ControlSpace
+    from plugins.simulators.diff_drive import DiffDrive
+
+    space = ControlSpace(ndim, ndiv, -2.1, 2.1)
+    sim = DiffDrive(
+        space, SimpleNamespace(start=start), segment_length=segment_length, spacing=spacing
+    )
+    arcs = exact_arcs(sim, ndim)
+    assert arcs is not None and exact_arcs(sim, ndim + 1) is None
+    rng = np.random.default_rng(ndim)
+    for size in (1, 5, 777):
+        rows = space.sample(rng, size)
+        positions = sim.rollout(space.values(rows)).positions
+        for keep in (kept_points(sim.n_points, ndim), np.arange(sim.n_points)):
+            got = arc_points(arcs, space.values(rows), keep)
+            assert got.shape == (size, len(keep), 2)
+            assert np.array_equal(got, positions[:, keep]), (size, len(keep))
+
+
+def test_a_simulator_without_arcs_has_its_paths_simulated():
+    from types import SimpleNamespace
+
+    from harness.arcs import ArcPaths
+    from harness.recording.paths import exact_arcs
+
+    assert exact_arcs(SimpleNamespace(), 4) is None
+    assert exact_arcs(SimpleNamespace(arcs="arcs"), 4) is None  # not the declared protocol
+    arcs = ArcPaths(4, (0.0, 0.0, 0.0), 0.3, np.linspace(0.1, 0.3, 3), np.linspace(0, 1.2, 13))
+    assert exact_arcs(SimpleNamespace(arcs=arcs), 4) is arcs
+
+
+@pytest.mark.parametrize(
+    ("archetype", "field", "values", "lengths"),
+    [
+        ("Scalars", "scalars", np.array([0.5, -1.0, np.inf, 3.25]), None),
+        ("LineStrips3D", "colors", np.array([0x11223344, 0xFFFFFFFF, 0], np.uint32), None),
+        ("LineStrips2D", "colors", np.array([7, 8], np.uint32), None),
+        ("Points3D", "colors", np.array([1, 2, 3], np.uint32), None),
+        ("Points3D", "positions", np.arange(12, dtype=np.float32).reshape(4, 3) / 7, None),
+        ("Arrows3D", "origins", np.arange(6, dtype=np.float32).reshape(2, 3), None),
+        ("Arrows3D", "vectors", -np.arange(6, dtype=np.float32).reshape(2, 3), None),
+        ("LineStrips3D", "strips", np.arange(30, dtype=np.float32).reshape(2, 5, 3) / 3, None),
+        ("LineStrips2D", "strips", np.arange(24, dtype=np.float32).reshape(3, 4, 2), None),
+        ("LineStrips3D", "strips", np.arange(36, dtype=np.float32).reshape(6, 2, 3), [2, 1, 3]),
+        ("TextLog", "text", ["12: restart #1 at [3,1,4]", "é", ""], None),
+        ("TextLog", "level", ["INFO", "DEBUG", "WARN"], None),
+    ],
+)
+def test_columns_are_built_as_rerun_builds_them(archetype, field, values, lengths):
+    """columns.column builds a recording's per-cycle columns in Arrow itself: the same
+    descriptor, type and values as rerun's own ``<archetype>.columns(...)``."""
+    from harness.recording.columns import column
+
+    (ours,) = [column(rr, archetype, field, values, lengths)]
+    (theirs,) = getattr(rr, archetype).columns(**{field: values})
+    if lengths is not None:
+        theirs = theirs.partition(lengths)
+    assert str(ours.component_descriptor()) == str(theirs.component_descriptor())
+    a, b = ours.as_arrow_array(), theirs.as_arrow_array()
+    assert a.type == b.type
+    assert a.to_pylist() == b.to_pylist()
