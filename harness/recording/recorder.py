@@ -228,13 +228,23 @@ class TrialRecorder(GuardedRecording, TrialListener):
         self._current: tuple[list[int] | None, float] = (None, math.nan)  # the climber's
         self._pending: list[tuple[int, Any]] = []
         self._keep: dict[int, np.ndarray] = {}
-        self._raw: list[tuple] = []  # (first cycle, rows, costs, decimated points or None)
+        # the chunk's batches, as parallel lists (few objects for the garbage collector: a
+        # recording keeps a chunk alive, and one tuple a row or an event made Python's collector
+        # run through the whole heap every few trials): first cycles, rows, costs, decimated
+        # points (None: to be made)
+        self._raw_start: list[int] = []
+        self._raw_batch: list[np.ndarray] = []
+        self._raw_costs: list[np.ndarray] = []
+        self._raw_pos: list[np.ndarray | None] = []
         self._raw_rows = 0
         self._series_best = math.inf  # the best so far, as far as the cost/best rows go
         self._left = self.max_cycles if self.max_cycles > 0 else math.inf  # cycles to the cap
         self._last_flush = time.perf_counter()
         self._buf = {name: Rows() if name == "text" else Columns() for name in _BUFFERS}
-        self._drawn: dict[str, list] = {"restart": [], "sweep": [], "move": []}
+        self._drawn: dict[str, list] = {"restart": [], "sweep": []}
+        # moves, flat: their cycles, source and destination index vectors end to end, costs
+        self._moves: tuple[list, list, list, list, list] = ([], [], [], [], [])
+        self._later: list[tuple[int, str, str]] = []  # event lines, sent with their markers
 
     def _send_blueprint(self, rec) -> None:
         blueprint.send(
@@ -595,9 +605,9 @@ class TrialRecorder(GuardedRecording, TrialListener):
         return np.asarray(pos[start:stop])
 
     def _batch(self, cycle: int, batch: np.ndarray, costs: np.ndarray, rollout) -> None:
-        # Per batch only the raw rows and the events announcing them are kept (and the path
-        # points decimated); colours, projections, the best-so-far series, the events' markers
-        # and table paths are computed per chunk, vectorised.
+        # Per batch the raw rows are kept (and the path points decimated), and the events that
+        # announced them collected as plain numbers; colours, projections, the best-so-far
+        # series, the events' markers and table paths are computed per chunk, vectorised.
         n = len(costs)
         left = self._left
         room = n if n <= left else max(0, int(left))
@@ -610,13 +620,14 @@ class TrialRecorder(GuardedRecording, TrialListener):
                 pos = getattr(rollout, "positions", None)
                 if pos is not None:
                     pos = self._decimate(pos[:room] if room < n else pos)
-            if room == n:  # the searcher may reuse its array; the costs are the loop's own
-                self._raw.append((cycle + 1, batch.copy(), costs, pos, groups or None, None))
-            else:
-                whole = (batch, np.asarray(costs, dtype=np.float64))
-                self._raw.append(
-                    (cycle + 1, batch[:room].copy(), costs[:room], pos, groups or None, whole)
-                )
+            if groups:  # drawn now, from the rows of the chunk as they will be
+                whole = np.asarray(costs, dtype=np.float64)
+                self._draw_groups(groups, batch, whole, room, self._raw_rows, capped=False)
+            # the searcher may reuse its array; the costs are the loop's own
+            self._raw_start.append(cycle + 1)
+            self._raw_batch.append(batch.copy() if room == n else batch[:room].copy())
+            self._raw_costs.append(costs if room == n else costs[:room])
+            self._raw_pos.append(pos)
             self._raw_rows += room
             self.recorded += room
             self._left = left - room
@@ -663,16 +674,18 @@ class TrialRecorder(GuardedRecording, TrialListener):
 
     def _process_raw(self) -> None:
         """Turn the buffered raw rows into entity columns, vectorised over the whole chunk,
-        and draw the events that announced them."""
-        if not self._raw:
+        with the markers of the events that announced them."""
+        if not self._raw_start:
             return
-        raw, self._raw, self._raw_rows = self._raw, [], 0
-        lens = np.array([len(r[2]) for r in raw])
-        starts = np.array([r[0] for r in raw])
+        batches, costs, given = self._raw_batch, self._raw_costs, self._raw_pos
+        starts = np.array(self._raw_start)
+        self._raw_start, self._raw_batch, self._raw_costs, self._raw_pos = [], [], [], []
+        self._raw_rows = 0
+        lens = np.array([len(b) for b in costs])
         first = np.cumsum(lens) - lens  # each batch's first row in the chunk
         cyc = np.repeat(starts - first, lens) + np.arange(int(lens.sum()))
-        rows = np.concatenate([r[1] for r in raw])
-        c = np.concatenate([r[2] for r in raw], dtype=np.float64)
+        rows = np.concatenate(batches)
+        c = np.concatenate(costs, dtype=np.float64)
         run = np.minimum.accumulate(np.concatenate(([self._series_best], c)))
         best_col = run[1:]
         better = np.flatnonzero(best_col < run[:-1])
@@ -684,18 +697,17 @@ class TrialRecorder(GuardedRecording, TrialListener):
         self._buf["cost"].add(cyc, scalars=c)
         self._buf["best"].add(cyc, scalars=best_col)
         if self.has_paths:
-            missing = [i for i, r in enumerate(raw) if r[3] is None]
-            if len(missing) == len(raw):  # costs from a table: the paths are made here
+            missing = [i for i, pos in enumerate(given) if pos is None]
+            if len(missing) == len(given):  # costs from a table: the paths are made here
                 paths = self._simulate_paths(rows)
             elif not missing:
-                paths = self._paths(np.concatenate([r[3] for r in raw]))
+                paths = self._paths(np.concatenate(given))
             else:
-                if missing:
-                    sim = self._simulate_paths(np.concatenate([raw[i][1] for i in missing]))
-                    at = np.cumsum([0] + [len(raw[i][2]) for i in missing])
-                    filled = dict(zip(missing, np.split(sim, at[1:-1]), strict=True))
+                sim = self._simulate_paths(np.concatenate([batches[i] for i in missing]))
+                at = np.cumsum([0] + [len(costs[i]) for i in missing])
+                filled = dict(zip(missing, np.split(sim, at[1:-1]), strict=True))
                 paths = np.concatenate(
-                    [filled[i] if r[3] is None else self._paths(r[3]) for i, r in enumerate(raw)]
+                    [filled[i] if pos is None else self._paths(pos) for i, pos in enumerate(given)]
                 )
             self._buf["paths"].add(cyc, strips=paths, colors=colours)
             if len(better):
@@ -704,10 +716,6 @@ class TrialRecorder(GuardedRecording, TrialListener):
             self._buf["best_point"].add(cyc[better], positions=pts[better])
             self._best_on_slice(cyc[better], rows[better], best_col[better])
             self._best_logged_cycle = int(cyc[better[-1]])
-        for r, row0 in zip(raw, first.tolist(), strict=True):
-            if r[4]:
-                batch, costs = r[5] if r[5] is not None else (r[1], r[2])
-                self._draw_groups(r[4], batch, costs, len(r[2]), row0, capped=False)
         self._emit_drawn(pts)
 
     def _best_on_slice(self, cycles, rows: np.ndarray, costs: np.ndarray) -> None:
@@ -747,8 +755,8 @@ class TrialRecorder(GuardedRecording, TrialListener):
         cur, cur_cost = self._current  # the climber's configuration and its cost
         count_sweeps = self._parallel
         draw_moves = not (capped and (batch is None or room == 0))
-        moves = self._drawn["move"]
-        nan = math.nan
+        m_at, m_src, m_scost, m_dst, m_dcost = self._moves
+        ndim, nan = self._ndim, math.nan
         swept = moved = 0
         for at, events in groups:
             for ev in events:
@@ -758,8 +766,14 @@ class TrialRecorder(GuardedRecording, TrialListener):
                 elif kind == "move" and draw_moves:  # it concludes the batch that ended at ``at``
                     data = ev.data
                     src, dst, dcost = _index(data["src"]), _index(data["dst"]), data.get("cost")
+                    if len(src) != ndim or len(dst) != ndim:
+                        raise ValueError(f"a move from {src} to {dst} in a {ndim}-D space")
                     dcost = nan if dcost is None else float(dcost)
-                    moves.append((at, src, cur_cost if cur == src else nan, dst, dcost))
+                    m_at.append(at)
+                    m_src += src
+                    m_scost.append(cur_cost if cur == src else nan)
+                    m_dst += dst
+                    m_dcost.append(dcost)
                     cur, cur_cost = dst, dcost
                     moved += 1
                 else:
@@ -776,12 +790,12 @@ class TrialRecorder(GuardedRecording, TrialListener):
     def _draw_event(self, at: int, ev, batch, costs, room: int, row0: int, capped: bool, state):
         """Collect one event's marker or text (see :meth:`_draw_groups`, which draws moves);
         ``state`` is the climber's (index, cost) before it, returned as it is after it."""
-        counts, text = self.counts, self._text
+        counts, text = self.counts, self._later.append  # lines in the order of the markers
         cur, cur_cost = state
         kind, data = ev.kind, ev.data
         if kind == "exhausted":
             counts[kind] = counts.get(kind, 0) + 1
-            text(at, "searcher exhausted: every configuration proposed", "INFO")
+            text((at, "searcher exhausted: every configuration proposed", "INFO"))
             return state
         if capped and (batch is None or room == 0):
             self._count(kind, False)
@@ -795,7 +809,7 @@ class TrialRecorder(GuardedRecording, TrialListener):
             self._drawn["restart"].append((t, cur, cur_cost))
             extra = f", cost {cur_cost:.4g}" if cur_cost == cur_cost else ""
             n = counts.get("restart", 0) + 1
-            text(t, f"restart #{n} at {_short(cur)}{extra}", "DEBUG")
+            text((t, f"restart #{n} at {_short(cur)}{extra}", "DEBUG"))
         elif kind == "sweep":
             off, n = int(data.get("offset", 0)), int(data.get("n", 0))
             stop = min(off + n, len(batch)) if batch is not None else 0
@@ -811,13 +825,15 @@ class TrialRecorder(GuardedRecording, TrialListener):
             self._drawn["sweep"].append((t + off, src, cost, rows))
         elif kind == "level":
             text(
-                t,
-                f"grid refinement level {data.get('level')}: "
-                f"{data.get('divisions')} divisions, {data.get('points')} points",
-                "INFO",
+                (
+                    t,
+                    f"grid refinement level {data.get('level')}: "
+                    f"{data.get('divisions')} divisions, {data.get('points')} points",
+                    "INFO",
+                )
             )
         else:
-            text(t, f"{kind}: {json.dumps(data, default=str)}", "DEBUG")
+            text((t, f"{kind}: {json.dumps(data, default=str)}", "DEBUG"))
         counts[kind] = counts.get(kind, 0) + 1
         return cur, cur_cost
 
@@ -833,10 +849,13 @@ class TrialRecorder(GuardedRecording, TrialListener):
         return project(self._u(rows), z)
 
     def _emit_drawn(self, pts: np.ndarray | None) -> None:
-        """The markers :meth:`_draw_groups` collected, into their columns (``pts``: the
-        chunk's candidate points, which sweeps reuse)."""
+        """The markers and lines :meth:`_draw_groups` collected, into their columns
+        (``pts``: the chunk's candidate points, which sweeps reuse)."""
+        for cycle, text, level in self._later:
+            self._text(cycle, text, level)
+        self._later.clear()
         drawn = self._drawn
-        restarts, sweeps, moves = drawn["restart"], drawn["sweep"], drawn["move"]
+        restarts, sweeps = drawn["restart"], drawn["sweep"]
         if restarts:
             t, idx, cost = zip(*restarts, strict=True)
             self._buf["restarts"].add(t, positions=self._marks(idx, cost))
@@ -852,15 +871,17 @@ class TrialRecorder(GuardedRecording, TrialListener):
             strips = np.stack([np.repeat(a, lens, axis=0), np.concatenate(b)], axis=1)
             self._buf["sweep"].add(t, strips=strips, lengths=lens)
             sweeps.clear()
-        if moves:
-            t, src, scost, dst, dcost = zip(*moves, strict=True)
-            b = self._marks(dst, dcost)
+        t, src, scost, dst, dcost = self._moves
+        if t:
+            shape = (len(t), self._ndim)
+            b = self._marks(np.reshape(dst, shape), dcost)
             if self._parallel:  # the climber's current configuration
                 self._buf["moves"].add(t, strips=b)
             else:
-                a = self._marks(src, scost)
+                a = self._marks(np.reshape(src, shape), scost)
                 self._buf["moves"].add(t, origins=a, vectors=b - a)
-            moves.clear()
+            for part in self._moves:
+                part.clear()
 
     def _text(self, cycle: int, text: str, level: str) -> None:
         # the cycle leads the message: the viewer's own cycle column is too narrow to read
