@@ -11,12 +11,15 @@ Prints:
      the same entities;
   2. bytes per cycle in the .rrd file (total, and without the static scene);
   3. the wall time of one recorded trial against the same trial unrecorded (direct
-     evaluation, and with the cost table, where the recorder must simulate the paths the
-     table skips), and the CPU time of the process (every thread: rerun's writers too), which
-     a busy machine disturbs less; the best of --repeat runs each, interleaved so both see the
-     same load, with the load average beside them.
+     evaluation, and with the cost table, where the recorder must make the paths the table
+     skips), against two unrecorded baselines: the trial stepped round by round as a recorded
+     one is ("stepwise", the baseline of issue 20's aim) and the trial as a suite runs it
+     unrecorded today ("default": rrhc computes a table trial ahead, lookahead); and the CPU
+     time of the process (every thread: rerun's writers too), which a busy machine disturbs
+     less; the best of --repeat runs each, interleaved so all see the same load, with the load
+     average beside them.
 Aims (issues 5, 13 and 20): >= 100000 cycles/s, < 600 bytes per cycle, a recorded trial <= 2x
-the unrecorded one, with direct and with table evaluation.
+the stepwise unrecorded one, with direct and with table evaluation.
 """
 
 from __future__ import annotations
@@ -193,13 +196,18 @@ def trial_ratios(args, registry, tmp: Path) -> None:
     )
     print(f"load average (1, 5, 15 min): {', '.join(f'{x:.1f}' for x in os.getloadavg())}")
     print(
-        "unrecorded: as a suite runs it (rrhc computes a table trial ahead, lookahead); "
-        "stepwise: the same trial stepped round by round, as a recorded one is (a listener "
-        "that does nothing)"
+        "two unrecorded baselines, each a whole run_trial (parts, table load, loop):\n"
+        "  stepwise: stepped round by round (ask, cost, tell, events), as a recorded trial is,\n"
+        "            with a listener that does nothing; the unrecorded trial as issue 20 measured\n"
+        "            it, and its aim: recorded <= 2x stepwise\n"
+        "  default:  as a suite runs it unrecorded today: with a cost table rrhc computes the\n"
+        "            whole trial ahead (lookahead, no rounds, no events); direct evaluation\n"
+        "            steps as before, so there default = stepwise"
     )
     print(
-        f"{'evaluation':<11} {'unrec. s':>9} {'stepwise s':>11} {'recorded s':>11} "
-        f"{'rec/stepwise':>13} {'rec/unrec':>10} {'CPU rec/stepwise':>17} {'file':>9}"
+        f"{'evaluation':<11} {'default s':>9} {'stepwise s':>11} {'recorded s':>11} "
+        f"{'rec/stepwise':>13} {'rec/default':>12} {'CPU rec/stepwise':>17} "
+        f"{'CPU rec/default':>16} {'file':>9}"
     )
     from harness.engine.loop import TrialListener
     from harness.engine.tables import Tables
@@ -235,9 +243,12 @@ def trial_ratios(args, registry, tmp: Path) -> None:
         c = {k: min(v) for k, v in cpu.items()}
         print(
             f"{evaluation:<11} {w['plain']:>9.3f} {w['step']:>11.3f} {w['rec']:>11.3f} "
-            f"{w['rec'] / w['step']:>13.2f} {w['rec'] / w['plain']:>10.2f} "
-            f"{c['rec'] / c['step']:>17.2f} {out.stat().st_size / 1e6:>7.2f} MB"
+            f"{w['rec'] / w['step']:>13.2f} {w['rec'] / w['plain']:>12.2f} "
+            f"{c['rec'] / c['step']:>17.2f} {c['rec'] / c['plain']:>16.2f} "
+            f"{out.stat().st_size / 1e6:>7.2f} MB"
         )
+        met = "met" if w["rec"] <= 2 * w["step"] else "not met"
+        print(f"{'':<11} aim (recorded <= 2x stepwise, wall): {met}")
 
 
 if __name__ == "__main__":
