@@ -22,8 +22,16 @@ import numpy as np
 
 from harness.engine.loop import TrialListener
 from harness.recording import blueprint
-from harness.recording.columns import CHUNK_ROWS, LIVE_FLUSH_S, Columns, Rows, send, strips_array
+from harness.recording.columns import CHUNK_ROWS, LIVE_FLUSH_S, Columns, Rows, column, send
 from harness.recording.guard import DEFAULT_MAX_CYCLES, GuardedRecording
+from harness.recording.paths import (  # the path constants are re-exported (drive.py)
+    PATH_HEIGHT,  # noqa: F401
+    PATH_POINTS_PER_SEGMENT,  # noqa: F401
+    arc_points,
+    exact_arcs,
+    kept_points,
+    quantised,
+)
 from harness.recording.scene import TIMELINE, log_scene, open_stream, plugin_scene
 from harness.recording.style import (
     AXIS,
@@ -46,17 +54,11 @@ from harness.specs import TrialSpec, canonical, path_stem
 
 #: Random configurations evaluated once per recording to fix the colour and height scales.
 PROBE_SIZE = 256
-#: Path points kept per control segment (plus the start): arcs of at most 2.1 rad/m over
-#: 0.3/4 m chords deviate from their chords by at most kappa c^2 / 8 = 1.5 mm.
-PATH_POINTS_PER_SEGMENT = 4
-#: Path coordinates are rounded to this grid (metres) so the chunks compress well.
-PATH_QUANTUM = 1.0 / 1024
 #: Most vertices per side of a landscape mesh.
 LANDSCAPE_SIDE = 129
 ON_SURFACE = 0xEBEBEBFF  # (235, 235, 235, 255)
 #: Walls are a low relief (``harness.scene`` users choose), paths run just above them.
 WALL_HEIGHT = 0.02
-PATH_HEIGHT = 0.024
 #: The best path is drawn a little above the candidates' paths.
 _LIFT = np.array([0.0, 0.0, 0.008], dtype=np.float32)
 
@@ -226,13 +228,23 @@ class TrialRecorder(GuardedRecording, TrialListener):
         self._current: tuple[list[int] | None, float] = (None, math.nan)  # the climber's
         self._pending: list[tuple[int, Any]] = []
         self._keep: dict[int, np.ndarray] = {}
-        self._raw: list[tuple] = []  # (first cycle, rows, costs, decimated points or None)
+        # the chunk's batches, as parallel lists (few objects for the garbage collector: a
+        # recording keeps a chunk alive, and one tuple a row or an event made Python's collector
+        # run through the whole heap every few trials): first cycles, rows, costs, decimated
+        # points (None: to be made)
+        self._raw_start: list[int] = []
+        self._raw_batch: list[np.ndarray] = []
+        self._raw_costs: list[np.ndarray] = []
+        self._raw_pos: list[np.ndarray | None] = []
         self._raw_rows = 0
         self._series_best = math.inf  # the best so far, as far as the cost/best rows go
         self._left = self.max_cycles if self.max_cycles > 0 else math.inf  # cycles to the cap
         self._last_flush = time.perf_counter()
         self._buf = {name: Rows() if name == "text" else Columns() for name in _BUFFERS}
-        self._drawn: dict[str, list] = {"restart": [], "sweep": [], "move": []}
+        self._drawn: dict[str, list] = {"restart": [], "sweep": []}
+        # moves, flat: their cycles, source and destination index vectors end to end, costs
+        self._moves: tuple[list, list, list, list, list] = ([], [], [], [], [])
+        self._later: list[tuple[int, str, str]] = []  # event lines, sent with their markers
 
     def _send_blueprint(self, rec) -> None:
         blueprint.send(
@@ -271,6 +283,7 @@ class TrialRecorder(GuardedRecording, TrialListener):
         if rollout is None:
             rollout = self.parts.simulate(probe[:1])
         self.has_paths = getattr(rollout, "positions", None) is not None
+        self._arcs = exact_arcs(self.parts.simulator, self._ndim) if self.has_paths else None
         known = [t.value for t in self.targets if np.isfinite(t.value)]
         self.landscape = self._landscape_values()
         lo = min([float(costs.min()), *known])
@@ -553,8 +566,9 @@ class TrialRecorder(GuardedRecording, TrialListener):
         return project(self._u(rows), z)
 
     def _simulate_paths(self, rows: np.ndarray) -> np.ndarray:
-        """Decimated paths of rows the trial did not simulate (table or separable costs): each
-        distinct configuration of the chunk once (a hill climber revisits many)."""
+        """Drawn paths (:meth:`_paths`) of rows the trial did not simulate (table or separable
+        costs): each distinct configuration of the chunk once (a hill climber revisits many),
+        placed by the simulator's exact arcs when it declares them, else simulated."""
         if self.space.flat_fits:
             _, first, inverse = np.unique(
                 self.space.flat(rows), return_index=True, return_inverse=True
@@ -562,24 +576,27 @@ class TrialRecorder(GuardedRecording, TrialListener):
             distinct = rows[first]
         else:
             distinct, inverse = np.unique(rows, axis=0, return_inverse=True)
-        paths = self._decimate(np.asarray(self.parts.simulate(distinct).positions))
-        return paths[inverse.reshape(-1)]
+        if self._arcs is not None:
+            keep = self._kept(len(self._arcs.travel))
+            points = arc_points(self._arcs, self.space.values(distinct), keep)
+        else:
+            points = self._decimate(np.asarray(self.parts.simulate(distinct).positions))
+        return self._paths(points)[inverse.reshape(-1)]
+
+    def _kept(self, n: int) -> np.ndarray:
+        """The drawn points of a rollout of ``n`` points (:func:`paths.kept_points`)."""
+        keep = self._keep.get(n)
+        if keep is None:
+            keep = self._keep[n] = kept_points(n, self._ndim)
+        return keep
 
     def _decimate(self, positions: np.ndarray) -> np.ndarray:
         """Keep PATH_POINTS_PER_SEGMENT points per control segment (plus the start)."""
-        n = positions.shape[1]
-        keep = self._keep.get(n)
-        if keep is None:
-            p = min(n, PATH_POINTS_PER_SEGMENT * self._ndim + 1)
-            keep = self._keep[n] = np.unique(np.round(np.linspace(0, n - 1, p)).astype(np.intp))
-        return positions[:, keep, :2]
+        return positions[:, self._kept(positions.shape[1]), :2]
 
     def _paths(self, points: np.ndarray) -> np.ndarray:
         """3D paths (m, P, 3) float32 from decimated (m, P, 2) points, quantised."""
-        out = np.empty((len(points), points.shape[1], 3), dtype=np.float32)
-        out[..., :2] = np.round(points / PATH_QUANTUM) * PATH_QUANTUM
-        out[..., 2] = PATH_HEIGHT
-        return out
+        return quantised(points)
 
     def _positions(self, rows: np.ndarray, rollout, start: int, stop: int) -> np.ndarray:
         pos = getattr(rollout, "positions", None) if rollout is not None else None
@@ -588,9 +605,9 @@ class TrialRecorder(GuardedRecording, TrialListener):
         return np.asarray(pos[start:stop])
 
     def _batch(self, cycle: int, batch: np.ndarray, costs: np.ndarray, rollout) -> None:
-        # Per batch only the raw rows and the events announcing them are kept (and the path
-        # points decimated); colours, projections, the best-so-far series, the events' markers
-        # and table paths are computed per chunk, vectorised.
+        # Per batch the raw rows are kept (and the path points decimated), and the events that
+        # announced them collected as plain numbers; colours, projections, the best-so-far
+        # series, the events' markers and table paths are computed per chunk, vectorised.
         n = len(costs)
         left = self._left
         room = n if n <= left else max(0, int(left))
@@ -603,13 +620,14 @@ class TrialRecorder(GuardedRecording, TrialListener):
                 pos = getattr(rollout, "positions", None)
                 if pos is not None:
                     pos = self._decimate(pos[:room] if room < n else pos)
-            if room == n:  # the searcher may reuse its array; the costs are the loop's own
-                self._raw.append((cycle + 1, batch.copy(), costs, pos, groups or None, None))
-            else:
-                whole = (batch, np.asarray(costs, dtype=np.float64))
-                self._raw.append(
-                    (cycle + 1, batch[:room].copy(), costs[:room], pos, groups or None, whole)
-                )
+            if groups:  # drawn now, from the rows of the chunk as they will be
+                whole = np.asarray(costs, dtype=np.float64)
+                self._draw_groups(groups, batch, whole, room, self._raw_rows, capped=False)
+            # the searcher may reuse its array; the costs are the loop's own
+            self._raw_start.append(cycle + 1)
+            self._raw_batch.append(batch.copy() if room == n else batch[:room].copy())
+            self._raw_costs.append(costs if room == n else costs[:room])
+            self._raw_pos.append(pos)
             self._raw_rows += room
             self.recorded += room
             self._left = left - room
@@ -656,16 +674,18 @@ class TrialRecorder(GuardedRecording, TrialListener):
 
     def _process_raw(self) -> None:
         """Turn the buffered raw rows into entity columns, vectorised over the whole chunk,
-        and draw the events that announced them."""
-        if not self._raw:
+        with the markers of the events that announced them."""
+        if not self._raw_start:
             return
-        raw, self._raw, self._raw_rows = self._raw, [], 0
-        lens = np.array([len(r[2]) for r in raw])
-        starts = np.array([r[0] for r in raw])
+        batches, costs, given = self._raw_batch, self._raw_costs, self._raw_pos
+        starts = np.array(self._raw_start)
+        self._raw_start, self._raw_batch, self._raw_costs, self._raw_pos = [], [], [], []
+        self._raw_rows = 0
+        lens = np.array([len(b) for b in costs])
         first = np.cumsum(lens) - lens  # each batch's first row in the chunk
         cyc = np.repeat(starts - first, lens) + np.arange(int(lens.sum()))
-        rows = np.concatenate([r[1] for r in raw])
-        c = np.concatenate([r[2] for r in raw], dtype=np.float64)
+        rows = np.concatenate(batches)
+        c = np.concatenate(costs, dtype=np.float64)
         run = np.minimum.accumulate(np.concatenate(([self._series_best], c)))
         best_col = run[1:]
         better = np.flatnonzero(best_col < run[:-1])
@@ -677,18 +697,18 @@ class TrialRecorder(GuardedRecording, TrialListener):
         self._buf["cost"].add(cyc, scalars=c)
         self._buf["best"].add(cyc, scalars=best_col)
         if self.has_paths:
-            missing = [i for i, r in enumerate(raw) if r[3] is None]
-            if len(missing) == len(raw):  # costs from a table: simulate the paths here
-                decimated = self._simulate_paths(rows)
+            missing = [i for i, pos in enumerate(given) if pos is None]
+            if len(missing) == len(given):  # costs from a table: the paths are made here
+                paths = self._simulate_paths(rows)
+            elif not missing:
+                paths = self._paths(np.concatenate(given))
             else:
-                if missing:
-                    sim = self._simulate_paths(np.concatenate([raw[i][1] for i in missing]))
-                    at = np.cumsum([0] + [len(raw[i][2]) for i in missing])
-                    filled = dict(zip(missing, np.split(sim, at[1:-1]), strict=True))
-                decimated = np.concatenate(
-                    [filled[i] if r[3] is None else r[3] for i, r in enumerate(raw)]
+                sim = self._simulate_paths(np.concatenate([batches[i] for i in missing]))
+                at = np.cumsum([0] + [len(costs[i]) for i in missing])
+                filled = dict(zip(missing, np.split(sim, at[1:-1]), strict=True))
+                paths = np.concatenate(
+                    [filled[i] if pos is None else self._paths(pos) for i, pos in enumerate(given)]
                 )
-            paths = self._paths(decimated)
             self._buf["paths"].add(cyc, strips=paths, colors=colours)
             if len(better):
                 self._buf["best_path"].add(cyc[better], strips=paths[better] + _LIFT)
@@ -696,10 +716,6 @@ class TrialRecorder(GuardedRecording, TrialListener):
             self._buf["best_point"].add(cyc[better], positions=pts[better])
             self._best_on_slice(cyc[better], rows[better], best_col[better])
             self._best_logged_cycle = int(cyc[better[-1]])
-        for r, row0 in zip(raw, first.tolist(), strict=True):
-            if r[4]:
-                batch, costs = r[5] if r[5] is not None else (r[1], r[2])
-                self._draw_groups(r[4], batch, costs, len(r[2]), row0, capped=False)
         self._emit_drawn(pts)
 
     def _best_on_slice(self, cycles, rows: np.ndarray, costs: np.ndarray) -> None:
@@ -730,44 +746,70 @@ class TrialRecorder(GuardedRecording, TrialListener):
         ``batch`` and ``costs``: the batch the events announce (None: no batch follows, the
         trial ended), ``room`` of its rows recorded from row ``row0`` of the chunk (-1: not in
         it); ``capped``: the recording was capped before that batch.
+
+        The two events a hill climber reports every round are handled here, in the loop: a
+        sweep drawn in parallel coordinates (only counted: the trail of candidates shows it)
+        and a move (an arrow, or the climber's configuration); the others one by one
+        (:meth:`_draw_event`).
         """
-        state = self._current
+        cur, cur_cost = self._current  # the climber's configuration and its cost
+        count_sweeps = self._parallel
+        draw_moves = not (capped and (batch is None or room == 0))
+        m_at, m_src, m_scost, m_dst, m_dcost = self._moves
+        ndim, nan = self._ndim, math.nan
+        swept = moved = 0
         for at, events in groups:
             for ev in events:
-                state = self._draw_event(at, ev, batch, costs, room, row0, capped, state)
-        self._current = state
+                kind = ev.kind
+                if kind == "sweep" and count_sweeps:
+                    swept += 1
+                elif kind == "move" and draw_moves:  # it concludes the batch that ended at ``at``
+                    data = ev.data
+                    src, dst, dcost = _index(data["src"]), _index(data["dst"]), data.get("cost")
+                    if len(src) != ndim or len(dst) != ndim:
+                        raise ValueError(f"a move from {src} to {dst} in a {ndim}-D space")
+                    dcost = nan if dcost is None else float(dcost)
+                    m_at.append(at)
+                    m_src += src
+                    m_scost.append(cur_cost if cur == src else nan)
+                    m_dst += dst
+                    m_dcost.append(dcost)
+                    cur, cur_cost = dst, dcost
+                    moved += 1
+                else:
+                    cur, cur_cost = self._draw_event(
+                        at, ev, batch, costs, room, row0, capped, (cur, cur_cost)
+                    )
+        self._current = (cur, cur_cost)
+        counts = self.counts
+        if swept:
+            counts["sweep"] = counts.get("sweep", 0) + swept
+        if moved:
+            counts["move"] = counts.get("move", 0) + moved
 
     def _draw_event(self, at: int, ev, batch, costs, room: int, row0: int, capped: bool, state):
-        """Collect one event's marker or text (see :meth:`_draw_groups`); ``state`` is the
-        climber's (index, cost) before it, returned as it is after it."""
-        counts, text = self.counts, self._text
+        """Collect one event's marker or text (see :meth:`_draw_groups`, which draws moves);
+        ``state`` is the climber's (index, cost) before it, returned as it is after it."""
+        counts, text = self.counts, self._later.append  # lines in the order of the markers
         cur, cur_cost = state
         kind, data = ev.kind, ev.data
-        if kind == "sweep" and self._parallel:  # the trail of candidates shows them
-            counts[kind] = counts.get(kind, 0) + 1
-            return state
         if kind == "exhausted":
             counts[kind] = counts.get(kind, 0) + 1
-            text(at, "searcher exhausted: every configuration proposed", "INFO")
+            text((at, "searcher exhausted: every configuration proposed", "INFO"))
             return state
         if capped and (batch is None or room == 0):
             self._count(kind, False)
             return state
-        # a move concludes the batch that ended at ``at``; the others announce the next
-        t = at if kind == "move" or batch is None else at + 1
-        if kind == "move":
-            src, dst, dcost = _index(data["src"]), _index(data["dst"]), data.get("cost")
-            dcost = math.nan if dcost is None else float(dcost)
-            self._drawn["move"].append((t, src, cur_cost if cur == src else math.nan, dst, dcost))
-            cur, cur_cost = dst, dcost
-        elif kind == "restart":
+        # the others announce the next batch
+        t = at if batch is None else at + 1
+        if kind == "restart":
             cur, cur_cost = _index(data.get("at", [])), math.nan
             if batch is not None and len(batch) and batch[0].tolist() == cur:
                 cur_cost = float(costs[0])
             self._drawn["restart"].append((t, cur, cur_cost))
             extra = f", cost {cur_cost:.4g}" if cur_cost == cur_cost else ""
             n = counts.get("restart", 0) + 1
-            text(t, f"restart #{n} at {_short(cur)}{extra}", "DEBUG")
+            text((t, f"restart #{n} at {_short(cur)}{extra}", "DEBUG"))
         elif kind == "sweep":
             off, n = int(data.get("offset", 0)), int(data.get("n", 0))
             stop = min(off + n, len(batch)) if batch is not None else 0
@@ -783,13 +825,15 @@ class TrialRecorder(GuardedRecording, TrialListener):
             self._drawn["sweep"].append((t + off, src, cost, rows))
         elif kind == "level":
             text(
-                t,
-                f"grid refinement level {data.get('level')}: "
-                f"{data.get('divisions')} divisions, {data.get('points')} points",
-                "INFO",
+                (
+                    t,
+                    f"grid refinement level {data.get('level')}: "
+                    f"{data.get('divisions')} divisions, {data.get('points')} points",
+                    "INFO",
+                )
             )
         else:
-            text(t, f"{kind}: {json.dumps(data, default=str)}", "DEBUG")
+            text((t, f"{kind}: {json.dumps(data, default=str)}", "DEBUG"))
         counts[kind] = counts.get(kind, 0) + 1
         return cur, cur_cost
 
@@ -805,10 +849,13 @@ class TrialRecorder(GuardedRecording, TrialListener):
         return project(self._u(rows), z)
 
     def _emit_drawn(self, pts: np.ndarray | None) -> None:
-        """The markers :meth:`_draw_groups` collected, into their columns (``pts``: the
-        chunk's candidate points, which sweeps reuse)."""
+        """The markers and lines :meth:`_draw_groups` collected, into their columns
+        (``pts``: the chunk's candidate points, which sweeps reuse)."""
+        for cycle, text, level in self._later:
+            self._text(cycle, text, level)
+        self._later.clear()
         drawn = self._drawn
-        restarts, sweeps, moves = drawn["restart"], drawn["sweep"], drawn["move"]
+        restarts, sweeps = drawn["restart"], drawn["sweep"]
         if restarts:
             t, idx, cost = zip(*restarts, strict=True)
             self._buf["restarts"].add(t, positions=self._marks(idx, cost))
@@ -824,15 +871,17 @@ class TrialRecorder(GuardedRecording, TrialListener):
             strips = np.stack([np.repeat(a, lens, axis=0), np.concatenate(b)], axis=1)
             self._buf["sweep"].add(t, strips=strips, lengths=lens)
             sweeps.clear()
-        if moves:
-            t, src, scost, dst, dcost = zip(*moves, strict=True)
-            b = self._marks(dst, dcost)
+        t, src, scost, dst, dcost = self._moves
+        if t:
+            shape = (len(t), self._ndim)
+            b = self._marks(np.reshape(dst, shape), dcost)
             if self._parallel:  # the climber's current configuration
                 self._buf["moves"].add(t, strips=b)
             else:
-                a = self._marks(src, scost)
+                a = self._marks(np.reshape(src, shape), scost)
                 self._buf["moves"].add(t, origins=a, vectors=b - a)
-            moves.clear()
+            for part in self._moves:
+                part.clear()
 
     def _text(self, cycle: int, text: str, level: str) -> None:
         # the cycle leads the message: the viewer's own cycle column is too narrow to read
@@ -898,32 +947,38 @@ class TrialRecorder(GuardedRecording, TrialListener):
     # -- sending --
 
     def _flush(self) -> None:
-        rr = self._rr
         self._last_flush = time.perf_counter()
         self._process_raw()
-        cat, out, strips = np.concatenate, self._out, self._strips
+        cat, out, col = np.concatenate, self._out, self._column
         if self._parallel:  # control-space rows are polylines (parallel coordinates)
             self._flush_parallel()
         else:
             self._flush_cube()
-        out("cost", "cost/candidate", lambda p: rr.Scalars.columns(scalars=cat(p["scalars"])))
-        out("best", "cost/best", lambda p: rr.Scalars.columns(scalars=cat(p["scalars"])))
-        out("reached", "cost/reached", lambda p: rr.Scalars.columns(scalars=cat(p["scalars"])))
+        for name, entity in (("cost", "cost/candidate"), ("best", "cost/best")):
+            out(name, entity, lambda p: [col("Scalars", "scalars", cat(p["scalars"]))])
+        out("reached", "cost/reached", lambda p: [col("Scalars", "scalars", cat(p["scalars"]))])
         out(
             "paths",
             "world/candidates",
-            lambda p: rr.LineStrips3D.columns(strips=strips(p["strips"]), colors=cat(p["colors"])),
+            lambda p: [
+                col("LineStrips3D", "strips", cat(p["strips"])),
+                col("LineStrips3D", "colors", cat(p["colors"])),
+            ],
         )
 
         def lines(p):
-            return rr.LineStrips3D.columns(strips=strips(p["strips"]))
+            return [col("LineStrips3D", "strips", cat(p["strips"]))]
 
         out("best_path", "world/best", lines)
         out("land_best", "world/best", lines)
-        out("text", "events", lambda p: rr.TextLog.columns(text=p["text"], level=p["level"]))
+        out(
+            "text",
+            "events",
+            lambda p: [col("TextLog", "text", p["text"]), col("TextLog", "level", p["level"])],
+        )
 
-    def _strips(self, parts: list, dims: int = 3):
-        return strips_array(self._rr, np.concatenate(parts), dims)
+    def _column(self, archetype: str, field: str, values, lengths=None):
+        return column(self._rr, archetype, field, values, lengths)
 
     def _out(self, name: str, entity: str, make) -> None:
         """Send buffer ``name`` to ``entity``, its columns made by ``make``."""
@@ -931,53 +986,44 @@ class TrialRecorder(GuardedRecording, TrialListener):
 
     def _flush_parallel(self) -> None:
         """The control-space buffers as parallel-coordinate polylines."""
-        rr, cat, out, strips = self._rr, np.concatenate, self._out, self._strips
+        cat, out, col = np.concatenate, self._out, self._column
 
         def control(p, colours: bool = False):
+            strips = [col("LineStrips2D", "strips", cat(p["positions"]))]
             if colours:
-                return rr.LineStrips2D.columns(
-                    strips=strips(p["positions"], 2), colors=cat(p["colors"])
-                )
-            return rr.LineStrips2D.columns(strips=strips(p["positions"], 2))
+                strips.append(col("LineStrips2D", "colors", cat(p["colors"])))
+            return strips
 
         out("candidates", "control/candidates", lambda p: control(p, True))
         out("best_point", "control/best", control)
         out("restarts", "control/restarts", control)
-        out(
-            "moves",
-            "control/moves",
-            lambda p: rr.LineStrips2D.columns(strips=strips(p["strips"], 2)),
-        )
+        out("moves", "control/moves", lambda p: [col("LineStrips2D", "strips", cat(p["strips"]))])
 
     def _flush_cube(self) -> None:
         """The control-space buffers as points, arrows and strips in the unit cube."""
-        rr, cat, out, strips = self._rr, np.concatenate, self._out, self._strips
-        out(
-            "candidates",
-            "control/candidates",
-            lambda p: rr.Points3D.columns(positions=cat(p["positions"]), colors=cat(p["colors"])),
-        )
-        out(
-            "best_point",
-            "control/best",
-            lambda p: rr.Points3D.columns(positions=cat(p["positions"])),
-        )
-        out(
-            "restarts",
-            "control/restarts",
-            lambda p: rr.Points3D.columns(positions=cat(p["positions"])),
-        )
+        cat, out, col = np.concatenate, self._out, self._column
+
+        def points(p, colours: bool = False):
+            cols = [col("Points3D", "positions", cat(p["positions"]))]
+            if colours:
+                cols.append(col("Points3D", "colors", cat(p["colors"])))
+            return cols
+
+        out("candidates", "control/candidates", lambda p: points(p, True))
+        out("best_point", "control/best", points)
+        out("restarts", "control/restarts", points)
         out(
             "moves",
             "control/moves",
-            lambda p: rr.Arrows3D.columns(origins=cat(p["origins"]), vectors=cat(p["vectors"])),
+            lambda p: [
+                col("Arrows3D", "origins", cat(p["origins"])),
+                col("Arrows3D", "vectors", cat(p["vectors"])),
+            ],
         )
         out(
             "sweep",
             "control/sweep",
-            lambda p: rr.LineStrips3D.columns(strips=strips(p["strips"])).partition(
-                cat(p["lengths"])
-            ),
+            lambda p: [col("LineStrips3D", "strips", cat(p["strips"]), lengths=cat(p["lengths"]))],
         )
 
 
