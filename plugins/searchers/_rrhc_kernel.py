@@ -27,7 +27,7 @@ from collections.abc import Callable
 import numba
 import numpy as np
 
-from harness import CostOracle, flat_code, oracle_cost
+from harness import CostOracle, oracle_cost
 from harness.space import ControlSpace, _full_offsets
 from plugins.searchers._ahead import (
     NOUT,
@@ -37,6 +37,17 @@ from plugins.searchers._ahead import (
     get_row,
     put_row,
 )
+from plugins.searchers._visited import (
+    BSHIFT,
+    CSTRIDE,
+    MASK,
+    SHIFT,
+    Visited,
+    cell_bit,
+    is_seen,
+    mark,
+    word_slot,
+)
 
 #: draws of seen points before ``memory`` draws from what is left (rrhc's rule)
 REDRAWS = 64
@@ -44,9 +55,8 @@ REDRAWS = 64
 # kernel statuses
 FULL, NEED_STARTS, FALLBACK, EXHAUSTED, GROW = range(5)
 # slots of the integer state after the shared ones (SPOS, NSTARTS, NOUT)
-PHASE, TRIES, FORCED, COUNT = 3, 4, 5, 6
+PHASE, TRIES, FORCED, COUNT, CELLS = 3, 4, 5, 6, 7
 RESTART, CLIMB = 0, 1
-_EMPTY_KEY = -1
 
 
 class Ahead(Chunks):
@@ -69,16 +79,17 @@ class Ahead(Chunks):
         ndim = space.ndim
         offsets = _full_offsets(ndim) if full else np.empty((0, ndim), dtype=np.int64)
         n_nb = len(offsets) if full else 2 * ndim
-        super().__init__(space, rng, oracle, budget, 1 + n_nb, 7)
+        super().__init__(space, rng, oracle, budget, 1 + n_nb, 8)
         self.memory, self.left_point, self.offsets = memory, left_point, offsets
         self.cur = np.zeros(ndim, dtype=np.int64)
         self.forced = np.zeros(ndim, dtype=np.int64)  # the next start, when ist[FORCED]
         self.cur_cost = np.full(1, np.inf)
         self.known_rows = np.empty((n_nb, ndim), dtype=np.int64)  # memory's seen neighbours
         self.known_cost = np.empty(n_nb, dtype=np.float64)
-        cap = 1 << 10 if memory else 1
-        self.keys = np.full(cap, _EMPTY_KEY, dtype=np.int64)
-        self.vals = np.empty(cap, dtype=np.float64)
+        # memory's seen set (plugins/searchers/_visited.py); a stand-in without memory
+        self.visited = Visited(space) if memory else None
+        self.bits = self.visited.bits if memory else np.zeros((1, 1), dtype=np.int64)
+        self.layout = self.visited.layout if memory else np.zeros((5, ndim), dtype=np.int64)
         # the largest count of configurations the kernel compares with (memory's exhaustion)
         self.n_config = min(space.n_config, 2**62) if space.flat_fits else 2**62
         self.exhausted = False
@@ -96,7 +107,7 @@ class Ahead(Chunks):
             status = _climb(
                 self.ist, self.cur, self.cur_cost, self.forced, self.starts, self.offsets,
                 self.space.max_index, self.oracle.n_per_dim, self.oracle.terms,
-                self.oracle.table, self.memory, self.keys, self.vals, self.n_config,
+                self.oracle.table, self.memory, self.bits, self.layout, self.n_config,
                 out, out_costs, want, self.known_rows, self.known_cost, self.strides,
                 self.prefix,
             )  # fmt: skip
@@ -118,18 +129,13 @@ class Ahead(Chunks):
     def _fall_back(self) -> None:
         """memory's last resort: the generator where stepping leaves it, then a Python draw."""
         self.rewind()
-        seen = self.keys[self.keys != _EMPTY_KEY]
+        seen = self.visited.codes(int(self.ist[COUNT]))
         self.forced[:] = self.left_point(seen)[0]
         self.ist[FORCED] = 1
 
     def _grow(self) -> None:
-        cap = len(self.keys)
-        while (int(self.ist[COUNT]) + self.max_batch) * 2 > cap:
-            cap *= 2
-        keys = np.full(cap, _EMPTY_KEY, dtype=np.int64)
-        vals = np.empty(cap, dtype=np.float64)
-        _rehash(self.keys, self.vals, keys, vals)
-        self.keys, self.vals = keys, vals
+        self.visited.grow(int(self.ist[CELLS]), self.max_batch)
+        self.bits = self.visited.bits
 
 
 # --------------------------------------------------------------------------- compiled
@@ -142,53 +148,29 @@ def _copy_row(src, k, dst, i):  # pragma: no cover - compiled
 
 
 @numba.njit(inline="always")
-def _slot(keys, code):  # pragma: no cover - compiled
-    """Where ``code`` is, or the empty slot where it would go (linear probing)."""
-    mask = np.uint64(len(keys) - 1)
-    h = (np.uint64(code) * np.uint64(0x9E3779B97F4A7C15)) >> np.uint64(20)
-    i = np.int64(h & mask)
-    while keys[i] != _EMPTY_KEY and keys[i] != code:
-        i = np.int64((np.uint64(i) + np.uint64(1)) & mask)
-    return i
-
-
-@numba.njit(inline="always")
 def _candidate(
-    out, i, nk, out_costs, terms, table, npd, memory, keys, vals, ist, known_rows, known_cost
+    out, i, nk, out_costs, terms, table, npd, memory, bits, layout, ist, known_rows, known_cost
 ):  # pragma: no cover - compiled
     """Take the neighbour just written to ``out[i]``: cost it and keep it (``i + 1``), or,
     with memory, set it aside as known with its cost. Returns the rows and the known."""
-    code = 0
-    s = 0
-    if memory:
-        code = flat_code(out, i, npd)
-        s = _slot(keys, code)
-        if keys[s] == code:
-            _copy_row(out, i, known_rows, nk)
-            known_cost[nk] = vals[s]
-            return i, nk + 1
     c = oracle_cost(terms, table, npd, out, i)
-    out_costs[i] = c
     if memory:
-        keys[s] = code
-        vals[s] = c
+        cell, bit = cell_bit(out, i, layout)
+        s = word_slot(bits, cell)
+        if is_seen(bits, s, bit):
+            _copy_row(out, i, known_rows, nk)
+            known_cost[nk] = c
+            return i, nk + 1
+        ist[CELLS] += mark(bits, s, cell, bit)
         ist[COUNT] += 1
+    out_costs[i] = c
     return i + 1, nk
-
-
-@numba.njit(cache=True, nogil=True)
-def _rehash(keys, vals, new_keys, new_vals):  # pragma: no cover - compiled
-    for i in range(len(keys)):
-        if keys[i] != _EMPTY_KEY:
-            s = _slot(new_keys, keys[i])
-            new_keys[s] = keys[i]
-            new_vals[s] = vals[i]
 
 
 @numba.njit(cache=True, nogil=True)
 def _climb(
     ist, cur, cur_cost, forced, starts, offsets, top, npd, terms, table, memory,
-    keys, vals, n_config, out, out_costs, want, known_rows, known_cost, strides, prefix,
+    bits, layout, n_config, out, out_costs, want, known_rows, known_cost, strides, prefix,
 ):  # fmt: skip  # pragma: no cover - compiled
     """Append whole batches (a restart with its sweep, or a sweep) to ``out`` until it holds
     ``want`` rows; returns a status when Python must act first (nothing of that batch is
@@ -197,12 +179,12 @@ def _climb(
     full = offsets.shape[0] > 0
     max_batch = 1 + (offsets.shape[0] if full else 2 * ndim)
     separable = terms.shape[0] > 0
-    codes = memory or not separable
+    hashed = bits.shape[1] == 2
     while True:
         n_out = ist[NOUT]
         if n_out >= want:
             return FULL
-        if memory and (ist[COUNT] + max_batch) * 2 > len(keys):
+        if memory and hashed and (ist[CELLS] + max_batch) * 2 > bits.shape[0]:
             return GROW
         if ist[PHASE] == RESTART:
             if ist[FORCED]:
@@ -228,18 +210,16 @@ def _climb(
                     if ist[TRIES] == 1 and ist[COUNT] >= n_config:
                         ist[TRIES] = 0
                         return EXHAUSTED
-                    code = flat_code(starts, s, npd)
-                    if keys[_slot(keys, code)] != code:
+                    cell, bit = cell_bit(starts, s, layout)
+                    if not is_seen(bits, word_slot(bits, cell), bit):
                         ist[TRIES] = 0
                         break
             put_row(cur, out, n_out)
             c = oracle_cost(terms, table, npd, out, n_out)
             out_costs[n_out] = c
             if memory:
-                code = flat_code(out, n_out, npd)
-                s = _slot(keys, code)
-                keys[s] = code
-                vals[s] = c
+                cell, bit = cell_bit(out, n_out, layout)
+                ist[CELLS] += mark(bits, word_slot(bits, cell), cell, bit)
                 ist[COUNT] += 1
             cur_cost[0] = c
             n_out += 1
@@ -259,16 +239,21 @@ def _climb(
                 if inside:
                     n_out, nk = _candidate(
                         out, n_out, nk, out_costs, terms, table, npd,
-                        memory, keys, vals, ist, known_rows, known_cost,
+                        memory, bits, layout, ist, known_rows, known_cost,
                     )  # fmt: skip
         else:
             # each neighbour differs from cur in one dimension j: its flat code is cur's
-            # plus or minus a stride, and its separable cost shares cur's first j terms
-            # (prefix[j], added left to right as ever; the rest is added after, in order)
+            # plus or minus a stride, its separable cost shares cur's first j terms
+            # (prefix[j], added left to right as ever; the rest is added after, in order),
+            # and its cell and bit are cur's with dimension j's part replaced
             cur_code = 0
-            if codes:
+            if not separable:
                 for j in range(ndim):
                     cur_code = cur_code * npd + cur[j]
+            cur_cell = 0
+            cur_bit = 0
+            if memory:
+                cur_cell, cur_bit = cell_bit(cur.reshape((1, ndim)), 0, layout)
             if separable:
                 acc = 0.0
                 for j in range(ndim):
@@ -280,26 +265,26 @@ def _climb(
                     if 0 <= v <= top:
                         put_row(cur, out, n_out)
                         out[n_out, j] = v
-                        code = cur_code + step * strides[j]
-                        s = 0
-                        if memory:
-                            s = _slot(keys, code)
-                            if keys[s] == code:
-                                _copy_row(out, n_out, known_rows, nk)
-                                known_cost[nk] = vals[s]
-                                nk += 1
-                                continue
                         if separable:
                             c = terms[0, v] if j == 0 else prefix[j] + terms[j, v]
                             for q in range(j + 1, ndim):
                                 c += terms[q, cur[q]]
                         else:
-                            c = table[code]
-                        out_costs[n_out] = c
+                            c = table[cur_code + step * strides[j]]
                         if memory:
-                            keys[s] = code
-                            vals[s] = c
+                            sh = layout[SHIFT, j]
+                            cell = cur_cell + ((v >> sh) - (cur[j] >> sh)) * layout[CSTRIDE, j]
+                            m = layout[MASK, j]
+                            bit = cur_bit + (((v & m) - (cur[j] & m)) << layout[BSHIFT, j])
+                            s = word_slot(bits, cell)
+                            if is_seen(bits, s, bit):
+                                _copy_row(out, n_out, known_rows, nk)
+                                known_cost[nk] = c
+                                nk += 1
+                                continue
+                            ist[CELLS] += mark(bits, s, cell, bit)
                             ist[COUNT] += 1
+                        out_costs[n_out] = c
                         n_out += 1
         ist[NOUT] = n_out
         # the choice: the first lowest cost, fresh rows first, then the known ones
