@@ -12,6 +12,7 @@ from __future__ import annotations
 import itertools
 
 import helpers
+import numba
 import numpy as np
 import pytest
 from helpers import drive, suite
@@ -27,7 +28,7 @@ from harness.engine.trial import run_trial
 from harness.scenario import load_suite
 from harness.specs import Component, TrialSpec
 from harness.testing import check_lookahead
-from plugins.searchers import _ahead
+from plugins.searchers import _ahead, _visited
 from plugins.searchers import _rrhc_kernel as kernel
 from plugins.searchers.rrhc import RandomRestartHillClimbing
 from plugins.searchers.tabu import TabuSearch
@@ -340,3 +341,111 @@ def test_the_contract_kit_catches_a_lookahead_that_proposes_other_rows(monkeypat
     )
     with pytest.raises(AssertionError, match="lookahead"):
         check_lookahead(RandomRestartHillClimbing, {}, name="rrhc")
+
+
+# ------------------------------------------------------------------ memory's seen set
+
+
+@pytest.fixture(params=["direct", "hashed"])
+def storage(request, monkeypatch):
+    """Both storages of the seen set on every space: hashed from a table of 2 pairs (so it
+    grows many times), or direct (the default for all but the largest spaces here)."""
+    if request.param == "hashed":
+        monkeypatch.setattr(_visited, "DIRECT_WORDS", 0)
+        monkeypatch.setattr(_visited, "FIRST_CAP", 2)
+    return request.param
+
+
+@numba.njit
+def _mark_all(bits, layout, rows, seen_before):  # the kernel's own calls, row by row
+    new_cells = 0
+    for i in range(rows.shape[0]):
+        cell, bit = _visited.cell_bit(rows, i, layout)
+        s = _visited.word_slot(bits, cell)
+        seen_before[i] = _visited.is_seen(bits, s, bit)
+        new_cells += _visited.mark(bits, s, cell, bit)
+    return new_cells
+
+
+@numba.njit
+def _seen_all(bits, layout, rows, out):
+    for i in range(rows.shape[0]):
+        cell, bit = _visited.cell_bit(rows, i, layout)
+        out[i] = _visited.is_seen(bits, _visited.word_slot(bits, cell), bit)
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    ndim=st.integers(1, 9),
+    ndiv=st.integers(0, 6),
+    n=st.integers(1, 400),
+    seed=st.integers(0, 2**16),
+    hashed=st.booleans(),
+)
+def test_the_seen_set_holds_exactly_what_was_marked(ndim, ndiv, n, seed, hashed):
+    space = ControlSpace(ndim, ndiv)
+    layout = _visited.cell_layout(space)
+    # every configuration has its own (cell, bit), and a cell at most 64 of them
+    assert all(0 <= b <= 6 for b in layout[_visited.SHIFT]) and layout[_visited.SHIFT].sum() <= 6
+    visited = _visited.Visited(space)
+    if hashed:
+        visited.direct, visited.bits = False, np.zeros((2, 2), dtype=np.int64)
+    rng = np.random.default_rng(seed)
+    rows = space.sample(rng, n)
+    rows = np.concatenate([rows, rows[rng.integers(n, size=n // 3)]])  # some twice
+    codes = space.flat(rows)
+    cells = 0
+    before = np.zeros(len(rows), dtype=np.bool_)
+    for lo in range(0, len(rows), 7):  # in batches, growing the hash table between them
+        if visited.full(cells, 7):
+            visited.grow(cells, 7)
+        cells += _mark_all(visited.bits, layout, rows[lo : lo + 7], before[lo : lo + 7])
+    first = np.zeros(len(rows), dtype=np.bool_)
+    first[np.unique(codes, return_index=True)[1]] = True
+    assert np.array_equal(before, ~first)  # seen exactly when marked before
+    distinct = np.unique(codes)
+    assert np.array_equal(np.sort(visited.codes(len(distinct))), distinct)
+    others = space.sample(rng, 300)
+    found = np.zeros(len(others), dtype=np.bool_)
+    _seen_all(visited.bits, layout, others, found)
+    assert np.array_equal(found, np.isin(space.flat(others), distinct))
+    if hashed:
+        assert cells == int(np.count_nonzero(visited.bits[:, 0]))
+
+
+@pytest.mark.parametrize("options", OPTIONS[2:4] + OPTIONS[6:], ids=str)  # memory on
+@pytest.mark.parametrize("table", [False, True], ids=["separable", "table"])
+@SETTINGS
+@BOWL_TRIALS
+def test_memory_hashed_is_the_stepwise_trial(
+    lookaheads, storage, options, table, ndim, ndiv, f, budget, stop, seed
+):
+    fast_is_stepwise(
+        lookaheads, Component("rrhc", options), (ndim, ndiv, f, budget, stop, table), seed
+    )
+
+
+@pytest.mark.parametrize(("ndim", "ndiv"), [(7, 1), (8, 1), (6, 2), (1, 8)])
+def test_memory_on_cells_of_every_shape_is_the_stepwise_trial(lookaheads, storage, ndim, ndiv):
+    # dimensions left out of the cells (ndim > 6), a whole word per cell (ndim 6), a cell
+    # along one dimension only (ndim 1), with a budget that nearly runs the space out
+    cell = bowl_cell(ndim, ndiv, f=6, targets=(-1.0,), budget=4000, stop="budget")
+    fast, stepwise = both(TrialSpec(cell, Component("rrhc", {"memory": True}), 0, 11))
+    assert lookaheads == ["separable"]
+    assert fast == stepwise and fast["distinct"] == fast["cycles"]
+
+
+def test_memory_hashed_runs_the_space_out_exactly(lookaheads, storage, monkeypatch):
+    falls = []
+    original = kernel.Ahead._fall_back
+
+    def spy(self):
+        falls.append(1)
+        return original(self)
+
+    monkeypatch.setattr(kernel.Ahead, "_fall_back", spy)
+    for seed in range(3):
+        cell = bowl_cell(3, 2, f=1, targets=(-1.0,), budget=400, stop="budget")
+        fast, stepwise = both(TrialSpec(cell, Component("rrhc", {"memory": True}), 0, seed))
+        assert fast == stepwise and fast["exhausted"] and fast["distinct"] == 125
+    assert lookaheads == ["separable"] * 3 and falls
