@@ -86,9 +86,11 @@ class Ahead(Chunks):
         self.cur_cost = np.full(1, np.inf)
         self.known_rows = np.empty((n_nb, ndim), dtype=np.int64)  # memory's seen neighbours
         self.known_cost = np.empty(n_nb, dtype=np.float64)
+        self.known_at = np.empty(n_nb, dtype=np.int64)  # axis: a seen neighbour as j * npd + v
         # memory's seen set (plugins/searchers/_visited.py); a stand-in without memory
         self.visited = Visited(space) if memory else None
-        self.bits = self.visited.bits if memory else np.zeros((1, 1), dtype=np.int64)
+        self.bits = self.visited.bits if memory else np.zeros((1, 2), dtype=np.int64)
+        self.hashed = memory and not self.visited.direct
         self.layout = self.visited.layout if memory else np.zeros((5, ndim), dtype=np.int64)
         # the largest count of configurations the kernel compares with (memory's exhaustion)
         self.n_config = min(space.n_config, 2**62) if space.flat_fits else 2**62
@@ -109,7 +111,7 @@ class Ahead(Chunks):
                 self.space.max_index, self.oracle.n_per_dim, self.oracle.terms,
                 self.oracle.table, self.memory, self.bits, self.layout, self.n_config,
                 out, out_costs, want, self.known_rows, self.known_cost, self.strides,
-                self.prefix,
+                self.prefix, self.known_at, self.hashed,
             )  # fmt: skip
             if status == FULL:
                 break
@@ -149,19 +151,32 @@ def _copy_row(src, k, dst, i):  # pragma: no cover - compiled
 
 @numba.njit(inline="always")
 def _candidate(
-    out, i, nk, out_costs, terms, table, npd, memory, bits, layout, ist, known_rows, known_cost
+    out,
+    i,
+    nk,
+    out_costs,
+    terms,
+    table,
+    npd,
+    memory,
+    bits,
+    hashed,
+    layout,
+    ist,
+    known_rows,
+    known_cost,
 ):  # pragma: no cover - compiled
     """Take the neighbour just written to ``out[i]``: cost it and keep it (``i + 1``), or,
     with memory, set it aside as known with its cost. Returns the rows and the known."""
     c = oracle_cost(terms, table, npd, out, i)
     if memory:
         cell, bit = cell_bit(out, i, layout)
-        s = word_slot(bits, cell)
+        s = word_slot(bits, cell, hashed)
         if is_seen(bits, s, bit):
             _copy_row(out, i, known_rows, nk)
             known_cost[nk] = c
             return i, nk + 1
-        ist[CELLS] += mark(bits, s, cell, bit)
+        ist[CELLS] += mark(bits, s, cell, bit, hashed)
         ist[COUNT] += 1
     out_costs[i] = c
     return i + 1, nk
@@ -171,6 +186,7 @@ def _candidate(
 def _climb(
     ist, cur, cur_cost, forced, starts, offsets, top, npd, terms, table, memory,
     bits, layout, n_config, out, out_costs, want, known_rows, known_cost, strides, prefix,
+    known_at, hashed,
 ):  # fmt: skip  # pragma: no cover - compiled
     """Append whole batches (a restart with its sweep, or a sweep) to ``out`` until it holds
     ``want`` rows; returns a status when Python must act first (nothing of that batch is
@@ -179,7 +195,6 @@ def _climb(
     full = offsets.shape[0] > 0
     max_batch = 1 + (offsets.shape[0] if full else 2 * ndim)
     separable = terms.shape[0] > 0
-    hashed = bits.shape[1] == 2
     while True:
         n_out = ist[NOUT]
         if n_out >= want:
@@ -211,7 +226,7 @@ def _climb(
                         ist[TRIES] = 0
                         return EXHAUSTED
                     cell, bit = cell_bit(starts, s, layout)
-                    if not is_seen(bits, word_slot(bits, cell), bit):
+                    if not is_seen(bits, word_slot(bits, cell, hashed), bit):
                         ist[TRIES] = 0
                         break
             put_row(cur, out, n_out)
@@ -219,7 +234,7 @@ def _climb(
             out_costs[n_out] = c
             if memory:
                 cell, bit = cell_bit(out, n_out, layout)
-                ist[CELLS] += mark(bits, word_slot(bits, cell), cell, bit)
+                ist[CELLS] += mark(bits, word_slot(bits, cell, hashed), cell, bit, hashed)
                 ist[COUNT] += 1
             cur_cost[0] = c
             n_out += 1
@@ -239,7 +254,7 @@ def _climb(
                 if inside:
                     n_out, nk = _candidate(
                         out, n_out, nk, out_costs, terms, table, npd,
-                        memory, bits, layout, ist, known_rows, known_cost,
+                        memory, bits, hashed, layout, ist, known_rows, known_cost,
                     )  # fmt: skip
         else:
             # each neighbour differs from cur in one dimension j: its flat code is cur's
@@ -253,18 +268,29 @@ def _climb(
             cur_cell = 0
             cur_bit = 0
             if memory:
-                cur_cell, cur_bit = cell_bit(cur.reshape((1, ndim)), 0, layout)
+                for j in range(ndim):
+                    cur_cell += (cur[j] >> layout[SHIFT, j]) * layout[CSTRIDE, j]
+                    cur_bit += (cur[j] & layout[MASK, j]) << layout[BSHIFT, j]
             if separable:
                 acc = 0.0
                 for j in range(ndim):
                     prefix[j] = acc
                     acc = terms[0, cur[0]] if j == 0 else acc + terms[j, cur[j]]
+            # counts kept in registers through the sweep (a store to ist, an int64 array
+            # like out, would make every later load of the loop wait on it)
+            count = ist[COUNT]
+            cells = ist[CELLS]
+            sh = m = cs = bs = base_cell = base_bit = 0
             for j in range(ndim):
+                cj = cur[j]
+                if memory:
+                    sh, m = layout[SHIFT, j], layout[MASK, j]
+                    cs, bs = layout[CSTRIDE, j], layout[BSHIFT, j]
+                    base_cell = cur_cell - (cj >> sh) * cs  # cur's cell and bit without j
+                    base_bit = cur_bit - ((cj & m) << bs)
                 for step in (-1, 1):
-                    v = cur[j] + step
+                    v = cj + step
                     if 0 <= v <= top:
-                        put_row(cur, out, n_out)
-                        out[n_out, j] = v
                         if separable:
                             c = terms[0, v] if j == 0 else prefix[j] + terms[j, v]
                             for q in range(j + 1, ndim):
@@ -272,20 +298,22 @@ def _climb(
                         else:
                             c = table[cur_code + step * strides[j]]
                         if memory:
-                            sh = layout[SHIFT, j]
-                            cell = cur_cell + ((v >> sh) - (cur[j] >> sh)) * layout[CSTRIDE, j]
-                            m = layout[MASK, j]
-                            bit = cur_bit + (((v & m) - (cur[j] & m)) << layout[BSHIFT, j])
-                            s = word_slot(bits, cell)
-                            if is_seen(bits, s, bit):
-                                _copy_row(out, n_out, known_rows, nk)
+                            cell = base_cell + (v >> sh) * cs
+                            bit = base_bit + ((v & m) << bs)
+                            s = word_slot(bits, cell, hashed)
+                            if is_seen(bits, s, bit):  # known: kept aside as (j, v)
+                                known_at[nk] = j * npd + v
                                 known_cost[nk] = c
                                 nk += 1
                                 continue
-                            ist[CELLS] += mark(bits, s, cell, bit)
-                            ist[COUNT] += 1
+                            cells += mark(bits, s, cell, bit, hashed)
+                            count += 1
+                        put_row(cur, out, n_out)
+                        out[n_out, j] = v
                         out_costs[n_out] = c
                         n_out += 1
+            ist[COUNT] = count
+            ist[CELLS] = cells
         ist[NOUT] = n_out
         # the choice: the first lowest cost, fresh rows first, then the known ones
         best = np.inf
@@ -300,8 +328,10 @@ def _climb(
                 best = known_cost[q]
                 known = q
         if best < cur_cost[0]:  # never when nothing was compared (best stays inf)
-            if known >= 0:
+            if known >= 0 and full:
                 get_row(known_rows, known, cur)
+            elif known >= 0:
+                cur[known_at[known] // npd] = known_at[known] % npd
             else:
                 get_row(out, pick, cur)
             cur_cost[0] = best

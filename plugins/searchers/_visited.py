@@ -24,10 +24,10 @@ import numpy as np
 
 from harness.space import ControlSpace
 
-#: the most words stored one per cell (16 MiB); more cells than this are hashed
+#: the most words stored for every cell at once (16 MiB); more than this are hashed
 DIRECT_WORDS = 1 << 21
-#: configurations in a cell at most (the bits of one word)
-CELL_BITS = 6
+#: configurations in a cell at most: ``2**CELL_BITS``, in ``2**(CELL_BITS - 6)`` words
+CELL_BITS = 8
 #: the hash table's first capacity (pairs)
 FIRST_CAP = 1 << 10
 # rows of :attr:`Visited.layout`
@@ -64,20 +64,22 @@ def n_cells(layout: np.ndarray) -> int:
     return math.prod(int(n) for n in layout[NCELL])
 
 
+def words(layout: np.ndarray) -> int:
+    """The 64-bit words of a cell."""
+    return max(1, 2 ** int(layout[SHIFT].sum()) // 64)
+
+
 class Visited:
-    """The seen set of one trial: ``bits`` (direct ``(n_cells, 1)`` words, or hashed
-    ``(cap, 2)`` pairs) and its ``layout``; the kernel reads and writes ``bits`` itself."""
+    """The seen set of one trial: ``bits``, one row per cell (direct) or per slot (hashed),
+    ``(key, word, word, ...)`` (a direct row's key is unused), and its ``layout``; the kernel
+    reads and writes ``bits`` itself."""
 
     def __init__(self, space: ControlSpace) -> None:
         self.space = space
         self.layout = cell_layout(space)
-        cells = n_cells(self.layout)
-        self.direct = cells <= DIRECT_WORDS
-        self.bits = (
-            np.zeros((cells, 1), dtype=np.int64)
-            if self.direct
-            else np.zeros((FIRST_CAP, 2), dtype=np.int64)
-        )
+        cells, width = n_cells(self.layout), 1 + words(self.layout)
+        self.direct = cells * width <= DIRECT_WORDS
+        self.bits = np.zeros((cells if self.direct else FIRST_CAP, width), dtype=np.int64)
 
     def full(self, cells: int, more: int) -> bool:
         """Whether ``more`` new cells could fill the hash table past half (never when direct)."""
@@ -88,14 +90,14 @@ class Visited:
         cap = len(self.bits)
         while (cells + more) * 2 > cap:
             cap *= 2
-        bits = np.zeros((cap, 2), dtype=np.int64)
+        bits = np.zeros((cap, self.bits.shape[1]), dtype=np.int64)
         _rehash(self.bits, bits)
         self.bits = bits
 
     def codes(self, count: int) -> np.ndarray:
         """The flat codes of the ``count`` configurations seen, in no particular order."""
         out = np.empty(count, dtype=np.int64)
-        n = _codes(self.bits, self.layout, self.space.n_per_dim, out)
+        n = _codes(self.bits, self.direct, self.layout, self.space.n_per_dim, out)
         if n != count:
             raise AssertionError(f"the seen set holds {n} configurations, counted {count}")
         return out
@@ -117,10 +119,10 @@ def cell_bit(rows, i, layout):  # pragma: no cover - compiled
 
 
 @numba.njit(inline="always")
-def word_slot(bits, cell):  # pragma: no cover - compiled
-    """Where ``cell``'s word is: its own row when direct; else its pair, or the empty pair
+def word_slot(bits, cell, hashed):  # pragma: no cover - compiled
+    """Where ``cell``'s words are: its own row when direct; else its slot, or the empty slot
     where it would go (linear probing from a multiplicative hash)."""
-    if bits.shape[1] == 1:
+    if not hashed:
         return cell
     key = cell + 1
     mask = np.uint64(bits.shape[0] - 1)
@@ -133,17 +135,17 @@ def word_slot(bits, cell):  # pragma: no cover - compiled
 
 @numba.njit(inline="always")
 def is_seen(bits, s, bit):  # pragma: no cover - compiled
-    return (bits[s, bits.shape[1] - 1] >> bit) & 1 != 0
+    return (bits[s, 1 + (bit >> 6)] >> (bit & 63)) & 1 != 0
 
 
 @numba.njit(inline="always")
-def mark(bits, s, cell, bit):  # pragma: no cover - compiled
-    """Set ``bit`` in the word at ``s``; returns 1 when that claimed a new hashed pair."""
+def mark(bits, s, cell, bit, hashed):  # pragma: no cover - compiled
+    """Set ``bit`` in the words at ``s``; returns 1 when that claimed a new hashed slot."""
     new = 0
-    if bits.shape[1] == 2 and bits[s, 0] == 0:
+    if hashed and bits[s, 0] == 0:
         bits[s, 0] = cell + 1
         new = 1
-    bits[s, bits.shape[1] - 1] |= np.int64(1) << bit
+    bits[s, 1 + (bit >> 6)] |= np.int64(1) << (bit & 63)
     return new
 
 
@@ -151,30 +153,33 @@ def mark(bits, s, cell, bit):  # pragma: no cover - compiled
 def _rehash(bits, new_bits):  # pragma: no cover - compiled
     for i in range(bits.shape[0]):
         if bits[i, 0] != 0:
-            s = word_slot(new_bits, bits[i, 0] - 1)
-            new_bits[s, 0] = bits[i, 0]
-            new_bits[s, 1] = bits[i, 1]
+            s = word_slot(new_bits, bits[i, 0] - 1, True)
+            for w in range(bits.shape[1]):
+                new_bits[s, w] = bits[i, w]
 
 
 @numba.njit(cache=True, nogil=True)
-def _codes(bits, layout, npd, out):  # pragma: no cover - compiled
+def _codes(bits, direct, layout, npd, out):  # pragma: no cover - compiled
     ndim = layout.shape[1]
-    direct = bits.shape[1] == 1
     n = 0
     for i in range(bits.shape[0]):
-        word = bits[i, bits.shape[1] - 1]
-        if word == 0:
+        if not direct and bits[i, 0] == 0:
             continue
         cell = i if direct else bits[i, 0] - 1
-        for bit in range(64):
-            if (word >> bit) & 1 == 0:
+        for w in range(1, bits.shape[1]):
+            word = bits[i, w]
+            if word == 0:
                 continue
-            code = 0
-            for j in range(ndim):
-                c = (cell // layout[CSTRIDE, j]) % layout[NCELL, j]
-                o = (bit >> layout[BSHIFT, j]) & layout[MASK, j]
-                code = code * npd + ((c << layout[SHIFT, j]) | o)
-            if n < out.shape[0]:
-                out[n] = code
-            n += 1
+            for b in range(64):
+                if (word >> b) & 1 == 0:
+                    continue
+                bit = (w - 1) * 64 + b
+                code = 0
+                for j in range(ndim):
+                    c = (cell // layout[CSTRIDE, j]) % layout[NCELL, j]
+                    o = (bit >> layout[BSHIFT, j]) & layout[MASK, j]
+                    code = code * npd + ((c << layout[SHIFT, j]) | o)
+                if n < out.shape[0]:
+                    out[n] = code
+                n += 1
     return n

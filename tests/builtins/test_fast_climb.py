@@ -357,21 +357,21 @@ def storage(request, monkeypatch):
 
 
 @numba.njit
-def _mark_all(bits, layout, rows, seen_before):  # the kernel's own calls, row by row
+def _mark_all(bits, hashed, layout, rows, seen_before):  # the kernel's calls, row by row
     new_cells = 0
     for i in range(rows.shape[0]):
         cell, bit = _visited.cell_bit(rows, i, layout)
-        s = _visited.word_slot(bits, cell)
+        s = _visited.word_slot(bits, cell, hashed)
         seen_before[i] = _visited.is_seen(bits, s, bit)
-        new_cells += _visited.mark(bits, s, cell, bit)
+        new_cells += _visited.mark(bits, s, cell, bit, hashed)
     return new_cells
 
 
 @numba.njit
-def _seen_all(bits, layout, rows, out):
+def _seen_all(bits, hashed, layout, rows, out):
     for i in range(rows.shape[0]):
         cell, bit = _visited.cell_bit(rows, i, layout)
-        out[i] = _visited.is_seen(bits, _visited.word_slot(bits, cell), bit)
+        out[i] = _visited.is_seen(bits, _visited.word_slot(bits, cell, hashed), bit)
 
 
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -385,11 +385,14 @@ def _seen_all(bits, layout, rows, out):
 def test_the_seen_set_holds_exactly_what_was_marked(ndim, ndiv, n, seed, hashed):
     space = ControlSpace(ndim, ndiv)
     layout = _visited.cell_layout(space)
-    # every configuration has its own (cell, bit), and a cell at most 64 of them
-    assert all(0 <= b <= 6 for b in layout[_visited.SHIFT]) and layout[_visited.SHIFT].sum() <= 6
+    # every configuration has its own (cell, bit), and a cell at most 2**CELL_BITS of them
+    shift = layout[_visited.SHIFT]
+    assert shift.min() >= 0 and shift.sum() <= _visited.CELL_BITS
+    assert np.all(layout[_visited.NCELL] << shift >= space.n_per_dim)
     visited = _visited.Visited(space)
     if hashed:
-        visited.direct, visited.bits = False, np.zeros((2, 2), dtype=np.int64)
+        visited.direct = False
+        visited.bits = np.zeros((2, visited.bits.shape[1]), dtype=np.int64)
     rng = np.random.default_rng(seed)
     rows = space.sample(rng, n)
     rows = np.concatenate([rows, rows[rng.integers(n, size=n // 3)]])  # some twice
@@ -399,7 +402,9 @@ def test_the_seen_set_holds_exactly_what_was_marked(ndim, ndiv, n, seed, hashed)
     for lo in range(0, len(rows), 7):  # in batches, growing the hash table between them
         if visited.full(cells, 7):
             visited.grow(cells, 7)
-        cells += _mark_all(visited.bits, layout, rows[lo : lo + 7], before[lo : lo + 7])
+        cells += _mark_all(
+            visited.bits, not visited.direct, layout, rows[lo : lo + 7], before[lo : lo + 7]
+        )
     first = np.zeros(len(rows), dtype=np.bool_)
     first[np.unique(codes, return_index=True)[1]] = True
     assert np.array_equal(before, ~first)  # seen exactly when marked before
@@ -407,7 +412,7 @@ def test_the_seen_set_holds_exactly_what_was_marked(ndim, ndiv, n, seed, hashed)
     assert np.array_equal(np.sort(visited.codes(len(distinct))), distinct)
     others = space.sample(rng, 300)
     found = np.zeros(len(others), dtype=np.bool_)
-    _seen_all(visited.bits, layout, others, found)
+    _seen_all(visited.bits, not visited.direct, layout, others, found)
     assert np.array_equal(found, np.isin(space.flat(others), distinct))
     if hashed:
         assert cells == int(np.count_nonzero(visited.bits[:, 0]))
