@@ -15,7 +15,10 @@ costs and counts them as any batch. Nothing is decided differently:
 * restarts draw from the searcher's generator in the same order (block by block,
   plugins/searchers/_ahead.py); ``memory``'s last resort (a point drawn from the
   configurations not seen yet, after 64 draws of seen ones) rewinds the generator to the
-  block's start, replays the draws used and draws in Python, exactly as the stepwise code;
+  block's start, replays the draws used and draws in Python, exactly as the stepwise code
+  (it is rare: only a space nearly run out gets there);
+* ``memory``'s seen set is plugins/searchers/_visited.py (bits in cells of neighbours); a
+  seen neighbour's cost is computed again from the oracle, the same bits as first told;
 * the kernel stops at the trial's budget (the last chunk may end up to one sweep past it;
   the harness evaluates only up to the budget, as for any batch).
 """

@@ -3,16 +3,17 @@
 A climb evaluates the neighbours of a short path, so the set it grows is a union of thin
 tubes; a hash set of flat codes puts every one of them in its own random slot (two cache
 misses per row, key and cost: 4x the cost of a climb without memory, measured). Here the
-space is cut into cells of up to 64 neighbouring configurations (``2**b[j]`` values along
-dimension ``j``, the bits dealt out over the dimensions, dimension 0 first), and a cell's
-configurations are the bits of one 64-bit word: the neighbours of a point mostly share its
-word or the word of a cell next to it, which the previous sweep already touched.
+space is cut into cells of up to ``2**CELL_BITS`` (256) neighbouring configurations
+(``2**b[j]`` values along dimension ``j``, the bits dealt out over the dimensions,
+dimension 0 first), and a cell's configurations are the bits of a few 64-bit words: the
+neighbours of a point mostly share its cell or a cell next to it, which the previous sweep
+already touched (cells of 64, 512 and 1024 configurations measured slower).
 
-The words are stored directly, one per cell, when the cells are few
-(:data:`DIRECT_WORDS`: a table's spaces), else in a hash table of ``(cell + 1, word)``
-pairs (open addressing, linear probing, at most half full; 0 is an empty slot, so a fresh
-table is zeros). Costs are not stored: a seen configuration's cost is the oracle's, computed
-again (the same bits as the cost first told).
+A cell's words are one row ``(key, word, ...)`` of ``bits``: stored directly, row = cell,
+when all cells fit in :data:`DIRECT_WORDS` (a table's spaces; the key is unused), else in a
+hash table keyed by ``cell + 1`` (open addressing, linear probing, at most half full; 0 is
+an empty slot, so a fresh table is zeros). Costs are not stored: a seen configuration's
+cost is the oracle's, computed again (the same bits as the cost first told).
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ from harness.space import ControlSpace
 
 #: the most words stored for every cell at once (16 MiB); more than this are hashed
 DIRECT_WORDS = 1 << 21
-#: configurations in a cell at most: ``2**CELL_BITS``, in ``2**(CELL_BITS - 6)`` words
+#: configurations in a cell at most: ``2**CELL_BITS``, in ``2**(CELL_BITS - 6)`` words (or one)
 CELL_BITS = 8
 #: the hash table's first capacity (pairs)
 FIRST_CAP = 1 << 10
