@@ -15,7 +15,10 @@ costs and counts them as any batch. Nothing is decided differently:
 * restarts draw from the searcher's generator in the same order (block by block,
   plugins/searchers/_ahead.py); ``memory``'s last resort (a point drawn from the
   configurations not seen yet, after 64 draws of seen ones) rewinds the generator to the
-  block's start, replays the draws used and draws in Python, exactly as the stepwise code;
+  block's start, replays the draws used and draws in Python, exactly as the stepwise code
+  (it is rare: only a space nearly run out gets there);
+* ``memory``'s seen set is plugins/searchers/_visited.py (bits in cells of neighbours); a
+  seen neighbour's cost is computed again from the oracle, the same bits as first told;
 * the kernel stops at the trial's budget (the last chunk may end up to one sweep past it;
   the harness evaluates only up to the budget, as for any batch).
 """
@@ -27,7 +30,7 @@ from collections.abc import Callable
 import numba
 import numpy as np
 
-from harness import CostOracle, flat_code, oracle_cost
+from harness import CostOracle, oracle_cost
 from harness.space import ControlSpace, _full_offsets
 from plugins.searchers._ahead import (
     NOUT,
@@ -37,6 +40,17 @@ from plugins.searchers._ahead import (
     get_row,
     put_row,
 )
+from plugins.searchers._visited import (
+    BSHIFT,
+    CSTRIDE,
+    MASK,
+    SHIFT,
+    Visited,
+    cell_bit,
+    is_seen,
+    mark,
+    word_slot,
+)
 
 #: draws of seen points before ``memory`` draws from what is left (rrhc's rule)
 REDRAWS = 64
@@ -44,9 +58,8 @@ REDRAWS = 64
 # kernel statuses
 FULL, NEED_STARTS, FALLBACK, EXHAUSTED, GROW = range(5)
 # slots of the integer state after the shared ones (SPOS, NSTARTS, NOUT)
-PHASE, TRIES, FORCED, COUNT = 3, 4, 5, 6
+PHASE, TRIES, FORCED, COUNT, CELLS = 3, 4, 5, 6, 7
 RESTART, CLIMB = 0, 1
-_EMPTY_KEY = -1
 
 
 class Ahead(Chunks):
@@ -69,16 +82,19 @@ class Ahead(Chunks):
         ndim = space.ndim
         offsets = _full_offsets(ndim) if full else np.empty((0, ndim), dtype=np.int64)
         n_nb = len(offsets) if full else 2 * ndim
-        super().__init__(space, rng, oracle, budget, 1 + n_nb, 7)
+        super().__init__(space, rng, oracle, budget, 1 + n_nb, 8)
         self.memory, self.left_point, self.offsets = memory, left_point, offsets
         self.cur = np.zeros(ndim, dtype=np.int64)
         self.forced = np.zeros(ndim, dtype=np.int64)  # the next start, when ist[FORCED]
         self.cur_cost = np.full(1, np.inf)
         self.known_rows = np.empty((n_nb, ndim), dtype=np.int64)  # memory's seen neighbours
         self.known_cost = np.empty(n_nb, dtype=np.float64)
-        cap = 1 << 10 if memory else 1
-        self.keys = np.full(cap, _EMPTY_KEY, dtype=np.int64)
-        self.vals = np.empty(cap, dtype=np.float64)
+        self.known_at = np.empty(n_nb, dtype=np.int64)  # axis: a seen neighbour as j * npd + v
+        # memory's seen set (plugins/searchers/_visited.py); a stand-in without memory
+        self.visited = Visited(space) if memory else None
+        self.bits = self.visited.bits if memory else np.zeros((1, 2), dtype=np.int64)
+        self.hashed = memory and not self.visited.direct
+        self.layout = self.visited.layout if memory else np.zeros((5, ndim), dtype=np.int64)
         # the largest count of configurations the kernel compares with (memory's exhaustion)
         self.n_config = min(space.n_config, 2**62) if space.flat_fits else 2**62
         self.exhausted = False
@@ -96,9 +112,9 @@ class Ahead(Chunks):
             status = _climb(
                 self.ist, self.cur, self.cur_cost, self.forced, self.starts, self.offsets,
                 self.space.max_index, self.oracle.n_per_dim, self.oracle.terms,
-                self.oracle.table, self.memory, self.keys, self.vals, self.n_config,
+                self.oracle.table, self.memory, self.bits, self.layout, self.n_config,
                 out, out_costs, want, self.known_rows, self.known_cost, self.strides,
-                self.prefix,
+                self.prefix, self.known_at, self.hashed,
             )  # fmt: skip
             if status == FULL:
                 break
@@ -118,18 +134,13 @@ class Ahead(Chunks):
     def _fall_back(self) -> None:
         """memory's last resort: the generator where stepping leaves it, then a Python draw."""
         self.rewind()
-        seen = self.keys[self.keys != _EMPTY_KEY]
+        seen = self.visited.codes(int(self.ist[COUNT]))
         self.forced[:] = self.left_point(seen)[0]
         self.ist[FORCED] = 1
 
     def _grow(self) -> None:
-        cap = len(self.keys)
-        while (int(self.ist[COUNT]) + self.max_batch) * 2 > cap:
-            cap *= 2
-        keys = np.full(cap, _EMPTY_KEY, dtype=np.int64)
-        vals = np.empty(cap, dtype=np.float64)
-        _rehash(self.keys, self.vals, keys, vals)
-        self.keys, self.vals = keys, vals
+        self.visited.grow(int(self.ist[CELLS]), self.max_batch)
+        self.bits = self.visited.bits
 
 
 # --------------------------------------------------------------------------- compiled
@@ -142,53 +153,43 @@ def _copy_row(src, k, dst, i):  # pragma: no cover - compiled
 
 
 @numba.njit(inline="always")
-def _slot(keys, code):  # pragma: no cover - compiled
-    """Where ``code`` is, or the empty slot where it would go (linear probing)."""
-    mask = np.uint64(len(keys) - 1)
-    h = (np.uint64(code) * np.uint64(0x9E3779B97F4A7C15)) >> np.uint64(20)
-    i = np.int64(h & mask)
-    while keys[i] != _EMPTY_KEY and keys[i] != code:
-        i = np.int64((np.uint64(i) + np.uint64(1)) & mask)
-    return i
-
-
-@numba.njit(inline="always")
 def _candidate(
-    out, i, nk, out_costs, terms, table, npd, memory, keys, vals, ist, known_rows, known_cost
+    out,
+    i,
+    nk,
+    out_costs,
+    terms,
+    table,
+    npd,
+    memory,
+    bits,
+    hashed,
+    layout,
+    ist,
+    known_rows,
+    known_cost,
 ):  # pragma: no cover - compiled
     """Take the neighbour just written to ``out[i]``: cost it and keep it (``i + 1``), or,
     with memory, set it aside as known with its cost. Returns the rows and the known."""
-    code = 0
-    s = 0
-    if memory:
-        code = flat_code(out, i, npd)
-        s = _slot(keys, code)
-        if keys[s] == code:
-            _copy_row(out, i, known_rows, nk)
-            known_cost[nk] = vals[s]
-            return i, nk + 1
     c = oracle_cost(terms, table, npd, out, i)
-    out_costs[i] = c
     if memory:
-        keys[s] = code
-        vals[s] = c
+        cell, bit = cell_bit(out, i, layout)
+        s = word_slot(bits, cell, hashed)
+        if is_seen(bits, s, bit):
+            _copy_row(out, i, known_rows, nk)
+            known_cost[nk] = c
+            return i, nk + 1
+        ist[CELLS] += mark(bits, s, cell, bit, hashed)
         ist[COUNT] += 1
+    out_costs[i] = c
     return i + 1, nk
-
-
-@numba.njit(cache=True, nogil=True)
-def _rehash(keys, vals, new_keys, new_vals):  # pragma: no cover - compiled
-    for i in range(len(keys)):
-        if keys[i] != _EMPTY_KEY:
-            s = _slot(new_keys, keys[i])
-            new_keys[s] = keys[i]
-            new_vals[s] = vals[i]
 
 
 @numba.njit(cache=True, nogil=True)
 def _climb(
     ist, cur, cur_cost, forced, starts, offsets, top, npd, terms, table, memory,
-    keys, vals, n_config, out, out_costs, want, known_rows, known_cost, strides, prefix,
+    bits, layout, n_config, out, out_costs, want, known_rows, known_cost, strides, prefix,
+    known_at, hashed,
 ):  # fmt: skip  # pragma: no cover - compiled
     """Append whole batches (a restart with its sweep, or a sweep) to ``out`` until it holds
     ``want`` rows; returns a status when Python must act first (nothing of that batch is
@@ -197,12 +198,11 @@ def _climb(
     full = offsets.shape[0] > 0
     max_batch = 1 + (offsets.shape[0] if full else 2 * ndim)
     separable = terms.shape[0] > 0
-    codes = memory or not separable
     while True:
         n_out = ist[NOUT]
         if n_out >= want:
             return FULL
-        if memory and (ist[COUNT] + max_batch) * 2 > len(keys):
+        if memory and hashed and (ist[CELLS] + max_batch) * 2 > bits.shape[0]:
             return GROW
         if ist[PHASE] == RESTART:
             if ist[FORCED]:
@@ -228,18 +228,16 @@ def _climb(
                     if ist[TRIES] == 1 and ist[COUNT] >= n_config:
                         ist[TRIES] = 0
                         return EXHAUSTED
-                    code = flat_code(starts, s, npd)
-                    if keys[_slot(keys, code)] != code:
+                    cell, bit = cell_bit(starts, s, layout)
+                    if not is_seen(bits, word_slot(bits, cell, hashed), bit):
                         ist[TRIES] = 0
                         break
             put_row(cur, out, n_out)
             c = oracle_cost(terms, table, npd, out, n_out)
             out_costs[n_out] = c
             if memory:
-                code = flat_code(out, n_out, npd)
-                s = _slot(keys, code)
-                keys[s] = code
-                vals[s] = c
+                cell, bit = cell_bit(out, n_out, layout)
+                ist[CELLS] += mark(bits, word_slot(bits, cell, hashed), cell, bit, hashed)
                 ist[COUNT] += 1
             cur_cost[0] = c
             n_out += 1
@@ -259,48 +257,66 @@ def _climb(
                 if inside:
                     n_out, nk = _candidate(
                         out, n_out, nk, out_costs, terms, table, npd,
-                        memory, keys, vals, ist, known_rows, known_cost,
+                        memory, bits, hashed, layout, ist, known_rows, known_cost,
                     )  # fmt: skip
         else:
             # each neighbour differs from cur in one dimension j: its flat code is cur's
-            # plus or minus a stride, and its separable cost shares cur's first j terms
-            # (prefix[j], added left to right as ever; the rest is added after, in order)
+            # plus or minus a stride, its separable cost shares cur's first j terms
+            # (prefix[j], added left to right as ever; the rest is added after, in order),
+            # and its cell and bit are cur's with dimension j's part replaced
             cur_code = 0
-            if codes:
+            if not separable:
                 for j in range(ndim):
                     cur_code = cur_code * npd + cur[j]
+            cur_cell = 0
+            cur_bit = 0
+            if memory:
+                for j in range(ndim):
+                    cur_cell += (cur[j] >> layout[SHIFT, j]) * layout[CSTRIDE, j]
+                    cur_bit += (cur[j] & layout[MASK, j]) << layout[BSHIFT, j]
             if separable:
                 acc = 0.0
                 for j in range(ndim):
                     prefix[j] = acc
                     acc = terms[0, cur[0]] if j == 0 else acc + terms[j, cur[j]]
+            # counts kept in registers through the sweep (a store to ist, an int64 array
+            # like out, would make every later load of the loop wait on it)
+            count = ist[COUNT]
+            cells = ist[CELLS]
+            sh = m = cs = bs = base_cell = base_bit = 0
             for j in range(ndim):
+                cj = cur[j]
+                if memory:
+                    sh, m = layout[SHIFT, j], layout[MASK, j]
+                    cs, bs = layout[CSTRIDE, j], layout[BSHIFT, j]
+                    base_cell = cur_cell - (cj >> sh) * cs  # cur's cell and bit without j
+                    base_bit = cur_bit - ((cj & m) << bs)
                 for step in (-1, 1):
-                    v = cur[j] + step
+                    v = cj + step
                     if 0 <= v <= top:
-                        put_row(cur, out, n_out)
-                        out[n_out, j] = v
-                        code = cur_code + step * strides[j]
-                        s = 0
-                        if memory:
-                            s = _slot(keys, code)
-                            if keys[s] == code:
-                                _copy_row(out, n_out, known_rows, nk)
-                                known_cost[nk] = vals[s]
-                                nk += 1
-                                continue
                         if separable:
                             c = terms[0, v] if j == 0 else prefix[j] + terms[j, v]
                             for q in range(j + 1, ndim):
                                 c += terms[q, cur[q]]
                         else:
-                            c = table[code]
-                        out_costs[n_out] = c
+                            c = table[cur_code + step * strides[j]]
                         if memory:
-                            keys[s] = code
-                            vals[s] = c
-                            ist[COUNT] += 1
+                            cell = base_cell + (v >> sh) * cs
+                            bit = base_bit + ((v & m) << bs)
+                            s = word_slot(bits, cell, hashed)
+                            if is_seen(bits, s, bit):  # known: kept aside as (j, v)
+                                known_at[nk] = j * npd + v
+                                known_cost[nk] = c
+                                nk += 1
+                                continue
+                            cells += mark(bits, s, cell, bit, hashed)
+                            count += 1
+                        put_row(cur, out, n_out)
+                        out[n_out, j] = v
+                        out_costs[n_out] = c
                         n_out += 1
+            ist[COUNT] = count
+            ist[CELLS] = cells
         ist[NOUT] = n_out
         # the choice: the first lowest cost, fresh rows first, then the known ones
         best = np.inf
@@ -315,8 +331,10 @@ def _climb(
                 best = known_cost[q]
                 known = q
         if best < cur_cost[0]:  # never when nothing was compared (best stays inf)
-            if known >= 0:
+            if known >= 0 and full:
                 get_row(known_rows, known, cur)
+            elif known >= 0:
+                cur[known_at[known] // npd] = known_at[known] % npd
             else:
                 get_row(out, pick, cur)
             cur_cost[0] = best
