@@ -24,7 +24,7 @@ from harness.engine.loop import TrialListener
 from harness.recording import blueprint
 from harness.recording.columns import CHUNK_ROWS, LIVE_FLUSH_S, Columns, Rows, column, send
 from harness.recording.guard import DEFAULT_MAX_CYCLES, GuardedRecording
-from harness.recording.paths import (  # the path constants are re-exported (drive.py)
+from harness.recording.drawn_paths import (  # the path constants are re-exported (drive.py)
     PATH_HEIGHT,  # noqa: F401
     PATH_POINTS_PER_SEGMENT,  # noqa: F401
     arc_points,

@@ -628,7 +628,7 @@ def test_arc_points_are_the_rollouts_points(ndim, ndiv, start, segment_length, s
     points: they must be the rollout's points there, to the bit, for any batch."""
     from types import SimpleNamespace
 
-    from harness.recording.paths import arc_points, exact_arcs, kept_points
+    from harness.recording.drawn_paths import arc_points, exact_arcs, kept_points
     from harness.space import ControlSpace
     from plugins.simulators.diff_drive import DiffDrive
 
@@ -652,7 +652,7 @@ def test_a_simulator_without_arcs_has_its_paths_simulated():
     from types import SimpleNamespace
 
     from harness.arcs import ArcPaths
-    from harness.recording.paths import exact_arcs
+    from harness.recording.drawn_paths import exact_arcs
 
     assert exact_arcs(SimpleNamespace(), 4) is None
     assert exact_arcs(SimpleNamespace(arcs="arcs"), 4) is None  # not the declared protocol
