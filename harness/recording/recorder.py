@@ -23,7 +23,6 @@ import numpy as np
 from harness.engine.loop import TrialListener
 from harness.recording import blueprint
 from harness.recording.columns import CHUNK_ROWS, LIVE_FLUSH_S, Columns, Rows, column, send
-from harness.recording.guard import DEFAULT_MAX_CYCLES, GuardedRecording
 from harness.recording.drawn_paths import (  # the path constants are re-exported (drive.py)
     PATH_HEIGHT,  # noqa: F401
     PATH_POINTS_PER_SEGMENT,  # noqa: F401
@@ -32,6 +31,7 @@ from harness.recording.drawn_paths import (  # the path constants are re-exporte
     kept_points,
     quantised,
 )
+from harness.recording.guard import DEFAULT_MAX_CYCLES, GuardedRecording
 from harness.recording.scene import TIMELINE, log_scene, open_stream, plugin_scene
 from harness.recording.style import (
     AXIS,
