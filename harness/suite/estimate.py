@@ -6,6 +6,7 @@ Design notes: docs/design-notes.md, `harness.suite.estimate`.
 from __future__ import annotations
 
 import dataclasses
+import heapq
 import json
 import math
 import os
@@ -760,7 +761,26 @@ class WorkModel:
         self.workers = max(1, workers)
         self.clock = clock
         self.busy = 0.0  # wall seconds of the trials finished this run, summed
-        self._marks: list[tuple[float, float]] = []  # (when, busy) as each trial finished
+        # (when, busy, workers with work) as each trial finished: for overhead()
+        self._marks: list[tuple[float, float, int]] = []
+        self._task_of: dict[int, int] = {}  # id(spec) -> its task (plan_tasks)
+        self._tasks: list[dict[GroupKey, int]] = []  # each task's trials left, by group
+        self._begun: set[int] = set()  # tasks with a trial finished: under way
+        self._open = 0  # tasks with trials left
+
+    def plan_tasks(self, tasks: Sequence[Sequence[TrialSpec]]) -> None:
+        """The run's tasks (each run by one worker, in order), in the order they are handed
+        out: the time left is then that of the workers taking them, not the work over the
+        workers, which is wrong when few tasks are left (a closed-loop run's are a corridor's
+        drives each, a few dozen trials)."""
+        self._task_of = {id(spec): n for n, task in enumerate(tasks) for spec in task}
+        self._tasks = []
+        for task in tasks:
+            left: dict[GroupKey, int] = defaultdict(int)
+            for spec in task:
+                left[group_of(spec)] += 1
+            self._tasks.append(left)
+        self._open = sum(1 for t in self._tasks if t)
 
     def finished(self, spec: TrialSpec, result: TrialResult) -> None:
         key = group_of(spec)
@@ -768,10 +788,21 @@ class WorkModel:
             self.left[key] -= 1
         self.done_n[key] += 1
         self.done_s[key] += result.wall_s
+        task = self._task_of.get(id(spec))
+        if task is not None and self._tasks[task].get(key, 0) > 0:
+            self._tasks[task][key] -= 1
+            self._begun.add(task)
+            self._open -= not any(self._tasks[task].values())
         if not self._marks:  # the trials began when the first one did
-            self._marks.append((self.clock() - result.wall_s, 0.0))
+            self._marks.append((self.clock() - result.wall_s, 0.0, self.workers))
         self.busy += result.wall_s
-        self._marks.append((self.clock(), self.busy))
+        self._marks.append((self.clock(), self.busy, self._occupied()))
+
+    def _occupied(self) -> int:
+        """Workers with a task to run (all of them, when the tasks are not known)."""
+        if not self._tasks:
+            return self.workers
+        return min(self.workers, self._open)
 
     def scale(self) -> float:
         """How the finished trials' wall time compared with their estimates (1 before any):
@@ -808,16 +839,43 @@ class WorkModel:
         if n < OVERHEAD_MIN:
             return 0.0
         back = max(OVERHEAD_MIN, int(OVERHEAD_WINDOW * n))
-        (t0, b0), (t1, b1) = self._marks[-1 - back], self._marks[-1]
-        return max(0.0, self.workers * (t1 - t0) - (b1 - b0)) / back
+        marks = self._marks[-1 - back :]
+        worked = sum(m[2] * (m[0] - b[0]) for b, m in zip(marks, marks[1:], strict=False))
+        return max(0.0, worked - (marks[-1][1] - marks[0][1])) / back
 
     def seconds_left(self, suite: str | None = None) -> float:
         """Wall seconds until the run (or the work of one suite) ends, every worker busy."""
+        scale, overhead = self.scale(), self.overhead()  # once: asked after every trial
+        if self._tasks:
+            return self._makespan(suite, scale, overhead)
         mine = [(k, n) for k, n in self.left.items() if n and (suite is None or k[0] == suite)]
-        scale = self.scale()  # once: the progress asks after every trial
         work = sum(n * self.per_trial(k, scale) for k, n in mine)
         trials = sum(n for _, n in mine)
-        return (work + trials * self.overhead()) / min(self.workers, max(1, trials))
+        return (work + trials * overhead) / min(self.workers, max(1, trials))
+
+    def _makespan(self, suite: str | None, scale: float, overhead: float) -> float:
+        """When the last task holding ``suite``'s trials (any, for None) ends, the workers
+        taking the tasks left in order, each as soon as it is free: tasks under way (some
+        trials done) first, each on a worker of its own."""
+        cost = [
+            sum(n * (self.per_trial(k, scale) + overhead) for k, n in t.items() if n)
+            for t in self._tasks
+        ]
+        left = [n for n, t in enumerate(self._tasks) if any(t.values())]
+        started = [n for n in left if n in self._begun]
+        queued = [n for n in left if n not in self._begun]
+        free = sorted(cost[n] for n in started) + [0.0] * max(0, self.workers - len(started))
+        heapq.heapify(free)
+        ends = {n: cost[n] for n in started}
+        for n in queued:
+            ends[n] = heapq.heappop(free) + cost[n]
+            heapq.heappush(free, ends[n])
+        mine = [
+            end
+            for n, end in ends.items()
+            if suite is None or any(k[0] == suite and c for k, c in self._tasks[n].items())
+        ]
+        return max(mine, default=0.0)
 
 
 def duration(seconds: float) -> str:

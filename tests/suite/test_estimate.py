@@ -386,3 +386,22 @@ def test_a_climber_cut_short_follows_its_own_pace_not_random_searchs():
     (_, est), = estimate_module._own_pace(groups, final).items()  # fmt: skip
     assert est.cycles == pytest.approx(1e6, rel=1e-6)  # not 1e10, random search's pace
     assert est.seconds == pytest.approx(0.01 + 1e-6 * 1e6)
+
+
+def test_the_eta_follows_the_workers_through_the_tasks():
+    """Three tasks of 10 s on two workers end in 20 s, not in 30 / 2: a task runs on one
+    worker (a closed-loop run's task is one corridor's drives, a few dozen trials)."""
+    cell = _cell(100)
+    specs = [TrialSpec(cell, Component("rrhc"), i, 0) for i in range(6)]
+    prior = {group_of(specs[0]): GroupEstimate(1, 5.0, 0)}
+    now = [0.0]
+    work = WorkModel(specs, prior, workers=2, clock=lambda: now[0])
+    assert work.seconds_left() == pytest.approx(6 * 5.0 / 2)  # the tasks not known: work / 2
+    work.plan_tasks([specs[0:2], specs[2:4], specs[4:6]])
+    assert work.seconds_left() == pytest.approx(20.0)
+    now[0] = 5.0
+    work.finished(specs[0], _result(specs[0], 5.0))  # task 0 under way, 5 s left of it
+    assert work.seconds_left() == pytest.approx(15.0)  # task 2 waits for task 0's worker
+    for spec in specs[1:4]:
+        work.finished(spec, _result(spec, 5.0))
+    assert work.seconds_left() == pytest.approx(10.0)  # one task left, one worker
