@@ -1,13 +1,10 @@
 """The predicted paths a trial recording draws: a few points per control segment, quantised.
 
-A trial evaluated from a table (or from separable terms) simulates nothing, so the recorder
-makes the paths it draws itself. For any simulator that is one ``rollout`` of the distinct
-configurations. A simulator that declares exact arcs (``simulator.arcs``, an
-:class:`harness.arcs.ArcPaths`, the protocol path-clearance's tables rely on too) has its
-points placed by the arcs alone: :func:`arc_points` computes them at the drawn points only,
-with the arithmetic of the built-in diff-drive's kernel in the same order, so they equal the
-rollout's points there to the bit (``tests/recording/test_recorder.py`` holds them to it) at a
-fraction of the cost (17 of 241 points, no headings).
+A trial evaluated from a table (or separable terms) simulates nothing, so the recorder makes
+the paths it draws: one ``rollout`` of the distinct configurations, or, for a simulator that
+declares exact arcs (``simulator.arcs``, :class:`harness.arcs.ArcPaths`), :func:`arc_points`
+at the drawn points only, with the diff-drive kernel's arithmetic in the same order: equal to
+the rollout's points to the bit (tests/recording/test_recorder.py), 17 of 241 points.
 """
 
 from __future__ import annotations
