@@ -15,11 +15,15 @@ number is one core.
 
 Then, with the ``mujoco`` extra installed, the MuJoCo robot (``mujoco-drive``, issue 21)
 beside ``diff-drive`` on the same corridor: rollouts per second at batch 1024 for the 1.2 m
-look-ahead (ndim 4 x 0.3 m; 120 physics steps of 10 ms, one thread), without and with the
-Eq. 3 cost; the coarse table (ndiv 3, 6561 plans) by chunked direct evaluation; and a
-straight and constant-curvature plans against the exact arc, the end-point error at 1.2 m
-(tests/builtins/test_mujoco_drive.py holds these to bounds). Aim: >= 5000 MuJoCo rollouts/s.
-``--mujoco-only`` skips the first part.
+look-ahead (ndim 4 x 0.3 m; 60 physics steps of 20 ms, one thread), without and with the
+Eq. 3 cost, and, side by side, what bounds it: the same robot at 10 ms steps (120), the bare
+``mujoco.rollout`` call without the wrapper's path building, and MuJoCo's floor on this
+machine (one free body, no contacts, no actuators, the same 60 steps); then the wall-clock
+rate with ``nthread`` = cores (a ``mujoco.rollout.Rollout`` pool: one process, every core);
+the coarse table (ndiv 3, 6561 plans) by chunked direct evaluation; and a straight and
+constant-curvature plans against the exact arc, the end-point error at 1.2 m
+(tests/builtins/test_mujoco_drive.py holds these to bounds). Aim: >= 5000 MuJoCo rollouts
+per CPU-second. ``--mujoco-only`` skips the first part.
 """
 
 from __future__ import annotations
@@ -198,12 +202,33 @@ def mujoco_section(args) -> None:
     )
     rng = np.random.default_rng(2)
     batch = coarse.values(coarse.sample(rng, 1024))
+    mj10 = MujocoDrive(coarse, world, timestep=0.01)
+    wheels = np.ascontiguousarray(np.repeat(mj.wheel_speeds(batch), mj.steps, axis=1))
+    init = mj._state[None, :]
+    bare = mujoco.MjModel.from_xml_string(
+        '<mujoco><option gravity="0 0 0" timestep="0.02"/><worldbody><body><freejoint/>'
+        '<geom type="sphere" size="0.05" contype="0" conaffinity="0"/></body></worldbody>'
+        "</mujoco>"
+    )
+    bare_data = mujoco.MjData(bare)
+    bare_init = np.zeros((1, mujoco.mj_stateSize(bare, mujoco.mjtState.mjSTATE_FULLPHYSICS)))
+    mujoco.mj_getState(bare, bare_data, bare_init[0], mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    bare_ctrl = np.zeros((1, mj.steps * coarse.ndim, 0))
+
+    def bare_rollout(c):
+        return mujoco.rollout.rollout(bare, bare_data, np.repeat(bare_init, len(c), axis=0),
+                                      bare_ctrl)  # fmt: skip
+
     rows = [
         ("diff-drive rollout", lambda c: dd.rollout(c)),
         ("mujoco-drive rollout", lambda c: mj.rollout(c)),
         ("diff-drive rollout + Eq. 3", lambda c: heur.cost(dd.rollout(c))),
         ("mujoco-drive rollout + Eq. 3", lambda c: heur.cost(mj.rollout(c))),
-    ]
+        ("  the same at 10 ms steps", lambda c: mj10.rollout(c)),
+        ("  bare mujoco.rollout call", lambda c: mujoco.rollout.rollout(
+            mj.model, mj._data, init, wheels[: len(c)])),
+        ("  floor: free body, 60 steps", bare_rollout),
+    ]  # fmt: skip
     # wall time, and this process's CPU time: under load the second is the one-core rate
     rates = {name: rate(fn, batch, args.seconds) for name, fn in rows}
     cpu = {name: rate(fn, batch, args.seconds, time.process_time) for name, fn in rows}
@@ -214,6 +239,19 @@ def mujoco_section(args) -> None:
     )
     for name, r in rates.items():
         print(f"{name:<30} {r:>12,.0f} {r / base:>9,.1f}x {cpu[name]:>15,.0f}")
+    nthread = os.cpu_count() or 1
+    pool = mujoco.rollout.Rollout(nthread=nthread)
+    datas = [mujoco.MjData(mj.model) for _ in range(nthread)]
+    try:
+        r_pool = rate(lambda c: pool.rollout(mj.model, datas, init, wheels[: len(c)]), batch,
+                      args.seconds)  # fmt: skip
+    finally:
+        pool.close()
+    print(
+        f"bare mujoco.rollout, nthread {nthread}: {r_pool:,.0f} rollouts/s wall "
+        f"({r_pool / rates['  bare mujoco.rollout call']:.2f}x one thread's wall rate; "
+        f"load average {os.getloadavg()[0]:.1f})"
+    )
     every = coarse.unflat(np.arange(coarse.n_config))
     t0 = time.perf_counter()
     table = heur.cost(mj.rollout(coarse.values(every)))

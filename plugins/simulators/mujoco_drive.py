@@ -12,13 +12,28 @@ A curvature k is turned into wheel-speed set points at the commanded speed v,
 held for ``segment_length / v`` seconds; velocity servos (gain ``kv``, torque limit
 ``torque``) drive the wheels and the robot moves only through the wheels' contact friction
 with the floor. What the physics adds to the exact arcs: the wheels' and chassis' inertia
-(a turn starts late), the servos' lag and the wheels' slip.
+(a turn starts late), the servos' lag and the wheels' sink into the soft contact.
 
-The model (MJCF, :func:`mjcf`): a chassis on a free joint (mass ``mass``, centre of mass on
-the wheel axle), two driven wheels (spheres of radius ``wheel_radius``, ``track`` apart,
-friction ``friction``), and a frictionless caster (condim 1) 0.15 m behind the axle, on a
-floor plane. Spheres, not cylinders, touch the floor: one contact per wheel instead of up to
-four, half the cost per step, the same rolling on a flat floor.
+The model (MJCF, :func:`mjcf`): a chassis on a free joint (mass ``mass``, centre of mass
+5 cm behind the wheel axle, so the caster carries about a third of the chassis' weight and
+the chassis never rocks between wheels and caster), two driven wheels (spheres of radius
+``wheel_radius``, ``track`` apart, friction ``friction``), and a frictionless caster
+(condim 1) 0.15 m behind the axle, on a floor plane. The default torque limit, 0.4 N m (8 N
+at the rim), is below a wheel's traction (about 8.5 N of friction at friction 1), so the
+wheels never spin: stronger servos (kv 1, 1 N m) spin them at every turn's start, which
+20 ms steps resolve badly (25-70 mm from the same model at 5 ms after 1.2 m).
+
+What a physics step costs, and what was cut (model version 2; measured in
+benchmarks/bench_rollouts.py): the step is 20 ms, not 10 (60 steps for the 1.2 m
+look-ahead, not 120), checked against the same model at 5 ms (at most 7.5 mm apart after
+1.2 m, tests/builtins/test_mujoco_drive.py); the only contacts are the three explicit
+``<pair>``s wheel-floor and caster-floor (every geom has contype 0, so the broad phase finds
+nothing to test and the chassis box never touches the floor); the midphase, parent
+filtering and island discovery are disabled (one body tree, three contacts: nothing to
+prune or split). Spheres, not cylinders, touch the floor: one contact per wheel instead of
+up to four, the same rolling on a flat floor. The friction cone is elliptic: a pyramidal
+one has its facets along the world's axes, so the robot would drive slightly differently at
+every heading (64 um after 1.2 m), and the start pose would not be a pure rotation.
 
 State: a rollout starts from the full physics state (mjSTATE_FULLPHYSICS: positions,
 velocities, actuator state), not from a pose. The first start is the robot driving straight
@@ -28,9 +43,10 @@ the whole state, velocities included. Setting ``start`` to a pose (x, y, heading
 cruising robot there (what a plant does to its planning model: see harness/engine/drive.py).
 
 Rollouts: batched through ``mujoco.rollout.rollout`` from the current state, single-threaded
-(the suite runs one worker per core), in chunks of 512 rows (its state output is 18 floats
-per step per row). The chassis position at every physics step (``timestep`` 0.01 s at 1 m/s:
-1 cm) and the midpoint of every step (a chord's midpoint is within k h^2 / 8 = 26 um of the
+(the suite runs one worker per core), in chunks of 512 rows written in place into one
+output array (its state is 18 floats per step per row). The chassis position at every
+physics step (``timestep`` 0.02 s at 1 m/s: 2 cm) and ``sub - 1`` points evenly between
+consecutive steps (4 chords a step by default; a chord is within k h^2 / 8 = 0.1 mm of the
 path at the largest curvature) give points 5 mm apart like ``diff-drive``'s, so Eq. 3 sees
 the same sampling. ``travel`` is the commanded distance (v t, the same for every row: what
 Eq. 3's L - d_travel rewards is how far the plan is meant to take the robot; the distance
@@ -52,35 +68,43 @@ import numpy as np
 
 from harness import Rollout, hookimpl
 
-VERSION = "1"
+VERSION = "2"
 INSTALL_HINT = "mujoco-drive needs MuJoCo; install it with: pip install 'hillbench[mujoco]'"
 _CHUNK = 512  # rows per mujoco.rollout call: bounds its (rows, steps, 18) state output
+COM_X = -0.05  # the chassis' centre of mass, m ahead of the axle: the caster carries a third
+SPACING = 0.005  # largest distance (m) between path points, diff-drive's default
 
 MJCF = """
 <mujoco model="hillbench-diff-drive">
-  <option timestep="{timestep}" integrator="implicitfast"/>
-  <default><geom condim="3"/></default>
+  <option timestep="{timestep}" integrator="implicitfast" cone="elliptic">
+    <flag midphase="disable" filterparent="disable" island="disable"/>
+  </option>
+  <default><geom contype="0" conaffinity="0"/></default>
   <worldbody>
-    <geom name="floor" type="plane" size="0 0 1" friction="{friction} 0.005 0.0001"/>
+    <geom name="floor" type="plane" size="0 0 1"/>
     <body name="chassis" pos="0 0 {wheel_radius}">
       <freejoint name="chassis"/>
-      <inertial pos="0 0 0" mass="{mass}" diaginertia="{ixx} {iyy} {izz}"/>
+      <inertial pos="{com_x} 0 0" mass="{mass}" diaginertia="{ixx} {iyy} {izz}"/>
       <geom name="body" type="box" size="0.1 {half_body} 0.03" pos="-0.05 0 0.02"
-            contype="0" conaffinity="0" rgba="0.3 0.5 0.8 1"/>
-      <geom name="caster" type="sphere" size="{caster}" pos="-0.15 0 {caster_z}"
-            condim="1" priority="1"/>
+            rgba="0.3 0.5 0.8 1"/>
+      <geom name="caster" type="sphere" size="{caster}" pos="-0.15 0 {caster_z}"/>
       <body name="left" pos="0 {half_track} 0">
         <joint name="left" type="hinge" axis="0 1 0" armature="0.005"/>
         <inertial pos="0 0 0" mass="0.2" diaginertia="0.00013 0.00025 0.00013"/>
-        <geom name="left" type="sphere" size="{wheel_radius}" friction="{friction} 0.005 0.0001"/>
+        <geom name="left" type="sphere" size="{wheel_radius}"/>
       </body>
       <body name="right" pos="0 -{half_track} 0">
         <joint name="right" type="hinge" axis="0 1 0" armature="0.005"/>
         <inertial pos="0 0 0" mass="0.2" diaginertia="0.00013 0.00025 0.00013"/>
-        <geom name="right" type="sphere" size="{wheel_radius}" friction="{friction} 0.005 0.0001"/>
+        <geom name="right" type="sphere" size="{wheel_radius}"/>
       </body>
     </body>
   </worldbody>
+  <contact>
+    <pair geom1="left" geom2="floor" condim="3" friction="{friction} {friction} 0 0 0"/>
+    <pair geom1="right" geom2="floor" condim="3" friction="{friction} {friction} 0 0 0"/>
+    <pair geom1="caster" geom2="floor" condim="1"/>
+  </contact>
   <actuator>
     <velocity joint="left" kv="{kv}" forcelimited="true" forcerange="-{torque} {torque}"/>
     <velocity joint="right" kv="{kv}" forcelimited="true" forcerange="-{torque} {torque}"/>
@@ -129,6 +153,7 @@ def mjcf(
         torque=repr(torque),
         caster=repr(caster),
         caster_z=repr(-(wheel_radius - caster)),
+        com_x=repr(COM_X),
     )
 
 
@@ -170,17 +195,18 @@ class MujocoDrive:
     Options:
       segment_length (0.3): metres of commanded travel per control dimension.
       speed (1.0): commanded forward speed, m/s.
-      timestep (0.01): physics step, s; segment_length / (speed * timestep) must be a whole
-        number of steps (30 by default).
+      timestep (0.02): physics step, s; segment_length / (speed * timestep) must be a whole
+        number of steps (15 by default).
       wheel_radius (0.05), track (0.2): wheel radius and the distance between the wheels, m.
       mass (2.0): chassis mass, kg (each wheel 0.2 kg).
       friction (1.0): wheel-floor sliding friction coefficient.
-      kv (1.0): wheel velocity servo gain, N m s/rad; torque (1.0): its torque limit, N m.
+      kv (0.5): wheel velocity servo gain, N m s/rad; torque (0.4): its torque limit, N m.
 
     ``start`` is the pose (x, y, heading) of the current state; ``advance`` drives a plan's
     first segments and keeps the whole physics state. Rollout: ``positions`` (b, m, 2),
-    ``headings`` (b, m), ``travel`` (m,) commanded, with m = 1 + ndim * 2 * steps (point 0
-    the start); ``extras["travel"]`` (b, m) the distance the chassis actually covered.
+    ``headings`` (b, m), ``travel`` (m,) commanded, with m = 1 + ndim * steps * sub (point 0
+    the start; sub = ceil(speed * timestep / 5 mm) points a step); ``extras["travel"]``
+    (b, m) the distance the chassis actually covered.
     """
 
     version = VERSION
@@ -192,13 +218,13 @@ class MujocoDrive:
         *,
         segment_length: float = 0.3,
         speed: float = 1.0,
-        timestep: float = 0.01,
+        timestep: float = 0.02,
         wheel_radius: float = 0.05,
         track: float = 0.2,
         mass: float = 2.0,
         friction: float = 1.0,
-        kv: float = 1.0,
-        torque: float = 1.0,
+        kv: float = 0.5,
+        torque: float = 0.4,
     ) -> None:
         mujoco = _mujoco()
         for name, value in (
@@ -245,10 +271,10 @@ class MujocoDrive:
         nq = self.model.nq
         self._qpos = 1  # mjSTATE_FULLPHYSICS starts with time, then qpos
         self._qvel = 1 + nq
-        # points: every physics step and its midpoint, spacing speed * timestep / 2
-        n_steps = self.ndim * self.steps
-        self.n_points = 1 + 2 * n_steps
-        self.travel = np.arange(self.n_points) * (self.speed * self.timestep / 2)
+        # points: every physics step cut into `sub` equal chords, at most SPACING long
+        self.sub = max(1, math.ceil(self.speed * self.timestep / SPACING - 1e-9))
+        self.n_points = 1 + self.sub * self.ndim * self.steps
+        self.travel = np.arange(self.n_points) * (self.speed * self.timestep / self.sub)
         start = getattr(world, "start", None) if world is not None else None
         pose = tuple(float(v) for v in (start if start is not None else (0.0, 0.0, 0.0)))
         if len(pose) != 3:
@@ -305,21 +331,21 @@ class MujocoDrive:
         wheels = np.repeat(self.wheel_speeds(controls), self.steps, axis=1)
         init = self._state[None, :]
         warm = np.zeros((1, self.model.nv))  # every row starts alike, whatever ran before
-        out = []
+        out = np.empty((len(controls), wheels.shape[1], len(self._state)))
         for lo in range(0, len(controls), _CHUNK):
-            state, _ = self._mj.rollout.rollout(
+            self._mj.rollout.rollout(
                 self.model,
                 self._data,
                 init,
                 np.ascontiguousarray(wheels[lo : lo + _CHUNK]),
                 initial_warmstart=warm,
+                state=out[lo : lo + _CHUNK],  # written in place: no copy of the chunks
             )
-            out.append(state)
-        return np.concatenate(out) if out else np.empty((0, 0, len(self._state)))
+        return out
 
     def _path(self, states: np.ndarray, upto: int | None = None):
         """Points (b, m, 2), headings (b, m) of states ``(b, n, nstate)`` from the start:
-        every step and every step's midpoint."""
+        every step, and ``sub - 1`` points evenly between consecutive steps."""
         b = len(states)
         n = states.shape[1] if upto is None else upto
         qp = self._qpos
@@ -330,12 +356,17 @@ class MujocoDrive:
         yaw[:, 0] = self._pose[2]
         yaw[:, 1:] = _yaw(states[:, :n, qp + 3 : qp + 7])
         yaw = np.unwrap(yaw, axis=1)  # continuous from the start heading
-        pos = np.empty((b, 2 * n + 1, 2))
-        pos[:, 0::2] = xy
-        pos[:, 1::2] = 0.5 * (xy[:, :-1] + xy[:, 1:])
-        head = np.empty((b, 2 * n + 1))
-        head[:, 0::2] = yaw
-        head[:, 1::2] = 0.5 * (yaw[:, :-1] + yaw[:, 1:])
+        sub = self.sub
+        frac = np.arange(sub) / sub  # where the points of one step lie between its ends
+        pos = np.empty((b, sub * n + 1, 2))
+        head = np.empty((b, sub * n + 1))
+        pos[:, -1], head[:, -1] = xy[:, -1], yaw[:, -1]
+        pos[:, :-1] = (
+            xy[:, :-1, None] + frac[None, None, :, None] * np.diff(xy, axis=1)[:, :, None]
+        ).reshape(b, sub * n, 2)
+        head[:, :-1] = (yaw[:, :-1, None] + frac * np.diff(yaw, axis=1)[:, :, None]).reshape(
+            b, sub * n
+        )
         return pos, head
 
     def rollout(self, controls: np.ndarray) -> Rollout:
@@ -367,7 +398,7 @@ class MujocoDrive:
         state[0] = 0.0  # time: rollouts never read it; equal states give equal rollouts
         self._set_state(state, float(head[0, -1]))
         return Rollout(
-            controls=control, positions=pos, headings=head, travel=self.travel[: 2 * n + 1]
+            controls=control, positions=pos, headings=head, travel=self.travel[: self.sub * n + 1]
         )
 
     # ---- description and drawing
@@ -404,6 +435,7 @@ class MujocoDrive:
             "speed": self.speed,
             "timestep": self.timestep,
             "steps_per_segment": self.steps,
+            "points_per_step": self.sub,
             "n_points": self.n_points,
             "start": list(self.start),
         }

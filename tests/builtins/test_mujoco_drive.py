@@ -21,16 +21,23 @@ from plugins.simulators.mujoco_drive import INSTALL_HINT, MujocoDrive  # noqa: E
 
 SPACE = ControlSpace(ndim=4, ndiv=3, low=-2.1, high=2.1)
 
-# Error of the MuJoCo path's end against the exact arc after 1.2 m (measured 1.6 mm straight,
-# 14.3 mm at 1.05 rad/m, 42.9 mm at 2.1 rad/m). Where it comes from: the robot starts cruising
-# straight, and a curvature command changes the wheel set points at once, but the chassis' yaw
-# rate follows only after the servos (gain kv, armature) and the chassis' yaw inertia catch
-# up: the turn starts a few centimetres late, so the end of a 2.52 rad arc is displaced by
-# about that lag, and a straight plan, with nothing to catch up, only by the servos' steady
-# speed error. The bounds allow 50% over the measurement plus 1 mm: a wrong wheel mapping
-# (left/right swapped, the track halved or doubled) or a robot that slips or bounces is off by
-# decimetres to metres (a bouncing chassis was, while the model was being tuned).
-ARC_BOUND_M = {0.0: 0.0035, 1.05: 0.022, 2.1: 0.065}
+# Error of the MuJoCo path's end against the exact arc after 1.2 m (model version 2, 20 ms
+# steps: measured 9.7 mm straight, 17.4 mm at 1.05 rad/m, 60.2 mm at 2.1 rad/m). Where it
+# comes from: a straight plan falls short by the wheels' sink into the soft contact (their
+# centres ride 0.8 mm low, so the chassis cruises at 0.992 m/s, 9.7 mm short after 1.2 m);
+# a curvature command changes the wheel set points at once, but the yaw rate follows only
+# after the servos (gain kv 0.5, torque limit 0.4 N m: below the wheels' traction, so they
+# never spin) and the chassis' yaw inertia catch up: the turn starts late, more so the
+# larger the curvature. The bounds allow 50% over the measurement plus 1 mm: a wrong wheel
+# mapping (left/right swapped, the track halved or doubled) or a robot that slips or bounces
+# is off by decimetres to metres (a bouncing chassis was, while the model was being tuned).
+ARC_BOUND_M = {0.0: 0.0156, 1.05: 0.0271, 2.1: 0.0914}
+
+# How far the default 20 ms step is from the same model at 5 ms (what the coarse step costs
+# in accuracy; measured at most 7.5 mm over eight plans after 1.2 m). Bounded at 50% over
+# that plus 1 mm: a model stiff enough to need finer steps (the servos of model version 1,
+# kv 1 and torque 1 N m, which spin the wheels at a turn's start) is 25-70 mm off at 20 ms.
+TIMESTEP_BOUND_M = 0.0123
 
 
 def _arc_end(k: float, s: float) -> np.ndarray:
@@ -51,6 +58,21 @@ def test_a_constant_curvature_plan_ends_near_the_exact_arc(k):
     exact_path = DiffDrive(SPACE).rollout(np.full((1, 4), k)).positions[0]
     gap = np.linalg.norm(sim.rollout(np.full((1, 4), k)).positions[0] - exact_path, axis=1)
     assert gap.max() < ARC_BOUND_M[k]
+
+
+def test_the_default_timestep_is_close_to_a_four_times_finer_one():
+    """The speed comes from 20 ms physics steps; this is what keeps them honest: the same
+    model at 5 ms drives the same paths to within TIMESTEP_BOUND_M, point by point."""
+    plans = np.array(
+        [[k] * 4 for k in (0.0, 0.525, 1.05, 2.1, -2.1)]
+        + [[2.1, -2.1, 1.05, 0.0], [-1.05, 2.1, 0.0, -2.1], [1.0, -0.5, 2.1, 0.0]]
+    )
+    coarse, fine = MujocoDrive(SPACE), MujocoDrive(SPACE, timestep=0.005)
+    assert (coarse.timestep, coarse.steps, coarse.sub) == (0.02, 15, 4)
+    a, b = coarse.rollout(plans).positions, fine.rollout(plans).positions
+    assert a.shape == b.shape  # both 5 mm apart: the same travel at every point
+    gap = np.linalg.norm(a - b, axis=2)
+    assert gap.max() < TIMESTEP_BOUND_M, gap.max(axis=1)
 
 
 def test_the_error_grows_with_curvature_and_is_mirror_symmetric():
@@ -82,7 +104,8 @@ def test_points_and_travel_match_diff_drive_so_eq3_reads_them_alike():
     np.testing.assert_allclose(r.travel, dd.travel, rtol=0, atol=1e-12)
     covered = r.extras["travel"]
     assert covered.shape == (2, dd.n_points)
-    assert covered[0, -1] == pytest.approx(1.2, abs=0.005)  # the chassis really went 1.2 m
+    # the chassis really went 1.2 m, less the wheels' sink (ARC_BOUND_M's comment)
+    assert covered[0, -1] == pytest.approx(1.2, abs=ARC_BOUND_M[0.0])
 
 
 def test_start_places_the_cruising_robot_at_a_pose():
@@ -95,9 +118,10 @@ def test_start_places_the_cruising_robot_at_a_pose():
     there = sim.rollout(plan)
     c, s = math.cos(th), math.sin(th)
     rot = here.positions[0] @ np.array([[c, s], [-s, c]]) + [x, y]
-    # equal up to the constraint solver's tolerance (rotated contact frames round differently:
-    # measured 4 um after 1.2 m), far below the 5 mm between points
-    np.testing.assert_allclose(there.positions[0], rot, atol=2e-5)
+    # equal to rounding (measured 1e-15 m after 1.2 m): the friction cone is elliptic, the
+    # same in every direction; a pyramidal one has its facets along the world's axes, so the
+    # robot drove differently by heading (64 um apart after 1.2 m here)
+    np.testing.assert_allclose(there.positions[0], rot, atol=1e-9)
     np.testing.assert_allclose(there.headings[0], here.headings[0] + th, atol=1e-4)
 
 
@@ -106,7 +130,7 @@ def test_advance_keeps_the_physics_state_between_steps():
     plan = np.array([2.1, -2.1, 1.0, 0.0])
     whole = sim.rollout(plan[None]).positions[0]
     driven = sim.advance(plan, 1).positions[0]
-    m = 2 * sim.steps
+    m = sim.sub * sim.steps  # points per segment
     np.testing.assert_array_equal(driven, whole[: m + 1])
     assert sim.start[:2] == tuple(whole[m])
     rest = sim.rollout(np.array([[-2.1, 1.0, 0.0, 0.0]])).positions[0]
@@ -141,7 +165,10 @@ def test_an_exact_table_gives_global_and_k(tmp_path):
         result = s.run(trial)
         g = result.targets["global"]
         assert g.value == direct.min() and int((direct <= direct.min() + 1e-9).sum()) == g.K
-        assert g.cycles is not None and g.cycles <= 400
+        if name == "rrhc":  # a local search over 81 plans reaches the optimum
+            assert g.cycles is not None and g.cycles <= 400, g
+        # (MPPI need not: far from the walls the costs differ by tenths of a millimetre, all
+        # weigh alike at temperature 0.05, and the nominal stays near the centre)
 
 
 def test_scene_draws_the_robot_at_its_start():
