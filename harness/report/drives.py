@@ -11,13 +11,27 @@ from typing import Any
 import numpy as np
 
 from harness.report.stats import DriveStats, drive_stats
-from harness.report.text import fmt, percent, progress_text, reached_text, regret_text
+from harness.report.text import (
+    drift_text,
+    fmt,
+    percent,
+    progress_text,
+    reached_text,
+    regret_text,
+)
 from harness.specs import cell_label
 
 FIGURE_PREFIX = "closed-loop-"
 
 
+def has_plant(groups: list[DriveStats]) -> bool:
+    """Whether any drive of ``groups`` ran on a plant (``closed_loop.plant``): the table then
+    has a drift column and the section a drift figure."""
+    return any(g.drifts.size for g in groups)
+
+
 def table_rows(groups: list[DriveStats]) -> list[list[str]]:
+    drift = has_plant(groups)
     rows = []
     for g in sorted(
         groups,
@@ -43,6 +57,7 @@ def table_rows(groups: list[DriveStats]) -> list[list[str]]:
                 regret_text(g, 0.9),
                 percent(g.found_rate),
                 fmt(g.wall_ms_per_step),
+                *([drift_text(g)] if drift else []),
             ]
         )
     return rows
@@ -61,6 +76,12 @@ HEAD = [
     "steps at optimum",
     "search ms/step",
 ]
+#: the column added when some drive ran on a plant
+DRIFT_HEAD = "plan/plant drift, mm a step: mean (max)"
+
+
+def table_head(groups: list[DriveStats]) -> list[str]:
+    return HEAD + ([DRIFT_HEAD] if has_plant(groups) else [])
 
 
 #: swept keys a trade-off figure shows on its axis (cycles per step) or its panel (corridor,
@@ -163,6 +184,36 @@ def _tradeoff_figure(figs, suite: str, corridor: str, resolution: str, gs: list[
     return figs.save(fig, _slug(FIGURE_PREFIX + "tradeoff", suite, corridor, resolution))
 
 
+def _drift_figure(figs, suite: str, corridor: str, resolution: str, gs: list[DriveStats]):
+    """Plan/plant drift against cycles per step, one curve per searcher and setting: the mean
+    over every step (line) and the largest (hollow marker)."""
+    fig, ax = figs.plt.subplots(figsize=(6.0, 4.0), layout="constrained")
+    for searcher, (n, sg) in tradeoff_curves(gs).items():
+        sg = [g for g in sg if g.drifts.size]
+        if not sg:
+            continue
+        x = np.array([g.cycles_per_step for g in sg], dtype=float)
+        c = figs.colour(searcher)
+        ls = "--" if "[" in sg[0].searcher else "-"
+        _line(ax, x, [1e3 * g.drifts.mean() for g in sg], c, ls, label=f"{searcher} (n={n})")
+        ax.plot(x, [1e3 * g.drifts.max() for g in sg], color=c, marker="o", mfc="none", ls="none")
+    ax.set_xscale("log")
+    figs.plain_log_ticks(ax, "x")
+    ax.set_ylim(bottom=0)
+    ax.set_xlabel("search cycles per control step")
+    ax.set_ylabel("plant's distance from the plan's step end, mm")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=7)
+    ax.set_title(
+        f"{suite}: plan/plant drift, {corridor} corridor, {resolution} control\n"
+        "mean over every step (line), largest (hollow marker)",
+        fontsize=9,
+    )
+    from harness.report.figures import slug as _slug
+
+    return figs.save(fig, _slug(FIGURE_PREFIX + "drift", suite, corridor, resolution))
+
+
 def add_section(doc, figs, trials: list[Any]) -> None:
     """Append the closed-loop section (nothing when there are no drives)."""
     groups = drive_stats(trials)
@@ -177,8 +228,15 @@ def add_section(doc, figs, trials: list[Any]) -> None:
         "where it stopped along the centreline, as a fraction of the finish distance. Step "
         "regret: best cost found in the step minus the step's exact optimum (the whole "
         "landscape tabulated at that pose); steps at optimum: the fraction with zero regret."
+        + (
+            " Plan/plant drift (drives with `closed_loop.plant`: planned on one model, driven "
+            "on another): how far the plant's robot ended each step from where the planning "
+            "model put it, mean over every step and the largest, in mm."
+            if has_plant(groups)
+            else ""
+        )
     )
-    doc.table(HEAD, table_rows(groups))
+    doc.table(table_head(groups), table_rows(groups))
     panels: dict[tuple[str, str, str], list[DriveStats]] = defaultdict(list)  # all scenarios
     for g in groups:
         if g.n:  # a cell whose every drive failed has its table row, and no point to draw
@@ -190,3 +248,10 @@ def add_section(doc, figs, trials: list[Any]) -> None:
             f"Closed loop ({corridor} corridor, {resolution} control): success rate, mean "
             f"progress and per-step regret against cycles per step",
         )
+        if has_plant(gs):
+            png = _drift_figure(figs, suite, corridor, resolution, gs)
+            doc.img(
+                png,
+                f"Plan/plant drift ({corridor} corridor, {resolution} control) against cycles "
+                f"per step",
+            )

@@ -682,6 +682,22 @@ class DriveStats:
             return float("nan")
         return 1e3 * float(np.mean([d["wall_s_per_step"] for d in self.drives]))
 
+    @cached_property
+    def drifts(self) -> np.ndarray:
+        """Plan/plant drift (m) of every step of every drive on a plant (``closed_loop.plant``:
+        the plant's distance from where the planning model put the step's end); empty when
+        no drive had a plant."""
+        return np.array(
+            [
+                s["drift"]
+                for d in self.drives
+                if d.get("plant") is not None
+                for s in d["step_records"]
+                if s.get("drift") is not None
+            ],
+            dtype=float,
+        )
+
 
 def _drive_setting(config: dict) -> str:
     """A drive's configuration without its budget per step: what a trade-off curve holds fixed."""

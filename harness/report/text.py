@@ -217,6 +217,14 @@ def regret_text(g: DriveStats, q: float) -> str:
     return fmt(g.regret_quantile(q))
 
 
+def drift_text(g: DriveStats) -> str:
+    """Plan/plant drift over every step of the drives, in mm: ``6.812 (max 34.1)``; ``-``
+    without a plant."""
+    if not g.drifts.size:
+        return "-"
+    return f"{fmt(1e3 * g.drifts.mean())} (max {fmt(1e3 * g.drifts.max())})"
+
+
 # -- notes shared by the table and the report ------------------------------------------------------
 
 

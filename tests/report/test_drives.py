@@ -11,7 +11,7 @@ from helpers import drive, serial_run, suite, write
 
 from harness.cli import main
 from harness.report.stats import wilson_ci
-from harness.report.text import format_table
+from harness.report.text import fmt, format_table
 from harness.results import TrialResult
 from harness.store.database import ResultsStore
 
@@ -219,3 +219,57 @@ def test_budgets_a_decade_apart_are_a_gap_in_the_curve():
     assert _stretches(x) == [slice(0, 5), slice(5, 6)]
     assert _stretches(np.array([10.0, 100.0, 1000.0])) == [slice(0, 3)]  # 10x: still one
     assert _stretches(np.array([5.0])) == [slice(0, 1)]
+
+
+def test_plan_plant_drift_is_in_the_drive_table_and_its_figure(drives_run, tmp_path):
+    """Drives on a plant (closed_loop.plant) show their drift, mean over every step and the
+    largest, in mm; drives without one show "-", and a report without plants has no column."""
+    pytest.importorskip("mujoco")
+    from harness.report.document import build_report
+    from harness.report.drives import DRIFT_HEAD
+
+    tmp, _ = drives_run
+    assert DRIFT_HEAD not in build_report_md(drives_run)
+    text = suite(
+        "pl", 2, 5,
+        drive("on-mj", cycles_per_step=20, max_steps=6, plant='"mujoco-drive"',
+              searchers='["random", "rrhc"]'),
+        drive("alone", cycles_per_step=20, max_steps=6),
+    )  # fmt: skip
+    db = tmp_path / "r.sqlite"
+    assert main(serial_run(write(tmp_path, text, "pl.toml"), db, "--quiet")) == 0
+    with ResultsStore.open(db, create=False) as store:
+        trials = store.load_latest()
+        paths = build_report(store, tmp_path / "rep")
+    md = paths.md.read_text()
+    head = next(ln for ln in md.splitlines() if ln.startswith("| scenario | corridor |"))
+    assert head.rstrip(" |").endswith(DRIFT_HEAD)
+    rows = [ln for ln in md.splitlines() if ln.startswith(("| on-mj |", "| alone |"))]
+    assert len(rows) == 3
+    for row in rows:
+        cells = [c.strip() for c in row.strip("|").split("|")]
+        scenario, searcher, drift = cells[0], cells[3], cells[-1]
+        if scenario == "alone":
+            assert drift == "-"
+            continue
+        steps = [
+            s["drift"]
+            for t in trials
+            if t.result.scenario == "on-mj" and t.result.searcher == searcher
+            for s in t.result.drive["step_records"]
+        ]
+        assert len(steps) >= 4 and all(d > 0 for d in steps)
+        assert drift == f"{fmt(1e3 * np.mean(steps))} (max {fmt(1e3 * max(steps))})", (row, steps)
+        peak = max(t.result.drive["drift_max"] for t in trials if t.result.searcher == searcher
+                   and t.result.scenario == "on-mj")  # fmt: skip
+        assert 1e3 * peak == pytest.approx(float(drift.split("max ")[1].rstrip(")")), rel=1e-3)
+    drift_png = [p for p in paths.md.parent.rglob("closed-loop-drift*.png")]
+    assert len(drift_png) == 1 and drift_png[0].name in md
+
+
+def build_report_md(drives_run) -> str:
+    from harness.report.document import build_report
+
+    tmp, db = drives_run
+    with ResultsStore.open(db, create=False) as store:
+        return build_report(store, tmp / "rep-nodrift").md.read_text()
