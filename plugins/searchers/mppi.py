@@ -19,6 +19,16 @@ physical neighbourhood at coarse and fine control; in grid steps it would explor
 at ndiv 3 than at ndiv 5. The default, 0.6 rad/m, is 1/7 of the robot's range (-2.1..2.1):
 about one step of the coarse grid (0.525), four of the fine one.
 
+Noise annealing (optional, off by default): with ``sigma_decay`` d < 1 the noise of
+iteration i is ``max(sigma * d**i, sigma_min)``, so the samples spread wide while the nominal
+travels and gather round it as it settles (what cross-entropy's law does by itself). The
+schedule restarts with every search (every closed-loop step). Without it (d = 1) the draws
+are those of the code before the option existed, to the bit (tests/builtins/test_mppi.py).
+Set ``sigma_min``: at zero noise every sample snaps to the nominal, and the cycles are spent
+re-evaluating it. On the bowl of tests/builtins/test_mppi.py (ndim 4, ndiv 5, 40 seeds) the
+median cycles to the first sample on the minimum at sigma 0.6 fall from 11,692 to 300 with
+``sigma_decay = 0.85, sigma_min = 0.1`` (cross-entropy: 227).
+
 What it does not do that pytorch_mppi does: no control cost (``lambda * u' Sigma^-1 eps``:
 Eq. 3 has no control term, and the grid bounds the controls already); the nominal moves to
 the weighted mean of the snapped samples (pytorch_mppi adds the weighted noise to a
@@ -51,6 +61,8 @@ class MPPI(SteppedSearcher):
       sigma: noise standard deviation in control units (default 0.6; rad/m for the robot).
       temperature: the weighting's temperature in cost units (default 0.05; Eq. 3's costs
         are metres of travel left: a sample 0.05 worse than the best weighs 1/e of it).
+      sigma_decay: the noise's factor per iteration, in (0, 1] (default 1: no annealing).
+      sigma_min: the annealed noise's floor in control units (default 0), at most sigma.
       init: the first nominal without a warm start, "centre" (default) or "random".
       warm_start: true (default) starts from ``warm(plan)``'s plan in a closed loop.
 
@@ -66,6 +78,8 @@ class MPPI(SteppedSearcher):
         samples: int = 32,
         sigma: float = 0.6,
         temperature: float = 0.05,
+        sigma_decay: float = 1.0,
+        sigma_min: float = 0.0,
         init: str = "centre",
         warm_start: bool = True,
     ) -> None:
@@ -73,6 +87,13 @@ class MPPI(SteppedSearcher):
         self.samples = positive_int("samples", samples)
         self.sigma = positive_float("sigma", sigma)
         self.temperature = positive_float("temperature", temperature)
+        self.sigma_decay = positive_float("sigma_decay", sigma_decay, upper=1.0)
+        number = isinstance(sigma_min, int | float) and not isinstance(sigma_min, bool)
+        if not (number and 0.0 <= sigma_min <= self.sigma):
+            raise ValueError(
+                f"sigma_min must be a number in [0, sigma = {self.sigma:g}], got {sigma_min!r}"
+            )
+        self.sigma_min = float(sigma_min)
         if init not in INITS:
             raise ValueError(f"init must be one of {', '.join(INITS)}, got {init!r}")
         if not isinstance(warm_start, bool):
@@ -82,8 +103,12 @@ class MPPI(SteppedSearcher):
         self._warm: np.ndarray | None = None
         low = np.broadcast_to(np.asarray(space.low, dtype=np.float64), (space.ndim,))
         high = np.broadcast_to(np.asarray(space.high, dtype=np.float64), (space.ndim,))
-        step = (high - low) / max(space.max_index, 1)
-        self.sigma_steps = self.sigma / step  # the noise in grid steps, per dimension
+        self._step = (high - low) / max(space.max_index, 1)
+        self.sigma_steps = self.sigma / self._step  # the noise in grid steps, per dimension
+
+    def sigma_at(self, iteration: int) -> float:
+        """The noise (control units) of an iteration of one search (0: the first)."""
+        return max(self.sigma * self.sigma_decay**iteration, self.sigma_min)
 
     def warm(self, plan: np.ndarray) -> None:
         """The closed loop's shifted previous plan: the first nominal (``warm_start``)."""
@@ -100,8 +125,11 @@ class MPPI(SteppedSearcher):
     def search(self) -> Search:
         rng, top, ndim = self.rng, self.space.max_index, self.space.ndim
         nominal = self._first()
+        iteration = 0
         while True:
-            noise = rng.normal(0.0, self.sigma_steps, size=(self.samples, ndim))
+            spread = self.sigma_at(iteration) / self._step  # sigma_steps without annealing
+            iteration += 1
+            noise = rng.normal(0.0, spread, size=(self.samples, ndim))
             batch = np.clip(np.rint(nominal + noise), 0, top).astype(np.int64)
             costs = yield batch
             weights = mppi_weights(costs, self.temperature)

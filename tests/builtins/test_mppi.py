@@ -83,6 +83,80 @@ def test_warm_start_centres_the_first_samples_on_the_shifted_plan():
 def test_mppi_keeps_the_searcher_contract():
     check_searcher(MPPI, {"samples": 8})
     check_searcher(MPPI, {"samples": 3, "init": "random", "sigma": 2.0})
+    check_searcher(MPPI, {"samples": 5, "sigma_decay": 0.7, "sigma_min": 0.05})
+
+
+def _asks(space, seed: int, n: int = 30, **options) -> list[np.ndarray]:
+    """The first ``n`` batches MPPI asks on a bowl with its minimum at (5, 27, 12, 20)."""
+    target = np.array([5, 27, 12, 20])
+    s = MPPI(space, np.random.default_rng(seed), samples=16, temperature=0.01, **options)
+    out = []
+    for _ in range(n):
+        b = s.ask()
+        out.append(b)
+        s.tell(b, np.sum(((b - target) / 32.0) ** 2, axis=1))
+    return out
+
+
+def test_without_annealing_mppi_proposes_what_it_did_before_the_option_existed():
+    """sigma_decay = 1 (the default) is the old code path to the bit: the digest of the
+    batches below was computed with plugins/searchers/mppi.py of commit fb29531, before
+    sigma_decay existed."""
+    import hashlib
+
+    space = ControlSpace(ndim=4, ndiv=5, low=-2.1, high=2.1)
+    for options in ({}, {"sigma_decay": 1.0}, {"sigma_decay": 1.0, "sigma_min": 0.3}):
+        h = hashlib.sha256()
+        for seed in (0, 1):
+            for b in _asks(space, seed, **options):
+                h.update(np.ascontiguousarray(b, dtype=np.int64).tobytes())
+        assert h.hexdigest()[:16] == "0eb1061d05cddf59", options
+
+
+def test_annealing_shrinks_the_noise_per_iteration_down_to_its_floor():
+    space = ControlSpace(ndim=4, ndiv=5, low=-2.1, high=2.1)
+    s = MPPI(space, np.random.default_rng(0), samples=4000, sigma=0.6, sigma_decay=0.5,
+             sigma_min=0.1)  # fmt: skip
+    assert [s.sigma_at(i) for i in range(5)] == [0.6, 0.3, 0.15, 0.1, 0.1]
+    # a flat landscape: the nominal stays at the centre, so the spread is the noise's
+    for i in range(5):
+        b = s.ask()
+        spread = space.values(b).std(axis=0).mean()
+        # snapping to 0.13 rad/m steps adds about step / sqrt(12) in quadrature
+        want = math.hypot(s.sigma_at(i), 4.2 / 32 / math.sqrt(12))
+        assert spread == pytest.approx(want, rel=0.1), (i, spread, want)
+        s.tell(b, np.zeros(len(b)))
+    # and what it proposes differs from the unannealed search from the second batch on
+    on = _asks(space, 0, sigma_decay=0.8, sigma_min=0.1)
+    off = _asks(space, 0)
+    assert np.array_equal(on[0], off[0])  # the first iteration's noise is sigma either way
+    assert not np.array_equal(on[1], off[1])
+
+
+def test_annealed_mppi_closes_in_on_a_bowl_s_minimum_like_cross_entropy():
+    """The bowl of the comparison below, at the default sigma 0.6: annealed (x0.85 an
+    iteration down to 0.1 rad/m), MPPI's samples gather onto the minimum as its nominal
+    reaches it. Measured median cycles to the first sample on the minimum, 40 seeds: 300.5
+    annealed (x0.8: 239.5; x0.9 down to 0.15: 389.5), 11,692 unannealed (12 of 40 never
+    within 20,000), cross-entropy 227. Bounded at 1.5x the measurement."""
+    space = ControlSpace(ndim=4, ndiv=5, low=-2.1, high=2.1)
+    target = np.array([5, 27, 12, 20])
+    out = []
+    for seed in range(40):
+        s = MPPI(space, np.random.default_rng(seed), samples=32, temperature=0.01,
+                 sigma_decay=0.85, sigma_min=0.1)  # fmt: skip
+        n = 0
+        while n < 20_000:
+            b = s.ask()
+            c = np.sum(((b - target) / 32.0) ** 2, axis=1)
+            hit = np.flatnonzero(c == 0.0)
+            if len(hit):
+                n += int(hit[0]) + 1
+                break
+            n += len(b)
+            s.tell(b, c)
+        out.append(n)
+    assert float(np.median(out)) < 450, np.median(out)
 
 
 @pytest.mark.parametrize(
@@ -93,6 +167,10 @@ def test_mppi_keeps_the_searcher_contract():
         ({"temperature": 0}, "temperature must be a number > 0"),
         ({"init": "middle"}, "init must be one of centre, random"),
         ({"warm_start": "yes"}, "warm_start must be true or false"),
+        ({"sigma_decay": 1.5}, "sigma_decay must be at most 1.0"),
+        ({"sigma_decay": 0}, "sigma_decay must be a number > 0"),
+        ({"sigma_min": -0.1}, "sigma_min must be a number in"),
+        ({"sigma_min": 0.7}, r"sigma_min must be a number in \[0, sigma = 0.6\]"),
     ],
 )
 def test_bad_options_are_refused_with_their_name(options, message):
