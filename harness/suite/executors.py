@@ -14,7 +14,6 @@ import os
 import threading
 import time
 import traceback
-from collections import defaultdict
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -38,6 +37,8 @@ LOST_RETRIES = 3  # a Dask task that finished but whose result was lost with its
 #: seconds a finished task's result (or error) may take to fetch before its worker counts as
 #: lost and the task is run again (up to LOST_RETRIES times)
 FETCH_TIMEOUT_S = 60.0
+#: a local Dask cluster keeps a crashed worker's nanny this long (see DaskExecutor.__init__)
+LOST_WORKER_TIMEOUT = {"distributed.deploy.lost-worker-timeout": "1 day"}
 
 
 @dataclass(frozen=True)
@@ -415,6 +416,27 @@ class ProcessExecutor(Executor):
         self._pool.abort()
 
 
+@dataclass
+class _DaskJob:
+    """A task waiting for, or running on, a Dask worker."""
+
+    task: Task
+    #: it shared a worker that died: it runs with nothing else on its worker
+    solo: bool = False
+    lost: int = 0  # times it ran but its result was lost with its worker
+
+
+def _positions(job: _DaskJob) -> range:
+    return range(len(job.task.items))
+
+
+@dataclass
+class _Flight:
+    job: _DaskJob
+    worker: str  # the address it is pinned to
+    alone: bool = True  # no other task was on that worker while it was
+
+
 class DaskExecutor(Executor):
     """A Dask ``distributed`` cluster: an existing scheduler, or ``local`` (a LocalCluster).
 
@@ -422,16 +444,31 @@ class DaskExecutor(Executor):
 
     As safe as the process pool where Dask allows: the small :class:`WorkerConfig` travels with
     every task (a scattered copy would be lost with the worker holding it, and every task with
-    it); a task whose worker dies is retried one trial at a time, so the trial that killed it
-    fails alone and the others are stored; a ``KeyboardInterrupt`` raised by a plugin fails its
-    trial. A Dask worker cannot stop a running task, so ``trial_timeout`` is refused here
-    (:func:`refuse`), not silently ignored.
+    it); a ``KeyboardInterrupt`` raised by a plugin fails its trial. A Dask worker cannot stop
+    a running task, so ``trial_timeout`` is refused here (:func:`refuse`), not silently ignored.
+
+    **Who killed the worker.** Dask blames a worker's death on every task *assigned* to that
+    worker, queued ones too (``allowed-failures`` counts them all), so left to Dask a healthy
+    trial queued beside a crashing one can be failed ``KilledWorker``. Here the driver places
+    every task itself: pinned to one worker (``workers=``, so never stolen), never more tasks
+    on a worker than it has threads, so a task assigned to a worker is a task running there.
+    A trial is stored failed only when its worker died while it ran there alone. A task of
+    several trials whose worker died is split into its trials, each then run alone; a trial
+    that shared its worker (a worker of several threads) is run again alone, on a worker kept
+    free for it. The retries are fresh submissions, so the scheduler's own count never
+    decides: a local cluster sets ``allowed-failures`` to 0 (a death is reported at once); a
+    remote cluster's (Dask's default 3) only matters for a worker that restarts at the same
+    address, where Dask itself reruns the task up to that many times, still alone. A trial's
+    numbers come from its :class:`~harness.specs.TrialSpec` only, so a retried trial stores
+    what the pool stores.
     """
 
     name = "dask"
-    #: a local cluster's worker may die this many times under one task before the task is
-    #: failed (Dask's default is 3: a crashing trial would take down four workers)
-    ALLOWED_FAILURES = 1
+    #: a local cluster fails a task at its worker's first death: the driver decides what then
+    #: (see the class's notes), not Dask's count
+    ALLOWED_FAILURES = 0
+    #: seconds between looks at which workers the scheduler has
+    LOOK_S = 0.5
 
     def __init__(self, scheduler: str = "local", jobs: int | None = None) -> None:
         try:
@@ -442,19 +479,30 @@ class DaskExecutor(Executor):
                 "--executor dask needs the 'distributed' package: pip install 'hillbench[dask]'"
             ) from err
         self._cluster = None
+        self._kept = contextlib.ExitStack()  # Dask settings that hold while the cluster lives
         if scheduler == "local":
             self.jobs = jobs or default_jobs()
-            with dask.config.set({"distributed.scheduler.allowed-failures": self.ALLOWED_FAILURES}):
-                self._cluster = LocalCluster(
-                    n_workers=self.jobs,
-                    threads_per_worker=1,
-                    processes=True,
-                    host="127.0.0.1",
-                    dashboard_address="127.0.0.1:0",
-                    scheduler_port=0,
-                    silence_logs=50,  # a lost worker is reported per trial, not as a log flood
-                )
-            self._client = Client(self._cluster)
+            # a worker a crash took down is restarted by its nanny, and the cluster closes
+            # that nanny for good when no worker of its name is back within this timeout
+            # (read when a worker is lost): 15 s by default, which a restart under load, or
+            # a second crash during one, overruns; a run that lost both workers so stalled
+            self._kept.enter_context(dask.config.set(LOST_WORKER_TIMEOUT))
+            try:
+                failures = {"distributed.scheduler.allowed-failures": self.ALLOWED_FAILURES}
+                with dask.config.set(failures):
+                    self._cluster = LocalCluster(
+                        n_workers=self.jobs,
+                        threads_per_worker=1,
+                        processes=True,
+                        host="127.0.0.1",
+                        dashboard_address="127.0.0.1:0",
+                        scheduler_port=0,
+                        silence_logs=50,  # a lost worker is said per trial, not as a log flood
+                    )
+                self._client = Client(self._cluster)
+            except BaseException:  # nothing of it left behind
+                self.close()
+                raise
         else:
             try:
                 self._client = Client(scheduler, timeout=30)
@@ -466,79 +514,158 @@ class DaskExecutor(Executor):
             self.jobs = jobs or max(1, sum(self._client.nthreads().values()))
         self.scheduler = scheduler
 
-    def _submit(self, task: Task, config: WorkerConfig, priority: int = 0):
-        return self._client.submit(run_task, task, config, pure=False, priority=priority)
+    def _submit(self, task: Task, config: WorkerConfig, worker: str):
+        return self._client.submit(
+            run_task, task, config, pure=False, workers=[worker], allow_other_workers=False
+        )
+
+    def _workers(self) -> dict[str, int]:
+        """Each worker the scheduler has now, with its threads."""
+        try:
+            return {w: max(1, int(n)) for w, n in self._client.nthreads().items()}
+        except Exception as err:  # the scheduler went away
+            if STOP.is_set():
+                return {}
+            raise ExecutorError(f"lost the Dask scheduler ({self.scheduler}): {err}") from err
 
     def run(self, tasks, config):
-        tasks = list(tasks)
-        if not tasks:
-            return
-        # tasks come largest first; a higher priority runs earlier
-        of = {self._submit(t, config, len(tasks) - i): t for i, t in enumerate(tasks)}
-        last = time.monotonic()
-        relost: dict[int, int] = defaultdict(int)
+        waiting: list[_DaskJob] = [_DaskJob(t) for t in tasks]  # largest first
+        flying: dict[Any, _Flight] = {}
+        workers: dict[str, int] = {}
+        looked = idle = time.monotonic()
+        look = True
         try:
-            while of:
+            while waiting or flying:
                 if STOP.is_set():
                     return
-                done = [f for f in of if f.status != "pending"]
+                if look or time.monotonic() - looked >= self.LOOK_S:
+                    workers, looked, look = self._workers(), time.monotonic(), False
+                    for fut in [f for f, fl in flying.items() if fl.worker not in workers]:
+                        if fut.status == "pending":  # pinned to a worker that left: it died
+                            fl = flying.pop(fut)
+                            fut.cancel()
+                            yield from self._died(fl, waiting, "it left the cluster")
+                self._place(waiting, flying, workers, config)
+                done = [f for f in flying if f.status != "pending"]
                 if not done:
-                    if time.monotonic() - last >= IDLE_S:
-                        last = time.monotonic()
+                    if time.monotonic() - idle >= IDLE_S:
+                        idle = time.monotonic()
                         yield []
-                    time.sleep(0.1)
+                    self._wait(flying)
                     continue
-                last = time.monotonic()
+                idle = time.monotonic()
                 for fut in done:
-                    task = of.pop(fut)
-                    results = self._results(fut)
-                    if results is not None:
-                        yield results
-                        continue
-                    if STOP.is_set():  # a group SIGTERM killed the workers too: not their fault
+                    fl = flying.pop(fut)
+                    what, out = self._outcome(fut)
+                    if what == "ok":
+                        yield out
+                    elif STOP.is_set():  # a group SIGTERM killed the workers too: not their fault
                         return
-                    if fut.status in ("lost", "finished") and relost[task.index] < LOST_RETRIES:
-                        # it ran, but the worker holding its result died before it was fetched
-                        relost[task.index] += 1
-                        of[self._submit(task, config, len(tasks) + 1)] = task
-                        continue
-                    reason = self._lost_reason(fut)
-                    if len(task.items) == 1:  # this trial is the one: fail it alone
-                        lost = WorkerDied(f"the Dask worker running this trial {reason}")
-                        yield [_failed_item(task, 0, lost)]
-                        continue
-                    for i in range(len(task.items)):  # one by one, to find the culprit
-                        one = _split(task, [i])
-                        of[self._submit(one, config, len(tasks) + 1)] = one
+                    elif what == "died":
+                        look = True  # see which workers are left before placing more
+                        yield from self._died(fl, waiting, out)
+                    elif what == "raised":
+                        yield from self._raised(fl, waiting, out)
+                    elif fl.job.lost < LOST_RETRIES:  # it ran, but its result went with its worker
+                        fl.job.lost += 1
+                        waiting.insert(0, fl.job)
+                    else:
+                        err = WorkerDied(f"the result of this trial was lost each time ({out})")
+                        yield [
+                            _failed_item(fl.job.task, i, err) for i in range(len(fl.job.task.items))
+                        ]
         finally:
             with contextlib.suppress(Exception):
-                self._client.cancel(list(of))
+                self._client.cancel(list(flying))
 
     @staticmethod
-    def _results(fut) -> list[tuple[str, TrialResult]] | None:
-        """A finished task's results; None when its worker was lost (or it was cancelled)."""
+    def _died(fl: _Flight, waiting: list[_DaskJob], reason: str):
+        """The worker under ``fl`` died: fail its trial if it ran there alone, else make each of
+        its trials a suspect, to run alone, first in line."""
+        task = fl.job.task
+        if len(task.items) == 1 and fl.alone:
+            err = WorkerDied(f"the Dask worker running this trial, alone, died: {reason}")
+            yield [_failed_item(task, 0, err)]
+            return
+        waiting[:0] = [_DaskJob(_split(task, [i]), solo=True) for i in _positions(fl.job)]
+
+    @staticmethod
+    def _raised(fl: _Flight, waiting: list[_DaskJob], reason: str):
+        """The task raised (run_task does not for a plugin's fault: say, a result that cannot
+        be sent back): fail a single trial with it, split a task of several to find which."""
+        task = fl.job.task
+        if len(task.items) == 1:
+            yield [_failed_item(task, 0, RuntimeError(f"its Dask task failed: {reason}"))]
+            return
+        waiting[:0] = [
+            _DaskJob(_split(task, [i]), solo=fl.job.solo) for i in range(len(task.items))
+        ]
+
+    def _place(self, waiting, flying, workers, config) -> None:
+        """Pin waiting jobs, in order, to workers with a free thread. A suspect goes only to a
+        worker with nothing else on it, and the least busy worker is kept for it (nothing new
+        placed there) until one is."""
+        load = dict.fromkeys(workers, 0)
+        shut = set()  # workers that take nothing new: running a suspect, or kept for one
+        for fl in flying.values():
+            if fl.worker in load:
+                load[fl.worker] += 1
+                if fl.job.solo:
+                    shut.add(fl.worker)
+        placed = []
+        for job in waiting:
+            free = sorted((load[w], w) for w in workers if w not in shut and load[w] < workers[w])
+            if not free:
+                break
+            if job.solo:
+                if free[0][0] > 0:  # no empty worker: keep the least busy one to drain for it
+                    shut.add(free[0][1])
+                    continue
+                worker = free[0][1]
+                shut.add(worker)
+            else:
+                worker = free[0][1]
+            for other in flying.values():
+                if other.worker == worker:  # two tasks on one worker: neither runs alone
+                    other.alone = False
+            flying[self._submit(job.task, config, worker)] = _Flight(job, worker, load[worker] == 0)
+            load[worker] += 1
+            placed.append(job)
+        for job in placed:
+            waiting.remove(job)
+
+    @staticmethod
+    def _wait(flying) -> None:
+        """Until one of ``flying`` ends, or a short while."""
+        if not flying:
+            time.sleep(0.1)
+            return
+        from distributed import wait
+
+        with contextlib.suppress(Exception):  # TimeoutError: nothing ended yet
+            wait(list(flying), timeout=0.2, return_when="FIRST_COMPLETED")
+
+    @staticmethod
+    def _outcome(fut) -> tuple[str, Any]:
+        """What became of a task that is no longer pending: ``("ok", results)``, or
+        ``("died", reason)`` (its worker died while running it), ``("raised", reason)``, or
+        ``("lost", reason)`` (it ran, but its result went with its worker, or was cancelled)."""
         if fut.status == "finished":
             try:  # bounded: fetching from a worker that died waits for ever (a CI run hung so)
-                return fut.result(timeout=FETCH_TIMEOUT_S)
-            except Exception:  # the result could not be fetched: its worker went away
-                return None
+                return "ok", fut.result(timeout=FETCH_TIMEOUT_S)
+            except Exception as err:  # the result could not be fetched: its worker went away
+                return "lost", clip(f"{type(err).__name__}: {err}")
         if fut.status == "error":
             try:
                 err = fut.exception(timeout=FETCH_TIMEOUT_S)
-            except Exception:  # the same: treated as lost
-                return None
+            except Exception as why:  # the same: treated as lost
+                return "lost", clip(f"{type(why).__name__}: {why}")
             if isinstance(err, HillbenchError):  # the worker cannot set up: say so, once
                 raise err
-        return None
-
-    @staticmethod
-    def _lost_reason(fut) -> str:
-        if fut.status == "error":
-            err = fut.exception()
-            if type(err).__name__ == "KilledWorker":  # every worker that ran it died
-                return "died each time it ran (KilledWorker): a crash in native code or an exit"
-            return f"was lost: {clip(f'{type(err).__name__}: {err}')}"
-        return f"was lost (the task was {fut.status})"
+            if type(err).__name__ == "KilledWorker":  # its worker died under it
+                return "died", "KilledWorker, a crash in native code or an exit"
+            return "raised", clip(f"{type(err).__name__}: {err}")
+        return "lost", f"the task was {fut.status}"
 
     def abort(self) -> None:
         with contextlib.suppress(Exception):
@@ -551,6 +678,7 @@ class DaskExecutor(Executor):
         if self._cluster is not None:
             with contextlib.suppress(Exception):
                 self._cluster.close()
+        self._kept.close()
 
     def describe(self) -> str:
         where = "local cluster on 127.0.0.1" if self.scheduler == "local" else self.scheduler

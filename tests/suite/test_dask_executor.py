@@ -8,12 +8,21 @@ from __future__ import annotations
 
 import os
 import signal
+import sqlite3
 import subprocess
 import sys
 
 import pytest
 from helpers import serial_run, stop_group, stored_trials, wait_until
-from test_pool import _alive, _descendants, _gone, _rows, _suite, faults  # noqa: F401
+from test_pool import (  # noqa: F401
+    _alive,
+    _descendants,
+    _gone,
+    _process_run,
+    _rows,
+    _suite,
+    faults,
+)
 
 from harness.cli import main
 
@@ -26,38 +35,54 @@ def _dask_run(scen, db, *extra: str) -> list[str]:
     return ["--plugin", "hb_faults", *args, "--jobs", "2", "--no-estimate"]
 
 
+def _numbers(db) -> dict[tuple[str, int], tuple]:
+    """What each ok trial measured (its wall time aside)."""
+    con = sqlite3.connect(db)
+    rows = con.execute(
+        "SELECT searcher, trial, seed, cycles, distinct_configs, best_cost, trace FROM trials"
+        " WHERE status = 'ok'"
+    ).fetchall()
+    con.close()
+    return {(s, t): rest for s, t, *rest in rows}
+
+
+#: the healthy searchers, and the faults of the crash test with what their trials store
+HEALTHY = ("random", "rrhc")
+FAULTS = {
+    "segfault": "the Dask worker running this trial, alone, died: KilledWorker",
+    "exit": "the Dask worker running this trial, alone, died: KilledWorker",
+    "keyboard": "a plugin raised KeyboardInterrupt",
+    "sysexit": "SystemExit: 4",
+}
+
+
 def test_a_crashing_trial_fails_alone_and_the_others_are_stored(faults, capsys):  # noqa: F811
-    kinds = ["segfault", "exit", "keyboard", "sysexit"]
-    scen = _suite(faults / "s.toml", ["random", "rrhc", *(f"fault-{k}" for k in kinds)], None)
+    """Two trials a searcher, all of a trial index in one task: each task's worker is killed,
+    its trials then run alone. Every healthy trial is stored ok with the pool's numbers, even
+    when it was queued on a worker a crashing trial took down (Dask alone failed those
+    ``KilledWorker``: 2 runs in 7 at load 1.5)."""
+    trials = 3
+    searchers = [*HEALTHY, *(f"fault-{k}" for k in FAULTS)]
+    scen = _suite(faults / "s.toml", searchers, None, trials=trials)
     db = faults / "r.sqlite"
     assert main(_dask_run(scen, db)) == 1  # some trials failed; the suite completed
     rows = _rows(db)
-    assert len(rows) == 12, rows  # every trial stored, the healthy ones ok
-    # the healthy trials are ok, but for a known misattribution (issue 22, open): a healthy
-    # trial queued on a worker that a crashing one takes down can die with it, and Dask then
-    # reports it KilledWorker too (2 runs in 7 at load 1.5 on 2 cores; stop 18's note)
-    for name in ("random", "rrhc"):
-        for k in range(2):
-            status, err = rows[(name, k)]
-            assert status == "ok" or "KilledWorker" in (err or ""), rows
-    assert sum(rows[(n, k)] == ("ok", None) for n in ("random", "rrhc") for k in range(2)) >= 2
-    expect = {
-        "segfault": "Dask worker running this trial died",
-        "exit": "Dask worker running this trial died",
-        "keyboard": "a plugin raised KeyboardInterrupt",
-        "sysexit": "SystemExit: 4",
-    }
-    for kind, text in expect.items():
-        for k in range(2):
+    assert len(rows) == len(searchers) * trials, rows  # every trial stored
+    bad = {key: row for key, row in rows.items() if key[0] in HEALTHY and row != ("ok", None)}
+    assert not bad, bad  # a healthy trial never dies with its neighbour's worker
+    for kind, text in FAULTS.items():
+        for k in range(trials):
             status, err = rows[(f"fault-{kind}", k)]
             assert status == "failed" and text in err, (kind, err)
-    import sqlite3
-
     con = sqlite3.connect(db)
     assert con.execute("SELECT status FROM runs").fetchall() == [("done",)]
     con.close()
     err = capsys.readouterr().err
     assert "Traceback" not in err and "FuturesCancelled" not in err, err
+    pool = faults / "pool.sqlite"
+    assert main(_process_run(scen, pool, "--no-estimate")) == 1
+    assert _numbers(db) == _numbers(pool)  # retried or not, the pool's numbers
+    assert len(_numbers(db)) == len(HEALTHY) * trials
 
 
 def test_a_trial_timeout_is_refused_on_dask_in_one_line(faults, capsys, monkeypatch):  # noqa: F811
@@ -92,7 +117,6 @@ def test_a_group_sigterm_is_an_interruption(faults):  # noqa: F811
         out, err = stop_group(driver, signal.SIGTERM, 60)
     assert driver.returncode == 130, (out, err)
     assert "interrupted" in err and "Traceback" not in err, err
-    import sqlite3
 
     con = sqlite3.connect(db)
     (status,) = con.execute("SELECT status FROM runs ORDER BY run_id DESC").fetchone()
@@ -118,5 +142,5 @@ def test_a_result_that_cannot_be_fetched_counts_as_lost_not_a_hang():
             raise TimeoutError("the worker holding the result is gone")
 
     fut = WorkerGone()
-    assert DaskExecutor._results(fut) is None
+    assert DaskExecutor._outcome(fut)[0] == "lost"
     assert fut.waited == [FETCH_TIMEOUT_S]
