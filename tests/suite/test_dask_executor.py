@@ -144,3 +144,112 @@ def test_a_result_that_cannot_be_fetched_counts_as_lost_not_a_hang():
     fut = WorkerGone()
     assert DaskExecutor._outcome(fut)[0] == "lost"
     assert fut.waited == [FETCH_TIMEOUT_S]
+
+
+# -- who is blamed: the driver's rules on a scripted cluster (no Dask) ---------------------
+
+
+class KilledWorker(Exception):
+    """What Dask raises for a task whose worker died (matched by name)."""
+
+
+class FakeFuture:
+    def __init__(self, task, worker):
+        self.task, self.worker, self.status, self.value = task, worker, "pending", None
+
+    def result(self, timeout=None):
+        return self.value
+
+    def exception(self, timeout=None):
+        return self.value
+
+    def cancel(self):
+        self.status = "cancelled"
+
+
+class FakeCluster:
+    """Workers of ``threads`` threads; a tick runs every task placed: a task holding a trial
+    of a ``crashing`` searcher kills its worker, and with it every task placed there (local:
+    each errs KilledWorker at once; ``remote``: each stays pending on a worker that left the
+    cluster). A dead worker is replaced by one of a new address."""
+
+    def __init__(self, workers: int, threads: int, remote: bool = False):
+        self.threads, self.remote, self.born, self.ticks = threads, remote, 0, 0
+        self.live = [self._new() for _ in range(workers)]
+        self.futures: list[FakeFuture] = []
+
+    def _new(self) -> str:
+        self.born += 1
+        return f"tcp://w{self.born}"
+
+    def nthreads(self):
+        return dict.fromkeys(self.live, self.threads)
+
+    def submit(self, fn, task, config, *, pure, workers, allow_other_workers):
+        (worker,) = workers
+        assert worker in self.live and not allow_other_workers
+        placed = [f for f in self.futures if f.worker == worker and f.status == "pending"]
+        assert len(placed) < self.threads, "more tasks on a worker than it has threads"
+        self.futures.append(FakeFuture(task, worker))
+        return self.futures[-1]
+
+    def cancel(self, futures):
+        for f in futures:
+            f.cancel()
+
+    def tick(self, *args):
+        self.ticks += 1
+        assert self.ticks < 1000, "the run makes no progress"
+        for worker in list(self.live):
+            here = [f for f in self.futures if f.worker == worker and f.status == "pending"]
+            if any(i.spec.searcher.name == "crash" for f in here for i in f.task.items):
+                self.live[self.live.index(worker)] = self._new()
+                for f in here:
+                    if not self.remote:
+                        f.status, f.value = "error", KilledWorker(f.task.index)
+            else:
+                for f in here:
+                    f.status = "finished"
+                    f.value = [(i.identity, "ok") for i in f.task.items]
+
+
+def _scripted_run(cluster: FakeCluster, names: list[str], per_task: int) -> dict[str, object]:
+    from helpers import bowl_cell
+
+    from harness.specs import Component, TrialSpec
+    from harness.suite.executors import DaskExecutor, Task, WorkItem
+
+    cell = bowl_cell(2, 3)
+    items = [WorkItem(TrialSpec(cell, Component(n), k, 0), f"{n}-{k}") for k, n in enumerate(names)]
+    tasks = [
+        Task(j, tuple(items[i : i + per_task]))
+        for j, i in enumerate(range(0, len(items), per_task))
+    ]
+    ex = DaskExecutor.__new__(DaskExecutor)
+    ex._client, ex.scheduler, ex.LOOK_S = cluster, "fake", 0.0
+    ex._wait = cluster.tick
+    out = {}
+    for batch in ex.run(tasks, None):
+        for ident, res in batch:
+            assert ident not in out, f"{ident} stored twice"
+            out[ident] = res
+    assert len(out) == len(items)
+    return out
+
+
+@pytest.mark.parametrize("remote", [False, True], ids=["local", "remote"])
+@pytest.mark.parametrize("threads", [1, 3])
+@pytest.mark.parametrize("per_task", [1, 4])
+def test_only_a_trial_whose_worker_died_while_it_ran_alone_is_failed(remote, threads, per_task):
+    """Healthy trials in the crashing trials' tasks, or beside them on a worker of several
+    threads, are run again and stored ok; each crashing trial is failed, alone."""
+    names = ["ok", "crash", "ok", "ok", "crash", "ok", "ok", "ok", "crash", "ok", "ok", "ok"]
+    out = _scripted_run(FakeCluster(2, threads, remote), names, per_task)
+    for k, name in enumerate(names):
+        res = out[f"{name}-{k}"]
+        if name == "ok":
+            assert res == "ok", (k, res)
+        else:
+            assert res != "ok" and res.error, (k, res)
+            assert "the Dask worker running this trial, alone, died" in res.error, res.error
+            assert ("left the cluster" if remote else "KilledWorker") in res.error, res.error
