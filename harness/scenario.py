@@ -65,6 +65,122 @@ class ScenarioError(HillbenchError):
     """A scenario file is wrong; the message says where and how to fix it."""
 
 
+@dataclasses.dataclass(frozen=True)
+class _Entry:
+    """Where one key, or one ``[table]`` header, of a scenario file is."""
+
+    block: int | None  # the [[scenario]] it is in (by position); None: [suite] and the top
+    path: tuple[str, ...]  # its key inside that block: ("space", "ndim")
+    first: int  # 0-based lines: where it starts and where its value (or table) ends
+    last: int
+
+
+_KEY_PART = re.compile(r"""\s*(?:([A-Za-z0-9_-]+)|"((?:[^"\\]|\\.)*)"|'([^']*)')\s*""")
+
+
+def _dotted(text: str, pos: int) -> tuple[tuple[str, ...], int]:
+    """The dotted key at ``text[pos:]`` (bare, "basic" or 'literal' parts) and where it ends."""
+    parts = []
+    while m := _KEY_PART.match(text, pos):
+        parts.append(next(g for g in m.groups() if g is not None))
+        pos = m.end()
+        if not text.startswith(".", pos):
+            break
+        pos += 1
+    return tuple(parts), pos
+
+
+def _scan(line: str, pos: int, depth: int, quote: str | None) -> tuple[int, str | None, int]:
+    """Read ``line`` from ``pos`` inside a value: the bracket ``depth`` and the open
+    multi-line string (``quote``) after it, and where its code ends (a comment starts)."""
+    i = pos
+    while i < len(line):
+        if quote:  # inside a multi-line string: find its end
+            end = line.find(quote, i)
+            while end > 0 and quote == '"""' and _escaped(line, end):
+                end = line.find(quote, end + 1)
+            if end < 0:
+                return depth, quote, len(line)
+            i, quote = end + 3, None
+            continue
+        c = line[i]
+        if c in "\"'":
+            if line.startswith(c * 3, i):
+                quote, i = c * 3, i + 3
+                continue
+            end = line.find(c, i + 1)
+            while end > 0 and c == '"' and _escaped(line, end):
+                end = line.find(c, end + 1)
+            i = len(line) if end < 0 else end + 1
+        elif c == "#":
+            return depth, None, i
+        else:
+            depth += (c in "[{") - (c in "]}")
+            i += 1
+    return depth, quote, len(line)
+
+
+def _escaped(text: str, at: int) -> bool:
+    """Whether ``text[at]`` follows an odd number of backslashes."""
+    n = 0
+    while at - n - 1 >= 0 and text[at - n - 1] == "\\":
+        n += 1
+    return n % 2 == 1
+
+
+def _entries(lines: list[str]) -> tuple[list[_Entry], list[str], list[int], int | None]:
+    """Every key and table header of a TOML text with its lines; each line's code (its
+    comment cut, strings kept) from its value on; the ``[[scenario]]`` header lines; the
+    ``[suite]`` line. tomllib keeps no positions, and a line-by-line regex is fooled by
+    subtables (``[scenario.space]``), dotted keys (``space.ndim = 2``) and multi-line values."""
+    entries: list[_Entry] = []
+    values = [""] * len(lines)
+    headers: list[int] = []
+    suite_line = None
+    block: int | None = None
+    table: tuple[str, ...] = ()
+    open_table: int | None = None  # the entry of the last [table] header, to end at the next
+    depth, quote, start, path = 0, None, 0, ()
+    for n, line in enumerate(lines):
+        if depth or quote:  # a value that runs on from an earlier line
+            depth, quote, end = _scan(line, 0, depth, quote)
+            values[n] = line[:end]
+        else:
+            stripped = line.lstrip()
+            at = len(line) - len(stripped)
+            if not stripped or stripped.startswith("#"):
+                continue
+            if stripped.startswith("["):  # a [table] or an [[array of tables]] header
+                double = stripped.startswith("[[")
+                key, _ = _dotted(line, at + (2 if double else 1))
+                if open_table is not None:
+                    entries[open_table] = dataclasses.replace(entries[open_table], last=n - 1)
+                    open_table = None
+                if key == ("scenario",) and double:
+                    headers.append(n)
+                    block, table = len(headers) - 1, ()
+                    continue
+                if key[:1] == ("scenario",) and block is not None:
+                    table = key[1:]
+                else:  # [suite], or a table the file should not have
+                    block, table = None, key[1:] if key[:1] == ("suite",) else key
+                    if key == ("suite",):
+                        suite_line = n
+                open_table = len(entries)
+                entries.append(_Entry(block, table, n, len(lines) - 1))
+                continue
+            key, pos = _dotted(line, at)
+            if not key or not line.startswith("=", pos):
+                continue  # not TOML: tomllib said so already
+            path, start = table + key, n
+            depth, quote, end = _scan(line, pos + 1, 0, None)
+            values[n] = line[pos + 1 : end]
+        if not depth and not quote and path:
+            entries.append(_Entry(block, path, start, n))
+            path = ()
+    return entries, values, headers, suite_line
+
+
 class _Locator:
     """Finds the line of a key in the source text (tomllib keeps no positions)."""
 
@@ -72,58 +188,47 @@ class _Locator:
         self.path = path
         self.notes: list[str] = []  # what validation adjusted, said by validate and run
         self.lines = text.splitlines()
-        self.headers = [
-            i for i, ln in enumerate(self.lines) if re.match(r"\s*\[\[\s*scenario\s*\]\]", ln)
-        ]
-        self.suite_line = next(
-            (i for i, ln in enumerate(self.lines) if re.match(r"\s*\[\s*suite\s*\]", ln)), None
-        )
+        self.entries, self.values, self.headers, self.suite_line = _entries(self.lines)
 
-    def _block(self, scenario: int | None) -> tuple[int, int]:
+    def _start(self, scenario: int | None) -> int:
+        """The 0-based line of a block's header: [[scenario]] number ``scenario``, or [suite]."""
         if scenario is None:
-            start = self.suite_line if self.suite_line is not None else 0
-            end = self.headers[0] if self.headers else len(self.lines)
-            return start, end
-        start = self.headers[scenario] if scenario < len(self.headers) else 0
-        nxt = [h for h in self.headers if h > start]
-        return start, nxt[0] if nxt else len(self.lines)
-
-    def _code(self, i: int) -> str:
-        return self.lines[i].split("#", 1)[0]
+            return self.suite_line if self.suite_line is not None else 0
+        return self.headers[scenario] if scenario < len(self.headers) else 0
 
     def line(self, scenario: int | None, key: str | None = None, needle: str | None = None) -> int:
-        """The 1-based line of ``key`` (its first dotted part is a key of the block), or of
-        ``needle`` inside that key's value; the block's header when neither is found."""
-        start, end = self._block(scenario)
+        """The 1-based line of ``key`` (dotted: ``space.ndim``) in scenario number ``scenario``
+        (None: the [suite] table), or of ``needle`` inside that key's value; the key is found
+        written inline, as a dotted key or as a [scenario.subtable]. Without either, the
+        block's header."""
+        mine = [e for e in self.entries if e.block == scenario]
         if key:
-            head = key.split(".")[0]
-            at = re.compile(rf"^\s*[\"']?{re.escape(head)}[\"']?\s*=")
-            for i in range(start, end):
-                if at.search(self._code(i)):
-                    # the key's value runs to the next top-level key of the block
-                    stop = next(
-                        (
-                            j
-                            for j in range(i + 1, end)
-                            if re.match(r"^\s*[\w\"'-]+\s*=", self._code(j))
-                        ),
-                        end,
-                    )
-                    inner = key.split(".")[-1] if "." in key else None
-                    for pattern in filter(None, [needle, inner]):
-                        for j in range(i, stop):
-                            if pattern in self._code(j).split("=", 1)[-1] or (
-                                pattern == inner
-                                and re.search(rf"\b{re.escape(inner)}\s*=", self._code(j))
-                            ):
-                                return j + 1
-                    return i + 1
+            path = tuple(key.split("."))
+            for n in range(len(path), 0, -1):  # the key, or the nearest table holding it
+                found = [e for e in mine if e.path[:n] == path[:n]]
+                if found:
+                    break
+            if found:
+                named = [e for e in found if needle and e.path[n:] == (needle,)]
+                if named:  # the needle is a key of the table: [scenario.sweep] "space.ndim" = ..
+                    return named[0].first + 1
+                spans = sorted({i for e in found for i in range(e.first, e.last + 1)})
+                hits = [lambda text: needle in text] if needle else []
+                if n < len(path):  # a key inside an inline table: { ndim = 2 }
+                    inner = re.escape(path[-1])
+                    hits.append(re.compile(rf"(?:^|[{{,\s])[\"']?{inner}[\"']?\s*=").search)
+                for hit in hits:
+                    for i in spans:
+                        if hit(self.values[i]):
+                            return i + 1
+                return found[0].first + 1
         if needle:
-            for i in range(start, end):
-                code = self._code(i)
-                if needle in code and not re.match(r"^\s*description\s*=", code):
-                    return i + 1
-        return start + 1
+            for e in mine:
+                if e.path[:1] != ("description",):
+                    for i in range(e.first, e.last + 1):
+                        if needle in self.values[i]:
+                            return i + 1
+        return self._start(scenario) + 1
 
     def note(self, scenario: int, key: str, message: str) -> None:
         """Something validation adjusted (not an error): said once, with its line."""
@@ -264,14 +369,7 @@ def _suite(data: dict, path: Path, loc: _Locator, trials: int | None, seed: int 
     suite_raw = data.get("suite", {})
     unknown_top = sorted(set(data) - {"suite", "scenario"})
     if unknown_top:
-        line = next(
-            (
-                n + 1
-                for n, ln in enumerate(loc.lines)
-                if re.match(rf"^\s*\[*\s*[\"']?{re.escape(unknown_top[0])}[\"']?\s*[\]=]", ln)
-            ),
-            1,
-        )
+        line = loc.line(None, unknown_top[0])
         raise ScenarioError(
             f"{path}:{line}: unknown top-level key {unknown_top[0]!r}; "
             "a file has a [suite] table and [[scenario]] tables"
@@ -320,6 +418,7 @@ def _check_text(data: dict, loc: _Locator) -> None:
                     key.split(".")[0] or None,
                     f"{clip(repr(value), 80)} holds control characters ({', '.join(found)}); "
                     f"names and values are shown on terminals and in the report: remove them",
+                    at=key or None,
                 )
 
     for k, v in data.items():
@@ -645,8 +744,15 @@ def _components(raw: dict, i: int, loc: _Locator, registry: Registry) -> dict[st
             raise loc.error(i, kind, f"required; available: {registry.available(kind)}")
         try:
             comp = _component(raw[kind], kind)
-            check_options(registry.get(kind, comp.name), comp.options)
-        except (ValueError, PluginError) as err:
+        except ValueError as err:
+            raise loc.error(i, kind, str(err)) from None
+        try:
+            reg = registry.get(kind, comp.name)
+        except PluginError as err:  # an unknown name: at its line in a [scenario.kind] table
+            raise loc.error(i, kind, str(err), at=f"{kind}.name") from None
+        try:
+            check_options(reg, comp.options)
+        except PluginError as err:
             raise loc.error(i, kind, str(err)) from None
         comps[kind] = comp
     return comps
