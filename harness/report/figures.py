@@ -25,6 +25,7 @@ FLOAT_SAFE = 10**300  # beyond this n_config, cycles / n_config is not a plottab
 #: a scenario with more cells than this gets one ECDF panel per target, pooled over its cells
 #: (cycles / n_config), not one per cell: a report of hundreds of cells stays readable and quick
 ECDF_CELLS = 12
+PNG_DPI = 110
 
 
 def slug(*parts: Any) -> str:
@@ -78,7 +79,14 @@ class Figures:
     def save(self, fig, name: str) -> Path:
         png = self.out / f"{name}.png"
         svg = self.out / f"{name}.svg"
-        fig.savefig(png, dpi=110)
+        # laid out once, at the PNG's dpi, then rendered twice: ``savefig`` with a layout
+        # engine draws the whole figure once more per format only to lay it out again
+        engine = fig.get_layout_engine()
+        if engine is not None:
+            fig.set_dpi(PNG_DPI)
+            engine.execute(fig)
+            fig.set_layout_engine(None)  # "none" keeps a placeholder, and savefig the draw
+        fig.savefig(png, dpi=PNG_DPI)
         fig.savefig(svg)
         self.plt.close(fig)
         self.png.append(png)
@@ -168,12 +176,18 @@ def _draw_points(ax, c, x: np.ndarray, rows: list[TargetStats]) -> set[str]:
     A mean (no run censored) is a point with its bootstrap interval, a diamond when its run
     lengths were computed (exact); the line joins these only. A cell with censored runs is
     no point of the curve: its ERT with its interval as an open square when some run
-    succeeded, else an upward arrow from the budget (the mean is at least there).
+    succeeded, else an upward arrow from the budget (the mean is at least there). Marks of
+    one kind are drawn in one call (a panel of 25 cells is then a few artists, not 100).
     """
     y = np.array([r.normalised for r in rows])
     cen = np.array([r.censored for r in rows])
     ax.plot(x, np.where(cen, np.nan, y), color=c, lw=1.6)  # through measured means only
     kinds: set[str] = set()
+    means: dict[bool, list[tuple[float, float, float, float]]] = {False: [], True: []}
+    erts: dict[bool, list[tuple[float, float, float, float]]] = {False: [], True: []}
+    grey_dashes: list[tuple[float, float]] = []  # the budget under an ERT
+    own_dashes: list[tuple[float, float]] = []  # the budget of a cell none reached
+    open_diamonds: list[tuple[float, float]] = []
     for xi, yi, r in zip(x, y, rows, strict=True):
         exact = r.run_length != "simulated"
         if exact and r.censored:
@@ -181,16 +195,7 @@ def _draw_points(ax, c, x: np.ndarray, rows: list[TargetStats]) -> set[str]:
         if not r.censored:
             lo, hi = (v if not math.isnan(v) else yi for v in r.normalised_ci)
             kinds.add("exact" if exact else "mean")
-            ax.errorbar(
-                [xi],
-                [yi],
-                yerr=[[max(yi - lo, 0)], [max(hi - yi, 0)]],
-                color=c,
-                marker="D" if exact else "o",
-                ms=6 if exact else 5,
-                ls="none",
-                capsize=3,
-            )
+            means[exact].append((xi, yi, max(yi - lo, 0), max(hi - yi, 0)))
         elif r.successes:
             e = per_config(r.ert, r.n_config)
             lo, hi = (per_config(v, r.n_config) for v in r.ert_ci)
@@ -199,33 +204,39 @@ def _draw_points(ax, c, x: np.ndarray, rows: list[TargetStats]) -> set[str]:
             kinds.add("ert")
             if open_above:  # the interval has no upper end: an arrow says so
                 _arrow(ax, xi, e, c)
-            _budget_dash(ax, xi, per_config(r.budget, r.n_config))
-            ax.errorbar(
-                [xi],
-                [e],
-                yerr=[[max(e - lo, 0)], [max(hi - e, 0)]],
-                color=c,
-                marker="D" if exact else "s",
-                mfc="white",
-                mew=1.5,
-                ms=7,
-                ls="none",
-                capsize=3,
-                zorder=5,
-            )
+            grey_dashes.append((xi, per_config(r.budget, r.n_config)))
+            erts[exact].append((xi, e, max(e - lo, 0), max(hi - e, 0)))
         else:
             b = per_config(r.budget, r.n_config)
             kinds.add("bound")
-            _budget_dash(ax, xi, b, c)
+            own_dashes.append((xi, b))
             _arrow(ax, xi, b, c)
             if exact:
-                ax.plot([xi], [b], "D", color=c, mfc="white", mew=1.5, ms=6, zorder=6)
+                open_diamonds.append((xi, b))
+    for exact, pts in means.items():
+        if pts:
+            px, py, down, up = np.array(pts).T
+            marker, ms = ("D", 6) if exact else ("o", 5)
+            ax.errorbar(px, py, yerr=[down, up], color=c, marker=marker, ms=ms, ls="none",
+                        capsize=3)  # fmt: skip
+    _budget_dashes(ax, grey_dashes)
+    _budget_dashes(ax, own_dashes, c)
+    for exact, pts in erts.items():
+        if pts:
+            px, py, down, up = np.array(pts).T
+            ax.errorbar(px, py, yerr=[down, up], color=c, marker="D" if exact else "s",
+                        mfc="white", mew=1.5, ms=7, ls="none", capsize=3, zorder=5)  # fmt: skip
+    if open_diamonds:
+        px, py = np.array(open_diamonds).T
+        ax.plot(px, py, "D", color=c, mfc="white", mew=1.5, ms=6, zorder=6)
     return kinds
 
 
-def _budget_dash(ax, x: float, y: float, c="0.45") -> None:
-    """The budget of a censored point, narrower than the sideways offset of searchers."""
-    ax.plot([x], [y], "_", color=c, ms=8, mew=2, zorder=4)
+def _budget_dashes(ax, points: list[tuple[float, float]], c="0.45") -> None:
+    """The budget of censored points, narrower than the sideways offset of searchers."""
+    if points:
+        px, py = np.array(points).T
+        ax.plot(px, py, "_", color=c, ms=8, mew=2, zorder=4)
 
 
 def _arrow(ax, x: float, y: float, c) -> None:
