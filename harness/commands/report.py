@@ -42,6 +42,7 @@ def run(args) -> int:
                 f"{err.filename or out}: cannot write the report: {err.strerror or err}; "
                 f"pass --out DIR"
             ) from err
-    print(f"report:  {paths.html}  and  {paths.md}")
+    kept = "" if paths.redrawn else " (unchanged: nothing it shows changed since it was drawn)"
+    print(f"report:  {paths.html}  and  {paths.md}{kept}")
     print(f"figures: {paths.figures}/ ({len(paths.images)} PNG + SVG)")
     return OK

@@ -101,6 +101,9 @@ class ReportPaths:
     figures: Path
     images: list[Path] = field(default_factory=list)  # PNG
     svgs: list[Path] = field(default_factory=list)
+    #: ``""`` when the report already there was kept (nothing it shows changed), else why it
+    #: was drawn: ``"new"`` (no stamp of an earlier one) or the parts of its key that changed
+    redrawn: str = "new"
 
 
 def _norm(text: str) -> str:
@@ -969,8 +972,9 @@ def build_report(
     out.mkdir(parents=True, exist_ok=True)
     figdir = out / "figures"
     roots = recordings or _recording_roots(store)
-    key = _report_key(store, suites, roots) if sections is None else None
-    same = _unchanged(out, key)
+    parts = _key_parts(store, suites, roots) if sections is None else None
+    key = _digest(parts) if parts is not None else None
+    same, why = _unchanged(out, key, parts)
     if same is not None:  # nothing it shows has changed since it was written: keep it
         return same
     (out / REPORT_STAMP).unlink(missing_ok=True)  # until this one is whole
@@ -1003,10 +1007,13 @@ def build_report(
     html_path = out / "report.html"
     md_path.write_text(_render_md(doc, out))
     html_path.write_text(_render_html(doc, out, title))
-    paths = ReportPaths(md_path, html_path, figdir, list(ctx.figs.png), list(ctx.figs.svg))
+    paths = ReportPaths(
+        md_path, html_path, figdir, list(ctx.figs.png), list(ctx.figs.svg), redrawn=why
+    )
     if key is not None:
         stamp = {
             "key": key,
+            "parts": parts,
             "png": [p.name for p in paths.images],
             "svg": [p.name for p in paths.svgs],
         }
@@ -1028,36 +1035,63 @@ _REPORT_MODULES = (
 )
 
 
-def _report_key(store: ResultsStore, suites: list[str] | None, roots: list[Path]) -> str:
-    """A hash of everything the report shows: each suite's latest plan (names and identities,
-    not the run's number, so a resume that ran nothing keeps it), the state of each listed
-    trial, the recordings it links to, and the code that draws it."""
+def _key_parts(store: ResultsStore, suites: list[str] | None, roots: list[Path]) -> dict:
+    """Hashes of everything the report shows, by part: the code that draws it (``code``), each
+    suite's latest plan (``plan``: names and identities, not the run's number, so a resume
+    that ran nothing keeps it; the state of each listed trial) and the recordings it may link
+    (``recordings``: those of its suites only, by absolute path, so another suite's recording
+    or another working directory's ``recordings/`` neither redraws it nor is missed)."""
     import hashlib
     import importlib
 
-    h = hashlib.sha256()
+    code = hashlib.sha256()
     for name in _REPORT_MODULES:
         module = importlib.import_module(f"harness.{name}")
-        h.update(Path(module.__file__).read_bytes())
+        code.update(Path(module.__file__).read_bytes())
+    plan = hashlib.sha256()
+    shown: set[str] = set()
     for row in store.plan_state(suites):
-        h.update(repr(row).encode())
+        plan.update(repr(row).encode())
+        shown.add(_norm(row[0]))
+    recs = hashlib.sha256()
     for root in roots:
         if root.is_dir():
             for f in sorted(root.glob("*/*/*/*/*.rrd")):
-                h.update(str(f).encode())
-    return h.hexdigest()
+                if _norm(f.relative_to(root).parts[0]) in shown:
+                    recs.update(str(f.resolve()).encode())
+    return {"code": code.hexdigest(), "plan": plan.hexdigest(), "recordings": recs.hexdigest()}
 
 
-def _unchanged(out: Path, key: str | None) -> ReportPaths | None:
-    """The report already in ``out`` when it was drawn from ``key`` and is all there."""
+def _digest(parts: dict) -> str:
+    import hashlib
+
+    return hashlib.sha256(json.dumps(parts, sort_keys=True).encode()).hexdigest()
+
+
+def _report_key(store: ResultsStore, suites: list[str] | None, roots: list[Path]) -> str:
+    """One hash of :func:`_key_parts`: what ``.report-key.json`` holds."""
+    return _digest(_key_parts(store, suites, roots))
+
+
+def _unchanged(
+    out: Path, key: str | None, parts: dict | None = None
+) -> tuple[ReportPaths | None, str]:
+    """(the report already in ``out``, ``""``) when it was drawn from ``key`` and is all there;
+    else (None, why it is drawn again: ``new``, the parts of the key that changed, or the
+    files that are missing)."""
     if key is None:
-        return None
+        return None, "new"
     try:
         stamp = json.loads((out / REPORT_STAMP).read_text())
     except (OSError, ValueError):
-        return None
-    if not isinstance(stamp, dict) or stamp.get("key") != key:
-        return None
+        return None, "new"
+    if not isinstance(stamp, dict):
+        return None, "new"
+    if stamp.get("key") != key:
+        old = stamp.get("parts")
+        if not isinstance(old, dict) or parts is None:
+            return None, "key"
+        return None, ", ".join(k for k in parts if old.get(k) != parts[k]) or "key"
     figdir = out / "figures"
     paths = ReportPaths(
         out / "report.md",
@@ -1065,9 +1099,10 @@ def _unchanged(out: Path, key: str | None) -> ReportPaths | None:
         figdir,
         [figdir / n for n in stamp.get("png", [])],
         [figdir / n for n in stamp.get("svg", [])],
+        redrawn="",
     )
     files = [paths.md, paths.html, *paths.images, *paths.svgs]
-    return paths if all(f.is_file() for f in files) else None
+    return (paths, "") if all(f.is_file() for f in files) else (None, "files")
 
 
 def _preset(t: StoredTrial) -> str | None:
