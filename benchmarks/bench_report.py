@@ -7,13 +7,16 @@ the process pool): 500 cells (5 scenarios x 100 cells: f x ndim), 2 searchers, 2
 cell for the small store (2,000 trials) and 20 for the large one (20,000 trials). Then times
 ``hillbench report`` on each in a child process and prints its wall time and peak resident
 memory (``ru_maxrss`` of the child). Aims (issue #22 item 8): 2,000 trials <= 60 s and
-<= 400 MB; 20,000 trials <= 90 s and <= 1 GB. Then a no-op rerun (everything resumed) is timed:
-an unchanged report is not redrawn. The load average is printed beside every number.
+<= 400 MB; 20,000 trials <= 90 s and <= 1 GB. CPU time (user + sys) is printed beside the
+wall time: on a loaded machine it is the steadier measure. Then a no-op rerun (everything
+resumed) is timed: an unchanged report is not redrawn (if it is, the parts of its key that
+changed are named). The load average is printed beside every number.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import shutil
 import subprocess
@@ -117,14 +120,18 @@ def main() -> None:
             print(f"  report.html {html.stat().st_size / 2**20:.1f} MB; "
                   f"{len(list((out / 'figures').glob('*.png')))} PNG")  # fmt: skip
             scenario = root / f"scale-{trials}.toml"
-            t_report = time.time()
+            stamp = out / ".report-key.json"
+            before = json.loads(stamp.read_text()).get("parts", {})
+            drawn_at = html.stat().st_mtime_ns
             wall2, cpu2, _, done = hillbench(
                 "run", str(scenario), "--out", str(out), "--record", "none", "--no-estimate"
             )
-            unchanged = "unchanged" in done.stdout or html.stat().st_mtime < t_report
+            after = json.loads(stamp.read_text()).get("parts", {})
+            changed = [k for k in after if before.get(k) != after[k]]
+            redrawn = html.stat().st_mtime_ns != drawn_at
+            what = "not redrawn" if not redrawn else f"REDRAWN (key parts changed: {changed})"
             print(
-                f"  no-op resume: {wall2:.1f} s ({cpu2:.1f} s CPU), report "
-                f"{'not redrawn' if unchanged else 'REDRAWN'}; {load()}",
+                f"  no-op resume: {wall2:.1f} s ({cpu2:.1f} s CPU), report {what}; {load()}",
                 flush=True,
             )
     finally:
