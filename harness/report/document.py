@@ -1003,6 +1003,7 @@ def build_report(
     doc.h(1, title)
     for section in SECTIONS if sections is None else sections:
         section(ctx, doc)
+    ctx.figs.close()
     md_path = out / "report.md"
     html_path = out / "report.html"
     md_path.write_text(_render_md(doc, out))

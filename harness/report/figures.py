@@ -49,6 +49,44 @@ class Figures:
         self.png: list[Path] = []
         self.svg: list[Path] = []
         self.colours: dict[str, Any] = {}
+        #: figures drawn and saved, cleared for the next of their shape (see :meth:`subplots`)
+        self._spare: dict[tuple, tuple[Any, np.ndarray]] = {}
+        self._shape: dict[int, tuple] = {}
+
+    def subplots(self, kind: str, nrows: int, ncols: int, figsize: tuple[float, float]):
+        """(figure, 2-D array of axes) under constrained layout: a saved figure of this kind
+        and shape, cleared, when there is one. Creating the tick objects of new axes is a
+        good part of drawing a figure; a report of many figures of one shape reuses them."""
+        key = (kind, nrows, ncols, figsize)
+        spare = self._spare.pop(key, None)
+        if spare is not None:
+            fig, axes = spare
+            fig.set_layout_engine("constrained")
+        else:
+            fig, axes = self.plt.subplots(
+                nrows, ncols, figsize=figsize, squeeze=False, layout="constrained"
+            )
+        self._shape[id(fig)] = (key, axes)
+        return fig, axes
+
+    def discard(self, fig) -> None:
+        """Done with ``fig``: kept for the next figure of its shape, or closed."""
+        shape = self._shape.pop(id(fig), None)
+        if shape is None:
+            self.plt.close(fig)
+            return
+        key, axes = shape
+        _clear(fig, axes)
+        old = self._spare.pop(key, None)
+        if old is not None:
+            self.plt.close(old[0])
+        self._spare[key] = (fig, axes)
+
+    def close(self) -> None:
+        """Close the spare figures (the report is drawn)."""
+        for fig, _ in self._spare.values():
+            self.plt.close(fig)
+        self._spare.clear()
 
     def colour(self, searcher: str):
         """The paper's three searchers keep their colours; every other name (a variant such as
@@ -88,10 +126,37 @@ class Figures:
             fig.set_layout_engine(None)  # "none" keeps a placeholder, and savefig the draw
         fig.savefig(png, dpi=PNG_DPI)
         fig.savefig(svg)
-        self.plt.close(fig)
+        self.discard(fig)
         self.png.append(png)
         self.svg.append(svg)
         return png
+
+
+def _clear(fig, axes: np.ndarray) -> None:
+    """``fig`` as :meth:`Figures.subplots` made it, but for the tick objects of its axes:
+    no data, legend, title or label; linear scales, limits from the next data, every axes
+    visible where its subplot spec puts it."""
+    from matplotlib.transforms import Bbox
+
+    for legend in list(fig.legends):
+        legend.remove()
+    for ax in axes.flat:
+        if ax.legend_ is not None:
+            ax.legend_.remove()
+        for artist in [*ax.lines, *ax.collections, *ax.patches, *ax.texts, *ax.images]:
+            artist.remove()
+        ax.containers.clear()
+        ax.dataLim = Bbox.null()
+        ax.ignore_existing_data_limits = True
+        ax.set_xscale("linear")
+        ax.set_yscale("linear")
+        ax.set_autoscale_on(True)
+        ax.set_title("")
+        ax.set_xlabel("")
+        ax.set_ylabel("")
+        ax.set_visible(True)
+        ax.set_position(ax.get_subplotspec().get_position(fig))
+        ax.set_in_layout(True)  # set_position takes it out of the layout
 
 
 def panels(rows: list[TargetStats]) -> list[tuple[str, ...]]:
@@ -128,9 +193,7 @@ def sweep_figure(
     searchers = list(dict.fromkeys(r.searcher for r in rows))
     fig_id, short = SWEEP_FIGURES[key]
     xs = sorted({r.cell[key] for r in rows})
-    fig, axes = figs.plt.subplots(
-        1, len(groups), figsize=(5.4 * len(groups), 4.6), squeeze=False, layout="constrained"
-    )
+    fig, axes = figs.subplots("sweep", 1, len(groups), (5.4 * len(groups), 4.6))
     drawn = False
     marks: set[str] = set()
     for ax, group in zip(axes[0], groups, strict=True):
@@ -161,7 +224,7 @@ def sweep_figure(
         ax.set_title("target " + " = ".join(group) if len(group) > 1 else f"target {group[0]}")
         ax.grid(True, which="both", alpha=0.3)
     if not drawn:
-        figs.plt.close(fig)
+        figs.discard(fig)
         return None
     handles, labels = axes[0][0].get_legend_handles_labels()
     ncols = len(labels) if len(labels) <= 3 * len(groups) else 2 * len(groups)
@@ -290,13 +353,7 @@ def ecdf_figure(figs: Figures, suite: str, scenario: str, rows: list[TargetStats
         return None
     ncols = min(3, len(boxes))
     nrows = math.ceil(len(boxes) / ncols)
-    fig, axes = figs.plt.subplots(
-        nrows,
-        ncols,
-        figsize=(4.6 * ncols, 3.6 * nrows + 0.4),
-        squeeze=False,
-        layout="constrained",
-    )
+    fig, axes = figs.subplots("ecdf", nrows, ncols, (4.6 * ncols, 3.6 * nrows + 0.4))
     for ax in axes.flat[len(boxes) :]:
         ax.set_visible(False)
     for ax, (cell, group, brows) in zip(axes.flat, boxes, strict=False):
