@@ -25,6 +25,7 @@ FLOAT_SAFE = 10**300  # beyond this n_config, cycles / n_config is not a plottab
 #: a scenario with more cells than this gets one ECDF panel per target, pooled over its cells
 #: (cycles / n_config), not one per cell: a report of hundreds of cells stays readable and quick
 ECDF_CELLS = 12
+PNG_DPI = 110
 
 
 def slug(*parts: Any) -> str:
@@ -48,6 +49,44 @@ class Figures:
         self.png: list[Path] = []
         self.svg: list[Path] = []
         self.colours: dict[str, Any] = {}
+        #: figures drawn and saved, cleared for the next of their shape (see :meth:`subplots`)
+        self._spare: dict[tuple, tuple[Any, np.ndarray]] = {}
+        self._shape: dict[int, tuple] = {}
+
+    def subplots(self, kind: str, nrows: int, ncols: int, figsize: tuple[float, float]):
+        """(figure, 2-D array of axes) under constrained layout: a saved figure of this kind
+        and shape, cleared, when there is one. Creating the tick objects of new axes is a
+        good part of drawing a figure; a report of many figures of one shape reuses them."""
+        key = (kind, nrows, ncols, figsize)
+        spare = self._spare.pop(key, None)
+        if spare is not None:
+            fig, axes = spare
+            fig.set_layout_engine("constrained")
+        else:
+            fig, axes = self.plt.subplots(
+                nrows, ncols, figsize=figsize, squeeze=False, layout="constrained"
+            )
+        self._shape[id(fig)] = (key, axes)
+        return fig, axes
+
+    def discard(self, fig) -> None:
+        """Done with ``fig``: kept for the next figure of its shape, or closed."""
+        shape = self._shape.pop(id(fig), None)
+        if shape is None:
+            self.plt.close(fig)
+            return
+        key, axes = shape
+        _clear(fig, axes)
+        old = self._spare.pop(key, None)
+        if old is not None:
+            self.plt.close(old[0])
+        self._spare[key] = (fig, axes)
+
+    def close(self) -> None:
+        """Close the spare figures (the report is drawn)."""
+        for fig, _ in self._spare.values():
+            self.plt.close(fig)
+        self._spare.clear()
 
     def colour(self, searcher: str):
         """The paper's three searchers keep their colours; every other name (a variant such as
@@ -78,12 +117,46 @@ class Figures:
     def save(self, fig, name: str) -> Path:
         png = self.out / f"{name}.png"
         svg = self.out / f"{name}.svg"
-        fig.savefig(png, dpi=110)
+        # laid out once, at the PNG's dpi, then rendered twice: ``savefig`` with a layout
+        # engine draws the whole figure once more per format only to lay it out again
+        engine = fig.get_layout_engine()
+        if engine is not None:
+            fig.set_dpi(PNG_DPI)
+            engine.execute(fig)
+            fig.set_layout_engine(None)  # "none" keeps a placeholder, and savefig the draw
+        fig.savefig(png, dpi=PNG_DPI)
         fig.savefig(svg)
-        self.plt.close(fig)
+        self.discard(fig)
         self.png.append(png)
         self.svg.append(svg)
         return png
+
+
+def _clear(fig, axes: np.ndarray) -> None:
+    """``fig`` as :meth:`Figures.subplots` made it, but for the tick objects of its axes:
+    no data, legend, title or label; linear scales, limits from the next data, every axes
+    visible where its subplot spec puts it."""
+    from matplotlib.transforms import Bbox
+
+    for legend in list(fig.legends):
+        legend.remove()
+    for ax in axes.flat:
+        if ax.legend_ is not None:
+            ax.legend_.remove()
+        for artist in [*ax.lines, *ax.collections, *ax.patches, *ax.texts, *ax.images]:
+            artist.remove()
+        ax.containers.clear()
+        ax.dataLim = Bbox.null()
+        ax.ignore_existing_data_limits = True
+        ax.set_xscale("linear")
+        ax.set_yscale("linear")
+        ax.set_autoscale_on(True)
+        ax.set_title("")
+        ax.set_xlabel("")
+        ax.set_ylabel("")
+        ax.set_visible(True)
+        ax.set_position(ax.get_subplotspec().get_position(fig))
+        ax.set_in_layout(True)  # set_position takes it out of the layout
 
 
 def panels(rows: list[TargetStats]) -> list[tuple[str, ...]]:
@@ -120,9 +193,7 @@ def sweep_figure(
     searchers = list(dict.fromkeys(r.searcher for r in rows))
     fig_id, short = SWEEP_FIGURES[key]
     xs = sorted({r.cell[key] for r in rows})
-    fig, axes = figs.plt.subplots(
-        1, len(groups), figsize=(5.4 * len(groups), 4.6), squeeze=False, layout="constrained"
-    )
+    fig, axes = figs.subplots("sweep", 1, len(groups), (5.4 * len(groups), 4.6))
     drawn = False
     marks: set[str] = set()
     for ax, group in zip(axes[0], groups, strict=True):
@@ -153,7 +224,7 @@ def sweep_figure(
         ax.set_title("target " + " = ".join(group) if len(group) > 1 else f"target {group[0]}")
         ax.grid(True, which="both", alpha=0.3)
     if not drawn:
-        figs.plt.close(fig)
+        figs.discard(fig)
         return None
     handles, labels = axes[0][0].get_legend_handles_labels()
     ncols = len(labels) if len(labels) <= 3 * len(groups) else 2 * len(groups)
@@ -168,12 +239,18 @@ def _draw_points(ax, c, x: np.ndarray, rows: list[TargetStats]) -> set[str]:
     A mean (no run censored) is a point with its bootstrap interval, a diamond when its run
     lengths were computed (exact); the line joins these only. A cell with censored runs is
     no point of the curve: its ERT with its interval as an open square when some run
-    succeeded, else an upward arrow from the budget (the mean is at least there).
+    succeeded, else an upward arrow from the budget (the mean is at least there). Marks of
+    one kind are drawn in one call (a panel of 25 cells is then a few artists, not 100).
     """
     y = np.array([r.normalised for r in rows])
     cen = np.array([r.censored for r in rows])
     ax.plot(x, np.where(cen, np.nan, y), color=c, lw=1.6)  # through measured means only
     kinds: set[str] = set()
+    means: dict[bool, list[tuple[float, float, float, float]]] = {False: [], True: []}
+    erts: dict[bool, list[tuple[float, float, float, float]]] = {False: [], True: []}
+    grey_dashes: list[tuple[float, float]] = []  # the budget under an ERT
+    own_dashes: list[tuple[float, float]] = []  # the budget of a cell none reached
+    open_diamonds: list[tuple[float, float]] = []
     for xi, yi, r in zip(x, y, rows, strict=True):
         exact = r.run_length != "simulated"
         if exact and r.censored:
@@ -181,16 +258,7 @@ def _draw_points(ax, c, x: np.ndarray, rows: list[TargetStats]) -> set[str]:
         if not r.censored:
             lo, hi = (v if not math.isnan(v) else yi for v in r.normalised_ci)
             kinds.add("exact" if exact else "mean")
-            ax.errorbar(
-                [xi],
-                [yi],
-                yerr=[[max(yi - lo, 0)], [max(hi - yi, 0)]],
-                color=c,
-                marker="D" if exact else "o",
-                ms=6 if exact else 5,
-                ls="none",
-                capsize=3,
-            )
+            means[exact].append((xi, yi, max(yi - lo, 0), max(hi - yi, 0)))
         elif r.successes:
             e = per_config(r.ert, r.n_config)
             lo, hi = (per_config(v, r.n_config) for v in r.ert_ci)
@@ -199,33 +267,39 @@ def _draw_points(ax, c, x: np.ndarray, rows: list[TargetStats]) -> set[str]:
             kinds.add("ert")
             if open_above:  # the interval has no upper end: an arrow says so
                 _arrow(ax, xi, e, c)
-            _budget_dash(ax, xi, per_config(r.budget, r.n_config))
-            ax.errorbar(
-                [xi],
-                [e],
-                yerr=[[max(e - lo, 0)], [max(hi - e, 0)]],
-                color=c,
-                marker="D" if exact else "s",
-                mfc="white",
-                mew=1.5,
-                ms=7,
-                ls="none",
-                capsize=3,
-                zorder=5,
-            )
+            grey_dashes.append((xi, per_config(r.budget, r.n_config)))
+            erts[exact].append((xi, e, max(e - lo, 0), max(hi - e, 0)))
         else:
             b = per_config(r.budget, r.n_config)
             kinds.add("bound")
-            _budget_dash(ax, xi, b, c)
+            own_dashes.append((xi, b))
             _arrow(ax, xi, b, c)
             if exact:
-                ax.plot([xi], [b], "D", color=c, mfc="white", mew=1.5, ms=6, zorder=6)
+                open_diamonds.append((xi, b))
+    for exact, pts in means.items():
+        if pts:
+            px, py, down, up = np.array(pts).T
+            marker, ms = ("D", 6) if exact else ("o", 5)
+            ax.errorbar(px, py, yerr=[down, up], color=c, marker=marker, ms=ms, ls="none",
+                        capsize=3)  # fmt: skip
+    _budget_dashes(ax, grey_dashes)
+    _budget_dashes(ax, own_dashes, c)
+    for exact, pts in erts.items():
+        if pts:
+            px, py, down, up = np.array(pts).T
+            ax.errorbar(px, py, yerr=[down, up], color=c, marker="D" if exact else "s",
+                        mfc="white", mew=1.5, ms=7, ls="none", capsize=3, zorder=5)  # fmt: skip
+    if open_diamonds:
+        px, py = np.array(open_diamonds).T
+        ax.plot(px, py, "D", color=c, mfc="white", mew=1.5, ms=6, zorder=6)
     return kinds
 
 
-def _budget_dash(ax, x: float, y: float, c="0.45") -> None:
-    """The budget of a censored point, narrower than the sideways offset of searchers."""
-    ax.plot([x], [y], "_", color=c, ms=8, mew=2, zorder=4)
+def _budget_dashes(ax, points: list[tuple[float, float]], c="0.45") -> None:
+    """The budget of censored points, narrower than the sideways offset of searchers."""
+    if points:
+        px, py = np.array(points).T
+        ax.plot(px, py, "_", color=c, ms=8, mew=2, zorder=4)
 
 
 def _arrow(ax, x: float, y: float, c) -> None:
@@ -279,13 +353,7 @@ def ecdf_figure(figs: Figures, suite: str, scenario: str, rows: list[TargetStats
         return None
     ncols = min(3, len(boxes))
     nrows = math.ceil(len(boxes) / ncols)
-    fig, axes = figs.plt.subplots(
-        nrows,
-        ncols,
-        figsize=(4.6 * ncols, 3.6 * nrows + 0.4),
-        squeeze=False,
-        layout="constrained",
-    )
+    fig, axes = figs.subplots("ecdf", nrows, ncols, (4.6 * ncols, 3.6 * nrows + 0.4))
     for ax in axes.flat[len(boxes) :]:
         ax.set_visible(False)
     for ax, (cell, group, brows) in zip(axes.flat, boxes, strict=False):
