@@ -37,10 +37,11 @@ REPORT_PER_CELL_S = 1.2
 #: a worker's start-up (its process and plugins) until a run here has measured it
 DEFAULT_STARTUP_S = 3.0
 #: pseudo-trials of its estimate that a group's measured mean is blended with (WorkModel)
-PRIOR_WEIGHT = 2.0
+PRIOR_WEIGHT = 0.5
 #: the share of the finished trials, and the least number, a trial's overhead is measured on
 OVERHEAD_WINDOW = 0.25
 OVERHEAD_MIN = 20
+OVERHEAD_PARTS = 8  # stretches of that window the per-task and per-trial costs are fitted on
 _FORMAT = "estimate-2"  # part of every cache key: change it when pilots change meaning
 
 GroupKey = tuple[str, str, str, str]  # suite, scenario, cell label, searcher label
@@ -762,7 +763,7 @@ class WorkModel:
         self.clock = clock
         self.busy = 0.0  # wall seconds of the trials finished this run, summed
         # (when, busy, workers with work) as each trial finished: for overhead()
-        self._marks: list[tuple[float, float, int]] = []
+        self._marks: list[tuple[float, float, int, int]] = []  # ... and tasks finished
         self._task_of: dict[int, int] = {}  # id(spec) -> its task (plan_tasks)
         self._tasks: list[dict[GroupKey, int]] = []  # each task's trials left, by group
         self._begun: set[int] = set()  # tasks with a trial finished: under way
@@ -794,9 +795,10 @@ class WorkModel:
             self._begun.add(task)
             self._open -= not any(self._tasks[task].values())
         if not self._marks:  # the trials began when the first one did
-            self._marks.append((self.clock() - result.wall_s, 0.0, self.workers))
+            self._marks.append((self.clock() - result.wall_s, 0.0, self.workers, 0))
         self.busy += result.wall_s
-        self._marks.append((self.clock(), self.busy, self._occupied()))
+        closed = len(self._tasks) - self._open if self._tasks else 0
+        self._marks.append((self.clock(), self.busy, self._occupied(), closed))
 
     def _occupied(self) -> int:
         """Workers with a task to run (all of them, when the tasks are not known)."""
@@ -831,34 +833,49 @@ class WorkModel:
         return (self.done_s[key] + PRIOR_WEIGHT * prior) / (n + PRIOR_WEIGHT)
 
     def overhead(self) -> float:
-        """Worker seconds a trial costs beyond its own wall time, from the last
-        ``OVERHEAD_WINDOW`` share of the finished trials (at least ``OVERHEAD_MIN`` of them):
-        the workers' time in that stretch not spent inside a trial, per trial. Thousands of
-        millisecond trials are paced by it, not by their wall times."""
+        """Worker seconds a trial costs beyond its own wall time (see :meth:`overheads`)."""
+        per_task, per_trial = self.overheads()
+        return per_trial
+
+    def overheads(self) -> tuple[float, float]:
+        """Worker seconds beyond the trials' wall times, per task and per trial, from the last
+        ``OVERHEAD_WINDOW`` share of the finished trials (at least ``OVERHEAD_MIN``): the
+        workers' time there not spent inside a trial, in ``OVERHEAD_PARTS`` stretches, fitted
+        as ``per_task * tasks ended + per_trial * trials ended``. Thousands of millisecond
+        trials are paced by them, not by their wall times; a task's share (handing it out,
+        its worker's set-up) must not be charged to each of the 64 trials of a later task.
+        Where every stretch ended as many tasks as trials, it is all the tasks'."""
         n = len(self._marks) - 1
         if n < OVERHEAD_MIN:
-            return 0.0
+            return 0.0, 0.0
         back = max(OVERHEAD_MIN, int(OVERHEAD_WINDOW * n))
         marks = self._marks[-1 - back :]
-        worked = sum(m[2] * (m[0] - b[0]) for b, m in zip(marks, marks[1:], strict=False))
-        return max(0.0, worked - (marks[-1][1] - marks[0][1])) / back
+        step = max(1, back // OVERHEAD_PARTS)
+        rows = []  # (idle worker seconds, tasks ended, trials ended) per stretch
+        for i in range(0, back, step):
+            part = marks[i : i + step + 1]
+            worked = sum(m[2] * (m[0] - b[0]) for b, m in zip(part, part[1:], strict=False))
+            idle = worked - (part[-1][1] - part[0][1])
+            rows.append((idle, part[-1][3] - part[0][3], len(part) - 1))
+        return _two_costs(rows) if self._tasks else (0.0, max(0.0, _ratio(rows, 2)))
 
     def seconds_left(self, suite: str | None = None) -> float:
         """Wall seconds until the run (or the work of one suite) ends, every worker busy."""
-        scale, overhead = self.scale(), self.overhead()  # once: asked after every trial
+        scale = self.scale()  # once: the progress asks after every trial
         if self._tasks:
-            return self._makespan(suite, scale, overhead)
+            return self._makespan(suite, scale, *self.overheads())
+        overhead = self.overhead()
         mine = [(k, n) for k, n in self.left.items() if n and (suite is None or k[0] == suite)]
         work = sum(n * self.per_trial(k, scale) for k, n in mine)
         trials = sum(n for _, n in mine)
         return (work + trials * overhead) / min(self.workers, max(1, trials))
 
-    def _makespan(self, suite: str | None, scale: float, overhead: float) -> float:
+    def _makespan(self, suite: str | None, scale: float, per_task: float, overhead: float) -> float:
         """When the last task holding ``suite``'s trials (any, for None) ends, the workers
         taking the tasks left in order, each as soon as it is free: tasks under way (some
         trials done) first, each on a worker of its own."""
         cost = [
-            sum(n * (self.per_trial(k, scale) + overhead) for k, n in t.items() if n)
+            sum(n * (self.per_trial(k, scale) + overhead) for k, n in t.items() if n) + per_task
             for t in self._tasks
         ]
         left = [n for n, t in enumerate(self._tasks) if any(t.values())]
@@ -876,6 +893,34 @@ class WorkModel:
             if suite is None or any(k[0] == suite and c for k, c in self._tasks[n].items())
         ]
         return max(mine, default=0.0)
+
+
+def _ratio(rows: list[tuple[float, int, int]], column: int) -> float:
+    """``sum(y * x) / sum(x * x)`` of the rows' first column on ``column``: y = c x."""
+    xx = sum(r[column] ** 2 for r in rows)
+    return sum(r[0] * r[column] for r in rows) / xx if xx else 0.0
+
+
+def _two_costs(rows: list[tuple[float, int, int]]) -> tuple[float, float]:
+    """Non-negative ``(a, b)`` fitting ``y = a * tasks + b * trials`` to ``rows`` of
+    ``(y, tasks, trials)`` by least squares; all of it ``a`` where the two cannot be told
+    apart (every row ended as many tasks as trials), all ``b`` where no task ended."""
+    skk = sum(r[1] * r[1] for r in rows)
+    snn = sum(r[2] * r[2] for r in rows)
+    skn = sum(r[1] * r[2] for r in rows)
+    syk = sum(r[0] * r[1] for r in rows)
+    syn = sum(r[0] * r[2] for r in rows)
+    det = skk * snn - skn * skn
+    if not skk:  # no task ended: all of it the trials'
+        return 0.0, max(0.0, _ratio(rows, 2))
+    if all(r[1] == r[2] for r in rows) or det <= 1e-9 * max(1.0, skk * snn):
+        return max(0.0, _ratio(rows, 1)), 0.0
+    a, b = (syk * snn - syn * skn) / det, (syn * skk - syk * skn) / det
+    if a < 0:
+        return 0.0, max(0.0, _ratio(rows, 2))
+    if b < 0:
+        return max(0.0, _ratio(rows, 1)), 0.0
+    return a, b
 
 
 def duration(seconds: float) -> str:

@@ -405,3 +405,14 @@ def test_the_eta_follows_the_workers_through_the_tasks():
     for spec in specs[1:4]:
         work.finished(spec, _result(spec, 5.0))
     assert work.seconds_left() == pytest.approx(10.0)  # one task left, one worker
+
+
+def test_a_tasks_overhead_is_told_apart_from_a_trials():
+    """Heavy trials travel one to a task, light ones 64 to a task: the cost of handing out a
+    task must not be charged to each of a later task's 64 trials."""
+    two = estimate_module._two_costs
+    rows = [(0.020 * k + 0.005 * n, k, n) for k, n in [(1, 1), (1, 64), (2, 65), (0, 30)]]
+    assert two(rows) == pytest.approx((0.020, 0.005))
+    assert two([(0.025, 1, 1), (0.05, 2, 2)]) == pytest.approx((0.025, 0.0))  # all the tasks'
+    assert two([(0.05, 0, 10), (0.1, 0, 20)]) == pytest.approx((0.0, 0.005))  # all the trials'
+    assert two([(-1.0, 1, 5), (-2.0, 2, 7)]) == (0.0, 0.0)  # never negative
