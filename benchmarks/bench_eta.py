@@ -91,10 +91,11 @@ def main() -> int:
         return 1
     print(f"run: {wall:.1f} s wall, {points[-1][1]} trials, exit {status}")
     said = [(t, line) for t, line in out.lines if line.startswith("estimate:") and "~" in line]
+    for _, line in said:
+        if "from now" in line or "expect" in line:
+            print(line)
     if said:
-        t_said, line = said[-1]
-        print(line)
-        print(f"then {points[-1][0] - t_said:.1f} s until the last trial finished")
+        print(f"then {points[-1][0] - said[-1][0]:.1f} s until the last trial finished")
     print(f"{'done':>5} {'ETA s':>8} {'left s':>8} {'error':>7}")
     worst = 0.0
     for pct, eta, left, err in _table(points):
