@@ -1,4 +1,4 @@
-"""Output paths: distinct names never share a file (recordings, figures)."""
+"""specs.path_stem, the output names: distinct names never share a file (recordings, figures)."""
 
 from __future__ import annotations
 
