@@ -739,12 +739,13 @@ def load_note(workers: int, own: float = 0.0, seconds: float | None = None) -> s
 
 
 class WorkModel:
-    """The seconds of work left in a run, re-estimated as its trials finish.
+    """The seconds left in a run, re-estimated as its trials finish.
 
     A pending trial is worth its group's measured mean wall time (held towards the group's
-    scaled estimate while few have finished), plus the time a trial costs outside its own
-    wall time (shipping it and its result, storing it), measured over the recent trials; the
-    sum is shared by the workers."""
+    scaled estimate while few have finished) plus what a trial costs outside its own wall
+    time, and a task what a task costs (both measured over the recent trials). Given the
+    run's tasks (:meth:`plan_tasks`), the time left is when the workers taking them in order
+    finish the last; else the work is shared by the workers."""
 
     def __init__(
         self,
@@ -762,8 +763,8 @@ class WorkModel:
         self.workers = max(1, workers)
         self.clock = clock
         self.busy = 0.0  # wall seconds of the trials finished this run, summed
-        # (when, busy, workers with work) as each trial finished: for overhead()
-        self._marks: list[tuple[float, float, int, int]] = []  # ... and tasks finished
+        # (when, busy, workers with a task, tasks ended) as each trial finished: overheads()
+        self._marks: list[tuple[float, float, int, int]] = []
         self._task_of: dict[int, int] = {}  # id(spec) -> its task (plan_tasks)
         self._tasks: list[dict[GroupKey, int]] = []  # each task's trials left, by group
         self._begun: set[int] = set()  # tasks with a trial finished: under way
@@ -834,8 +835,7 @@ class WorkModel:
 
     def overhead(self) -> float:
         """Worker seconds a trial costs beyond its own wall time (see :meth:`overheads`)."""
-        per_task, per_trial = self.overheads()
-        return per_trial
+        return self.overheads()[1]
 
     def overheads(self) -> tuple[float, float]:
         """Worker seconds beyond the trials' wall times, per task and per trial, from the last
@@ -860,7 +860,7 @@ class WorkModel:
         return _two_costs(rows) if self._tasks else (0.0, max(0.0, _ratio(rows, 2)))
 
     def seconds_left(self, suite: str | None = None) -> float:
-        """Wall seconds until the run (or the work of one suite) ends, every worker busy."""
+        """Wall seconds until the run (or the work of one suite) ends."""
         scale = self.scale()  # once: the progress asks after every trial
         if self._tasks:
             return self._makespan(suite, scale, *self.overheads())
