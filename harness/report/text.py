@@ -345,8 +345,10 @@ def format_table(trials: Iterable[Any]) -> str:
 def format_drive_table(drives: Sequence[DriveStats]) -> str:
     """The table ``hillbench run`` prints for closed-loop drives, per cell and searcher, in the
     texts of the report's closed-loop table (``harness/report/drives.py``)."""
+    drift = any(g.drifts.size for g in drives)  # some drove a plant (closed_loop.plant)
     lines = [
         ["scenario", "cell", "searcher", "cycles/step", "reached the end", "mean progress", "steps"]
+        + (["drift mm/step"] if drift else [])
     ]
     for g in drives:
         lines.append(
@@ -358,16 +360,17 @@ def format_drive_table(drives: Sequence[DriveStats]) -> str:
                 reached_text(g),
                 progress_text(g),
                 fmt(g.steps),
+                *([drift_text(g)] if drift else []),
             ]
         )
     out = _columns(lines)
-    out.append(
-        textwrap.fill(
-            "closed-loop drives; mean progress: the fraction of the finish distance (1 = "
-            "reached) and metres along the centreline",
-            100,
-        )
+    note = (
+        "closed-loop drives; mean progress: the fraction of the finish distance (1 = reached) "
+        "and metres along the centreline"
     )
+    if drift:
+        note += "; drift: how far the plant drove from the plan, mm a step, mean (max)"
+    out.append(textwrap.fill(note, 100))
     return "\n".join(out)
 
 

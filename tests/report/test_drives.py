@@ -265,6 +265,17 @@ def test_plan_plant_drift_is_in_the_drive_table_and_its_figure(drives_run, tmp_p
         assert 1e3 * peak == pytest.approx(float(drift.split("max ")[1].rstrip(")")), rel=1e-3)
     drift_png = [p for p in paths.md.parent.rglob("closed-loop-drift*.png")]
     assert len(drift_png) == 1 and drift_png[0].name in md
+    # the terminal's drive table (what `hillbench run` prints) has the column too, and the
+    # same texts; a table of drives without a plant has none
+    lines = format_table([t.result for t in trials]).splitlines()
+    assert lines[0].split()[-1] == "mm/step" and "drift:" in lines[-1] + lines[-2]
+    for line in lines[2:]:
+        if line.startswith("on-mj"):
+            assert re.search(r"\d \(max \d[\d.]*\)$", line), line
+        elif line.startswith("alone"):
+            assert line.endswith(" -"), line
+    plain = format_table([t.result for t in trials if t.result.scenario == "alone"])
+    assert "drift" not in plain
 
 
 def build_report_md(drives_run) -> str:
