@@ -325,7 +325,7 @@ def _start(args, registry, suites, store, plan, executor, progress, policy=None)
         if cal is None:
             return
     worker_start = (cache.get_fixed("startup") or DEFAULT_STARTUP_S) + cal.warmup_s
-    estimates = summarize_suites(specs, cal)
+    estimates = summarize_suites(specs, cal, policy)
     jobs = executor.jobs
     report = not args.no_report
     if len(estimates) == 1:
@@ -351,7 +351,7 @@ def _start(args, registry, suites, store, plan, executor, progress, policy=None)
     note = load_note(jobs, seconds=total)
     if note:
         say(f"estimate: {note}", flush=True)
-    progress.set_work(WorkModel(specs, cal.groups, jobs))
+    progress.set_work(WorkModel(specs, cal.groups, jobs, recording=policy))
 
 
 def _calibrate(say, registry, specs: list, cache: EstimateCache):

@@ -6,6 +6,7 @@ import sys
 
 from harness.commands import at_least
 from harness.errors import BAD_INPUT, OK, TRIAL_FAILED, message
+from harness.recording import RecordingPolicy
 from harness.registry.registry import load_registry
 from harness.scenario import ScenarioError, load_suite
 from harness.suite.estimate import (
@@ -13,6 +14,7 @@ from harness.suite.estimate import (
     EstimateCache,
     calibrating_line,
     load_note,
+    summarize_suites,
     uncached,
 )
 from harness.suite.executors import EstimateFailed, default_jobs, isolated_estimate
@@ -62,10 +64,12 @@ def run(args) -> int:
             if n:
                 say(calibrating_line(n))
             try:
-                (estimate,), cal = isolated_estimate(registry, specs, cache=False)
+                _, cal = isolated_estimate(registry, specs, cache=False)
             except EstimateFailed as err:
                 say(f"skipped ({err})")
                 continue
+            # what `hillbench run FILE` costs: it records the first trial of every group
+            (estimate,) = summarize_suites(specs, cal, RecordingPolicy())
             startup = cal.warmup_s + (cache.get_fixed("startup") or DEFAULT_STARTUP_S)
             say(estimate.line(jobs, startup))
             for failure in estimate.failed:

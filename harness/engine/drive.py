@@ -33,6 +33,10 @@ CLOSED_LOOP_KEYS = {
 }
 STOPS = ("end", "collision", "max_steps", "exhausted")
 _WORLD_CACHE_SIZE = 3  # a 10 m corridor's distance field is ~40 MB at 1 mm
+#: worlds this process has built (:func:`_world`): the estimate's pilots tell a drive that
+#: built its world (and paid for its lazy parts, such as a corridor's distance field, in its
+#: first step), a cost of the world paid once per worker, from one that found it built
+WORLD_BUILDS = {"count": 0}
 
 
 class ClosedLoopError(HillbenchError):
@@ -306,6 +310,7 @@ def _world(spec: TrialSpec, registry: Registry, rng: np.random.Generator):
     if world is None:
         comp = spec.cell.world
         world = build(registry.get("world", comp.name), rng, **comp.options)
+        WORLD_BUILDS["count"] += 1
         _WORLDS[key] = world
         while len(_WORLDS) > _WORLD_CACHE_SIZE:
             _WORLDS.popitem(last=False)

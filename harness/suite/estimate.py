@@ -17,12 +17,13 @@ from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from harness.engine.drive import WORLD_BUILDS
 from harness.engine.tables import Tables, cache_root
 from harness.engine.trial import run_trial
 from harness.errors import HillbenchError
 from harness.registry.registry import Registry
 from harness.results import TrialResult
-from harness.specs import TrialSpec, digest
+from harness.specs import TrialSpec, canonical, digest
 
 CALIBRATION_S = 8.0  # CPU seconds the pilots may spend (and at most 3x that in wall time)
 FIRST_CYCLES = 500  # pass 1: cycles of an open-loop pilot (then 4x that, for a second point)
@@ -41,8 +42,28 @@ PRIOR_WEIGHT = 0.5
 #: the share of the finished trials, and the least number, a trial's overhead is measured on
 OVERHEAD_WINDOW = 0.25
 OVERHEAD_MIN = 20
-OVERHEAD_PARTS = 8  # stretches of that window the per-task and per-trial costs are fitted on
-_FORMAT = "estimate-2"  # part of every cache key: change it when pilots change meaning
+#: ... and at least this many tasks ended, when the tasks are known (the window doubles back
+#: until it has them): in the last quarter of its trials, a run of paper-systematic ended 2 to
+#: 20 tasks, and the per-task cost fitted there swung from -1.2 s to +2.9 s
+OVERHEAD_TASKS = 32
+OVERHEAD_PARTS = 16  # stretches of that window the per-task and per-trial costs are fitted on
+#: what recording a trial (harness/recording) adds to it: a file, its scene and blueprint; per
+#: cycle of per-cycle data (at most --record-cycles a trial) its candidate, path and events; a
+#: drive's scenes; and a recorded trial runs round by round, so a searcher that computes a
+#: trial ahead (``lookahead``) pays the stepped pace for every cycle. Measured here with
+#: benchmarks/bench_recording.py (rrhc on the robot's table: 20,000 cycles stepped 41 ms,
+#: recorded 139 ms, computed ahead 5 ms) and a closed-loop-physics run (a recorded drive
+#: 0.13-0.37 s more than the others of its cell and searcher)
+RECORD_FIXED_S = 0.03
+RECORD_CYCLE_S = 4e-6
+RECORD_DRIVE_S = 0.18
+STEPPED_CYCLE_S = 2e-6
+_FORMAT = "estimate-3"  # part of every cache key: change it when pilots change meaning
+#: a drive's hazard of ending early (a collision) per step (see :func:`_survival`): a
+#: scenario's pilots count as if half an early end more had been seen, and a cell's hazard
+#: is held towards its scenario's by this many of its scenario's steps
+HAZARD_PRIOR_ENDS = 0.5
+HAZARD_PRIOR_STEPS = 6
 
 GroupKey = tuple[str, str, str, str]  # suite, scenario, cell label, searcher label
 
@@ -62,6 +83,11 @@ class GroupEstimate:
     failed: bool = False  # a pilot's plugin raised: the group's trials will fail fast
     error: str = ""  # what the failed pilot raised
     source: str = "pilot"  # "pilot", "cache" (an earlier calibration), "borrowed" (a like group)
+    #: CPU seconds of building a drive's world (a corridor and its distance field), when its
+    #: pilot built one: paid once per world a run drives on, not by every trial
+    world_s: float = 0.0
+    ahead: bool = False  # the searcher computes a trial ahead when unrecorded (lookahead)
+    exact: bool = False  # its run lengths are computed (run_length): never recorded
 
 
 @dataclass
@@ -174,7 +200,7 @@ def calibrate(
     warmed: set[str] = set()
     short = _pass_one(todo, groups, second, exact, registry, tables, cal, final, warmed, left, put)
     _pass_two(short, groups, sizes, registry, tables, cal, final, left, put)
-    for k, est in _own_pace(groups, final).items():
+    for k, est in {**_own_pace(groups, final), **_survival(groups, final)}.items():
         cal.groups[k] = est
         put(k)
     if cache is not None and warmups is None and warmed:
@@ -183,8 +209,42 @@ def calibrate(
         if k not in cal.groups:
             cal.groups[k] = _borrow(k, cal.groups)
             cal.borrowed += 1
+        how = {"ahead": _ahead(groups[k], registry), "exact": k in exact}
+        if (cal.groups[k].ahead, cal.groups[k].exact) != (how["ahead"], how["exact"]):
+            cal.groups[k] = dataclasses.replace(cal.groups[k], **how)
     cal.seconds = time.perf_counter() - t_start
     return cal
+
+
+def _ahead(spec: TrialSpec, registry: Registry) -> bool:
+    """Whether the trial's searcher computes a trial ahead (``lookahead``) when unrecorded."""
+    try:
+        factory = registry.get("searcher", spec.searcher.name).factory
+    except Exception:  # noqa: BLE001 - unknown here: its trials fail, and cost nothing more
+        return False
+    return spec.cell.closed_loop is None and callable(getattr(factory, "lookahead", None))
+
+
+def record_seconds(spec: TrialSpec, est: GroupEstimate, max_cycles: int) -> float:
+    """What recording one trial of ``spec``'s group adds to it (see ``RECORD_*``);
+    ``max_cycles``: the recording's cap on per-cycle data (0: none)."""
+    if est.exact:
+        return 0.0
+    cycles = est.cycles if not max_cycles else min(est.cycles, max_cycles)
+    extra = RECORD_FIXED_S + RECORD_CYCLE_S * cycles
+    if spec.cell.closed_loop is not None:
+        return extra + RECORD_DRIVE_S
+    return extra + (STEPPED_CYCLE_S * est.cycles if est.ahead else 0.0)
+
+
+def _warm_key(spec: TrialSpec) -> str:
+    """What a worker's warm-up (compiling, imports, a physics model's set-up) depends on: the
+    plugins a trial runs, not its scenario's name (three scenarios of one landscape warm up
+    once)."""
+    c = spec.cell
+    world = c.world.name if c.world is not None else None
+    return canonical([c.simulator.name, c.heuristic.name, world, c.closed_loop is not None,
+                      (c.closed_loop or {}).get("plant")])  # fmt: skip
 
 
 def _groups(specs: Iterable[TrialSpec]):
@@ -214,10 +274,10 @@ def _pass_one(todo, groups, second, exact, registry, tables, cal, final, warmed,
         try:
             if k in exact:  # its run length is computed: the whole trial costs what a pilot does
                 p = _pilot(spec, registry, tables, _limit(spec))
-            elif spec.cell.scenario not in warmed:
-                # the scenario's first pilot runs on another trial first (its own world and
-                # table): what that costs more than the pilot is the worker's warm-up
-                warmed.add(spec.cell.scenario)
+            elif _warm_key(spec) not in warmed:
+                # the first pilot of these plugins runs on another trial first (its own world
+                # and table): what that costs more than the pilot is the worker's warm-up
+                warmed.add(_warm_key(spec))
                 w0 = _pilot(second.get(k, spec), registry, tables, _first_cap(spec))
                 p = _pilot(spec, registry, tables, _first_cap(spec))
                 cal.warmup_s += max(0.0, w0.cost - p.cost)
@@ -424,14 +484,19 @@ class _Pilot:
     table: float  # of which tabulating (once per instance: the first searcher's)
     fixed: float  # CPU seconds of a trial besides its units (its table included)
     per_unit: float
+    world: float = 0.0  # of ``cost``, building the drive's world (it was not built before)
 
-    def estimate(self, spec: TrialSpec) -> GroupEstimate:
+    def estimate(self, spec: TrialSpec, hazard: float = 0.0) -> GroupEstimate:
+        """The group's estimate; ``hazard``: a drive cut short ends early with this chance a
+        step (:func:`_expected_steps`)."""
         if self.finished:
-            return GroupEstimate(float(self.result.cycles), self.cost, 0.0)
+            cost = self.cost - self.world
+            return GroupEstimate(float(self.result.cycles), cost, 0.0, world_s=self.world)
         if spec.cell.closed_loop is not None:
-            steps = _expected_steps(spec, self.result)
+            steps = _expected_steps(spec, self.result, hazard)
             cycles = steps * self.result.cycles / max(1, _units(spec, self.result))
-            return GroupEstimate(cycles, self.fixed + self.per_unit * steps, 1.0)
+            seconds = self.fixed + self.per_unit * steps
+            return GroupEstimate(cycles, seconds, 1.0, world_s=self.world)
         targets = spec.cell.stop == "targets"
         cycles = _expected_cycles(self.result, int(spec.cell.budget), targets)
         # a trial that runs to its budget has known cycles: only their rate is extrapolated
@@ -515,6 +580,7 @@ def _pilot(spec, registry, tables, cap: int, before: _Pilot | None = None) -> _P
     steps are the cost of a step)."""
     t0, w0 = time.process_time(), time.perf_counter()
     tab0 = tables.cpu_s if isinstance(tables, TimedTables) else 0.0
+    built = WORLD_BUILDS["count"]
     result = run_trial(_capped_spec(spec, cap), registry, tables=tables)
     cpu, wall = time.process_time() - t0, time.perf_counter() - w0
     table = (tables.cpu_s if isinstance(tables, TimedTables) else 0.0) - tab0
@@ -527,6 +593,8 @@ def _pilot(spec, registry, tables, cap: int, before: _Pilot | None = None) -> _P
         step_wall = later[len(later) // 2]
         per_unit = step_wall * (cpu / wall if wall > 0 else 1.0)
         fixed = max(0.0, cpu - per_unit * units)
+        if WORLD_BUILDS["count"] > built:  # it built its world: what its steps do not explain
+            return _Pilot(result, cap, finished, cpu, table, 0.0, per_unit, world=fixed)
         return _Pilot(result, cap, finished, cpu, table, fixed, per_unit)
     if before is not None:
         table = before.table  # tabulated by the first pilot; the instance's cost
@@ -564,14 +632,47 @@ def _finished_under(spec: TrialSpec, result: TrialResult, cap: int) -> bool:
     return cap >= spec.cell.budget or result.exhausted or result.cycles < cap
 
 
-def _expected_steps(spec: TrialSpec, result: TrialResult) -> int:
-    """A drive cut short: the steps its pace along the corridor needs to reach the end."""
+def _expected_steps(spec: TrialSpec, result: TrialResult, hazard: float = 0.0) -> float:
+    """A drive cut short: the steps its pace along the corridor needs to reach the end (at
+    most its step limit), or with a ``hazard`` of ending early (a collision) at each step,
+    the expected steps until it ends either way: ``steps + (1 - (1 - h) ** r) / h`` for the
+    ``r`` steps it has still to go."""
     drive = result.drive or {}
     steps, progress, end = drive.get("steps", 0), drive.get("progress", 0.0), drive.get("end")
     limit = _limit(spec)
     if not steps or not end or progress <= 0:
-        return limit
-    return int(min(limit, max(steps, math.ceil(steps * end / progress))))
+        to_end = limit
+    else:
+        to_end = int(min(limit, max(steps, math.ceil(steps * end / progress))))
+    more = to_end - steps
+    if hazard <= 0 or more <= 0:
+        return float(to_end)
+    return steps + (1 - (1 - min(1.0, hazard)) ** more) / min(1.0, hazard)
+
+
+def _survival(groups: dict[GroupKey, TrialSpec], final: dict[GroupKey, _Pilot]) -> dict:
+    """Drives cut short, re-estimated with a hazard of ending early (a collision) at each
+    step: their cell's early ends among its pilots (every searcher's) over the steps they
+    drove, held towards their scenario's by ``HAZARD_PRIOR_STEPS`` steps at the scenario's
+    rate (its ends plus ``HAZARD_PRIOR_ENDS`` over its steps). A pilot of 3 steps that did
+    not collide says little of step 4: in a thin corridor most drives collide within a few
+    steps, and a pace to the corridor's end overestimated their cost 3-8x."""
+    ends: dict[tuple, float] = defaultdict(float)  # by scenario (k[:2]) and by cell (k[:3])
+    steps: dict[tuple, int] = defaultdict(int)
+    for k, p in final.items():
+        if groups[k].cell.closed_loop is not None:
+            drive = p.result.drive or {}
+            for where in (k[:2], k[:3]):
+                steps[where] += int(drive.get("steps", 0))
+                ends[where] += drive.get("stop") not in (None, "end", "max_steps")
+    out = {}
+    for k, p in final.items():
+        if groups[k].cell.closed_loop is None or p.finished or not steps[k[:2]]:
+            continue
+        scenario = (ends[k[:2]] + HAZARD_PRIOR_ENDS) / steps[k[:2]]
+        cell = (ends[k[:3]] + HAZARD_PRIOR_STEPS * scenario) / (steps[k[:3]] + HAZARD_PRIOR_STEPS)
+        out[k] = p.estimate(groups[k], cell)
+    return out
 
 
 def _expected_cycles(result: TrialResult, budget: int, stops_at_targets: bool) -> int:
@@ -642,18 +743,30 @@ def summarize(
     specs: Sequence[TrialSpec],
     estimates: dict[GroupKey, GroupEstimate],
     calibration_s: float,
+    recording=None,
 ) -> SuiteEstimate:
+    """Suite ``name``'s estimate: its trials', each drive world's build once, and what the
+    trials ``recording`` (a :class:`~harness.recording.RecordingPolicy`, or None) records
+    add."""
     cycles = seconds = bound = 0.0
     cells: set[tuple[str, str]] = set()
     borrowed: set[GroupKey] = set()
     failed: dict[GroupKey, str] = {}
+    builds: dict[str, float] = {}  # a drive's world (plugin and options): CPU s of a build
+    worlds: set[tuple[str, int]] = set()  # the world instances the drives are on
     for spec in specs:
         key = group_of(spec)
         g = estimates[key]
         cycles += g.cycles
         seconds += g.seconds
         bound += g.seconds * g.capped
+        if recording is not None and recording.records(spec):
+            seconds += record_seconds(spec, g, recording.max_cycles)
         cells.add((spec.cell.scenario, spec.cell.label))
+        if spec.cell.closed_loop is not None and spec.cell.world is not None:
+            world = canonical(spec.cell.world.describe())
+            builds[world] = max(builds.get(world, 0.0), g.world_s)
+            worlds.add((world, spec.world_seed))
         if g.source == "borrowed":
             borrowed.add(key)
         if g.failed:
@@ -661,6 +774,8 @@ def summarize(
                 f"searcher {spec.searcher.label!r} in {spec.cell.scenario} "
                 f"{spec.cell.label}: {g.error}"
             )
+    guess = max(builds.values(), default=0.0)  # a world none of whose pilots built it
+    seconds += sum(builds[w] or guess for w, _ in worlds)  # each built once (a task's drives)
     n_groups = len({group_of(s) for s in specs})
     return SuiteEstimate(
         name, len(specs), cycles, seconds, bound, calibration_s,
@@ -683,12 +798,17 @@ def estimate_suites(
     return summarize_suites(specs, cal), cal
 
 
-def summarize_suites(specs: Sequence[TrialSpec], cal: Calibration) -> list[SuiteEstimate]:
-    """One :class:`SuiteEstimate` per suite of ``specs``, from a calibration."""
+def summarize_suites(
+    specs: Sequence[TrialSpec], cal: Calibration, recording=None
+) -> list[SuiteEstimate]:
+    """One :class:`SuiteEstimate` per suite of ``specs``, from a calibration; ``recording``:
+    the run's recording policy, or None."""
     by_suite: dict[str, list[TrialSpec]] = defaultdict(list)
     for spec in specs:
         by_suite[spec.cell.suite].append(spec)
-    return [summarize(n, members, cal.groups, cal.seconds) for n, members in by_suite.items()]
+    return [
+        summarize(n, members, cal.groups, cal.seconds, recording) for n, members in by_suite.items()
+    ]
 
 
 def calibrating_line(n: int, budget_s: float = CALIBRATION_S) -> str:
@@ -745,7 +865,9 @@ class WorkModel:
     scaled estimate while few have finished) plus what a trial costs outside its own wall
     time, and a task what a task costs (both measured over the recent trials). Given the
     run's tasks (:meth:`plan_tasks`), the time left is when the workers taking them in order
-    finish the last; else the work is shared by the workers."""
+    finish the last; else the work is shared by the workers. The trials ``recording`` (the
+    run's recording policy, or None) records are a group of their own: a group's first trial
+    is recorded and run first, and recording costs it several times its wall time."""
 
     def __init__(
         self,
@@ -753,13 +875,21 @@ class WorkModel:
         estimates: dict[GroupKey, GroupEstimate],
         workers: int,
         clock=time.monotonic,
+        recording=None,
     ) -> None:
-        self.left: dict[GroupKey, int] = defaultdict(int)
+        self.recording = recording
+        self.left: dict[tuple, int] = defaultdict(int)
+        extra: dict[tuple, float] = {}
         for spec in pending:
-            self.left[group_of(spec)] += 1
-        self.prior = {k: estimates[k].seconds for k in self.left if k in estimates}
-        self.done_n: dict[GroupKey, int] = defaultdict(int)
-        self.done_s: dict[GroupKey, float] = defaultdict(float)
+            key = self._key(spec)
+            self.left[key] += 1
+            if len(key) > 4 and key[:4] in estimates:
+                extra[key] = record_seconds(spec, estimates[key[:4]], recording.max_cycles)
+        self.prior = {
+            k: estimates[k[:4]].seconds + extra.get(k, 0.0) for k in self.left if k[:4] in estimates
+        }
+        self.done_n: dict[tuple, int] = defaultdict(int)
+        self.done_s: dict[tuple, float] = defaultdict(float)
         self.workers = max(1, workers)
         self.clock = clock
         self.busy = 0.0  # wall seconds of the trials finished this run, summed
@@ -770,6 +900,12 @@ class WorkModel:
         self._begun: set[int] = set()  # tasks with a trial finished: under way
         self._open = 0  # tasks with trials left
 
+    def _key(self, spec: TrialSpec) -> tuple:
+        """The trial's group, and ``"recorded"`` after it when the run records it."""
+        group = group_of(spec)
+        recorded = self.recording is not None and self.recording.records(spec)
+        return (*group, "recorded") if recorded else group
+
     def plan_tasks(self, tasks: Sequence[Sequence[TrialSpec]]) -> None:
         """The run's tasks (each run by one worker, in order), in the order they are handed
         out: the time left is then that of the workers taking them, not the work over the
@@ -778,14 +914,14 @@ class WorkModel:
         self._task_of = {id(spec): n for n, task in enumerate(tasks) for spec in task}
         self._tasks = []
         for task in tasks:
-            left: dict[GroupKey, int] = defaultdict(int)
+            left: dict[tuple, int] = defaultdict(int)
             for spec in task:
-                left[group_of(spec)] += 1
+                left[self._key(spec)] += 1
             self._tasks.append(left)
         self._open = sum(1 for t in self._tasks if t)
 
     def finished(self, spec: TrialSpec, result: TrialResult) -> None:
-        key = group_of(spec)
+        key = self._key(spec)
         if self.left[key] > 0:
             self.left[key] -= 1
         self.done_n[key] += 1
@@ -815,12 +951,12 @@ class WorkModel:
         ratios = [
             self.done_s[k] / self.done_n[k] / self.prior[k]
             for k in self.done_n
-            if self.done_n[k] and self.prior.get(k, 0.0) > 0
+            if self.done_n[k] and self.prior.get(k, 0.0) > 0 and len(k) == 4  # not recorded
         ]
         ratios = [r for r in ratios if r > 0]
         return statistics.median(ratios) if ratios else 1.0
 
-    def per_trial(self, key: GroupKey, scale: float | None = None) -> float:
+    def per_trial(self, key: tuple, scale: float | None = None) -> float:
         """A pending trial's wall seconds: the group's finished trials' mean, held towards its
         (scaled) estimate by ``PRIOR_WEIGHT`` pseudo-trials while few have finished (the
         first to finish are the short ones: a mean of two says little about a long tail).
@@ -849,6 +985,9 @@ class WorkModel:
         if n < OVERHEAD_MIN:
             return 0.0, 0.0
         back = max(OVERHEAD_MIN, int(OVERHEAD_WINDOW * n))
+        ended = self._marks[-1][3]
+        while self._tasks and back < n and ended - self._marks[-1 - back][3] < OVERHEAD_TASKS:
+            back = min(n, 2 * back)
         marks = self._marks[-1 - back :]
         step = max(1, back // OVERHEAD_PARTS)
         rows = []  # (idle worker seconds, tasks ended, trials ended) per stretch

@@ -102,13 +102,14 @@ def make_tasks(
     table (``shares_table``, e.g. :func:`harness.engine.tables.table_predicate`); closed-loop drives
     on the same world instance (every searcher and cell of a trial index) stay in one task,
     so the worker builds the corridor once (harness/engine/drive.py keeps it); other trials
-    are independent units. Units are packed in suite order until a task holds its share of
-    the work or ``max_items`` trials, so a heavy trial is a task of its own (its result is
-    stored, and the progress moves, as soon as it is done) and light ones travel in bulk.
-    Tasks come largest first: the long ones start early and the short ones fill the gaps at
-    the end; but before them, each searcher-and-cell group's first unit is a task of its own
-    (a probe), so that the run's ETA has measured every group once it is about 1% done,
-    instead of guessing the groups it reaches last from the ones it did first.
+    are independent units. A unit worth a task's share of the work is a task of its own (its
+    result is stored, and the progress moves, as soon as it is done); light ones are packed
+    trial index by trial index (every cell's trial 1, then every cell's trial 2, ...) until a
+    task holds its share or ``max_items`` trials. Tasks come largest first: the long ones
+    start early and the short ones fill the gaps at the end; but before them, each
+    searcher-and-cell group's first unit is a task of its own (a probe), so that the run's
+    ETA has measured every group once it is about 1% done, instead of guessing the groups it
+    reaches last from the ones it did first.
     """
     units: dict[tuple, list[WorkItem]] = {}
     for n, item in enumerate(items):
@@ -130,10 +131,17 @@ def make_tasks(
         else:  # a group's first unit: a probe
             seen |= groups
             probes.append(Task(len(probes), tuple(unit), ucost))
+    # trial index by trial index, so every group's trials are spread over the run: its ETA
+    # then rests on a share of them as the run goes, not on its probe alone until its block
+    # comes up last (a random search's run length varies about as much as its mean)
+    rest.sort(key=lambda pair: pair[0][0].spec.trial)
     tasks: list[Task] = []
     current: list[WorkItem] = []
     cost = 0.0
     for unit, ucost in rest:
+        if ucost >= chunk:  # worth a task's share: a task of its own, between light ones
+            tasks.append(Task(len(probes) + len(tasks), tuple(unit), ucost))
+            continue
         if current and (cost + ucost > chunk or len(current) + len(unit) > max_items):
             tasks.append(Task(len(probes) + len(tasks), tuple(current), cost))
             current, cost = [], 0.0

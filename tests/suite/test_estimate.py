@@ -416,3 +416,134 @@ def test_a_tasks_overhead_is_told_apart_from_a_trials():
     assert two([(0.025, 1, 1), (0.05, 2, 2)]) == pytest.approx((0.025, 0.0))  # all the tasks'
     assert two([(0.05, 0, 10), (0.1, 0, 20)]) == pytest.approx((0.0, 0.005))  # all the trials'
     assert two([(-1.0, 1, 5), (-2.0, 2, 7)]) == (0.0, 0.0)  # never negative
+
+
+def _drive_cell(scenario="d", preset="wide"):
+    loop = {"cycles_per_step": 10, "execute_segments": 1, "max_steps": 40}
+    return CellSpec(
+        suite="s", scenario=scenario, cell={}, space={"ndim": 4, "ndiv": 3},
+        simulator=Component("diff-drive"), heuristic=Component("path-clearance"),
+        world=Component("perlin-corridor", {"preset": preset}), targets=(), budget=400,
+        closed_loop=loop,
+    )  # fmt: skip
+
+
+def test_a_drive_that_may_collide_is_expected_to_end_sooner():
+    """With a hazard h of ending early at each step, a drive alive after 3 steps with 17 to
+    go is expected to drive 3 + (1 - (1 - h)^17) / h steps; the hazard comes from its cell's
+    pilots (every searcher's), held towards its scenario's."""
+    spec = TrialSpec(_drive_cell(), Component("rrhc"), 0, 0)
+    result = _result(spec, 1.0)
+    result.drive = {"steps": 3, "progress": 0.9, "end": 6.0, "stop": "max_steps"}
+    expected = estimate_module._expected_steps
+    assert expected(spec, result, 0.0) == 20
+    assert expected(spec, result, 0.2) == pytest.approx(3 + (1 - 0.8**17) / 0.2)
+    assert expected(spec, result, 1.0) == pytest.approx(4.0)  # the next step ends it
+    specs = {
+        (name, cell.scenario): TrialSpec(cell, Component(name), 0, 0)
+        for cell in (_drive_cell("wide"), _drive_cell("thin", "thin"))
+        for name in ("rrhc", "random")
+    }
+    groups = {group_of(s): s for s in specs.values()}
+
+    def pilot(steps, stop):
+        r = _result(specs["rrhc", "wide"], 1.0)
+        r.drive = {"steps": steps, "progress": steps * 3 / 10, "end": 6.0, "stop": stop}
+        return estimate_module._Pilot(r, 3, stop != "max_steps", 1.0, 0.0, 0.0, 0.1)
+
+    final = {
+        group_of(specs["rrhc", "wide"]): pilot(3, "max_steps"),
+        group_of(specs["random", "wide"]): pilot(3, "max_steps"),
+        group_of(specs["rrhc", "thin"]): pilot(3, "max_steps"),
+        group_of(specs["random", "thin"]): pilot(2, "collision"),
+    }
+    out = estimate_module._survival(groups, final)
+    assert set(out) == {group_of(specs["rrhc", "wide"]), group_of(specs["random", "wide"]),
+                        group_of(specs["rrhc", "thin"])}  # fmt: skip
+    wide, thin = (out[group_of(specs["rrhc", c])].seconds / 0.1 for c in ("wide", "thin"))
+    # the cell's ends over its steps, held towards the scenario's by 6 steps (here the
+    # cell is all of its scenario): no early end in 6 steps; one in 5
+    h = (0 + 6 * (0 + 0.5) / 6) / (6 + 6)
+    assert wide == pytest.approx(3 + (1 - (1 - h) ** 17) / h)
+    h = (1 + 6 * (1 + 0.5) / 5) / (5 + 6)
+    assert thin == pytest.approx(3 + (1 - (1 - h) ** 17) / h)
+    assert thin < wide < 20
+
+
+def test_a_drive_world_is_built_once_per_world_not_per_trial():
+    """A corridor's build (its distance field) is paid once per world a run drives on: the
+    drives of a trial index share it."""
+    cells = [_drive_cell("a"), _drive_cell("b")]  # two scenarios, one corridor each seed
+    specs = [TrialSpec(c, Component("rrhc"), i, 0) for c in cells for i in range(3)]
+    est = {group_of(s): GroupEstimate(10, 0.5, 0, world_s=2.0) for s in specs}
+    total = summarize("s", specs, est, 1.0).seconds
+    assert total == pytest.approx(6 * 0.5 + 3 * 2.0)  # 3 world seeds, not 6 drives
+    est[group_of(specs[0])] = GroupEstimate(10, 0.5, 0)  # its pilot found the world built
+    assert summarize("s", specs, est, 1.0).seconds == pytest.approx(total)
+    thin = [TrialSpec(_drive_cell("c", "thin"), Component("rrhc"), 0, 0)]
+    est[group_of(thin[0])] = GroupEstimate(10, 0.5, 0)  # not built by any pilot: a guess
+    assert summarize("s", specs + thin, est, 1.0).seconds == pytest.approx(total + 2.5)
+
+
+class _Records:
+    """A recording policy: trial 0 of every group, per-cycle data for 100 cycles at most."""
+
+    max_cycles = 100
+
+    def records(self, spec):
+        return spec.trial == 0
+
+
+def test_recording_costs_are_estimated_and_recorded_trials_are_a_group_of_their_own():
+    cell = _cell(100)
+    specs = [TrialSpec(cell, Component("rrhc"), i, 0) for i in range(10)]
+    ahead = {group_of(specs[0]): GroupEstimate(1000, 0.01, 0, ahead=True)}
+    plain = summarize("s", specs, ahead, 1.0).seconds
+    extra = estimate_module.record_seconds(specs[0], ahead[group_of(specs[0])], 100)
+    assert extra == pytest.approx(
+        estimate_module.RECORD_FIXED_S
+        + estimate_module.RECORD_CYCLE_S * 100  # the cap
+        + estimate_module.STEPPED_CYCLE_S * 1000  # stepped, not computed ahead
+    )
+    assert summarize("s", specs, ahead, 1.0, _Records()).seconds == pytest.approx(plain + extra)
+    exact = {group_of(specs[0]): GroupEstimate(1000, 0.01, 0, exact=True)}
+    assert summarize("s", specs, exact, 1.0, _Records()).seconds == pytest.approx(plain)
+    # during the run, the recorded first trial (10x the others) does not make the rest dear
+    now = [0.0]
+    work = WorkModel(specs, ahead, workers=1, clock=lambda: now[0], recording=_Records())
+    now[0] = 0.1
+    work.finished(specs[0], _result(specs[0], 0.1))
+    assert work.seconds_left() == pytest.approx(9 * 0.01)
+    work = WorkModel(specs, ahead, workers=1, clock=lambda: now[0])  # nothing recorded
+    work.finished(specs[0], _result(specs[0], 0.1))
+    assert work.seconds_left() > 3 * 9 * 0.01
+
+
+def test_plugins_warm_up_once_not_once_per_scenario():
+    a, b = _cell(100, scenario="a"), _cell(100, scenario="b")
+    key = estimate_module._warm_key
+    assert key(TrialSpec(a, Component("rrhc"), 0, 0)) == key(
+        TrialSpec(b, Component("random"), 0, 0)
+    )
+    assert key(TrialSpec(a, Component("rrhc"), 0, 0)) != key(
+        TrialSpec(_drive_cell(), Component("rrhc"), 0, 0)
+    )
+
+
+def test_the_overhead_window_reaches_back_to_enough_tasks():
+    """Heavy trials one to a task at the start: the last quarter of the trials may hold two
+    tasks; the per-task cost is then fitted over at least OVERHEAD_TASKS of them."""
+    cell = _cell(100)
+    specs = [TrialSpec(cell, Component("rrhc"), i, 0) for i in range(400)]
+    prior = {group_of(specs[0]): GroupEstimate(1, 0.001, 0)}
+    now = [0.0]
+    work = WorkModel(specs, prior, workers=1, clock=lambda: now[0])
+    work.plan_tasks([specs[i : i + 1] for i in range(60)] + [specs[60:400]])
+    for spec in specs[:60]:  # 60 tasks of one trial: 1 ms inside, 20 ms a task outside
+        now[0] += 0.021
+        work.finished(spec, _result(spec, 0.001))
+    for spec in specs[60:200]:  # then one task of 340: 1 ms inside, 1 ms a trial outside
+        now[0] += 0.002
+        work.finished(spec, _result(spec, 0.001))
+    per_task, per_trial = work.overheads()
+    assert per_task == pytest.approx(0.019, rel=0.1) and per_trial == pytest.approx(0.001, rel=0.1)

@@ -94,10 +94,21 @@ def test_make_tasks_keeps_each_cell_and_trial_together(suite_file, registry):
         seen |= new
         probes += 1
     assert probes < len(groups) and 1 < len(tasks) - probes <= 2 * 8 + 1
-    # ... then the largest first
+    # ... then the largest first, packed trial index by trial index (every group's trials
+    # spread over the run, for the ETA)
     rest = [t.cost for t in tasks[probes:]]
     assert rest == sorted(rest, reverse=True)
+    bulk = [
+        t for t in tasks[probes:] if len({(id(i.spec.cell), i.spec.trial) for i in t.items}) > 1
+    ]
+    packed = [i.spec.trial for t in sorted(bulk, key=lambda t: t.index) for i in t.items]
+    assert packed == sorted(packed) and len(set(packed)) >= 2
     assert len(make_tasks(items, workers=1, max_items=3)) >= len(items) // 3
+    # light units travel trial index by trial index: a task holds several cells' trial k
+    light = make_tasks(items, workers=2, per_worker=1, max_items=6)[probes:]
+    order = [i.spec.trial for t in sorted(light, key=lambda t: t.index) for i in t.items]
+    assert order == sorted(order)
+    assert any(len({i.spec.cell.label for i in t.items}) > 1 for t in light)
 
 
 def test_make_tasks_splits_heavy_trials_that_share_nothing(suite_file, registry):
@@ -107,7 +118,7 @@ def test_make_tasks_splits_heavy_trials_that_share_nothing(suite_file, registry)
     assert sorted(i.identity for t in tasks for i in t.items) == sorted(i.identity for i in items)
     heavy = max(tasks, key=lambda t: t.cost)
     assert len(heavy.items) == 1  # a trial worth more than a task's share travels alone
-    assert any(len(t.items) > 3 for t in tasks)  # light ones in bulk
+    assert any(len(t.items) >= 3 for t in tasks)  # light ones in bulk
 
 
 def test_serial_process_and_dask_give_identical_trials(suite_file, registry):
