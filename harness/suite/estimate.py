@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from harness.engine.drive import WORLD_BUILDS
+from harness.engine.jit import compiling_s
 from harness.engine.tables import Tables, cache_root
 from harness.engine.trial import run_trial
 from harness.errors import HillbenchError
@@ -29,6 +30,7 @@ CALIBRATION_S = 8.0  # CPU seconds the pilots may spend (and at most 3x that in 
 FIRST_CYCLES = 500  # pass 1: cycles of an open-loop pilot (then 4x that, for a second point)
 FIRST_STEPS = 3  # pass 1: control steps of a closed-loop pilot
 PILOT_SECONDS = 2.0  # pass 2: the most one group's longer pilot may take (wall)
+MORE_TRIALS = 8  # pass 3: at most this many more trials of a group whose pilot finished
 #: the report's cost on one core: a fixed part (imports, the document) and a part per cell
 #: (its statistics and figures); fitted to `hillbench report` on quick (3 cells: 6.5 CPU s),
 #: hill-climbers --trials 5 (2 cells: 5.2 s) and paper-real-world --trials 5 (8 cells: 16.5 s)
@@ -168,7 +170,10 @@ def calibrate(
     """Pilot every group of ``specs`` here within about ``budget_s`` wall seconds (see the
     module); ``cache`` keeps and serves group estimates; ``say`` is told what is being done."""
     t_start = time.perf_counter()
-    groups, second, sizes = _groups(specs)
+    members = _members(specs)
+    groups = {k: m[0] for k, m in members.items()}  # the pilot is the group's lowest trial
+    second = {k: m[1] for k, m in members.items() if len(m) > 1}  # a warm-up's
+    sizes = {k: len(m) for k, m in members.items()}
     cal = Calibration()
     exact = {k for k, spec in groups.items() if _computed(spec, registry)}
     keys = {k: cache.key(s, registry) for k, s in groups.items()} if cache is not None else {}
@@ -185,7 +190,7 @@ def calibrate(
     if todo and say is not None:
         say(calibrating_line(len(todo), budget_s))
 
-    cpu0, wall0 = time.process_time(), time.perf_counter()
+    cpu0, wall0, compiled0 = time.process_time(), time.perf_counter(), compiling_s()
 
     def left() -> float:  # CPU seconds (what the pilots cost), and never past 3x in wall
         return min(
@@ -200,20 +205,33 @@ def calibrate(
     warmed: set[str] = set()
     short = _pass_one(todo, groups, second, exact, registry, tables, cal, final, warmed, left, put)
     _pass_two(short, groups, sizes, registry, tables, cal, final, left, put)
+    _pass_three(members, exact, registry, tables, cal, final, left, put)
     for k, est in {**_own_pace(groups, final), **_survival(groups, final)}.items():
         cal.groups[k] = est
         put(k)
+    if warmups is None:  # each worker compiles (or loads) what the pilots did, once
+        cal.warmup_s += compiling_s() - compiled0
     if cache is not None and warmups is None and warmed:
         cache.put_fixed(warmup=cal.warmup_s)
+    _complete(groups, cal, registry)
+    cal.seconds = time.perf_counter() - t_start
+    return cal
+
+
+def _complete(groups: dict[GroupKey, TrialSpec], cal: Calibration, registry: Registry) -> None:
+    """Every group an estimate (borrowed where the budget did not reach), with how its trials
+    run."""
     for k in groups:
         if k not in cal.groups:
             cal.groups[k] = _borrow(k, cal.groups)
             cal.borrowed += 1
-        how = {"ahead": _ahead(groups[k], registry), "exact": k in exact}
-        if (cal.groups[k].ahead, cal.groups[k].exact) != (how["ahead"], how["exact"]):
-            cal.groups[k] = dataclasses.replace(cal.groups[k], **how)
-    cal.seconds = time.perf_counter() - t_start
-    return cal
+        cal.groups[k] = _with_how(cal.groups[k], groups[k], registry)
+
+
+def _with_how(est: GroupEstimate, spec: TrialSpec, registry: Registry) -> GroupEstimate:
+    """``est`` with how its group's trials run (``ahead``, ``exact``): facts of the code, not
+    of the pilots, so never taken from the cache."""
+    return dataclasses.replace(est, ahead=_ahead(spec, registry), exact=_computed(spec, registry))
 
 
 def _ahead(spec: TrialSpec, registry: Registry) -> bool:
@@ -247,20 +265,12 @@ def _warm_key(spec: TrialSpec) -> str:
                       (c.closed_loop or {}).get("plant")])  # fmt: skip
 
 
-def _groups(specs: Iterable[TrialSpec]):
-    """The specs by group: each group's pilot (its lowest trial), its next trial (a scenario's
-    warm-up), and its number of trials."""
-    groups: dict[GroupKey, TrialSpec] = {}
-    second: dict[GroupKey, TrialSpec] = {}  # the group's next trial: a scenario's warm-up
-    sizes: dict[GroupKey, int] = defaultdict(int)
+def _members(specs: Iterable[TrialSpec]) -> dict[GroupKey, list[TrialSpec]]:
+    """The specs by group, lowest trial index first."""
+    out: dict[GroupKey, list[TrialSpec]] = defaultdict(list)
     for spec in sorted(specs, key=lambda s: s.trial):
-        key = group_of(spec)
-        sizes[key] += 1
-        if key not in groups:
-            groups[key] = spec  # the pilot is the group's lowest trial index
-        elif key not in second:
-            second[key] = spec
-    return groups, second, sizes
+        out[group_of(spec)].append(spec)
+    return out
 
 
 def _pass_one(todo, groups, second, exact, registry, tables, cal, final, warmed, left, put):
@@ -326,6 +336,46 @@ def _pass_two(short, groups, sizes, registry, tables, cal, final, left, put) -> 
         put(k)
 
 
+def _pass_three(members, exact, registry, tables, cal, final, left, put) -> None:
+    """What is still left of the budget, for more trials of the open-loop groups whose pilot
+    finished (their run length not computed), where a trial more does most for the estimate:
+    a run length that varies from trial to trial (rrhc's restarts, random search's luck) is
+    one draw per trial, and the first draw of rrhc at ndim 6 in paper-systematic was a
+    quarter of its group's mean. Each such group's estimate becomes the mean of its trials
+    (``MORE_TRIALS`` more at most); a trial the budget cuts short counts at its cap and ends
+    that group's sampling."""
+    runs = {
+        k: [(float(p.result.cycles), p.cost)]
+        for k, p in final.items()
+        if p.finished and k not in exact and members[k][0].cell.closed_loop is None
+        and len(members[k]) > 1 and not cal.groups[k].failed
+    }  # fmt: skip
+    open_ = set(runs)
+    while open_ and left() > 0:
+
+        def gain(k):  # the estimate's variance a trial more removes, per second it costs
+            n, mean = len(runs[k]), sum(c for _, c in runs[k]) / len(runs[k])
+            return len(members[k]) ** 2 * mean / (n * (n + 1))
+
+        k = max(open_, key=gain)
+        n = len(runs[k])
+        cycles, seconds = (sum(v) / n for v in zip(*runs[k], strict=True))
+        spec = members[k][n]
+        rate = seconds / max(cycles, 1.0)
+        cap = int(min(_limit(spec), max(FIRST_CYCLES, left() / max(rate, 1e-12))))
+        try:
+            p = _pilot(spec, registry, tables, cap)
+        except Exception:  # noqa: BLE001 - its first trial ran: keep that estimate
+            open_.discard(k)
+            continue
+        runs[k].append((float(p.result.cycles), p.cost))
+        if not p.finished or len(runs[k]) > MORE_TRIALS or len(members[k]) <= n + 1:
+            open_.discard(k)
+        cycles, seconds = (sum(v) / len(runs[k]) for v in zip(*runs[k], strict=True))
+        cal.groups[k] = dataclasses.replace(cal.groups[k], cycles=cycles, seconds=seconds)
+        put(k)
+
+
 def from_cache(
     specs: Iterable[TrialSpec], registry: Registry, cache: EstimateCache
 ) -> Calibration | None:
@@ -341,7 +391,7 @@ def from_cache(
         hit = cache.get(cache.key(spec, registry))
         if hit is None:
             return None
-        cal.groups[k] = dataclasses.replace(hit, source="cache")
+        cal.groups[k] = _with_how(dataclasses.replace(hit, source="cache"), spec, registry)
     cal.cached = len(groups)
     return cal
 
@@ -578,11 +628,15 @@ def _pilot(spec, registry, tables, cap: int, before: _Pilot | None = None) -> _P
     this pilot and ``before`` (a pilot of the same trial at a lower cap), or for a drive from
     its own steps (the first step of a drive builds the corridor's lazy parts: its later
     steps are the cost of a step)."""
-    t0, w0 = time.process_time(), time.perf_counter()
+    t0, w0, c0 = time.process_time(), time.perf_counter(), compiling_s()
     tab0 = tables.cpu_s if isinstance(tables, TimedTables) else 0.0
     built = WORLD_BUILDS["count"]
     result = run_trial(_capped_spec(spec, cap), registry, tables=tables)
-    cpu, wall = time.process_time() - t0, time.perf_counter() - w0
+    # numba's compiling (or loading compiled code) is a worker's one-off cost: calibrate()
+    # counts it in the warm-up, not in the trial (as a trial's wall_s leaves it out)
+    compiled = compiling_s() - c0
+    cpu = max(0.0, time.process_time() - t0 - compiled)
+    wall = max(0.0, time.perf_counter() - w0 - compiled)
     table = (tables.cpu_s if isinstance(tables, TimedTables) else 0.0) - tab0
     units = max(1, _units(spec, result))
     finished = _finished_under(spec, result, cap)

@@ -135,21 +135,28 @@ def make_tasks(
     # then rests on a share of them as the run goes, not on its probe alone until its block
     # comes up last (a random search's run length varies about as much as its mean)
     rest.sort(key=lambda pair: pair[0][0].spec.trial)
+    tasks = _pack(rest, chunk, max_items, first=len(probes))
+    return probes + sorted(tasks, key=lambda t: (-t.cost, t.index))
+
+
+def _pack(units: list[tuple[list[WorkItem], float]], chunk: float, max_items: int, first: int):
+    """Units, in order, as tasks numbered from ``first``: one worth ``chunk`` alone, light ones
+    together until they are worth it or hold ``max_items`` trials."""
     tasks: list[Task] = []
     current: list[WorkItem] = []
     cost = 0.0
-    for unit, ucost in rest:
+    for unit, ucost in units:
         if ucost >= chunk:  # worth a task's share: a task of its own, between light ones
-            tasks.append(Task(len(probes) + len(tasks), tuple(unit), ucost))
+            tasks.append(Task(first + len(tasks), tuple(unit), ucost))
             continue
         if current and (cost + ucost > chunk or len(current) + len(unit) > max_items):
-            tasks.append(Task(len(probes) + len(tasks), tuple(current), cost))
+            tasks.append(Task(first + len(tasks), tuple(current), cost))
             current, cost = [], 0.0
         current.extend(unit)
         cost += ucost
     if current:
-        tasks.append(Task(len(probes) + len(tasks), tuple(current), cost))
-    return probes + sorted(tasks, key=lambda t: (-t.cost, t.index))
+        tasks.append(Task(first + len(tasks), tuple(current), cost))
+    return tasks
 
 
 # -- the worker side ------------------------------------------------------------------------

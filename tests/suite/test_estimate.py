@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import io
 import re
+import time
 
 import pytest
 from helpers import bowl, stored_trials, suite, write
@@ -47,13 +48,17 @@ def _cell(budget, ndim=2, ndiv=4, targets=(0.0,), f=6.0, scenario="sc"):
 
 
 def test_pilots_that_finish_measure_their_trials_exactly(registry):
+    """A pilot that finishes ran its trial; with budget to spare, the group's next trials run
+    too (pass 3: one run length is one draw), and the estimate is their mean."""
     cell = _cell(budget=10_000)
     specs = [TrialSpec(cell, Component(n), i, 3) for n in ("rrhc", "random") for i in range(5)]
     cal = calibrate(specs, registry)
     for name in ("rrhc", "random"):
-        real = run_trial(TrialSpec(cell, Component(name), 0, 3), registry).cycles
+        real = [
+            run_trial(TrialSpec(cell, Component(name), i, 3), registry).cycles for i in range(5)
+        ]
         est = cal.groups[("s", "sc", cell.label, name)]
-        assert est.cycles == real  # the group's lowest trial, run to its end
+        assert len(set(real)) > 1 and est.cycles == pytest.approx(sum(real) / 5)  # all five
         assert est.capped == 0.0 and est.seconds > 0 and est.source == "pilot"
     assert cal.piloted == 2 and cal.borrowed == 0
 
@@ -226,7 +231,6 @@ def test_progress_shows_the_work_model_eta_on_the_run_clock():
     cell = _cell(100)
     specs = [TrialSpec(cell, Component("rrhc"), i, 0) for i in range(3)]
     out = io.StringIO()
-    import time
 
     p = SuiteProgress("plain", stream=out, plain_every=0, t0=time.monotonic() - 100)
     p.add_suite("s", 3, 0, {"c": ("c", 3, 0)})
@@ -330,7 +334,6 @@ def test_a_run_killed_every_few_seconds_still_fills_its_store(tmp_path):
     import subprocess
     import sys
     import threading
-    import time
 
     fs = ", ".join(str(1 + k / 10) for k in range(100))
     kill = bowl(
@@ -547,3 +550,26 @@ def test_the_overhead_window_reaches_back_to_enough_tasks():
         work.finished(spec, _result(spec, 0.001))
     per_task, per_trial = work.overheads()
     assert per_task == pytest.approx(0.019, rel=0.1) and per_trial == pytest.approx(0.001, rel=0.1)
+
+
+def test_numbas_compiling_in_a_pilot_is_the_workers_warm_up_not_the_trials(registry, monkeypatch):
+    """A pilot that compiles (or loads compiled code) would price every trial of its group
+    at that one-off cost: it is left out of the pilot, and counted once in the warm-up."""
+    compiled = [0.0]
+    real = estimate_module.run_trial
+
+    def compiling_trial(*args, **kwargs):
+        t0 = time.process_time()
+        while time.process_time() - t0 < 0.3:  # as if numba compiled for 0.3 s of CPU
+            pass
+        compiled[0] += time.process_time() - t0
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(estimate_module, "compiling_s", lambda: compiled[0])
+    monkeypatch.setattr(estimate_module, "run_trial", compiling_trial)
+    cell = _cell(budget=10_000)
+    specs = [TrialSpec(cell, Component("rrhc"), i, 3) for i in range(2)]
+    cal = calibrate(specs, registry, budget_s=2.0)
+    est = cal.groups[("s", "sc", cell.label, "rrhc")]
+    assert est.seconds < 0.1  # not 0.3 s
+    assert cal.warmup_s >= 0.3 * 2  # the warm-up pilot and the pilot
