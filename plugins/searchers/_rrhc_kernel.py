@@ -40,6 +40,7 @@ from plugins.searchers._ahead import (
     get_row,
     put_row,
 )
+from plugins.searchers._prefetch import prefetch
 from plugins.searchers._visited import (
     BSHIFT,
     CSTRIDE,
@@ -49,9 +50,12 @@ from plugins.searchers._visited import (
     cell_bit,
     is_seen,
     mark,
+    prefetch_cell,
     word_slot,
 )
 
+#: a table larger than this (bytes) has the next sweep's costs prefetched
+HINT_TABLE_BYTES = 1 << 22
 #: draws of seen points before ``memory`` draws from what is left (rrhc's rule)
 REDRAWS = 64
 
@@ -98,6 +102,11 @@ class Ahead(Chunks):
         # the largest count of configurations the kernel compares with (memory's exhaustion)
         self.n_config = min(space.n_config, 2**62) if space.flat_fits else 2**62
         self.exhausted = False
+        self.nb_cost = np.empty(2 * ndim, dtype=np.float64)  # scratch: an axis sweep's costs
+        self.hint_at = np.zeros(ndim, dtype=np.int64)  # scratch: where the next sweep is
+        # prefetch the next sweep's lines: worth it where they are far (memory's seen
+        # set, a table past the caches), measured
+        self.hint = bool(memory or oracle.table.nbytes > HINT_TABLE_BYTES)
 
     def warm(self, plan: np.ndarray) -> None:
         """Start the next climb at ``plan`` (no draw, as the stepwise warm start)."""
@@ -114,7 +123,8 @@ class Ahead(Chunks):
                 self.space.max_index, self.oracle.n_per_dim, self.oracle.terms,
                 self.oracle.table, self.memory, self.bits, self.layout, self.n_config,
                 out, out_costs, want, self.known_rows, self.known_cost, self.strides,
-                self.prefix, self.known_at, self.hashed,
+                self.prefix, self.known_at, self.hashed, self.nb_cost, self.hint,
+                self.hint_at,
             )  # fmt: skip
             if status == FULL:
                 break
@@ -185,11 +195,43 @@ def _candidate(
     return i + 1, nk
 
 
+@numba.njit(inline="always")
+def _hint(
+    at, npd, top, strides, table, separable, memory, bits, hashed, layout, restart
+):  # fmt: skip  # pragma: no cover - compiled
+    """Prefetch what the axis sweep of ``at`` will read: its neighbours' table costs (and,
+    at a ``restart``, its own), and with memory its cell and the cells next to it that a
+    neighbour falls in."""
+    ndim = at.shape[0]
+    if not separable:
+        code = 0
+        for j in range(ndim):
+            code = code * npd + at[j]
+        if restart:
+            prefetch(table, code)
+        for j in range(ndim):
+            if at[j] > 0:
+                prefetch(table, code - strides[j])
+            if at[j] < top:
+                prefetch(table, code + strides[j])
+    if memory:
+        cell = 0
+        for j in range(ndim):
+            cell += (at[j] >> layout[SHIFT, j]) * layout[CSTRIDE, j]
+        prefetch_cell(bits, cell, hashed)
+        for j in range(ndim):
+            low = at[j] & layout[MASK, j]
+            if low == 0 and at[j] > 0:
+                prefetch_cell(bits, cell - layout[CSTRIDE, j], hashed)
+            if low == layout[MASK, j] and at[j] < top:
+                prefetch_cell(bits, cell + layout[CSTRIDE, j], hashed)
+
+
 @numba.njit(cache=True, nogil=True)
 def _climb(
     ist, cur, cur_cost, forced, starts, offsets, top, npd, terms, table, memory,
     bits, layout, n_config, out, out_costs, want, known_rows, known_cost, strides, prefix,
-    known_at, hashed,
+    known_at, hashed, nb_cost, hint, hint_at,
 ):  # fmt: skip  # pragma: no cover - compiled
     """Append whole batches (a restart with its sweep, or a sweep) to ``out`` until it holds
     ``want`` rows; returns a status when Python must act first (nothing of that batch is
@@ -268,39 +310,70 @@ def _climb(
             if not separable:
                 for j in range(ndim):
                     cur_code = cur_code * npd + cur[j]
-            cur_cell = 0
-            cur_bit = 0
-            if memory:
-                for j in range(ndim):
-                    cur_cell += (cur[j] >> layout[SHIFT, j]) * layout[CSTRIDE, j]
-                    cur_bit += (cur[j] & layout[MASK, j]) << layout[BSHIFT, j]
             if separable:
                 acc = 0.0
                 for j in range(ndim):
                     prefix[j] = acc
                     acc = terms[0, cur[0]] if j == 0 else acc + terms[j, cur[j]]
-            # counts kept in registers through the sweep (a store to ist, an int64 array
-            # like out, would make every later load of the loop wait on it)
-            count = ist[COUNT]
-            cells = ist[CELLS]
-            sh = m = cs = bs = base_cell = base_bit = 0
+            # pass 1: the neighbours' costs, as rows (without memory) or kept for pass 2
+            # (nb_cost[2 j] down, [2 j + 1] up), and the first lowest: where the climb goes
+            # next, unless memory's choice (fresh rows first) breaks a tie otherwise
+            low = np.inf
+            low_k = -1
             for j in range(ndim):
                 cj = cur[j]
-                if memory:
-                    sh, m = layout[SHIFT, j], layout[MASK, j]
-                    cs, bs = layout[CSTRIDE, j], layout[BSHIFT, j]
-                    base_cell = cur_cell - (cj >> sh) * cs  # cur's cell and bit without j
-                    base_bit = cur_bit - ((cj & m) << bs)
-                for step in (-1, 1):
-                    v = cj + step
+                for up in range(2):
+                    v = cj + 2 * up - 1
                     if 0 <= v <= top:
                         if separable:
                             c = terms[0, v] if j == 0 else prefix[j] + terms[j, v]
                             for q in range(j + 1, ndim):
                                 c += terms[q, cur[q]]
                         else:
-                            c = table[cur_code + step * strides[j]]
-                        if memory:
+                            c = table[cur_code + (2 * up - 1) * strides[j]]
+                        if c < low:
+                            low = c
+                            low_k = 2 * j + up
+                        if memory:  # its row waits for pass 2
+                            nb_cost[2 * j + up] = c
+                        else:
+                            put_row(cur, out, n_out)
+                            out[n_out, j] = v
+                            out_costs[n_out] = c
+                            n_out += 1
+            if hint:  # the next sweep's lines asked for now, to be in cache by then
+                if low < cur_cost[0]:
+                    for j in range(ndim):
+                        hint_at[j] = cur[j]
+                    hint_at[low_k >> 1] += 2 * (low_k & 1) - 1
+                    _hint(hint_at, npd, top, strides, table, separable, memory, bits, hashed,
+                          layout, False)  # fmt: skip
+                elif ist[FORCED] == 0 and ist[SPOS] < ist[NSTARTS]:
+                    get_row(starts, ist[SPOS], hint_at)
+                    _hint(hint_at, npd, top, strides, table, separable, memory, bits, hashed,
+                          layout, True)  # fmt: skip
+            if memory:
+                # pass 2: each neighbour fresh (a row) or seen (kept aside); its cell and bit
+                # are cur's with dimension j's part replaced
+                cur_cell = 0
+                cur_bit = 0
+                for j in range(ndim):
+                    cur_cell += (cur[j] >> layout[SHIFT, j]) * layout[CSTRIDE, j]
+                    cur_bit += (cur[j] & layout[MASK, j]) << layout[BSHIFT, j]
+                # counts kept in registers through the sweep (a store to ist, an int64
+                # array like out, would make every later load of the loop wait on it)
+                count = ist[COUNT]
+                cells = ist[CELLS]
+                for j in range(ndim):
+                    cj = cur[j]
+                    sh, m = layout[SHIFT, j], layout[MASK, j]
+                    cs, bs = layout[CSTRIDE, j], layout[BSHIFT, j]
+                    base_cell = cur_cell - (cj >> sh) * cs  # cur's cell and bit without j
+                    base_bit = cur_bit - ((cj & m) << bs)
+                    for up in range(2):
+                        v = cj + 2 * up - 1
+                        if 0 <= v <= top:
+                            c = nb_cost[2 * j + up]
                             cell = base_cell + (v >> sh) * cs
                             bit = base_bit + ((v & m) << bs)
                             s = word_slot(bits, cell, hashed)
@@ -311,12 +384,12 @@ def _climb(
                                 continue
                             cells += mark(bits, s, cell, bit, hashed)
                             count += 1
-                        put_row(cur, out, n_out)
-                        out[n_out, j] = v
-                        out_costs[n_out] = c
-                        n_out += 1
-            ist[COUNT] = count
-            ist[CELLS] = cells
+                            put_row(cur, out, n_out)
+                            out[n_out, j] = v
+                            out_costs[n_out] = c
+                            n_out += 1
+                ist[COUNT] = count
+                ist[CELLS] = cells
         ist[NOUT] = n_out
         # the choice: the first lowest cost, fresh rows first, then the known ones
         best = np.inf

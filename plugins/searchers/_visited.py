@@ -24,6 +24,7 @@ import numba
 import numpy as np
 
 from harness.space import ControlSpace
+from plugins.searchers._prefetch import prefetch2
 
 #: the most words stored for every cell at once (16 MiB); more than this are hashed
 DIRECT_WORDS = 1 << 21
@@ -127,11 +128,26 @@ def word_slot(bits, cell, hashed):  # pragma: no cover - compiled
         return cell
     key = cell + 1
     mask = np.uint64(bits.shape[0] - 1)
-    h = (np.uint64(key) * np.uint64(0x9E3779B97F4A7C15)) >> np.uint64(20)
-    s = np.int64(h & mask)
+    s = home_slot(bits, cell)
     while bits[s, 0] != 0 and bits[s, 0] != key:
         s = np.int64((np.uint64(s) + np.uint64(1)) & mask)
     return s
+
+
+@numba.njit(inline="always")
+def home_slot(bits, cell):  # pragma: no cover - compiled
+    """The hashed slot where ``cell``'s probe starts (a multiplicative hash of ``cell + 1``)."""
+    h = (np.uint64(cell + 1) * np.uint64(0x9E3779B97F4A7C15)) >> np.uint64(20)
+    return np.int64(h & np.uint64(bits.shape[0] - 1))
+
+
+@numba.njit(inline="always")
+def prefetch_cell(bits, cell, hashed):  # pragma: no cover - compiled
+    """Ask for the words of ``cell`` (its row, or its hashed home slot) before they are read:
+    both ends of the row, which may straddle two cache lines."""
+    s = home_slot(bits, cell) if hashed else cell
+    prefetch2(bits, s, 0)
+    prefetch2(bits, s, bits.shape[1] - 1)
 
 
 @numba.njit(inline="always")
