@@ -30,6 +30,7 @@ from harness.specs import Component, TrialSpec
 from harness.testing import check_lookahead
 from plugins.searchers import _ahead, _visited
 from plugins.searchers import _rrhc_kernel as kernel
+from plugins.searchers._prefetch import prefetch, prefetch2
 from plugins.searchers.rrhc import RandomRestartHillClimbing
 from plugins.searchers.tabu import TabuSearch
 
@@ -147,6 +148,43 @@ def fast_is_stepwise(lookaheads, searcher: Component, cell: tuple, seed: int) ->
     assert lookaheads[before:] == ["table" if table else "separable"]  # the fast path ran
     assert fast == stepwise
     return fast
+
+
+@pytest.mark.parametrize("options", OPTIONS[:4], ids=str)  # axis: the sweeps that prefetch
+@SETTINGS
+@BOWL_TRIALS
+def test_prefetching_every_table_sweep_is_the_stepwise_trial(
+    lookaheads, monkeypatch, options, ndim, ndiv, f, budget, stop, seed
+):
+    # the tables here are small, so without memory the kernel would not prefetch: make it
+    monkeypatch.setattr(kernel, "HINT_TABLE_BYTES", -1)
+    hinted = []
+    original = kernel.Ahead.ask
+
+    def spy(self):
+        hinted.append(self.hint)
+        return original(self)
+
+    monkeypatch.setattr(kernel.Ahead, "ask", spy)
+    fast_is_stepwise(
+        lookaheads, Component("rrhc", options), (ndim, ndiv, f, budget, stop, True), seed
+    )
+    assert hinted and all(hinted)
+
+
+def test_a_prefetch_changes_no_value():
+    @numba.njit
+    def touch(flat, rows):
+        for i in range(flat.shape[0]):
+            prefetch(flat, i)
+        for i in range(rows.shape[0]):
+            prefetch2(rows, i, rows.shape[1] - 1)
+        return flat.sum() + rows.sum()
+
+    flat, rows = np.arange(100.0), np.arange(50, dtype=np.int64).reshape(10, 5)
+    before = flat.copy(), rows.copy()
+    assert touch(flat, rows) == before[0].sum() + before[1].sum()
+    assert np.array_equal(flat, before[0]) and np.array_equal(rows, before[1])
 
 
 @pytest.mark.parametrize("memory", [False, True])
