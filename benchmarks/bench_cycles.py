@@ -15,14 +15,15 @@ rows measured here, in this process, one after the other:
     at a time;
   * rrhc, ndim 3, ndiv 6: the whole harness beside the hand-written RRHC of
     ``bench_overhead.py``;
-  * rrhc and tabu computed ahead (issue 17): ndim 5 and 6, ndiv 6, on separable evaluation; on table
-    evaluation (a table of ndiv 6 would not fit: 9.3 GB at ndim 5) at the sizes the default
-    ``table_limit`` (2M) tabulates (ndim 5 ndiv 4: 1.4M configurations; ndim 6 ndiv 3:
-    531k) and at the largest that fit here (ndim 5 ndiv 5: 39M, 313 MB; ndim 6 ndiv 4: 24M,
-    193 MB); the default options and rrhc's ``memory = true``. Each is the trial as it runs
-    unrecorded (``lookahead``) beside the same trial stepped through ask/tell as before (the
-    same searcher with ``lookahead`` hidden), wall and CPU ns per cycle (CPU time moves less
-    with the machine's load), the ratio, and a check that both give the same result;
+  * rrhc, tabu and hooke-jeeves computed ahead (issue 17): ndim 5 and 6, ndiv 6, on
+    separable evaluation; on table evaluation (a table of ndiv 6 would not fit: 9.3 GB at
+    ndim 5) at the sizes the default ``table_limit`` (2M) tabulates (ndim 5 ndiv 4: 1.4M
+    configurations; ndim 6 ndiv 3: 531k) and at the largest that fit here (ndim 5 ndiv 5:
+    39M, 313 MB; ndim 6 ndiv 4: 24M, 193 MB); the default options and rrhc's
+    ``memory = true``. Each is the trial as it runs unrecorded (``lookahead``) beside the
+    same trial stepped through ask/tell as before (the same searcher with ``lookahead``
+    hidden), wall and CPU ns per cycle (CPU time moves less with the machine's load), the
+    ratio, and a check that both give the same result;
   * where installed (never dependencies of hillbench): nevergrad's ``DiscreteOnePlusOne``
     through its ask/tell loop, and gradient-free-optimizers' ``HillClimbingOptimizer``, on the
     same ndim-5 landscape.
@@ -47,6 +48,7 @@ from harness import load_registry
 from harness.engine.tables import Tables
 from harness.engine.trial import run_trial
 from harness.specs import CellSpec, Component, Target, TrialSpec
+from plugins.searchers.hooke_jeeves import HookeJeeves
 from plugins.searchers.rrhc import RandomRestartHillClimbing
 from plugins.searchers.tabu import TabuSearch
 
@@ -177,10 +179,15 @@ def rrhc_hand(cycles: int) -> float:
 
 
 def stepped_registry(registry):
-    """``registry`` with rrhc and tabu stepping as before issue 17 (one round through Python
-    per sweep: ``lookahead`` hidden): the same trials (names, options, seeds), the old path."""
+    """``registry`` with rrhc, tabu and hooke-jeeves stepping as before issue 17 (one round
+    through Python per ask: ``lookahead`` hidden): the same trials (names, options, seeds),
+    the old path."""
     out = dataclasses.replace(registry, entries={k: dict(v) for k, v in registry.entries.items()})
-    for name, cls in (("rrhc", RandomRestartHillClimbing), ("tabu", TabuSearch)):
+    for name, cls in (
+        ("rrhc", RandomRestartHillClimbing),
+        ("tabu", TabuSearch),
+        ("hooke-jeeves", HookeJeeves),
+    ):
         # the harness offers the costs only to a callable lookahead
         stepped = type(f"Stepped{cls.__name__}", (cls,), {"lookahead": None})
         out.entries["searcher"][name] = dataclasses.replace(
@@ -280,7 +287,7 @@ def main() -> None:
         return value
 
     print(
-        f"rrhc and tabu computed ahead vs stepped (issue 17), Eq. 1 f 6, censored, "
+        f"rrhc, tabu and hooke-jeeves computed ahead vs stepped (issue 17), Eq. 1 f 6, censored, "
         f"{args.climb_cycles} cycles ahead, a tenth stepped (best of {r}):"
     )
     stepped = stepped_registry(registry)
@@ -298,7 +305,12 @@ def main() -> None:
     )
     for ndim, ndiv, evaluation in cells:
         n_config = (2**ndiv + 1) ** ndim
-        for searcher, options in (("rrhc", {}), ("rrhc", {"memory": True}), ("tabu", {})):
+        for searcher, options in (
+            ("rrhc", {}),
+            ("rrhc", {"memory": True}),
+            ("tabu", {}),
+            ("hooke-jeeves", {}),
+        ):
             # memory on a space the budget would nearly exhaust measures its last-resort
             # draws (a pass over the whole space each), not climbing: a budget well below it
             n = min(args.climb_cycles, n_config // 8) if options else args.climb_cycles

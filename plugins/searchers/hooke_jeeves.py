@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from harness import hookimpl
+from harness import CostOracle, hookimpl
 from harness.stepper import Search, SteppedSearcher, positive_int
+from plugins.searchers._hooke_jeeves_kernel import Ahead
 
 
 class HookeJeeves(SteppedSearcher):
@@ -29,6 +30,10 @@ class HookeJeeves(SteppedSearcher):
     Probes that fall outside the bounds are clipped to them; a probe that would not move
     is skipped without being evaluated. Every probe and pattern point evaluated is a
     cycle, repeats included.
+
+    Lookahead: on table and separable evaluation with nothing recording, the search runs
+    in compiled code (plugins/searchers/_hooke_jeeves_kernel.py), many asks' rows per ask:
+    the same rows in the same order. A recorded trial steps as above, with its events.
     """
 
     def __init__(self, space, rng, *, step: int | str = "auto", probe: str = "sequential") -> None:
@@ -39,6 +44,24 @@ class HookeJeeves(SteppedSearcher):
         if probe not in ("sequential", "both"):
             raise ValueError(f"probe must be 'sequential' or 'both', got {probe!r}")
         self.probe = probe
+        self._ahead: Ahead | None = None
+
+    def lookahead(self, oracle: CostOracle, budget: int) -> None:
+        """The costs as data, before the first ask: compute the asks ahead from now on."""
+        self._ahead = Ahead(
+            self.space, self.rng, oracle, budget, step=self.step, both=self.probe == "both"
+        )
+
+    def ask(self) -> np.ndarray:
+        if self._ahead is not None:
+            return self._ahead.ask()
+        return super().ask()
+
+    def tell(self, batch: np.ndarray, costs: np.ndarray) -> None:
+        if self._ahead is not None:
+            self._ahead.check(costs)
+            return
+        super().tell(batch, costs)
 
     def _explore(self, base: np.ndarray, fbase: float, s: int):
         x, fx = base.copy(), fbase

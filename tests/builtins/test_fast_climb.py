@@ -31,6 +31,7 @@ from harness.testing import check_lookahead
 from plugins.searchers import _ahead, _visited
 from plugins.searchers import _rrhc_kernel as kernel
 from plugins.searchers._prefetch import prefetch, prefetch2
+from plugins.searchers.hooke_jeeves import HookeJeeves
 from plugins.searchers.rrhc import RandomRestartHillClimbing
 from plugins.searchers.tabu import TabuSearch
 
@@ -72,7 +73,7 @@ def lookaheads(monkeypatch):
     """How many trials rrhc computed ahead: a comparison that never took the fast path
     would compare the stepwise code with itself."""
     calls = []
-    for cls in (RandomRestartHillClimbing, TabuSearch):
+    for cls in (RandomRestartHillClimbing, TabuSearch, HookeJeeves):
 
         def spy(self, oracle, budget, original=cls.lookahead):
             calls.append(oracle.mode)
@@ -257,6 +258,50 @@ def test_the_robot_table_is_the_stepwise_tabu_trial(lookaheads):
 @pytest.mark.parametrize("options", TABU_OPTIONS, ids=str)
 def test_the_contract_kit_checks_tabu_lookahead(options):
     check_lookahead(TabuSearch, options, name="tabu")
+
+
+HJ_OPTIONS = [
+    {},
+    {"probe": "both"},
+    {"step": 1},
+    {"step": 1, "probe": "both"},
+    {"step": 3},
+    {"step": 5, "probe": "both"},
+]
+
+
+@pytest.mark.parametrize("options", HJ_OPTIONS, ids=str)
+@pytest.mark.parametrize("table", [False, True], ids=["separable", "table"])
+@SETTINGS
+@BOWL_TRIALS
+def test_hooke_jeeves_computed_ahead_is_the_stepwise_trial(
+    lookaheads, options, table, ndim, ndiv, f, budget, stop, seed
+):
+    fast_is_stepwise(
+        lookaheads, Component("hooke-jeeves", options), (ndim, ndiv, f, budget, stop, table), seed
+    )
+
+
+@pytest.mark.parametrize("probe", ["sequential", "both"])
+@pytest.mark.parametrize("ndim", [5, 6])
+def test_long_hooke_jeeves_searches_at_ndim_5_and_6_are_the_stepwise_trial(lookaheads, ndim, probe):
+    # many chunks, each cut between two asks anywhere in the search, restarts block by block
+    cell = bowl_cell(ndim, 6, f=6, targets=(-1.0,), budget=60_000, stop="budget")
+    fast, stepwise = both(TrialSpec(cell, Component("hooke-jeeves", {"probe": probe}), 0, 3))
+    assert lookaheads == ["separable"]
+    assert fast == stepwise and fast["cycles"] == 60_000
+
+
+def test_the_robot_table_is_the_stepwise_hooke_jeeves_trial(lookaheads):
+    spec = TrialSpec(robot_cell(5000), Component("hooke-jeeves"), 1, 8)
+    fast, stepwise = both(spec, Tables(cache_dir=False))
+    assert lookaheads == ["table"]
+    assert fast == stepwise
+
+
+@pytest.mark.parametrize("options", HJ_OPTIONS, ids=str)
+def test_the_contract_kit_checks_hooke_jeeves_lookahead(options):
+    check_lookahead(HookeJeeves, options, name="hooke-jeeves")
 
 
 DRIVE = suite(
