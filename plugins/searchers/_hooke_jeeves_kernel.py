@@ -18,6 +18,7 @@ import numpy as np
 from harness import CostOracle, oracle_cost
 from harness.space import ControlSpace
 from plugins.searchers._ahead import NOUT, NSTARTS, SPOS, Chunks, get_row, put_row
+from plugins.searchers._prefetch import far, prefetch
 
 FULL, NEED_STARTS = 0, 1
 # slots of the integer state after the shared ones (SPOS, NSTARTS, NOUT)
@@ -47,13 +48,14 @@ class Ahead(Chunks):
         self.b = np.zeros(ndim, dtype=np.int64)  # the base point
         self.x = np.zeros(ndim, dtype=np.int64)  # the point an exploration has reached
         self.f = np.full(2, np.inf)  # the base's cost (FB), the exploration's (FX)
+        self.hint = far(oracle.table)  # prefetch an exploration's probes from the table
 
     def ask(self) -> np.ndarray:
         out, out_costs, want = self.new_chunk()
         while _search(
             self.ist, self.b, self.x, self.f, self.step, self.both, self.starts,
             self.space.max_index, self.oracle.n_per_dim, self.oracle.terms, self.oracle.table,
-            out, out_costs, want,
+            out, out_costs, want, self.hint, self.strides,
         ) == NEED_STARTS:  # fmt: skip
             self.draw_block()
         return self.chunk_done(out, out_costs)
@@ -70,7 +72,8 @@ def _emit(row, out, out_costs, n_out, terms, table, npd):  # pragma: no cover - 
 
 @numba.njit(cache=True, nogil=True)
 def _search(
-    ist, b, x, f, step, both, starts, top, npd, terms, table, out, out_costs, want,
+    ist, b, x, f, step, both, starts, top, npd, terms, table, out, out_costs, want, hint,
+    strides,
 ):  # fmt: skip  # pragma: no cover - compiled
     """Append whole asks to ``out`` until it holds ``want`` rows; NEED_STARTS (nothing of that
     ask written) when the restart points ran out. Every ask is checked for room first, so the
@@ -91,6 +94,8 @@ def _search(
             n_out += 1
             ist[STEP] = step
             _explore_from(b, x, f, ist, 0)
+            if hint:
+                _prefetch_probes(x, 0, ist[STEP], top, npd, table, strides)
         elif phase == EXPLORE:
             i = ist[DIM]
             if i == ndim:  # the exploration is over
@@ -98,12 +103,16 @@ def _search(
                     ist[PHASE] = PATTERN
                 elif ist[FROM_P]:  # the pattern point paid nothing: explore around b
                     _explore_from(b, x, f, ist, 0)
+                    if hint:
+                        _prefetch_probes(x, 0, ist[STEP], top, npd, table, strides)
                 else:
                     ist[STEP] //= 2
                     if ist[STEP] == 0:  # step 1 found nothing lower: restart
                         ist[PHASE] = START
                     else:
                         _explore_from(b, x, f, ist, 0)
+                        if hint:
+                            _prefetch_probes(x, 0, ist[STEP], top, npd, table, strides)
                 continue
             s = ist[STEP]
             xi = x[i]
@@ -129,6 +138,8 @@ def _search(
                 if n_out > first and out_costs[pick] < f[FX]:
                     x[i] = out[pick, i]
                     f[FX] = out_costs[pick]
+                    if hint:
+                        _prefetch_probes(x, i + 1, s, top, npd, table, strides)
                 ist[DIM] = i + 1
                 continue
             # sequential: +s, then -s if +s was not lower, one row per ask
@@ -151,6 +162,8 @@ def _search(
                 f[FX] = c
                 ist[DIM] = i + 1
                 ist[PROBE] = 0
+                if hint:
+                    _prefetch_probes(x, i + 1, s, top, npd, table, strides)
             else:
                 x[i] = xi
                 ist[PROBE] = probe + 1
@@ -167,10 +180,14 @@ def _search(
             f[FB] = f[FX]
             if same:  # the pattern point is the base: explore around it
                 _explore_from(b, x, f, ist, 0)
+                if hint:
+                    _prefetch_probes(x, 0, ist[STEP], top, npd, table, strides)
                 continue
             f[FX] = _emit(x, out, out_costs, n_out, terms, table, npd)
             n_out += 1
             _explore_from(x, x, f, ist, 1)
+            if hint:
+                _prefetch_probes(x, 0, ist[STEP], top, npd, table, strides)
     ist[NOUT] = n_out
     return FULL
 
@@ -187,3 +204,17 @@ def _explore_from(base, x, f, ist, from_p):  # pragma: no cover - compiled
     ist[DIM] = 0
     ist[PROBE] = 0
     ist[FROM_P] = from_p
+
+
+@numba.njit(inline="always")
+def _prefetch_probes(x, i0, s, top, npd, table, strides):  # pragma: no cover - compiled
+    """Prefetch the table costs of the probes of dimensions ``i0`` on from ``x``: what the
+    exploration reads next unless a probe is kept first (then this is asked again)."""
+    code = 0
+    for j in range(x.shape[0]):
+        code = code * npd + x[j]
+    for j in range(i0, x.shape[0]):
+        up = min(x[j] + s, top)
+        down = max(x[j] - s, 0)
+        prefetch(table, code + (up - x[j]) * strides[j])
+        prefetch(table, code + (down - x[j]) * strides[j])

@@ -8,9 +8,19 @@ only: it changes no value, and a wrong guess costs one wasted line.
 
 from __future__ import annotations
 
+import numpy as np
 from llvmlite import ir
 from numba.core import cgutils, types
 from numba.extending import intrinsic
+
+#: a cost table larger than this (bytes) has its next reads prefetched; smaller ones stay in
+#: the caches, where a prefetch is only work (measured)
+FAR_TABLE_BYTES = 1 << 22
+
+
+def far(table: np.ndarray) -> bool:
+    """Whether reads from ``table`` are worth prefetching (:data:`FAR_TABLE_BYTES`)."""
+    return table.nbytes > FAR_TABLE_BYTES
 
 
 def _codegen(context, builder, signature, args):

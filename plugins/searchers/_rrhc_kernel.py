@@ -19,6 +19,11 @@ costs and counts them as any batch. Nothing is decided differently:
   (it is rare: only a space nearly run out gets there);
 * ``memory``'s seen set is plugins/searchers/_visited.py (bits in cells of neighbours); a
   seen neighbour's cost is computed again from the oracle, the same bits as first told;
+* an axis sweep costs its neighbours first; their first lowest is where the climb goes next
+  (or the next restart point, at a minimum) but for a rare tie that memory breaks the other
+  way, so the next sweep's table costs and seen-set cells are prefetched then
+  (plugins/searchers/_prefetch.py), a hint that changes no value: 1.2-2.4x on tables past
+  the caches, 1.3-3x with memory, measured kernel alone;
 * the kernel stops at the trial's budget (the last chunk may end up to one sweep past it;
   the harness evaluates only up to the budget, as for any batch).
 """
@@ -40,7 +45,7 @@ from plugins.searchers._ahead import (
     get_row,
     put_row,
 )
-from plugins.searchers._prefetch import prefetch
+from plugins.searchers._prefetch import far, prefetch
 from plugins.searchers._visited import (
     BSHIFT,
     CSTRIDE,
@@ -54,8 +59,6 @@ from plugins.searchers._visited import (
     word_slot,
 )
 
-#: a table larger than this (bytes) has the next sweep's costs prefetched
-HINT_TABLE_BYTES = 1 << 22
 #: draws of seen points before ``memory`` draws from what is left (rrhc's rule)
 REDRAWS = 64
 
@@ -106,7 +109,7 @@ class Ahead(Chunks):
         self.hint_at = np.zeros(ndim, dtype=np.int64)  # scratch: where the next sweep is
         # prefetch the next sweep's lines: worth it where they are far (memory's seen
         # set, a table past the caches), measured
-        self.hint = bool(memory or oracle.table.nbytes > HINT_TABLE_BYTES)
+        self.hint = bool(memory or far(oracle.table))
 
     def warm(self, plan: np.ndarray) -> None:
         """Start the next climb at ``plan`` (no draw, as the stepwise warm start)."""

@@ -28,7 +28,8 @@ from harness.engine.trial import run_trial
 from harness.scenario import load_suite
 from harness.specs import Component, TrialSpec
 from harness.testing import check_lookahead
-from plugins.searchers import _ahead, _visited
+from plugins.searchers import _ahead, _prefetch, _visited
+from plugins.searchers import _hooke_jeeves_kernel as hj_kernel
 from plugins.searchers import _rrhc_kernel as kernel
 from plugins.searchers._prefetch import prefetch, prefetch2
 from plugins.searchers.hooke_jeeves import HookeJeeves
@@ -151,24 +152,32 @@ def fast_is_stepwise(lookaheads, searcher: Component, cell: tuple, seed: int) ->
     return fast
 
 
-@pytest.mark.parametrize("options", OPTIONS[:4], ids=str)  # axis: the sweeps that prefetch
+#: the searchers whose kernels prefetch table costs (rrhc: its axis sweeps), by option
+PREFETCHING = [("rrhc", o) for o in OPTIONS[:4]] + [
+    ("hooke-jeeves", {}),
+    ("hooke-jeeves", {"probe": "both", "step": 3}),
+]
+
+
+@pytest.mark.parametrize(("name", "options"), PREFETCHING, ids=str)
 @SETTINGS
 @BOWL_TRIALS
-def test_prefetching_every_table_sweep_is_the_stepwise_trial(
-    lookaheads, monkeypatch, options, ndim, ndiv, f, budget, stop, seed
+def test_prefetching_every_table_read_is_the_stepwise_trial(
+    lookaheads, monkeypatch, name, options, ndim, ndiv, f, budget, stop, seed
 ):
-    # the tables here are small, so without memory the kernel would not prefetch: make it
-    monkeypatch.setattr(kernel, "HINT_TABLE_BYTES", -1)
+    # the tables here are small, so (without memory) the kernels would not prefetch: make them
+    monkeypatch.setattr(_prefetch, "FAR_TABLE_BYTES", -1)
     hinted = []
-    original = kernel.Ahead.ask
+    cls = {"rrhc": kernel.Ahead, "hooke-jeeves": hj_kernel.Ahead}[name]
+    original = cls.ask
 
     def spy(self):
         hinted.append(self.hint)
         return original(self)
 
-    monkeypatch.setattr(kernel.Ahead, "ask", spy)
+    monkeypatch.setattr(cls, "ask", spy)
     fast_is_stepwise(
-        lookaheads, Component("rrhc", options), (ndim, ndiv, f, budget, stop, True), seed
+        lookaheads, Component(name, options), (ndim, ndiv, f, budget, stop, True), seed
     )
     assert hinted and all(hinted)
 
