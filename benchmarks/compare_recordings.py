@@ -144,7 +144,7 @@ def _named_ids(rows: dict[str, list]) -> dict[str, list]:
     ids = set()
     for entity, items in rows.items():
         ids.update(_UUID.findall(entity))
-        for schema, row in items:
+        for _schema, row in items:
             ids.update(_UUID.findall(row))
     names: dict[str, str] = {}
     while len(names) < len(ids):
@@ -201,7 +201,10 @@ def _store_rows(reader, store) -> dict[str, list]:
             row = repr(sorted((name, col[r]) for name, col in columns.items()))
             rows.append((row_ids[r], schema, row))
     # rows in the order they were logged (row ids grow), the ids themselves dropped
-    return {e: [(s, r) for _, s, r in sorted(rows, key=lambda x: x[0])] for e, rows in per_entity.items()}
+    return {
+        e: [(s, r) for _, s, r in sorted(rows, key=lambda x: x[0])]
+        for e, rows in per_entity.items()
+    }
 
 
 def read(path: Path) -> dict[str, dict[str, list]]:
@@ -236,8 +239,10 @@ def diff(a: Path, b: Path) -> int:
     names_b = sorted(p.name for p in b.glob("*.rrd"))
     bad = 0
     if names_a != names_b:
-        print(f"different files: only in {a}: {sorted(set(names_a) - set(names_b))}; "
-              f"only in {b}: {sorted(set(names_b) - set(names_a))}")
+        print(
+            f"different files: only in {a}: {sorted(set(names_a) - set(names_b))}; "
+            f"only in {b}: {sorted(set(names_b) - set(names_a))}"
+        )
         bad += 1
     rows_total = 0
     for name in sorted(set(names_a) & set(names_b)):
@@ -258,13 +263,17 @@ def diff(a: Path, b: Path) -> int:
                     (i for i, (p, q) in enumerate(zip(xa, xb, strict=False)) if p != q),
                     min(len(xa), len(xb)),
                 )
-                print(f"{name} {store} {entity}: {len(xa)} vs {len(xb)} rows, first "
-                      f"difference at row {first}")
+                print(
+                    f"{name} {store} {entity}: {len(xa)} vs {len(xb)} rows, first "
+                    f"difference at row {first}"
+                )
                 if first < min(len(xa), len(xb)):
                     for label, x in (("a", xa[first]), ("b", xb[first])):
                         print(f"  {label}: {x[0][:300]}\n     {x[1][:600]}")
-    print(f"{len(names_a)} vs {len(names_b)} recordings, {rows_total} rows compared: "
-          f"{'no difference' if not bad else f'{bad} differences'}")
+    print(
+        f"{len(names_a)} vs {len(names_b)} recordings, {rows_total} rows compared: "
+        f"{'no difference' if not bad else f'{bad} differences'}"
+    )
     return 1 if bad else 0
 
 

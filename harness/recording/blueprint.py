@@ -179,14 +179,27 @@ def _events_view(rrb):
     )
 
 
+def logged(layout):
+    """What ``layout`` (a ``rerun.blueprint.Blueprint``) logs to its stream, as
+    :class:`~harness.recording.memo.Calls` to log again (its views converted once)."""
+    from harness.recording.memo import Calls
+
+    calls = Calls()
+    layout.to_blueprint()._log_to_stream(calls)
+    return calls
+
+
 def send(rec, layout) -> None:
-    """Send ``layout`` (a ``rerun.blueprint.Blueprint``) with ``rec``, as
-    ``rec.send_blueprint`` does, and then close the stream the layout was built in:
-    rerun-sdk 0.46 leaves that stream, and two threads, alive for the life of the process,
-    which a worker recording thousands of trials cannot afford."""
+    """Send ``layout`` (a ``rerun.blueprint.Blueprint``, or what :func:`logged` made of one)
+    with ``rec``, as ``rec.send_blueprint`` does, and then close the stream the layout was
+    built in: rerun-sdk 0.46 leaves that stream, and two threads, alive for the life of the
+    process, which a worker recording thousands of trials cannot afford."""
     import rerun_bindings
     from rerun.recording_stream import RecordingStream, get_application_id
 
+    from harness.recording.memo import Calls
+
+    calls = layout if isinstance(layout, Calls) else logged(layout)
     stream = RecordingStream._from_native(
         rerun_bindings.new_blueprint(
             application_id=get_application_id(recording=rec),
@@ -196,7 +209,7 @@ def send(rec, layout) -> None:
         )
     )
     stream.set_time("blueprint", sequence=0)
-    layout.to_blueprint()._log_to_stream(stream)
+    calls.replay(stream)
     memory = stream.memory_recording()
     rerun_bindings.send_blueprint(memory.storage, True, True, recording=rec.to_native())
     stream.disconnect()

@@ -54,12 +54,34 @@ class Rows(Columns):
         return cycles, parts
 
 
-def send(rec, rr, timeline: str, entity: str, buf: Columns, make) -> None:
-    """Send what ``buf`` holds to ``entity`` as one chunk; ``make(parts)`` builds the columns."""
+def send(rec, timeline: str, entity: str, buf: Columns, make) -> None:
+    """Send what ``buf`` holds to ``entity`` as one chunk; ``make(parts)`` builds the columns.
+
+    Straight to rerun's native ``send_arrow_chunk``, with what ``rr.send_columns`` would pass
+    it (a sequence timeline of int64, the columns' descriptors and arrays) and its check that
+    every column has a row per cycle: its Python wrapper costs a tenth of a millisecond a call.
+    """
+    import pyarrow as pa
+    import rerun_bindings
+
     if not len(buf):
         return
     cycles, parts = buf.take()
-    rec.send_columns(entity, [rr.TimeColumn(timeline, sequence=cycles)], make(parts))
+    components = {}
+    for col in make(parts):
+        array = col.as_arrow_array()
+        if len(array) != len(cycles):
+            raise ValueError(
+                f"{entity}: {len(cycles)} cycles but {len(array)} rows of "
+                f"{col.component_descriptor()}"
+            )
+        components[col.component_descriptor()] = array
+    rerun_bindings.send_arrow_chunk(
+        entity,
+        timelines={timeline: pa.array(cycles, pa.int64())},
+        components=components,
+        recording=rec.to_native(),
+    )
 
 
 #: one row of each field a recorder sends as columns, for :func:`_template`

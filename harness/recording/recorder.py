@@ -21,11 +21,12 @@ from typing import Any
 import numpy as np
 
 from harness.engine.loop import TrialListener
-from harness.recording import blueprint
+from harness.recording import blueprint, memo
 from harness.recording.columns import CHUNK_ROWS, LIVE_FLUSH_S, Columns, Rows, column, send
 from harness.recording.drawn_paths import (  # the path constants are re-exported (drive.py)
     PATH_HEIGHT,  # noqa: F401
     PATH_POINTS_PER_SEGMENT,  # noqa: F401
+    ArcGrid,
     arc_points,
     exact_arcs,
     kept_points,
@@ -50,6 +51,7 @@ from harness.recording.style import (
     target_colour,
 )
 from harness.results import TrialResult
+from harness.scene import Scene
 from harness.specs import TrialSpec, canonical, path_stem
 
 #: Random configurations evaluated once per recording to fix the colour and height scales.
@@ -168,8 +170,9 @@ class TrialRecorder(GuardedRecording, TrialListener):
         self._max = max(self.space.max_index, 1)
         self._ndim = self.space.ndim
         self._parallel = self._ndim > PARALLEL_LIMIT
-        problems: list[str] = []
-        self.scene = plugin_scene(parts, problems)
+        self._scene_key = memo.scene_key(spec, parts)
+        self.scene, found = memo.SCENES.get(self._scene_key, lambda: _new_scene(parts))
+        problems = list(found)
         self._probe()
         self.kind = blueprint.layout_kind(
             bool(self.scene.items), self.landscape is not None, self._ndim
@@ -247,15 +250,16 @@ class TrialRecorder(GuardedRecording, TrialListener):
         self._later: list[tuple[int, str, str]] = []  # event lines, sent with their markers
 
     def _send_blueprint(self, rec) -> None:
+        layout = {
+            "ndim": self._ndim,
+            "world_name": self._world_name(),
+            "frame": self.scene.frame,
+            "plot_range": self._plot_range,
+            "has_landscape": self.landscape is not None,
+        }
+        key = canonical(layout)
         blueprint.send(
-            rec,
-            blueprint.build(
-                ndim=self._ndim,
-                world_name=self._world_name(),
-                frame=self.scene.frame,
-                plot_range=self._plot_range,
-                has_landscape=self.landscape is not None,
-            ),
+            rec, memo.BLUEPRINTS.get(key, lambda: blueprint.logged(blueprint.build(**layout)))
         )
 
     def _world_name(self) -> str:
@@ -284,6 +288,11 @@ class TrialRecorder(GuardedRecording, TrialListener):
             rollout = self.parts.simulate(probe[:1])
         self.has_paths = getattr(rollout, "positions", None) is not None
         self._arcs = exact_arcs(self.parts.simulator, self._ndim) if self.has_paths else None
+        self._grid = None
+        if self._arcs is not None and ArcGrid.fits(self.space):
+            self._grid = ArcGrid(
+                self._arcs, self.space, kept_points(len(self._arcs.travel), self._ndim)
+            )
         known = [t.value for t in self.targets if np.isfinite(t.value)]
         self.landscape = self._landscape_values()
         lo = min([float(costs.min()), *known])
@@ -330,6 +339,24 @@ class TrialRecorder(GuardedRecording, TrialListener):
         return np.asarray(self.parts.heuristic.cost(rollout), dtype=np.float64)
 
     def _log_static(self) -> None:
+        """The static entities, as the last recording of the same scene, instance and
+        targets sent them (:data:`memo.STATICS`), else made here."""
+        key = (
+            self._scene_key,
+            self.parts.evaluation.mode if self.parts.evaluation is not None else None,
+            canonical([[t.label, t.value] for t in self.targets]),
+        )
+        memo.STATICS.get(key, self._static_calls).replay(self._rec)
+
+    def _static_calls(self) -> memo.Calls:
+        rec, self._rec = self._rec, memo.Calls()
+        try:
+            self._draw_static()
+            return self._rec
+        finally:
+            self._rec = rec
+
+    def _draw_static(self) -> None:
         rr, rec = self._rr, self._rec
         rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         log_scene(rec, self.scene, "world")
@@ -569,6 +596,8 @@ class TrialRecorder(GuardedRecording, TrialListener):
         """Drawn paths (:meth:`_paths`) of rows the trial did not simulate (table or separable
         costs): each distinct configuration of the chunk once (a hill climber revisits many),
         placed by the simulator's exact arcs when it declares them, else simulated."""
+        if self._grid is not None:
+            return self._grid.paths(rows)
         if self.space.flat_fits:
             _, first, inverse = np.unique(
                 self.space.flat(rows), return_index=True, return_inverse=True
@@ -577,11 +606,14 @@ class TrialRecorder(GuardedRecording, TrialListener):
         else:
             distinct, inverse = np.unique(rows, axis=0, return_inverse=True)
         if self._arcs is not None:
-            keep = self._kept(len(self._arcs.travel))
-            points = arc_points(self._arcs, self.space.values(distinct), keep)
-        else:
-            points = self._decimate(np.asarray(self.parts.simulate(distinct).positions))
+            return self._arc_paths(distinct)[inverse.reshape(-1)]
+        points = self._decimate(np.asarray(self.parts.simulate(distinct).positions))
         return self._paths(points)[inverse.reshape(-1)]
+
+    def _arc_paths(self, rows: np.ndarray) -> np.ndarray:
+        """Drawn paths of distinct ``rows``, placed by the simulator's exact arcs."""
+        keep = self._kept(len(self._arcs.travel))
+        return self._paths(arc_points(self._arcs, self.space.values(rows), keep))
 
     def _kept(self, n: int) -> np.ndarray:
         """The drawn points of a rollout of ``n`` points (:func:`paths.kept_points`)."""
@@ -982,7 +1014,7 @@ class TrialRecorder(GuardedRecording, TrialListener):
 
     def _out(self, name: str, entity: str, make) -> None:
         """Send buffer ``name`` to ``entity``, its columns made by ``make``."""
-        send(self._rec, self._rr, TIMELINE, entity, self._buf[name], make)
+        send(self._rec, TIMELINE, entity, self._buf[name], make)
 
     def _flush_parallel(self) -> None:
         """The control-space buffers as parallel-coordinate polylines."""
@@ -1025,6 +1057,12 @@ class TrialRecorder(GuardedRecording, TrialListener):
             "control/sweep",
             lambda p: [col("LineStrips3D", "strips", cat(p["strips"]), lengths=cat(p["lengths"]))],
         )
+
+
+def _new_scene(parts) -> tuple[Scene, tuple[str, ...]]:
+    """The trial's plugin scene, and the problems its ``scene()`` calls had."""
+    problems: list[str] = []
+    return plugin_scene(parts, problems), tuple(problems)
 
 
 def _index(value) -> list[int]:

@@ -17,8 +17,16 @@ import threading
 import weakref
 from pathlib import Path
 
+try:
+    import fcntl
+except ImportError:  # Windows: no FIFOs either
+    fcntl = None
+
 #: bytes read from the pipe at a time
 CHUNK = 1 << 20
+#: what the pipe holds (Linux's default is 64 KiB; unprivileged processes may ask up to
+#: /proc/sys/fs/pipe-max-size, 1 MiB by default)
+PIPE_BYTES = 1 << 20
 
 #: the relay of each open stream (see :func:`attach`, :func:`finish`)
 _RELAYS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
@@ -38,6 +46,7 @@ class FileRelay:
             os.mkfifo(self.fifo, 0o600)
             self._read = os.open(self.fifo, os.O_RDONLY | os.O_NONBLOCK)
             os.set_blocking(self._read, True)
+            _widen(self._read)
             # held until the end, so the pump sees no end of file before Rerun's end opens
             self._hold: int | None = os.open(self.fifo, os.O_WRONLY)
         except BaseException:
@@ -97,6 +106,17 @@ class FileRelay:
                 os.close(out)
             except OSError as err:
                 self.error = self.error or err
+
+
+def _widen(fd: int) -> None:
+    """Let the pipe hold PIPE_BYTES (Linux; elsewhere, or past the system's limit, it keeps
+    its size): Rerun's writer then waits for this process's pump far less often, and the pump,
+    a Python thread, needs the interpreter lock far less often to keep up."""
+    setsize = getattr(fcntl, "F_SETPIPE_SZ", None) if fcntl is not None else None
+    if setsize is None:
+        return
+    with contextlib.suppress(OSError):
+        fcntl.fcntl(fd, setsize, PIPE_BYTES)
 
 
 def sink_path(rec, path: Path) -> str:

@@ -127,15 +127,21 @@ def archetype(rr, item):
     raise TypeError(f"not a scene item: {type(item).__name__}")
 
 
-def log_scene(rec, scene: Scene, prefix: str = "world") -> list[str]:
-    """Send a scene's items as static data under ``prefix/<name>``; return the entity paths."""
+def scene_archetypes(scene: Scene, prefix: str = "world") -> list[tuple[str, Any]]:
+    """A scene's items as ``(prefix/<name>, archetype)``, in order."""
     import rerun as rr
 
+    return [
+        (f"{prefix}/{name}", archetype(rr, item))
+        for name, item in scene.items.items()
+        if item is not None
+    ]
+
+
+def log_scene(rec, scene: Scene, prefix: str = "world") -> list[str]:
+    """Send a scene's items as static data under ``prefix/<name>``; return the entity paths."""
     out = []
-    for name, item in scene.items.items():
-        if item is None:
-            continue
-        entity = f"{prefix}/{name}"
-        rec.log(entity, archetype(rr, item), static=True)
+    for entity, arch in scene_archetypes(scene, prefix):
+        rec.log(entity, arch, static=True)
         out.append(entity)
     return out

@@ -690,3 +690,104 @@ def test_columns_are_built_as_rerun_builds_them(archetype, field, values, length
     a, b = ours.as_arrow_array(), theirs.as_arrow_array()
     assert a.type == b.type
     assert a.to_pylist() == b.to_pylist()
+
+
+@pytest.mark.parametrize(
+    ("ndim", "ndiv", "start", "segment_length", "spacing"),
+    [
+        (4, 5, (0.0, 0.0, 0.0), 0.3, 0.005),
+        (2, 3, (1.5, -0.7, 2.4), 0.3, 0.005),
+        (1, 2, (0.2, 0.1, 0.5), 0.3, 0.3),
+    ],
+)
+def test_the_arc_grid_draws_what_quantised_arc_points_draw(
+    ndim, ndiv, start, segment_length, spacing
+):
+    """ArcGrid (the arcs of every control value made once, quantised in the compiled pass)
+    gives a chunk's drawn paths to the bit as quantised(arc_points(...)) does, for any rows."""
+    from types import SimpleNamespace
+
+    from harness.recording.drawn_paths import ArcGrid, arc_points, kept_points, quantised
+    from harness.space import ControlSpace
+    from plugins.simulators.diff_drive import DiffDrive
+
+    space = ControlSpace(ndim, ndiv, -2.1, 2.1)
+    sim = DiffDrive(
+        space, SimpleNamespace(start=start), segment_length=segment_length, spacing=spacing
+    )
+    keep = kept_points(sim.n_points, ndim)
+    grid = ArcGrid(sim.arcs, space, keep)
+    rng = np.random.default_rng(ndim + 10)
+    for size in (1, 7, 4096):
+        rows = space.sample(rng, size)
+        want = quantised(arc_points(sim.arcs, space.values(rows), keep))
+        got = grid.paths(rows)
+        assert got.dtype == np.float32 and got.shape == want.shape
+        assert np.array_equal(got, want), size
+
+
+def test_the_memo_keys_a_scene_by_what_makes_it(registry, tmp_path):
+    """A recording's scene, static entities and blueprint are reused only for the same world
+    (options and seed), instance, space and plugin code."""
+    from types import SimpleNamespace
+
+    from harness.recording import memo
+
+    specs = suite_from(ROBOT, tmp_path, registry).trial_specs()
+    a, b = specs[0], next(s for s in specs if s.trial != specs[0].trial)
+    same = next(s for s in specs if s.trial == a.trial and s.searcher != a.searcher)
+
+    class World:
+        def scene(self):
+            return None
+
+    class Other:
+        def scene(self):
+            return None
+
+    parts = SimpleNamespace(world=World(), simulator=None, heuristic=None)
+    key = memo.scene_key(a, parts)
+    assert memo.scene_key(same, parts) == key  # another searcher: the same scene
+    assert memo.scene_key(b, parts) != key  # another trial index: another corridor
+    assert memo.scene_key(a, SimpleNamespace(world=Other(), simulator=None, heuristic=None)) != key
+    patched = World()
+    patched.scene = lambda: None  # a scene() patched on the object is other code
+    assert memo.scene_key(a, SimpleNamespace(world=patched, simulator=None, heuristic=None)) != key
+
+
+def test_a_recording_made_from_the_memo_is_the_one_made_anew(registry, tmp_path):
+    """The second recording of a trial reuses the first one's scene, static entities and
+    blueprint: it holds what a recording made with nothing kept holds."""
+    from harness.recording import memo
+
+    spec = suite_from(ROBOT, tmp_path, registry).trial_specs()[0]
+    for store in (memo.SCENES, memo.STATICS, memo.BLUEPRINTS):
+        store.clear()
+    _, _, fresh = record(spec, registry, tmp_path / "a")
+    assert len(memo.STATICS._items) == 1 and len(memo.BLUEPRINTS._items) == 1
+    _, _, kept = record(spec, registry, tmp_path / "b")
+    a, b = Recording(fresh), Recording(kept)
+    for rec in (a, b):  # when each was made
+        rec.static["__properties"].pop("RecordingInfo:start_time")
+    assert a.static == b.static and set(a.static) > {"world/walls", "control/axes"}
+    assert a.cycles == b.cycles and a.columns == b.columns
+
+    def blueprint_rows(path):
+        reader = rr.chunk.RrdReader(str(path))
+        (entry,) = reader.blueprints()
+        return sorted(
+            (c.entity_path.split("/")[1], n)
+            for c in reader.stream(store=entry).to_chunks()
+            for n in c.to_record_batch().schema.names
+        )
+
+    assert blueprint_rows(fresh) == blueprint_rows(kept)
+
+
+def test_columns_are_sent_one_row_per_cycle():
+    from harness.recording.columns import Columns, column, send
+
+    buf = Columns()
+    buf.add([1, 2, 3])
+    with pytest.raises(ValueError, match="3 cycles but 2 rows"):
+        send(None, "cycle", "cost/x", buf, lambda p: [column(rr, "Scalars", "scalars", [1.0, 2.0])])
