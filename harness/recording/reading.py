@@ -68,17 +68,32 @@ def _read(path: Path) -> tuple[dict[str, dict[str, Any]], bool]:
     return out, no_footer
 
 
-def has_footer(path: str | Path) -> bool:
-    """Whether an ``.rrd`` file ends with its footer (a file sink writes it as it closes)."""
-    import rerun as rr
+#: How an .rrd file ends once its writer closed it (rerun-sdk 0.46): the footer's byte offset
+#: and size (u64 each), a checksum (u32), then these 8 bytes and the format version (u32).
+_END = b"RRF2FOOT"
+_TAIL = 32
 
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        try:
-            rr.chunk.RrdReader(str(path))
-        except Exception:  # noqa: BLE001 - not a recording at all
-            return False
-    return not any("no footer" in str(w.message) for w in caught)
+
+def has_footer(path: str | Path) -> bool:
+    """Whether an ``.rrd`` file ends with its footer (a file sink writes it as it closes).
+
+    Read from the file's last bytes (the stream footer, and the footer span it names ending
+    where the stream footer starts), not by opening the file with rerun's reader, which costs
+    a recording milliseconds: what rerun's reader says of it is tested to be the same.
+    """
+    try:
+        with open(path, "rb") as f:
+            head = f.read(4)
+            size = f.seek(0, os.SEEK_END)
+            if head != b"RRF2" or size < 2 * _TAIL:
+                return False
+            f.seek(size - _TAIL)
+            tail = f.read(_TAIL)
+    except OSError:
+        return False
+    offset = int.from_bytes(tail[0:8], "little")
+    length = int.from_bytes(tail[8:16], "little")
+    return tail[20:28] == _END and offset > 0 and offset + length == size - _TAIL
 
 
 def check_recording(path: str | Path) -> tuple[dict[str, dict[str, Any]], str | None]:

@@ -17,6 +17,7 @@ import sys
 import uuid
 from pathlib import Path
 
+import numpy as np
 import pytest
 from helpers import bowl, suite, write
 
@@ -168,3 +169,42 @@ def test_failed_recordings_release_their_streams(tiny, registry, tmp_path):
     from harness.recording.reading import has_footer
 
     assert all(has_footer(tmp_path / f"dropped{i}.rrd") for i in range(5))
+
+
+def test_has_footer_says_what_rerun_says(tmp_path):
+    """has_footer reads an .rrd file's last bytes; rerun's reader, which opens the file, must
+    agree on a complete recording, on it cut short anywhere, on junk and on an empty file."""
+    import warnings
+
+    import rerun as rr
+
+    from harness.recording.reading import has_footer
+
+    path = tmp_path / "whole.rrd"
+    rec = rr.RecordingStream("hillbench-test", recording_id="footer")
+    rec.save(str(path))
+    rec.log("points", rr.Points3D(np.arange(300, dtype=np.float32).reshape(100, 3)))
+    rec.flush()
+    rec.disconnect()
+    data = path.read_bytes()
+    cases = {"whole": data, "empty": b"", "junk": b"not a recording " * 40}
+    for cut in (1, 4, 12, 31, 32, 33, len(data) // 2, len(data) - 40):
+        cases[f"cut{cut}"] = data[:-cut]
+
+    def rerun_says(file) -> bool:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            try:
+                rr.chunk.RrdReader(str(file))
+            except Exception:  # noqa: BLE001 - not a recording
+                return False
+        return not any("no footer" in str(w.message) for w in caught)
+
+    said = {}
+    for name, content in cases.items():
+        file = tmp_path / f"{name}.rrd"
+        file.write_bytes(content)
+        said[name] = (has_footer(file), rerun_says(file))
+    assert said["whole"] == (True, True)
+    assert all(ours == theirs for ours, theirs in said.values()), said
+    assert not has_footer(tmp_path / "missing.rrd")
