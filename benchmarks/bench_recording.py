@@ -17,7 +17,9 @@ Prints:
      unrecorded today ("default": rrhc computes a table trial ahead, lookahead); and the CPU
      time of the process (every thread: rerun's writers too), which a busy machine disturbs
      less; the best of --repeat runs each, interleaved so all see the same load, with the load
-     average beside them.
+     average beside them. The recorded trial reuses the scene, static entities and blueprint
+     the last recording of its world made (as every searcher but the first of a trial index
+     does in a suite); the first recording of a world, which makes them, is timed apart.
 Aims (issues 5, 13 and 20): >= 100000 cycles/s, < 600 bytes per cycle, a recorded trial <= 2x
 the stepwise unrecorded one, with direct and with table evaluation.
 """
@@ -59,6 +61,14 @@ stop = "budget"
 evaluation = "{evaluation}"
 searchers = ["rrhc"]
 """
+
+
+def forget_recordings() -> None:
+    """Empty the stores the recorders of this process reuse (``harness.recording.memo``)."""
+    from harness.recording import memo
+
+    for store in (memo.SCENES, memo.STATICS, memo.BLUEPRINTS):
+        store.clear()
 
 
 def robot_spec(registry, tmp: Path, budget: int, evaluation: str, ndiv: int = 5):
@@ -223,22 +233,26 @@ def trial_ratios(args, registry, tmp: Path) -> None:
         out = tmp / f"trial-{evaluation}.rrd"
         warm = TrialRecorder(tmp / "warm.rrd", spec.identity(), max_cycles=args.trial_budget)
         run_trial(spec, registry, listener=warm, tables=tables)  # imports, caches
-        wall: dict[str, list[float]] = {"plain": [], "step": [], "rec": []}
-        cpu: dict[str, list[float]] = {"plain": [], "step": [], "rec": []}
+        wall: dict[str, list[float]] = {"plain": [], "step": [], "rec": [], "cold": []}
+        cpu: dict[str, list[float]] = {"plain": [], "step": [], "rec": [], "cold": []}
         for _ in range(args.repeat):  # interleaved, so all see the same machine load
             runs = {
                 "plain": None,
                 "step": TrialListener(),
                 "rec": TrialRecorder(out, spec.identity(), max_cycles=args.trial_budget),
+                "cold": TrialRecorder(out, spec.identity(), max_cycles=args.trial_budget),
             }
             traces = []
             for key, listener in runs.items():
+                if key == "cold":  # the first recording of its world: nothing kept to reuse
+                    forget_recordings()
                 c0, t0 = time.process_time(), time.perf_counter()
                 result = run_trial(spec, registry, listener=listener, tables=tables)
                 wall[key].append(time.perf_counter() - t0)
                 cpu[key].append(time.process_time() - c0)
                 traces.append(result.trace)
-            assert traces[0] == traces[1] == traces[2] and runs["rec"].error is None
+            assert all(t == traces[0] for t in traces)
+            assert runs["rec"].error is None and runs["cold"].error is None
         w = {k: min(v) for k, v in wall.items()}
         c = {k: min(v) for k, v in cpu.items()}
         print(
@@ -249,6 +263,10 @@ def trial_ratios(args, registry, tmp: Path) -> None:
         )
         met = "met" if w["rec"] <= 2 * w["step"] else "not met"
         print(f"{'':<11} aim (recorded <= 2x stepwise, wall): {met}")
+        print(
+            f"{'':<11} the first recording of a world (nothing kept: scene, static entities "
+            f"and blueprint made anew): {w['cold']:.3f} s, {w['cold'] / w['step']:.2f}x stepwise"
+        )
 
 
 if __name__ == "__main__":
