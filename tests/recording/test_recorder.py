@@ -791,3 +791,61 @@ def test_columns_are_sent_one_row_per_cycle():
     buf.add([1, 2, 3])
     with pytest.raises(ValueError, match="3 cycles but 2 rows"):
         send(None, "cycle", "cost/x", buf, lambda p: [column(rr, "Scalars", "scalars", [1.0, 2.0])])
+
+
+def test_calls_send_what_rerun_sends(tmp_path):
+    """memo.Calls keeps what ``log`` and ``send_columns`` calls would send and sends it again
+    through rerun's native logger: the file holds what the calls made on the stream itself
+    write, static and temporal rows alike."""
+    from harness.recording import memo
+
+    def calls(rec) -> None:
+        rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        rec.log(
+            "world/mesh",
+            rr.Mesh3D(
+                vertex_positions=[[0, 0, 0], [1, 0, 0], [0, 1, 0]],
+                triangle_indices=[[0, 1, 2]],
+                albedo_factor=0x336699FF,
+            ),
+            static=True,
+        )
+        rec.log("world/paths", rr.LineStrips3D.from_fields(radii=[0.0025]), static=True)
+        rec.log("control/points", rr.Points3D([[0.5, 0.5, 0.5]], colors=[0xFF0000FF], labels=["x"]))
+        rec.send_columns(
+            "cost/target", [rr.TimeColumn("cycle", sequence=[1])], rr.Scalars.columns(scalars=[2.5])
+        )
+
+    def rows(path) -> list:
+        reader = rr.chunk.RrdReader(str(path))
+        out = []
+        for chunk in reader.stream().to_chunks():
+            batch = chunk.to_record_batch()
+            for i, field in enumerate(batch.schema):
+                when = field.name in (
+                    "rerun.controls.RowId",
+                    "log_time",
+                    "RecordingInfo:start_time",
+                )
+                values = None if when else batch.column(i).to_pylist()  # only its presence
+                out.append((chunk.entity_path, chunk.is_static, field.name, str(field.type),
+                            values))  # fmt: skip
+        return sorted(out, key=repr)
+
+    paths = []
+    for how in ("direct", "replayed"):
+        path = tmp_path / f"{how}.rrd"
+        rec = rr.RecordingStream("hillbench-test", recording_id=how)
+        rec.save(str(path))
+        if how == "direct":
+            calls(rec)
+        else:
+            kept = memo.Calls()
+            calls(kept)
+            kept.replay(rec)
+        rec.flush()
+        rec.disconnect()
+        paths.append(path)
+    direct, replayed = (rows(p) for p in paths)
+    assert len(direct) >= 10
+    assert replayed == direct
