@@ -53,11 +53,11 @@ OVERHEAD_PARTS = 16  # stretches of that window the per-task and per-trial costs
 #: cycle of per-cycle data (at most --record-cycles a trial) its candidate, path and events; a
 #: drive's scenes; and a recorded trial runs round by round, so a searcher that computes a
 #: trial ahead (``lookahead``) pays the stepped pace for every cycle. Measured here with
-#: benchmarks/bench_recording.py (rrhc on the robot's table: 20,000 cycles stepped 41 ms,
-#: recorded 139 ms, computed ahead 5 ms) and a closed-loop-physics run (a recorded drive
+#: benchmarks/bench_recording.py (rrhc on the robot's table: 20,000 cycles stepped 41-55 ms,
+#: recorded 140 ms, computed ahead 5 ms) and a closed-loop-physics run (a recorded drive
 #: 0.13-0.37 s more than the others of its cell and searcher)
 RECORD_FIXED_S = 0.03
-RECORD_CYCLE_S = 4e-6
+RECORD_CYCLE_S = 3e-6
 RECORD_DRIVE_S = 0.18
 STEPPED_CYCLE_S = 2e-6
 _FORMAT = "estimate-3"  # part of every cache key: change it when pilots change meaning
