@@ -149,6 +149,24 @@ class Chunks:
         self.ist[SPOS], self.ist[NSTARTS] = 0, 0
 
 
+class ComputedAhead:
+    """A stepped searcher's ``ask`` and ``tell`` through the chunks its ``lookahead`` computed
+    (``self._ahead``) once it has, else its own (put it first among the bases)."""
+
+    _ahead: Chunks | None = None
+
+    def ask(self) -> np.ndarray:
+        if self._ahead is not None:
+            return self._ahead.ask()
+        return super().ask()  # type: ignore[misc]
+
+    def tell(self, batch: np.ndarray, costs: np.ndarray) -> None:
+        if self._ahead is not None:
+            self._ahead.check(costs)
+            return
+        super().tell(batch, costs)  # type: ignore[misc]
+
+
 # --------------------------------------------------------------------------- compiled
 
 

@@ -6,10 +6,11 @@ import numpy as np
 
 from harness import CostOracle, hookimpl
 from harness.stepper import Search, SteppedSearcher, positive_int
+from plugins.searchers._ahead import ComputedAhead
 from plugins.searchers._hooke_jeeves_kernel import Ahead
 
 
-class HookeJeeves(SteppedSearcher):
+class HookeJeeves(ComputedAhead, SteppedSearcher):
     """Hooke-Jeeves pattern search on the grid: coordinate probes, pattern moves, step halving.
 
     From a base point b with step s (in grid indices), an exploratory move probes each
@@ -51,17 +52,6 @@ class HookeJeeves(SteppedSearcher):
         self._ahead = Ahead(
             self.space, self.rng, oracle, budget, step=self.step, both=self.probe == "both"
         )
-
-    def ask(self) -> np.ndarray:
-        if self._ahead is not None:
-            return self._ahead.ask()
-        return super().ask()
-
-    def tell(self, batch: np.ndarray, costs: np.ndarray) -> None:
-        if self._ahead is not None:
-            self._ahead.check(costs)
-            return
-        super().tell(batch, costs)
 
     def _explore(self, base: np.ndarray, fbase: float, s: int):
         x, fx = base.copy(), fbase

@@ -8,11 +8,11 @@ import numpy as np
 
 from harness import CostOracle, hookimpl
 from harness.stepper import Search, SteppedSearcher, positive_int
-from plugins.searchers._ahead import full_fits
+from plugins.searchers._ahead import ComputedAhead, full_fits
 from plugins.searchers._tabu_kernel import Ahead
 
 
-class TabuSearch(SteppedSearcher):
+class TabuSearch(ComputedAhead, SteppedSearcher):
     """Tabu search: move to the best non-tabu neighbour, even uphill; recent points are tabu.
 
     Start at a uniformly random configuration. Each step evaluates the neighbours of the
@@ -64,17 +64,6 @@ class TabuSearch(SteppedSearcher):
             self.space, self.rng, oracle, budget,
             full=self._full, tenure=self.tenure, patience=self.patience,
         )  # fmt: skip
-
-    def ask(self) -> np.ndarray:
-        if self._ahead is not None:
-            return self._ahead.ask()
-        return super().ask()
-
-    def tell(self, batch: np.ndarray, costs: np.ndarray) -> None:
-        if self._ahead is not None:
-            self._ahead.check(costs)
-            return
-        super().tell(batch, costs)
 
     def search(self) -> Search:
         while True:
