@@ -334,7 +334,8 @@ def _start(args, registry, suites, store, plan, executor, progress, policy=None)
         for estimate in estimates:
             say(f"estimate: {estimate.line(jobs)}", flush=True)
         trials = sum(e.trial_wall(jobs) for e in estimates)
-        report_s = report_seconds(sum(e.cells for e in estimates)) if report else 0.0
+        cells = sum(e.cells for e in estimates), sum(e.drive_cells for e in estimates)
+        report_s = report_seconds(*cells) if report else 0.0
         total = trials + worker_start + report_s
         say(
             f"estimate: in all ~{duration(trials)} of trials + ~{duration(worker_start)} worker "

@@ -37,6 +37,9 @@ MORE_TRIALS = 8  # pass 3: at most this many more trials of a group whose pilot 
 #: at load average 17 on 2 cores, where CPU seconds run about 1.5x an idle core's
 REPORT_FIXED_S = 1.5
 REPORT_PER_CELL_S = 1.2
+#: a closed-loop cell costs the report far less (its drives share a table and figures per
+#: corridor and control): closed-loop-physics, 44 cells, took 8.5-16.5 s at load 2-4
+REPORT_PER_DRIVE_CELL_S = 0.25
 #: a worker's start-up (its process and plugins) until a run here has measured it
 DEFAULT_STARTUP_S = 3.0
 #: pseudo-trials of its estimate that a group's measured mean is blended with (WorkModel)
@@ -115,6 +118,7 @@ class SuiteEstimate:
     bound_seconds: float  # of ``seconds``, the part extrapolated from pilots cut short
     calibration_s: float
     cells: int = 1  # (scenario, cell) pairs: what the report's time goes with
+    drive_cells: int = 0  # of them, closed-loop ones
     borrowed: int = 0  # groups whose estimate is a like group's
     groups: int = 0
     failed: list[str] = field(default_factory=list)  # "searcher 'x' in scenario y: error"
@@ -124,7 +128,8 @@ class SuiteEstimate:
 
     def total(self, workers: int, startup_s: float, report: bool = True) -> float:
         """Trials, the workers' start-up and the report: the wall seconds from now."""
-        return self.trial_wall(workers) + startup_s + (report_seconds(self.cells) if report else 0)
+        report_s = report_seconds(self.cells, self.drive_cells) if report else 0.0
+        return self.trial_wall(workers) + startup_s + report_s
 
     def line(self, workers: int, startup_s: float | None = None, report: bool = True) -> str:
         """``quick: 180 trials to run, ~8.4e+07 cycles: ~7 s of trials on 2 idle workers``,
@@ -138,7 +143,7 @@ class SuiteEstimate:
         if startup_s is not None:
             text += f" + ~{duration(startup_s)} worker start-up"
             if report:
-                text += f" + ~{duration(report_seconds(self.cells))} report"
+                text += f" + ~{duration(report_seconds(self.cells, self.drive_cells))} report"
             text += f" = ~{duration(self.total(workers, startup_s, report))} from now"
         notes = [f"calibrated in {self.calibration_s:.1f} s"]
         share = self.bound_seconds / self.seconds if self.seconds > 0 else 0.0
@@ -804,6 +809,7 @@ def summarize(
     add."""
     cycles = seconds = bound = 0.0
     cells: set[tuple[str, str]] = set()
+    drive_cells: set[tuple[str, str]] = set()
     borrowed: set[GroupKey] = set()
     failed: dict[GroupKey, str] = {}
     builds: dict[str, float] = {}  # a drive's world (plugin and options): CPU s of a build
@@ -817,6 +823,8 @@ def summarize(
         if recording is not None and recording.records(spec):
             seconds += record_seconds(spec, g, recording.max_cycles)
         cells.add((spec.cell.scenario, spec.cell.label))
+        if spec.cell.closed_loop is not None:
+            drive_cells.add((spec.cell.scenario, spec.cell.label))
         if spec.cell.closed_loop is not None and spec.cell.world is not None:
             world = canonical(spec.cell.world.describe())
             builds[world] = max(builds.get(world, 0.0), g.world_s)
@@ -833,7 +841,7 @@ def summarize(
     n_groups = len({group_of(s) for s in specs})
     return SuiteEstimate(
         name, len(specs), cycles, seconds, bound, calibration_s,
-        cells=len(cells), borrowed=len(borrowed), groups=n_groups,
+        cells=len(cells), drive_cells=len(drive_cells), borrowed=len(borrowed), groups=n_groups,
         failed=list(failed.values()),
     )  # fmt: skip
 
@@ -883,9 +891,14 @@ def uncached(specs: Iterable[TrialSpec], registry: Registry, cache: EstimateCach
     return sum(cache.get(cache.key(s, registry)) is None for s in firsts.values())
 
 
-def report_seconds(cells: int) -> float:
-    """The report's expected seconds on one idle core (a model: see ``REPORT_*``)."""
-    return REPORT_FIXED_S + REPORT_PER_CELL_S * cells
+def report_seconds(cells: int, drive_cells: int = 0) -> float:
+    """The report's expected seconds on one idle core for ``cells`` cells, ``drive_cells`` of
+    them closed-loop (a model: see ``REPORT_*``)."""
+    return (
+        REPORT_FIXED_S
+        + REPORT_PER_CELL_S * (cells - drive_cells)
+        + REPORT_PER_DRIVE_CELL_S * drive_cells
+    )
 
 
 def load_note(workers: int, own: float = 0.0, seconds: float | None = None) -> str:
