@@ -1,6 +1,6 @@
 """How far the progress's ETA is from the time the trials really took, as a run goes.
 
-Run: python benchmarks/bench_eta.py SCENARIO.toml [--trials N] [--jobs J] [--executor E]
+Run: python benchmarks/bench_eta.py SCENARIO.toml [--trials N] [--seed S] [--jobs J] [--executor E]
 
 Runs ``hillbench run SCENARIO --record none --no-report`` in this process (the process pool's
 workers as usual) into a throw-away store, prints the estimate it made before its trials
@@ -70,6 +70,9 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("scenario")
     parser.add_argument("--trials", type=int)
+    parser.add_argument(
+        "--seed", type=int, help="another suite seed: a suite's run lengths are fixed by its seed"
+    )
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--executor", default="process")
     args = parser.parse_args()
@@ -80,6 +83,8 @@ def main() -> int:
         argv += ["--no-report", "--jobs", str(args.jobs), "--executor", args.executor]
         if args.trials:
             argv += ["--trials", str(args.trials)]
+        if args.seed is not None:
+            argv += ["--seed", str(args.seed)]
         out = _Lines()
         t0 = time.monotonic()
         with contextlib.redirect_stdout(out):
