@@ -249,26 +249,6 @@ def test_tabu_computed_ahead_is_the_stepwise_trial(
     )
 
 
-@pytest.mark.parametrize("ndim", [5, 6])
-def test_long_tabu_walks_at_ndim_5_and_6_are_the_stepwise_trial(lookaheads, ndim):
-    cell = bowl_cell(ndim, 6, f=6, targets=(-1.0,), budget=60_000, stop="budget")
-    fast, stepwise = both(TrialSpec(cell, Component("tabu"), 0, 3))
-    assert lookaheads == ["separable"]
-    assert fast == stepwise and fast["cycles"] == 60_000
-
-
-def test_the_robot_table_is_the_stepwise_tabu_trial(lookaheads):
-    spec = TrialSpec(robot_cell(5000), Component("tabu"), 1, 8)
-    fast, stepwise = both(spec, Tables(cache_dir=False))
-    assert lookaheads == ["table"]
-    assert fast == stepwise
-
-
-@pytest.mark.parametrize("options", TABU_OPTIONS, ids=str)
-def test_the_contract_kit_checks_tabu_lookahead(options):
-    check_lookahead(TabuSearch, options, name="tabu")
-
-
 HJ_OPTIONS = [
     {},
     {"probe": "both"},
@@ -291,26 +271,40 @@ def test_hooke_jeeves_computed_ahead_is_the_stepwise_trial(
     )
 
 
-@pytest.mark.parametrize("probe", ["sequential", "both"])
+#: the stepped climbers computed ahead besides rrhc, with the options their long runs take
+LONG_RUNS = [
+    Component("tabu"),
+    Component("hooke-jeeves", {"probe": "sequential"}),
+    Component("hooke-jeeves", {"probe": "both"}),
+]
+
+
+@pytest.mark.parametrize("searcher", LONG_RUNS, ids=lambda c: c.label)
 @pytest.mark.parametrize("ndim", [5, 6])
-def test_long_hooke_jeeves_searches_at_ndim_5_and_6_are_the_stepwise_trial(lookaheads, ndim, probe):
+def test_long_walks_at_ndim_5_and_6_are_the_stepwise_trial(lookaheads, ndim, searcher):
     # many chunks, each cut between two asks anywhere in the search, restarts block by block
     cell = bowl_cell(ndim, 6, f=6, targets=(-1.0,), budget=60_000, stop="budget")
-    fast, stepwise = both(TrialSpec(cell, Component("hooke-jeeves", {"probe": probe}), 0, 3))
+    fast, stepwise = both(TrialSpec(cell, searcher, 0, 3))
     assert lookaheads == ["separable"]
     assert fast == stepwise and fast["cycles"] == 60_000
 
 
-def test_the_robot_table_is_the_stepwise_hooke_jeeves_trial(lookaheads):
-    spec = TrialSpec(robot_cell(5000), Component("hooke-jeeves"), 1, 8)
+@pytest.mark.parametrize("name", ["tabu", "hooke-jeeves"])
+def test_the_robot_table_is_the_stepwise_climb(lookaheads, name):
+    spec = TrialSpec(robot_cell(5000), Component(name), 1, 8)
     fast, stepwise = both(spec, Tables(cache_dir=False))
     assert lookaheads == ["table"]
     assert fast == stepwise
 
 
-@pytest.mark.parametrize("options", HJ_OPTIONS, ids=str)
-def test_the_contract_kit_checks_hooke_jeeves_lookahead(options):
-    check_lookahead(HookeJeeves, options, name="hooke-jeeves")
+@pytest.mark.parametrize(
+    "cls, name, options",
+    [(TabuSearch, "tabu", o) for o in TABU_OPTIONS]
+    + [(HookeJeeves, "hooke-jeeves", o) for o in HJ_OPTIONS],
+    ids=str,
+)
+def test_the_contract_kit_checks_lookahead(cls, name, options):
+    check_lookahead(cls, options, name=name)
 
 
 DRIVE = suite(
