@@ -356,12 +356,12 @@ def _pass_three(members, exact, registry, tables, cal, final, left, put) -> None
         and len(members[k]) > 1 and not cal.groups[k].failed
     }  # fmt: skip
     open_ = set(runs)
+
+    def gain(k):  # the estimate's variance a trial more removes, per second it costs
+        n, mean = len(runs[k]), sum(c for _, c in runs[k]) / len(runs[k])
+        return len(members[k]) ** 2 * mean / (n * (n + 1))
+
     while open_ and left() > 0:
-
-        def gain(k):  # the estimate's variance a trial more removes, per second it costs
-            n, mean = len(runs[k]), sum(c for _, c in runs[k]) / len(runs[k])
-            return len(members[k]) ** 2 * mean / (n * (n + 1))
-
         k = max(open_, key=gain)
         n = len(runs[k])
         cycles, seconds = (sum(v) / n for v in zip(*runs[k], strict=True))
@@ -825,10 +825,10 @@ def summarize(
         cells.add((spec.cell.scenario, spec.cell.label))
         if spec.cell.closed_loop is not None:
             drive_cells.add((spec.cell.scenario, spec.cell.label))
-        if spec.cell.closed_loop is not None and spec.cell.world is not None:
-            world = canonical(spec.cell.world.describe())
-            builds[world] = max(builds.get(world, 0.0), g.world_s)
-            worlds.add((world, spec.world_seed))
+            if spec.cell.world is not None:
+                world = canonical(spec.cell.world.describe())
+                builds[world] = max(builds.get(world, 0.0), g.world_s)
+                worlds.add((world, spec.world_seed))
         if g.source == "borrowed":
             borrowed.add(key)
         if g.failed:
