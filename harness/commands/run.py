@@ -17,6 +17,7 @@ from harness.commands import at_least
 from harness.errors import HillbenchError, run_status
 from harness.paths import RECORDINGS_DIR, RESULTS_DB, RESULTS_DIR
 from harness.registry.registry import load_registry
+from harness.report.cost import report_seconds
 from harness.report.text import format_table
 from harness.scenario import ScenarioError, load_suite
 from harness.specs import cell_label
@@ -32,7 +33,6 @@ from harness.suite.estimate import (
     duration,
     from_cache,
     load_note,
-    report_seconds,
     summarize_suites,
     uncached,
 )
@@ -325,7 +325,7 @@ def _start(args, registry, suites, store, plan, executor, progress, policy=None)
         if cal is None:
             return
     worker_start = (cache.get_fixed("startup") or DEFAULT_STARTUP_S) + cal.warmup_s
-    estimates = summarize_suites(specs, cal, policy)
+    estimates = summarize_suites(specs, cal, policy, report_seconds)
     jobs = executor.jobs
     report = not args.no_report
     if len(estimates) == 1:
@@ -334,8 +334,7 @@ def _start(args, registry, suites, store, plan, executor, progress, policy=None)
         for estimate in estimates:
             say(f"estimate: {estimate.line(jobs)}", flush=True)
         trials = sum(e.trial_wall(jobs) for e in estimates)
-        cells = sum(e.cells for e in estimates), sum(e.drive_cells for e in estimates)
-        report_s = report_seconds(*cells) if report else 0.0
+        report_s = report_seconds(specs) if report else 0.0
         total = trials + worker_start + report_s
         say(
             f"estimate: in all ~{duration(trials)} of trials + ~{duration(worker_start)} worker "

@@ -8,6 +8,7 @@ from harness.commands import at_least
 from harness.errors import BAD_INPUT, OK, TRIAL_FAILED, message
 from harness.recording import RecordingPolicy
 from harness.registry.registry import load_registry
+from harness.report.cost import report_seconds
 from harness.scenario import ScenarioError, load_suite
 from harness.suite.estimate import (
     DEFAULT_STARTUP_S,
@@ -69,7 +70,7 @@ def run(args) -> int:
                 say(f"skipped ({err})")
                 continue
             # what `hillbench run FILE` costs: it records the first trial of every group
-            (estimate,) = summarize_suites(specs, cal, RecordingPolicy())
+            (estimate,) = summarize_suites(specs, cal, RecordingPolicy(), report_seconds)
             startup = cal.warmup_s + (cache.get_fixed("startup") or DEFAULT_STARTUP_S)
             say(estimate.line(jobs, startup))
             for failure in estimate.failed:

@@ -28,12 +28,12 @@ import numpy as np
 from harness.paths import RECORDINGS_DIR
 from harness.report import drives as drive_report
 from harness.report.figures import (
-    ECDF_CELLS,
     FIGURE_PREFIXES,
     SWEEP_FIGURES,
     Figures,
     anytime_figure,
     ecdf_figure,
+    ecdf_pooled,
     sweep_figure,
 )
 from harness.report.stats import REFERENCE, Speedup, TargetStats, is_drive
@@ -670,7 +670,7 @@ def _scenario_section(
     png = ecdf_figure(ctx.figs, suite, scenario, rows)
     if png is not None:
         n_cells = len({r.cell_label for r in rows})
-        what = f"pooled over its {n_cells} cells" if n_cells > ECDF_CELLS else "per cell"
+        what = f"pooled over its {n_cells} cells" if ecdf_pooled(n_cells) else "per cell"
         placed.append((png, f"Runtime ECDFs {what} and target ({scenario})"))
     head, body = _stats_table(ctx, rows)
     doc.table(head, body)

@@ -331,13 +331,25 @@ def _mark_legend(ax, kinds: set[str]) -> None:
             ax.plot([], [], ls="none", marker=marker, color="0.3", mfc=mfc, label=label)
 
 
+def ecdf_pooled(cells: int) -> bool:
+    """Whether a scenario of ``cells`` cells draws one ECDF panel per target, pooled over its
+    cells (as COCO does), not one per cell and target."""
+    return cells > ECDF_CELLS
+
+
+def ecdf_panels(cells: int, targets: int) -> int:
+    """How many ECDF panels a scenario of ``cells`` cells and ``targets`` targets draws, at most
+    (coincident targets share one)."""
+    return targets if ecdf_pooled(cells) else cells * targets
+
+
 def ecdf_figure(figs: Figures, suite: str, scenario: str, rows: list[TargetStats]) -> Path | None:
     """One panel per cell and target (coincident targets share one), a line per searcher; past
     :data:`ECDF_CELLS` cells, one panel per target over every cell of the scenario."""
     cells = list(dict.fromkeys(r.cell_label for r in rows))
     searchers = list(dict.fromkeys(r.searcher for r in rows))
     boxes = []
-    if len(cells) > ECDF_CELLS:  # one panel per target, pooled over the cells (as COCO does)
+    if ecdf_pooled(len(cells)):
         for group in dict.fromkeys(r.targets for r in rows):
             members = [r for r in rows if r.targets == group]
             if any(r.trials for r in members):  # every trial failed: no panel to draw

@@ -31,15 +31,6 @@ FIRST_CYCLES = 500  # pass 1: cycles of an open-loop pilot (then 4x that, for a 
 FIRST_STEPS = 3  # pass 1: control steps of a closed-loop pilot
 PILOT_SECONDS = 2.0  # pass 2: the most one group's longer pilot may take (wall)
 MORE_TRIALS = 8  # pass 3: at most this many more trials of a group whose pilot finished
-#: the report's cost on one core: a fixed part (imports, the document) and a part per cell
-#: (its statistics and figures); fitted to `hillbench report` on quick (3 cells: 6.5 CPU s),
-#: hill-climbers --trials 5 (2 cells: 5.2 s) and paper-real-world --trials 5 (8 cells: 16.5 s)
-#: at load average 17 on 2 cores, where CPU seconds run about 1.5x an idle core's
-REPORT_FIXED_S = 1.5
-REPORT_PER_CELL_S = 1.2
-#: a closed-loop cell costs the report far less (its drives share a table and figures per
-#: corridor and control): closed-loop-physics, 44 cells, took 8.5-16.5 s at load 2-4
-REPORT_PER_DRIVE_CELL_S = 0.25
 #: a worker's start-up (its process and plugins) until a run here has measured it
 DEFAULT_STARTUP_S = 3.0
 #: pseudo-trials of its estimate that a group's measured mean is blended with (WorkModel)
@@ -117,8 +108,7 @@ class SuiteEstimate:
     seconds: float
     bound_seconds: float  # of ``seconds``, the part extrapolated from pilots cut short
     calibration_s: float
-    cells: int = 1  # (scenario, cell) pairs: what the report's time goes with
-    drive_cells: int = 0  # of them, closed-loop ones
+    report_s: float = 0.0  # the report's expected seconds (the caller's model), or 0
     borrowed: int = 0  # groups whose estimate is a like group's
     groups: int = 0
     failed: list[str] = field(default_factory=list)  # "searcher 'x' in scenario y: error"
@@ -128,8 +118,7 @@ class SuiteEstimate:
 
     def total(self, workers: int, startup_s: float, report: bool = True) -> float:
         """Trials, the workers' start-up and the report: the wall seconds from now."""
-        report_s = report_seconds(self.cells, self.drive_cells) if report else 0.0
-        return self.trial_wall(workers) + startup_s + report_s
+        return self.trial_wall(workers) + startup_s + (self.report_s if report else 0.0)
 
     def line(self, workers: int, startup_s: float | None = None, report: bool = True) -> str:
         """``quick: 180 trials to run, ~8.4e+07 cycles: ~7 s of trials on 2 idle workers``,
@@ -142,8 +131,8 @@ class SuiteEstimate:
         )
         if startup_s is not None:
             text += f" + ~{duration(startup_s)} worker start-up"
-            if report:
-                text += f" + ~{duration(report_seconds(self.cells, self.drive_cells))} report"
+            if report and self.report_s:
+                text += f" + ~{duration(self.report_s)} report"
             text += f" = ~{duration(self.total(workers, startup_s, report))} from now"
         notes = [f"calibrated in {self.calibration_s:.1f} s"]
         share = self.bound_seconds / self.seconds if self.seconds > 0 else 0.0
@@ -803,13 +792,13 @@ def summarize(
     estimates: dict[GroupKey, GroupEstimate],
     calibration_s: float,
     recording=None,
+    report: Callable[[Sequence[TrialSpec]], float] | None = None,
 ) -> SuiteEstimate:
     """Suite ``name``'s estimate: its trials', each drive world's build once, and what the
     trials ``recording`` (a :class:`~harness.recording.RecordingPolicy`, or None) records
-    add."""
+    add; ``report``, the report's cost model (:func:`harness.report.cost.report_seconds`),
+    prices the report."""
     cycles = seconds = bound = 0.0
-    cells: set[tuple[str, str]] = set()
-    drive_cells: set[tuple[str, str]] = set()
     borrowed: set[GroupKey] = set()
     failed: dict[GroupKey, str] = {}
     builds: dict[str, float] = {}  # a drive's world (plugin and options): CPU s of a build
@@ -822,13 +811,10 @@ def summarize(
         bound += g.seconds * g.capped
         if recording is not None and recording.records(spec):
             seconds += record_seconds(spec, g, recording.max_cycles)
-        cells.add((spec.cell.scenario, spec.cell.label))
-        if spec.cell.closed_loop is not None:
-            drive_cells.add((spec.cell.scenario, spec.cell.label))
-            if spec.cell.world is not None:
-                world = canonical(spec.cell.world.describe())
-                builds[world] = max(builds.get(world, 0.0), g.world_s)
-                worlds.add((world, spec.world_seed))
+        if spec.cell.closed_loop is not None and spec.cell.world is not None:
+            world = canonical(spec.cell.world.describe())
+            builds[world] = max(builds.get(world, 0.0), g.world_s)
+            worlds.add((world, spec.world_seed))
         if g.source == "borrowed":
             borrowed.add(key)
         if g.failed:
@@ -841,8 +827,8 @@ def summarize(
     n_groups = len({group_of(s) for s in specs})
     return SuiteEstimate(
         name, len(specs), cycles, seconds, bound, calibration_s,
-        cells=len(cells), drive_cells=len(drive_cells), borrowed=len(borrowed), groups=n_groups,
-        failed=list(failed.values()),
+        report_s=report(specs) if report is not None else 0.0, borrowed=len(borrowed),
+        groups=n_groups, failed=list(failed.values()),
     )  # fmt: skip
 
 
@@ -861,15 +847,19 @@ def estimate_suites(
 
 
 def summarize_suites(
-    specs: Sequence[TrialSpec], cal: Calibration, recording=None
+    specs: Sequence[TrialSpec],
+    cal: Calibration,
+    recording=None,
+    report: Callable[[Sequence[TrialSpec]], float] | None = None,
 ) -> list[SuiteEstimate]:
     """One :class:`SuiteEstimate` per suite of ``specs``, from a calibration; ``recording``:
-    the run's recording policy, or None."""
+    the run's recording policy, or None; ``report``: the report's cost model, or None."""
     by_suite: dict[str, list[TrialSpec]] = defaultdict(list)
     for spec in specs:
         by_suite[spec.cell.suite].append(spec)
     return [
-        summarize(n, members, cal.groups, cal.seconds, recording) for n, members in by_suite.items()
+        summarize(n, members, cal.groups, cal.seconds, recording, report)
+        for n, members in by_suite.items()
     ]
 
 
@@ -889,16 +879,6 @@ def uncached(specs: Iterable[TrialSpec], registry: Registry, cache: EstimateCach
         if key not in firsts or spec.trial < firsts[key].trial:
             firsts[key] = spec
     return sum(cache.get(cache.key(s, registry)) is None for s in firsts.values())
-
-
-def report_seconds(cells: int, drive_cells: int = 0) -> float:
-    """The report's expected seconds on one idle core for ``cells`` cells, ``drive_cells`` of
-    them closed-loop (a model: see ``REPORT_*``)."""
-    return (
-        REPORT_FIXED_S
-        + REPORT_PER_CELL_S * (cells - drive_cells)
-        + REPORT_PER_DRIVE_CELL_S * drive_cells
-    )
 
 
 def load_note(workers: int, own: float = 0.0, seconds: float | None = None) -> str:

@@ -486,12 +486,6 @@ def test_a_drive_world_is_built_once_per_world_not_per_trial():
     thin = [TrialSpec(_drive_cell("c", "thin"), Component("rrhc"), 0, 0)]
     est[group_of(thin[0])] = GroupEstimate(10, 0.5, 0)  # not built by any pilot: a guess
     assert summarize("s", specs + thin, est, 1.0).seconds == pytest.approx(total + 2.5)
-    # a closed-loop cell costs the report less than an open-loop one
-    drives = summarize("s", specs, est, 1.0)
-    assert (drives.cells, drives.drive_cells) == (2, 2)
-    assert drives.total(2, 0.0) - drives.total(2, 0.0, report=False) == pytest.approx(
-        estimate_module.REPORT_FIXED_S + 2 * estimate_module.REPORT_PER_DRIVE_CELL_S
-    )
 
 
 class _Records:
