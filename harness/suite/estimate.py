@@ -185,11 +185,16 @@ def calibrate(
         say(calibrating_line(len(todo), budget_s))
 
     cpu0, wall0, compiled0 = time.process_time(), time.perf_counter(), compiling_s()
+    warm0 = cal.warmup_s
 
-    def left() -> float:  # CPU seconds (what the pilots cost), and never past 3x in wall
+    def left() -> float:
+        """CPU seconds the pilots may still spend, and never past 3x in wall. A worker's
+        one-off costs (numba's compiling or loading, the warm-up) are not the pilots': a first
+        run that spent 7 s of its 8 s warming up had piloted 1 group of 124."""
+        one_off = compiling_s() - compiled0 + cal.warmup_s - warm0
         return min(
-            budget_s - (time.process_time() - cpu0),
-            3 * budget_s - (time.perf_counter() - wall0),
+            budget_s - (time.process_time() - cpu0 - one_off),
+            3 * budget_s - (time.perf_counter() - wall0 - one_off),
         )
 
     def put(k: GroupKey) -> None:

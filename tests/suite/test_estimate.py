@@ -63,6 +63,30 @@ def test_pilots_that_finish_measure_their_trials_exactly(registry):
     assert cal.piloted == 2 and cal.borrowed == 0
 
 
+def test_one_off_costs_do_not_eat_the_pilots_budget(registry, monkeypatch):
+    """numba's compiling (or loading) in the first pilot is a worker's one-off cost: it goes to
+    the warm-up and leaves the pilots their budget (it had left a first run 1 group of 124)."""
+    compiled = {"s": 0.0, "first": True}
+    real = estimate_module.run_trial
+
+    def compiles_first(*args, **kwargs):
+        if compiled["first"]:  # 1.2 CPU seconds "compiling", more than the whole budget
+            compiled["first"] = False
+            t0 = time.process_time()
+            while time.process_time() - t0 < 1.2:
+                pass
+            compiled["s"] += time.process_time() - t0
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(estimate_module, "run_trial", compiles_first)
+    monkeypatch.setattr(estimate_module, "compiling_s", lambda: compiled["s"])
+    cells = [_cell(budget=2000, f=f) for f in (2, 3, 4, 5, 6, 7)]
+    specs = [TrialSpec(c, Component("rrhc"), i, 3) for c in cells for i in range(2)]
+    cal = calibrate(specs, registry, budget_s=1.0)
+    assert cal.piloted == 6 and cal.borrowed == 0
+    assert cal.warmup_s >= 1.2  # counted where it belongs
+
+
 def test_a_capped_pilot_is_extrapolated_and_says_so(registry):
     cell = _cell(budget=3_000_000_000, ndim=5, ndiv=6, targets=(-1.0,))  # unreachable
     spec = TrialSpec(cell, Component("random"), 0, 3)
