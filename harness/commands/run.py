@@ -24,12 +24,12 @@ from harness.specs import cell_label
 from harness.store.database import ResultsStore
 from harness.store.records import record, write_records
 from harness.suite.estimate import (
-    CALIBRATION_S,
     DEFAULT_STARTUP_S,
     EstimateCache,
     TimedTables,
     WorkModel,
     calibrate,
+    calibrating_line,
     duration,
     from_cache,
     load_note,
@@ -357,11 +357,7 @@ def _start(args, registry, suites, store, plan, executor, progress, policy=None)
 def _calibrate(say, registry, specs: list, cache: EstimateCache):
     """Pilot the groups not in ``cache`` in a worker process (None when the pilots fail)."""
     n = uncached(specs, registry, cache)
-    say(
-        f"estimate: calibrating {n} searcher-and-cell group{'s' if n != 1 else ''} here "
-        f"(at most ~{CALIBRATION_S:.0f} s; --no-estimate skips this)",
-        flush=True,
-    )
+    say(f"estimate: {calibrating_line(n)}", flush=True)
     # the pilots run plugin code: in a worker process of their own, so that a plugin that
     # crashes or hangs costs the estimate, not the run (its trials then fail in the pool)
     limits = [s.cell.trial_timeout for s in specs if s.cell.trial_timeout]

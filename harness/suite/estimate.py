@@ -869,10 +869,10 @@ def summarize_suites(
 
 
 def calibrating_line(n: int, budget_s: float = CALIBRATION_S) -> str:
-    """What a calibration about to pilot ``n`` groups says first."""
+    """What a calibration about to pilot ``n`` groups says first (``run`` and ``validate``)."""
     return (
-        f"calibrating: piloting {n} searcher-and-cell groups here (at most ~{budget_s:.0f} s; "
-        f"--no-estimate skips this)"
+        f"calibrating {n} searcher-and-cell group{'s' if n != 1 else ''} here (at most "
+        f"~{budget_s:.0f} s of pilots, and any one-off compiling; --no-estimate skips this)"
     )
 
 

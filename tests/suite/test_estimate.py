@@ -286,7 +286,7 @@ def test_validate_says_what_it_does_then_prints_the_estimate(tmp_path, capsys):
     scenario = _scenario(tmp_path)
     assert main(["validate", str(scenario), "--jobs", "2"]) == 0
     out = capsys.readouterr().out
-    assert "estimate: calibrating: piloting 1 searcher-and-cell groups here (at most ~8 s" in out
+    assert "estimate: calibrating 1 searcher-and-cell group here (at most ~8 s of pilots" in out
     assert re.search(
         r"estimate: est: 2 trials to run, ~\d.*cycles: ~\d+ s of trials on 2 idle workers "
         r"\+ ~\d+ s worker start-up \+ ~\d+ s report = ~\d+ s from now",
