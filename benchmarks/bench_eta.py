@@ -9,9 +9,11 @@ every finished trial notes the ETA's
 seconds (the unrounded :meth:`WorkModel.seconds_left` behind the ``ETA`` the user sees). When
 the trials are done, the time that really remained at each point is known, so the table
 prints, at 10%, 20%, ... 90% of the trials done, the ETA, the time left and their error
-(``+48%``: the ETA said 1.48x the time left). Aim (issues #17 item 5, #20 item 1): within 30%
-once 10% is done. The load average is printed before and after: under a changing load the
-time left changes with it, and no ETA can foresee that.
+(``+48%``: the ETA said 1.48x the time left), and the same at each tenth of the trials' time
+(a suite whose heavy trials come first is 10% done, by trials, late in its time). Aim
+(issues #17 item 5, #20 item 1): within 30% once 10% is done. The load average is printed
+before and after: under a changing load the time left changes with it, and no ETA can
+foresee that.
 """
 
 from __future__ import annotations
@@ -66,6 +68,22 @@ def _table(points: list[tuple[float, int, float]]) -> list[tuple[int, float, flo
     return rows
 
 
+def _table_by_time(points, start: float) -> list[tuple[int, float, float, float]]:
+    """(percent, ETA, time left, error) at each tenth of the trials' time from ``start``: the
+    ETA the user saw then (the last one shown before it)."""
+    end = points[-1][0]
+    rows = []
+    for tenth in range(1, 10):
+        at = start + (end - start) * tenth / 10
+        shown = [p for p in points if p[0] <= at]
+        if not shown:
+            continue
+        t, _, eta = shown[-1]
+        left = end - t
+        rows.append((10 * tenth, eta, left, eta / left - 1 if left > 0 else 0.0))
+    return rows
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("scenario")
@@ -101,12 +119,18 @@ def main() -> int:
             print(line)
     if said:
         print(f"then {points[-1][0] - said[-1][0]:.1f} s until the last trial finished")
-    print(f"{'done':>5} {'ETA s':>8} {'left s':>8} {'error':>7}")
-    worst = 0.0
-    for pct, eta, left, err in _table(points):
-        print(f"{pct:>4}% {eta:>8.1f} {left:>8.1f} {err:>+7.0%}")
-        worst = max(worst, abs(err))
-    print(f"worst |error| from 10% on: {worst:.0%} (aim <= 30%)")
+    start = said[-1][0] if said else points[0][0]
+    for what, rows in (
+        ("trials done", _table(points)),
+        ("the trials' time gone (from the estimate's line)", _table_by_time(points, start)),
+    ):
+        print(f"at each tenth of {what}:")
+        print(f"{'at':>5} {'ETA s':>8} {'left s':>8} {'error':>7}")
+        worst = 0.0
+        for pct, eta, left, err in rows:
+            print(f"{pct:>4}% {eta:>8.1f} {left:>8.1f} {err:>+7.0%}")
+            worst = max(worst, abs(err))
+        print(f"worst |error| from 10% on: {worst:.0%} (aim <= 30%)")
     return 0
 
 
