@@ -184,18 +184,8 @@ def calibrate(
     if todo and say is not None:
         say(calibrating_line(len(todo), budget_s))
 
-    cpu0, wall0, compiled0 = time.process_time(), time.perf_counter(), compiling_s()
-    warm0 = cal.warmup_s
-
-    def left() -> float:
-        """CPU seconds the pilots may still spend, and never past 3x in wall. A worker's
-        one-off costs (numba's compiling or loading, the warm-up) are not the pilots': a first
-        run that spent 7 s of its 8 s warming up had piloted 1 group of 124."""
-        one_off = compiling_s() - compiled0 + cal.warmup_s - warm0
-        return min(
-            budget_s - (time.process_time() - cpu0 - one_off),
-            3 * budget_s - (time.perf_counter() - wall0 - one_off),
-        )
+    compiled0 = compiling_s()
+    left = _budget(budget_s, cal)
 
     def put(k: GroupKey) -> None:
         _put(cache, keys, k, cal)
@@ -215,6 +205,24 @@ def calibrate(
     _complete(groups, cal, registry)
     cal.seconds = time.perf_counter() - t_start
     return cal
+
+
+def _budget(budget_s: float, cal: Calibration) -> Callable[[], float]:
+    """How many CPU seconds the pilots may still spend from now (never past 3x ``budget_s`` in
+    wall). A worker's one-off costs (numba's compiling or loading, ``cal``'s warm-up) are not
+    the pilots': a first run that spent 7 s of its 8 s warming up had piloted 1 group of 124."""
+    cpu0, wall0, compiled0, warm0 = (
+        time.process_time(), time.perf_counter(), compiling_s(), cal.warmup_s
+    )  # fmt: skip
+
+    def left() -> float:
+        one_off = compiling_s() - compiled0 + cal.warmup_s - warm0
+        return min(
+            budget_s - (time.process_time() - cpu0 - one_off),
+            3 * budget_s - (time.perf_counter() - wall0 - one_off),
+        )
+
+    return left
 
 
 def _complete(groups: dict[GroupKey, TrialSpec], cal: Calibration, registry: Registry) -> None:
