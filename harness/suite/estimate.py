@@ -35,6 +35,8 @@ MORE_TRIALS = 8  # pass 3: at most this many more trials of a group whose pilot 
 DEFAULT_STARTUP_S = 3.0
 #: pseudo-trials of its estimate that a group's measured mean is blended with (WorkModel)
 PRIOR_WEIGHT = 0.5
+#: pseudo-groups at ratio 1 the median of the measured groups' wall over estimate is taken with
+SCALE_PRIOR_GROUPS = 2
 #: the share of the finished trials, and the least number, a trial's overhead is measured on
 OVERHEAD_WINDOW = 0.25
 OVERHEAD_MIN = 20
@@ -1014,7 +1016,10 @@ class WorkModel:
             if self.done_n[k] and self.prior.get(k, 0.0) > 0 and len(k) == 4  # not recorded
         ]
         ratios = [r for r in ratios if r > 0]
-        return statistics.median(ratios) if ratios else 1.0
+        # held towards 1 by SCALE_PRIOR_GROUPS pseudo-groups: one group's first trial (a
+        # corridor built in it, 100x its estimate) had scaled every group, and the ETA read
+        # 16.9 h for a 5-min run until the next trials came in
+        return statistics.median([*ratios, *[1.0] * SCALE_PRIOR_GROUPS]) if ratios else 1.0
 
     def per_trial(self, key: tuple, scale: float | None = None) -> float:
         """A pending trial's wall seconds: the group's finished trials' mean, held towards its

@@ -205,7 +205,7 @@ def test_the_work_left_follows_the_finished_trials_not_their_count():
         work.finished(spec, _result(spec, 1.0))
     assert work.seconds_left() == pytest.approx(10 * 100.0 / 2)
     work.finished(dear[0], _result(dear[0], 50.0))  # measured: half the prior
-    scale = (1.0 / 1.0 + 50.0 / 100.0) / 2  # the median of the groups' wall over estimate
+    scale = 1.0  # the median of the groups' wall over estimate (1, 0.5) and two pseudo-1s
     w = estimate_module.PRIOR_WEIGHT
     per = (50.0 + w * 100.0 * scale) / (1 + w)  # one measured, held towards the estimate
     assert work.seconds_left() == pytest.approx(9 * per / 2)
@@ -238,16 +238,22 @@ def test_the_time_a_trial_costs_outside_its_own_wall_time_is_counted():
 
 
 def test_groups_not_yet_measured_are_scaled_as_the_measured_ones_came_out():
+    """The median over the measured groups of their wall time over their estimate, taken with
+    SCALE_PRIOR_GROUPS pseudo-groups at 1: one group alone does not scale them all."""
     cell = _cell(100)
-    first = [TrialSpec(cell, Component("rrhc"), i, 0) for i in range(4)]
-    later = [TrialSpec(cell, Component("random"), i, 0) for i in range(4)]
-    prior = {group_of(first[0]): GroupEstimate(1, 1.0, 0), group_of(later[0]): GroupEstimate(1, 5.0, 0)}  # fmt: skip
+    names = ("rrhc", "random", "grid-refinement", "hooke-jeeves")
+    specs = {n: [TrialSpec(cell, Component(n), i, 0) for i in range(4)] for n in names}
+    prior = {group_of(s[0]): GroupEstimate(1, 1.0, 0) for s in specs.values()}
+    prior[group_of(specs["hooke-jeeves"][0])] = GroupEstimate(1, 5.0, 0)
     now = [0.0]
-    work = WorkModel(first + later, prior, workers=1, clock=lambda: now[0])
-    for spec in first:  # a busy machine: every trial took 3x its estimate
+    work = WorkModel([s for ss in specs.values() for s in ss], prior, 1, clock=lambda: now[0])
+    for spec in specs["rrhc"]:  # its first trials built a corridor: 100x the estimate
+        work.finished(spec, _result(spec, 100.0))
+    assert estimate_module.SCALE_PRIOR_GROUPS == 2 and work.scale() == pytest.approx(1.0)
+    for spec in specs["random"] + specs["grid-refinement"]:  # a busy machine: 3x
         work.finished(spec, _result(spec, 3.0))
-    now[0] = 12.0
-    assert work.scale() == pytest.approx(3.0)
+    now[0] = 424.0
+    assert work.scale() == pytest.approx(3.0)  # the median of 100, 3, 3, 1, 1
     assert work.seconds_left() == pytest.approx(4 * 5.0 * 3.0)  # not 4 x 5 s
 
 
@@ -263,7 +269,9 @@ def test_progress_shows_the_work_model_eta_on_the_run_clock():
     p.finished(specs[0], _result(specs[0], 600.0))
     p.advance("s", "c")
     last = out.getvalue().splitlines()[-1]
-    assert last.endswith("ETA 20 min")  # 2 trials x 600 s, 1 worker
+    # 2 trials x (600 s + half a pseudo-trial of the 300 s estimate) / 1.5, 1 worker: one
+    # group alone does not scale its own estimate (SCALE_PRIOR_GROUPS)
+    assert last.endswith("ETA 17 min")
     assert "elapsed 1m40s" in last  # counted from the clock's zero (the process's start)
 
 
