@@ -1,6 +1,7 @@
 """How far the progress's ETA is from the time the trials really took, as a run goes.
 
 Run: python benchmarks/bench_eta.py SCENARIO.toml [--trials N] [--seed S] [--jobs J] [--executor E]
+     [--as-user]
 
 Runs ``hillbench run SCENARIO --record none --no-report`` in this process (the process pool's
 workers as usual) into a throw-away store, prints the estimate it made before its trials
@@ -14,6 +15,11 @@ prints, at 10%, 20%, ... 90% of the trials done, the ETA, the time left and thei
 (issues #17 item 5, #20 item 1): within 30% once 10% is done. The load average is printed
 before and after: under a changing load the time left changes with it, and no ETA can
 foresee that.
+
+``--as-user`` runs it as a user does (``hillbench run SCENARIO --out DIR``: the default
+recording and the report) and prints, beside the estimate's ``= ~T from now``, the seconds
+from its line to the run's end: the estimate's aim (issue #20 item 1) in the same run as
+the ETA's.
 """
 
 from __future__ import annotations
@@ -93,12 +99,18 @@ def main() -> int:
     )
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--executor", default="process")
+    parser.add_argument(
+        "--as-user", action="store_true", help="default recording and the report, into --out"
+    )
     args = parser.parse_args()
     print(f"load average before: {os.getloadavg()}")
     points = _watch()
     with tempfile.TemporaryDirectory() as tmp:
-        argv = ["run", args.scenario, "--db", str(Path(tmp) / "eta.sqlite"), "--record", "none"]
-        argv += ["--no-report", "--jobs", str(args.jobs), "--executor", args.executor]
+        argv = ["run", args.scenario, "--jobs", str(args.jobs), "--executor", args.executor]
+        if args.as_user:
+            argv += ["--out", str(Path(tmp) / "out")]
+        else:
+            argv += ["--db", str(Path(tmp) / "eta.sqlite"), "--record", "none", "--no-report"]
         if args.trials:
             argv += ["--trials", str(args.trials)]
         if args.seed is not None:
@@ -107,7 +119,8 @@ def main() -> int:
         t0 = time.monotonic()
         with contextlib.redirect_stdout(out):
             status = cli.main(argv)
-        wall = time.monotonic() - t0
+        t_end = time.monotonic()
+        wall = t_end - t0
     print(f"load average after: {os.getloadavg()}")
     if not points:
         print("no ETA was shown (nothing to run, or --no-estimate)", file=sys.stderr)
@@ -119,6 +132,8 @@ def main() -> int:
             print(line)
     if said:
         print(f"then {points[-1][0] - said[-1][0]:.1f} s until the last trial finished")
+        if args.as_user:
+            print(f"and {t_end - said[-1][0]:.1f} s until the run ended (its report written)")
     start = said[-1][0] if said else points[0][0]
     for what, rows in (
         ("trials done", _table(points)),
