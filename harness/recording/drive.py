@@ -97,6 +97,7 @@ class DriveRecorder(GuardedRecording):
             for text in problems:
                 rec.log("events", rr.TextLog(text, level="WARN"))
         self._driven: list[np.ndarray] = []
+        self._pending: list[tuple] = []  # the step's candidates until they are drawn (_flush)
         self._step_no = 0
         self._send_layout()
 
@@ -173,6 +174,7 @@ class DriveRecorder(GuardedRecording):
 
     def _step(self, step: int, pose: list[float], cycle: int) -> None:
         rr, rec = self._rr, self._rec
+        self._flush()  # the last step's candidates, at their step
         self._step_no = step
         rec.set_time(STEP, sequence=step)
         rec.set_time(CYCLE, sequence=cycle)
@@ -189,35 +191,70 @@ class DriveRecorder(GuardedRecording):
         )
 
     def _batch(self, cycle: int, batch: np.ndarray, costs: np.ndarray, rollout) -> None:
+        """Keep the step's candidates (up to the cap) for :meth:`_flush`, which draws them once
+        a step: a hill climber's step is a hundred batches of a few candidates, and each had
+        cost a rollout call and two sends (1.5 s a recorded step of hooke-jeeves at 1,000
+        cycles against 1 ms unrecorded)."""
         room = self.max_cycles - self.recorded if self.max_cycles else len(batch)
         if room <= 0:
             return
-        batch, costs = batch[:room], costs[:room]
-        if rollout is None or rollout.positions is None:
-            rollout = self.simulate(batch)
-        if rollout.positions is None:
+        batch, costs = np.asarray(batch)[:room], np.asarray(costs)[:room]
+        known = rollout is not None and rollout.positions is not None
+        pos = np.asarray(rollout.positions)[: len(batch)] if known else None
+        self._pending.append((cycle, batch, costs, pos))
+        self.recorded += len(batch)
+
+    def _flush(self) -> None:
+        """Draw the step's candidates kept by :meth:`_batch`: the paths the evaluation did not
+        give simulated in one call (each configuration once), then one send per entity, each
+        candidate at its own cycle."""
+        pending, self._pending = self._pending, []
+        if not pending:
             return
-        pos = np.asarray(rollout.positions)[: len(batch)]
-        m = pos.shape[1]
+        todo = [b for _, b, _, pos in pending if pos is None]
+        simulated = None
+        if todo:
+            rows, back = np.unique(np.concatenate(todo), axis=0, return_inverse=True)
+            rollout = self.simulate(rows)
+            if rollout.positions is not None:
+                simulated = np.asarray(rollout.positions)[np.ravel(back)]
+        parts, costs, cycles, at = [], [], [], 0
+        for cycle, batch, c, pos in pending:
+            if pos is None:
+                pos, at = (
+                    (None if simulated is None else simulated[at : at + len(batch)]),
+                    at + len(batch),
+                )
+            if pos is None:  # a simulator without paths: nothing drawn, nothing counted
+                self.recorded -= len(batch)
+                continue
+            parts.append(pos)
+            costs.append(c)
+            cycles.append(cycle + 1 + np.arange(len(batch)))
+        if not parts:
+            return
+        m = max(p.shape[1] for p in parts)
         every = max(1, (m - 1) // (self.space.ndim * PATH_POINTS_PER_SEGMENT))
-        strips = self._path3(pos, every)
+        paths = [self._path3(p, every) for p in parts]
+        same = len({q.shape[1] for q in paths}) == 1
+        strips = np.concatenate(paths) if same else [s for q in paths for s in q]
+        cost = np.concatenate(costs).astype(np.float64)
         rr = self._rr
-        n = len(batch)
-        cycles = cycle + 1 + np.arange(n)
-        steps = np.full(n, self._step_no)
-        idx = [rr.TimeColumn(CYCLE, sequence=cycles), rr.TimeColumn(STEP, sequence=steps)]
+        cycle_col = np.concatenate(cycles)
+        idx = [
+            rr.TimeColumn(CYCLE, sequence=cycle_col),
+            rr.TimeColumn(STEP, sequence=np.full(len(cycle_col), self._step_no)),
+        ]
         self._rec.send_columns(
             "world/candidates",
             idx,
-            rr.LineStrips3D.columns(strips=strips, colors=_cost_colours(costs)),
+            rr.LineStrips3D.columns(strips=strips, colors=_cost_colours(cost)),
         )
-        self._rec.send_columns(
-            "cost/candidate", idx, rr.Scalars.columns(scalars=np.asarray(costs, np.float64))
-        )
-        self.recorded += n
+        self._rec.send_columns("cost/candidate", idx, rr.Scalars.columns(scalars=cost))
 
     def _executed(self, step: int, result, path) -> None:
         rr, rec = self._rr, self._rec
+        self._flush()
         rec.set_time(STEP, sequence=step)
         pts = np.asarray(path.positions)[0]
         self._driven.append(pts if not self._driven else pts[1:])
@@ -253,6 +290,7 @@ class DriveRecorder(GuardedRecording):
 
     def _end(self, result) -> None:
         rr, rec = self._rr, self._rec
+        self._flush()  # a drive that ended inside a step
         d = result.drive
         rec.log(
             "events",

@@ -443,6 +443,49 @@ def test_a_drive_recording_has_the_trajectory_by_step_and_candidates_by_cycle(tm
     assert props["recorded_cycles"] == 150
 
 
+def test_a_recorded_drive_draws_every_candidate_with_one_rollout_call_a_step(tmp_path, registry):
+    """hooke-jeeves proposes a few candidates a batch: the recorder keeps a step's batches and
+    simulates their paths in one call (each configuration once), drawing each candidate at
+    its own cycle with its own cost, as the search saw them."""
+    from harness.engine.trial import run_trial
+    from harness.recording import RecordingPolicy
+    from harness.recording.drive import DriveRecorder
+
+    path = write_suite(tmp_path / "s.toml", trials="1", cps="60", searchers='["hooke-jeeves"]')
+    (spec,) = load_suite(path, registry).trial_specs()
+    policy = RecordingPolicy("first", max_cycles=0, root=tmp_path / "recordings")
+    recorder = policy.listener_for(spec, spec.identity())
+    seen, calls, sent = [], [], []
+    batch, start = recorder.batch, DriveRecorder._start
+
+    def spy_batch(cycle, configs, costs, rollout):
+        seen.extend(zip(cycle + 1 + np.arange(len(configs)), np.asarray(costs), strict=True))
+        batch(cycle, configs, costs, rollout)
+
+    def spy_start(self, context):
+        simulate = context["simulate"]
+        start(self, {**context, "simulate": lambda b: calls.append(len(b)) or simulate(b)})
+        send = self._rec.send_columns
+        self._rec.send_columns = lambda e, i, c: sent.append((e, i)) or send(e, i, c)
+
+    recorder.batch = spy_batch
+    recorder._start = spy_start.__get__(recorder)
+    result = run_trial(spec, registry, listener=recorder)
+    assert recorder.error is None
+    steps = result.drive["steps"]
+    assert len(seen) > 3 * steps  # several batches a step
+    assert 0 < len(calls) <= 2 * steps  # a step's candidates in one call, and its plan's
+    drawn = [e for e, _ in sent if e == "cost/candidate"]
+    assert len(drawn) <= steps
+    cycles = [
+        int(v)
+        for e, idx in sent
+        if e == "cost/candidate"
+        for v in idx[0].as_arrow_array().to_pylist()
+    ]
+    assert cycles == [int(c) for c, _ in seen]  # every candidate once, at its own cycle
+
+
 def test_a_recording_that_cannot_close_does_not_fail_the_drive(tmp_path, registry, monkeypatch):
     """The recorders share one close (recording.guard): a stream whose flush fails at the
     drive's end is kept as the recorder's error, and the drive's result stands."""
