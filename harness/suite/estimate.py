@@ -56,7 +56,7 @@ RECORD_FIXED_S = 0.03
 RECORD_CYCLE_S = 3e-6
 RECORD_DRIVE_S = 0.18
 STEPPED_CYCLE_S = 2e-6
-_FORMAT = "estimate-3"  # part of every cache key: change it when pilots change meaning
+_FORMAT = "estimate-4"  # part of every cache key: change it when pilots change meaning
 #: a drive's hazard of ending early (a collision) per step (see :func:`_survival`): a
 #: scenario's pilots count as if half an early end more had been seen, and a cell's hazard
 #: is held towards its scenario's by this many of its scenario's steps
@@ -86,6 +86,11 @@ class GroupEstimate:
     world_s: float = 0.0
     ahead: bool = False  # the searcher computes a trial ahead when unrecorded (lookahead)
     exact: bool = False  # its run lengths are computed (run_length): never recorded
+    #: share of the estimate put at the budget (0..1): a pilot that fell short of its
+    #: targets with no pace to go by (no K, or a searcher with no finished pilots like it) is
+    #: counted to its budget, which its trials reach at most (hill-climbers-nevergrad's ran
+    #: a third to two thirds of it, bbob's most of it)
+    at_budget: float = 0.0
 
 
 @dataclass
@@ -114,6 +119,7 @@ class SuiteEstimate:
     borrowed: int = 0  # groups whose estimate is a like group's
     groups: int = 0
     failed: list[str] = field(default_factory=list)  # "searcher 'x' in scenario y: error"
+    ceiling_seconds: float = 0.0  # of ``bound_seconds``, the part put at the trials' budget
 
     def trial_wall(self, workers: int) -> float:
         return self.seconds / max(1, workers)
@@ -137,11 +143,18 @@ class SuiteEstimate:
                 text += f" + ~{duration(self.report_s)} report"
             text += f" = ~{duration(self.total(workers, startup_s, report))} from now"
         notes = [f"calibrated in {self.calibration_s:.1f} s"]
-        share = self.bound_seconds / self.seconds if self.seconds > 0 else 0.0
+        total = max(self.seconds, 1e-12)
+        share = max(0.0, self.bound_seconds - self.ceiling_seconds) / total
         if share >= 0.005:
             notes.append(
                 f"{share:.0%} of it extrapolated from pilots cut short (at random search's pace, "
                 f"the searcher's own on smaller cells, or to the corridor's end): a guess"
+            )
+        top = self.ceiling_seconds / total
+        if top >= 0.005:
+            notes.append(
+                f"{top:.0%} of it at the budget, for pilots that fell short of their targets "
+                f"with no pace to go by: at most that"
             )
         if self.borrowed:
             notes.append(
@@ -457,7 +470,8 @@ def _borrow(key: GroupKey, known: dict[GroupKey, GroupEstimate]) -> GroupEstimat
         seconds = _two_factor(mine, key, lambda e: e.seconds)
         cycles = _two_factor(mine, key, lambda e: max(e.cycles, 1.0))
         capped = sum(e.capped for e in mine.values()) / len(mine)
-        return GroupEstimate(cycles, seconds, capped, source="borrowed")
+        at_budget = sum(e.at_budget for e in mine.values()) / len(mine)
+        return GroupEstimate(cycles, seconds, capped, source="borrowed", at_budget=at_budget)
     everything = [e for e in known.values() if not e.failed and e.source != "borrowed"]
     for ests in (
         [e for k, e in mine.items() if k[3] == key[3]],
@@ -472,6 +486,7 @@ def _borrow(key: GroupKey, known: dict[GroupKey, GroupEstimate]) -> GroupEstimat
                 sum(e.seconds for e in ests) / n,
                 sum(e.capped for e in ests) / n,
                 source="borrowed",
+                at_budget=sum(e.at_budget for e in ests) / n,
             )
     return GroupEstimate(0.0, 0.0, 0.0, source="borrowed")
 
@@ -559,7 +574,9 @@ class _Pilot:
         targets = spec.cell.stop == "targets"
         cycles = _expected_cycles(self.result, int(spec.cell.budget), targets)
         # a trial that runs to its budget has known cycles: only their rate is extrapolated
-        return GroupEstimate(float(cycles), self.fixed + self.per_unit * cycles, float(targets))
+        seconds = self.fixed + self.per_unit * cycles
+        top = float(targets and cycles >= spec.cell.budget)
+        return GroupEstimate(float(cycles), seconds, float(targets), at_budget=top)
 
 
 def _random_pace(result: TrialResult) -> float | None:
@@ -607,7 +624,8 @@ def _own_pace(groups: dict[GroupKey, TrialSpec], final: dict[GroupKey, _Pilot]) 
             ratios = sorted(b - a for a, b in pts)
             cycles = x * math.exp(ratios[len(ratios) // 2])
         cycles = min(float(spec.cell.budget), max(float(p.result.cycles), cycles))
-        out[k] = GroupEstimate(cycles, p.fixed + p.per_unit * cycles, 1.0)
+        top = float(cycles >= spec.cell.budget)
+        out[k] = GroupEstimate(cycles, p.fixed + p.per_unit * cycles, 1.0, at_budget=top)
     return out
 
 
@@ -813,7 +831,7 @@ def summarize(
     trials ``recording`` (a :class:`~harness.recording.RecordingPolicy`, or None) records
     add; ``report``, the report's cost model (:func:`harness.report.cost.report_seconds`),
     prices the report."""
-    cycles = seconds = bound = 0.0
+    cycles = seconds = bound = ceiling = 0.0
     borrowed: set[GroupKey] = set()
     failed: dict[GroupKey, str] = {}
     builds: dict[str, float] = {}  # a drive's world (plugin and options): CPU s of a build
@@ -824,6 +842,7 @@ def summarize(
         cycles += g.cycles
         seconds += g.seconds
         bound += g.seconds * g.capped
+        ceiling += g.seconds * g.at_budget
         if recording is not None and recording.records(spec):
             seconds += record_seconds(spec, g, recording.max_cycles)
         if spec.cell.closed_loop is not None and spec.cell.world is not None:
@@ -843,7 +862,7 @@ def summarize(
     return SuiteEstimate(
         name, len(specs), cycles, seconds, bound, calibration_s,
         report_s=report(specs) if report is not None else 0.0, borrowed=len(borrowed),
-        groups=n_groups, failed=list(failed.values()),
+        groups=n_groups, failed=list(failed.values()), ceiling_seconds=ceiling,
     )  # fmt: skip
 
 
@@ -967,6 +986,12 @@ class WorkModel:
         group = group_of(spec)
         recorded = self.recording is not None and self.recording.records(spec)
         return (*group, "recorded") if recorded else group
+
+    def expected(self, spec: TrialSpec) -> float | None:
+        """A pending trial's wall seconds as estimated before the run (its group's estimate,
+        its recording's cost included), or None for a trial the estimate does not know: what
+        :func:`~harness.suite.executors.make_tasks` sizes and orders the tasks by."""
+        return self.prior.get(self._key(spec))
 
     def plan_tasks(self, tasks: Sequence[Sequence[TrialSpec]]) -> None:
         """The run's tasks (each run by one worker, in order), in the order they are handed

@@ -10,6 +10,7 @@ Design notes: docs/design-notes.md, `harness.suite.executors`.
 from __future__ import annotations
 
 import contextlib
+import math
 import os
 import threading
 import time
@@ -54,7 +55,7 @@ class Task:
 
     index: int
     items: tuple[WorkItem, ...]
-    cost: float = 0.0  # estimated cycles, for ordering (largest first)
+    cost: float = 0.0  # expected seconds, or estimated cycles (make_tasks), for ordering
 
 
 @dataclass(frozen=True)
@@ -95,21 +96,30 @@ def make_tasks(
     per_worker: int = 32,
     max_items: int = 64,
     shares_table: Callable[[TrialSpec], bool] = _shares_table,
+    cost: Callable[[TrialSpec], float | None] | None = None,
 ) -> list[Task]:
     """Group trials into tasks of about 1/(workers*per_worker) of the estimated work.
 
-    The searchers of one cell and trial index stay in one task when they may share a cost
-    table (``shares_table``, e.g. :func:`harness.engine.tables.table_predicate`); closed-loop drives
-    on the same world instance (every searcher and cell of a trial index) stay in one task,
-    so the worker builds the corridor once (harness/engine/drive.py keeps it); other trials
-    are independent units. A unit worth a task's share of the work is a task of its own (its
-    result is stored, and the progress moves, as soon as it is done); light ones are packed
-    trial index by trial index (every cell's trial 1, then every cell's trial 2, ...) until a
-    task holds its share or ``max_items`` trials. Tasks come largest first: the long ones
-    start early and the short ones fill the gaps at the end; but before them, each
-    searcher-and-cell group's first unit is a task of its own (a probe), so that the run's
-    ETA has measured every group once it is about 1% done, instead of guessing the groups it
-    reaches last from the ones it did first.
+    ``cost``: a trial's expected seconds (the calibration's: :meth:`WorkModel.expected
+    <harness.suite.estimate.WorkModel.expected>`); without it, or where it knows a trial not,
+    :func:`estimated_cycles` prices every trial. The searchers of one cell and trial index
+    stay in one task when they may share a cost table (``shares_table``, e.g.
+    :func:`harness.engine.tables.table_predicate`); closed-loop drives on the same world
+    instance (every searcher and cell of a trial index) stay in one task, so the worker builds
+    the corridor once (harness/engine/drive.py keeps it); other trials are independent units.
+    Before the rest, each searcher-and-cell group's first unit is a task of its own (a probe),
+    so that the run's ETA has measured every group once it is about 1% done. The rest come
+    heaviest first, by tiers of ten (``_tier``: units within 10x of the heaviest, then those
+    10-100x lighter, ...), trial index by trial index within a tier (every cell's trial 1,
+    then every cell's trial 2, ...): the heavy groups' trials, which hold most of the time
+    and whose run lengths vary most, are then measured early (paper-systematic's rrhc at
+    ndim 6, a trial in 70 and three quarters of the time, run length sd 1.2x its mean, had
+    9 of its 100 trials measured at a tenth of the run), and the light ones fill the gaps at
+    the end; within a tier every group's trials are spread over its stretch, so its ETA
+    rests on a share of them, not on its probe alone. A unit worth a task's share of the work
+    is a task of its own (its result is stored, and the progress moves, as soon as it is
+    done); light ones are packed until a task holds its share or ``max_items`` trials, and
+    within a tier the larger tasks go first.
     """
     units: dict[tuple, list[WorkItem]] = {}
     for n, item in enumerate(items):
@@ -118,44 +128,71 @@ def make_tasks(
         else:
             key = (id(item.spec.cell), item.spec.trial) if shares_table(item.spec) else (n,)
         units.setdefault(key, []).append(item)
-    costs = [sum(estimated_cycles(i.spec) for i in g) for g in units.values()]
+    costs = _unit_costs(list(units.values()), cost)
     total = sum(costs)
     chunk = total / max(1, workers * per_worker)
+    heaviest = max(costs, default=0.0)
     probes: list[Task] = []
-    rest: list[tuple[list[WorkItem], float]] = []
+    rest: list[tuple[list[WorkItem], float, int]] = []
     seen: set[tuple] = set()
     for unit, ucost in zip(units.values(), costs, strict=True):
         groups = {group_of(i.spec) for i in unit}
         if groups <= seen:
-            rest.append((unit, ucost))
+            rest.append((unit, ucost, _tier(ucost, heaviest)))
         else:  # a group's first unit: a probe
             seen |= groups
             probes.append(Task(len(probes), tuple(unit), ucost))
-    # trial index by trial index, so every group's trials are spread over the run: its ETA
-    # then rests on a share of them as the run goes, not on its probe alone until its block
-    # comes up last (a random search's run length varies about as much as its mean)
-    rest.sort(key=lambda pair: pair[0][0].spec.trial)
+    rest.sort(key=lambda u: (u[2], u[0][0].spec.trial))
     tasks = _pack(rest, chunk, max_items, first=len(probes))
-    return probes + sorted(tasks, key=lambda t: (-t.cost, t.index))
+    return probes + [t for t, _ in sorted(tasks, key=lambda p: (p[1], -p[0].cost, p[0].index))]
 
 
-def _pack(units: list[tuple[list[WorkItem], float]], chunk: float, max_items: int, first: int):
-    """Units, in order, as tasks numbered from ``first``: one worth ``chunk`` alone, light ones
-    together until they are worth it or hold ``max_items`` trials."""
-    tasks: list[Task] = []
+def _unit_costs(units: list[list[WorkItem]], cost) -> list[float]:
+    """Each unit's expected cost: the sum of its trials' ``cost`` (seconds) when it knows
+    every trial, else of their :func:`estimated_cycles` (one unit for all)."""
+    if cost is not None:
+        seconds = [[cost(i.spec) for i in unit] for unit in units]
+        if all(s is not None for unit in seconds for s in unit):
+            return [sum(TRIAL_OVERHEAD_S + max(0.0, s) for s in unit) for unit in seconds]
+    return [sum(estimated_cycles(i.spec) for i in unit) for unit in units]
+
+
+#: what a trial costs a worker besides its own wall time (its result sent and stored), as
+#: :meth:`WorkModel.overheads <harness.suite.estimate.WorkModel.overheads>` measures it on
+#: paper-systematic's millisecond trials (about 1 ms): a floor under a trial's cost
+TRIAL_OVERHEAD_S = 1e-3
+
+
+def _tier(ucost: float, heaviest: float) -> int:
+    """0 for a unit within 10x of the heaviest unit's cost, 1 within 100x, and so on."""
+    if ucost <= 0 or heaviest <= ucost:
+        return 0 if ucost > 0 else 99
+    return min(99, int(math.log10(heaviest / ucost)))
+
+
+def _pack(units: list[tuple[list[WorkItem], float, int]], chunk: float, max_items: int, first: int):
+    """Units (with their costs and tiers), in order, as tasks numbered from ``first``, each
+    with its tier (its heaviest unit's): one worth ``chunk`` alone, light ones together until
+    they are worth it or hold ``max_items`` trials."""
+    tasks: list[tuple[Task, int]] = []
     current: list[WorkItem] = []
-    cost = 0.0
-    for unit, ucost in units:
+    cost, tier = 0.0, 99
+
+    def close() -> None:
+        tasks.append((Task(first + len(tasks), tuple(current), cost), tier))
+
+    for unit, ucost, utier in units:
         if ucost >= chunk:  # worth a task's share: a task of its own, between light ones
-            tasks.append(Task(first + len(tasks), tuple(unit), ucost))
+            tasks.append((Task(first + len(tasks), tuple(unit), ucost), utier))
             continue
         if current and (cost + ucost > chunk or len(current) + len(unit) > max_items):
-            tasks.append(Task(first + len(tasks), tuple(current), cost))
-            current, cost = [], 0.0
+            close()
+            current, cost, tier = [], 0.0, 99
         current.extend(unit)
         cost += ucost
+        tier = min(tier, utier)
     if current:
-        tasks.append(Task(first + len(tasks), tuple(current), cost))
+        close()
     return tasks
 
 

@@ -190,9 +190,13 @@ def _begin(suites, registry, store, plan, ex, versions, recording, argv, progres
         plugins = tuple(registry.modules)
         prime(plugins, registry)  # the serial executor runs here: no second registry load
         config = WorkerConfig(plugins=plugins, versions=versions, recording=recording)
-        tasks = make_tasks(plan.pending, ex.jobs, shares_table=table_predicate(registry))
-        if progress.work is not None:  # the ETA follows the workers through the tasks
-            progress.work.plan_tasks([[item.spec for item in t.items] for t in tasks])
+        work = progress.work  # the estimate's seconds size and order the tasks, when known
+        tasks = make_tasks(
+            plan.pending, ex.jobs, shares_table=table_predicate(registry),
+            cost=work.expected if work is not None else None,
+        )  # fmt: skip
+        if work is not None:  # the ETA follows the workers through the tasks
+            work.plan_tasks([[item.spec for item in t.items] for t in tasks])
     except BaseException as err:
         store.end_run(run_id, "interrupted" if isinstance(err, KeyboardInterrupt) else "error")
         raise

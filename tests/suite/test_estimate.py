@@ -94,13 +94,19 @@ def test_a_capped_pilot_is_extrapolated_and_says_so(registry):
     assert est.capped == 1.0 and est.cycles == 3_000_000_000
     line = summarize("s", [spec] * 4, {group_of(spec): est}, 1.0).line(2)
     assert re.match(r"s: 4 trials to run, ~1.2e\+10 cycles: ~.+ of trials on 2 idle workers", line)
-    assert "100% of it extrapolated from pilots cut short (at random search's pace" in line
+    # no K to pace it by: put at its budget, which its trials reach at most, and said so
+    assert est.at_budget == 1.0
+    assert "100% of it at the budget, for pilots that fell short of their targets" in line
+    assert "at most that" in line and "extrapolated" not in line
     # a reachable target: random search's n_config / K, here K = 1 of 65**3 = 274,625
     cell = _cell(budget=3_000_000, ndim=3, ndiv=6, targets=(0.0,))
     spec = TrialSpec(cell, Component("grid-refinement", {"batch": 1000}), 0, 3)
     (est,) = calibrate([spec], registry, budget_s=0.05).groups.values()
     if est.capped:  # (unless the grid found d within the pilots)
-        assert est.cycles == 274_625
+        assert est.cycles == 274_625 and est.at_budget == 0.0
+        line = summarize("s", [spec] * 4, {group_of(spec): est}, 1.0).line(2)
+        assert "100% of it extrapolated from pilots cut short (at random search's pace" in line
+        assert "at the budget" not in line
 
 
 def test_the_calibration_is_bounded_and_borrows_for_what_it_did_not_reach(registry):

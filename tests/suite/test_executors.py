@@ -104,10 +104,17 @@ def test_make_tasks_keeps_each_cell_and_trial_together(suite_file, registry):
     packed = [i.spec.trial for t in sorted(bulk, key=lambda t: t.index) for i in t.items]
     assert packed == sorted(packed) and len(set(packed)) >= 2
     assert len(make_tasks(items, workers=1, max_items=3)) >= len(items) // 3
-    # light units travel trial index by trial index: a task holds several cells' trial k
+    # light units travel trial index by trial index (within their tier: the 200-cycle
+    # scenario's are more than 10x lighter than ndim 3's): a task holds several cells' trial k
     light = make_tasks(items, workers=2, per_worker=1, max_items=6)[probes:]
-    order = [i.spec.trial for t in sorted(light, key=lambda t: t.index) for i in t.items]
-    assert order == sorted(order)
+    for scenario in {i.spec.cell.scenario for i in items}:
+        order = [
+            i.spec.trial
+            for t in sorted(light, key=lambda t: t.index)
+            for i in t.items
+            if i.spec.cell.scenario == scenario
+        ]
+        assert order == sorted(order)
     assert any(len({i.spec.cell.label for i in t.items}) > 1 for t in light)
 
 
@@ -119,6 +126,39 @@ def test_make_tasks_splits_heavy_trials_that_share_nothing(suite_file, registry)
     heavy = max(tasks, key=lambda t: t.cost)
     assert len(heavy.items) == 1  # a trial worth more than a task's share travels alone
     assert any(len(t.items) >= 3 for t in tasks)  # light ones in bulk
+
+
+def test_make_tasks_runs_the_heavy_groups_first_by_their_expected_seconds(suite_file, registry):
+    """Given each trial's expected seconds, the tasks after the probes run the groups within
+    10x of the heaviest first (trial index by trial index), then the lighter ones: the ETA
+    measures the groups that hold the time early."""
+    suite = load_suite(suite_file, registry)
+    items = _items(suite, registry)
+    # ndim 2: the lighter cell by its cycles (289 configurations against a budget of 3,000), here the heavy one
+    heavy = {group_of(i.spec) for i in items if i.spec.cell.label == "space.ndim=2"}
+    seconds = {k: (1.0 if k in heavy else 0.01) for k in map(group_of, (i.spec for i in items))}
+    tasks = make_tasks(items, workers=2, cost=lambda spec: seconds[group_of(spec)])
+    assert sorted(i.identity for t in tasks for i in t.items) == sorted(i.identity for i in items)
+    seen, probes = set(), 0
+    while seen != set(seconds):
+        seen |= {group_of(i.spec) for i in tasks[probes].items}
+        probes += 1
+    order = [group_of(i.spec) in heavy for t in tasks[probes:] for i in t.items]
+    assert True in order and False in order
+    assert order == sorted(order, reverse=True)  # every heavy trial before every light one
+    trials = [i.spec.trial for t in tasks[probes:] for i in t.items if group_of(i.spec) in heavy]
+    assert trials == sorted(trials)  # spread within its tier: trial index by trial index
+    # packed: a heavy unit below a task's share travels with heavy ones, not with the light
+    # ones of its trial index (one task may straddle the tiers' boundary)
+    packed = make_tasks(items, workers=2, per_worker=1, cost=lambda spec: seconds[group_of(spec)])
+    mixed = [t for t in packed if len({group_of(i.spec) in heavy for i in t.items}) > 1]
+    assert len(mixed) <= 1 and any(len(t.items) > 3 for t in packed)
+    # the same groups by estimated cycles (no seconds, or a trial the seconds do not know)
+    # are not ordered so: the cost was read
+    for cost in (None, lambda spec: None if spec.trial == 2 else seconds[group_of(spec)]):
+        plain = make_tasks(items, workers=2, cost=cost)[probes:]
+        order = [group_of(i.spec) in heavy for t in plain for i in t.items]
+        assert order != sorted(order, reverse=True)
 
 
 def test_serial_process_and_dask_give_identical_trials(suite_file, registry):
