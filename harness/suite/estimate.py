@@ -980,6 +980,10 @@ class WorkModel:
         self._tasks: list[dict[GroupKey, int]] = []  # each task's trials left, by group
         self._begun: set[int] = set()  # tasks with a trial finished: under way
         self._open = 0  # tasks with trials left
+        # the tasks on a worker now -> since when on its current trial (_in_flight): the task's
+        # last trial's end, or when a worker was freed to take it (tasks go out in order)
+        self._since: dict[int, float] = {}
+        self._handed = 0  # tasks handed out so far
 
     def _key(self, spec: TrialSpec) -> tuple:
         """The trial's group, and ``"recorded"`` after it when the run records it."""
@@ -1013,16 +1017,38 @@ class WorkModel:
             self.left[key] -= 1
         self.done_n[key] += 1
         self.done_s[key] += result.wall_s
+        now = self.clock()
+        if not self._marks:  # the trials began when the first one did
+            self._marks.append((now - result.wall_s, 0.0, self.workers, 0))
+            self._hand_out(self.workers, now - result.wall_s)
         task = self._task_of.get(id(spec))
         if task is not None and self._tasks[task].get(key, 0) > 0:
             self._tasks[task][key] -= 1
             self._begun.add(task)
-            self._open -= not any(self._tasks[task].values())
-        if not self._marks:  # the trials began when the first one did
-            self._marks.append((self.clock() - result.wall_s, 0.0, self.workers, 0))
+            self._since[task] = now
+            if not any(self._tasks[task].values()):
+                self._open -= 1
+                del self._since[task]
+                self._hand_out(1, now)  # its worker takes the next task
         self.busy += result.wall_s
         closed = len(self._tasks) - self._open if self._tasks else 0
-        self._marks.append((self.clock(), self.busy, self._occupied(), closed))
+        self._marks.append((now, self.busy + self._in_flight(now), self._occupied(), closed))
+
+    def _in_flight(self, now: float) -> float:
+        """Worker seconds spent so far on the trials running now (0 when the tasks are not
+        known): a task under way has been on its next trial since its last one ended, and a
+        task handed out with none ended since a worker was freed to take it (the run's start,
+        or when a task ended: the tasks go out in order). Counted as work, not as overhead:
+        while one worker was inside a 5-s trial the other finished a hundred light ones, and
+        that stretch had charged the 5 s to them, 85 ms a trial (the ETA read 513 s for 77 s
+        left)."""
+        return sum(now - since for since in self._since.values())
+
+    def _hand_out(self, n: int, when: float) -> None:
+        """The next ``n`` tasks, in order, go to workers freed at ``when``."""
+        for task in range(self._handed, min(len(self._tasks), self._handed + n)):
+            self._since.setdefault(task, when)
+        self._handed = min(len(self._tasks), self._handed + n)
 
     def _occupied(self) -> int:
         """Workers with a task to run (all of them, when the tasks are not known)."""

@@ -590,6 +590,30 @@ def test_the_overhead_window_reaches_back_to_enough_tasks():
     assert per_task == pytest.approx(0.019, rel=0.1) and per_trial == pytest.approx(0.001, rel=0.1)
 
 
+def test_a_trial_still_running_is_work_not_overhead():
+    """One worker inside a 5-s trial while the other finishes 1-ms trials back to back with
+    no time between them: nothing is overhead. The seconds in flight had been counted as the
+    workers' time outside trials and charged to the light ones (85 ms a trial at one point
+    of a paper-systematic run, and its ETA read 513 s for 77 s left)."""
+    heavy = [TrialSpec(_cell(100), Component("rrhc"), i, 0) for i in range(4)]
+    light = [TrialSpec(_cell(100, scenario="b"), Component("rrhc"), i, 0) for i in range(900)]
+    prior = {
+        group_of(heavy[0]): GroupEstimate(1, 5.0, 0),
+        group_of(light[0]): GroupEstimate(1, 0.001, 0),
+    }
+    now = [0.0]
+    work = WorkModel([*heavy, *light], prior, workers=2, clock=lambda: now[0])
+    work.plan_tasks([heavy[:2], light[:300], light[300:600], light[600:], heavy[2:]])
+    for spec in light:  # worker 2's three tasks, 0 to 0.9 s, while worker 1 is in heavy[0]
+        now[0] += 0.001
+        work.finished(spec, _result(spec, 0.001))
+        assert work.overheads()[1] < 1e-4
+    now[0] = 5.0  # heavy[0] ends; worker 2 has been on heavy[2] since 0.9 s
+    work.finished(heavy[0], _result(heavy[0], 5.0))
+    per_task, per_trial = work.overheads()
+    assert per_trial < 1e-4 and per_task < 0.01
+
+
 def test_numbas_compiling_in_a_pilot_is_the_workers_warm_up_not_the_trials(registry, monkeypatch):
     """A pilot that compiles (or loads compiled code) would price every trial of its group
     at that one-off cost: it is left out of the pilot, and counted once in the warm-up."""
