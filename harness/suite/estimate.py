@@ -1045,9 +1045,11 @@ class WorkModel:
         return sum(now - since for since in self._since.values())
 
     def _hand_out(self, n: int, when: float) -> None:
-        """The next ``n`` tasks, in order, go to workers freed at ``when``."""
+        """The next ``n`` tasks, in order, go to workers freed at ``when`` (a task an executor
+        ran out of order, done already, is not on a worker)."""
         for task in range(self._handed, min(len(self._tasks), self._handed + n)):
-            self._since.setdefault(task, when)
+            if any(self._tasks[task].values()):
+                self._since.setdefault(task, when)
         self._handed = min(len(self._tasks), self._handed + n)
 
     def _occupied(self) -> int:

@@ -101,7 +101,7 @@ def make_tasks(
     """Group trials into tasks of about 1/(workers*per_worker) of the estimated work.
 
     ``cost``: a trial's expected seconds (the calibration's: :meth:`WorkModel.expected
-    <harness.suite.estimate.WorkModel.expected>`); without it, or where it knows a trial not,
+    <harness.suite.estimate.WorkModel.expected>`); without it, or where it knows not every trial,
     :func:`estimated_cycles` prices every trial. The searchers of one cell and trial index
     stay in one task when they may share a cost table (``shares_table``, e.g.
     :func:`harness.engine.tables.table_predicate`); closed-loop drives on the same world
@@ -118,8 +118,11 @@ def make_tasks(
     the end; within a tier every group's trials are spread over its stretch, so its ETA
     rests on a share of them, not on its probe alone. A unit worth a task's share of the work
     is a task of its own (its result is stored, and the progress moves, as soon as it is
-    done); light ones are packed until a task holds its share or ``max_items`` trials, and
-    within a tier the larger tasks go first.
+    done); light ones are packed until a task holds its share or ``max_items`` trials. Within
+    a tier the tasks keep that order, not largest first: closed-loop.toml's wide corridor
+    drives cost 1.7x its thin ones, and sorted by cost every thin drive waited for the last
+    wide one, so half-way through a run its thin groups were known by their probes alone
+    (recorded, so apart) and the ETA read 2-3x the time left.
     """
     units: dict[tuple, list[WorkItem]] = {}
     for n, item in enumerate(items):
@@ -144,7 +147,7 @@ def make_tasks(
             probes.append(Task(len(probes), tuple(unit), ucost))
     rest.sort(key=lambda u: (u[2], u[0][0].spec.trial))
     tasks = _pack(rest, chunk, max_items, first=len(probes))
-    return probes + [t for t, _ in sorted(tasks, key=lambda p: (p[1], -p[0].cost, p[0].index))]
+    return probes + [t for t, _ in sorted(tasks, key=lambda p: (p[1], p[0].index))]
 
 
 def _unit_costs(units: list[list[WorkItem]], cost) -> list[float]:

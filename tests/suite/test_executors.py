@@ -94,10 +94,11 @@ def test_make_tasks_keeps_each_cell_and_trial_together(suite_file, registry):
         seen |= new
         probes += 1
     assert probes < len(groups) and 1 < len(tasks) - probes <= 2 * 8 + 1
-    # ... then the largest first, packed trial index by trial index (every group's trials
-    # spread over the run, for the ETA)
-    rest = [t.cost for t in tasks[probes:]]
-    assert rest == sorted(rest, reverse=True)
+    # ... then tier by tier (heaviest first), each packed trial index by trial index (every
+    # group's trials spread over its stretch, for the ETA), in that order: not largest first
+    heaviest = max(t.cost for t in tasks)
+    tiers = [executors._tier(t.cost, heaviest) for t in tasks[probes:]]
+    assert tiers == sorted(tiers)
     bulk = [
         t for t in tasks[probes:] if len({(id(i.spec.cell), i.spec.trial) for i in t.items}) > 1
     ]
@@ -148,6 +149,12 @@ def test_make_tasks_runs_the_heavy_groups_first_by_their_expected_seconds(suite_
     assert order == sorted(order, reverse=True)  # every heavy trial before every light one
     trials = [i.spec.trial for t in tasks[probes:] for i in t.items if group_of(i.spec) in heavy]
     assert trials == sorted(trials)  # spread within its tier: trial index by trial index
+    # within a tier, trial index by trial index whatever the cost: a group 1.7x lighter is
+    # not kept waiting for the heavier one's last trial
+    close = {k: (1.0 if k in heavy else 0.6) for k in seconds}
+    same = make_tasks(items, workers=2, cost=lambda spec: close[group_of(spec)])[probes:]
+    order = [i.spec.trial for t in same for i in t.items if i.spec.cell.scenario == "bowl"]
+    assert order == sorted(order) and len(set(order)) > 1
     # packed: a heavy unit below a task's share travels with heavy ones, not with the light
     # ones of its trial index (one task may straddle the tiers' boundary)
     packed = make_tasks(items, workers=2, per_worker=1, cost=lambda spec: seconds[group_of(spec)])
