@@ -672,11 +672,18 @@ def _pilot(spec, registry, tables, cap: int, before: _Pilot | None = None) -> _P
         steps = [r["wall_s"] + r["table_s"] for r in (result.drive or {}).get("step_records", [])]
         later = sorted(steps[1:]) or steps or [wall]
         step_wall = later[len(later) // 2]
-        per_unit = step_wall * (cpu / wall if wall > 0 else 1.0)
+        cpu_per_wall = cpu / wall if wall > 0 else 1.0
+        per_unit = step_wall * cpu_per_wall
         fixed = max(0.0, cpu - per_unit * units)
         if WORLD_BUILDS["count"] > built:  # it built its world: what its steps do not explain
             return _Pilot(result, cap, finished, cpu, table, 0.0, per_unit, world=fixed)
-        return _Pilot(result, cap, finished, cpu, table, fixed, per_unit)
+        # its first step beyond a step's cost is the world's lazy parts this space reaches
+        # (closed-loop-collision's ndiv-5 drives: 83 ms, then 4-9 ms a step, and 8 ms for the
+        # first step of every later drive on that world): the world's, paid once, not the
+        # group's, which had charged it to each of 40 trials
+        lazy = max(0.0, (steps[0] if steps else 0.0) - step_wall) * cpu_per_wall
+        world = min(fixed, lazy)
+        return _Pilot(result, cap, finished, cpu, table, fixed - world, per_unit, world=world)
     if before is not None:
         table = before.table  # tabulated by the first pilot; the instance's cost
         b_search = max(0.0, before.cost - before.table)

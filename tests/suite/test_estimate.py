@@ -560,6 +560,28 @@ def test_recording_costs_are_estimated_and_recorded_trials_are_a_group_of_their_
     assert work.seconds_left() > 3 * 9 * 0.01
 
 
+def test_a_drives_costlier_first_step_is_its_worlds_not_every_trials(monkeypatch):
+    """A pilot on a world built before: its first step beyond a step's cost is the world's
+    lazy parts (paid once per world), not a fixed cost of each of its group's drives."""
+    spec = TrialSpec(_drive_cell(), Component("rrhc"), 0, 0)
+    steps = [0.08, 0.01, 0.01]  # the first step reaches the world's lazy parts
+
+    def fake_drive(*args, **kwargs):
+        t0 = time.process_time()
+        while time.process_time() - t0 < sum(steps):
+            pass
+        result = _result(spec, sum(steps))
+        records = [{"wall_s": 0.0, "table_s": t} for t in steps]
+        result.drive = {"steps": 3, "stop": "max_steps", "step_records": records}
+        return result
+
+    monkeypatch.setattr(estimate_module, "run_trial", fake_drive)
+    p = estimate_module._pilot(spec, None, None, 3)
+    assert p.per_unit == pytest.approx(0.01, rel=0.3)
+    assert p.world == pytest.approx(0.07, rel=0.3)  # the lazy parts: the world's
+    assert p.fixed < 0.02  # not 0.07 on each of the group's trials
+
+
 def test_plugins_warm_up_once_not_once_per_scenario():
     a, b = _cell(100, scenario="a"), _cell(100, scenario="b")
     key = estimate_module._warm_key
