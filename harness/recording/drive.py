@@ -192,9 +192,9 @@ class DriveRecorder(GuardedRecording):
 
     def _batch(self, cycle: int, batch: np.ndarray, costs: np.ndarray, rollout) -> None:
         """Keep the step's candidates (up to the cap) for :meth:`_flush`, which draws them once
-        a step: a hill climber's step is a hundred batches of a few candidates, and each had
-        cost a rollout call and two sends (1.5 s a recorded step of hooke-jeeves at 1,000
-        cycles against 1 ms unrecorded)."""
+        a step: a hill climber's step is dozens of batches of a few candidates, and each had
+        cost a rollout call and two sends (hooke-jeeves at 1,000 cycles a step: 1.0 s a
+        recorded step against 0.04 s unrecorded, benchmarks/bench_drive_recording.py)."""
         room = self.max_cycles - self.recorded if self.max_cycles else len(batch)
         if room <= 0:
             return
