@@ -575,8 +575,13 @@ class _Pilot:
         cycles = _expected_cycles(self.result, int(spec.cell.budget), targets)
         # a trial that runs to its budget has known cycles: only their rate is extrapolated
         seconds = self.fixed + self.per_unit * cycles
-        top = float(targets and cycles >= spec.cell.budget)
+        top = _at_budget(cycles, spec) if targets else 0.0
         return GroupEstimate(float(cycles), seconds, float(targets), at_budget=top)
+
+
+def _at_budget(cycles: float, spec: TrialSpec) -> float:
+    """1 when a trial cut short is put at its budget (``GroupEstimate.at_budget``), else 0."""
+    return float(cycles >= spec.cell.budget)
 
 
 def _random_pace(result: TrialResult) -> float | None:
@@ -624,7 +629,7 @@ def _own_pace(groups: dict[GroupKey, TrialSpec], final: dict[GroupKey, _Pilot]) 
             ratios = sorted(b - a for a, b in pts)
             cycles = x * math.exp(ratios[len(ratios) // 2])
         cycles = min(float(spec.cell.budget), max(float(p.result.cycles), cycles))
-        top = float(cycles >= spec.cell.budget)
+        top = _at_budget(cycles, spec)
         out[k] = GroupEstimate(cycles, p.fixed + p.per_unit * cycles, 1.0, at_budget=top)
     return out
 

@@ -79,6 +79,12 @@ def default_jobs() -> int:
 # -- task sizing ----------------------------------------------------------------------------
 
 
+#: what a trial costs a worker besides its own wall time (its result sent and stored), as
+#: :meth:`WorkModel.overheads <harness.suite.estimate.WorkModel.overheads>` measures it on
+#: paper-systematic's millisecond trials (about 1 ms): a floor under a trial's cost
+TRIAL_OVERHEAD_S = 1e-3
+
+
 def estimated_cycles(spec: TrialSpec) -> float:
     """A rough cost: a trial runs at most its budget and rarely much past n_config."""
     n_config = ControlSpace(**spec.cell.space).n_config
@@ -158,12 +164,6 @@ def _unit_costs(units: list[list[WorkItem]], cost) -> list[float]:
         if all(s is not None for unit in seconds for s in unit):
             return [sum(TRIAL_OVERHEAD_S + max(0.0, s) for s in unit) for unit in seconds]
     return [sum(estimated_cycles(i.spec) for i in unit) for unit in units]
-
-
-#: what a trial costs a worker besides its own wall time (its result sent and stored), as
-#: :meth:`WorkModel.overheads <harness.suite.estimate.WorkModel.overheads>` measures it on
-#: paper-systematic's millisecond trials (about 1 ms): a floor under a trial's cost
-TRIAL_OVERHEAD_S = 1e-3
 
 
 def _tier(ucost: float, heaviest: float) -> int:
