@@ -59,3 +59,36 @@ def test_a_reused_figure_draws_what_a_new_one_draws(tmp_path):
         assert reused == fresh
         figs.close()
         assert not figs._spare
+
+
+def test_a_censored_cell_is_no_point_of_the_curve():
+    """Issue 17 item 4: the line joins measured means only; a cell with censored runs shows
+    its ERT (some run reached the target) or an upward arrow from its budget (none did)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.text import Annotation
+
+    from harness.report.figures import _draw_points
+
+    trials = []
+    for f, reached in ((2, 4), (3, 2), (4, 0)):  # all reach; half censored; all censored
+        cell = bowl_cell(2, 3, f=f, targets=(0.0,), budget=500, cell={"heuristic.f": f})
+        for k in range(4):
+            cycles = 10 * (k + 1) if k < reached else None
+            hit = {"0": TargetResult("0", 0.0, 1e-9, cycles, 1)}
+            trials.append(result(TrialSpec(cell, Component("rrhc"), k, 0), targets=hit))
+    rows = sorted(target_stats(trials), key=lambda r: r.cell["heuristic.f"])
+    assert [r.censored for r in rows] == [False, True, True]
+    fig, ax = plt.subplots()
+    x = np.array([2.0, 3.0, 4.0])
+    kinds = _draw_points(ax, "C0", x, rows)
+    assert kinds == {"mean", "ert", "bound"}
+    line = ax.get_lines()[0]
+    ys = np.asarray(line.get_ydata(), dtype=float)
+    assert ys[0] == rows[0].normalised and np.isnan(ys[1:]).all()  # censored cells: no point
+    arrows = [a for a in ax.get_children() if isinstance(a, Annotation)]
+    tails = {round(float(a.xyann[0]), 6) for a in arrows}
+    assert 4.0 in tails  # the cell none reached: an arrow up from its budget
+    plt.close(fig)
